@@ -1,0 +1,109 @@
+"""The ``impplan`` command line: parse, call one library function, render.
+
+Subcommands are imported only when they run, so ``impplan --help`` stays fast.
+All errors pass through one boundary, :func:`main`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import os
+import sys
+import traceback
+from typing import Any
+
+import click
+
+from impplan_cli import __version__
+
+COMMANDS: dict[str, tuple[str, str]] = {
+    "inspect": ("impplan_cli.cli.inspect_cmd", "Show what is in a log: topics, rates, signals."),
+    "errors": ("impplan_cli.cli.errors_cmd", "Per-axis maximum tracking errors of a walking log."),
+    "identify": ("impplan_cli.cli.identify_cmd", "Intrinsic mass and damping by least squares."),
+    "plan": ("impplan_cli.cli.plan_cmd", "Gain schedules from inertia, bounds and limits."),
+    "replay": ("impplan_cli.cli.replay_cmd", "Replay logged errors under a new gain schedule."),
+    "report": ("impplan_cli.cli.replay_cmd", "Re-render a replay report from its summary.json."),
+    "simulate": ("impplan_cli.cli.simulate_cmd", "Write realistic logs with known ground truth."),
+    "check": ("impplan_cli.cli.check_cmd", "Regression check of the whole chain on stored logs."),
+}
+
+
+class LazyGroup(click.Group):
+    """A group whose subcommands are imported on first use."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return [name for name, (module, _) in COMMANDS.items() if _available(module)]
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name not in COMMANDS:
+            return None
+        module_name, _ = COMMANDS[cmd_name]
+        if not _available(module_name):
+            return None
+        module = importlib.import_module(module_name)
+        command = getattr(module, f"{cmd_name}_command")
+        assert isinstance(command, click.Command)
+        return command
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        rows = [(name, COMMANDS[name][1]) for name in self.list_commands(ctx)]
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
+
+def _available(module_name: str) -> bool:
+    return importlib.util.find_spec(module_name) is not None
+
+
+@click.group(
+    cls=LazyGroup,
+    context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100},
+    epilog="Example: impplan errors sample_logs/walk-rough.mcap --json",
+)
+@click.version_option(__version__, prog_name="impplan")
+@click.option("--debug", is_flag=True, help="Show a traceback on errors.")
+@click.pass_context
+def cli(ctx: click.Context, debug: bool) -> None:
+    """Plan the torso impedance of a legged robot from its own logs."""
+    ctx.ensure_object(dict)
+    ctx.obj["debug"] = debug
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run the command line and turn errors into one line on stderr and an exit code."""
+    from impplan_cli.errors import ImpplanError
+
+    args = sys.argv[1:] if argv is None else argv
+    debug = "--debug" in args or bool(os.environ.get("IMPPLAN_DEBUG"))
+    try:
+        code: Any = cli.main(args=args, prog_name="impplan", standalone_mode=False)
+    except ImpplanError as err:
+        if debug:
+            traceback.print_exc()
+        click.echo(f"Error: {err.message}", err=True)
+        sys.exit(err.exit_code)
+    except click.exceptions.Exit as err:
+        sys.exit(err.exit_code)
+    except click.ClickException as err:
+        err.show()
+        sys.exit(err.exit_code)
+    except click.Abort:
+        click.echo("Aborted.", err=True)
+        sys.exit(130)
+    except KeyboardInterrupt:
+        click.echo("Interrupted.", err=True)
+        sys.exit(130)
+    except BrokenPipeError:
+        sys.exit(1)
+    except Exception as err:  # the one place unknown errors are caught
+        if debug:
+            traceback.print_exc()
+        click.echo(
+            f"Error: internal error ({type(err).__name__}: {err}); "
+            "rerun with --debug for a traceback and report it",
+            err=True,
+        )
+        sys.exit(3)
+    sys.exit(code if isinstance(code, int) else 0)

@@ -1,0 +1,76 @@
+"""The project's own exceptions.
+
+Every error that impplan raises on purpose derives from :class:`ImpplanError`.
+Each subclass builds its message from the offending value, so that the command
+line can print it as one line: ``Error: <what> (<value>); <what to do>``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class ImpplanError(Exception):
+    """Root of impplan's errors.
+
+    Args:
+        what: What is wrong, e.g. ``"topic not found"``.
+        value: The offending value, shown in parentheses.
+        hint: What the user can do about it.
+        path: The file the problem is in, shown first.
+    """
+
+    exit_code = 2
+
+    def __init__(
+        self,
+        what: str,
+        *,
+        value: object = None,
+        hint: str | None = None,
+        path: str | Path | None = None,
+    ) -> None:
+        self.what = what
+        self.value = value
+        self.hint = hint
+        self.path = None if path is None else str(path)
+        super().__init__(self.message)
+
+    @property
+    def message(self) -> str:
+        """The one-line message, without the ``Error:`` prefix."""
+        text = f"{self.path}: {self.what}" if self.path else self.what
+        if self.value is not None:
+            text += f" ({self.value})"
+        if self.hint:
+            text += f"; {self.hint}"
+        return text
+
+
+class InputError(ImpplanError):
+    """Bad input from the user: a file, an option or a value."""
+
+
+class LogError(InputError):
+    """A log that cannot be read: missing, not a log, truncated or corrupt."""
+
+
+class SignalError(InputError):
+    """A signal that cannot be extracted from a log: missing topic, wrong type, bad values."""
+
+
+class ConfigError(InputError):
+    """A bad profile, configuration, bounds, limits or schedule file or value."""
+
+
+class OutputExistsError(InputError):
+    """An output exists already and ``--force`` was not given."""
+
+    def __init__(self, path: str | Path) -> None:
+        super().__init__("output exists", path=path, hint="pass --force to overwrite it")
+
+
+class CheckFailed(ImpplanError):
+    """A verification or regression check did not pass (exit code 1)."""
+
+    exit_code = 1

@@ -1,0 +1,1 @@
+"""Files to arrays: log formats, profiles, signal extraction, alignment, writers."""

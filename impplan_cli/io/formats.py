@@ -1,0 +1,96 @@
+"""Detect a log's container format from its first bytes or its metadata."""
+
+from __future__ import annotations
+
+import enum
+from pathlib import Path
+
+from impplan_cli.errors import LogError
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+ROS1_MAGIC = b"#ROSBAG V2.0\n"
+SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+class LogFormat(str, enum.Enum):
+    """The container formats impplan reads and writes."""
+
+    MCAP = "mcap"
+    """A bare MCAP file (ros2, ros1 or json profile)."""
+    ROS2_SQLITE3 = "ros2-sqlite3"
+    """A ROS 2 bag directory with sqlite3 storage."""
+    ROS2_MCAP = "ros2-mcap"
+    """A ROS 2 bag directory with mcap storage."""
+    ROS1 = "ros1"
+    """A ROS 1 bag, version 2.0."""
+
+    @property
+    def is_rosbag(self) -> bool:
+        """Whether rosbags' readers open this format."""
+        return self is not LogFormat.MCAP
+
+
+def _head(path: Path, size: int = 16) -> bytes:
+    try:
+        with path.open("rb") as f:
+            return f.read(size)
+    except OSError as err:
+        raise LogError("cannot read the file", value=err.strerror, path=path) from None
+
+
+def bag_root(path: Path) -> Path:
+    """The directory of a ROS 2 bag when ``path`` is one of its storage files, else ``path``."""
+    if path.is_file() and path.suffix in {".db3", ".mcap"} and (path.parent / "metadata.yaml").exists():
+        return path.parent
+    return path
+
+
+def detect_format(path: str | Path) -> LogFormat:
+    """The format of the log at ``path``.
+
+    A ROS 2 bag is given as its directory (or as its ``metadata.yaml``); a ``.db3``
+    file inside a bag directory stands for the whole bag; a bare ``.mcap`` file
+    is read as MCAP even when it lies inside a bag directory.
+
+    Raises:
+        LogError: The path does not exist or is not a log impplan reads.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise LogError("no such file or directory", path=path, hint="check the path")
+    if path.name == "metadata.yaml":
+        path = path.parent
+    if path.is_dir():
+        meta = path / "metadata.yaml"
+        if not meta.exists():
+            raise LogError(
+                "directory is not a ROS 2 bag (no metadata.yaml)",
+                path=path,
+                hint="give a ROS 2 bag directory, a ROS 1 .bag or an .mcap file",
+            )
+        text = meta.read_text(errors="replace")
+        if "storage_identifier: mcap" in text:
+            return LogFormat.ROS2_MCAP
+        if "storage_identifier: sqlite3" in text:
+            return LogFormat.ROS2_SQLITE3
+        raise LogError("unknown ROS 2 storage in metadata.yaml", path=meta, hint="use sqlite3 or mcap")
+    head = _head(path)
+    if head.startswith(MCAP_MAGIC):
+        return LogFormat.MCAP
+    if head.startswith(ROS1_MAGIC):
+        return LogFormat.ROS1
+    if head.startswith(SQLITE_MAGIC) and bag_root(path) != path:
+        return LogFormat.ROS2_SQLITE3
+    if head.startswith(b"#ROSBAG"):
+        raise LogError(
+            "unsupported ROS 1 bag version",
+            value=head.split(b"\n")[0].decode(errors="replace"),
+            path=path,
+            hint="only bag version 2.0 is supported; migrate it with `rosbag fix`",
+        )
+    raise LogError(
+        "not a log impplan reads",
+        value=f"first bytes {head[:8]!r}",
+        path=path,
+        hint="give an MCAP file, a ROS 1 bag or a ROS 2 bag directory",
+    )
