@@ -40,7 +40,11 @@ def _head(path: Path, size: int = 16) -> bytes:
 
 def bag_root(path: Path) -> Path:
     """The directory of a ROS 2 bag when ``path`` is one of its storage files, else ``path``."""
-    if path.is_file() and path.suffix in {".db3", ".mcap"} and (path.parent / "metadata.yaml").exists():
+    if (
+        path.is_file()
+        and path.suffix in {".db3", ".mcap"}
+        and (path.parent / "metadata.yaml").exists()
+    ):
         return path.parent
     return path
 
@@ -73,7 +77,9 @@ def detect_format(path: str | Path) -> LogFormat:
             return LogFormat.ROS2_MCAP
         if "storage_identifier: sqlite3" in text:
             return LogFormat.ROS2_SQLITE3
-        raise LogError("unknown ROS 2 storage in metadata.yaml", path=meta, hint="use sqlite3 or mcap")
+        raise LogError(
+            "unknown ROS 2 storage in metadata.yaml", path=meta, hint="use sqlite3 or mcap"
+        )
     head = _head(path)
     if head.startswith(MCAP_MAGIC):
         return LogFormat.MCAP

@@ -9,7 +9,15 @@ from typing import Any
 from impplan_cli.errors import ConfigError
 
 DISTROS = (
-    "humble", "foxy", "galactic", "iron", "jazzy", "kilted", "dashing", "eloquent", "noetic",
+    "humble",
+    "foxy",
+    "galactic",
+    "iron",
+    "jazzy",
+    "kilted",
+    "dashing",
+    "eloquent",
+    "noetic",
 )
 """Distributions whose standard message definitions can decode bags without stored definitions."""
 
@@ -29,7 +37,9 @@ def default_typestore(distro: str = "humble", msg_dirs: Sequence[str | Path] = (
 
     name = distro.lower()
     if name not in DISTROS:
-        raise ConfigError("unknown ROS distribution", value=distro, hint=f"use one of {', '.join(DISTROS)}")
+        raise ConfigError(
+            "unknown ROS distribution", value=distro, hint=f"use one of {', '.join(DISTROS)}"
+        )
     store_name = "ROS1_NOETIC" if name == "noetic" else f"ROS2_{name.upper()}"
     store = get_typestore(getattr(Stores, store_name))
     store.register(msg_dir_types(msg_dirs))
@@ -44,12 +54,18 @@ def msg_dir_types(msg_dirs: Sequence[str | Path]) -> dict[str, Any]:
     for folder in msg_dirs:
         folder = Path(folder)
         if not folder.is_dir():
-            raise ConfigError("--msg-dir is not a directory", value=str(folder), hint="give a folder of .msg files")
+            raise ConfigError(
+                "--msg-dir is not a directory",
+                value=str(folder),
+                hint="give a folder of .msg files",
+            )
         for file in sorted(folder.rglob("*.msg")):
             pkg_dir = file.parent.parent if file.parent.name == "msg" else file.parent
             typename = f"{pkg_dir.name}/msg/{file.stem}"
             try:
                 types.update(get_types_from_msg(file.read_text(), typename))
             except TypesysError as err:
-                raise ConfigError("cannot parse message definition", value=str(err), path=file) from None
+                raise ConfigError(
+                    "cannot parse message definition", value=str(err), path=file
+                ) from None
     return types

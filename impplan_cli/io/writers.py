@@ -88,8 +88,9 @@ class LogWriter:
             )
             self._stream = self.path.open("xb")
             self._writer = Writer(self._stream, compression=mode)
-            self._writer.start(profile="" if self.mcap_profile == "json" else self.mcap_profile,
-                               library="impplan")
+            self._writer.start(
+                profile="" if self.mcap_profile == "json" else self.mcap_profile, library="impplan"
+            )
         elif fmt is LogFormat.ROS1:
             from rosbags.rosbag1 import Writer as Writer1
 
@@ -117,7 +118,7 @@ class LogWriter:
         self._writer = None
 
     def add_topic(self, topic: str, msgtype: str) -> int:
-        """Register ``topic`` with ROS message type ``msgtype``; returns a handle for :meth:`write`."""
+        """Register ``topic`` of ROS type ``msgtype``; returns a handle for :meth:`write`."""
         msgtype = normalize_msgtype(msgtype)
         if msgtype not in self.typestore.types:
             raise ConfigError("unknown message type", value=msgtype, hint="use a standard ROS type")
@@ -152,7 +153,7 @@ class LogWriter:
         return bytes(self.typestore.serialize_cdr(msg, msgtype))
 
     def write(self, handle: int, t_ns: int, msg: object) -> None:
-        """Write message ``msg`` on ``handle``'s topic at log time ``t_ns`` (integer nanoseconds)."""
+        """Write ``msg`` on ``handle``'s topic at log time ``t_ns`` (integer nanoseconds)."""
         self.write_raw(handle, t_ns, self.serialize(handle, msg))
 
     def write_raw(self, handle: int, t_ns: int, data: bytes) -> None:
@@ -199,10 +200,15 @@ class LogWriter:
         """A ``geometry_msgs/Pose``; ``q`` is (x, y, z, w)."""
         return self.msg(
             "geometry_msgs/msg/Pose",
-            position=self.msg("geometry_msgs/msg/Point", x=float(p[0]), y=float(p[1]), z=float(p[2])),
+            position=self.msg(
+                "geometry_msgs/msg/Point", x=float(p[0]), y=float(p[1]), z=float(p[2])
+            ),
             orientation=self.msg(
                 "geometry_msgs/msg/Quaternion",
-                x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]),
+                x=float(q[0]),
+                y=float(q[1]),
+                z=float(q[2]),
+                w=float(q[3]),
             ),
         )
 
@@ -218,7 +224,9 @@ class LogWriter:
     def pose_stamped(self, t_ns: int, frame_id: str, p: Sequence[float], q: Sequence[float]) -> Any:
         """A ``geometry_msgs/PoseStamped``."""
         return self.msg(
-            "geometry_msgs/msg/PoseStamped", header=self.header(t_ns, frame_id), pose=self.pose(p, q)
+            "geometry_msgs/msg/PoseStamped",
+            header=self.header(t_ns, frame_id),
+            pose=self.pose(p, q),
         )
 
     def twist_stamped(
@@ -247,7 +255,9 @@ class LogWriter:
             "nav_msgs/msg/Odometry",
             header=self.header(t_ns, frame_id),
             child_frame_id=child_frame_id,
-            pose=self.msg("geometry_msgs/msg/PoseWithCovariance", pose=self.pose(p, q), covariance=cov),
+            pose=self.msg(
+                "geometry_msgs/msg/PoseWithCovariance", pose=self.pose(p, q), covariance=cov
+            ),
             twist=self.msg(
                 "geometry_msgs/msg/TwistWithCovariance",
                 twist=self.twist(v_body, w_body),
@@ -258,7 +268,9 @@ class LogWriter:
     def float64_array(self, values: Sequence[float]) -> Any:
         """A ``std_msgs/Float64MultiArray`` with one dimension."""
         data = np.asarray(values, dtype=np.float64)
-        dim = self.msg("std_msgs/msg/MultiArrayDimension", label="", size=len(data), stride=len(data))
+        dim = self.msg(
+            "std_msgs/msg/MultiArrayDimension", label="", size=len(data), stride=len(data)
+        )
         layout = self.msg("std_msgs/msg/MultiArrayLayout", dim=[dim], data_offset=0)
         return self.msg("std_msgs/msg/Float64MultiArray", layout=layout, data=data)
 
