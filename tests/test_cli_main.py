@@ -31,10 +31,10 @@ def test_help_does_not_import_heavy_modules() -> None:
         "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
         "heavy = [m for m in ('numpy', 'scipy', 'matplotlib', 'control', 'rosbags', 'mcap')"
         " if m in sys.modules]\n"
-        "print(','.join(heavy))"
+        "print('HEAVY:' + ','.join(heavy))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip().splitlines()[-1] == ""
+    assert out.stdout.strip().splitlines()[-1] == "HEAVY:"
 
 
 def test_unknown_command_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
