@@ -1,0 +1,119 @@
+"""``impplan errors`` as a library function: :func:`compute_errors`."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from impplan_cli.api.signals import TrackingData, load_tracking
+from impplan_cli.core.tracking import ErrorFrame, ErrorMaxima, error_maxima
+from impplan_cli.errors import ConfigError, SignalError
+from impplan_cli.io.profile import Profile, SignalSpec
+from impplan_cli.io.signals import ProgressCallback
+from impplan_cli.naming import AXES
+
+
+@dataclass(frozen=True)
+class ErrorsResult:
+    """Per-axis worst-case tracking errors of a log (paper: x̃0,max, ẋ0,max).
+
+    Attributes:
+        data: The tracking data the maxima come from (time series for plots).
+        maxima: The maxima and their times.
+        window: (t0, t1) of the samples used, s from the log's first message.
+        percentile: The percentile used instead of the maximum, or None.
+    """
+
+    data: TrackingData
+    maxima: ErrorMaxima
+    window: tuple[float, float]
+    percentile: float | None
+
+    @property
+    def x0_max(self) -> np.ndarray:
+        """(6,) max |x| per axis, m / rad."""
+        return self.maxima.x0_max
+
+    @property
+    def xdot0_max(self) -> np.ndarray:
+        """(6,) max |xdot| per axis, m/s / rad/s."""
+        return self.maxima.xdot0_max
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON of ``impplan errors --json`` (SI units)."""
+        m = self.maxima
+        return {
+            "log": str(self.data.path),
+            "axes": list(AXES),
+            "x0_max": dict(zip(AXES, m.x0_max.tolist(), strict=True)),
+            "xdot0_max": dict(zip(AXES, m.xdot0_max.tolist(), strict=True)),
+            "t_peak": {
+                "x0_max": dict(zip(AXES, m.t_x0.tolist(), strict=True)),
+                "xdot0_max": dict(zip(AXES, m.t_xdot0.tolist(), strict=True)),
+            },
+            "window": list(self.window),
+            "samples": m.samples,
+            "percentile": self.percentile,
+            "signals": self.data.source,
+            "gaps": [
+                {"signal": g.signal, "t0": g.t0, "t1": g.t1, "duration": g.duration}
+                for g in self.data.gaps
+            ],
+            "units": {"x0_max": ["m"] * 3 + ["rad"] * 3, "xdot0_max": ["m/s"] * 3 + ["rad/s"] * 3},
+        }
+
+
+def compute_errors(
+    log_path: str | Path,
+    *,
+    profile: Profile | str | Path | None = None,
+    overrides: Sequence[tuple[str, SignalSpec]] = (),
+    start_s: float | None = None,
+    end_s: float | None = None,
+    percentile: float | None = None,
+    frame: ErrorFrame = "world",
+    distro: str = "humble",
+    msg_dirs: Sequence[str | Path] = (),
+    progress: ProgressCallback | None = None,
+) -> ErrorsResult:
+    """Per-axis maxima of |position error| and |velocity error| of a walking log.
+
+    Args:
+        log_path: The log.
+        profile: Profile, profile file, or None to detect standard types.
+        overrides: Single-entry overrides of the profile.
+        start_s, end_s: Window in s from the log's first message.
+        percentile: Use the P-th percentile of the absolute values instead of the maximum.
+        frame: Frame of the errors: ``world``, ``base`` or ``heading``.
+        distro, msg_dirs: Type definitions (see :func:`impplan_cli.io.reader.open_log`).
+        progress: Progress callback.
+    """
+    if percentile is not None and not 0.0 < percentile <= 100.0:
+        raise ConfigError("--percentile must be in (0, 100]", value=percentile)
+    if start_s is not None and end_s is not None and end_s <= start_s:
+        raise ConfigError("--end must be after --start", value=f"{start_s} .. {end_s}")
+    data = load_tracking(
+        log_path,
+        profile=profile,
+        overrides=overrides,
+        start_s=start_s,
+        end_s=end_s,
+        frame=frame,
+        extras=(),
+        distro=distro,
+        msg_dirs=msg_dirs,
+        progress=progress,
+    )
+    if not data.valid.any():
+        raise SignalError(
+            "no valid samples in the window (all inside gaps)",
+            path=data.path,
+            hint="choose another window",
+        )
+    maxima = error_maxima(data.t, data.x, data.xdot, valid=data.valid, percentile=percentile)
+    t_valid = data.t[data.valid]
+    return ErrorsResult(data, maxima, (float(t_valid[0]), float(t_valid[-1])), percentile)

@@ -1,0 +1,225 @@
+"""Load a log's tracking errors and companion signals into arrays: :func:`load_tracking`.
+
+This is the common input of ``errors``, ``identify``, ``plan`` and ``replay``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from impplan_cli.core.tracking import ErrorFrame, tracking_errors
+from impplan_cli.errors import SignalError
+from impplan_cli.io.align import Gap, align, seconds
+from impplan_cli.io.profile import Profile, SignalSpec, detect_profile, load_profile
+from impplan_cli.io.reader import Log, open_log
+from impplan_cli.io.signals import (
+    ProgressCallback,
+    StampedPoses,
+    StampedTexts,
+    StampedTwists,
+    StampedVectors,
+    extract,
+    parse_event,
+)
+
+FloatArray = NDArray[np.float64]
+
+TRACKING_KEYS = ("measured.pose", "reference.pose", "measured.twist", "reference.twist")
+EXTRA_KEYS = ("inertia", "gains", "events", "truth")
+
+
+@dataclass(frozen=True)
+class VectorSeries:
+    """A vector signal: ``t`` (M,) s from the log start, ``values`` (M, K)."""
+
+    t: FloatArray
+    values: FloatArray
+
+    def hold(self, t: FloatArray) -> FloatArray:
+        """Values at times ``t`` by zero-order hold (the last sample at or before ``t``)."""
+        idx = np.searchsorted(self.t, t, side="right") - 1
+        return self.values[np.clip(idx, 0, len(self.t) - 1)]
+
+
+@dataclass(frozen=True)
+class Event:
+    """An event: ``t`` s from the log start, its ``text``, and ``data`` when the text is JSON."""
+
+    t: float
+    text: str
+    data: dict[str, Any] | None
+
+
+@dataclass(frozen=True)
+class TrackingData:
+    """A log's tracking errors on one time base, with its gains, inertia and events.
+
+    Attributes:
+        path: The log.
+        t0_ns: Time origin: the log's first message, integer ns since the epoch.
+        t: (N,) s from ``t0_ns``.
+        x: (N, 6) errors x y z (m), roll pitch yaw (rad).
+        xdot: (N, 6) velocity errors (m/s, rad/s).
+        valid: (N,) False inside gaps of any stream.
+        gains: Logged gains (12 columns: k then d) or None.
+        inertia: Logged task-space inertia diagonal (6 columns) or None.
+        events: Events in time order.
+        truth: The simulator's ground truth, when the log has it.
+        source: Which topics served which signal, how they were chosen, and the frame.
+        gaps: Gaps found in the streams.
+    """
+
+    path: Path
+    t0_ns: int
+    t: FloatArray
+    x: FloatArray
+    xdot: FloatArray
+    valid: NDArray[np.bool_]
+    gains: VectorSeries | None = None
+    inertia: VectorSeries | None = None
+    events: tuple[Event, ...] = ()
+    truth: dict[str, Any] | None = None
+    source: dict[str, Any] = field(default_factory=dict)
+    gaps: tuple[Gap, ...] = ()
+
+
+def resolve_profile(
+    log: Log,
+    profile: Profile | str | Path | None,
+    *,
+    overrides: Sequence[tuple[str, SignalSpec]] = (),
+    needed: tuple[str, ...] = (),
+) -> Profile:
+    """The given profile (or file) with option overrides, completed by detection."""
+    if profile is None:
+        base = Profile()
+    elif isinstance(profile, Profile):
+        base = profile
+    else:
+        base = load_profile(profile)
+    for key, spec in overrides:
+        base = base.with_signal(key, spec)
+    return detect_profile(log, base, needed=needed)
+
+
+def load_tracking(
+    log_path: str | Path,
+    *,
+    profile: Profile | str | Path | None = None,
+    overrides: Sequence[tuple[str, SignalSpec]] = (),
+    start_s: float | None = None,
+    end_s: float | None = None,
+    frame: ErrorFrame = "world",
+    extras: Sequence[str] = EXTRA_KEYS,
+    distro: str = "humble",
+    msg_dirs: Sequence[str | Path] = (),
+    progress: ProgressCallback | None = None,
+) -> TrackingData:
+    """Read a log once and compute its tracking errors on the measured pose's time base.
+
+    Args:
+        log_path: The log (any format :func:`impplan_cli.io.reader.open_log` reads).
+        profile: A :class:`Profile`, a profile YAML path, or None to detect standard types.
+        overrides: ``(key, spec)`` pairs that replace single profile entries.
+        start_s, end_s: Window, s from the log's first message.
+        frame: ``world``, ``base`` or ``heading`` (see :mod:`impplan_cli.core.tracking`).
+        extras: Which of inertia, gains, events, truth to read when the log has them.
+        distro, msg_dirs: Type definitions for bags without stored definitions or custom types.
+        progress: ``callback(done, total)`` in messages.
+
+    Raises:
+        LogError, SignalError, ConfigError: Bad log, missing or bad signals, empty window.
+    """
+    with open_log(log_path, distro=distro, msg_dirs=msg_dirs) as log:
+        prof = resolve_profile(
+            log, profile, overrides=overrides, needed=("measured.pose", "reference.pose")
+        )
+        keys = [k for k in (*TRACKING_KEYS, *extras) if prof.get(k) is not None]
+        specs = {k: spec for k in keys if (spec := prof.get(k)) is not None}
+        series = extract(log, specs, time=prof.time, progress=progress)
+        t0_ns = log.start_ns
+        metadata = log.metadata
+        path = log.path
+    meas_pose = series["measured.pose"]
+    ref_pose = series["reference.pose"]
+    assert isinstance(meas_pose, StampedPoses)
+    assert isinstance(ref_pose, StampedPoses)
+    meas_twist = series.get("measured.twist")
+    ref_twist = series.get("reference.twist")
+    assert meas_twist is None or isinstance(meas_twist, StampedTwists)
+    assert ref_twist is None or isinstance(ref_twist, StampedTwists)
+    aligned = align(t0_ns, meas_pose, ref_pose, meas_twist, ref_twist, start_s=start_s, end_s=end_s)
+    if len(aligned.t) == 0:
+        raise SignalError(
+            "empty window: no measured pose samples overlap the reference in it",
+            value=f"--start {start_s} --end {end_s}",
+            path=path,
+            hint="choose a window inside the log (see `impplan inspect`)",
+        )
+    x, xdot = tracking_errors(
+        aligned.p_meas,
+        aligned.q_meas,
+        aligned.p_ref,
+        aligned.q_ref,
+        aligned.v_meas,
+        aligned.w_meas,
+        aligned.v_ref,
+        aligned.w_ref,
+        frame=frame,
+    )
+    source: dict[str, Any] = {key: specs[key].describe() for key in keys}
+    for key in aligned.derived:
+        source[key] = {"derived": "differentiated from " + key.split(".")[0] + ".pose"}
+    source["time"] = prof.time
+    source["frame"] = frame
+    return TrackingData(
+        path=path,
+        t0_ns=t0_ns,
+        t=aligned.t,
+        x=x,
+        xdot=xdot,
+        valid=aligned.valid,
+        gains=_vectors(series.get("gains"), t0_ns),
+        inertia=_vectors(series.get("inertia"), t0_ns),
+        events=_events(series.get("events"), t0_ns),
+        truth=_truth(metadata, series.get("truth")),
+        source=source,
+        gaps=aligned.gaps,
+    )
+
+
+def _vectors(series: object, t0_ns: int) -> VectorSeries | None:
+    if series is None:
+        return None
+    assert isinstance(series, StampedVectors)
+    return VectorSeries(seconds(series.t_ns, t0_ns), series.values)
+
+
+def _events(series: object, t0_ns: int) -> tuple[Event, ...]:
+    if series is None:
+        return ()
+    assert isinstance(series, StampedTexts)
+    t = seconds(series.t_ns, t0_ns)
+    return tuple(
+        Event(float(ti), text, parse_event(text)) for ti, text in zip(t, series.texts, strict=True)
+    )
+
+
+def _truth(metadata: dict[str, dict[str, str]], series: object) -> dict[str, Any] | None:
+    text = metadata.get("impplan_truth", {}).get("json")
+    if text is None and isinstance(series, StampedTexts) and series.texts:
+        text = series.texts[0]
+    if text is None:
+        return None
+    try:
+        data = json.loads(text)
+    except ValueError:
+        return None
+    return data if isinstance(data, dict) else None

@@ -1,0 +1,105 @@
+"""Tracking errors of the torso and their per-axis maxima (paper: x̃0,max and ẋ0,max).
+
+Definitions (docs/errors.md): position error = measured - reference in the world
+frame (x, y, z); orientation error = rotation vector of R_meas R_ref^T in the world
+frame (roll, pitch, yaw); velocity errors = measured - reference linear and angular
+velocities, both in the world frame. ``frame="base"`` expresses all four in the
+measured base frame, ``frame="heading"`` in the measured heading (yaw-only) frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from impplan_cli.core import rotations
+
+FloatArray = NDArray[np.float64]
+ErrorFrame = Literal["world", "base", "heading"]
+
+
+def tracking_errors(
+    p_meas: FloatArray,
+    q_meas: FloatArray,
+    p_ref: FloatArray,
+    q_ref: FloatArray,
+    v_meas: FloatArray,
+    w_meas: FloatArray,
+    v_ref: FloatArray,
+    w_ref: FloatArray,
+    *,
+    frame: ErrorFrame = "world",
+) -> tuple[FloatArray, FloatArray]:
+    """Six-axis errors ``x`` and velocity errors ``xdot`` (N, 6) from aligned samples.
+
+    Args:
+        p_meas, p_ref: Positions (N, 3), m, world frame.
+        q_meas, q_ref: Orientations (N, 4), quaternions (x, y, z, w).
+        v_meas, v_ref: Linear velocities (N, 3), m/s, world frame.
+        w_meas, w_ref: Angular velocities (N, 3), rad/s, world frame.
+        frame: Frame the errors are expressed in: ``world``, ``base`` or ``heading``.
+
+    Returns:
+        ``(x, xdot)``: columns x, y, z (m, m/s) then roll, pitch, yaw (rad, rad/s).
+    """
+    e_pos = p_meas - p_ref
+    e_rot = rotations.orientation_error(q_meas, q_ref)
+    e_vel = v_meas - v_ref
+    e_ang = w_meas - w_ref
+    if frame != "world":
+        q_frame = q_meas if frame == "base" else rotations.heading_only(q_meas)
+        e_pos, e_rot, e_vel, e_ang = (
+            rotations.to_body(q_frame, e) for e in (e_pos, e_rot, e_vel, e_ang)
+        )
+    return np.hstack([e_pos, e_rot]), np.hstack([e_vel, e_ang])
+
+
+@dataclass(frozen=True)
+class ErrorMaxima:
+    """Per-axis worst-case errors over a window.
+
+    Attributes:
+        x0_max: (6,) max |x| (or its percentile), m / rad.
+        xdot0_max: (6,) max |xdot| (or its percentile), m/s / rad/s.
+        t_x0: (6,) time (s) of the sample that gives ``x0_max``.
+        t_xdot0: (6,) time (s) of the sample that gives ``xdot0_max``.
+        samples: number of samples used.
+    """
+
+    x0_max: FloatArray
+    xdot0_max: FloatArray
+    t_x0: FloatArray
+    t_xdot0: FloatArray
+    samples: int
+
+
+def error_maxima(
+    t: FloatArray,
+    x: FloatArray,
+    xdot: FloatArray,
+    *,
+    valid: NDArray[np.bool_] | None = None,
+    percentile: float | None = None,
+) -> ErrorMaxima:
+    """Per-axis maxima of |x| and |xdot| over the samples marked ``valid``.
+
+    With ``percentile`` P (0 < P <= 100) the P-th percentile of the absolute values
+    is returned instead, and its time is that of the smallest sample at or above it.
+    """
+    mask = np.ones(len(t), dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    tt = t[mask]
+    peaks = []
+    for series in (np.abs(x[mask]), np.abs(xdot[mask])):
+        if percentile is None:
+            idx = np.argmax(series, axis=0)
+            value = series[idx, np.arange(series.shape[1])]
+        else:
+            value = np.percentile(series, percentile, axis=0)
+            above = np.where(series >= value, series, np.inf)
+            idx = np.argmin(above, axis=0)
+        peaks.append((value, tt[idx]))
+    (x0, t_x0), (xd0, t_xd0) = peaks
+    return ErrorMaxima(x0, xd0, t_x0, t_xd0, int(mask.sum()))

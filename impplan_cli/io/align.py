@@ -1,0 +1,189 @@
+"""Put measured and reference signals on one time base.
+
+The time base is the measured pose's own stamps inside the overlap of all
+streams (and the requested window). Reference positions and twists are
+interpolated linearly onto it and orientations by slerp. A gap in any stream
+longer than ``gap_factor`` times its median sample period is reported, and the
+samples that fall inside it are marked invalid rather than bridged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from impplan_cli.core import rotations
+from impplan_cli.io.signals import StampedPoses, StampedTwists
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+GAP_FACTOR = 5.0
+"""A gap is longer than this many median sample periods."""
+
+
+@dataclass(frozen=True)
+class Gap:
+    """A gap in one stream: from ``t0`` to ``t1`` (s from the log start)."""
+
+    signal: str
+    t0: float
+    t1: float
+
+    @property
+    def duration(self) -> float:
+        """Length of the gap, s."""
+        return self.t1 - self.t0
+
+
+@dataclass(frozen=True)
+class Aligned:
+    """Measured and reference states on one time base (all world frame).
+
+    Attributes:
+        t: (N,) s from the log start.
+        p_meas, p_ref: (N, 3) positions, m.
+        q_meas, q_ref: (N, 4) orientations (x, y, z, w).
+        v_meas, v_ref: (N, 3) linear velocities, m/s.
+        w_meas, w_ref: (N, 3) angular velocities, rad/s.
+        valid: (N,) False inside a gap of any stream.
+        gaps: Gaps found in the streams.
+        derived: Signals obtained by differentiating a pose (``measured.twist``, ...).
+    """
+
+    t: FloatArray
+    p_meas: FloatArray
+    q_meas: FloatArray
+    p_ref: FloatArray
+    q_ref: FloatArray
+    v_meas: FloatArray
+    w_meas: FloatArray
+    v_ref: FloatArray
+    w_ref: FloatArray
+    valid: BoolArray
+    gaps: tuple[Gap, ...]
+    derived: tuple[str, ...]
+
+
+def seconds(t_ns: NDArray[np.int64], t0_ns: int) -> FloatArray:
+    """Integer nanoseconds to float seconds since ``t0_ns`` (difference taken in integers)."""
+    delta = np.asarray(t_ns, dtype=np.int64) - np.int64(t0_ns)
+    return np.asarray(delta.astype(np.float64) / 1e9)
+
+
+def find_gaps(name: str, t: FloatArray, *, gap_factor: float = GAP_FACTOR) -> list[Gap]:
+    """Intervals between consecutive samples longer than ``gap_factor`` median periods."""
+    if len(t) < 3:
+        return []
+    dt = np.diff(t)
+    limit = gap_factor * float(np.median(dt))
+    idx = np.flatnonzero(dt > limit)
+    return [Gap(name, float(t[i]), float(t[i + 1])) for i in idx]
+
+
+def _inside(t: FloatArray, gaps: list[Gap]) -> BoolArray:
+    mask = np.zeros(len(t), dtype=bool)
+    for gap in gaps:
+        mask |= (t > gap.t0) & (t < gap.t1)
+    return mask
+
+
+def _near(t: FloatArray, gaps: list[Gap]) -> BoolArray:
+    """Samples at either edge of a gap (their central differences span it)."""
+    mask = np.zeros(len(t), dtype=bool)
+    for gap in gaps:
+        mask |= (t >= gap.t0) & (t <= gap.t1)
+    return mask
+
+
+def _interp(t_src: FloatArray, values: FloatArray, t_dst: FloatArray) -> FloatArray:
+    if len(t_src) == 1:
+        return np.repeat(values[:1], len(t_dst), axis=0)
+    cols = [np.interp(t_dst, t_src, values[:, j]) for j in range(values.shape[1])]
+    return np.column_stack(cols) if cols else np.zeros((len(t_dst), 0))
+
+
+def align(
+    t0_ns: int,
+    meas_pose: StampedPoses,
+    ref_pose: StampedPoses,
+    meas_twist: StampedTwists | None,
+    ref_twist: StampedTwists | None,
+    *,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    gap_factor: float = GAP_FACTOR,
+) -> Aligned:
+    """Align the four streams onto the measured pose's stamps within the window.
+
+    Body-frame twists are rotated into the world frame by their own pose's
+    orientation (measured or reference). Missing twists are obtained by
+    differentiating the pose (central differences) and listed in ``derived``.
+    The result may be empty; the caller reports that.
+    """
+    tm = seconds(meas_pose.t_ns, t0_ns)
+    tr = seconds(ref_pose.t_ns, t0_ns)
+    streams: dict[str, FloatArray] = {"measured.pose": tm, "reference.pose": tr}
+    if meas_twist is not None:
+        streams["measured.twist"] = seconds(meas_twist.t_ns, t0_ns)
+    if ref_twist is not None:
+        streams["reference.twist"] = seconds(ref_twist.t_ns, t0_ns)
+    lo = max(float(s[0]) for s in streams.values())
+    hi = min(float(s[-1]) for s in streams.values())
+    if start_s is not None:
+        lo = max(lo, start_s)
+    if end_s is not None:
+        hi = min(hi, end_s)
+    keep = (tm >= lo) & (tm <= hi)
+    t = tm[keep]
+    gaps: list[Gap] = []
+    invalid = np.zeros(len(t), dtype=bool)
+    for name, ts in streams.items():
+        found = find_gaps(name, ts, gap_factor=gap_factor)
+        gaps.extend(g for g in found if g.t1 >= lo and g.t0 <= hi)
+        invalid |= _inside(t, found)
+
+    p_meas = meas_pose.position[keep]
+    q_meas = meas_pose.quat[keep]
+    p_ref = _interp(tr, ref_pose.position, t)
+    q_ref = rotations.slerp(tr, ref_pose.quat, t) if len(t) else np.zeros((0, 4))
+    derived: list[str] = []
+
+    def velocities(
+        twist: StampedTwists | None,
+        name: str,
+        pose: StampedPoses,
+        t_pose: FloatArray,
+        q_here: FloatArray,
+    ) -> tuple[FloatArray, FloatArray]:
+        nonlocal invalid
+        if twist is None:
+            derived.append(name)
+            v = rotations.linear_velocity(t_pose, pose.position)
+            w = rotations.angular_velocity_world(t_pose, pose.quat)
+            invalid |= _near(t, find_gaps(name, t_pose, gap_factor=gap_factor))
+            return _interp(t_pose, v, t), _interp(t_pose, w, t)
+        ts = seconds(twist.t_ns, t0_ns)
+        v, w = _interp(ts, twist.linear, t), _interp(ts, twist.angular, t)
+        if twist.frame == "body" and len(t):
+            v, w = rotations.to_world(q_here, v), rotations.to_world(q_here, w)
+        return v, w
+
+    v_meas, w_meas = velocities(meas_twist, "measured.twist", meas_pose, tm, q_meas)
+    v_ref, w_ref = velocities(ref_twist, "reference.twist", ref_pose, tr, q_ref)
+    return Aligned(
+        t=t,
+        p_meas=p_meas,
+        q_meas=q_meas,
+        p_ref=p_ref,
+        q_ref=q_ref,
+        v_meas=v_meas,
+        w_meas=w_meas,
+        v_ref=v_ref,
+        w_ref=w_ref,
+        valid=~invalid,
+        gaps=tuple(gaps),
+        derived=tuple(derived),
+    )

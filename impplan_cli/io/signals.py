@@ -1,0 +1,331 @@
+"""Extract signals from a log into arrays, reading the log once for all of them.
+
+The message layout is found by duck typing, so standard types and custom
+messages (through a profile's ``field:`` path) go through the same code: a pose
+is anything with ``position`` and ``orientation`` (or ``translation`` and
+``rotation``), reached through ``pose`` or ``transform`` members; a twist
+anything with ``linear`` and ``angular``; a vector anything with ``data`` or a
+sequence of numbers.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from impplan_cli.errors import SignalError
+from impplan_cli.io.profile import KIND, TF_TYPES, TYPES_FOR_KIND, SignalSpec, TimeSource
+from impplan_cli.io.reader import Log
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class StampedPoses:
+    """Poses: ``t_ns`` (N,) int64; ``position`` (N, 3) m; ``quat`` (N, 4) x, y, z, w."""
+
+    t_ns: IntArray
+    position: FloatArray
+    quat: FloatArray
+
+
+@dataclass(frozen=True)
+class StampedTwists:
+    """Twists: ``t_ns`` (N,); ``linear`` (N, 3) m/s; ``angular`` (N, 3) rad/s; ``frame``."""
+
+    t_ns: IntArray
+    linear: FloatArray
+    angular: FloatArray
+    frame: str
+
+
+@dataclass(frozen=True)
+class StampedVectors:
+    """Vectors: ``t`` (N,) s from the log start (or ``t_ns``), ``values`` (N, K)."""
+
+    t_ns: IntArray
+    values: FloatArray
+
+
+@dataclass(frozen=True)
+class StampedTexts:
+    """Strings: ``t_ns`` (N,), ``texts`` (N,)."""
+
+    t_ns: IntArray
+    texts: tuple[str, ...]
+
+
+Series = StampedPoses | StampedTwists | StampedVectors | StampedTexts
+ProgressCallback = Callable[[int, int], None]
+
+
+def extract(
+    log: Log,
+    specs: Mapping[str, SignalSpec],
+    *,
+    time: TimeSource = "header",
+    progress: ProgressCallback | None = None,
+) -> dict[str, Series]:
+    """Read every signal in ``specs`` (keys as in :data:`impplan_cli.io.profile.SIGNAL_KEYS`).
+
+    The log is read once; a topic that serves several signals (``/odom`` gives pose
+    and twist) is decoded once per message.
+
+    Raises:
+        SignalError: Missing topic, wrong type, a field path that does not exist, NaN or
+            inf values, timestamps that go backwards, or a signal with no samples.
+    """
+    log.check_topics([s.topic for s in specs.values()])
+    for key, spec in specs.items():
+        _check_type(log, key, spec)
+    collectors: dict[str, _Collector] = {
+        key: _Collector(key, spec, time) for key, spec in specs.items()
+    }
+    by_topic: dict[str, list[_Collector]] = {}
+    for c in collectors.values():
+        by_topic.setdefault(c.spec.topic, []).append(c)
+    total = sum(log.topics[t].count for t in by_topic)
+    done = 0
+    for done, msg in enumerate(log.messages(list(by_topic)), start=1):
+        obj = log.decode(msg.topic, msg.data)
+        for c in by_topic[msg.topic]:
+            c.add(obj, msg.t_ns, log)
+        if progress is not None and done % 4096 == 0:
+            progress(done, total)
+    if progress is not None:
+        progress(total, total)
+    return {key: c.finish(log) for key, c in collectors.items()}
+
+
+def _check_type(log: Log, key: str, spec: SignalSpec) -> None:
+    msgtype = log.topics[spec.topic].msgtype
+    kind = KIND[key]
+    if (
+        spec.field is None
+        and msgtype not in TYPES_FOR_KIND[kind]
+        and log.topics[spec.topic].encoding != "json"
+    ):
+        wanted = ", ".join(sorted(TYPES_FOR_KIND[kind]))
+        raise SignalError(
+            f"topic {spec.topic} has the wrong type for the {key} signal",
+            value=msgtype,
+            path=log.path,
+            hint=f"expected one of {wanted}, or give a field: path in the profile",
+        )
+    if msgtype in TF_TYPES and (spec.parent is None or spec.child is None):
+        raise SignalError(
+            f"the {key} signal on {spec.topic} needs parent and child frames",
+            value=spec.topic,
+            path=log.path,
+            hint="add parent: and child: to the profile entry",
+        )
+
+
+class _Collector:
+    """Accumulates one signal's samples while the log is read."""
+
+    def __init__(self, key: str, spec: SignalSpec, time: TimeSource) -> None:
+        self.key = key
+        self.spec = spec
+        self.kind = KIND[key]
+        self.time = time
+        self.t_ns: list[int] = []
+        self.values: list[Sequence[float]] = []
+        self.texts: list[str] = []
+
+    def add(self, msg: Any, log_t_ns: int, log: Log) -> None:
+        items: Iterable[Any] = [msg]
+        if self.spec.parent is not None:
+            items = _matching_transforms(msg, self.spec.parent, self.spec.child)
+        for item in items:
+            self._add_one(item, log_t_ns, log)
+
+    def _add_one(self, msg: Any, log_t_ns: int, log: Log) -> None:
+        target = msg
+        if self.spec.field:
+            target = _resolve(msg, self.spec.field, self, log)
+        t_ns = log_t_ns
+        if self.time == "header":
+            stamp = header_stamp_ns(target) if self.spec.field else None
+            stamp = stamp if stamp is not None else header_stamp_ns(msg)
+            if stamp:
+                t_ns = stamp
+        try:
+            if self.kind == "pose":
+                self.values.append(pose_values(target))
+            elif self.kind == "twist":
+                self.values.append(twist_values(target))
+            elif self.kind == "vector":
+                self.values.append(vector_values(target))
+            else:
+                self.texts.append(text_value(target))
+        except (AttributeError, KeyError, TypeError, ValueError) as err:
+            raise SignalError(
+                f"messages on {self.spec.topic} have no {self.kind} for the {self.key} signal",
+                value=f"{type(target).__name__}: {err}",
+                path=log.path,
+                hint="give a field: path to it in the profile",
+            ) from None
+        self.t_ns.append(t_ns)
+
+    def finish(self, log: Log) -> Series:
+        t_ns = np.asarray(self.t_ns, dtype=np.int64)
+        if len(t_ns) == 0:
+            raise SignalError(
+                f"no samples for the {self.key} signal on {self.spec.topic}",
+                value=self.spec.topic,
+                path=log.path,
+                hint="check the parent/child frames or the topic",
+            )
+        if len(t_ns) > 1 and np.any(np.diff(t_ns) < 0):
+            i = int(np.argmax(np.diff(t_ns) < 0))
+            raise SignalError(
+                f"timestamps go backwards on {self.spec.topic}",
+                value=f"{t_ns[i]} ns then {t_ns[i + 1]} ns",
+                path=log.path,
+                hint="use `time: log` in the profile to use the log's receive times",
+            )
+        if self.kind == "text":
+            return StampedTexts(t_ns, tuple(self.texts))
+        lengths = {len(v) for v in self.values}
+        if len(lengths) != 1:
+            raise SignalError(
+                f"messages on {self.spec.topic} change length",
+                value=sorted(lengths),
+                path=log.path,
+            )
+        values = np.asarray(self.values, dtype=np.float64)
+        if not np.all(np.isfinite(values)):
+            row = int(np.argmax(~np.all(np.isfinite(values), axis=1)))
+            raise SignalError(
+                f"NaN or inf in the {self.key} signal on {self.spec.topic}",
+                value=f"at t = {t_ns[row]} ns",
+                path=log.path,
+                hint="drop or repair those messages, or restrict the window with --start/--end",
+            )
+        if self.kind == "pose":
+            return StampedPoses(t_ns, values[:, :3], values[:, 3:])
+        if self.kind == "twist":
+            frame = self.spec.frame or "world"
+            return StampedTwists(t_ns, values[:, :3], values[:, 3:], frame)
+        return StampedVectors(t_ns, values)
+
+
+# -- duck typing ---------------------------------------------------------------------------
+
+
+def member(obj: Any, name: str) -> Any:
+    """``obj.name`` or ``obj[name]``; raises AttributeError when absent."""
+    if isinstance(obj, Mapping):
+        if name in obj:
+            return obj[name]
+        raise AttributeError(name)
+    return getattr(obj, name)
+
+
+def has(obj: Any, name: str) -> bool:
+    """Whether ``obj`` has member ``name``."""
+    if isinstance(obj, Mapping):
+        return name in obj
+    return hasattr(obj, name)
+
+
+def _resolve(msg: Any, path: str, collector: _Collector, log: Log) -> Any:
+    obj = msg
+    for part in path.split("."):
+        name, _, index = part.partition("[")
+        try:
+            obj = member(obj, name) if name else obj
+            if index:
+                obj = obj[int(index.rstrip("]"))]
+        except (AttributeError, KeyError, IndexError, ValueError, TypeError):
+            raise SignalError(
+                f"field {path} not found in messages on {collector.spec.topic}",
+                value=part,
+                path=log.path,
+                hint="check the field: path in the profile (dotted names, [i] for arrays)",
+            ) from None
+    return obj
+
+
+def header_stamp_ns(msg: Any) -> int | None:
+    """The header stamp of ``msg`` in integer nanoseconds, or None when it has no header."""
+    if not has(msg, "header"):
+        return None
+    stamp = member(member(msg, "header"), "stamp")
+    return stamp_ns(stamp)
+
+
+def stamp_ns(stamp: Any) -> int:
+    """A ROS time (``sec``/``nanosec``, ROS 1 ``secs``/``nsecs``) in integer nanoseconds."""
+    if has(stamp, "sec"):
+        return int(member(stamp, "sec")) * 1_000_000_000 + int(member(stamp, "nanosec"))
+    return int(member(stamp, "secs")) * 1_000_000_000 + int(member(stamp, "nsecs"))
+
+
+def _xyz(v: Any) -> tuple[float, float, float]:
+    return float(member(v, "x")), float(member(v, "y")), float(member(v, "z"))
+
+
+def pose_values(obj: Any) -> tuple[float, ...]:
+    """Position and quaternion (x, y, z, qx, qy, qz, qw) of a pose-like object."""
+    for _ in range(4):
+        if has(obj, "position") and has(obj, "orientation"):
+            p, q = member(obj, "position"), member(obj, "orientation")
+            return (*_xyz(p), *_xyz(q), float(member(q, "w")))
+        if has(obj, "translation") and has(obj, "rotation"):
+            p, q = member(obj, "translation"), member(obj, "rotation")
+            return (*_xyz(p), *_xyz(q), float(member(q, "w")))
+        obj = member(obj, "pose") if has(obj, "pose") else member(obj, "transform")
+    raise ValueError("no position/orientation found")
+
+
+def twist_values(obj: Any) -> tuple[float, ...]:
+    """Linear and angular velocity (vx, vy, vz, wx, wy, wz) of a twist-like object."""
+    for _ in range(3):
+        if has(obj, "linear") and has(obj, "angular"):
+            return (*_xyz(member(obj, "linear")), *_xyz(member(obj, "angular")))
+        obj = member(obj, "twist")
+    raise ValueError("no linear/angular found")
+
+
+def vector_values(obj: Any) -> Sequence[float]:
+    """The numbers of a Float64MultiArray-like object or a sequence."""
+    if has(obj, "data"):
+        obj = member(obj, "data")
+    return [float(v) for v in obj]
+
+
+def text_value(obj: Any) -> str:
+    """The text of a std_msgs/String-like object."""
+    if has(obj, "data"):
+        obj = member(obj, "data")
+    if not isinstance(obj, str):
+        raise TypeError(f"expected a string, got {type(obj).__name__}")
+    return obj
+
+
+def _matching_transforms(msg: Any, parent: str | None, child: str | None) -> list[Any]:
+    out = []
+    for tf in member(msg, "transforms"):
+        frame = member(member(tf, "header"), "frame_id").lstrip("/")
+        if frame == (parent or "").lstrip("/") and member(tf, "child_frame_id").lstrip("/") == (
+            child or ""
+        ).lstrip("/"):
+            out.append(tf)
+    return out
+
+
+def parse_event(text: str) -> dict[str, Any] | None:
+    """An event's JSON object, or None when the text is not a JSON object."""
+    try:
+        data = json.loads(text)
+    except ValueError:
+        return None
+    return data if isinstance(data, dict) else None

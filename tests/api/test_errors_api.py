@@ -1,0 +1,48 @@
+"""``compute_errors`` on logs written by the real writers, for every format."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from impplan_cli.api.errors import compute_errors
+from impplan_cli.io.formats import LogFormat
+from tests.logbuilder import ALL_FORMATS, FORMAT_IDS, trajectory, write_walk_log
+
+
+@pytest.mark.parametrize(("fmt", "profile", "compression"), ALL_FORMATS, ids=FORMAT_IDS)
+def test_known_maxima_every_format(
+    tmp_path: Path, fmt: LogFormat, profile: str, compression: str | None
+) -> None:
+    traj = trajectory(300)
+    path = write_walk_log(
+        tmp_path / "walk",
+        traj,
+        fmt,
+        mcap_profile=profile,
+        compression=compression,  # type: ignore[arg-type]
+    )
+    result = compute_errors(path)
+    np.testing.assert_allclose(result.x0_max, np.abs(traj.x).max(axis=0), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(result.xdot0_max, np.abs(traj.xdot).max(axis=0), rtol=0, atol=1e-12)
+    t = (traj.t_ns - traj.t_ns[0]) / 1e9
+    np.testing.assert_array_equal(result.maxima.t_x0, t[np.abs(traj.x).argmax(axis=0)])
+    assert result.maxima.samples == 300
+    assert result.data.source["measured.pose"]["topic"] == "/odom"
+    assert result.data.source["measured.twist"]["frame"] == "body"
+
+
+def test_same_result_in_every_format(tmp_path: Path) -> None:
+    traj = trajectory(200, seed=3)
+    outputs = []
+    for i, (fmt, profile, compression) in enumerate(ALL_FORMATS):
+        path = write_walk_log(
+            tmp_path / f"walk{i}", traj, fmt, mcap_profile=profile, compression=compression
+        )
+        js = compute_errors(path).to_json()
+        js.pop("log")
+        outputs.append(js)
+    for other in outputs[1:]:
+        assert other == outputs[0]
