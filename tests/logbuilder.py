@@ -61,7 +61,7 @@ def trajectory(n: int = 400, *, rate_hz: float = 400.0, seed: int = 0) -> Trajec
     """A trajectory of ``n`` samples with random but known errors."""
     rng = np.random.default_rng(seed)
     t0 = 1_700_000_000_000_000_000
-    step = int(round(1e9 / rate_hz))
+    step = round(1e9 / rate_hz)
     t_ns = t0 + step * np.arange(n, dtype=np.int64)
     t = (t_ns - t0) / 1e9
     yaw = 0.3 * np.sin(0.5 * t)

@@ -61,17 +61,17 @@ def echo_json(value: Any) -> None:
 
 
 def stderr_console() -> Any:
-    """A rich console on stderr (tables and notes go there when stdout carries JSON)."""
+    """A rich console on stderr (notes go there, so that stdout carries only results)."""
     from rich.console import Console
 
-    return Console(stderr=True)
+    return Console(stderr=True) if sys.stderr.isatty() else Console(stderr=True, width=120)
 
 
 def stdout_console() -> Any:
-    """A rich console on stdout."""
+    """A rich console on stdout; 120 columns wide when not a terminal (pipes, files, CI logs)."""
     from rich.console import Console
 
-    return Console()
+    return Console() if sys.stdout.isatty() else Console(width=120)
 
 
 @contextmanager

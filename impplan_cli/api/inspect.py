@@ -1,0 +1,151 @@
+"""``impplan inspect`` as a library function: :func:`inspect_log`."""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from impplan_cli.errors import SignalError
+from impplan_cli.io.profile import SIGNAL_KEYS, candidates, detect_profile
+from impplan_cli.io.reader import open_log
+from impplan_cli.io.signals import ProgressCallback
+
+
+@dataclass(frozen=True)
+class TopicSummary:
+    """One topic: type, count, mean rate (Hz) and largest gap (s) between log times."""
+
+    name: str
+    msgtype: str
+    encoding: str
+    count: int
+    rate_hz: float | None
+    largest_gap_s: float | None
+    serves: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class InspectResult:
+    """What is in a log."""
+
+    path: Path
+    format: str
+    profile: str
+    size_bytes: int
+    start_ns: int
+    end_ns: int
+    topics: tuple[TopicSummary, ...]
+    suggestions: dict[str, list[str]]
+    detected: dict[str, Any]
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    @property
+    def duration_s(self) -> float:
+        """Seconds between the first and last message."""
+        return (self.end_ns - self.start_ns) / 1e9
+
+    @property
+    def message_count(self) -> int:
+        """Messages on all topics."""
+        return sum(t.count for t in self.topics)
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON of ``impplan inspect --json``."""
+        return {
+            "log": str(self.path),
+            "format": self.format,
+            "profile": self.profile,
+            "size_bytes": self.size_bytes,
+            "start_ns": self.start_ns,
+            "end_ns": self.end_ns,
+            "start": _iso(self.start_ns),
+            "end": _iso(self.end_ns),
+            "duration_s": self.duration_s,
+            "message_count": self.message_count,
+            "topics": [
+                {
+                    "name": t.name,
+                    "type": t.msgtype,
+                    "encoding": t.encoding,
+                    "count": t.count,
+                    "rate_hz": t.rate_hz,
+                    "largest_gap_s": t.largest_gap_s,
+                    "serves": list(t.serves),
+                }
+                for t in self.topics
+            ],
+            "signals": self.suggestions,
+            "detected_profile": self.detected,
+            "metadata": sorted(self.metadata),
+        }
+
+
+def _iso(t_ns: int) -> str:
+    stamp = dt.datetime.fromtimestamp(t_ns / 1e9, tz=dt.timezone.utc)
+    return stamp.isoformat(timespec="milliseconds")
+
+
+def inspect_log(
+    log_path: str | Path,
+    *,
+    distro: str = "humble",
+    msg_dirs: Sequence[str | Path] = (),
+    progress: ProgressCallback | None = None,
+) -> InspectResult:
+    """Topics, types, counts, rates and largest gaps of a log, and which signals each can serve.
+
+    Reads every message's log time once (no decoding).
+    """
+    with open_log(log_path, distro=distro, msg_dirs=msg_dirs) as log:
+        stamps: dict[str, list[int]] = {name: [] for name in log.topics}
+        total = log.message_count
+        for i, msg in enumerate(log.messages(), start=1):
+            stamps[msg.topic].append(msg.t_ns)
+            if progress is not None and i % 8192 == 0:
+                progress(i, total)
+        suggestions = {key: candidates(log.topics, key) for key in SIGNAL_KEYS}
+        serves: dict[str, list[str]] = {}
+        for key, names in suggestions.items():
+            for name in names:
+                serves.setdefault(name, []).append(key)
+        try:
+            detected = {
+                k: v.describe() for k, v in detect_profile(log).signals.items() if v is not None
+            }
+        except SignalError:
+            detected = {}
+        topics = []
+        for name, info in sorted(log.topics.items()):
+            t = np.asarray(stamps[name], dtype=np.int64)
+            rate = gap = None
+            if len(t) > 1 and t[-1] > t[0]:
+                rate = (len(t) - 1) / ((t[-1] - t[0]) / 1e9)
+                gap = float(np.diff(t).max()) / 1e9
+            topics.append(
+                TopicSummary(
+                    name,
+                    info.msgtype,
+                    info.encoding,
+                    len(t),
+                    rate,
+                    gap,
+                    tuple(serves.get(name, ())),
+                )
+            )
+        return InspectResult(
+            path=log.path,
+            format=log.format.value,
+            profile=log.profile,
+            size_bytes=log.size_bytes,
+            start_ns=log.start_ns,
+            end_ns=log.end_ns,
+            topics=tuple(topics),
+            suggestions={k: v for k, v in suggestions.items() if v},
+            detected=detected,
+            metadata=dict(log.metadata),
+        )

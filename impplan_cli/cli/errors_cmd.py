@@ -1,0 +1,137 @@
+"""``impplan errors``: per-axis maximum tracking errors of a walking log."""
+
+from __future__ import annotations
+
+import click
+
+from impplan_cli.cli._common import (
+    echo_json,
+    force_option,
+    json_option,
+    progress,
+    stderr_console,
+    stdout_console,
+)
+from impplan_cli.cli._logopts import log_options
+
+
+@click.command(
+    "errors",
+    epilog=(
+        "Example: impplan errors sample_logs/walk-rough.mcap --start 2 --percentile 99.5 --json"
+    ),
+)
+@click.argument("log", type=click.Path())
+@log_options
+@click.option(
+    "--start", "start_s", type=float, help="Window start, s from the log's first message."
+)
+@click.option("--end", "end_s", type=float, help="Window end, s from the log's first message.")
+@click.option(
+    "--percentile",
+    type=float,
+    help="Use the P-th percentile of |error| instead of the maximum (logs with outliers).",
+)
+@click.option(
+    "--frame",
+    type=click.Choice(["world", "base", "heading"]),
+    default="world",
+    show_default=True,
+    help="Frame the errors are expressed in (docs/errors.md).",
+)
+@click.option(
+    "--plot", type=click.Path(dir_okay=False), help="Write the error time series (.png/.svg/.pdf)."
+)
+@json_option
+@force_option
+def errors_command(
+    log: str,
+    profile: str | None,
+    signals: tuple[str, ...],
+    distro: str,
+    msg_dirs: tuple[str, ...],
+    start_s: float | None,
+    end_s: float | None,
+    percentile: float | None,
+    frame: str,
+    plot: str | None,
+    as_json: bool,
+    force: bool,
+) -> None:
+    """Per-axis x0_max = max |position error| and xdot0_max = max |velocity error| of LOG.
+
+    These are the paper's worst-case initial errors that `impplan plan` needs. Errors are
+    measured minus reference: x y z in m and m/s, roll pitch yaw (rotation vector) in rad
+    and rad/s.
+    """
+    from impplan_cli.api.errors import compute_errors
+    from impplan_cli.io.output import check_writable
+    from impplan_cli.io.profile import parse_signal_option
+
+    if plot:
+        check_writable(plot, force=force)
+    overrides = [parse_signal_option(s) for s in signals]
+    with progress("Reading") as callback:
+        result = compute_errors(
+            log,
+            profile=profile,
+            overrides=overrides,
+            start_s=start_s,
+            end_s=end_s,
+            percentile=percentile,
+            frame=frame,  # type: ignore[arg-type]
+            distro=distro,
+            msg_dirs=msg_dirs,
+            progress=callback,
+        )
+    if plot:
+        from impplan_cli.report.errors_plot import plot_errors
+
+        plot_errors(result, plot, force=force)
+    if as_json:
+        echo_json(result.to_json())
+        return
+    _render(result, plot)
+
+
+def _render(result: object, plot: str | None) -> None:
+    from rich.table import Table
+
+    from impplan_cli.api.errors import ErrorsResult
+    from impplan_cli.naming import AXES, unit
+
+    assert isinstance(result, ErrorsResult)
+    out, notes = stdout_console(), stderr_console()
+    src = result.data.source
+    for key in ("measured.pose", "measured.twist", "reference.pose", "reference.twist"):
+        spec = src.get(key, {})
+        where = spec.get("topic", spec.get("derived", "-"))
+        how = f" ({spec['frame']} frame)" if "frame" in spec else ""
+        chosen = " [detected]" if spec.get("derived") == "detected" else ""
+        notes.print(f"{key:16s} {where}{how}{chosen}")
+    for gap in result.data.gaps:
+        notes.print(
+            f"[yellow]gap[/yellow] in {gap.signal}: {gap.duration:.3f} s at t = {gap.t0:.3f} s "
+            "(samples inside are excluded)"
+        )
+    what = "max" if result.percentile is None else f"p{result.percentile:g}"
+    table = Table(
+        title=f"{result.data.path.name}: t = {result.window[0]:.3f} .. {result.window[1]:.3f} s, "
+        f"{result.maxima.samples} samples, {src.get('frame', 'world')} frame",
+        header_style="bold",
+        show_edge=False,
+    )
+    for col in ("axis", f"x0_max ({what})", "at t [s]", f"xdot0_max ({what})", "at t [s]"):
+        table.add_column(col, justify="left" if col == "axis" else "right")
+    m = result.maxima
+    for i, axis in enumerate(AXES):
+        table.add_row(
+            axis,
+            f"{m.x0_max[i]:.5f} {unit('x0_max', axis)}",
+            f"{m.t_x0[i]:.3f}",
+            f"{m.xdot0_max[i]:.5f} {unit('xdot0_max', axis)}",
+            f"{m.t_xdot0[i]:.3f}",
+        )
+    out.print(table)
+    if plot:
+        notes.print(f"plot written to {plot}")

@@ -1,0 +1,74 @@
+"""``impplan inspect``: what is in a log."""
+
+from __future__ import annotations
+
+import click
+
+from impplan_cli.cli._common import echo_json, json_option, progress, stdout_console
+from impplan_cli.cli._logopts import DISTROS
+
+
+@click.command(
+    "inspect",
+    epilog="Example: impplan inspect sample_logs/walk-rough.mcap --json",
+)
+@click.argument("log", type=click.Path())
+@json_option
+@click.option(
+    "--distro",
+    type=click.Choice(DISTROS),
+    default="humble",
+    show_default=True,
+    help="Standard message definitions for bags that store none.",
+)
+@click.option(
+    "--msg-dir",
+    "msg_dirs",
+    multiple=True,
+    type=click.Path(file_okay=False),
+    help="Folder of .msg files for custom message types (repeatable).",
+)
+def inspect_command(log: str, as_json: bool, distro: str, msg_dirs: tuple[str, ...]) -> None:
+    """Show what is in LOG: format, duration, topics with type, count, rate and largest gap,
+    and which topics can serve which signal.
+
+    LOG is an MCAP file, a ROS 1 bag or a ROS 2 bag directory (sqlite3 or mcap storage).
+    """
+    from impplan_cli.api.inspect import inspect_log
+
+    with progress("Reading") as callback:
+        result = inspect_log(log, distro=distro, msg_dirs=msg_dirs, progress=callback)
+    if as_json:
+        echo_json(result.to_json())
+        return
+    from rich.table import Table
+
+    console = stdout_console()
+    js = result.to_json()
+    console.print(f"[bold]{result.path}[/bold]")
+    profile = f" (profile {result.profile})" if result.profile else ""
+    console.print(f"format      {result.format}{profile}, {result.size_bytes / 1e6:.1f} MB")
+    console.print(f"duration    {result.duration_s:.3f} s, {js['start']} .. {js['end']}")
+    console.print(f"messages    {result.message_count}")
+    table = Table(show_edge=False, header_style="bold")
+    for col in ("topic", "type", "count", "rate Hz", "largest gap s", "can serve"):
+        table.add_column(
+            col, justify="right" if col in {"count", "rate Hz", "largest gap s"} else "left"
+        )
+    for t in result.topics:
+        table.add_row(
+            t.name,
+            t.msgtype.replace("/msg/", "/"),
+            str(t.count),
+            "-" if t.rate_hz is None else f"{t.rate_hz:.1f}",
+            "-" if t.largest_gap_s is None else f"{t.largest_gap_s:.4f}",
+            ", ".join(t.serves),
+        )
+    console.print(table)
+    if result.detected:
+        console.print("signals detected without a profile:")
+        for key, spec in result.detected.items():
+            extra = f" ({spec['frame']} frame)" if "frame" in spec else ""
+            console.print(f"  {key:16s} {spec['topic']}{extra}")
+    if result.metadata:
+        console.print(f"metadata    {', '.join(sorted(result.metadata))}")

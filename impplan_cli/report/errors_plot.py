@@ -1,0 +1,53 @@
+"""The error time series of ``impplan errors --plot``, with the maxima marked."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from impplan_cli.io.output import atomic_output
+from impplan_cli.naming import AXES, unit
+
+if TYPE_CHECKING:
+    from impplan_cli.api.errors import ErrorsResult
+
+
+def plot_errors(result: ErrorsResult, path: str | Path, *, force: bool) -> Path:
+    """Write a figure of x and xdot per axis over time, maxima marked; format from the suffix."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data, m = result.data, result.maxima
+    fig, axes = plt.subplots(6, 2, figsize=(11, 12), sharex=True, constrained_layout=True)
+    valid = data.valid
+    for i, axis in enumerate(AXES):
+        for j, (series, peak, t_peak, name, sym) in enumerate(
+            (
+                (data.x[:, i], m.x0_max[i], m.t_x0[i], "error", "x0_max"),
+                (data.xdot[:, i], m.xdot0_max[i], m.t_xdot0[i], "error rate", "xdot0_max"),
+            )
+        ):
+            ax = axes[i, j]
+            shown = np.where(valid, series, np.nan)
+            ax.plot(data.t, shown, lw=0.7, color="tab:blue")
+            ax.axhline(peak, color="tab:red", lw=0.8, ls="--")
+            ax.axhline(-peak, color="tab:red", lw=0.8, ls="--")
+            k = int(np.argmin(np.abs(data.t - t_peak)))
+            ax.plot([t_peak], [series[k]], "o", color="tab:red", ms=4)
+            ax.set_ylabel(f"{axis} {name} [{unit(sym, axis)}]")
+            ax.set_title(f"{sym} = {peak:.4g} at t = {t_peak:.3f} s", fontsize=8, loc="right")
+            for gap in data.gaps:
+                ax.axvspan(gap.t0, gap.t1, color="0.85")
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    label = "maximum" if result.percentile is None else f"{result.percentile:g}th percentile"
+    fig.suptitle(f"Tracking errors of {data.path.name} ({label} marked)")
+    path = Path(path)
+    with atomic_output(path, force=force) as tmp:
+        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=110)
+    plt.close(fig)
+    return path
