@@ -84,9 +84,13 @@ def extract(
     log.check_topics([s.topic for s in specs.values()])
     for key, spec in specs.items():
         _check_type(log, key, spec)
-    collectors: dict[str, _Collector] = {
-        key: _Collector(key, spec, time) for key, spec in specs.items()
-    }
+    from impplan_cli.io import fastpath
+
+    fast = fastpath.extract_fast(log, specs, time=time)
+    rest = {key: spec for key, spec in specs.items() if key not in fast}
+    if not rest:
+        return dict(fast)
+    collectors = {key: _Collector(key, spec, time) for key, spec in rest.items()}
     by_topic: dict[str, list[_Collector]] = {}
     for c in collectors.values():
         by_topic.setdefault(c.spec.topic, []).append(c)
@@ -100,7 +104,7 @@ def extract(
             progress(done, total)
     if progress is not None:
         progress(total, total)
-    return {key: c.finish(log) for key, c in collectors.items()}
+    return {**fast, **{key: c.finish(log) for key, c in collectors.items()}}
 
 
 def _check_type(log: Log, key: str, spec: SignalSpec) -> None:
