@@ -44,7 +44,7 @@ class ImpplanError(Exception):
             text += f" ({self.value})"
         if self.hint:
             text += f"; {self.hint}"
-        return text
+        return " ".join(text.split())
 
 
 class InputError(ImpplanError):

@@ -155,9 +155,9 @@ class Log:
             self._scratch = tempfile.TemporaryDirectory(prefix="impplan-")
             source = Path(self._scratch.name) / f"{source.name}.bag"
             source.symlink_to(self.path.resolve())
-        self._reader = AnyReader([source], default_typestore=store)
-        self._reader.open()
-        reader = self._reader
+        reader = AnyReader([source], default_typestore=store)
+        reader.open()
+        self._reader = reader
         self.profile = "ros1" if self.format is LogFormat.ROS1 else "ros2"
         for conn in reader.connections:
             self._connections.setdefault(conn.topic, []).append(conn)
@@ -184,7 +184,7 @@ class Log:
         from mcap.reader import make_reader
 
         self._stream = self.path.open("rb")
-        self._reader = make_reader(self._stream)
+        self._reader = make_reader(self._stream, validate_crcs=True)
         header = self._reader.get_header()
         self.profile = header.profile
         summary = self._reader.get_summary()

@@ -65,7 +65,8 @@ def msg_dir_types(msg_dirs: Sequence[str | Path]) -> dict[str, Any]:
             try:
                 types.update(get_types_from_msg(file.read_text(), typename))
             except TypesysError as err:
+                detail = " ".join(str(err).split())[:200]
                 raise ConfigError(
-                    "cannot parse message definition", value=str(err), path=file
+                    "cannot parse message definition", value=detail, path=file
                 ) from None
     return types

@@ -1,0 +1,220 @@
+"""The reading layer: every format, third-party files, and bad input."""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+from pathlib import Path
+
+import pytest
+
+from impplan_cli.api.errors import compute_errors
+from impplan_cli.api.inspect import inspect_log
+from impplan_cli.errors import ConfigError, LogError, SignalError
+from impplan_cli.io.formats import LogFormat, detect_format
+from impplan_cli.io.reader import open_log
+from impplan_cli.io.typestores import default_typestore, msg_dir_types
+from impplan_cli.io.writers import LogWriter
+from tests.logbuilder import ALL_FORMATS, FORMAT_IDS, trajectory, write_walk_log
+
+
+def _digest(folder: Path) -> dict[str, tuple[str, float]]:
+    return {
+        f.name: (hashlib.sha256(f.read_bytes()).hexdigest(), f.stat().st_mtime)
+        for f in sorted(folder.iterdir())
+    }
+
+
+def test_kleinkram_ros1_profile_mcap(realworld: Path) -> None:
+    result = inspect_log(realworld / "leggedrobotics_kleinkram" / "test_small.mcap")
+    assert result.format == "mcap"
+    assert result.profile == "ros1"
+    topics = {t.name: (t.msgtype, t.count) for t in result.topics}
+    assert topics == {"/sensors/imu": ("sensor_msgs/msg/Imu", 17029)}
+    rate = result.topics[0].rate_hz
+    assert rate is not None
+    assert 380 < rate < 420
+    assert result.duration_s == pytest.approx(42.6, abs=0.1)
+
+
+def test_kleinkram_decodes_with_mcap_ros1(realworld: Path) -> None:
+    with open_log(realworld / "leggedrobotics_kleinkram" / "test_small.mcap") as log:
+        msg = next(log.messages(["/sensors/imu"]))
+        imu = log.decode(msg.topic, msg.data)
+    assert imu.header.frame_id == "imu_link"
+    assert imu.orientation.w == 1.0
+
+
+def test_bz2_ros1_bag(realworld: Path) -> None:
+    result = inspect_log(realworld / "cruise-automation_rosbag.js" / "example-bz2.bag")
+    topics = {t.name: (t.msgtype, t.count) for t in result.topics}
+    assert result.format == "ros1"
+    assert topics["/tf"] == ("tf/msg/tfMessage", 2688)
+    assert topics["/tf_static"][1] == 1
+    assert topics["/turtle1/pose"] == ("turtlesim/msg/Pose", 1344)
+    assert topics["/turtle2/pose"] == ("turtlesim/msg/Pose", 1344)
+    assert topics["/turtle1/cmd_vel"] == ("geometry_msgs/msg/Twist", 357)
+    assert topics["/turtle2/cmd_vel"][1] == 208
+    assert result.duration_s == pytest.approx(21.7, abs=0.1)
+    with open_log(realworld / "cruise-automation_rosbag.js" / "example-bz2.bag") as log:
+        msg = next(log.messages(["/tf"]))
+        tf = log.decode(msg.topic, msg.data)
+    assert tf.transforms[0].child_frame_id
+
+
+def test_early_rosbag2_without_definitions(realworld: Path, tmp_path: Path) -> None:
+    # Work on a writable copy, so that a write by the reader would be noticed.
+    bag = tmp_path / "rosbag2_test"
+    shutil.copytree(realworld / "facontidavide_PlotJuggler" / "rosbag2_test", bag)
+    before = _digest(bag)
+    result = inspect_log(bag, distro="foxy")
+    topics = {t.name: (t.msgtype, t.count) for t in result.topics}
+    assert topics == {
+        "/pose": ("geometry_msgs/msg/PoseStamped", 1565),
+        "/imu": ("sensor_msgs/msg/Imu", 1565),
+        "/battery": ("sensor_msgs/msg/BatteryState", 1565),
+        "/parameter_events": ("rcl_interfaces/msg/ParameterEvent", 0),
+        "/rosout": ("rcl_interfaces/msg/Log", 0),
+    }
+    with open_log(bag, distro="foxy") as log:
+        msg = next(log.messages(["/pose"]))
+        pose = log.decode("/pose", msg.data)
+    assert pose.header.stamp.sec > 1_500_000_000
+    assert _digest(bag) == before
+    assert detect_format(bag / "rosbag2_test_0.db3") is LogFormat.ROS2_SQLITE3
+
+
+@pytest.mark.parametrize(("fmt", "profile", "compression"), ALL_FORMATS, ids=FORMAT_IDS)
+def test_inspect_counts_every_format(
+    tmp_path: Path, fmt: LogFormat, profile: str, compression: str | None
+) -> None:
+    path = write_walk_log(
+        tmp_path / "walk",
+        trajectory(250),
+        fmt,
+        mcap_profile=profile,  # type: ignore[arg-type]
+        compression=compression,  # type: ignore[arg-type]
+    )
+    result = inspect_log(path)
+    counts = {t.name: t.count for t in result.topics}
+    assert counts == {
+        "/odom": 250,
+        "/base_ref/pose": 250,
+        "/base_ref/twist": 250,
+        "/diagnostics_text": 3,
+    }
+    assert result.format == fmt.value
+    assert result.topics[0].rate_hz == pytest.approx(400.0)
+    assert result.detected["measured.pose"]["topic"] == "/odom"
+    assert result.detected["reference.pose"]["topic"] == "/base_ref/pose"
+
+
+def _cut_offsets(size: int) -> list[int]:
+    return sorted({16, 64, size // 4, size // 2, size - 200, size - 30, size - 1})
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.MCAP, LogFormat.ROS1])
+def test_truncated_files_are_one_clear_error(tmp_path: Path, fmt: LogFormat) -> None:
+    good = write_walk_log(tmp_path / "good", trajectory(2000), fmt)
+    data = good.read_bytes()
+    for cut in _cut_offsets(len(data)):
+        bad = tmp_path / f"cut{cut}"
+        bad.write_bytes(data[:cut])
+        with pytest.raises(
+            LogError, match=r"truncated or corrupt|no summary|not a log|no messages"
+        ):
+            inspect_log(bad)
+
+
+def test_truncated_sqlite_bag_is_an_error(tmp_path: Path) -> None:
+    good = write_walk_log(tmp_path / "good", trajectory(2000), LogFormat.ROS2_SQLITE3)
+    db = next(good.glob("*.db3"))
+    data = db.read_bytes()
+    for cut in (len(data) // 3, len(data) // 2):
+        bag = tmp_path / f"cut{cut}"
+        shutil.copytree(good, bag)
+        (bag / db.name).write_bytes(data[:cut])
+        with pytest.raises(LogError, match="truncated or corrupt"):
+            inspect_log(bag)
+
+
+def test_corrupt_mcap_chunk(tmp_path: Path) -> None:
+    good = write_walk_log(tmp_path / "good", trajectory(2000), LogFormat.MCAP)
+    data = bytearray(good.read_bytes())
+    inside_first_chunk = 2000  # the first chunk starts right after the header and is ~170 kB
+    data[inside_first_chunk : inside_first_chunk + 64] = b"\xff" * 64
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(LogError, match="truncated or corrupt"):
+        inspect_log(bad)
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.MCAP, LogFormat.ROS1, LogFormat.ROS2_SQLITE3])
+def test_log_with_no_messages(tmp_path: Path, fmt: LogFormat) -> None:
+    path = tmp_path / "empty"
+    with LogWriter(path, fmt) as log:
+        log.add_topic("/odom", "nav_msgs/msg/Odometry")
+    with pytest.raises(LogError, match="no messages"):
+        open_log(path)
+
+
+def test_missing_path_and_not_a_log(tmp_path: Path) -> None:
+    with pytest.raises(LogError, match="no such file"):
+        open_log(tmp_path / "nope.mcap")
+    text = tmp_path / "notes.txt"
+    text.write_text("hello")
+    with pytest.raises(LogError, match="not a log"):
+        open_log(text)
+    with pytest.raises(LogError, match="not a ROS 2 bag"):
+        open_log(tmp_path)
+
+
+def test_unknown_type_on_unneeded_topic(tmp_path: Path) -> None:
+    traj = trajectory(100)
+    path = tmp_path / "walk.mcap"
+    with LogWriter(path, LogFormat.MCAP) as log:
+        raw = log._writer
+        schema = raw.register_schema("vendor.CameraFrame", "protobuf", b"\x00\x01")
+        channel = raw.register_channel("/camera", "protobuf", schema)
+        raw.add_message(channel, log_time=int(traj.t_ns[0]), data=b"\x08\x01", publish_time=0)
+    path.unlink()
+    # Same content plus the walking topics: write them in one log.
+    write_walk_log(tmp_path / "w.mcap", traj, LogFormat.MCAP)
+    with LogWriter(tmp_path / "mixed.mcap", LogFormat.MCAP) as log:
+        raw = log._writer
+        schema = raw.register_schema("vendor.CameraFrame", "protobuf", b"\x00\x01")
+        channel = raw.register_channel("/camera", "protobuf", schema)
+        odom = log.add_topic("/odom", "nav_msgs/msg/Odometry")
+        ref = log.add_topic("/base_ref/pose", "geometry_msgs/msg/PoseStamped")
+        for i, t in enumerate(traj.t_ns.tolist()):
+            raw.add_message(channel, log_time=t, data=b"\x08\x01", publish_time=t)
+            log.write(
+                odom,
+                t,
+                log.odometry(
+                    t, "odom", "base", traj.p_meas[i], traj.q_meas[i], [0, 0, 0], [0, 0, 0]
+                ),
+            )
+            log.write(ref, t, log.pose_stamped(t, "odom", traj.p_ref[i], traj.q_ref[i]))
+    result = compute_errors(tmp_path / "mixed.mcap")
+    assert result.maxima.samples == 100
+    with open_log(tmp_path / "mixed.mcap") as log, pytest.raises(SignalError, match="no decoder"):
+        log.decoder("/camera")
+
+
+def test_msg_dir_custom_types(tmp_path: Path) -> None:
+    pkg = tmp_path / "msgs" / "my_robot_msgs" / "msg"
+    pkg.mkdir(parents=True)
+    (pkg / "BaseState.msg").write_text(
+        "std_msgs/Header header\ngeometry_msgs/Pose pose\ngeometry_msgs/Twist twist\n"
+    )
+    types = msg_dir_types([tmp_path / "msgs"])
+    assert "my_robot_msgs/msg/BaseState" in types
+    store = default_typestore("humble", [tmp_path / "msgs"])
+    assert "my_robot_msgs/msg/BaseState" in store.types
+    bad = tmp_path / "bad" / "pkg" / "msg"
+    bad.mkdir(parents=True)
+    (bad / "Broken.msg").write_text("int32[ x\n")
+    with pytest.raises(ConfigError, match="cannot parse message definition") as err:
+        msg_dir_types([tmp_path / "bad"])
+    assert "\n" not in err.value.message
