@@ -31,7 +31,8 @@ def to_body(quat: FloatArray, world: FloatArray) -> FloatArray:
 
 def heading_only(quat: FloatArray) -> FloatArray:
     """The yaw part of each orientation, as quaternions (the heading frame, z up)."""
-    yaw = as_rotation(quat).as_euler("ZYX")[:, 0]
+    forward = as_rotation(quat).apply([1.0, 0.0, 0.0])
+    yaw = np.arctan2(forward[:, 1], forward[:, 0])
     return np.asarray(Rotation.from_euler("Z", yaw[:, None]).as_quat())
 
 

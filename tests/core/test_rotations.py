@@ -1,0 +1,97 @@
+"""Orientation error and frame conversions: properties (hypothesis) and closed forms."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from scipy.spatial.transform import Rotation
+
+from impplan_cli.core import rotations
+from impplan_cli.core.tracking import error_maxima, tracking_errors
+
+finite = st.floats(-1.0, 1.0, allow_nan=False)
+vec3 = arrays(np.float64, (5, 3), elements=finite)
+quats = arrays(np.float64, (5, 4), elements=finite).filter(
+    lambda q: bool(np.all(np.linalg.norm(q, axis=1) > 0.1))
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(error=vec3, q_ref=quats)
+def test_orientation_error_recovers_the_applied_rotation_vector(
+    error: np.ndarray, q_ref: np.ndarray
+) -> None:
+    # Rotation vectors with norm below pi are recovered exactly (the log map's principal branch).
+    e = error * 1.5  # norms up to 2.6 rad
+    q_meas = (Rotation.from_rotvec(e) * Rotation.from_quat(q_ref)).as_quat()
+    np.testing.assert_allclose(rotations.orientation_error(q_meas, q_ref), e, atol=1e-9)
+
+
+@settings(max_examples=200, deadline=None)
+@given(q=quats, v=vec3)
+def test_body_world_round_trip_and_norms(q: np.ndarray, v: np.ndarray) -> None:
+    world = rotations.to_world(q, v)
+    np.testing.assert_allclose(rotations.to_body(q, world), v, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(world, axis=1), np.linalg.norm(v, axis=1), atol=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(q=quats)
+def test_heading_frame_is_pure_yaw_with_the_same_heading(q: np.ndarray) -> None:
+    h = rotations.heading_only(q)
+    x_axis = Rotation.from_quat(h).apply([1.0, 0.0, 0.0])
+    np.testing.assert_allclose(x_axis[:, 2], 0.0, atol=1e-12)  # stays horizontal
+    z_axis = Rotation.from_quat(h).apply([0.0, 0.0, 1.0])
+    np.testing.assert_allclose(z_axis, np.tile([0.0, 0.0, 1.0], (len(q), 1)), atol=1e-12)
+
+
+def test_base_frame_errors_are_the_world_errors_rotated() -> None:
+    rng = np.random.default_rng(1)
+    n = 50
+    q_meas = Rotation.random(n, random_state=2).as_quat()
+    q_ref = (
+        Rotation.from_rotvec(rng.normal(scale=0.05, size=(n, 3))) * Rotation.from_quat(q_meas)
+    ).as_quat()
+    args = [rng.normal(size=(n, 3)) for _ in range(6)]
+    x_w, xd_w = tracking_errors(args[0], q_meas, args[1], q_ref, *args[2:], frame="world")
+    x_b, xd_b = tracking_errors(args[0], q_meas, args[1], q_ref, *args[2:], frame="base")
+    rot = Rotation.from_quat(q_meas)
+    np.testing.assert_allclose(x_b[:, :3], rot.apply(x_w[:, :3], inverse=True), atol=1e-12)
+    np.testing.assert_allclose(xd_b[:, 3:], rot.apply(xd_w[:, 3:], inverse=True), atol=1e-12)
+
+
+def test_slerp_hits_samples_and_midpoints() -> None:
+    t = np.array([0.0, 1.0, 2.0])
+    q = Rotation.from_euler("Z", [[0.0], [0.4], [1.0]]).as_quat()
+    out = rotations.slerp(t, q, np.array([0.0, 0.5, 1.0, 1.5, 2.0]))
+    yaw = Rotation.from_quat(out).as_euler("ZYX")[:, 0]
+    np.testing.assert_allclose(yaw, [0.0, 0.2, 0.4, 0.7, 1.0], atol=1e-12)
+
+
+def test_angular_velocity_of_constant_rate_rotation() -> None:
+    t = np.linspace(0.0, 1.0, 401)
+    rate = np.array([0.3, -0.2, 0.5])
+    q = Rotation.from_rotvec(t[:, None] * rate).as_quat()
+    np.testing.assert_allclose(
+        rotations.angular_velocity_world(t, q), np.tile(rate, (401, 1)), atol=1e-9
+    )
+
+
+def test_maxima_and_percentile() -> None:
+    t = np.arange(6) * 0.5
+    x = np.zeros((6, 6))
+    x[:, 0] = [0.1, -0.5, 0.2, 0.3, -0.05, 0.0]
+    xd = np.ones((6, 6))
+    xd[3, 2] = -4.0
+    m = error_maxima(t, x, xd)
+    assert m.x0_max[0] == 0.5
+    assert m.t_x0[0] == 0.5
+    assert m.xdot0_max[2] == 4.0
+    assert m.t_xdot0[2] == 1.5
+    valid = np.array([True, False, True, True, True, True])
+    assert error_maxima(t, x, xd, valid=valid).x0_max[0] == 0.3
+    p = error_maxima(t, x, xd, percentile=50.0)
+    assert p.x0_max[0] == np.percentile(np.abs(x[:, 0]), 50.0)
+    assert p.t_x0[0] == 1.0  # |0.2| is the smallest sample at or above the median 0.15

@@ -1,0 +1,194 @@
+"""Profiles, detection, field paths, and bad signals."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from impplan_cli.api.errors import compute_errors
+from impplan_cli.api.signals import load_tracking
+from impplan_cli.errors import ConfigError, SignalError
+from impplan_cli.io.formats import LogFormat
+from impplan_cli.io.profile import load_profile, parse_profile, parse_signal_option
+from impplan_cli.io.writers import LogWriter
+from tests.logbuilder import trajectory, write_walk_log
+
+
+def test_parse_profile_and_errors() -> None:
+    prof = parse_profile(
+        {
+            "measured": {"pose": {"topic": "/odom"}, "twist": {"topic": "/odom", "frame": "body"}},
+            "reference": {"pose": "/ref"},
+            "gains": {"topic": "/g"},
+            "time": "log",
+        }
+    )
+    assert prof.time == "log"
+    spec = prof.get("measured.twist")
+    assert spec is not None
+    assert spec.frame == "body"
+    with pytest.raises(ConfigError, match="unknown profile key"):
+        parse_profile({"measurd": {}})
+    with pytest.raises(ConfigError, match="unknown key in profile entry"):
+        parse_profile({"gains": {"topic": "/g", "frame": "body"}})
+    with pytest.raises(ConfigError, match="body or world"):
+        parse_profile({"measured": {"twist": {"topic": "/t", "frame": "base"}}})
+    with pytest.raises(ConfigError, match="header or log"):
+        parse_profile({"time": "wall"})
+    key, override = parse_signal_option("reference.twist=/ref/twist@body")
+    assert key == "reference.twist"
+    assert (override.topic, override.frame) == ("/ref/twist", "body")
+    with pytest.raises(ConfigError, match="KEY=TOPIC"):
+        parse_signal_option("nonsense")
+
+
+def test_profile_file_with_pose_and_twist_topics(tmp_path: Path) -> None:
+    traj = trajectory(120)
+    log = write_walk_log(tmp_path / "w.mcap", traj, LogFormat.MCAP, measured="split")
+    profile = tmp_path / "p.yaml"
+    profile.write_text(
+        "measured:\n  pose: {topic: /state/pose}\n  twist: {topic: /state/twist, frame: world}\n"
+        "reference:\n  pose: {topic: /base_ref/pose}\n  twist: {topic: /base_ref/twist}\n"
+    )
+    result = compute_errors(log, profile=profile)
+    np.testing.assert_allclose(result.x0_max, np.abs(traj.x).max(axis=0), atol=1e-12)
+    np.testing.assert_allclose(result.xdot0_max, np.abs(traj.xdot).max(axis=0), atol=1e-12)
+    (tmp_path / "bad.yaml").write_text("measured: [\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_profile(tmp_path / "bad.yaml")
+
+
+def test_profile_names_a_missing_topic(tmp_path: Path) -> None:
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(50), LogFormat.MCAP)
+    profile = tmp_path / "p.yaml"
+    profile.write_text("measured:\n  pose: {topic: /nope}\n")
+    with pytest.raises(
+        SignalError, match=r"topic not in log \(/nope\); topics are: /base_ref/pose"
+    ):
+        compute_errors(log, profile=profile)
+
+
+def test_wrong_type(tmp_path: Path) -> None:
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(50), LogFormat.MCAP)
+    with pytest.raises(SignalError, match=r"wrong type.*std_msgs/msg/String"):
+        compute_errors(log, overrides=[parse_signal_option("measured.pose=/diagnostics_text")])
+
+
+def test_ambiguous_detection_lists_candidates(tmp_path: Path) -> None:
+    traj = trajectory(50)
+    path = tmp_path / "w.mcap"
+    with LogWriter(path, LogFormat.MCAP) as log:
+        a = log.add_topic("/state/pose", "geometry_msgs/msg/PoseStamped")
+        b = log.add_topic("/mocap/pose", "geometry_msgs/msg/PoseStamped")
+        r = log.add_topic("/base_ref/pose", "geometry_msgs/msg/PoseStamped")
+        for i, t in enumerate(traj.t_ns.tolist()):
+            for h in (a, b, r):
+                log.write(h, t, log.pose_stamped(t, "odom", traj.p_ref[i], traj.q_ref[i]))
+    with pytest.raises(SignalError, match=r"several topics.*/mocap/pose, /state/pose"):
+        compute_errors(path)
+    result = compute_errors(path, overrides=[parse_signal_option("measured.pose=/mocap/pose")])
+    assert result.data.source["measured.twist"] == {"derived": "differentiated from measured.pose"}
+    np.testing.assert_allclose(result.x0_max, 0.0, atol=1e-15)
+
+
+def _write_custom(
+    path: Path, traj_n: int, *, bad_value: bool = False, backwards: bool = False
+) -> None:
+    traj = trajectory(traj_n)
+    with LogWriter(path, LogFormat.ROS2_SQLITE3) as log:
+        from rosbags.typesys import get_types_from_msg
+
+        log.typestore.register(
+            get_types_from_msg(
+                "std_msgs/Header header\ngeometry_msgs/Pose base_pose\nfloat64[] joints\n",
+                "my_robot_msgs/msg/RobotState",
+            )
+        )
+        state = log.add_topic("/robot_state", "my_robot_msgs/msg/RobotState")
+        ref = log.add_topic("/base_ref/pose", "geometry_msgs/msg/PoseStamped")
+        for i, t in enumerate(traj.t_ns.tolist()):
+            p = list(traj.p_meas[i])
+            if bad_value and i == 7:
+                p[1] = float("nan")
+            stamp = t - 10_000_000 if backwards and i == 5 else t
+            msg = log.msg(
+                "my_robot_msgs/msg/RobotState",
+                header=log.header(stamp, "odom"),
+                base_pose=log.pose(p, traj.q_meas[i]),
+                joints=np.zeros(12),
+            )
+            log.write(state, t, msg)
+            log.write(ref, t, log.pose_stamped(t, "odom", traj.p_ref[i], traj.q_ref[i]))
+
+
+def test_custom_message_field_path(tmp_path: Path) -> None:
+    path = tmp_path / "bag"
+    _write_custom(path, 80)
+    profile = tmp_path / "p.yaml"
+    profile.write_text(
+        "measured:\n  pose: {topic: /robot_state, field: base_pose}\n"
+        "reference:\n  pose: {topic: /base_ref/pose}\n"
+    )
+    data = load_tracking(path, profile=profile)
+    traj = trajectory(80)
+    np.testing.assert_allclose(data.x[:, :3], traj.x[:, :3], atol=1e-12)
+    profile.write_text(
+        "measured:\n  pose: {topic: /robot_state, field: base.pose}\n"
+        "reference:\n  pose: {topic: /base_ref/pose}\n"
+    )
+    with pytest.raises(SignalError, match=r"field base.pose not found"):
+        load_tracking(path, profile=profile)
+
+
+def test_nan_and_backwards_stamps(tmp_path: Path) -> None:
+    profile = tmp_path / "p.yaml"
+    profile.write_text(
+        "measured:\n  pose: {topic: /robot_state, field: base_pose}\n"
+        "reference:\n  pose: {topic: /base_ref/pose}\n"
+    )
+    _write_custom(tmp_path / "nan", 30, bad_value=True)
+    with pytest.raises(SignalError, match="NaN or inf"):
+        load_tracking(tmp_path / "nan", profile=profile)
+    _write_custom(tmp_path / "back", 30, backwards=True)
+    with pytest.raises(SignalError, match="timestamps go backwards"):
+        load_tracking(tmp_path / "back", profile=profile)
+    # With the log's receive times the same log reads.
+    profile.write_text(profile.read_text() + "time: log\n")
+    assert len(load_tracking(tmp_path / "back", profile=profile).t) == 30
+
+
+def test_empty_window_and_gaps(tmp_path: Path) -> None:
+    traj = trajectory(400)
+    keep = np.ones(400, dtype=bool)
+    keep[100:140] = False  # a 0.1 s hole in the measured stream
+    path = tmp_path / "gap.mcap"
+    with LogWriter(path, LogFormat.MCAP) as log:
+        odom = log.add_topic("/odom", "nav_msgs/msg/Odometry")
+        ref = log.add_topic("/base_ref/pose", "geometry_msgs/msg/PoseStamped")
+        for i, t in enumerate(traj.t_ns.tolist()):
+            if keep[i]:
+                log.write(
+                    odom,
+                    t,
+                    log.odometry(t, "o", "b", traj.p_meas[i], traj.q_meas[i], [0, 0, 0], [0, 0, 0]),
+                )
+            if not 200 <= i < 260:
+                log.write(ref, t, log.pose_stamped(t, "o", traj.p_ref[i], traj.q_ref[i]))
+    result = compute_errors(path)
+    gaps = {g.signal: g for g in result.data.gaps}
+    assert gaps["measured.pose"].t0 == pytest.approx(99 / 400)
+    assert gaps["reference.pose"].duration == pytest.approx(61 / 400)
+    t = result.data.t
+    inside = (t > 199 / 400) & (t < 260 / 400)
+    assert inside.sum() == 60
+    assert not result.data.valid[inside].any()
+    # The reference twist is differentiated from the reference pose, so the two samples at the
+    # edges of its gap (whose central differences span it) are excluded too.
+    assert result.data.source["reference.twist"]["derived"].startswith("differentiated")
+    assert result.maxima.samples == 360 - 60 - 2
+    with pytest.raises(SignalError, match="empty window"):
+        compute_errors(path, start_s=50.0, end_s=60.0)
+    with pytest.raises(ConfigError, match="after --start"):
+        compute_errors(path, start_s=0.5, end_s=0.2)
