@@ -28,7 +28,7 @@ def run_main(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, 
 
 
 def test_errors_json(walk_log: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, err = run_main(["errors", str(walk_log), "--json"], capsys)
+    code, out, _ = run_main(["errors", str(walk_log), "--json"], capsys)
     assert code == 0
     js = json.loads(out)
     traj = trajectory(400)
@@ -138,6 +138,7 @@ def test_inspect_table_and_json(walk_log: Path, capsys: pytest.CaptureFixture[st
     for word in ("/odom", "nav_msgs/Odometry", "400.0", "measured.pose", "reference.twist"):
         assert word in result.output
     code, out, _ = run_main(["inspect", str(walk_log), "--json"], capsys)
+    assert code == 0
     js = json.loads(out)
     assert js["format"] == "mcap"
     assert js["message_count"] == 400 * 3 + 4
