@@ -1,0 +1,191 @@
+"""Stability while the gains change: the rate limit on damping decreases (paper eq. 23-24).
+
+With ``k = d^2 / (4 m zeta^2)`` the stability condition of the time-varying oscillator
+(paper eq. 22, after Ignatyev) becomes ``d' > -d^2/m + d m'/m`` (eq. 23): increases are
+free, decreases are limited. Discretised with the sampling time ``ts`` (eq. 24):
+
+    d[n+1] > g_n(d[n]) = d[n] - d[n]^2 ts / m[n] + d[n] mdot[n] ts / m[n].
+
+The limiter here enforces the slightly stricter, reciprocal-affine bound
+
+    1 / d[n+1] <= A_n / d[n] + B_n,   alpha_n = 1 + mdot[n] ts / m[n],
+    A_n = 1 / alpha_n,   B_n = (1 - margin) ts / (m[n] alpha_n^2),
+
+i.e. ``d[n+1] >= h_n(d[n]) = alpha d / (1 + c d / alpha)`` with ``c = (1 - margin) ts / m``.
+Since ``h - g = margin ts d^2 / m + alpha d (c d / alpha)^2 / (1 + c d / alpha) > 0``,
+every limited step satisfies eq. 24 strictly (the "small strict margin"). In ``u = 1/d``
+the limited recursion ``u[n+1] = min(u*[n+1], A_n u[n] + B_n)`` has increasing affine
+maps, and min commutes with them, so it unrolls to a cumulative minimum:
+
+    u[n] = P_n (C_n + min_{s <= n} (u*[s] / P_s - C_s)),
+    P_n = prod_{j<n} A_j,   C_n = sum_{j<n} B_j / P_{j+1}.
+
+That is evaluated with numpy per block of samples (a loop over blocks only, for
+precision), and blocks in which no target drops faster than allowed are skipped.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+DEFAULT_MARGIN = 1e-3
+"""Default relative margin on the ``d^2 ts / m`` term of eq. 24."""
+
+_BLOCK = 2048
+_SCAN = 16384
+_SNAP = 1e-12
+
+
+def step_coefficients(
+    m: FloatArray, mdot: FloatArray, ts: float, *, margin: float = DEFAULT_MARGIN
+) -> tuple[FloatArray, FloatArray]:
+    """``(A, B)`` of the reciprocal bound ``1/d[n+1] <= A_n / d[n] + B_n`` for each sample.
+
+    Raises:
+        ValueError: ``1 + mdot ts / m <= 0`` somewhere (inertia falling faster than ``m/ts``).
+    """
+    alpha = 1.0 + mdot * ts / m
+    if not np.all(alpha > 0.0):
+        raise ValueError("the inertia falls faster than m/ts; mdot is not plausible")
+    a_coef = 1.0 / alpha
+    b_coef = (1.0 - margin) * ts / m * a_coef * a_coef
+    return np.asarray(a_coef, np.float64), np.asarray(b_coef, np.float64)
+
+
+def rate_limit(
+    target: FloatArray,
+    m: FloatArray,
+    mdot: FloatArray,
+    ts: float,
+    *,
+    margin: float = DEFAULT_MARGIN,
+    d_prev: FloatArray | None = None,
+) -> FloatArray:
+    """Damping that follows ``target`` but never decreases faster than eq. 24 allows.
+
+    ``d[n+1] = max(target[n+1], h_n(d[n]))`` with ``h_n`` from :func:`step_coefficients`;
+    ``d[0] = target[0]``, or ``max(target[0], h(d_prev))`` to continue a previous schedule
+    (with the first sample's coefficients standing in for its predecessor's).
+
+    Args:
+        target: (N, K) or (N,) damping wanted at each sample (>= 0), N s/m.
+        m: Inertia, kg, broadcastable to ``target``.
+        mdot: Inertia rate, kg/s, broadcastable to ``target``.
+        ts: Sampling time, s.
+        margin: Relative margin on eq. 24's ``d^2 ts / m`` term, in [0, 1).
+        d_prev: (K,) damping just before the first sample, or None.
+
+    Returns:
+        Limited damping, same shape as ``target``, >= ``target``.
+
+    Raises:
+        ValueError: ``1 + mdot ts / m <= 0`` somewhere.
+    """
+    return rate_limit_mask(target, m, mdot, ts, margin=margin, d_prev=d_prev)[0]
+
+
+def rate_limit_mask(
+    target: FloatArray,
+    m: FloatArray,
+    mdot: FloatArray,
+    ts: float,
+    *,
+    margin: float = DEFAULT_MARGIN,
+    d_prev: FloatArray | None = None,
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """:func:`rate_limit` and a mask of the samples it raised above ``target``."""
+    target = np.asarray(target, np.float64)
+    if target.ndim == 1:
+        limited, mask = rate_limit_mask(
+            target[:, None],
+            np.asarray(m, np.float64).reshape(-1, 1),
+            np.asarray(mdot, np.float64).reshape(-1, 1),
+            ts,
+            margin=margin,
+            d_prev=None if d_prev is None else np.atleast_1d(d_prev),
+        )
+        return np.asarray(limited[:, 0], np.float64), np.asarray(mask[:, 0], np.bool_)
+    n = target.shape[0]
+    m = np.broadcast_to(np.asarray(m, np.float64), target.shape)
+    mdot = np.broadcast_to(np.asarray(mdot, np.float64), target.shape)
+    out: FloatArray = np.array(target, dtype=np.float64, copy=True)
+    mask = np.zeros(target.shape, dtype=bool)
+    # The state entering a block: the reciprocal bound on its first sample, or None.
+    inbound: FloatArray | None = None
+    if d_prev is not None and n:
+        a0, b0 = step_coefficients(m[:1], mdot[:1], ts, margin=margin)
+        with np.errstate(divide="ignore"):
+            inbound = a0[0] / np.asarray(d_prev, np.float64) + b0[0]
+    for begin in range(0, n, _SCAN):
+        end = min(begin + _SCAN, n)
+        a_coef, b_coef = step_coefficients(m[begin:end], mdot[begin:end], ts, margin=margin)
+        with np.errstate(divide="ignore"):
+            ut = 1.0 / target[begin:end]
+        # A sample can be limited only where the free target drops faster than allowed.
+        drops = np.zeros(end - begin, dtype=bool)
+        with np.errstate(invalid="ignore"):
+            np.any(a_coef[:-1] * ut[:-1] + b_coef[:-1] < ut[1:], axis=1, out=drops[1:])
+        limited_first = inbound is not None and bool(np.any(inbound < ut[0]))
+        if not (limited_first or drops.any()):
+            inbound = a_coef[-1] * ut[-1] + b_coef[-1]
+            continue
+        # Within the scanned block, the cumulative minimum runs on short sub-blocks.
+        for sub in range(0, end - begin, _BLOCK):
+            rows = slice(sub, min(sub + _BLOCK, end - begin))
+            u_sub = ut[rows]
+            limited_first = inbound is not None and bool(np.any(inbound < u_sub[0]))
+            if limited_first or drops[sub + 1 : rows.stop].any():
+                first = u_sub[0] if inbound is None else np.minimum(u_sub[0], inbound)
+                u_block = _cummin_affine(u_sub, first, a_coef[rows], b_coef[rows])
+                raised = u_block < u_sub * (1.0 - _SNAP)
+                raised[0] = first < u_sub[0]
+                glob = slice(begin + rows.start, begin + rows.stop)
+                with np.errstate(divide="ignore"):
+                    out[glob] = np.where(raised, 1.0 / u_block, target[glob])
+                mask[glob] = raised
+                u_last = u_block[-1]
+            else:
+                u_last = u_sub[-1]
+            inbound = a_coef[rows.stop - 1] * u_last + b_coef[rows.stop - 1]
+    return out, mask
+
+
+def _cummin_affine(
+    u_target: FloatArray, first: FloatArray, a_coef: FloatArray, b_coef: FloatArray
+) -> FloatArray:
+    """``u[0] = first``, ``u[n+1] = min(u_target[n+1], A_n u[n] + B_n)`` without a sample loop."""
+    length = u_target.shape[0]
+    p = np.ones_like(u_target)
+    if length > 1:
+        p[1:] = np.cumprod(a_coef[:-1], axis=0)
+    c = np.zeros_like(u_target)
+    if length > 1:
+        c[1:] = np.cumsum(b_coef[:-1] / p[1:], axis=0)
+    start = u_target.copy()
+    start[0] = first
+    with np.errstate(invalid="ignore"):
+        v = np.minimum.accumulate(start / p - c, axis=0)
+        u = p * (c + v)
+    u = np.where(np.isnan(u), np.inf, u)
+    return np.asarray(np.minimum(u, start), np.float64)
+
+
+def eq24_slack(d: FloatArray, m: FloatArray, mdot: FloatArray, ts: float) -> FloatArray:
+    """``d[n+1] - (d[n] - d[n]^2 ts/m[n] + d[n] mdot[n] ts/m[n])`` per step: eq. 24 holds if > 0.
+
+    Args:
+        d: (N, ...) total damping of the schedule.
+        m, mdot: (N, ...) the schedule's inertia and inertia rate.
+        ts: Sampling time, s.
+
+    Returns:
+        (N-1, ...) slack, N s/m.
+    """
+    d = np.asarray(d, np.float64)
+    m = np.broadcast_to(np.asarray(m, np.float64), d.shape)
+    mdot = np.broadcast_to(np.asarray(mdot, np.float64), d.shape)
+    bound = d[:-1] - d[:-1] ** 2 * ts / m[:-1] + d[:-1] * mdot[:-1] * ts / m[:-1]
+    return np.asarray(d[1:] - bound, np.float64)

@@ -1,0 +1,99 @@
+"""A gain schedule: the controller's stiffness and damping at every control step.
+
+A schedule is what ``impplan plan`` writes and ``impplan replay`` reads. Only ``ts``,
+``t`` and per axis ``m``, ``b``, ``d``, ``k`` are required; a planned schedule also
+carries why each sample is what it is (limits, feasibility, guaranteed peak).
+Arrays are (N, 6), columns in axis order x y z roll pitch yaw, SI units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+LIMIT_NAMES: tuple[str, ...] = ("none", "l_d", "u_d", "l_k", "u_k", "d_intrinsic", "rate")
+"""What limited a sample's damping, by code (index): nothing, a damping or stiffness limit
+(stiffness limits act as damping limits through ``k = d^2/(4 m zeta^2)``), the floor that
+keeps the commanded damping non-negative with intrinsic damping, or the eq. 24 rate limit."""
+
+LIMIT_CODES: dict[str, int] = {name: i for i, name in enumerate(LIMIT_NAMES)}
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Gains over time.
+
+    Attributes:
+        ts: Sampling time, s.
+        t: (N,) sample times, s from the log's first message (or from 0).
+        m: (N, 6) inertia the gains were planned for, kg / kg m^2.
+        b: (N, 6) error bounds, m / rad.
+        d: (N, 6) commanded damping (the controller's gain), N s/m / N m s/rad.
+        k: (N, 6) stiffness, N/m / N m/rad.
+        d_total: (N, 6) closed-loop damping assumed by the plan (``d + d_intrinsic``) or None.
+        mdot: (N, 6) inertia rate used by the rate limit, or None.
+        limit: (N, 6) codes into :data:`LIMIT_NAMES`, or None.
+        feasible: (N, 6) whether the bound is guaranteed within the limits, or None.
+        peak: (N, 6) guaranteed worst-case peak error for the sample's gains, or None.
+        d_star: (N, 6) the constraint's damping before limits, or None (not stored in files).
+        constraint: ``"exact"``, ``"linear"`` or None (a hand-written schedule).
+        zeta: Damping ratio of the plan.
+        d_intrinsic: (6,) intrinsic damping subtracted from ``d_total``, or None.
+        inputs: What the schedule was planned from (JSON-ready).
+    """
+
+    ts: float
+    t: FloatArray
+    m: FloatArray
+    b: FloatArray
+    d: FloatArray
+    k: FloatArray
+    d_total: FloatArray | None = None
+    mdot: FloatArray | None = None
+    limit: NDArray[np.int8] | None = None
+    feasible: NDArray[np.bool_] | None = None
+    peak: FloatArray | None = None
+    d_star: FloatArray | None = None
+    constraint: str | None = None
+    zeta: float = 1.0
+    d_intrinsic: FloatArray | None = None
+    inputs: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def duration(self) -> float:
+        """Time from the first sample to the end of the last one, s."""
+        return float(self.t[-1] - self.t[0] + self.ts) if len(self) else 0.0
+
+    @property
+    def closed_loop_damping(self) -> FloatArray:
+        """``d_total`` when known, else ``d``."""
+        return self.d if self.d_total is None else self.d_total
+
+    def is_constant(self) -> bool:
+        """Whether ``d`` and ``k`` are the same at every sample."""
+        return bool(np.all(self.d == self.d[:1]) and np.all(self.k == self.k[:1]))
+
+    def index_at(self, t: FloatArray | float) -> NDArray[np.intp]:
+        """Sample index in force at times ``t`` (zero-order hold; clipped to the schedule)."""
+        idx = np.searchsorted(self.t, np.asarray(t, np.float64), side="right") - 1
+        return np.asarray(np.clip(idx, 0, len(self) - 1), np.intp)
+
+    def gains_at(self, t: FloatArray | float) -> tuple[FloatArray, FloatArray]:
+        """``(d, k)`` in force at times ``t``, each (..., 6)."""
+        idx = self.index_at(t)
+        return self.d[idx], self.k[idx]
+
+    def limit_names(self) -> list[list[str]] | None:
+        """``limit`` as names, per sample then axis."""
+        if self.limit is None:
+            return None
+        names = np.asarray(LIMIT_NAMES, dtype=object)
+        return [list(row) for row in names[self.limit]]
