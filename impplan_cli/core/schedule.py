@@ -97,3 +97,28 @@ class Schedule:
             return None
         names = np.asarray(LIMIT_NAMES, dtype=object)
         return [list(row) for row in names[self.limit]]
+
+
+@dataclass(frozen=True)
+class BoundsTable:
+    """Piecewise-constant error bounds: row ``i`` holds from ``t[i]`` until ``t[i+1]``.
+
+    Attributes:
+        t: (R,) strictly increasing row times, s from the log's first message.
+        b: (R, 6) bounds, m / rad.
+    """
+
+    t: FloatArray
+    b: FloatArray
+
+    def at(self, t: FloatArray) -> FloatArray:
+        """Bounds in force at times ``t``: (N, 6). Before the first row, the first row's."""
+        idx = np.searchsorted(self.t, np.asarray(t, np.float64), side="right") - 1
+        return np.asarray(self.b[np.clip(idx, 0, len(self.t) - 1)], np.float64)
+
+    def to_json(self) -> list[dict[str, Any]]:
+        """The table as YAML/JSON rows ``[{"t": ..., "b": [...]}, ...]``."""
+        return [
+            {"t": float(ti), "b": [float(v) for v in row]}
+            for ti, row in zip(self.t, self.b, strict=True)
+        ]

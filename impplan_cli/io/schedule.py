@@ -1,0 +1,526 @@
+"""Write gain schedules (JSON, CSV, MCAP, ROS 2 parameters) and read them back (JSON, CSV).
+
+JSON: ``{"ts": ..., "t": [...], "axes": {"x": {"m": [...], "b": [...], "d": [...],
+"k": [...], "limit": [...], "feasible": [...], "peak": [...], "mdot": [...]}, ...},
+"constraint": ..., "zeta": ..., "inputs": {...}}``. A per-axis series whose samples are all
+equal is written as a one-element list; with intrinsic damping an axis also carries
+``d_total`` and the file ``d_intrinsic``. A reader needs only ``ts``, ``t`` and per axis
+``m``, ``b``, ``d``, ``k``, so a schedule can be written by hand.
+
+CSV: comment lines ``# key: value`` (``ts``, ``constraint``, ``zeta``), a header ``t,
+m_x, ..., k_yaw, ...`` and one row per sample.
+
+MCAP: the gains as ``std_msgs/Float64MultiArray`` on ``/impedance/gains`` (k for the six
+axes, then d) and the bounds on ``/impedance/bounds``, stamped on the source log's clock,
+so the schedule opens beside the log in Foxglove or PlotJuggler.
+
+ROS 2 parameters: a parameter YAML with the (constant) gains.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from impplan_cli.core.schedule import LIMIT_CODES, LIMIT_NAMES, Schedule
+from impplan_cli.errors import ConfigError
+from impplan_cli.io.output import atomic_output, write_text
+from impplan_cli.io.plan_inputs import load_json, read_text
+from impplan_cli.naming import AXES
+
+FloatArray = NDArray[np.float64]
+
+FORMATS = ("json", "csv", "mcap")
+REQUIRED = ("m", "b", "d", "k")
+OPTIONAL = ("d_total", "mdot", "limit", "feasible", "peak")
+TOP_KEYS = ("ts", "t", "axes", "constraint", "zeta", "d_intrinsic", "inputs", "units", "format")
+GAINS_TOPIC = "/impedance/gains"
+BOUNDS_TOPIC = "/impedance/bounds"
+FORMAT_TAG = "impplan-schedule/1"
+
+
+def schedule_format(path: str | Path) -> str:
+    """``json``, ``csv`` or ``mcap`` from the suffix of ``path``."""
+    suffix = Path(path).suffix.lower().lstrip(".")
+    if suffix not in FORMATS:
+        raise ConfigError(
+            "unknown schedule format",
+            value=Path(path).suffix or Path(path).name,
+            hint="name the output .json, .csv or .mcap",
+        )
+    return suffix
+
+
+def write_schedule(schedule: Schedule, path: str | Path, *, force: bool = False) -> Path:
+    """Write ``schedule`` in the format its suffix names (atomically; ``force`` to replace)."""
+    fmt = schedule_format(path)
+    if fmt == "json":
+        return write_text(path, schedule_json_text(schedule), force=force)
+    if fmt == "csv":
+        return write_text(path, schedule_csv_text(schedule), force=force)
+    return write_schedule_mcap(schedule, path, force=force)
+
+
+# -- JSON -------------------------------------------------------------------------------------
+
+
+def _series(values: NDArray[Any]) -> str:
+    """A JSON list of ``values``; one element when they are all equal; ``null`` for inf/NaN."""
+    if values.size and np.all(values == values[0]):
+        values = values[:1]
+    if values.dtype == np.bool_:
+        return "[" + ", ".join("true" if v else "false" for v in values.tolist()) + "]"
+    if np.issubdtype(values.dtype, np.integer):
+        return "[" + ", ".join(json.dumps(LIMIT_NAMES[v]) for v in values.tolist()) + "]"
+    items = values.tolist()
+    if not np.isfinite(values).all():
+        return "[" + ", ".join(repr(v) if math.isfinite(v) else "null" for v in items) + "]"
+    return "[" + ", ".join(map(repr, items)) + "]"
+
+
+def schedule_json_text(schedule: Schedule) -> str:
+    """The JSON text of a schedule (see the module docstring)."""
+    out = io.StringIO()
+    out.write("{\n")
+    out.write(f'  "format": "{FORMAT_TAG}",\n')
+    out.write(f'  "ts": {schedule.ts!r},\n')
+    out.write(f'  "constraint": {json.dumps(schedule.constraint)},\n')
+    out.write(f'  "zeta": {schedule.zeta!r},\n')
+    if schedule.d_intrinsic is not None:
+        d_int = dict(zip(AXES, schedule.d_intrinsic.tolist(), strict=True))
+        out.write(f'  "d_intrinsic": {json.dumps(d_int)},\n')
+    out.write(f'  "t": {_series_full(schedule.t)},\n')
+    out.write('  "axes": {\n')
+    for j, axis in enumerate(AXES):
+        fields = [(name, getattr(schedule, name)) for name in (*REQUIRED, *OPTIONAL)]
+        parts = [f'      "{name}": {_series(arr[:, j])}' for name, arr in fields if arr is not None]
+        comma = "," if j < len(AXES) - 1 else ""
+        out.write(f'    "{axis}": {{\n' + ",\n".join(parts) + f"\n    }}{comma}\n")
+    out.write("  },\n")
+    inputs = json.dumps(_jsonable(schedule.inputs), indent=2, allow_nan=False)
+    inputs = inputs.replace("\n", "\n  ")
+    out.write(f'  "inputs": {inputs}\n')
+    out.write("}\n")
+    return out.getvalue()
+
+
+def _jsonable(value: Any) -> Any:
+    """Plain JSON values: numpy scalars and arrays converted, non-finite floats to null."""
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_jsonable(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def _series_full(values: FloatArray) -> str:
+    return "[" + ", ".join(map(repr, values.tolist())) + "]"
+
+
+# -- CSV --------------------------------------------------------------------------------------
+
+
+def schedule_csv_text(schedule: Schedule) -> str:
+    """The CSV text of a schedule: ``# key: value`` comments, a header, one row per sample."""
+    names = ["t"]
+    columns: list[list[str]] = [[repr(v) for v in schedule.t.tolist()]]
+    for field in (*REQUIRED, *OPTIONAL):
+        arr = getattr(schedule, field)
+        if arr is None:
+            continue
+        for j, axis in enumerate(AXES):
+            names.append(f"{field}_{axis}")
+            col = arr[:, j]
+            if field == "limit":
+                columns.append([LIMIT_NAMES[v] for v in col.tolist()])
+            elif field == "feasible":
+                columns.append(["1" if v else "0" for v in col.tolist()])
+            else:
+                columns.append([repr(v) if math.isfinite(v) else "inf" for v in col.tolist()])
+    head = [
+        f"# format: {FORMAT_TAG}",
+        f"# ts: {schedule.ts!r}",
+        f"# constraint: {schedule.constraint}",
+        f"# zeta: {schedule.zeta!r}",
+    ]
+    if schedule.d_intrinsic is not None:
+        head.append("# d_intrinsic: " + " ".join(repr(v) for v in schedule.d_intrinsic.tolist()))
+    rows = [",".join(cells) for cells in zip(*columns, strict=True)]
+    return "\n".join([*head, ",".join(names), *rows]) + "\n"
+
+
+# -- MCAP and ROS 2 parameters ------------------------------------------------------------------
+
+
+def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = False) -> Path:
+    """Write the gains and bounds of ``schedule`` as an MCAP log (ros2 profile, CDR).
+
+    Stamps are ``inputs["t0_ns"]`` (the source log's first message, when known) plus ``t``.
+    """
+    from impplan_cli.io.formats import LogFormat
+    from impplan_cli.io.writers import LogWriter
+
+    t0_ns = int(schedule.inputs.get("t0_ns") or 0)
+    stamps = t0_ns + np.round(schedule.t * 1e9).astype(np.int64)
+    gains = np.ascontiguousarray(np.hstack([schedule.k, schedule.d]), dtype="<f8")
+    bounds = np.ascontiguousarray(schedule.b, dtype="<f8")
+    changes = np.flatnonzero(np.any(bounds[1:] != bounds[:-1], axis=1)) + 1
+    # Bounds at the first and last sample and on both sides of every change (steps plot right).
+    keep = np.unique(np.concatenate([[0, len(bounds) - 1], changes, changes - 1]))
+    with atomic_output(path, force=force) as tmp, LogWriter(tmp, LogFormat.MCAP) as log:
+        gains_topic = log.add_topic(GAINS_TOPIC, "std_msgs/msg/Float64MultiArray")
+        bounds_topic = log.add_topic(BOUNDS_TOPIC, "std_msgs/msg/Float64MultiArray")
+        log.add_metadata(
+            "impplan_schedule",
+            {
+                "ts": repr(schedule.ts),
+                "constraint": str(schedule.constraint),
+                "zeta": repr(schedule.zeta),
+                "gains_layout": "k_x k_y k_z k_roll k_pitch k_yaw d_x d_y d_z d_roll d_pitch d_yaw",
+            },
+        )
+        prefix_g = _cdr_prefix(log, gains_topic, 12)
+        prefix_b = _cdr_prefix(log, bounds_topic, 6)
+        rows_b = set(keep.tolist())
+        for i, t_ns in enumerate(stamps.tolist()):
+            log.write_raw(gains_topic, t_ns, prefix_g + gains[i].tobytes())
+            if i in rows_b:
+                log.write_raw(bounds_topic, t_ns, prefix_b + bounds[i].tobytes())
+    return Path(path)
+
+
+def _cdr_prefix(log: Any, handle: int, size: int) -> bytes:
+    """The CDR bytes of a Float64MultiArray of ``size`` values, without the values.
+
+    The values are the message's last ``8 * size`` bytes, so a message is this prefix
+    followed by the little-endian doubles.
+    """
+    data = log.serialize(handle, log.float64_array(np.zeros(size)))
+    if data[:2] != b"\x00\x01":
+        raise AssertionError("expected little-endian CDR")
+    return bytes(data[: len(data) - 8 * size])
+
+
+def write_ros_params(
+    schedule: Schedule, path: str | Path, *, node: str = "/**", force: bool = False
+) -> Path:
+    """A ROS 2 parameter file with the schedule's gains, which must be constant.
+
+    Raises:
+        ConfigError: The gains change over the schedule.
+    """
+    if not schedule.is_constant():
+        raise ConfigError(
+            "--ros-params needs constant gains, but the planned gains change over time",
+            value=f"{len(schedule)} samples",
+            hint="plan with a constant --inertia and --b, or write a schedule with -o",
+        )
+    import yaml
+
+    d, k = schedule.d[0], schedule.k[0]
+    doc = {
+        node: {
+            "ros__parameters": {
+                "impedance": {
+                    "axes": list(AXES),
+                    "stiffness": [float(v) for v in k],
+                    "damping": [float(v) for v in d],
+                }
+            }
+        }
+    }
+    comment = (
+        "# Impedance gains planned by impplan "
+        f"(constraint {schedule.constraint}, zeta {schedule.zeta:g}).\n"
+        "# stiffness: N/m x y z, N m/rad roll pitch yaw; damping: N s/m, N m s/rad.\n"
+        f"# b: {', '.join(f'{v:g}' for v in schedule.b[0])}; "
+        f"m: {', '.join(f'{v:g}' for v in schedule.m[0])}\n"
+    )
+    return write_text(path, comment + yaml.safe_dump(doc, sort_keys=False), force=force)
+
+
+# -- reading ----------------------------------------------------------------------------------
+
+
+def read_schedule(path: str | Path) -> Schedule:
+    """A schedule from JSON or CSV, as written by :func:`write_schedule` or by hand.
+
+    Required: ``ts`` (JSON; in CSV a ``# ts:`` comment or evenly spaced ``t``), ``t``
+    strictly increasing, and per axis ``m`` > 0, ``b`` > 0, ``d`` and ``k`` >= 0, each with
+    one value per ``t`` or one value for all.
+
+    Raises:
+        ConfigError: Unknown format or key, a missing field, wrong lengths, bad values.
+    """
+    fmt = schedule_format(path)
+    if fmt == "mcap":
+        raise ConfigError("schedules are read from .json or .csv", value=Path(path).name, path=path)
+    if fmt == "json":
+        return _from_json(load_json(path), path)
+    return _from_csv(read_text(path), path)
+
+
+def _from_json(data: Any, path: str | Path) -> Schedule:
+    if not isinstance(data, Mapping):
+        raise ConfigError("a schedule must be a JSON object", path=path)
+    unknown = [k for k in data if k not in TOP_KEYS]
+    if unknown:
+        raise ConfigError(
+            "unknown key in the schedule",
+            value=",".join(unknown),
+            path=path,
+            hint=f"known keys: {', '.join(TOP_KEYS)}",
+        )
+    for key in ("ts", "t", "axes"):
+        if key not in data:
+            raise ConfigError(f"the schedule has no {key!r}", path=path)
+    t = _float_array(data["t"], "t", path)
+    axes = data["axes"]
+    if not isinstance(axes, Mapping):
+        raise ConfigError("'axes' must be a mapping axis -> series", path=path)
+    extra = [k for k in axes if k not in AXES]
+    missing = [a for a in AXES if a not in axes]
+    if extra or missing:
+        raise ConfigError(
+            "the schedule's axes must be " + " ".join(AXES),
+            value=",".join(f"+{a}" for a in extra) + ",".join(f"-{a}" for a in missing),
+            path=path,
+        )
+    series: dict[str, list[Any]] = {name: [] for name in (*REQUIRED, *OPTIONAL)}
+    for axis in AXES:
+        entry = axes[axis]
+        if not isinstance(entry, Mapping):
+            raise ConfigError(f"axis {axis} must be a mapping of series", path=path)
+        bad = [k for k in entry if k not in (*REQUIRED, *OPTIONAL)]
+        if bad:
+            raise ConfigError(
+                f"unknown series in axis {axis}",
+                value=",".join(bad),
+                path=path,
+                hint=f"known: {', '.join((*REQUIRED, *OPTIONAL))}",
+            )
+        for name in (*REQUIRED, *OPTIONAL):
+            if name not in entry:
+                if name in REQUIRED:
+                    raise ConfigError(f"axis {axis} has no {name!r}", path=path)
+                series[name].append(None)
+                continue
+            series[name].append(_axis_series(entry[name], name, axis, len(t), path))
+    d_int = data.get("d_intrinsic")
+    d_int_arr = None
+    if d_int is not None:
+        from impplan_cli.io.plan_inputs import six_numbers
+
+        d_int_arr = np.array(six_numbers(d_int, name="d_intrinsic", path=path))
+    return _build(
+        ts=_scalar(data["ts"], "ts", path),
+        t=t,
+        series=series,
+        constraint=data.get("constraint"),
+        zeta=_scalar(data.get("zeta", 1.0), "zeta", path),
+        d_intrinsic=d_int_arr,
+        inputs=dict(data.get("inputs") or {}),
+        path=path,
+    )
+
+
+def _axis_series(value: Any, name: str, axis: str, n: int, path: str | Path) -> NDArray[Any]:
+    if not isinstance(value, list) or not value:
+        raise ConfigError(f"{name} of axis {axis} must be a non-empty list", path=path)
+    if len(value) not in (1, n):
+        raise ConfigError(
+            f"{name} of axis {axis} has {len(value)} values for {n} times",
+            path=path,
+            hint="give one value per t, or one value for all",
+        )
+    if name == "limit":
+        if any(v not in LIMIT_CODES for v in value):
+            raise ConfigError(
+                f"unknown limit in axis {axis}",
+                value=next(v for v in value if v not in LIMIT_CODES),
+                path=path,
+                hint=f"known: {', '.join(LIMIT_NAMES)}",
+            )
+        arr: NDArray[Any] = np.array([LIMIT_CODES[v] for v in value], dtype=np.int8)
+    elif name == "feasible":
+        arr = np.array([bool(v) for v in value], dtype=bool)
+    else:
+        if any(isinstance(v, bool) or not isinstance(v, (int, float, type(None))) for v in value):
+            raise ConfigError(f"{name} of axis {axis} must be numbers", path=path)
+        arr = np.array([math.inf if v is None else v for v in value], dtype=np.float64)
+    return np.broadcast_to(arr, (n,)) if len(arr) == 1 else arr
+
+
+def _from_csv(text: str, path: str | Path) -> Schedule:
+    meta: dict[str, str] = {}
+    lines = text.splitlines()
+    body_start = 0
+    for i, line in enumerate(lines):
+        if line.startswith("#"):
+            key, _, value = line[1:].partition(":")
+            meta[key.strip()] = value.strip()
+            body_start = i + 1
+        elif line.strip():
+            body_start = i
+            break
+    body = [line for line in lines[body_start:] if line.strip()]
+    if not body:
+        raise ConfigError("the CSV schedule has no header row", path=path)
+    header = [h.strip() for h in body[0].split(",")]
+    rows = [line.split(",") for line in body[1:]]
+    if not rows:
+        raise ConfigError("the CSV schedule has no rows", path=path)
+    for i, row in enumerate(rows, start=2):
+        if len(row) != len(header):
+            raise ConfigError(f"row {i} has {len(row)} cells, the header {len(header)}", path=path)
+    known = {"t"} | {f"{f}_{a}" for f in (*REQUIRED, *OPTIONAL) for a in AXES}
+    unknown = [h for h in header if h not in known]
+    if unknown:
+        raise ConfigError(
+            "unknown column in the schedule",
+            value=",".join(unknown),
+            path=path,
+            hint="columns are t and <m|b|d|k|...>_<axis>",
+        )
+    cols = {name: [row[j].strip() for row in rows] for j, name in enumerate(header)}
+    if "t" not in cols:
+        raise ConfigError("the CSV schedule has no 't' column", path=path)
+    t = _float_array([_cell(v, "t", path) for v in cols["t"]], "t", path)
+    series: dict[str, list[Any]] = {name: [] for name in (*REQUIRED, *OPTIONAL)}
+    for field in (*REQUIRED, *OPTIONAL):
+        for axis in AXES:
+            name = f"{field}_{axis}"
+            if name not in cols:
+                if field in REQUIRED:
+                    raise ConfigError(f"the CSV schedule has no {name!r} column", path=path)
+                series[field].append(None)
+                continue
+            raw = cols[name]
+            if field == "limit":
+                values: list[Any] = raw
+            elif field == "feasible":
+                values = [v not in ("0", "false", "False") for v in raw]
+            else:
+                values = [_cell(v, name, path) for v in raw]
+            series[field].append(_axis_series(values, field, axis, len(t), path))
+    if "ts" in meta:
+        ts = _scalar(_cell(meta["ts"], "ts", path), "ts", path)
+    elif len(t) >= 2 and np.allclose(np.diff(t), t[1] - t[0], rtol=1e-6):
+        ts = float(t[1] - t[0])
+    else:
+        raise ConfigError(
+            "the CSV schedule gives no ts", path=path, hint="add a line '# ts: 0.0025'"
+        )
+    d_int = None
+    if meta.get("d_intrinsic"):
+        d_int = np.array([_cell(v, "d_intrinsic", path) for v in meta["d_intrinsic"].split()])
+        if d_int.shape != (len(AXES),):
+            raise ConfigError("d_intrinsic needs 6 values", value=meta["d_intrinsic"], path=path)
+    constraint = meta.get("constraint")
+    return _build(
+        ts=ts,
+        t=t,
+        series=series,
+        constraint=None if constraint in (None, "None") else constraint,
+        zeta=_scalar(_cell(meta.get("zeta", "1.0"), "zeta", path), "zeta", path),
+        d_intrinsic=d_int,
+        inputs={},
+        path=path,
+    )
+
+
+def _cell(text: str, name: str, path: str | Path) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ConfigError(f"{name} must be numbers", value=text, path=path) from None
+
+
+def _scalar(value: Any, name: str, path: str | Path) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{name} must be a number", value=value, path=path)
+    out = float(value)
+    if not (math.isfinite(out) and out > 0.0):
+        raise ConfigError(f"{name} must be > 0", value=value, path=path)
+    return out
+
+
+def _float_array(value: Any, name: str, path: str | Path) -> FloatArray:
+    if not isinstance(value, list) or not value:
+        raise ConfigError(f"{name} must be a non-empty list of numbers", path=path)
+    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+        raise ConfigError(f"{name} must be numbers", path=path)
+    arr = np.array(value, dtype=np.float64)
+    if not np.isfinite(arr).all():
+        raise ConfigError(f"{name} must be finite", path=path)
+    if name == "t" and len(arr) > 1 and not np.all(np.diff(arr) > 0):
+        i = int(np.flatnonzero(np.diff(arr) <= 0)[0])
+        raise ConfigError(
+            "t must be strictly increasing", value=f"t[{i + 1}] = {arr[i + 1]:g}", path=path
+        )
+    return arr
+
+
+def _build(
+    *,
+    ts: float,
+    t: FloatArray,
+    series: dict[str, list[Any]],
+    constraint: Any,
+    zeta: float,
+    d_intrinsic: FloatArray | None,
+    inputs: dict[str, Any],
+    path: str | Path,
+) -> Schedule:
+    stacked: dict[str, Any] = {}
+    for name, cols in series.items():
+        if all(c is None for c in cols):
+            stacked[name] = None
+        elif any(c is None for c in cols):
+            raise ConfigError(f"{name} is given for some axes only", path=path)
+        else:
+            stacked[name] = np.ascontiguousarray(np.stack(cols, axis=1))
+    for name, strict in (("m", True), ("b", True), ("d", False), ("k", False)):
+        arr = stacked[name]
+        bad = ~(np.isfinite(arr) & ((arr > 0) if strict else (arr >= 0)))
+        if bad.any():
+            i, j = (int(v) for v in np.argwhere(bad)[0])
+            raise ConfigError(
+                f"{name} must be {'> 0' if strict else '>= 0'} (axis {AXES[j]}, sample {i + 1})",
+                value=f"{arr[i, j]:g}",
+                path=path,
+            )
+    if constraint is not None and constraint not in ("exact", "linear"):
+        raise ConfigError("unknown constraint", value=constraint, path=path)
+    return Schedule(
+        ts=ts,
+        t=t,
+        m=stacked["m"],
+        b=stacked["b"],
+        d=stacked["d"],
+        k=stacked["k"],
+        d_total=stacked["d_total"],
+        mdot=stacked["mdot"],
+        limit=stacked["limit"],
+        feasible=stacked["feasible"],
+        peak=stacked["peak"],
+        constraint=constraint,
+        zeta=zeta,
+        d_intrinsic=d_intrinsic,
+        inputs=inputs,
+    )

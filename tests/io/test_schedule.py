@@ -1,0 +1,190 @@
+"""Schedules written as JSON, CSV, MCAP and ROS 2 parameters, and read back."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from impplan_cli.core.planning import plan_schedule
+from impplan_cli.core.schedule import Schedule
+from impplan_cli.errors import ConfigError, OutputExistsError
+from impplan_cli.io.reader import open_log
+from impplan_cli.io.schedule import read_schedule, write_ros_params, write_schedule
+
+X0 = np.array([0.0218, 0.0160, 0.0057, 0.0192, 0.0097, 0.0301])
+XDOT0 = np.array([0.1729, 0.1240, 0.0635, 0.4331, 0.2396, 0.1633])
+B = np.array([0.04] * 3 + [math.pi / 6] * 3)
+M = np.array([30.0, 30.0, 30.0, 1.2, 2.5, 2.8])
+FIELDS = ("m", "b", "d", "k", "d_total", "mdot", "limit", "feasible", "peak")
+
+
+def planned(n: int = 1500, *, d_intrinsic: bool = True) -> Schedule:
+    t = np.arange(n) * 0.0025
+    m = M * (1 + 0.2 * np.sin(2 * np.pi * t[:, None] / 1.5))
+    b = np.tile(B, (n, 1))
+    b[n // 3 : n // 2, :3] *= 0.5
+    b[n // 3 : n // 2, 0] = 0.01  # below x0_max: infeasible samples, infinite-free peaks
+    return plan_schedule(
+        m,
+        b,
+        x0_max=X0,
+        xdot0_max=XDOT0,
+        ts=0.0025,
+        t=t + 2.0,
+        d_intrinsic=[50.0, 60.0, 70.0, 0.0, 0.0, 0.0] if d_intrinsic else None,
+        inputs={"t0_ns": 1_700_000_000_000_000_000, "limits": {"u_k": [math.inf] * 6}},
+    )
+
+
+@pytest.mark.parametrize("suffix", ["json", "csv"])
+def test_round_trip(tmp_path: Path, suffix: str) -> None:
+    sched = planned()
+    path = write_schedule(sched, tmp_path / f"plan.{suffix}")
+    back = read_schedule(path)
+    assert back.ts == sched.ts
+    np.testing.assert_array_equal(back.t, sched.t)
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(sched, name), err_msg=name)
+    assert back.constraint == "exact"
+    np.testing.assert_array_equal(back.d_intrinsic, sched.d_intrinsic)  # type: ignore[arg-type]
+    assert not back.feasible.all()  # type: ignore[union-attr]
+    with pytest.raises(OutputExistsError):
+        write_schedule(sched, path)
+    write_schedule(sched, path, force=True)
+
+
+def test_json_layout_and_constant_series(tmp_path: Path) -> None:
+    sched = planned(d_intrinsic=False)
+    path = write_schedule(sched, tmp_path / "plan.json")
+    doc = json.loads(path.read_text())
+    assert doc["ts"] == 0.0025
+    assert len(doc["t"]) == len(sched)
+    x = doc["axes"]["x"]
+    assert set(x) == {"m", "b", "d", "k", "mdot", "limit", "feasible", "peak"}
+    assert len(x["m"]) == len(sched)
+    assert doc["axes"]["roll"]["b"] == [pytest.approx(math.pi / 6)]  # constant: one element
+    assert doc["inputs"]["limits"]["u_k"][0] is None  # inf is not JSON
+    assert "d_total" not in x
+
+
+def test_hand_written_json_schedule(tmp_path: Path) -> None:
+    axes = {
+        axis: {"m": [30.0], "b": [0.04], "d": [230.0, 200.0, 180.0], "k": [440.0]}
+        for axis in ("x", "y", "z", "roll", "pitch", "yaw")
+    }
+    path = tmp_path / "hand.json"
+    path.write_text(json.dumps({"ts": 0.01, "t": [0.0, 1.0, 2.5], "axes": axes}))
+    sched = read_schedule(path)
+    assert sched.m.shape == (3, 6)
+    np.testing.assert_array_equal(sched.k[:, 0], [440.0] * 3)
+    d, _ = sched.gains_at(np.array([0.5, 1.0, 9.0]))
+    np.testing.assert_array_equal(d[:, 0], [230.0, 200.0, 180.0])
+    assert sched.limit is None
+    assert sched.constraint is None
+    assert not sched.is_constant()
+
+
+def test_hand_written_csv_schedule(tmp_path: Path) -> None:
+    header = ",".join(
+        ["t"] + [f"{f}_{a}" for f in "mbdk" for a in ("x", "y", "z", "roll", "pitch", "yaw")]
+    )
+    rows = ["0.0," + ",".join(["30"] * 6 + ["0.04"] * 6 + ["230"] * 6 + ["440"] * 6)]
+    rows.append("0.0025," + ",".join(["30"] * 6 + ["0.04"] * 6 + ["240"] * 6 + ["480"] * 6))
+    path = tmp_path / "hand.csv"
+    path.write_text(header + "\n" + "\n".join(rows) + "\n")
+    sched = read_schedule(path)
+    assert sched.ts == 0.0025  # from the spacing of t
+    np.testing.assert_array_equal(sched.d[:, 3], [230.0, 240.0])
+    path.write_text(header + "\n" + rows[0] + "\n")
+    with pytest.raises(ConfigError, match="gives no ts"):
+        read_schedule(path)
+    path.write_text("# ts: 0.01\n" + header + "\n" + rows[0] + "\n")
+    assert read_schedule(path).ts == 0.01
+
+
+def hand(**changes: object) -> dict[str, object]:
+    axes = {
+        axis: {"m": [30.0], "b": [0.04], "d": [230.0], "k": [440.0]}
+        for axis in ("x", "y", "z", "roll", "pitch", "yaw")
+    }
+    doc: dict[str, object] = {"ts": 0.0025, "t": [0.0, 0.0025], "axes": axes}
+    doc.update(changes)
+    return doc
+
+
+def _axes(**x: object) -> dict[str, object]:
+    axes = hand()["axes"]
+    assert isinstance(axes, dict)
+    axes["x"] = {"m": [30.0], "b": [0.04], "d": [230.0], "k": [440.0], **x}
+    return axes
+
+
+@pytest.mark.parametrize(
+    ("doc", "message"),
+    [
+        (hand(ts=0), "ts must be > 0"),
+        (hand(ts=-0.1), "ts must be > 0"),
+        (hand(t=[0.0, 0.0]), "strictly increasing"),
+        (hand(extra=1), "unknown key in the schedule"),
+        (hand(axes=_axes(m=[0.0])), "m must be > 0"),
+        (hand(axes=_axes(b=[-0.04])), "b must be > 0"),
+        (hand(axes=_axes(d=[1.0, 2.0, 3.0])), "has 3 values for 2 times"),
+        (hand(axes=_axes(q=[1.0])), "unknown series in axis x"),
+        (hand(axes=_axes(limit=["tight"])), "unknown limit"),
+        ({"ts": 0.0025, "axes": {}}, "no 't'"),
+        (hand(axes={"x": {}}), "axes must be"),
+    ],
+)
+def test_bad_schedules(tmp_path: Path, doc: dict[str, object], message: str) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ConfigError, match=message):
+        read_schedule(path)
+
+
+def test_unknown_suffix(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="unknown schedule format"):
+        write_schedule(planned(10), tmp_path / "plan.txt")
+    with pytest.raises(ConfigError, match=r"read from \.json or \.csv"):
+        read_schedule(tmp_path / "plan.mcap")
+
+
+def test_mcap_gains_and_bounds(tmp_path: Path) -> None:
+    sched = planned(600)
+    path = write_schedule(sched, tmp_path / "plan.mcap")
+    with open_log(path) as log:
+        assert log.topics["/impedance/gains"].msgtype == "std_msgs/msg/Float64MultiArray"
+        gains = list(log.messages(["/impedance/gains"]))
+        bounds = list(log.messages(["/impedance/bounds"]))
+        assert len(gains) == len(sched)
+        for i in (0, 250, 599):
+            values = np.asarray(log.decode("/impedance/gains", gains[i].data).data)
+            np.testing.assert_array_equal(values, np.concatenate([sched.k[i], sched.d[i]]))
+            assert gains[i].t_ns == 1_700_000_000_000_000_000 + round(sched.t[i] * 1e9)
+        assert 2 < len(bounds) < 10  # first, last and both sides of each change
+        stamps = {m.t_ns: np.asarray(log.decode("/impedance/bounds", m.data).data) for m in bounds}
+        for t_ns, b in stamps.items():
+            i = int(np.flatnonzero(gains_t(gains) == t_ns)[0])
+            np.testing.assert_array_equal(b, sched.b[i])
+        assert "impplan_schedule" in log.metadata
+
+
+def gains_t(gains: list[object]) -> np.ndarray:
+    return np.array([g.t_ns for g in gains])  # type: ignore[attr-defined]
+
+
+def test_ros_params_for_constant_gains(tmp_path: Path) -> None:
+    sched = plan_schedule(M, B, x0_max=X0, xdot0_max=XDOT0, ts=0.0025)
+    path = write_ros_params(sched, tmp_path / "gains.yaml")
+    doc = yaml.safe_load(path.read_text())
+    params = doc["/**"]["ros__parameters"]["impedance"]
+    assert params["damping"] == pytest.approx(list(sched.d[0]))
+    assert params["stiffness"] == pytest.approx(list(sched.k[0]))
+    assert path.read_text().startswith("# Impedance gains planned by impplan")
+    with pytest.raises(ConfigError, match="needs constant gains"):
+        write_ros_params(planned(50), tmp_path / "varying.yaml")
