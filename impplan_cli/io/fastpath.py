@@ -2,15 +2,34 @@
 
 :func:`extract_fast` returns the signals it can read without per-message Python
 objects; :func:`impplan_cli.io.signals.extract` reads the rest through the
-libraries. Every signal it returns must be bit-identical to the library path.
+libraries. Every signal it returns is bit-identical to the library path's: the
+same messages in the same order, the same stamps and the same float64 values.
+
+It reads the standard layouts of geometry_msgs/PoseStamped, TwistStamped,
+nav_msgs/Odometry (pose and twist in one pass) and std_msgs/Float64MultiArray,
+in CDR and ROS 1 encoding, from MCAP (bare or ROS 2 bag storage), ROS 1 bags and
+ROS 2 sqlite3 bags. A topic is left to the library path when its message
+definition is not the standard one, its bytes are anything the library decoder
+would not read exactly the same way, or its signal would fail a check (no
+samples, timestamps going backwards, NaN or inf): the library path then raises
+the error with its usual message.
+
+Memory: the containers are read in batches of about 16 MB; beyond the output
+arrays nothing grows with the log's length.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
-from impplan_cli.io.profile import SignalSpec, TimeSource
+import numpy as np
+
+from impplan_cli.io.fast_batch import Batch, GiveUp, IntArray
+from impplan_cli.io.fast_layout import KINDS_OF_TYPE, Columns, Layout, decode
+from impplan_cli.io.formats import LogFormat
+from impplan_cli.io.profile import KIND, SignalSpec, TimeSource
 
 if TYPE_CHECKING:
     from impplan_cli.io.reader import Log
@@ -20,5 +39,302 @@ if TYPE_CHECKING:
 def extract_fast(
     log: Log, specs: Mapping[str, SignalSpec], *, time: TimeSource = "header"
 ) -> dict[str, Series]:
-    """The signals of ``specs`` that the fast path reads; none yet."""
-    return {}
+    """The signals of ``specs`` that the fast path reads exactly; the others are left out.
+
+    Args:
+        log: The open log.
+        specs: Signal key -> where it comes from (as for :func:`impplan_cli.io.signals.extract`).
+        time: ``header`` (header stamps, log time where a stamp is zero) or ``log``.
+    """
+    keys_of: dict[str, list[str]] = {}
+    for key, spec in specs.items():
+        if spec.field is None and spec.parent is None and spec.child is None:
+            keys_of.setdefault(spec.topic, []).append(key)
+    layouts = {}
+    for topic, keys in keys_of.items():
+        layout = layout_for(log, topic)
+        if layout is not None and all(KIND[k] in KINDS_OF_TYPE[layout.msgtype] for k in keys):
+            layouts[topic] = layout
+    if not layouts:
+        return {}
+    try:
+        columns = read_topics(log, layouts)
+    except GiveUp:
+        return {}
+    out: dict[str, Series] = {}
+    for topic, cols in columns.items():
+        for key in keys_of[topic]:
+            series = _series(key, specs[key], cols, time)
+            if series is not None:
+                out[key] = series
+    return out
+
+
+# -- which topics -----------------------------------------------------------------------------
+
+
+def layout_for(log: Log, topic: str) -> Layout | None:
+    """The fixed layout of ``topic``'s messages, or None when the fast path cannot read them.
+
+    The message definition the library decoder would use must be the standard one
+    (compared field by field, nested types expanded, with the distribution's).
+    """
+    info = log.topics.get(topic)
+    if info is None or info.msgtype not in KINDS_OF_TYPE:
+        return None
+    try:
+        if log.format is LogFormat.MCAP:
+            return _mcap_layout(log, topic, info.msgtype)
+        conns = log._connections.get(topic, [])
+        if not conns or any(c.msgtype != info.msgtype for c in conns):
+            return None
+        encoding = "ros1" if log.format is LogFormat.ROS1 else "cdr"
+        store = log._reader.typestore
+        lookup = store.fielddefs
+    except Exception:  # anything unexpected in the definitions: the library decides
+        return None
+    return _checked(lookup, info.msgtype, encoding, signed=_signed_sec(lookup))
+
+
+def _mcap_layout(log: Log, topic: str, msgtype: str) -> Layout | None:
+    from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+
+    channel, schema = log._channels[topic]
+    if schema is None:
+        return None
+    text = schema.data.decode()
+    if channel.message_encoding == "cdr" and schema.encoding in {"ros2msg", "ros2idl"}:
+        from impplan_cli.io.typestores import default_typestore
+
+        store = default_typestore(log._distro, log._msg_dirs)
+        types = get_types_from_idl(text) if schema.encoding == "ros2idl" else None
+        store.register(types or get_types_from_msg(text, msgtype))
+        lookup = store.fielddefs
+        return _checked(lookup, msgtype, "cdr", signed=_signed_sec(lookup))
+    if channel.message_encoding == "ros1" and schema.encoding == "ros1msg":
+        # mcap's ROS 1 decoder (genpy) reads the schema alone: unsigned seconds, lax sizes.
+        parsed = get_types_from_msg(text, msgtype)
+        base = get_typestore(Stores.ROS1_NOETIC).fielddefs
+        lookup = _Chain(parsed, base)
+        layout = _checked(lookup, msgtype, "ros1", signed=False)
+        if layout is None:
+            return None
+        return Layout(msgtype, "ros1", signed_sec=False, exact_size=False, ascii_strings=False)
+    return None
+
+
+class _Chain:
+    """Look a type up in ``first``, then in ``second``."""
+
+    def __init__(self, first: Mapping[str, Any], second: Mapping[str, Any]) -> None:
+        self.first, self.second = first, second
+
+    def __getitem__(self, name: str) -> Any:
+        return self.first[name] if name in self.first else self.second[name]
+
+
+def _signed_sec(lookup: Any) -> bool:
+    fields = dict(lookup["builtin_interfaces/msg/Time"][1])
+    return bool(fields["sec"][1][0] == "int32")
+
+
+def _checked(lookup: Any, msgtype: str, encoding: str, *, signed: bool) -> Layout | None:
+    from rosbags.typesys import Stores, get_typestore
+
+    ref = get_typestore(Stores.ROS1_NOETIC if encoding == "ros1" else Stores.ROS2_HUMBLE)
+    try:
+        same = _signature(lookup, msgtype) == _signature(ref.fielddefs, msgtype)
+    except (KeyError, TypeError, ValueError, IndexError):
+        return None
+    if not same:
+        return None
+    return Layout(msgtype, "ros1" if encoding == "ros1" else "cdr", signed_sec=signed)
+
+
+def _signature(lookup: Any, msgtype: str, depth: int = 0) -> tuple[Any, ...]:
+    """The fields of ``msgtype`` with nested message types expanded (names and base types)."""
+    if depth > 8:
+        raise ValueError("nested too deep")
+    _, fields = lookup[msgtype]
+    out = []
+    for name, (nodetype, detail) in fields:
+        out.append((name, _node(lookup, int(nodetype), detail, depth)))
+    return tuple(out)
+
+
+def _node(lookup: Any, nodetype: int, detail: Any, depth: int) -> Any:
+    if nodetype == 1:  # base: (type, string bound)
+        return ("base", tuple(detail))
+    if nodetype == 2:  # message
+        return ("msg", _signature(lookup, str(detail), depth + 1))
+    inner, count = detail  # array or sequence of an element
+    return (nodetype, _node(lookup, int(inner[0]), inner[1], depth), int(count))
+
+
+# -- reading ----------------------------------------------------------------------------------
+
+
+@dataclass
+class _Topic:
+    """What has been read of one topic."""
+
+    layout: Layout
+    failed: bool = False
+    log_ns: list[IntArray] = field(default_factory=list)
+    stamp: list[IntArray] = field(default_factory=list)
+    minor: list[IntArray] = field(default_factory=list)
+    major: list[IntArray] = field(default_factory=list)
+    pose: list[Any] = field(default_factory=list)
+    twist: list[Any] = field(default_factory=list)
+    vector: list[Any] = field(default_factory=list)
+
+    def add(self, batch: Batch, topic: str) -> None:
+        part = batch.topics[topic]
+        n = len(part.log_ns)
+        if n == 0:
+            return
+        cols = decode(batch.buf, part.start, part.length, self.layout)
+        if cols is None:
+            self.fail()
+            return
+        self.log_ns.append(part.log_ns)
+        self.minor.append(part.minor if part.minor is not None else np.zeros(n, np.int64))
+        self.major.append(np.full(n, batch.major, dtype=np.int64))
+        if cols.stamp_ns is not None:
+            self.stamp.append(cols.stamp_ns)
+        for name in ("pose", "twist", "vector"):
+            value = getattr(cols, name)
+            if value is not None:
+                getattr(self, name).append(value)
+        if self.vector and self.vector[0].shape[1] != self.vector[-1].shape[1]:
+            self.fail()  # the length changes: the library says so
+
+    def fail(self) -> None:
+        self.failed = True
+        self.log_ns, self.stamp, self.minor, self.major = [], [], [], []
+        self.pose, self.twist, self.vector = [], [], []
+
+    def finish(self) -> tuple[Columns, IntArray]:
+        """All messages in the library's order, and their log times."""
+        if not self.log_ns:
+            return Columns(), np.zeros(0, np.int64)
+        log_ns = np.concatenate(self.log_ns)
+        major, minor = np.concatenate(self.major), np.concatenate(self.minor)
+        order: Any = slice(None)
+        in_order = (
+            major[0] == major[-1]
+            and np.all(major == major[0])
+            and np.all(minor == minor[0])
+            and np.all(np.diff(log_ns) >= 0)
+        )
+        if not in_order:
+            order = np.lexsort((np.arange(len(log_ns)), minor, log_ns, major))
+
+        def cat(parts: list[Any]) -> Any:
+            return np.concatenate(parts)[order] if parts else None
+
+        cols = Columns(
+            stamp_ns=cat(self.stamp),
+            pose=cat(self.pose),
+            twist=cat(self.twist),
+            vector=cat(self.vector),
+        )
+        return cols, log_ns[order]
+
+
+def read_topics(log: Log, layouts: Mapping[str, Layout]) -> dict[str, tuple[Columns, IntArray]]:
+    """Read the topics of ``layouts`` from the log in one pass.
+
+    Returns:
+        Per topic that could be read, its columns and log times in the library's order.
+
+    Raises:
+        GiveUp: The container is not one the fast path reads exactly.
+    """
+    topics = {t: _Topic(layout) for t, layout in layouts.items()}
+    for batch in batches(log, list(layouts)):
+        for name in batch.topics:
+            topic = topics.get(name)
+            if topic is not None and not topic.failed:
+                topic.add(batch, name)
+        if all(t.failed for t in topics.values()):
+            break
+    return {name: topic.finish() for name, topic in topics.items() if not topic.failed}
+
+
+def batches(log: Log, topics: list[str]) -> Iterator[Batch]:
+    """The container's batches holding the messages of ``topics``.
+
+    Raises:
+        GiveUp: A container variant the fast path does not read (e.g. per-message
+            compressed ROS 2 bags, MCAP without message indexes).
+    """
+    fmt = log.format
+    if fmt is LogFormat.MCAP:
+        from impplan_cli.io.fast_mcap import mcap_batches
+
+        summary = log._reader.get_summary()
+        channels = {c.id: c.topic for c in summary.channels.values() if c.topic in topics}
+        yield from mcap_batches(log._stream, summary, channels, check_crc=False)
+    elif fmt is LogFormat.ROS1:
+        from impplan_cli.io.fast_ros1 import ros1_batches
+
+        reader = log._reader.readers[0]
+        conns = {c.id: (t, rank) for t in topics for rank, c in enumerate(log._connections[t])}
+        with open(reader.path, "rb") as stream:
+            yield from ros1_batches(stream, reader, conns)
+    else:
+        yield from _rosbag2_batches(log, topics)
+
+
+def _rosbag2_batches(log: Log, topics: list[str]) -> Iterator[Batch]:
+    bag = log._reader.readers[0].storage
+    if getattr(bag, "metadata", None) is None or bag.metadata.compression_mode == "message":
+        raise GiveUp
+    wanted = {(c.topic, c.msgtype) for t in topics for c in log._connections[t]}
+    for major, storage in enumerate(bag.storages):
+        ids = {c.id: c.topic for c in storage.connections if (c.topic, c.msgtype) in wanted}
+        if not ids:
+            continue
+        if log.format is LogFormat.ROS2_SQLITE3:
+            from impplan_cli.io.fast_sqlite import sqlite_batches
+
+            yield from sqlite_batches(storage.path, ids, major=major)
+        else:
+            from impplan_cli.io.fast_mcap import mcap_batches, summary_of
+
+            with open(storage.path, "rb") as stream:
+                summary = summary_of(stream)
+                if summary is None:
+                    raise GiveUp
+                names = set(ids.values())
+                channels = {c.id: c.topic for c in summary.channels.values() if c.topic in names}
+                yield from mcap_batches(stream, summary, channels, check_crc=True, major=major)
+
+
+# -- signals ----------------------------------------------------------------------------------
+
+
+def _series(
+    key: str, spec: SignalSpec, read: tuple[Columns, IntArray], time: TimeSource
+) -> Series | None:
+    """The signal as the library path builds it, or None where the library would raise."""
+    from impplan_cli.io.signals import StampedPoses, StampedTwists, StampedVectors
+
+    cols, log_ns = read
+    kind = KIND[key]
+    values = {"pose": cols.pose, "twist": cols.twist, "vector": cols.vector}.get(kind)
+    if values is None or len(log_ns) == 0:
+        return None
+    t_ns = log_ns
+    if time == "header" and cols.stamp_ns is not None:
+        t_ns = np.where(cols.stamp_ns != 0, cols.stamp_ns, log_ns)
+    if len(t_ns) > 1 and np.any(np.diff(t_ns) < 0):
+        return None
+    if not np.all(np.isfinite(values)):
+        return None
+    if kind == "pose":
+        return StampedPoses(t_ns, values[:, :3], values[:, 3:])
+    if kind == "twist":
+        return StampedTwists(t_ns, values[:, :3], values[:, 3:], spec.frame or "world")
+    return StampedVectors(t_ns, values)

@@ -1,0 +1,356 @@
+"""Reading speed: ``impplan errors`` against the I/O limit and the plain library iteration.
+
+Generates a 1-hour, 400 Hz walking log (measured and reference PoseStamped and
+TwistStamped: 4 topics x 1.44 M messages, about 730 MB of messages) in bare
+MCAP (zstd chunks), ROS 2 sqlite3, ROS 1 and ROS 2 mcap, cached under
+``bench_output/read/`` so reruns skip generation. ``IMPPLAN_BENCH_SCALE``
+(default 1.0) scales the duration. Then, per format, in the same run:
+
+- (a) reading the file's bytes once (warm page cache, after one warm-up read);
+- (b) the library's raw iteration: rosbags' ``AnyReader.messages()`` (bare MCAP:
+  the mcap reader's ``iter_messages()``), without deserialising;
+- (c) deserialising every message with rosbags, timed on the first 10 % and
+  extrapolated;
+- ``impplan errors LOG --json`` end to end as a subprocess, with its peak RSS,
+  and again on a log a quarter as long (streaming: memory beyond the output
+  arrays must not grow with the log's length).
+
+Also the fast path's own working memory (tracemalloc peak minus its output
+arrays) for both lengths, and a cProfile of ``compute_errors`` on the MCAP log
+grouped by module, to show where the time goes.
+"""
+
+from __future__ import annotations
+
+import cProfile
+import json
+import os
+import pstats
+import subprocess
+import sys
+import time
+import tracemalloc
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from impplan_cli.io.formats import LogFormat
+from impplan_cli.io.writers import LogWriter
+
+OUT = Path("bench_output/read")
+RATE_HZ = 400
+T0_NS = 1_700_000_000_000_000_000
+FORMATS: list[tuple[str, LogFormat, str]] = [
+    ("mcap", LogFormat.MCAP, "walk.mcap"),
+    ("ros2-sqlite3", LogFormat.ROS2_SQLITE3, "walk_sqlite"),
+    ("ros1", LogFormat.ROS1, "walk.bag"),
+    ("ros2-mcap", LogFormat.ROS2_MCAP, "walk_ros2mcap"),
+]
+TOPICS = [
+    ("/state/pose", "geometry_msgs/msg/PoseStamped"),
+    ("/state/twist", "geometry_msgs/msg/TwistStamped"),
+    ("/base_ref/pose", "geometry_msgs/msg/PoseStamped"),
+    ("/base_ref/twist", "geometry_msgs/msg/TwistStamped"),
+]
+BLOCK = 100_000
+
+
+# -- generating ---------------------------------------------------------------------------------
+
+
+def _template(log: LogWriter, handle: int, msgtype: str) -> tuple[bytes, int, list[int]]:
+    """One serialised message, the offset of its stamp and of its float64 fields."""
+    marks = [1000.5 + k for k in range(7)]
+    sec, nsec = 0x5A3C1E2F, 0x2B1D3C4E
+    t = sec * 1_000_000_000 + nsec
+    if msgtype.endswith("PoseStamped"):
+        msg = log.pose_stamped(t, "odom", marks[:3], marks[3:7])
+        n_fields = 7
+    else:
+        msg = log.twist_stamped(t, "odom", marks[:3], marks[3:6])
+        n_fields = 6
+    raw = log.serialize(handle, msg)
+    stamp_at = raw.find(np.array([sec, nsec], dtype="<u4").tobytes())
+    offsets = [raw.find(np.float64(m).tobytes()) for m in marks[:n_fields]]
+    if stamp_at < 0 or min(offsets) < 0:
+        raise RuntimeError(f"cannot locate the fields of {msgtype}")
+    return raw, stamp_at, offsets
+
+
+def _values(i0: int, n: int, seed: int) -> dict[str, NDArray[np.float64]]:
+    """Reference and measured states for samples i0 .. i0 + n (seeded, smooth plus noise)."""
+    t = (i0 + np.arange(n)) / RATE_HZ
+    rng = np.random.default_rng(seed + i0)
+    p_ref = np.column_stack([0.5 * t, 0.02 * np.sin(2 * np.pi * t), 0.45 + 0 * t])
+    v_ref = np.column_stack([0.5 + 0 * t, 0.04 * np.pi * np.cos(2 * np.pi * t), 0 * t])
+    q_ref = Rotation.from_euler("z", 0.3 * np.sin(0.5 * t)[:, None]).as_quat()
+    w_ref = np.column_stack([0 * t, 0 * t, 0.15 * np.cos(0.5 * t)])
+    x = rng.normal(scale=[0.01, 0.01, 0.005, 0.02, 0.01, 0.03], size=(n, 6))
+    xdot = rng.normal(scale=[0.1, 0.1, 0.05, 0.3, 0.2, 0.1], size=(n, 6))
+    q_meas = (Rotation.from_rotvec(x[:, 3:]) * Rotation.from_quat(q_ref)).as_quat()
+    return {
+        "/state/pose": np.column_stack([p_ref + x[:, :3], q_meas]),
+        "/state/twist": np.column_stack([v_ref + xdot[:, :3], w_ref + xdot[:, 3:]]),
+        "/base_ref/pose": np.column_stack([p_ref, q_ref]),
+        "/base_ref/twist": np.column_stack([v_ref, w_ref]),
+    }
+
+
+def generate(path: Path, fmt: LogFormat, n: int) -> None:
+    """Write ``n`` messages per topic: one template per topic, stamps and values patched in."""
+    tmp = path.with_name(path.name + ".partial")
+    if tmp.is_dir():
+        for f in tmp.iterdir():
+            f.unlink()
+        tmp.rmdir()
+    elif tmp.exists():
+        tmp.unlink()
+    with LogWriter(tmp, fmt) as log:
+        handles = [log.add_topic(topic, msgtype) for topic, msgtype in TOPICS]
+        templates = [_template(log, h, mt) for h, (_, mt) in zip(handles, TOPICS, strict=True)]
+        write = log.write_raw
+        for i0 in range(0, n, BLOCK):
+            m = min(BLOCK, n - i0)
+            t_ns = T0_NS + (i0 + np.arange(m, dtype=np.int64)) * (1_000_000_000 // RATE_HZ)
+            values = _values(i0, m, seed=7)
+            blobs = []
+            for (topic, _), (raw, stamp_at, offsets) in zip(TOPICS, templates, strict=True):
+                buf = np.tile(np.frombuffer(raw, dtype=np.uint8), (m, 1))
+                sec, nsec = np.divmod(t_ns, 1_000_000_000)
+                buf[:, stamp_at : stamp_at + 8] = (
+                    np.column_stack([sec, nsec]).astype("<u4").view(np.uint8)
+                )
+                vals = np.ascontiguousarray(values[topic], dtype="<f8").view(np.uint8)
+                for j, off in enumerate(offsets):
+                    buf[:, off : off + 8] = vals[:, 8 * j : 8 * j + 8]
+                size = len(raw)
+                data = buf.tobytes()
+                blobs.append([data[k * size : (k + 1) * size] for k in range(m)])
+            for k, t in enumerate(t_ns.tolist()):
+                for h, blob in zip(handles, blobs, strict=True):
+                    write(h, t, blob[k])
+    tmp.rename(path)
+
+
+def log_path(name: str, fmt: LogFormat, n: int) -> Path:
+    """The cached log of ``n`` messages per topic, generated when missing."""
+    stem, dot, ext = name.partition(".")
+    path = OUT / f"{stem}_{n}{dot}{ext}"
+    if not path.exists():
+        OUT.mkdir(parents=True, exist_ok=True)
+        start = time.perf_counter()
+        generate(path, fmt, n)
+        print(f"   generated {path} in {time.perf_counter() - start:.0f} s", flush=True)
+    return path
+
+
+# -- measuring ----------------------------------------------------------------------------------
+
+
+def files_of(path: Path) -> list[Path]:
+    """The files of a log (a ROS 2 bag is a directory)."""
+    return sorted(f for f in path.iterdir() if f.is_file()) if path.is_dir() else [path]
+
+
+def read_bytes(path: Path) -> float:
+    """(a) Seconds to read every byte of the log once."""
+    block = bytearray(16 << 20)
+    start = time.perf_counter()
+    for f in files_of(path):
+        with f.open("rb", buffering=0) as fh:
+            while fh.readinto(block):
+                pass
+    return time.perf_counter() - start
+
+
+def raw_iteration(path: Path, fmt: LogFormat) -> tuple[float, int]:
+    """(b) Seconds for the library's raw iteration over every message, and the count."""
+    start = time.perf_counter()
+    count = 0
+    if fmt is LogFormat.MCAP:
+        from mcap.reader import make_reader
+
+        with path.open("rb") as f:
+            for _ in make_reader(f).iter_messages():
+                count += 1
+    else:
+        from rosbags.highlevel import AnyReader
+
+        with AnyReader([path]) as reader:
+            for _ in reader.messages():
+                count += 1
+    return time.perf_counter() - start, count
+
+
+def deserialise(path: Path, fmt: LogFormat, total: int, share: float = 0.1) -> float:
+    """(c) Seconds to iterate and deserialise every message with rosbags (from a share)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    limit = max(1, int(total * share))
+    start = time.perf_counter()
+    if fmt is LogFormat.MCAP:
+        from mcap.reader import make_reader
+
+        store = get_typestore(Stores.ROS2_HUMBLE)
+        types = dict(TOPICS)
+        with path.open("rb") as f:
+            for i, (_, channel, message) in enumerate(make_reader(f).iter_messages()):
+                store.deserialize_cdr(message.data, types[channel.topic])
+                if i + 1 >= limit:
+                    break
+    else:
+        from rosbags.highlevel import AnyReader
+
+        with AnyReader([path]) as reader:
+            for i, (conn, _, data) in enumerate(reader.messages()):
+                reader.deserialize(data, conn.msgtype)
+                if i + 1 >= limit:
+                    break
+    return (time.perf_counter() - start) * total / limit
+
+
+def run_errors(path: Path) -> tuple[float, int, dict[str, Any]]:
+    """``impplan errors LOG --json`` as a subprocess: seconds, peak RSS (bytes), its JSON."""
+    import tempfile
+
+    cmd = [sys.executable, "-m", "impplan_cli", "errors", str(path), "--json"]
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        start = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=out, stderr=err)
+        _, status, usage = os.wait4(proc.pid, 0)
+        elapsed = time.perf_counter() - start
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        err.seek(0)
+        if proc.returncode:
+            raise RuntimeError(f"impplan errors failed: {err.read().decode()[-500:]}")
+        result = json.loads(out.read())
+    return elapsed, usage.ru_maxrss * 1024, result
+
+
+def fast_working_memory(path: Path) -> tuple[int, int]:
+    """Peak traced memory of the fast path's extraction and the bytes of its output arrays."""
+    from impplan_cli.api.signals import TRACKING_KEYS, resolve_profile
+    from impplan_cli.io.fastpath import extract_fast
+    from impplan_cli.io.reader import open_log
+
+    with open_log(path) as log:
+        prof = resolve_profile(log, None, needed=("measured.pose", "reference.pose"))
+        specs = {k: s for k in TRACKING_KEYS if (s := prof.get(k)) is not None}
+        tracemalloc.start()
+        fast = extract_fast(log, specs, time=prof.time)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+    if set(fast) != set(specs):
+        raise RuntimeError(f"fast path read only {sorted(fast)} of {sorted(specs)}")
+    out = sum(a.nbytes for s in fast.values() for a in vars(s).values() if hasattr(a, "nbytes"))
+    return peak, out
+
+
+def profile_errors(path: Path) -> None:
+    """Where ``compute_errors`` spends its time, grouped by module."""
+    from impplan_cli.api.errors import compute_errors
+
+    prof = cProfile.Profile()
+    start = time.perf_counter()
+    prof.enable()
+    compute_errors(path)
+    prof.disable()
+    wall = time.perf_counter() - start
+    stats = pstats.Stats(prof)
+    groups: dict[str, float] = {}
+    for (file, _, _), (_, _, tottime, _, _) in stats.stats.items():  # type: ignore[attr-defined]
+        groups[_group(file)] = groups.get(_group(file), 0.0) + tottime
+    print(f"   profile of compute_errors({path.name}): {wall:.2f} s in process")
+    for name, seconds in sorted(groups.items(), key=lambda kv: -kv[1])[:10]:
+        print(f"     {name:<36} {seconds:7.2f} s  {100 * seconds / wall:5.1f} %")
+    top = sorted(stats.stats.items(), key=lambda kv: -kv[1][2])[:8]  # type: ignore[attr-defined]
+    print("   top functions by own time:")
+    for (file, line, func), (_, _, tottime, _, _) in top:
+        print(f"     {tottime:7.3f} s  {_group(file)}:{func} (line {line})")
+
+
+def _group(file: str) -> str:
+    for marker in ("impplan_cli/", "rosbags/", "mcap/", "numpy/", "scipy/"):
+        if marker in file:
+            tail = file.split(marker, 1)[1]
+            if marker == "impplan_cli/":
+                return "impplan_cli/" + tail
+            return marker.rstrip("/")
+    return "builtins/other" if file in ("~", "") else "other"
+
+
+# -- report -------------------------------------------------------------------------------------
+
+
+def _timed(func: Callable[[], Any]) -> tuple[float, Any]:
+    start = time.perf_counter()
+    value = func()
+    return time.perf_counter() - start, value
+
+
+def main() -> None:
+    """Generate (or reuse) the logs, measure, print the table."""
+    scale = float(os.environ.get("IMPPLAN_BENCH_SCALE", "1.0"))
+    n = max(1000, round(3600 * scale * RATE_HZ))
+    quarter = n // 4
+    only = os.environ.get("IMPPLAN_BENCH_FORMATS")
+    print(f"   scale {scale}: {n} messages per topic, {4 * n} in all", flush=True)
+    rows = []
+    for name, fmt, file in FORMATS:
+        if only and name not in only.split(","):
+            continue
+        path = log_path(file, fmt, n)
+        small = log_path(file, fmt, quarter)
+        size = sum(f.stat().st_size for f in files_of(path))
+        read_bytes(path)  # warm the page cache
+        t_a = read_bytes(path)
+        t_b, count = raw_iteration(path, fmt)
+        t_c = deserialise(path, fmt, count)
+        t_err, peak, result = run_errors(path)
+        if result["samples"] < n * 0.99:
+            raise RuntimeError(f"impplan errors used only {result['samples']} samples")
+        _, peak_small, _ = run_errors(small)
+        work, out = fast_working_memory(path)
+        work_small, out_small = fast_working_memory(small)
+        rows.append((name, size, t_a, t_b, t_c, t_err, peak, peak_small))
+        print(
+            f"   {name}: {size / 1e6:.0f} MB, (a) {t_a:.2f} s, (b) {t_b:.2f} s, (c) {t_c:.1f} s,"
+            f" errors {t_err:.2f} s, peak {peak / 1e6:.0f} MB ({peak_small / 1e6:.0f} MB at 1/4)",
+            flush=True,
+        )
+        print(
+            f"     fast path working memory beyond outputs: {(work - out) / 1e6:.0f} MB"
+            f" (outputs {out / 1e6:.0f} MB); at 1/4 length {(work_small - out_small) / 1e6:.0f} MB"
+            f" (outputs {out_small / 1e6:.0f} MB)",
+            flush=True,
+        )
+    print()
+    head = (
+        f"   {'format':<13}{'MB':>6}{'(a) s':>8}{'(b) s':>8}{'(c) s*':>8}{'errors s':>10}"
+        f"{'err/(b)':>9}{'err/(a)':>9}{'peak MB':>9}{'1/4 MB':>8}  target"
+    )
+    print(head)
+    for name, size, t_a, t_b, t_c, t_err, peak, peak_small in rows:
+        limit_b = 1.0 if name == "ros2-sqlite3" else 0.25
+        ok = t_err <= limit_b * t_b and (name == "ros2-sqlite3" or t_err <= 4 * t_a)
+        ok = ok and peak < 1.5e9
+        target = f"<= {limit_b}x(b)" + ("" if name == "ros2-sqlite3" else ", <= 4x(a)")
+        print(
+            f"   {name:<13}{size / 1e6:6.0f}{t_a:8.2f}{t_b:8.2f}{t_c:8.1f}{t_err:10.2f}"
+            f"{t_err / t_b:9.3f}{t_err / t_a:9.2f}{peak / 1e6:9.0f}{peak_small / 1e6:8.0f}"
+            f"  {target}: {'met' if ok else 'NOT met'}"
+        )
+    print("   * (c) timed on the first 10 % of the messages and extrapolated")
+    first = next((r for r in rows), None)
+    if first is not None:
+        fmt = {f[0]: f for f in FORMATS}[first[0]]
+        profile_errors(log_path(fmt[2], fmt[1], n))
+
+
+if __name__ == "__main__":
+    main()

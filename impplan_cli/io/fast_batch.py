@@ -1,0 +1,156 @@
+"""Batches of raw messages handed from the container readers to the layout decoder.
+
+A container reader (MCAP chunks, ROS 1 chunks, sqlite rows) yields
+:class:`Batch` objects: one byte buffer and, per topic, where each message's
+payload lies in it, with its log time and the keys that fix the order the
+library path would yield it in. Batches are bounded in size, so reading streams.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+U8Array = NDArray[np.uint8]
+IntArray = NDArray[np.int64]
+
+BATCH_BYTES = 16 << 20
+"""Aim for this many buffer bytes per batch."""
+
+
+class GiveUp(Exception):
+    """The container is not what the fast path reads exactly: use the library path."""
+
+
+@dataclass
+class TopicPart:
+    """Messages of one topic in a batch, in the container's order.
+
+    Attributes:
+        log_ns: (n,) log times, integer ns.
+        start: (n,) payload starts in the batch buffer.
+        length: (n,) payload lengths.
+        minor: (n,) tie-break rank after the log time (ROS 1: the connection's
+            position), or None for all zero.
+    """
+
+    log_ns: IntArray
+    start: IntArray
+    length: IntArray
+    minor: IntArray | None = None
+
+    def shifted(self, offset: int) -> TopicPart:
+        """The same messages with starts moved by ``offset``."""
+        return TopicPart(self.log_ns, self.start + offset, self.length, self.minor)
+
+
+@dataclass
+class Batch:
+    """A buffer and the messages in it, per topic.
+
+    Attributes:
+        buf: The bytes.
+        topics: Per topic, the messages.
+        major: Primary order key (the storage file of a split ROS 2 bag): the library
+            yields all of one file before the next.
+    """
+
+    buf: U8Array
+    topics: dict[str, TopicPart] = field(default_factory=dict)
+    major: int = 0
+
+
+class BatchBuilder:
+    """Collect pieces (decompressed chunks, row blobs) into batches of about ``target`` bytes."""
+
+    def __init__(self, *, target: int = BATCH_BYTES, major: int = 0) -> None:
+        self.target = target
+        self.major = major
+        self._pieces: list[U8Array] = []
+        self._parts: dict[str, list[TopicPart]] = {}
+        self._size = 0
+
+    def add(self, piece: U8Array, parts: dict[str, TopicPart]) -> Iterator[Batch]:
+        """Add one piece with its messages (starts relative to the piece); yields full batches."""
+        for topic, part in parts.items():
+            self._parts.setdefault(topic, []).append(part.shifted(self._size))
+        self._pieces.append(piece)
+        self._size += len(piece)
+        if self._size >= self.target:
+            yield self._take()
+
+    def flush(self) -> Iterator[Batch]:
+        """Yield what is left."""
+        if self._pieces:
+            yield self._take()
+
+    def _take(self) -> Batch:
+        buf = self._pieces[0] if len(self._pieces) == 1 else np.concatenate(self._pieces)
+        topics = {t: concat_parts(parts) for t, parts in self._parts.items()}
+        self._pieces, self._parts, self._size = [], {}, 0
+        return Batch(buf, topics, self.major)
+
+
+def concat_parts(parts: list[TopicPart]) -> TopicPart:
+    """One part from several of the same topic, in order."""
+    if len(parts) == 1:
+        return parts[0]
+    minor = None
+    if any(p.minor is not None for p in parts):
+        minor = np.concatenate(
+            [p.minor if p.minor is not None else np.zeros(len(p.log_ns), np.int64) for p in parts]
+        )
+    return TopicPart(
+        np.concatenate([p.log_ns for p in parts]),
+        np.concatenate([p.start for p in parts]),
+        np.concatenate([p.length for p in parts]),
+        minor,
+    )
+
+
+def gather_bytes(buf: U8Array, pos: IntArray, size: int) -> U8Array:
+    """(n, size) bytes at each position (the caller checked the bounds).
+
+    Messages of one topic usually sit at a constant stride inside a chunk (the
+    topics repeat in the same pattern), so the positions are split into runs of
+    constant stride, each copied from a strided view of ``buf``; irregular
+    positions are gathered with fancy indexing.
+    """
+    n = len(pos)
+    if n < 64:
+        return _fancy(buf, pos, size)
+    step = np.diff(pos)
+    cuts = np.flatnonzero(step[1:] != step[:-1]) + 2
+    if len(cuts) > n // 32 or np.any(step < 0):
+        return _fancy(buf, pos, size)
+    bounds = [0, *cuts.tolist(), n]
+    out = np.empty((n, size), dtype=np.uint8)
+    for a, b in itertools.pairwise(bounds):
+        if b <= a:
+            continue
+        stride = int(pos[a + 1] - pos[a]) if b - a > 1 else size
+        view = np.lib.stride_tricks.as_strided(
+            buf[int(pos[a]) :], shape=(b - a, size), strides=(stride, 1), writeable=False
+        )
+        out[a:b] = view
+    return out
+
+
+def _fancy(buf: U8Array, pos: IntArray, size: int) -> U8Array:
+    out: U8Array = buf[pos[:, None] + np.arange(size)]
+    return out
+
+
+def gather_u32(buf: U8Array, pos: IntArray) -> IntArray:
+    """Little-endian uint32 at each position, as int64."""
+    return gather_bytes(buf, pos, 4).view("<u4")[:, 0].astype(np.int64)
+
+
+def gather_u64(buf: U8Array, pos: IntArray) -> IntArray:
+    """Little-endian uint64 at each position, as int64 (values must be below 2**63)."""
+    out: IntArray = gather_bytes(buf, pos, 8).view("<i8")[:, 0].copy()
+    return out

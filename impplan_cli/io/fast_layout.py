@@ -1,0 +1,357 @@
+"""Fixed-layout message fields gathered with numpy from many serialised messages at once.
+
+A batch is one ``uint8`` buffer holding many serialised messages, with each
+message's start and length in it. :func:`decode` reads the header stamp and the
+pose, twist or vector numbers of all of them with a few vectorised gathers.
+String fields (``frame_id``) make offsets vary per message; CDR aligns the
+fields that follow them relative to the payload start after the 4-byte
+encapsulation header, ROS 1 does not align and has a ``seq`` in the header.
+
+:func:`decode` returns None whenever the bytes are not exactly what the library
+decoders would accept (a wrong encapsulation, a string running past the end, a
+size mismatch, a vector whose length changes, non-ASCII strings the library
+would have to decode), so the caller leaves the topic to the library path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from impplan_cli.io.fast_batch import gather_bytes
+
+Encoding = Literal["cdr", "ros1"]
+U8Array = NDArray[np.uint8]
+IntArray = NDArray[np.int64]
+FloatArray = NDArray[np.float64]
+
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
+ODOMETRY = "nav_msgs/msg/Odometry"
+FLOAT64_ARRAY = "std_msgs/msg/Float64MultiArray"
+
+KINDS_OF_TYPE: dict[str, frozenset[str]] = {
+    POSE_STAMPED: frozenset({"pose"}),
+    TWIST_STAMPED: frozenset({"twist"}),
+    ODOMETRY: frozenset({"pose", "twist"}),
+    FLOAT64_ARRAY: frozenset({"vector"}),
+}
+"""The types the fast path reads and the signal kinds each gives."""
+
+_COV = 36 * 8  # bytes of a 6x6 float64 covariance
+
+
+@dataclass(frozen=True)
+class Layout:
+    """How to read one topic's messages.
+
+    Attributes:
+        msgtype: One of :data:`KINDS_OF_TYPE`.
+        encoding: ``cdr`` (little-endian CDR with encapsulation header) or ``ros1``.
+        signed_sec: Whether the header's seconds are int32 (else uint32).
+        exact_size: Require the message to end where the library decoder stops
+            (rosbags checks it; mcap's ROS 1 decoder ignores trailing bytes).
+        ascii_strings: Require string fields to be ASCII (rosbags decodes them as
+            strict UTF-8; anything else is left to it).
+    """
+
+    msgtype: str
+    encoding: Encoding
+    signed_sec: bool = True
+    exact_size: bool = True
+    ascii_strings: bool = True
+
+
+@dataclass(frozen=True)
+class Columns:
+    """Fields of a batch of messages.
+
+    Attributes:
+        stamp_ns: (n,) header stamps, integer ns, or None for types without a header.
+        pose: (n, 7) x, y, z, qx, qy, qz, qw, or None.
+        twist: (n, 6) vx, vy, vz, wx, wy, wz, or None.
+        vector: (n, k) numbers of a Float64MultiArray, or None.
+    """
+
+    stamp_ns: IntArray | None = None
+    pose: FloatArray | None = None
+    twist: FloatArray | None = None
+    vector: FloatArray | None = None
+
+
+class _Invalid(Exception):
+    """The bytes are not what the layout expects: leave the topic to the library."""
+
+
+def decode(buf: U8Array, start: IntArray, length: IntArray, layout: Layout) -> Columns | None:
+    """Gather the fields of the messages at ``buf[start[i] : start[i] + length[i]]``.
+
+    Args:
+        buf: The batch's bytes.
+        start: (n,) message starts in ``buf``.
+        length: (n,) message lengths in bytes.
+        layout: The topic's layout.
+
+    Returns:
+        The columns, or None when any message does not fit the layout exactly.
+    """
+    start = np.asarray(start, dtype=np.int64)
+    length = np.asarray(length, dtype=np.int64)
+    end = start + length
+    if len(start) and layout.msgtype != FLOAT64_ARRAY and np.all(length == length[0]):
+        if int(start.min()) < 0 or int(end.max()) > len(buf):
+            return None
+        uniform = _decode_rows(gather_bytes(buf, start, int(length[0])), layout)
+        if uniform is not None:
+            return uniform
+    reader = _Reader(buf, end, layout)
+    try:
+        if layout.encoding == "cdr":
+            return _decode_cdr(reader, start, layout)
+        return _decode_ros1(reader, start, layout)
+    except _Invalid:
+        return None
+
+
+class _Reader:
+    """Bounds-checked vectorised reads from one buffer."""
+
+    def __init__(self, buf: U8Array, end: IntArray, layout: Layout) -> None:
+        self.buf = buf
+        self.end = end
+        self.layout = layout
+
+    def subset(self, mask: NDArray[np.bool_]) -> _Reader:
+        """A reader for the messages selected by ``mask``."""
+        return _Reader(self.buf, self.end[mask], self.layout)
+
+    def need(self, pos: IntArray, size: int | IntArray) -> None:
+        if len(pos) and np.any(pos + size > self.end):
+            raise _Invalid
+
+    def bytes_at(self, pos: IntArray, size: int) -> U8Array:
+        self.need(pos, size)
+        return gather_bytes(self.buf, pos, size)
+
+    def u32(self, pos: IntArray) -> IntArray:
+        return self.bytes_at(pos, 4).view("<u4")[:, 0].astype(np.int64)
+
+    def stamp(self, pos: IntArray) -> IntArray:
+        """A ROS time at ``pos`` (sec, nanosec) in integer ns."""
+        raw = self.bytes_at(pos, 8)
+        sec = raw.view("<i4" if self.layout.signed_sec else "<u4")[:, 0].astype(np.int64)
+        nsec = raw.view("<u4")[:, 1].astype(np.int64)
+        out: IntArray = sec * 1_000_000_000 + nsec
+        return out
+
+    def f64(self, pos: IntArray, k: int) -> FloatArray:
+        """``k`` consecutive little-endian float64 at each ``pos`` (any alignment)."""
+        self.need(pos, 8 * k)
+        n = len(pos)
+        out = np.empty((n, k), dtype=np.float64)
+        if n == 0:
+            return out
+        residue = pos & 7
+        cols = np.arange(k)
+        first = int(residue[0])
+        groups: list[tuple[int, Any]]
+        if np.all(residue == first):
+            groups = [(first, slice(None))]
+        else:
+            groups = [(r, residue == r) for r in range(8)]
+        size = len(self.buf)
+        for r, mask in groups:
+            words = self.buf[r : r + (size - r) // 8 * 8].view("<f8")
+            idx = (pos[mask] - r) >> 3
+            if len(idx):
+                out[mask] = words[idx[:, None] + cols]
+        return out
+
+    def string(self, pos: IntArray, *, cdr: bool) -> IntArray:
+        """Skip a string at ``pos`` (uint32 length, then bytes); returns the position after it."""
+        n_bytes = self.u32(pos)
+        if cdr and len(n_bytes) and np.any(n_bytes == 0):
+            raise _Invalid  # a CDR string holds at least its NUL
+        after: IntArray = pos + 4 + n_bytes
+        self.need(pos + 4, n_bytes)
+        if self.layout.ascii_strings:
+            self._check_ascii(pos + 4, n_bytes - 1 if cdr else n_bytes)
+        return after
+
+    def _check_ascii(self, pos: IntArray, n_bytes: IntArray) -> None:
+        if len(pos) == 0:
+            return
+        longest = int(n_bytes.max())
+        if longest <= 0:
+            return
+        if int(n_bytes.min()) == longest:
+            chars = self.buf[pos[:, None] + np.arange(longest)]
+        else:
+            offsets = np.repeat(pos - np.cumsum(n_bytes) + n_bytes, n_bytes)
+            chars = self.buf[offsets + np.arange(len(offsets))]
+        if chars.size and int(chars.max()) >= 0x80:
+            raise _Invalid
+
+    def check_end(self, pos: IntArray, slack: int) -> None:
+        """The messages end at ``pos`` (up to ``slack`` padding bytes), or later when lax."""
+        if len(pos) == 0:
+            return
+        if np.any(pos > self.end):
+            raise _Invalid
+        if self.layout.exact_size and np.any(self.end - pos > slack):
+            raise _Invalid
+
+
+def _align(pos: IntArray, origin: IntArray, size: int) -> IntArray:
+    out: IntArray = origin + ((pos - origin + size - 1) & -size)
+    return out
+
+
+def _decode_cdr(r: _Reader, start: IntArray, layout: Layout) -> Columns:
+    head = r.bytes_at(start, 4)
+    if len(head) and (np.any(head[:, 0] != 0) or np.any(head[:, 1] != 1)):
+        raise _Invalid  # only little-endian plain CDR
+    origin = start + 4
+    msgtype = layout.msgtype
+    if msgtype == FLOAT64_ARRAY:
+        data, count = _cdr_vector(r, origin)
+        return Columns(vector=r.f64(data, count))
+    stamp = r.stamp(origin)
+    pos = r.string(origin + 8, cdr=True)
+    if msgtype == ODOMETRY:
+        pos = r.string(_align(pos, origin, 4), cdr=True)
+    body = _align(pos, origin, 8)
+    return _fixed_body(r, body, stamp, msgtype, slack=3)
+
+
+def _decode_ros1(r: _Reader, start: IntArray, layout: Layout) -> Columns:
+    msgtype = layout.msgtype
+    if msgtype == FLOAT64_ARRAY:
+        data, count = _ros1_vector(r, start)
+        return Columns(vector=r.f64(data, count))
+    stamp = r.stamp(start + 4)
+    pos = r.string(start + 12, cdr=False)
+    if msgtype == ODOMETRY:
+        pos = r.string(pos, cdr=False)
+    return _fixed_body(r, pos, stamp, msgtype, slack=0)
+
+
+def _fixed_body(
+    r: _Reader, body: IntArray, stamp: IntArray, msgtype: str, *, slack: int
+) -> Columns:
+    if msgtype == POSE_STAMPED:
+        r.check_end(body + 56, slack)
+        return Columns(stamp_ns=stamp, pose=r.f64(body, 7))
+    if msgtype == TWIST_STAMPED:
+        r.check_end(body + 48, slack)
+        return Columns(stamp_ns=stamp, twist=r.f64(body, 6))
+    if msgtype == ODOMETRY:
+        twist = body + 56 + _COV
+        r.check_end(twist + 48 + _COV, slack)
+        return Columns(stamp_ns=stamp, pose=r.f64(body, 7), twist=r.f64(twist, 6))
+    raise _Invalid
+
+
+def _same_count(count: IntArray) -> int:
+    if len(count) == 0:
+        return 0
+    k = int(count[0])
+    if k == 0 or np.any(count != k):
+        raise _Invalid  # empty or changing length: the library says what is wrong
+    return k
+
+
+def _cdr_vector(r: _Reader, origin: IntArray) -> tuple[IntArray, int]:
+    """Float64MultiArray: dims (label, size, stride), data_offset, then the float64 sequence."""
+    n_dims = r.u32(origin)
+    pos = origin + 4
+    for d in range(int(n_dims.max()) if len(n_dims) else 0):
+        has = n_dims > d
+        label_end = r.subset(has).string(pos[has], cdr=True)
+        moved = pos.copy()
+        moved[has] = _align(label_end, origin[has], 4) + 8
+        pos = moved
+    pos = pos + 4  # data_offset (pos stays 4-aligned)
+    count = r.u32(pos)
+    k = _same_count(count)
+    data = _align(pos + 4, origin, 8)
+    r.check_end(data + 8 * k, 3)
+    return data, k
+
+
+def _ros1_vector(r: _Reader, start: IntArray) -> tuple[IntArray, int]:
+    n_dims = r.u32(start)
+    pos = start + 4
+    for d in range(int(n_dims.max()) if len(n_dims) else 0):
+        has = n_dims > d
+        moved = pos.copy()
+        moved[has] = r.subset(has).string(pos[has], cdr=False) + 8
+        pos = moved
+    pos = pos + 4
+    count = r.u32(pos)
+    k = _same_count(count)
+    data = pos + 4
+    r.check_end(data + 8 * k, 0)
+    return data, k
+
+
+# -- one layout for the whole batch ----------------------------------------------------------
+
+
+def _decode_rows(rows: U8Array, layout: Layout) -> Columns | None:
+    """All messages as rows of one length; None unless their strings all have one length too.
+
+    Then every field sits at the same offset in each row and is a column slice.
+    """
+    cdr = layout.encoding == "cdr"
+    size = rows.shape[1]
+    origin = 4 if cdr else 0
+    stamp_at = origin if cdr else 4
+    if cdr and (size < 4 or np.any(rows[:, 0] != 0) or np.any(rows[:, 1] != 1)):
+        return None
+    strings = [origin + 8 if cdr else 12]
+    if layout.msgtype == ODOMETRY:
+        strings.append(-1)
+    pos = 0
+    for i, at in enumerate(strings):
+        if at < 0:  # the second string follows the first (CDR: 4-aligned)
+            at = origin + ((pos - origin + 3) & -4) if cdr else pos
+        n_bytes = _row_u32(rows, at)
+        if n_bytes is None or (cdr and n_bytes == 0) or at + 4 + n_bytes > size:
+            return None
+        chars = rows[:, at + 4 : at + 4 + n_bytes - (1 if cdr else 0)]
+        if layout.ascii_strings and chars.size and int(chars.max()) >= 0x80:
+            return None
+        pos = at + 4 + n_bytes
+        strings[i] = at
+    body = origin + ((pos - origin + 7) & -8) if cdr else pos
+    blocks = {POSE_STAMPED: (7, 0), TWIST_STAMPED: (0, 6), ODOMETRY: (7, 6)}[layout.msgtype]
+    n_pose, n_twist = blocks
+    twist_at = body + (56 + _COV if n_pose else 0)
+    end = twist_at + (48 + _COV if layout.msgtype == ODOMETRY else 48) if n_twist else body + 56
+    slack = 3 if cdr else 0
+    if end > size or (layout.exact_size and size - end > slack):
+        return None
+    raw = np.ascontiguousarray(rows[:, stamp_at : stamp_at + 8])
+    sec = raw.view("<i4" if layout.signed_sec else "<u4")[:, 0].astype(np.int64)
+    stamp = sec * 1_000_000_000 + raw.view("<u4")[:, 1].astype(np.int64)
+    pose = _row_f64(rows, body, n_pose) if n_pose else None
+    twist = _row_f64(rows, twist_at, n_twist) if n_twist else None
+    return Columns(stamp_ns=stamp, pose=pose, twist=twist)
+
+
+def _row_u32(rows: U8Array, at: int) -> int | None:
+    """The uint32 at ``at`` when it is the same in every row."""
+    if at + 4 > rows.shape[1]:
+        return None
+    values = np.ascontiguousarray(rows[:, at : at + 4]).view("<u4")[:, 0]
+    first = int(values[0])
+    return first if np.all(values == first) else None
+
+
+def _row_f64(rows: U8Array, at: int, k: int) -> FloatArray:
+    out: FloatArray = np.ascontiguousarray(rows[:, at : at + 8 * k]).view("<f8")
+    return out

@@ -1,0 +1,231 @@
+"""MCAP chunks in bulk: bare MCAP files and the storage files of ROS 2 mcap bags.
+
+The summary's chunk indexes say where each chunk and its message indexes are;
+a chunk is read with its message indexes in one go, decompressed (zstd, lz4 or
+none), and the message records of the wanted channels are located through the
+message indexes and checked (opcode, channel) with numpy. Log times come from
+the records themselves, as the libraries read them.
+
+Order: mcap's reader and rosbags' mcap storage both yield messages by log time,
+ties by chunk offset and then by position in the chunk; messages are collected
+in file order, so a stable sort by log time at the end reproduces that order.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+
+from impplan_cli.io.fast_batch import (
+    Batch,
+    BatchBuilder,
+    GiveUp,
+    IntArray,
+    TopicPart,
+    U8Array,
+    gather_bytes,
+    gather_u64,
+)
+
+_CHUNK = 0x06
+_MESSAGE = 0x05
+_MESSAGE_INDEX = 0x07
+_READ_BYTES = 16 << 20
+_MAX_GAP = 1 << 20
+
+
+def summary_of(stream: BinaryIO) -> Any:
+    """The summary of the MCAP file open as ``stream``, or None."""
+    from mcap.reader import make_reader
+
+    return make_reader(stream).get_summary()
+
+
+def channels_for(summary: Any, topics: Mapping[str, str]) -> dict[int, str] | None:
+    """Channel ids of ``topics`` (topic -> schema type), or None if any does not match."""
+    out: dict[int, str] = {}
+    for channel in summary.channels.values():
+        if channel.topic in topics:
+            out[channel.id] = channel.topic
+    return out or None
+
+
+def mcap_batches(
+    stream: BinaryIO,
+    summary: Any,
+    channels: Mapping[int, str],
+    *,
+    check_crc: bool,
+    major: int = 0,
+) -> Iterator[Batch]:
+    """Batches of the messages of ``channels`` (channel id -> topic) in file order.
+
+    Args:
+        stream: The MCAP file.
+        summary: Its summary (mcap's ``Summary``).
+        channels: The wanted channels and their topics.
+        check_crc: Verify the chunks' CRCs (rosbags does; mcap's reader does not by default).
+        major: Order key of the file in a split bag.
+
+    Raises:
+        GiveUp: No chunk indexes, chunks without message indexes, an unknown
+            compression, a record that is not where the index says, or message
+            counts that differ from the summary's statistics.
+    """
+    stats = summary.statistics
+    if stats is None or not summary.chunk_indexes:
+        raise GiveUp
+    wanted = set(channels)
+    chunks = []
+    for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        if not ci.message_index_offsets:
+            raise GiveUp  # which channels it holds is unknown without scanning it
+        if wanted & set(ci.message_index_offsets):
+            if ci.compression not in ("", "zstd", "lz4"):
+                raise GiveUp
+            chunks.append(ci)
+    found = dict.fromkeys(channels, 0)
+    builder = BatchBuilder(major=major)
+    for group in _groups(chunks):
+        base = group[0].chunk_start_offset
+        last = group[-1]
+        size = last.chunk_start_offset + last.chunk_length + last.message_index_length - base
+        stream.seek(base)
+        raw = stream.read(size)
+        if len(raw) != size:
+            raise GiveUp
+        block = np.frombuffer(raw, dtype=np.uint8)
+        for ci in group:
+            piece, parts = _chunk(raw, block, ci, ci.chunk_start_offset - base, channels, check_crc)
+            for cid, n in parts[1].items():
+                found[cid] += n
+            yield from builder.add(piece, parts[0])
+    yield from builder.flush()
+    counts = stats.channel_message_counts
+    if any(found[cid] != int(counts.get(cid, 0)) for cid in channels):
+        raise GiveUp
+
+
+def _groups(chunks: list[Any]) -> Iterator[list[Any]]:
+    """Runs of chunks close together in the file, read with one call each."""
+    group: list[Any] = []
+    for ci in chunks:
+        if group:
+            first, prev = group[0], group[-1]
+            prev_end = prev.chunk_start_offset + prev.chunk_length + prev.message_index_length
+            if (
+                ci.chunk_start_offset - prev_end > _MAX_GAP
+                or ci.chunk_start_offset - first.chunk_start_offset > _READ_BYTES
+            ):
+                yield group
+                group = []
+        group.append(ci)
+    if group:
+        yield group
+
+
+def _chunk(
+    raw: bytes,
+    block: U8Array,
+    ci: Any,
+    at: int,
+    channels: Mapping[int, str],
+    check_crc: bool,
+) -> tuple[U8Array, tuple[dict[str, TopicPart], dict[int, int]]]:
+    """One chunk: its decompressed records and, per topic, its messages in file order."""
+    try:
+        op, _, _, _, usize, crc, clen = struct.unpack_from("<BQQQQII", raw, at)
+        comp = raw[at + 41 : at + 41 + clen].decode()
+        (rlen,) = struct.unpack_from("<Q", raw, at + 41 + clen)
+    except (struct.error, UnicodeDecodeError):
+        raise GiveUp from None
+    data_at = at + 49 + clen
+    if op != _CHUNK or comp != ci.compression or data_at + rlen > len(raw):
+        raise GiveUp
+    records = _decompress(raw, block, data_at, rlen, comp, usize)
+    if check_crc and crc and zlib.crc32(records.data) != crc:
+        raise GiveUp  # the library reports the checksum mismatch
+    by_topic: dict[str, list[tuple[IntArray, int]]] = {}
+    counts: dict[int, int] = {}
+    for cid, offset in ci.message_index_offsets.items():
+        topic = channels.get(cid)
+        if topic is None:
+            continue
+        pos = _message_index(raw, offset - ci.chunk_start_offset + at, cid)
+        counts[cid] = len(pos)
+        by_topic.setdefault(topic, []).append((pos, cid))
+    parts = {topic: _messages(records, entries) for topic, entries in by_topic.items()}
+    return records, (parts, counts)
+
+
+def _decompress(raw: bytes, block: U8Array, at: int, size: int, comp: str, usize: int) -> U8Array:
+    if comp == "":
+        if size != usize:
+            raise GiveUp
+        return block[at : at + size]
+    data = memoryview(raw)[at : at + size]
+    try:
+        if comp == "zstd":
+            import zstandard
+
+            out = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
+        else:
+            import lz4.frame  # type: ignore[import-untyped]
+
+            out = lz4.frame.decompress(data)
+    except Exception:  # a corrupt chunk: the library says so
+        raise GiveUp from None
+    if len(out) != usize:
+        raise GiveUp
+    return np.frombuffer(out, dtype=np.uint8)
+
+
+def _message_index(raw: bytes, at: int, cid: int) -> IntArray:
+    """Record offsets (in the chunk's records) from one message index record."""
+    try:
+        op, _, channel, size = struct.unpack_from("<BQHI", raw, at)
+    except struct.error:
+        raise GiveUp from None
+    if op != _MESSAGE_INDEX or channel != cid or size % 16 or at + 15 + size > len(raw):
+        raise GiveUp
+    pairs = np.frombuffer(raw, dtype="<u8", count=size // 8, offset=at + 15).reshape(-1, 2)
+    return pairs[:, 1].astype(np.int64)
+
+
+def _messages(records: U8Array, entries: list[tuple[IntArray, int]]) -> TopicPart:
+    """Check the message records at the indexed offsets and locate their payloads."""
+    pos = np.concatenate([p for p, _ in entries])
+    cids = np.concatenate([np.full(len(p), cid, dtype=np.int64) for p, cid in entries])
+    if len(entries) > 1 or (len(pos) > 1 and np.any(np.diff(pos) <= 0)):
+        order = np.argsort(pos, kind="stable")
+        pos, cids = pos[order], cids[order]
+        if len(pos) > 1 and np.any(np.diff(pos) == 0):
+            raise GiveUp
+    if len(pos) and (pos.min() < 0 or pos.max() + 31 > len(records)):
+        raise GiveUp
+    head = gather_bytes(records, pos, 11)
+    rec_len = head[:, 1:9].copy().view("<u8")[:, 0]
+    channel = head[:, 9:11].copy().view("<u2")[:, 0]
+    if (
+        np.any(head[:, 0] != _MESSAGE)
+        or np.any(channel != cids)
+        or np.any(rec_len < 22)
+        or np.any(rec_len > len(records))
+    ):
+        raise GiveUp
+    length = rec_len.astype(np.int64) - 22
+    start = pos + 31
+    if np.any(start + length > len(records)):
+        raise GiveUp
+    log_ns = gather_u64(records, pos + 15)
+    return TopicPart(log_ns, start, length)
+
+
+def storage_path(storage: Any) -> Path:
+    """The file of a rosbags storage reader."""
+    return Path(storage.path)

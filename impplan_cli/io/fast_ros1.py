@@ -1,0 +1,211 @@
+"""ROS 1 bag chunks in bulk.
+
+rosbags has already read the bag's index section (connections, chunk infos,
+chunk positions and their decompressors) when the log was opened; this module
+reads each chunk with the index data records that follow it in one call,
+decompresses it with rosbags' own decompressor, and locates the message data
+records of the wanted connections through the index data with numpy.
+
+Order: rosbags sorts each connection's index entries by time (stable; chunks in
+index order, entries in file order) and merges the connections by time, ties in
+the order the connections were asked for. The messages are collected in that
+file order and tagged with their connection's rank, so a stable sort by (time,
+rank) at the end reproduces it.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator, Mapping
+from typing import Any, BinaryIO
+
+import numpy as np
+
+from impplan_cli.io.fast_batch import (
+    Batch,
+    BatchBuilder,
+    GiveUp,
+    IntArray,
+    TopicPart,
+    U8Array,
+    concat_parts,
+    gather_bytes,
+    gather_u32,
+)
+
+_MSGDATA = 2
+_CONNECTION = 7
+_IDXDATA = 4
+_IDX_SLACK = 128  # bytes of an index data record beyond its 12-byte entries
+
+
+def parse_header(raw: bytes | memoryview, at: int) -> tuple[dict[str, bytes], dict[str, int], int]:
+    """A record header at ``at``: fields, each value's offset from ``at``, and its length.
+
+    Raises:
+        GiveUp: Malformed.
+    """
+    try:
+        (size,) = struct.unpack_from("<I", raw, at)
+        fields: dict[str, bytes] = {}
+        where: dict[str, int] = {}
+        pos = at + 4
+        end = pos + size
+        while pos < end:
+            (flen,) = struct.unpack_from("<I", raw, pos)
+            item = bytes(raw[pos + 4 : pos + 4 + flen])
+            name, sep, value = item.partition(b"=")
+            if not sep or pos + 4 + flen > end:
+                raise GiveUp
+            key = name.decode()
+            fields[key] = value
+            where[key] = pos + 4 + len(name) + 1 - at
+            pos += 4 + flen
+    except (struct.error, UnicodeDecodeError):
+        raise GiveUp from None
+    if pos != end:
+        raise GiveUp
+    return fields, where, size
+
+
+def ros1_batches(
+    stream: BinaryIO, reader: Any, conns: Mapping[int, tuple[str, int]]
+) -> Iterator[Batch]:
+    """Batches of the messages of ``conns`` (connection id -> (topic, rank)) in file order.
+
+    Args:
+        stream: The bag file.
+        reader: rosbags' opened ``rosbag1.Reader`` of it.
+        conns: The wanted connections with their topic and tie-break rank.
+
+    Raises:
+        GiveUp: Anything other than the records rosbags would read.
+    """
+    builder = BatchBuilder()
+    found = dict.fromkeys(conns, 0)
+    template: dict[int, tuple[int, int, int, int]] = {}
+    for info in reader.chunk_infos:
+        counts = info.connection_counts
+        if not any(cid in conns for cid in counts):
+            continue
+        chunk = reader.chunks[info.pos]
+        size = chunk.datasize + sum(_IDX_SLACK + 12 * n for n in counts.values())
+        stream.seek(chunk.datapos)
+        raw = stream.read(size)
+        if len(raw) < chunk.datasize:
+            raise GiveUp
+        entries = _index_data(raw, chunk.datasize, len(counts))
+        try:
+            data = chunk.decompressor(memoryview(raw)[: chunk.datasize])
+        except Exception:  # corrupt: the library says so
+            raise GiveUp from None
+        buf = np.frombuffer(data, dtype=np.uint8)
+        parts: dict[str, list[TopicPart]] = {}
+        for cid, (times, offsets) in entries.items():
+            if cid not in conns:
+                continue
+            topic, rank = conns[cid]
+            found[cid] += len(times)
+            part = _messages(data, buf, times, offsets, cid, rank, template)
+            parts.setdefault(topic, []).append(part)
+        yield from builder.add(buf, {t: concat_parts(p) for t, p in parts.items()})
+    yield from builder.flush()
+    if any(found[cid] != len(reader.indexes.get(cid, ())) for cid in conns):
+        raise GiveUp
+
+
+def _index_data(raw: bytes, at: int, n_records: int) -> dict[int, tuple[IntArray, IntArray]]:
+    """The index data records after a chunk: per connection, entry times (ns) and offsets."""
+    out: dict[int, tuple[IntArray, IntArray]] = {}
+    for _ in range(n_records):
+        fields, _, hsize = parse_header(raw, at)
+        try:
+            op, ver = fields["op"], fields["ver"]
+            (cid,) = struct.unpack("<I", fields["conn"])
+            (count,) = struct.unpack("<I", fields["count"])
+            (dsize,) = struct.unpack_from("<I", raw, at + 4 + hsize)
+        except (KeyError, struct.error):
+            raise GiveUp from None
+        if op != bytes([_IDXDATA]) or ver != b"\x01\x00\x00\x00" or dsize != 12 * count:
+            raise GiveUp
+        start = at + 8 + hsize
+        if start + dsize > len(raw):
+            raise GiveUp
+        rows = np.frombuffer(raw, dtype="<u4", count=3 * count, offset=start).reshape(-1, 3)
+        times = rows[:, 0].astype(np.int64) * 1_000_000_000 + rows[:, 1].astype(np.int64)
+        prev = out.get(cid)
+        offsets = rows[:, 2].astype(np.int64)
+        if prev is not None:
+            times, offsets = np.concatenate([prev[0], times]), np.concatenate([prev[1], offsets])
+        out[cid] = (times, offsets)
+        at = start + dsize
+    return out
+
+
+def _messages(
+    data: bytes,
+    buf: U8Array,
+    times: IntArray,
+    offsets: IntArray,
+    cid: int,
+    rank: int,
+    template: dict[int, tuple[int, int, int, int]],
+) -> TopicPart:
+    """Locate the message data records at ``offsets``; check op, connection and time."""
+    n = len(offsets)
+    if n == 0:
+        empty = np.zeros(0, np.int64)
+        return TopicPart(empty, empty, empty, empty)
+    if offsets.min() < 0 or offsets.max() + 4 > len(buf):
+        raise GiveUp
+    if cid not in template:
+        template[cid] = _template(data, int(offsets[0]))
+    hsize, op_at, conn_at, time_at = template[cid]
+    if hsize < 0 or len(buf) < 8 + hsize:
+        walked = [_walk(data, int(o), cid, int(t)) for o, t in zip(offsets, times, strict=True)]
+        start, length = (np.array(v, dtype=np.int64) for v in zip(*walked, strict=True))
+        return TopicPart(times, start, length, np.full(n, rank, dtype=np.int64))
+    ok = gather_u32(buf, offsets) == hsize
+    safe = np.where(ok & (offsets + 8 + hsize <= len(buf)), offsets, 0)
+    ok &= safe == offsets
+    head = gather_bytes(buf, safe, 8 + hsize)
+    ok &= head[:, op_at] == _MSGDATA
+    ok &= head[:, conn_at : conn_at + 4].copy().view("<u4")[:, 0] == cid
+    stamp = head[:, time_at : time_at + 8].copy().view("<u4").astype(np.int64)
+    ok &= stamp[:, 0] * 1_000_000_000 + stamp[:, 1] == times
+    length = head[:, 4 + hsize : 8 + hsize].copy().view("<u4")[:, 0].astype(np.int64)
+    start = offsets + 8 + hsize
+    if not ok.all():
+        for i in np.flatnonzero(~ok):
+            start[i], length[i] = _walk(data, int(offsets[i]), cid, int(times[i]))
+    if np.any(start + length > len(buf)):
+        raise GiveUp
+    return TopicPart(times, start, length, np.full(n, rank, dtype=np.int64))
+
+
+def _template(data: bytes, at: int) -> tuple[int, int, int, int]:
+    """Header size and the offsets of op, conn and time values (from the record start)."""
+    fields, where, hsize = parse_header(data, at)
+    if set(fields) != {"op", "conn", "time"} or fields["op"] != bytes([_MSGDATA]):
+        return (-1, 0, 0, 0)  # not a plain message record: every message is walked
+    return hsize, where["op"], where["conn"], where["time"]
+
+
+def _walk(data: bytes, at: int, cid: int, t_ns: int) -> tuple[int, int]:
+    """Find a message record as rosbags does: skip connection records, then expect data."""
+    while True:
+        fields, _, hsize = parse_header(data, at)
+        op = fields.get("op", b"")
+        if op != bytes([_CONNECTION]):
+            break
+        (dsize,) = struct.unpack_from("<I", data, at + 4 + hsize)
+        at += 8 + hsize + dsize
+    try:
+        (conn,) = struct.unpack("<I", fields["conn"])
+        secs, nsecs = struct.unpack("<II", fields["time"])
+        (dsize,) = struct.unpack_from("<I", data, at + 4 + hsize)
+    except (KeyError, struct.error):
+        raise GiveUp from None
+    if op != bytes([_MSGDATA]) or conn != cid or secs * 1_000_000_000 + nsecs != t_ns:
+        raise GiveUp
+    return at + 8 + hsize, dsize

@@ -1,0 +1,337 @@
+"""The vectorised fast path gives bit-identical signals to the library path, or none at all."""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator, Mapping
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from impplan_cli.errors import SignalError
+from impplan_cli.io import fastpath
+from impplan_cli.io.formats import LogFormat
+from impplan_cli.io.profile import SignalSpec, TimeSource
+from impplan_cli.io.reader import open_log
+from impplan_cli.io.signals import Series, extract
+from impplan_cli.io.writers import Compression, LogWriter, McapProfile
+from tests.logbuilder import ALL_FORMATS, FORMAT_IDS, trajectory, write_walk_log
+
+T0 = 1_700_000_000_000_000_000
+STEP = 2_500_000
+FRAMES = ["odom", "", "a", "map_frame_7", "xyz", "world_long_frame_name"]
+
+SPECS = {
+    "measured.pose": SignalSpec("/odom"),
+    "measured.twist": SignalSpec("/odom", frame="body"),
+    "reference.pose": SignalSpec("/ref/pose"),
+    "reference.twist": SignalSpec("/ref/twist", frame="world"),
+    "gains": SignalSpec("/impedance/gains"),
+    "inertia": SignalSpec("/impedance/inertia"),
+}
+
+
+def _small_chunks(log: LogWriter) -> None:
+    """Make the writers cut chunks of a few kB, so logs have many chunks."""
+    if log.format is LogFormat.MCAP:
+        log._writer._Writer__chunk_size = 3000
+    elif log.format is LogFormat.ROS1:
+        log._writer.chunk_threshold = 3000
+
+
+def _cut_chunk(log: LogWriter, i: int) -> None:
+    if log.format is LogFormat.ROS2_MCAP and i % 7 == 6:
+        log._writer.storage.close_chunk()
+
+
+def write_mixed_log(
+    path: Path,
+    fmt: LogFormat,
+    *,
+    mcap_profile: McapProfile = "ros2",
+    compression: Compression | None = None,
+    n: int = 120,
+    seed: int = 1,
+    small_chunks: bool = True,
+) -> Path:
+    """Odometry, PoseStamped, TwistStamped, two Float64MultiArray and a String topic, interleaved.
+
+    frame_id lengths change from message to message (CDR alignment), a few header
+    stamps are zero (log time is used), a few log times repeat on a topic (ties),
+    and the gains' layout has dimension labels of changing lengths.
+    """
+    rng = np.random.default_rng(seed)
+    with LogWriter(path, fmt, mcap_profile=mcap_profile, compression=compression) as log:
+        if small_chunks:
+            _small_chunks(log)
+        odom = log.add_topic("/odom", "nav_msgs/msg/Odometry")
+        text = log.add_topic("/diagnostics_text", "std_msgs/msg/String")
+        pose = log.add_topic("/ref/pose", "geometry_msgs/msg/PoseStamped")
+        twist = log.add_topic("/ref/twist", "geometry_msgs/msg/TwistStamped")
+        gains = log.add_topic("/impedance/gains", "std_msgs/msg/Float64MultiArray")
+        inertia = log.add_topic("/impedance/inertia", "std_msgs/msg/Float64MultiArray")
+        dim_type = "std_msgs/msg/MultiArrayDimension"
+        for i in range(n):
+            t = T0 + STEP * i - (STEP if i % 17 == 5 else 0)  # a repeated log time now and then
+            stamp = 0 if i % 23 == 11 else t + 1000
+            frame = FRAMES[i % len(FRAMES)]
+            child = FRAMES[(i * 5 + 1) % len(FRAMES)]
+            p, q, v, w = (
+                rng.normal(size=3),
+                rng.normal(size=4),
+                rng.normal(size=3),
+                rng.normal(size=3),
+            )
+            log.write(odom, t, log.odometry(stamp, frame, child, p, q, v, w))
+            log.write(pose, t, log.pose_stamped(stamp, FRAMES[(i + 2) % 6], p + 1, q))
+            if i % 9 == 4:
+                log.write(text, t, log.string(f"event {'x' * (i % 5)}"))
+            log.write(twist, t + 7, log.twist_stamped(stamp, FRAMES[(i + 3) % 6], v, w))
+            if i % 10 == 0:
+                msg = log.float64_array(rng.normal(size=12))
+                labels = [log.msg(dim_type, label="k" * (i % 4), size=6, stride=12)] * (i % 3)
+                msg.layout.dim = labels
+                log.write(gains, t, msg)
+                log.write(inertia, t, log.float64_array(rng.uniform(1, 20, size=6)))
+            _cut_chunk(log, i)
+    return path
+
+
+def _reference(
+    monkeypatch: pytest.MonkeyPatch, log: Any, specs: Mapping[str, SignalSpec], time: TimeSource
+) -> dict[str, Series]:
+    with monkeypatch.context() as m:
+        m.setattr(fastpath, "extract_fast", lambda *a, **k: {})
+        return extract(log, specs, time=time)
+
+
+def assert_identical(a: Series, b: Series) -> None:
+    """Same type, and every array field equal bit for bit with the same dtype."""
+    assert type(a) is type(b)
+    for f in fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype, f.name
+            assert x.shape == y.shape, f.name
+            assert np.array_equal(x, y), f.name
+            assert x.tobytes() == np.ascontiguousarray(y).tobytes(), f.name
+        else:
+            assert x == y, f.name
+
+
+def _logs(
+    tmp_path: Path, fmt: LogFormat, profile: McapProfile, comp: Compression | None, **kwargs: Any
+) -> Path:
+    name = "log.bag" if fmt is LogFormat.ROS1 else ("log.mcap" if fmt is LogFormat.MCAP else "bag")
+    return write_mixed_log(tmp_path / name, fmt, mcap_profile=profile, compression=comp, **kwargs)
+
+
+@pytest.mark.parametrize(("fmt", "profile", "comp"), ALL_FORMATS, ids=FORMAT_IDS)
+@pytest.mark.parametrize("time", ["header", "log"])
+def test_mixed_log_is_bit_identical(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    fmt: LogFormat,
+    profile: McapProfile,
+    comp: Compression | None,
+    time: TimeSource,
+) -> None:
+    path = _logs(tmp_path, fmt, profile, comp)
+    with open_log(path) as log:
+        fast = fastpath.extract_fast(log, SPECS, time=time)
+        want = _reference(monkeypatch, log, SPECS, time)
+        got = extract(log, SPECS, time=time)
+    if profile == "json":
+        assert fast == {}  # JSON channels are the library's
+    else:
+        assert set(fast) == set(SPECS)
+    assert set(got) == set(want)
+    for key in SPECS:
+        assert_identical(got[key], want[key])
+        if key in fast:
+            assert_identical(fast[key], want[key])
+
+
+@pytest.mark.parametrize(("fmt", "profile", "comp"), ALL_FORMATS, ids=FORMAT_IDS)
+def test_walk_log_poses_and_twists(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    fmt: LogFormat,
+    profile: McapProfile,
+    comp: Compression | None,
+) -> None:
+    name = "w.bag" if fmt is LogFormat.ROS1 else ("w.mcap" if fmt is LogFormat.MCAP else "wbag")
+    path = write_walk_log(
+        tmp_path / name,
+        trajectory(300),
+        fmt,
+        mcap_profile=profile,
+        compression=comp,
+        measured="pose",
+    )
+    specs = {
+        "measured.pose": SignalSpec("/state/pose"),
+        "measured.twist": SignalSpec("/state/twist"),
+        "reference.pose": SignalSpec("/base_ref/pose"),
+        "reference.twist": SignalSpec("/base_ref/twist"),
+    }
+    with open_log(path) as log:
+        fast = fastpath.extract_fast(log, specs, time="header")
+        want = _reference(monkeypatch, log, specs, "header")
+    assert set(fast) == (set() if profile == "json" else set(specs))
+    for key, series in fast.items():
+        assert_identical(series, want[key])
+
+
+def test_multi_chunk_logs_have_many_chunks(tmp_path: Path) -> None:
+    path = write_mixed_log(tmp_path / "m.mcap", LogFormat.MCAP, compression="zstd")
+    with open_log(path) as log:
+        assert len(log._reader.get_summary().chunk_indexes) > 20
+    bag = write_mixed_log(tmp_path / "m.bag", LogFormat.ROS1, compression="bz2")
+    with open_log(bag) as log:
+        assert len(log._reader.readers[0].chunk_infos) > 20
+
+
+def test_unrelated_and_unknown_topics_are_left_alone(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = _logs(tmp_path, LogFormat.MCAP, "ros2", "lz4")
+    specs = {
+        "measured.pose": SignalSpec("/odom"),
+        "events": SignalSpec("/diagnostics_text"),
+        "reference.pose": SignalSpec("/ref/pose", field="pose"),
+    }
+    with open_log(path) as log:
+        fast = fastpath.extract_fast(log, specs, time="header")
+        assert set(fast) == {"measured.pose"}
+        got = extract(log, specs, time="header")
+        want = _reference(monkeypatch, log, specs, "header")
+    for key in specs:
+        assert_identical(got[key], want[key])
+
+
+def _corrupt_values(path: Path, fmt: LogFormat, kind: str) -> Path:
+    """A log whose reference pose has a NaN or whose stamps go backwards."""
+    rng = np.random.default_rng(3)
+    with LogWriter(path, fmt) as log:
+        pose = log.add_topic("/ref/pose", "geometry_msgs/msg/PoseStamped")
+        for i in range(50):
+            t = T0 + STEP * i
+            stamp = t - 10 * STEP if (kind == "backwards" and i == 30) else t
+            p = rng.normal(size=3)
+            if kind == "nan" and i == 20:
+                p[1] = np.nan
+            if kind == "inf" and i == 20:
+                p[2] = -np.inf
+            log.write(pose, t, log.pose_stamped(stamp, "odom", p, rng.normal(size=4)))
+    return path
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.MCAP, LogFormat.ROS1, LogFormat.ROS2_SQLITE3])
+@pytest.mark.parametrize("kind", ["nan", "inf", "backwards"])
+def test_bad_values_raise_the_library_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fmt: LogFormat, kind: str
+) -> None:
+    name = {LogFormat.MCAP: "b.mcap", LogFormat.ROS1: "b.bag"}.get(fmt, "bag")
+    path = _corrupt_values(tmp_path / name, fmt, kind)
+    specs = {"reference.pose": SignalSpec("/ref/pose")}
+    with open_log(path) as log:
+        assert fastpath.extract_fast(log, specs, time="header") == {}
+        with pytest.raises(SignalError) as fast_err:
+            extract(log, specs, time="header")
+        with monkeypatch.context() as m:
+            m.setattr(fastpath, "extract_fast", lambda *a, **k: {})
+            with pytest.raises(SignalError) as lib_err:
+                extract(log, specs, time="header")
+    assert str(fast_err.value) == str(lib_err.value)
+    assert ("backwards" if kind == "backwards" else "NaN or inf") in str(fast_err.value)
+    # with log times, backwards header stamps do not matter
+    if kind == "backwards":
+        with open_log(path) as log:
+            assert set(fastpath.extract_fast(log, specs, time="log")) == {"reference.pose"}
+
+
+def test_changing_vector_length_is_left_to_the_library(tmp_path: Path) -> None:
+    with LogWriter(tmp_path / "v.mcap", LogFormat.MCAP) as log:
+        gains = log.add_topic("/impedance/gains", "std_msgs/msg/Float64MultiArray")
+        for i in range(10):
+            log.write(gains, T0 + i, log.float64_array(np.ones(12 if i < 5 else 6)))
+    specs = {"gains": SignalSpec("/impedance/gains")}
+    with open_log(tmp_path / "v.mcap") as log:
+        assert fastpath.extract_fast(log, specs, time="header") == {}
+        with pytest.raises(SignalError, match="change length"):
+            extract(log, specs)
+
+
+def test_custom_definition_under_a_standard_name_is_left_to_the_library(tmp_path: Path) -> None:
+    """A bag whose PoseStamped is not the standard layout: the fast path must not guess."""
+    from mcap.writer import Writer
+
+    path = tmp_path / "custom.mcap"
+    text = "std_msgs/Header header\nfloat64 x\n"
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2", library="test")
+        sid = w.register_schema("geometry_msgs/msg/PoseStamped", "ros2msg", text.encode())
+        cid = w.register_channel("/ref/pose", "cdr", sid)
+        for i in range(5):
+            # CDR: encapsulation, stamp, frame_id "m" (length 2 with NUL), pad to 8, x
+            data = struct.pack("<4siIi2s6xd", b"\x00\x01\x00\x00", 1, i, 2, b"m\x00", float(i))
+            w.add_message(cid, log_time=T0 + i, data=data, publish_time=T0 + i)
+        w.finish()
+    with open_log(path) as log:
+        assert fastpath.layout_for(log, "/ref/pose") is None
+        assert fastpath.extract_fast(log, {"reference.pose": SignalSpec("/ref/pose")}) == {}
+
+
+def _flip_byte(path: Path, at: int) -> None:
+    data = bytearray(path.read_bytes())
+    data[at] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+def test_sqlite_bag_is_not_modified(tmp_path: Path) -> None:
+    bag = _logs(tmp_path, LogFormat.ROS2_SQLITE3, "ros2", None)
+    before = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in bag.iterdir()}
+    with open_log(bag) as log:
+        assert set(fastpath.extract_fast(log, SPECS, time="header")) == set(SPECS)
+    after = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in bag.iterdir()}
+    assert after == before
+
+
+def _iter_topic_parts(path: Path) -> Iterator[int]:
+    with open_log(path) as log:
+        for batch in fastpath.batches(log, ["/odom"]):
+            yield len(batch.buf)
+
+
+def test_batches_stream_in_bounded_pieces(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from impplan_cli.io import fast_batch
+
+    monkeypatch.setattr(fast_batch, "BATCH_BYTES", 10_000)
+    monkeypatch.setattr(
+        fast_batch.BatchBuilder.__init__, "__kwdefaults__", {"target": 10_000, "major": 0}
+    )
+    path = _logs(tmp_path, LogFormat.ROS1, "ros1", "lz4", n=400)
+    sizes = list(_iter_topic_parts(path))
+    assert len(sizes) > 10
+    assert max(sizes) < 20_000
+
+
+@pytest.mark.parametrize(("fmt", "profile", "comp"), ALL_FORMATS, ids=FORMAT_IDS)
+def test_single_message_and_header_time_choice(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    fmt: LogFormat,
+    profile: McapProfile,
+    comp: Compression | None,
+) -> None:
+    path = _logs(tmp_path, fmt, profile, comp, n=1, small_chunks=False)
+    with open_log(path) as log:
+        for time in ("header", "log"):
+            want = _reference(monkeypatch, log, SPECS, time)  # type: ignore[arg-type]
+            for key, series in fastpath.extract_fast(log, SPECS, time=time).items():  # type: ignore[arg-type]
+                assert_identical(series, want[key])
