@@ -1,0 +1,142 @@
+"""Replay logged errors under other gains: disturbance reconstruction, simulation, checks.
+
+Per axis the closed loop is ``m x'' + c x' + k x = u`` with ``u = -F_ext`` and ``c`` the
+total damping (controller gain plus intrinsic damping). From a log's error state
+``s = (x, xdot)`` and the gains that were active, the input is recovered by inverting the
+exact zero-order-hold step of :mod:`impplan_cli.core.dynamics`:
+
+    u[n] = argmin_u || s[n+1] - Phi[n] s[n] - Gamma[n] u ||,
+
+which needs no numerical derivative of the noisy position (``xdot`` comes from the log's
+velocity signals). A Savitzky–Golay alternative estimates ``x'`` and ``x''`` from ``x``
+alone (:func:`reconstruct_savgol`). The recovered ``u`` then drives the same model under a
+new schedule (:func:`replay`). A force that depends on the motion itself (a contact) is
+not captured by a replay of ``u``; see docs/replay.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from impplan_cli.core.dynamics import discretize, simulate
+
+FloatArray = NDArray[np.float64]
+
+
+def reconstruct_zoh(
+    x: ArrayLike, xdot: ArrayLike, m: ArrayLike, c: ArrayLike, k: ArrayLike, ts: float
+) -> FloatArray:
+    """Input ``u = -F_ext`` (N, N m) held over each step that explains the logged error states.
+
+    Args:
+        x, xdot: (N, ...) logged error and error rate, m (rad) and m/s (rad/s).
+        m, c, k: Per-step inertia, total damping and stiffness in force during the log,
+            broadcastable to (N, ...); only the first N-1 steps are used.
+        ts: Sampling time, s.
+
+    Returns:
+        (N-1, ...) inputs; exact (to rounding) when the log follows the sampled model.
+    """
+    x_ = np.asarray(x, np.float64)
+    v_ = np.asarray(xdot, np.float64)
+    shape = x_.shape
+    m_, c_, k_ = (np.broadcast_to(np.asarray(a, np.float64), shape)[:-1] for a in (m, c, k))
+    phi, gamma = discretize(m_, c_, k_, ts)
+    r0 = x_[1:] - (phi[..., 0, 0] * x_[:-1] + phi[..., 0, 1] * v_[:-1])
+    r1 = v_[1:] - (phi[..., 1, 0] * x_[:-1] + phi[..., 1, 1] * v_[:-1])
+    # Weight the position row so that both rows count alike (gamma[0] ~ ts/2 gamma[1]).
+    w = 2.0 / ts
+    g0, g1 = gamma[..., 0] * w, gamma[..., 1]
+    return np.asarray((g0 * r0 * w + g1 * r1) / (g0 * g0 + g1 * g1), np.float64)
+
+
+def reconstruct_savgol(
+    x: ArrayLike,
+    m: ArrayLike,
+    c: ArrayLike,
+    k: ArrayLike,
+    ts: float,
+    *,
+    window: int = 11,
+    polyorder: int = 3,
+) -> FloatArray:
+    """Input ``u = m x'' + c x' + k x`` from ``x`` alone, derivatives by Savitzky–Golay.
+
+    ``window`` samples (odd) and ``polyorder`` set the filter (at 400 Hz the default
+    window spans 27.5 ms). Returns (N, ...) inputs at the samples.
+    """
+    from scipy.signal import savgol_filter
+
+    x_ = np.asarray(x, np.float64)
+    xd = savgol_filter(x_, window, polyorder, deriv=1, delta=ts, axis=0)
+    xdd = savgol_filter(x_, window, polyorder, deriv=2, delta=ts, axis=0)
+    m_, c_, k_ = (np.broadcast_to(np.asarray(a, np.float64), x_.shape) for a in (m, c, k))
+    return np.asarray(m_ * xdd + c_ * xd + k_ * x_, np.float64)
+
+
+def replay(
+    u: ArrayLike, m: ArrayLike, c: ArrayLike, k: ArrayLike, s0: ArrayLike, ts: float
+) -> tuple[FloatArray, FloatArray]:
+    """Error ``(x, xdot)`` (N, ...) of the model under gains ``c``, ``k`` driven by ``u``.
+
+    Args:
+        u: (N-1, ...) inputs held over each step, e.g. from :func:`reconstruct_zoh`.
+        m, c, k: Per-step inertia, total damping and stiffness, broadcastable to (N-1, ...).
+        s0: (..., 2) initial ``(x, xdot)``.
+        ts: Sampling time, s.
+    """
+    u_ = np.asarray(u, np.float64)
+    m_, c_, k_ = (np.broadcast_to(np.asarray(a, np.float64), u_.shape) for a in (m, c, k))
+    states = simulate(m_, c_, k_, u_, s0, ts)
+    return states[..., 0], states[..., 1]
+
+
+def fit_percent(reference: ArrayLike, estimate: ArrayLike) -> FloatArray:
+    """Per column ``100 (1 - ||y - ŷ|| / ||y - mean(y)||)``, %; 100 is a perfect fit."""
+    y = np.asarray(reference, np.float64)
+    e = np.asarray(estimate, np.float64)
+    num = np.linalg.norm(y - e, axis=0)
+    den = np.linalg.norm(y - y.mean(axis=0), axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fit = 100.0 * (1.0 - num / den)
+    return np.asarray(np.where(den > 0, fit, np.where(num == 0, 100.0, -np.inf)), np.float64)
+
+
+@dataclass(frozen=True)
+class BoundCheck:
+    """|x| <= b per axis: worst margin ``min(b - |x|)``, where, and the number of violations."""
+
+    max_abs_error: FloatArray
+    bound_min: FloatArray
+    worst_margin: FloatArray
+    t_worst: FloatArray
+    violations: NDArray[np.int64]
+
+
+def check_bounds(t: ArrayLike, x: ArrayLike, b: ArrayLike) -> BoundCheck:
+    """Compare the error ``x`` (N, 6) with the bounds ``b`` (N, 6 or 6,) sample by sample."""
+    t_ = np.asarray(t, np.float64)
+    ax = np.abs(np.asarray(x, np.float64))
+    b_ = np.broadcast_to(np.asarray(b, np.float64), ax.shape)
+    margin = b_ - ax
+    worst = np.argmin(margin, axis=0)
+    cols = np.arange(ax.shape[1])
+    return BoundCheck(
+        max_abs_error=ax.max(axis=0),
+        bound_min=b_.min(axis=0),
+        worst_margin=margin[worst, cols],
+        t_worst=t_[worst],
+        violations=(margin < 0).sum(axis=0).astype(np.int64),
+    )
+
+
+def impedance_force(x: ArrayLike, xdot: ArrayLike, d: ArrayLike, k: ArrayLike) -> FloatArray:
+    """The controller's force ``k x + d x'`` (N or N m) that the robot exerts against the error."""
+    return np.asarray(
+        np.asarray(k, np.float64) * np.asarray(x, np.float64)
+        + np.asarray(d, np.float64) * np.asarray(xdot, np.float64),
+        np.float64,
+    )

@@ -1,0 +1,94 @@
+"""Disturbance reconstruction and replay against the exact sampled model and closed forms."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from impplan_cli.core.dynamics import simulate
+from impplan_cli.core.replay import (
+    check_bounds,
+    fit_percent,
+    impedance_force,
+    reconstruct_savgol,
+    reconstruct_zoh,
+    replay,
+)
+
+TS = 0.0025
+
+
+def _force(n: int, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    u = np.zeros((n, 6))
+    u[n // 4 :, 0] = 170.0  # a step force
+    u[:, 1] = 40.0 * np.sin(np.arange(n) * TS * 2 * np.pi * 1.5)
+    u[rng.choice(n, 10, replace=False), 2] = rng.normal(scale=800.0, size=10)  # pushes
+    u[:, 3:] = rng.normal(scale=2.0, size=(n, 3))
+    return u
+
+
+def test_zoh_inverse_recovers_the_input_exactly() -> None:
+    n = 2000
+    m = np.array([30.0, 30.0, 30.0, 1.2, 2.5, 2.8])
+    c = np.array([90.0, 90.0, 90.0, 10.0, 10.0, 10.0])
+    k = np.array([500.0, 500.0, 500.0, 200.0, 200.0, 200.0])
+    u = _force(n)
+    s = simulate(m, c, k, u, np.zeros((6, 2)), TS)
+    u_hat = reconstruct_zoh(s[..., 0], s[..., 1], m, c, k, TS)
+    np.testing.assert_allclose(u_hat, u, rtol=1e-9, atol=1e-7)
+
+
+def test_replay_under_new_gains_equals_direct_simulation() -> None:
+    n = 1500
+    m = np.full(6, 30.0)
+    low_c, low_k = np.full(6, 90.0), np.full(6, 500.0)
+    high_c, high_k = np.full(6, 200.0), np.full(6, 1500.0)
+    u = _force(n, seed=1)
+    s_low = simulate(m, low_c, low_k, u, np.zeros((6, 2)), TS)
+    s_high = simulate(m, high_c, high_k, u, np.zeros((6, 2)), TS)
+    u_hat = reconstruct_zoh(s_low[..., 0], s_low[..., 1], m, low_c, low_k, TS)
+    x, xdot = replay(u_hat, m, high_c, high_k, s_low[0], TS)
+    np.testing.assert_allclose(x, s_high[..., 0], atol=1e-10)
+    np.testing.assert_allclose(xdot, s_high[..., 1], atol=1e-9)
+    assert np.all(fit_percent(s_high[..., 0], x) > 99.9999)
+
+
+def test_savgol_reconstruction_of_a_smooth_force() -> None:
+    t = np.arange(4000) * TS
+    m, c, k = 30.0, 90.0, 500.0
+    x = 0.01 * np.sin(2 * np.pi * 0.8 * t)
+    xd = 0.01 * 2 * np.pi * 0.8 * np.cos(2 * np.pi * 0.8 * t)
+    xdd = -((2 * np.pi * 0.8) ** 2) * x
+    u = reconstruct_savgol(x[:, None], m, c, k, TS)[:, 0]
+    exact = m * xdd + c * xd + k * x
+    # Polynomial order 3 over 11 samples: the smoothing error is ~1e-4 of the amplitude here.
+    np.testing.assert_allclose(u[10:-10], exact[10:-10], atol=1e-3 * np.abs(exact).max())
+
+
+def test_critically_damped_free_response_peak() -> None:
+    # Paper eq. (6): with F = 0 the replayed error is the closed form, and its peak is eq. (12).
+    m, d, x0, v0 = 30.0, 167.23, 0.0218, 0.1729
+    k = d * d / (4 * m)
+    n = 4000
+    x, _ = replay(np.zeros((n - 1, 1)), m, d, k, np.array([[x0, v0]]), TS)
+    t = np.arange(n) * TS
+    closed = (x0 + (v0 + x0 * d / (2 * m)) * t) * np.exp(-d * t / (2 * m))
+    np.testing.assert_allclose(x[:, 0], closed, atol=1e-12)
+    peak = (2 * m * v0 + d * x0) / d * np.exp(-2 * m * v0 / (2 * m * v0 + d * x0))
+    assert x.max() <= peak + 1e-12
+    assert x.max() == pytest.approx(peak, rel=1e-5)
+
+
+def test_bound_check_and_forces() -> None:
+    t = np.arange(5) * 0.1
+    x = np.zeros((5, 6))
+    x[:, 0] = [0.0, 0.03, 0.05, 0.02, -0.045]
+    b = np.full(6, 0.04)
+    check = check_bounds(t, x, b)
+    assert check.violations[0] == 2
+    assert check.worst_margin[0] == pytest.approx(-0.01)
+    assert check.t_worst[0] == pytest.approx(0.2)
+    assert check.violations[1:].sum() == 0
+    f = impedance_force(x, np.ones((5, 6)), 90.0, 500.0)
+    assert f[2, 0] == pytest.approx(500 * 0.05 + 90)
