@@ -1,0 +1,261 @@
+"""The free response of ``m x'' + d x' + k x = 0`` in closed form, with its sensitivities.
+
+For any damping ratio (under-, critically and over-damped) the response from
+``x(0) = x0``, ``x'(0) = v0`` is linear in the initial conditions::
+
+    x(t) = x0 h0(t) + v0 h1(t),
+    h1(t) = e^{-σt} S(t),  h0(t) = e^{-σt} (C(t) + σ S(t)),
+
+with ``σ = d / (2m)``, ``s = k/m - σ²`` and ``C = cos(√s t)``, ``S = sin(√s t)/√s``
+(``cosh``/``sinh`` of ``√-s t`` when ``s < 0``; ``C = 1``, ``S = t`` at ``s = 0``). The
+derivatives of ``h0`` and ``h1`` with respect to ``m`` and ``d`` are closed forms too
+(:func:`basis_derivatives`), which the output-error fit uses as its Jacobian.
+
+Also here: cumulative integration on (possibly non-uniform) sample times by piecewise
+cubics, fourth-order accurate, as an explicit linear operator with its adjoint
+(:class:`Integrator`), for the integrated form of the ODE.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import sparse
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+_SERIES = 1e-2
+"""Below this |s| t², the s-derivative of S is taken from its power series."""
+
+
+def _ec_es(sigma: float, s: FloatArray, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``e^{-σt}``, ``e^{-σt} C`` and ``e^{-σt} S`` without overflow, for every sample."""
+    e = np.exp(-sigma * t)
+    w = np.sqrt(np.abs(s))
+    wt = w * t
+    under = s > 0
+    if under.all():
+        return e, e * np.cos(wt), e * t * np.sinc(wt / np.pi)
+    ec = np.empty_like(t)
+    es = np.empty_like(t)
+    u = under
+    ec[u] = e[u] * np.cos(wt[u])
+    es[u] = e[u] * t[u] * np.sinc(wt[u] / np.pi)
+    o = ~under
+    wo, to, eo, wto = w[o], t[o], e[o], wt[o]
+    # Over-damped: combine exponentials so that neither factor overflows (w < σ when k > 0).
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        a = np.exp((wo - sigma) * to)
+        b = np.exp(-(wo + sigma) * to)
+        small = wto < 1e-4
+        ec[o] = 0.5 * (a + b)
+        es[o] = np.where(
+            small, eo * to * (1.0 + wto * wto / 6.0), (a - b) / np.where(small, 1.0, 2 * wo)
+        )
+    return e, ec, es
+
+
+def basis(
+    m: float, d: float, k: FloatArray | float, t: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The responses ``h0`` to a unit initial position and ``h1`` to a unit initial velocity.
+
+    Args:
+        m: Mass, kg (kg m² on rotational axes); positive.
+        d: Damping, N s/m (N m s/rad).
+        k: Stiffness per sample (or one value), N/m (N m/rad).
+        t: Times since the start of the free response, s.
+
+    Returns:
+        ``(h0, h1)``, each shaped like ``t``: h0 in m per m, h1 in m per (m/s).
+    """
+    t = np.asarray(t, dtype=float)
+    sigma = d / (2.0 * m)
+    s = np.broadcast_to(np.asarray(k, dtype=float) / m - sigma * sigma, t.shape)
+    _, ec, es = _ec_es(sigma, s, t)
+    return ec + sigma * es, es
+
+
+def response(
+    m: float, d: float, k: float, t: FloatArray, *, x0: float, v0: float = 0.0
+) -> FloatArray:
+    """Closed-form free response ``x(t)`` of ``m x'' + d x' + k x = 0``.
+
+    Args:
+        m: Mass, kg.
+        d: Damping, N s/m.
+        k: Stiffness, N/m.
+        t: Times since release, s.
+        x0: Initial position, m.
+        v0: Initial velocity, m/s.
+    """
+    h0, h1 = basis(m, d, k, t)
+    return np.asarray(x0 * h0 + v0 * h1)
+
+
+def basis_derivatives(
+    m: float, d: float, k: FloatArray, t: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``h0, h1`` and their partial derivatives with respect to ``m`` and ``d``.
+
+    Returns:
+        ``(h0, h1, dh0_dm, dh1_dm, dh0_dd, dh1_dd)``, each shaped like ``t``.
+    """
+    sigma = d / (2.0 * m)
+    k = np.broadcast_to(np.asarray(k, dtype=float), t.shape)
+    s = k / m - sigma * sigma
+    e, ec, es = _ec_es(sigma, s, t)
+    h1 = es
+    h0 = ec + sigma * es
+    # e^{-σt} ∂S/∂s = e^{-σt} (t C - S) / (2 s), from its series where that cancels.
+    small = np.abs(s) * t * t < _SERIES
+    t3 = t**3
+    series = e * (-t3 / 6.0 + s * t3 * t * t / 60.0 - s * s * t3 * t**4 / 1680.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        exact = (t * ec - es) / (2.0 * np.where(small, 1.0, s))
+    eq = np.where(small, series, exact)
+    dh1_dsig = -t * es
+    dh1_ds = eq
+    dh0_dsig = -t * h0 + es
+    dh0_ds = -0.5 * t * es + sigma * eq
+    dsig_dm, dsig_dd = -sigma / m, 1.0 / (2.0 * m)
+    ds_dm = (2.0 * sigma * sigma - k / m) / m
+    ds_dd = -sigma / m
+    return (
+        h0,
+        h1,
+        dh0_dsig * dsig_dm + dh0_ds * ds_dm,
+        dh1_dsig * dsig_dm + dh1_ds * ds_dm,
+        dh0_dsig * dsig_dd + dh0_ds * ds_dd,
+        dh1_dsig * dsig_dd + dh1_ds * ds_dd,
+    )
+
+
+def natural_frequency(m: float, k: float) -> float:
+    """``omega_n = sqrt(k / m)``, rad/s."""
+    return float(np.sqrt(k / m))
+
+
+def damping_ratio(m: float, d: float, k: float) -> float:
+    """``zeta = d / (2 sqrt(k m))``."""
+    return float(d / (2.0 * np.sqrt(k * m)))
+
+
+@dataclass(frozen=True, eq=False)
+class Segments:
+    """Several trials' samples laid end to end.
+
+    Attributes:
+        starts: (J,) index of each trial's first sample in the concatenation.
+        counts: (J,) samples per trial.
+        ids: (N,) the trial each sample belongs to.
+    """
+
+    starts: IntArray
+    counts: IntArray
+    ids: IntArray
+
+    @classmethod
+    def from_counts(cls, counts: list[int] | IntArray) -> Segments:
+        """Segments of the given lengths, in order."""
+        c = np.asarray(counts, dtype=np.intp)
+        starts = np.concatenate([[0], np.cumsum(c)[:-1]]).astype(np.intp)
+        ids = np.repeat(np.arange(len(c), dtype=np.intp), c)
+        return cls(starts, c, ids)
+
+    @property
+    def n(self) -> int:
+        """Number of trials."""
+        return len(self.counts)
+
+    def sums(self, values: FloatArray) -> FloatArray:
+        """Per-trial sums of ``values`` ((N,) or (N, P)) -> (J,) or (J, P)."""
+        return np.asarray(np.add.reduceat(values, self.starts, axis=0))
+
+
+class Integrator:
+    """Cumulative integrals from each trial's first sample, as a linear operator ``L``.
+
+    The integral over each sample interval is that of the cubic through four samples
+    around it (the interval's two, one before and one after; shifted inwards at a
+    trial's ends), so the cumulative integral is exact for cubics and fourth-order
+    accurate in the sample period on smooth signals, on any sample times.
+
+    Args:
+        t: (N,) concatenated sample times, each trial starting anywhere.
+        segments: Where each trial starts; every trial needs at least 4 samples.
+    """
+
+    def __init__(self, t: FloatArray, segments: Segments) -> None:
+        if np.any(segments.counts < 4):
+            raise ValueError("every trial needs at least 4 samples to integrate")
+        self.segments = segments
+        n = len(t)
+        first = np.zeros(n, dtype=bool)
+        first[segments.starts] = True
+        # Row i holds the integral over [t_{i-1}, t_i]; rows of first samples stay empty.
+        rows = np.flatnonzero(~first)
+        seg_start = segments.starts[segments.ids[rows]]
+        seg_end = seg_start + segments.counts[segments.ids[rows]]
+        lo = np.clip(rows - 2, seg_start, seg_end - 4)
+        nodes = lo[:, None] + np.arange(4)
+        h = t[rows] - t[rows - 1]
+        if np.ptp(h) <= 1e-9 * h[0]:
+            # Uniform sampling: three stencils (trial start, inside, trial end) scaled by h.
+            unit = _lagrange_integrals(
+                np.arange(4.0)[None, :] + np.array([[-2.0], [-1.0], [0.0]]), np.ones(3)
+            )
+            weights = unit[lo - rows + 3] * h[:, None]
+        else:
+            origin = t[rows - 1]
+            weights = _lagrange_integrals(t[nodes] - origin[:, None], h)
+        indptr = np.zeros(n + 1, dtype=np.intp)
+        indptr[1:] = np.cumsum(np.where(first, 0, 4))
+        self._b = sparse.csr_matrix((weights.ravel(), nodes.ravel(), indptr), shape=(n, n))
+
+    def __call__(self, f: FloatArray) -> FloatArray:
+        """``L f``: the cumulative integral of ``f`` ((N,) or (N, P)) from each trial's start."""
+        return self._segment_cumsum(np.asarray(self._b @ np.asarray(f, dtype=float)))
+
+    def adjoint(self, v: FloatArray) -> FloatArray:
+        """``Lᵀ v``, for propagating noise through the integrals."""
+        return np.asarray(self._b.T @ self._segment_revcumsum(np.asarray(v, dtype=float)))
+
+    def _segment_cumsum(self, v: FloatArray) -> FloatArray:
+        c = np.cumsum(v, axis=0)
+        base = c[self.segments.starts] - v[self.segments.starts]
+        return np.asarray(c - base[self.segments.ids])
+
+    def _segment_revcumsum(self, v: FloatArray) -> FloatArray:
+        c = np.cumsum(v, axis=0)
+        total = c[self.segments.starts + self.segments.counts - 1]
+        return np.asarray(total[self.segments.ids] - c + v)
+
+
+def _lagrange_integrals(nodes: FloatArray, b: FloatArray) -> FloatArray:
+    """Integrals over [0, b] of the cubic Lagrange basis polynomials on four nodes, row by row.
+
+    Args:
+        nodes: (R, 4) interpolation nodes per row (distinct), relative to the lower limit 0.
+        b: (R,) upper limits.
+
+    Returns:
+        (R, 4) weights: ``∫_0^b p = Σ_j w_j p(nodes_j)`` for every cubic p.
+    """
+    b2 = b * b
+    b3 = b2 * b
+    q1, q2, q3, q4 = b, b2 / 2.0, b3 / 3.0, b3 * b / 4.0  # ∫_0^b s^p ds, p = 0..3
+    cols = [nodes[:, j] for j in range(4)]
+    weights = np.empty_like(nodes)
+    for j in range(4):
+        r1, r2, r3 = (cols[m] for m in range(4) if m != j)
+        e1 = r1 + r2 + r3
+        e2 = r1 * r2 + r1 * r3 + r2 * r3
+        e3 = r1 * r2 * r3
+        tj = cols[j]
+        denom = (tj - r1) * (tj - r2) * (tj - r3)
+        weights[:, j] = (q4 - e1 * q3 + e2 * q2 - e3 * q1) / denom
+    return weights

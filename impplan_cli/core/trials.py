@@ -1,0 +1,586 @@
+"""Identification trials in a log's arrays: where they are, where each is released, which to keep.
+
+A trial is one free response of one axis: the damping gain is 0, the base is held at a
+displacement, released, and left to oscillate back. Trials are delimited (a
+:class:`TrialSpan`) by one of:
+
+- ``trial_start`` / ``trial_end`` events (:func:`spans_from_events`);
+- spans of the logged gains in which the axis's damping gain is 0 and its stiffness is
+  constant (:func:`spans_from_gains`); one such span may hold several trials, which are
+  told apart by their hold plateaus (:func:`split_holds`);
+- a user's table (built by the caller).
+
+Inside a span the release is found (:func:`find_release`): the displacement is held (a
+plateau within the noise) and the free response starts where the signal leaves it. Each
+span then becomes a :class:`Trial` or a :class:`Rejection` with its reason
+(:func:`extract_trials`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from impplan_cli.naming import AXES
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+TOO_SHORT = "too short"
+NO_DECAY = "no decay"
+SATURATED = "saturated"
+CLIPPED = "clipped at the start"
+GAP = "gap in the data"
+NO_STIFFNESS = "no stiffness"
+REASONS = (TOO_SHORT, NO_DECAY, SATURATED, CLIPPED, GAP, NO_STIFFNESS)
+"""Why a trial can be rejected."""
+
+
+@dataclass(frozen=True)
+class TrialSpan:
+    """Where a trial is said to be, before its release is found.
+
+    Attributes:
+        axis: Axis name (``x`` ... ``yaw``).
+        k: Stiffness of the trial, N/m (N m/rad); NaN when unknown.
+        start_s: Start, s from the log's first message.
+        end_s: End, s from the log's first message.
+        origin: ``events``, ``gains`` or ``table``.
+        x0: The nominal displacement when known (events, table), m (rad).
+        label: The trial's name or number when known.
+        source: Index of the log the span is in.
+    """
+
+    axis: str
+    k: float
+    start_s: float
+    end_s: float
+    origin: str
+    x0: float | None = None
+    label: str | None = None
+    source: int = 0
+
+
+@dataclass(frozen=True, eq=False)
+class Trial:
+    """An accepted trial: the free response from its release.
+
+    Attributes:
+        span: Where it was found.
+        release_s: Time of the release, s from the log's first message.
+        t: (n,) s from the release (``t[0] == 0``).
+        x: (n,) position error on the axis, m (rad).
+        xdot: (n,) velocity error on the axis from the log, m/s (rad/s), or None.
+        sigma: Noise level estimated from the samples, m (rad).
+    """
+
+    span: TrialSpan
+    release_s: float
+    t: FloatArray
+    x: FloatArray
+    xdot: FloatArray | None
+    sigma: float
+
+    @property
+    def k(self) -> float:
+        """Stiffness, N/m (N m/rad)."""
+        return self.span.k
+
+    @property
+    def axis(self) -> str:
+        """Axis name."""
+        return self.span.axis
+
+    @property
+    def end_s(self) -> float:
+        """Time of the last sample, s from the log's first message."""
+        return self.release_s + float(self.t[-1])
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """A span that did not make a trial.
+
+    Attributes:
+        span: The span.
+        reason: One of :data:`REASONS`.
+        detail: What was seen, with numbers.
+    """
+
+    span: TrialSpan
+    reason: str
+    detail: str
+
+
+@dataclass(frozen=True)
+class TrialCriteria:
+    """Thresholds of the trial checks.
+
+    Attributes:
+        min_duration_s: Shortest free response accepted, s.
+        min_samples: Fewest samples of free response accepted.
+        min_snr: Smallest peak displacement accepted, in noise standard deviations.
+        max_decay_ratio: Largest ratio of the RMS of the last quarter of the response to
+            that of the first quarter; above it the response does not decay.
+        saturation_run: This many equal consecutive samples near the peak mean saturation.
+        gap_factor: A sample interval longer than this many median intervals is a gap.
+        min_hold_s: Shortest hold plateau that separates trials inside one gains span, s.
+    """
+
+    min_duration_s: float = 0.5
+    min_samples: int = 50
+    min_snr: float = 10.0
+    max_decay_ratio: float = 0.9
+    saturation_run: int = 3
+    gap_factor: float = 3.0
+    min_hold_s: float = 0.3
+
+
+@dataclass(frozen=True)
+class Detection:
+    """The outcome of :func:`extract_trials`.
+
+    Attributes:
+        trials: Accepted trials.
+        rejected: Rejected spans, with reasons.
+        unexcited: Gains spans without motion on their axis (not trials; not rejections).
+    """
+
+    trials: tuple[Trial, ...] = ()
+    rejected: tuple[Rejection, ...] = ()
+    unexcited: tuple[TrialSpan, ...] = field(default=())
+
+
+# -- where the trials are ----------------------------------------------------------------
+
+
+def spans_from_events(
+    events: Sequence[tuple[float, Mapping[str, Any] | None]],
+    *,
+    t_end: float,
+    axes: Sequence[str] = AXES,
+    gains: tuple[FloatArray, FloatArray] | None = None,
+    source: int = 0,
+) -> tuple[list[TrialSpan], list[str]]:
+    """Trial spans from ``trial_start`` / ``trial_end`` events.
+
+    A start is paired with the end of the same axis and ``trial`` number (or, without a
+    number, the next end of that axis); without an end the trial runs to the next start or
+    to ``t_end``. The stiffness is the event's ``k``, else the logged gains at the start.
+
+    Args:
+        events: ``(t, data)`` pairs, t in s from the log start, data the parsed JSON.
+        t_end: End of the log, s.
+        axes: Axes to keep.
+        gains: ``(t, values)`` of the logged gains (12 columns: k then d), or None.
+        source: Index of the log.
+
+    Returns:
+        The spans in time order and notes on events that could not be used.
+    """
+    notes: list[str] = []
+    starts: list[tuple[float, Mapping[str, Any]]] = []
+    ends: list[tuple[float, Mapping[str, Any]]] = []
+    for t, data in events:
+        if not data:
+            continue
+        kind = data.get("event")
+        if kind == "trial_start":
+            starts.append((float(t), data))
+        elif kind == "trial_end":
+            ends.append((float(t), data))
+    used = [False] * len(ends)
+    start_times = sorted(t for t, _ in starts)
+    spans: list[TrialSpan] = []
+    for t0, data in starts:
+        axis = str(data.get("axis", ""))
+        if axis not in AXES:
+            notes.append(f"trial_start at t = {t0:.3f} s names no known axis ({axis!r})")
+            continue
+        if axis not in axes:
+            continue
+        number = data.get("trial")
+        t1 = None
+        for j, (te, end) in enumerate(ends):
+            if used[j] or te < t0 or str(end.get("axis", axis)) != axis:
+                continue
+            if number is not None and end.get("trial") is not None and end["trial"] != number:
+                continue
+            used[j] = True
+            t1 = te
+            break
+        if t1 is None:
+            later = [t for t in start_times if t > t0]
+            t1 = later[0] if later else t_end
+            notes.append(f"trial_start at t = {t0:.3f} s has no trial_end; ends at {t1:.3f} s")
+        k = _number(data.get("k"))
+        if k is None and gains is not None:
+            k = _gain_at(gains, t0, AXES.index(axis))
+        spans.append(
+            TrialSpan(
+                axis=axis,
+                k=float("nan") if k is None else k,
+                start_s=t0,
+                end_s=t1,
+                origin="events",
+                x0=_number(data.get("x0")),
+                label=None if number is None else str(number),
+                source=source,
+            )
+        )
+    spans.sort(key=lambda s: (s.start_s, AXES.index(s.axis)))
+    return spans, notes
+
+
+def spans_from_gains(
+    t: FloatArray,
+    values: FloatArray,
+    *,
+    t_end: float,
+    axes: Sequence[str] = AXES,
+    source: int = 0,
+) -> list[TrialSpan]:
+    """Spans in which an axis's logged damping gain is 0 and its stiffness constant.
+
+    Args:
+        t: (M,) times of the gains messages, s from the log start.
+        values: (M, 12) gains: k of the six axes, then d of the six axes.
+        t_end: End of the log, s; the last span ends there.
+        axes: Axes to look at.
+        source: Index of the log.
+    """
+    spans: list[TrialSpan] = []
+    t = np.asarray(t, dtype=float)
+    values = np.asarray(values, dtype=float)
+    for axis in axes:
+        i = AXES.index(axis)
+        k, d = values[:, i], values[:, 6 + i]
+        free = d == 0.0
+        change = np.ones(len(t), dtype=bool)
+        change[1:] = (free[1:] != free[:-1]) | (k[1:] != k[:-1])
+        starts = np.flatnonzero(change)
+        stops = np.append(starts[1:], len(t))
+        for a, b in zip(starts, stops, strict=True):
+            if not free[a] or not np.isfinite(k[a]) or k[a] <= 0:
+                continue
+            end = float(t[b]) if b < len(t) else float(t_end)
+            spans.append(TrialSpan(axis, float(k[a]), float(t[a]), end, "gains", source=source))
+    spans.sort(key=lambda s: (s.start_s, AXES.index(s.axis)))
+    return spans
+
+
+# -- inside a span -----------------------------------------------------------------------
+
+
+def noise_sigma(y: FloatArray) -> float:
+    """Robust noise standard deviation from second differences (insensitive to slow motion)."""
+    if len(y) < 5:
+        return 0.0
+    dd = np.diff(np.asarray(y, dtype=float), 2)
+    mad = float(np.median(np.abs(dd - np.median(dd))))
+    return float(mad / 0.6745 / np.sqrt(6.0))
+
+
+class Release(NamedTuple):
+    """Where a free response starts.
+
+    Attributes:
+        sample: The release sample: the last held sample before the free response.
+        level: The held displacement, m (rad).
+        t_release: Estimated release time, s (on the samples' time axis); NaN when not
+            estimated. Before the first sample when the span starts after the release.
+    """
+
+    sample: int
+    level: float
+    t_release: float
+
+
+def find_release(y: FloatArray, *, sigma: float, t: FloatArray | None = None) -> int:
+    """Index of the release: the last held sample before the free response.
+
+    See :func:`locate_release`.
+    """
+    return locate_release(y, sigma=sigma, t=t).sample
+
+
+def locate_release(y: FloatArray, *, sigma: float, t: FloatArray | None = None) -> Release:
+    """Find the release in one span of one axis.
+
+    The hold is the plateau at the largest displacement. The signal has departed for good
+    once three samples in a row lie beyond the noise band towards equilibrium. The release
+    is then moved back to the start of the departure: right after a release from rest the
+    response leaves its level as ``level - y ≈ |level| (1 - cos ω (t - t_r))`` (lightly
+    damped), so ``arcsin sqrt((level - y) / 2|level|)`` is nearly linear in t with root
+    ``t_r``, fitted on the early departure (up to half the displacement). The release is
+    the first sample at or after ``t_r`` plus two standard errors (a held sample in the
+    free response biases the fit more than a lost free one), never before the plateau nor
+    further back than the response needs to leave the noise band. A ``t_r`` before the
+    first sample means the span starts after the release.
+
+    Args:
+        y: Position error of one axis over the span, m (rad).
+        sigma: Its noise standard deviation.
+        t: Sample times, s (default: sample numbers).
+    """
+    y = np.asarray(y, dtype=float)
+    t = np.arange(len(y), dtype=float) if t is None else np.asarray(t, dtype=float)
+    amp = float(np.max(np.abs(y)))
+    if amp == 0.0:
+        return Release(0, 0.0, float("nan"))
+    band = 4.0 * sigma + 1e-9 * amp
+    peak = int(np.argmax(np.abs(y)))
+    sign = 1.0 if y[peak] > 0 else -1.0
+    near = np.abs(y - y[peak]) <= 2.0 * band
+    lo = peak
+    while lo > 0 and near[lo - 1]:
+        lo -= 1
+    hi = peak
+    while hi + 1 < len(y) and near[hi + 1]:
+        hi += 1
+    level = float(np.median(y[lo : hi + 1]))
+    run = 3
+    if len(y) - peak <= run:
+        return Release(peak, level, float("nan"))
+    below = sign * (y - level) < -band
+    departed = np.convolve(below[peak + 1 :].astype(int), np.ones(run, dtype=int), "valid")
+    hits = np.flatnonzero(departed == run)
+    j = peak + int(hits[0]) if hits.size else peak
+    # The early departure, up to half the displacement.
+    dev = sign * (level - y)
+    stop = j + 1
+    while stop < len(y) and stop - j <= 400 and dev[stop] <= 0.5 * abs(level):
+        stop += 1
+    idx = np.arange(j + 1, stop)
+    use = idx[dev[idx] > 3.0 * sigma]
+    if use.size < 3:
+        return Release(j, level, float("nan"))
+    tu = t[use] - t[use[0]]
+    design = np.column_stack([tu, np.ones_like(tu)])
+    root = np.arcsin(np.sqrt(np.clip(dev[use] / (2.0 * abs(level)), 0.0, 1.0)))
+    (slope, icpt), *_ = np.linalg.lstsq(design, root, rcond=None)
+    if not slope > 0:
+        return Release(j, level, float("nan"))
+    resid = root - design @ np.array([slope, icpt])
+    s2 = float(resid @ resid) / max(use.size - 2, 1)
+    cov = s2 * np.linalg.inv(design.T @ design)
+    g = np.array([icpt / slope**2, -1.0 / slope])
+    t_r = float(t[use[0]] - icpt / slope + 2.0 * np.sqrt(max(g @ cov @ g, 0.0)))
+    step = float(np.median(np.diff(t[max(0, j - 3) : j + 3])))
+    omega = 2.0 * slope
+    tau = float(np.arccos(max(1.0 - band / abs(level), -1.0))) / omega
+    earliest = t[j] - 2.0 * tau - step
+    r = int(np.searchsorted(t, max(t_r, earliest) - 1e-6 * step, side="left"))
+    return Release(int(min(max(r, lo), j)), level, t_r)
+
+
+def split_holds(
+    t: FloatArray, y: FloatArray, *, sigma: float, min_hold_s: float
+) -> list[tuple[int, int]]:
+    """Sub-spans of one long span, one per hold plateau: ``(hold start, end)`` indices.
+
+    A hold is at least ``min_hold_s`` of samples within a narrow band at a displacement
+    well above the noise. Each sub-span runs from its hold's start to just before the
+    displacement towards the next hold begins (or to the span's end).
+    """
+    n = len(y)
+    if n < 4:
+        return [(0, n)]
+    amp = float(np.max(np.abs(y)))
+    dt = float(np.median(np.diff(t)))
+    w = max(3, round(min_hold_s / dt)) if dt > 0 else 3
+    if w >= n:
+        return [(0, n)]
+    # Per window of w samples: mean, slope and curvature (orthogonal polynomials in u).
+    u = np.linspace(-1.0, 1.0, w)
+    p2 = u * u - np.mean(u * u)
+    m0 = np.correlate(y, np.full(w, 1.0 / w), "valid")
+    m1 = np.correlate(y, u / (u @ u), "valid")
+    m2 = np.correlate(y, p2 / (p2 @ p2), "valid")
+    level_min = 20.0 * sigma + 0.01 * amp
+    tol = 0.005 * np.abs(m0)
+    ok = np.zeros(n, dtype=bool)
+    ok[: n - w + 1] = (
+        (np.abs(m0) >= level_min)
+        & (np.abs(m1) <= 4.0 * sigma / np.sqrt(u @ u) + tol)
+        & (np.abs(m2) <= 4.0 * sigma / np.sqrt(p2 @ p2) + tol)
+    )
+    cover = np.convolve(ok.astype(int), np.ones(w, dtype=int), "full")[:n] > 0
+    edges = np.diff(np.concatenate([[0], cover.astype(int), [0]]))
+    holds: list[tuple[int, int]] = []
+    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+        # A plateau broken by a noise spike is one hold.
+        if holds and a - holds[-1][1] < w and np.sign(y[a]) == np.sign(y[holds[-1][0]]):
+            level_prev = float(np.median(y[holds[-1][0] : holds[-1][1]]))
+            if abs(float(np.median(y[a:b])) - level_prev) <= 6.0 * sigma + 0.02 * abs(level_prev):
+                holds[-1] = (holds[-1][0], int(b))
+                continue
+        holds.append((int(a), int(b)))
+    if len(holds) <= 1:
+        return [(0, n)]
+    smooth = np.convolve(y, np.ones(5) / 5, "same")
+    guard = max(1, round(0.05 / dt)) if dt > 0 else 1
+    cuts = [0]
+    for i in range(1, len(holds)):
+        h_end_prev = holds[i - 1][1]
+        j = holds[i][0]
+        level = float(np.median(y[holds[i][0] : holds[i][1]]))
+        sign = 1.0 if level > 0 else -1.0
+        # Walk back over the displacement towards this hold: while the signal is on the
+        # hold's side and was rising towards it.
+        while (
+            j - 1 > h_end_prev
+            and sign * smooth[j - 1] > 0.1 * abs(level)
+            and sign * (smooth[j] - smooth[j - 1]) >= -2.0 * sigma
+        ):
+            j -= 1
+        cuts.append(max(h_end_prev + 1, j - guard))
+    cuts.append(n)
+    return [(cuts[i], cuts[i + 1]) for i in range(len(holds))]
+
+
+# -- from spans to trials ----------------------------------------------------------------
+
+
+def extract_trials(
+    t: FloatArray,
+    x: FloatArray,
+    spans: Sequence[TrialSpan],
+    *,
+    xdot: FloatArray | None = None,
+    valid: BoolArray | None = None,
+    criteria: TrialCriteria | None = None,
+) -> Detection:
+    """Cut each span's free response out of the log's arrays, or say why not.
+
+    Args:
+        t: (N,) s from the log start.
+        x: (N, 6) position errors, m (rad).
+        spans: Where the trials are said to be.
+        xdot: (N, 6) velocity errors or None.
+        valid: (N,) False in gaps; NaN samples count as invalid too.
+        criteria: Thresholds (defaults: :class:`TrialCriteria`).
+    """
+    crit = criteria or TrialCriteria()
+    t = np.asarray(t, dtype=float)
+    ok = np.ones(len(t), dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    trials: list[Trial] = []
+    rejected: list[Rejection] = []
+    unexcited: list[TrialSpan] = []
+    for span in spans:
+        col = AXES.index(span.axis)
+        i0, i1 = np.searchsorted(t, [span.start_s, span.end_s], side="left")
+        pieces: list[tuple[TrialSpan, int, int]] = [(span, int(i0), int(i1))]
+        y_all = x[i0:i1, col]
+        if span.origin == "gains" and i1 - i0 > 4 and np.all(np.isfinite(y_all)):
+            sub = split_holds(t[i0:i1], y_all, sigma=noise_sigma(y_all), min_hold_s=crit.min_hold_s)
+            if len(sub) > 1:
+                pieces = [(_sub_span(span, t, i0 + a, i0 + b), i0 + a, i0 + b) for a, b in sub]
+        for piece, a, b in pieces:
+            outcome = _one_trial(t, x[:, col], xdot, col, ok, piece, a, b, crit)
+            if isinstance(outcome, Trial):
+                trials.append(outcome)
+            elif outcome is None:
+                unexcited.append(piece)
+            else:
+                rejected.append(outcome)
+    return Detection(tuple(trials), tuple(rejected), tuple(unexcited))
+
+
+def _one_trial(
+    t: FloatArray,
+    x: FloatArray,
+    xdot: FloatArray | None,
+    col: int,
+    ok: BoolArray,
+    span: TrialSpan,
+    i0: int,
+    i1: int,
+    crit: TrialCriteria,
+) -> Trial | Rejection | None:
+    def reject(reason: str, detail: str) -> Rejection:
+        return Rejection(span, reason, detail)
+
+    if not np.isfinite(span.k) or span.k <= 0:
+        return reject(NO_STIFFNESS, "no k in the event and no logged gains")
+    if i1 - i0 < 4:
+        return reject(TOO_SHORT, f"{max(i1 - i0, 0)} samples in the span")
+    ts, y = t[i0:i1], x[i0:i1]
+    bad = ~ok[i0:i1] | ~np.isfinite(y)
+    if bad.any():
+        where = float(ts[np.flatnonzero(bad)[0]])
+        return reject(GAP, f"{int(bad.sum())} invalid samples, first at t = {where:.3f} s")
+    dt = np.diff(ts)
+    med = float(np.median(dt))
+    if np.any(dt > crit.gap_factor * med):
+        j = int(np.argmax(dt))
+        return reject(GAP, f"{dt[j]:.3f} s without samples at t = {ts[j]:.3f} s")
+    sigma = noise_sigma(y)
+    amp = float(np.max(np.abs(y)))
+    if amp <= crit.min_snr * sigma or amp == 0.0:
+        if span.origin == "gains":
+            return None
+        return reject(NO_DECAY, f"no motion above the noise (peak {amp:.3g}, noise {sigma:.2g})")
+    rel = locate_release(y, sigma=sigma, t=ts)
+    r = rel.sample
+    free_t, free_y = ts[r:] - ts[r], y[r:]
+    n = len(free_y)
+    duration = float(free_t[-1]) if n else 0.0
+    if n < crit.min_samples or duration < crit.min_duration_s:
+        return reject(TOO_SHORT, f"{duration:.3f} s ({n} samples) after the release")
+    step = float(np.median(dt))
+    if r == 0 and rel.t_release < ts[0] - 2.0 * step:
+        return reject(
+            CLIPPED,
+            f"the release was {ts[0] - rel.t_release:.3f} s before the span's first sample "
+            f"(|x| = {abs(float(y[0])):.4g} there, moving)",
+        )
+    run = _flat_run(free_y)
+    if run >= crit.saturation_run:
+        return reject(SATURATED, f"{run} equal samples at the peak |x| = {amp:.4g}")
+    q = max(n // 4, 1)
+    early = float(np.sqrt(np.mean(free_y[:q] ** 2)))
+    late = float(np.sqrt(np.mean(free_y[-q:] ** 2)))
+    if early == 0.0 or late / early > crit.max_decay_ratio:
+        return reject(
+            NO_DECAY, f"RMS of the last quarter {late:.3g} vs {early:.3g} in the first quarter"
+        )
+    vel = None if xdot is None else np.asarray(xdot[i0 + r : i1, col], dtype=float)
+    return Trial(span, float(ts[r]), free_t, np.asarray(free_y, dtype=float), vel, sigma)
+
+
+def _flat_run(y: FloatArray) -> int:
+    """Longest run of exactly equal consecutive samples at |y| >= 0.9 of the peak."""
+    high = np.abs(y) >= 0.9 * float(np.max(np.abs(y)))
+    same = np.concatenate([[False], (np.diff(y) == 0.0) & high[1:] & high[:-1]])
+    if not same.any():
+        return 1
+    edges = np.diff(np.concatenate([[0], same.astype(int), [0]]))
+    lengths = np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)
+    return int(lengths.max()) + 1
+
+
+def _sub_span(span: TrialSpan, t: FloatArray, a: int, b: int) -> TrialSpan:
+    end = float(t[b]) if b < len(t) else span.end_s
+    return TrialSpan(
+        span.axis, span.k, float(t[a]), end, span.origin, span.x0, span.label, span.source
+    )
+
+
+def _number(value: Any) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    return float(value) if np.isfinite(value) else None
+
+
+def _gain_at(gains: tuple[FloatArray, FloatArray], t: float, col: int) -> float | None:
+    tg, values = gains
+    idx = int(np.searchsorted(tg, t, side="right")) - 1
+    if idx < 0:
+        return None
+    k = float(values[idx, col])
+    return k if np.isfinite(k) and k > 0 else None
