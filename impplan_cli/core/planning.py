@@ -160,7 +160,7 @@ def _blocks(n: int) -> list[slice]:
     return [slice(i, min(i + _BLOCK_ROWS, n)) for i in range(0, n, _BLOCK_ROWS)] or [slice(0, 0)]
 
 
-def _row_kappa(
+def row_kappa(
     b: FloatArray, x0: FloatArray, xd: FloatArray, constraint: Constraint, zeta: float
 ) -> FloatArray:
     """``kappa`` for every sample, computed once per run of equal bounds."""
@@ -267,7 +267,7 @@ def plan_schedule(
     if not np.isfinite(mdot_arr).all():
         raise ConfigError("mdot must be finite")
 
-    kappa = _row_kappa(b_arr, x0, xd, constraint, zeta)
+    kappa = row_kappa(b_arr, x0, xd, constraint, zeta)
     d_star = np.empty_like(m_arr)
     d_clip = np.empty_like(m_arr)
     code = np.empty(m_arr.shape, dtype=np.int8)

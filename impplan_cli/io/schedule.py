@@ -251,7 +251,9 @@ def write_ros_params(
         f"# b: {', '.join(f'{v:g}' for v in schedule.b[0])}; "
         f"m: {', '.join(f'{v:g}' for v in schedule.m[0])}\n"
     )
-    return write_text(path, comment + yaml.safe_dump(doc, sort_keys=False), force=force)
+    return write_text(
+        path, comment + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None), force=force
+    )
 
 
 # -- reading ----------------------------------------------------------------------------------

@@ -1,0 +1,453 @@
+"""``impplan plan`` as a library function: :func:`plan` returns a :class:`PlanResult`.
+
+Inputs come from files or values: the disturbance box from an ``impplan errors`` JSON, a
+walking log or values; the inertia from a log's inertia signal (resampled at ``ts``) or
+constant; the bounds from a bounds YAML, a log's ``bounds`` events or constant; the
+limits from a YAML file or :class:`~impplan_cli.core.planning.Limits`; the intrinsic
+damping from an ``impplan identify`` JSON.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from impplan_cli.core.peaks import CONSTRAINTS, Constraint
+from impplan_cli.core.planning import Limits, check_positive, plan_schedule, row_kappa
+from impplan_cli.core.ratelimit import DEFAULT_MARGIN
+from impplan_cli.core.schedule import LIMIT_CODES, LIMIT_NAMES, BoundsTable, Schedule
+from impplan_cli.errors import ConfigError, SignalError
+from impplan_cli.io.profile import Profile, SignalSpec
+from impplan_cli.io.signals import ProgressCallback
+from impplan_cli.naming import AXES
+
+FloatArray = NDArray[np.float64]
+LOG_SUFFIXES = (".mcap", ".bag", ".db3")
+
+
+@dataclass(frozen=True)
+class LogOptions:
+    """How to read logs: a profile, single-signal overrides, type definitions."""
+
+    profile: Profile | str | Path | None = None
+    overrides: Sequence[tuple[str, SignalSpec]] = ()
+    distro: str = "humble"
+    msg_dirs: Sequence[str | Path] = ()
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A planned schedule and what it says.
+
+    Attributes:
+        schedule: The gains at every sample (with limits, feasibility and peaks).
+        d_star: Per constraint (``exact``, ``linear``), (N, 6) damping before the limits.
+        outputs: Files written for this result (filled in by the caller).
+    """
+
+    schedule: Schedule
+    d_star: dict[str, FloatArray]
+    outputs: dict[str, str] = field(default_factory=dict)
+
+    def axis_summary(self) -> dict[str, dict[str, Any]]:
+        """Per axis: ranges of d and k, share of samples at each limit, infeasible samples."""
+        s = self.schedule
+        assert s.limit is not None
+        assert s.feasible is not None
+        assert s.peak is not None
+        out: dict[str, dict[str, Any]] = {}
+        n = len(s)
+        for j, axis in enumerate(AXES):
+            codes = np.bincount(s.limit[:, j].astype(np.intp), minlength=len(LIMIT_NAMES))
+            entry: dict[str, Any] = {
+                "d": [float(s.d[:, j].min()), float(s.d[:, j].max())],
+                "k": [float(s.k[:, j].min()), float(s.k[:, j].max())],
+                "d_star": {
+                    name: [float(v[:, j].min()), float(v[:, j].max())]
+                    for name, v in self.d_star.items()
+                },
+                "at_limit": float(1.0 - codes[LIMIT_CODES["none"]] / n),
+                "limits": {
+                    name: float(codes[i] / n) for i, name in enumerate(LIMIT_NAMES) if codes[i]
+                },
+                "infeasible": int(n - np.count_nonzero(s.feasible[:, j])),
+                "peak_max": float(s.peak[:, j].max()),
+                "peak_over_b_max": float((s.peak[:, j] / s.b[:, j]).max()),
+            }
+            if s.d_total is not None:
+                entry["d_total"] = [float(s.d_total[:, j].min()), float(s.d_total[:, j].max())]
+            out[axis] = entry
+        return out
+
+    @property
+    def feasible(self) -> bool:
+        """Whether every sample of every axis is guaranteed within its bound and limits."""
+        return bool(self.schedule.feasible is not None and self.schedule.feasible.all())
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON of ``impplan plan --json``: the summary, inputs and outputs (no series)."""
+        s = self.schedule
+        return {
+            "constraint": s.constraint,
+            "zeta": s.zeta,
+            "ts": s.ts,
+            "samples": len(s),
+            "t": [float(s.t[0]), float(s.t[-1])],
+            "constant": s.is_constant(),
+            "feasible": self.feasible,
+            "axes": self.axis_summary(),
+            "inputs": s.inputs,
+            "outputs": dict(self.outputs),
+        }
+
+    def write(self, path: str | Path, *, force: bool = False) -> Path:
+        """Write the schedule as JSON, CSV or MCAP (from the suffix)."""
+        from impplan_cli.io.schedule import write_schedule
+
+        written = write_schedule(self.schedule, path, force=force)
+        self.outputs["schedule"] = str(written)
+        return written
+
+
+def plan(
+    *,
+    errors: str | Path | None = None,
+    walk_log: str | Path | None = None,
+    x0_max: ArrayLike | None = None,
+    xdot0_max: ArrayLike | None = None,
+    inertia_log: str | Path | None = None,
+    inertia: ArrayLike | None = None,
+    bounds: str | Path | None = None,
+    b: ArrayLike | None = None,
+    limits: Limits | str | Path | None = None,
+    identified: str | Path | None = None,
+    ts: float = 0.0025,
+    duration: float | None = None,
+    constraint: Constraint = "exact",
+    zeta: float = 1.0,
+    mdot: ArrayLike | None = None,
+    mdot_window_s: float = 0.1,
+    margin: float = DEFAULT_MARGIN,
+    log_options: LogOptions | None = None,
+    progress: ProgressCallback | None = None,
+) -> PlanResult:
+    """Plan a gain schedule.
+
+    Args:
+        errors: An ``impplan errors --json`` file giving ``x0_max`` and ``xdot0_max``.
+        walk_log: A walking log to compute them from instead.
+        x0_max, xdot0_max: Or the six values directly, m (rad) and m/s (rad/s).
+        inertia_log: A log with an inertia signal: the schedule spans it, resampled at ``ts``.
+        inertia: Or six constant inertias, kg / kg m^2.
+        bounds: A bounds YAML table, or a log whose ``{"event": "bounds"}`` events set them.
+        b: Or six constant bounds, m / rad. Without either, the inertia log's bounds events.
+        limits: Limits or a limits YAML (default the paper's).
+        identified: An ``impplan identify --json`` file: its intrinsic damping is subtracted.
+        ts: Sampling time, s.
+        duration: Length of the schedule, s: required when nothing else sets it (constant
+            inertia with a bounds table); with an inertia log it may shorten it.
+        constraint: ``"exact"`` or ``"linear"``.
+        zeta: Damping ratio.
+        mdot: A constant worst-case inertia rate (one or six values, kg/s) instead of the
+            estimate from the inertia series.
+        mdot_window_s: Smoothing window of that estimate, s.
+        margin: Relative strict margin of the eq. 24 rate limit.
+        log_options: How to read the logs.
+        progress: ``callback(done, total)`` while reading logs.
+
+    Raises:
+        ConfigError, InputError, LogError, SignalError: Bad or missing inputs.
+    """
+    opts = log_options or LogOptions()
+    if not (math.isfinite(ts) and ts > 0.0):
+        raise ConfigError("--ts must be > 0", value=ts, hint="e.g. --ts 0.0025 for 400 Hz")
+    if constraint not in CONSTRAINTS:
+        raise ConfigError("unknown constraint", value=constraint, hint="use exact or linear")
+    if duration is not None and not (math.isfinite(duration) and duration >= 0.0):
+        raise ConfigError("--duration must be >= 0", value=duration)
+    inputs: dict[str, Any] = {"ts": ts, "constraint": constraint, "zeta": zeta}
+
+    x0, xd = _disturbance(errors, walk_log, x0_max, xdot0_max, opts, progress, inputs)
+    limits_obj = _limits(limits, inputs)
+    d_int = None
+    if identified is not None:
+        from impplan_cli.io.plan_inputs import load_identified
+
+        ident = load_identified(identified)
+        d_int = ident.d_intrinsic
+        inputs["identified"] = {
+            "file": str(identified),
+            "d_intrinsic": dict(zip(AXES, d_int.tolist(), strict=True)),
+        }
+
+    t, m, t0_ns, log_events = _inertia(
+        inertia_log, inertia, ts, duration, bounds, b, opts, progress, inputs
+    )
+    b_rows = _bounds(bounds, b, t, t0_ns, log_events, inertia_log, opts, progress, inputs)
+    if mdot is not None:
+        inputs["mdot"] = {"constant": np.broadcast_to(np.asarray(mdot, float), (6,)).tolist()}
+    elif len(t) > 1 and inertia_log is not None:
+        inputs["mdot"] = {"estimated": {"window_s": mdot_window_s}}
+    inputs["margin"] = margin
+    if t0_ns is not None:
+        inputs["t0_ns"] = t0_ns
+
+    schedule = plan_schedule(
+        m,
+        b_rows,
+        x0_max=x0,
+        xdot0_max=xd,
+        ts=ts,
+        t=t,
+        limits=limits_obj,
+        constraint=constraint,
+        zeta=zeta,
+        d_intrinsic=d_int,
+        mdot=mdot,
+        margin=margin,
+        mdot_window_s=mdot_window_s,
+        inputs=inputs,
+    )
+    other: Constraint = "linear" if constraint == "exact" else "exact"
+    assert schedule.d_star is not None
+    d_star = {
+        constraint: schedule.d_star,
+        other: row_kappa(schedule.b, x0, xd, other, zeta) * schedule.m,
+    }
+    return PlanResult(schedule, {k: d_star[k] for k in CONSTRAINTS})
+
+
+def _six(value: ArrayLike, name: str) -> FloatArray:
+    from impplan_cli.naming import check_six
+
+    arr = np.atleast_1d(np.asarray(value, dtype=np.float64)).ravel()
+    return np.array(check_six(arr.tolist(), name=name))
+
+
+def _disturbance(
+    errors: str | Path | None,
+    walk_log: str | Path | None,
+    x0_max: ArrayLike | None,
+    xdot0_max: ArrayLike | None,
+    opts: LogOptions,
+    progress: ProgressCallback | None,
+    inputs: dict[str, Any],
+) -> tuple[FloatArray, FloatArray]:
+    given = [name for name, v in (("--errors", errors), ("--walk-log", walk_log)) if v is not None]
+    if x0_max is not None or xdot0_max is not None:
+        given.append("--x0-max/--xdot0-max")
+    if len(given) > 1:
+        raise ConfigError(
+            "give the disturbances once", value=" and ".join(given), hint="use one source"
+        )
+    if not given:
+        raise ConfigError(
+            "no disturbances given",
+            hint="give --errors ERRORS.json, --walk-log LOG or --x0-max and --xdot0-max",
+        )
+    if errors is not None:
+        from impplan_cli.io.plan_inputs import load_errors
+
+        x0, xd = load_errors(errors)
+        inputs["disturbance"] = {"errors": str(errors)}
+    elif walk_log is not None:
+        from impplan_cli.api.errors import compute_errors
+
+        result = compute_errors(
+            walk_log,
+            profile=opts.profile,
+            overrides=opts.overrides,
+            distro=opts.distro,
+            msg_dirs=opts.msg_dirs,
+            progress=progress,
+        )
+        x0, xd = np.asarray(result.x0_max, float), np.asarray(result.xdot0_max, float)
+        inputs["disturbance"] = {"walk_log": str(walk_log)}
+    else:
+        if x0_max is None or xdot0_max is None:
+            raise ConfigError("give both --x0-max and --xdot0-max")
+        x0, xd = _six(x0_max, "x0_max"), _six(xdot0_max, "xdot0_max")
+        inputs["disturbance"] = {"values": True}
+    check_positive(x0, "x0_max", strict=False)
+    check_positive(xd, "xdot0_max", strict=False)
+    inputs["x0_max"] = dict(zip(AXES, x0.tolist(), strict=True))
+    inputs["xdot0_max"] = dict(zip(AXES, xd.tolist(), strict=True))
+    return x0, xd
+
+
+def _limits(limits: Limits | str | Path | None, inputs: dict[str, Any]) -> Limits:
+    if limits is None:
+        out = Limits()
+        inputs["limits"] = {"source": "paper", **out.to_json()}
+    elif isinstance(limits, Limits):
+        out = limits
+        inputs["limits"] = {"source": "given", **out.to_json()}
+    else:
+        from impplan_cli.io.plan_inputs import load_limits
+
+        out = load_limits(limits)
+        inputs["limits"] = {"source": str(limits), **out.to_json()}
+    return out
+
+
+def _is_log(path: str | Path) -> bool:
+    p = Path(path)
+    return p.is_dir() or p.suffix.lower() in LOG_SUFFIXES
+
+
+def _load(path: str | Path, opts: LogOptions, progress: ProgressCallback | None) -> Any:
+    from impplan_cli.api.signals import load_tracking
+
+    return load_tracking(
+        path,
+        profile=opts.profile,
+        overrides=opts.overrides,
+        distro=opts.distro,
+        msg_dirs=opts.msg_dirs,
+        extras=("inertia", "events"),
+        progress=progress,
+    )
+
+
+def _grid(n: int, ts: float, start: float = 0.0) -> FloatArray:
+    return start + ts * np.arange(n, dtype=np.float64)
+
+
+def _samples(duration: float, ts: float) -> int:
+    """Samples from 0 to ``duration`` inclusive at ``ts``."""
+    return math.floor(duration / ts + 1e-9) + 1
+
+
+def _inertia(
+    inertia_log: str | Path | None,
+    inertia: ArrayLike | None,
+    ts: float,
+    duration: float | None,
+    bounds: str | Path | None,
+    b: ArrayLike | None,
+    opts: LogOptions,
+    progress: ProgressCallback | None,
+    inputs: dict[str, Any],
+) -> tuple[FloatArray, FloatArray, int | None, tuple[Any, ...]]:
+    """``(t, m, t0_ns, events)``: the time grid and inertia on it, with the log's events."""
+    if inertia_log is not None and inertia is not None:
+        raise ConfigError("give the inertia once", value="--inertia-log and --inertia")
+    if inertia_log is None:
+        if inertia is None:
+            raise ConfigError(
+                "no inertia given", hint="give --inertia-log LOG or --inertia m_x,...,m_yaw"
+            )
+        m = check_positive(_six(inertia, "inertia"), "m")
+        inputs["inertia"] = {"constant": m.tolist()}
+        if duration is None:
+            if bounds is not None:
+                raise ConfigError(
+                    "nothing sets the schedule's length",
+                    hint="with a constant --inertia and a bounds table, give --duration S",
+                )
+            return np.zeros(1), m[None, :], None, ()
+        n = _samples(duration, ts)
+        inputs["duration"] = duration
+        return _grid(n, ts), np.broadcast_to(m, (n, len(AXES))), None, ()
+
+    data = _load(inertia_log, opts, progress)
+    series = data.inertia
+    if series is None or len(series.t) == 0:
+        raise SignalError(
+            "the log has no inertia signal",
+            path=inertia_log,
+            hint="give the inertia topic with --signal inertia=TOPIC, or --inertia values",
+        )
+    values = np.asarray(series.values, dtype=np.float64)
+    if values.ndim != 2 or values.shape[1] != len(AXES):
+        raise SignalError(
+            f"the inertia signal needs {len(AXES)} values per message",
+            value=f"{values.shape[-1]} values",
+            path=inertia_log,
+            hint="it is the diagonal in axis order x y z roll pitch yaw",
+        )
+    if not (np.isfinite(values).all() and (values > 0).all()):
+        raise SignalError("the inertia signal has values <= 0 or not finite", path=inertia_log)
+    t_first, t_last = float(series.t[0]), float(series.t[-1])
+    span = t_last - t_first
+    n = _samples(span, ts)
+    if duration is not None:
+        if duration > span * (1 + 1e-9) + 1e-9:
+            raise ConfigError(
+                "the schedule would be longer than the inertia log",
+                value=f"--duration {duration:g} s > {span:.6g} s",
+                path=inertia_log,
+                hint="shorten --duration or give a longer log",
+            )
+        n = _samples(duration, ts)
+        inputs["duration"] = duration
+    t = _grid(n, ts, t_first)
+    if len(series.t) == 1:
+        m = np.broadcast_to(values[0], (n, len(AXES)))
+    else:
+        m = np.column_stack([np.interp(t, series.t, values[:, j]) for j in range(len(AXES))])
+    inputs["inertia"] = {
+        "log": str(inertia_log),
+        "source": data.source.get("inertia"),
+        "messages": len(series.t),
+    }
+    return t, m, int(data.t0_ns), tuple(data.events)
+
+
+def _bounds(
+    bounds: str | Path | None,
+    b: ArrayLike | None,
+    t: FloatArray,
+    t0_ns: int | None,
+    log_events: tuple[Any, ...],
+    inertia_log: str | Path | None,
+    opts: LogOptions,
+    progress: ProgressCallback | None,
+    inputs: dict[str, Any],
+) -> FloatArray:
+    """(N, 6) or (6,) bounds on the grid ``t``."""
+    from impplan_cli.io.plan_inputs import bounds_from_events, load_bounds
+
+    if bounds is not None and b is not None:
+        raise ConfigError("give the bounds once", value="--bounds and --b")
+    if b is not None:
+        values = check_positive(_six(b, "b"), "b")
+        inputs["bounds"] = {"constant": values.tolist()}
+        return values
+    table: BoundsTable | None
+    if bounds is None:
+        table = bounds_from_events(log_events, path=inertia_log)
+        if table is None:
+            raise ConfigError(
+                "no bounds given",
+                hint="give --b b_x,...,b_yaw or --bounds FILE (a table, or a log with "
+                "bounds events)",
+            )
+        inputs["bounds"] = {"events": str(inertia_log), "table": table.to_json()}
+    elif _is_log(bounds):
+        data = _load(bounds, opts, progress)
+        table = bounds_from_events(data.events, path=bounds)
+        if table is None:
+            raise ConfigError(
+                "the log has no bounds events",
+                path=bounds,
+                hint='bounds events are {"event": "bounds", "b": [six]} on the events topic',
+            )
+        if t0_ns is not None and data.t0_ns != t0_ns:  # onto the inertia log's clock
+            table = BoundsTable(table.t + (data.t0_ns - t0_ns) / 1e9, table.b)
+        inputs["bounds"] = {"events": str(bounds), "table": table.to_json()}
+    else:
+        table = load_bounds(bounds)
+        inputs["bounds"] = {"file": str(bounds), "table": table.to_json()}
+    if len(t) == 1 and len(table.t) > 1:
+        raise ConfigError(
+            "nothing sets the schedule's length",
+            hint="with a constant --inertia and a bounds table, give --duration S",
+        )
+    return table.at(t)

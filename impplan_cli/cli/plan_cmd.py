@@ -1,0 +1,262 @@
+"""``impplan plan``: gain schedules from disturbances, inertia, bounds and limits."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import click
+
+from impplan_cli.cli._common import (
+    echo_json,
+    force_option,
+    json_option,
+    progress,
+    stderr_console,
+    stdout_console,
+)
+from impplan_cli.cli._logopts import log_options
+
+SIX = "V_X,...,V_YAW"
+
+
+@click.command(
+    "plan",
+    epilog=(
+        "Example: impplan plan --errors errors.json --inertia-log walk.mcap "
+        "--b 0.04,0.04,0.04,0.5236,0.5236,0.5236 -o schedule.mcap --plot plan.png"
+    ),
+)
+@click.option(
+    "--errors",
+    "errors_file",
+    type=click.Path(dir_okay=False),
+    help="x0_max and xdot0_max from an `impplan errors --json` file.",
+)
+@click.option(
+    "--walk-log", type=click.Path(), help="Compute x0_max and xdot0_max from this walking log."
+)
+@click.option("--x0-max", metavar=SIX, help="Or give x0_max directly (m, rad).")
+@click.option("--xdot0-max", metavar=SIX, help="Or give xdot0_max directly (m/s, rad/s).")
+@click.option(
+    "--inertia-log",
+    type=click.Path(),
+    help="m(t) from this log's inertia signal; the schedule spans it.",
+)
+@click.option("--inertia", metavar=SIX, help="Or a constant inertia (kg, kg m^2).")
+@click.option(
+    "--bounds", type=click.Path(), help="b(t): a bounds YAML table, or a log with bounds events."
+)
+@click.option("--b", "b_values", metavar=SIX, help="Or constant bounds (m, rad).")
+@click.option(
+    "--limits",
+    type=click.Path(dir_okay=False),
+    help="Limits YAML (l_k, u_k, l_d, u_d); default the paper's.",
+)
+@click.option(
+    "--identified",
+    type=click.Path(dir_okay=False),
+    help="Subtract the intrinsic damping of an `impplan identify --json` file.",
+)
+@click.option("--ts", type=float, default=0.0025, show_default=True, help="Sampling time, s.")
+@click.option(
+    "--duration",
+    type=float,
+    help="Schedule length, s (needed with a constant inertia and a bounds table).",
+)
+@click.option(
+    "--constraint",
+    type=click.Choice(["exact", "linear"]),
+    default="exact",
+    show_default=True,
+    help="Exact worst-case peak (Lambert W) or the paper's linear bound (eq. 20).",
+)
+@click.option(
+    "--zeta",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Damping ratio: k = d^2 / (4 m zeta^2).",
+)
+@click.option(
+    "--mdot",
+    metavar="V|" + SIX,
+    help="Constant worst-case inertia rate for eq. 24 (kg/s) instead of the estimate.",
+)
+@click.option(
+    "--mdot-window",
+    type=float,
+    default=0.1,
+    show_default=True,
+    help="Smoothing window of the mdot estimate, s.",
+)
+@click.option(
+    "--margin",
+    type=float,
+    default=1e-3,
+    show_default=True,
+    help="Relative strict margin of the eq. 24 rate limit.",
+)
+@click.option("-o", "--output", type=click.Path(), help="Write the schedule: .json, .csv or .mcap.")
+@click.option(
+    "--ros-params",
+    type=click.Path(dir_okay=False),
+    help="Write a ROS 2 parameter YAML (constant gains only).",
+)
+@click.option(
+    "--ros-node", default="/**", show_default=True, help="Node name in the ROS 2 parameter file."
+)
+@click.option(
+    "--plot",
+    type=click.Path(dir_okay=False),
+    help="Figure of m, d, k and b over time (.png/.svg/.pdf).",
+)
+@log_options
+@json_option
+@force_option
+def plan_command(**options: Any) -> None:
+    """Plan stiffness and damping gains for every control step.
+
+    Per axis and sample, the damping is the least that keeps the worst-case error within
+    b for initial errors up to (x0_max, xdot0_max), clipped to the limits (stiffness limits
+    act through k = d^2/(4 m)), and slowed down on decreases to keep the time-varying
+    system stable (eq. 24). Samples where b cannot be guaranteed are marked, with the peak
+    that is guaranteed instead. docs/method.md has the math.
+    """
+    from impplan_cli.api.plan import LogOptions, plan
+    from impplan_cli.io.output import check_writable
+    from impplan_cli.io.profile import parse_signal_option
+    from impplan_cli.io.schedule import schedule_format, write_ros_params
+    from impplan_cli.naming import parse_six
+
+    force: bool = options["force"]
+    output, plot, ros_params = options["output"], options["plot"], options["ros_params"]
+    if output:
+        schedule_format(output)
+    for path in (output, plot, ros_params):
+        if path:
+            check_writable(path, force=force)
+
+    def six(name: str, key: str) -> tuple[float, ...] | None:
+        text = options[key]
+        return None if text is None else parse_six(text, name=name)
+
+    mdot = None
+    if options["mdot"] is not None:
+        text = options["mdot"]
+        mdot = parse_six(text if "," in text else ",".join([text] * 6), name="--mdot")
+    log_opts = LogOptions(
+        profile=options["profile"],
+        overrides=[parse_signal_option(s) for s in options["signals"]],
+        distro=options["distro"],
+        msg_dirs=options["msg_dirs"],
+    )
+    with progress("Reading") as callback:
+        result = plan(
+            errors=options["errors_file"],
+            walk_log=options["walk_log"],
+            x0_max=six("--x0-max", "x0_max"),
+            xdot0_max=six("--xdot0-max", "xdot0_max"),
+            inertia_log=options["inertia_log"],
+            inertia=six("--inertia", "inertia"),
+            bounds=options["bounds"],
+            b=six("--b", "b_values"),
+            limits=options["limits"],
+            identified=options["identified"],
+            ts=options["ts"],
+            duration=options["duration"],
+            constraint=options["constraint"],
+            zeta=options["zeta"],
+            mdot=mdot,
+            mdot_window_s=options["mdot_window"],
+            margin=options["margin"],
+            log_options=log_opts,
+            progress=callback,
+        )
+    if ros_params:
+        write_ros_params(result.schedule, ros_params, node=options["ros_node"], force=force)
+        result.outputs["ros_params"] = ros_params
+    if output:
+        result.write(output, force=force)
+    if plot:
+        from impplan_cli.report.plan_figure import plot_plan
+
+        plot_plan(result, plot, force=force)
+        result.outputs["plot"] = plot
+    if options["as_json"]:
+        echo_json(result.to_json())
+        return
+    _render(result)
+
+
+def _render(result: Any) -> None:
+    from rich.table import Table
+
+    from impplan_cli.api.plan import PlanResult
+    from impplan_cli.naming import AXES
+
+    assert isinstance(result, PlanResult)
+    out, notes = stdout_console(), stderr_console()
+    s = result.schedule
+    summary = result.axis_summary()
+    span = f"t = {s.t[0]:.3f} .. {s.t[-1]:.3f} s, " if len(s) > 1 else ""
+    table = Table(
+        title=f"{s.constraint} constraint, zeta = {s.zeta:g}: {span}{len(s)} "
+        f"sample{'s' if len(s) != 1 else ''} at ts = {s.ts:g} s"
+        + (" (constant gains)" if s.is_constant() else ""),
+        caption="d in N s/m (x y z), N m s/rad (roll pitch yaw); k in N/m, N m/rad; "
+        "d*: the constraint's damping before the limits",
+        header_style="bold",
+        show_edge=False,
+    )
+    for col in (
+        "axis",
+        "d",
+        "k",
+        "d* exact",
+        "d* linear",
+        "at limit",
+        "rate",
+        "infeasible",
+        "peak/b",
+    ):
+        table.add_column(col, justify="left" if col == "axis" else "right")
+    for axis in AXES:
+        e = summary[axis]
+        limits = e["limits"]
+        table.add_row(
+            axis,
+            _range(e["d"]),
+            _range(e["k"]),
+            _range(e["d_star"]["exact"]),
+            _range(e["d_star"]["linear"]),
+            _share(e["at_limit"] - limits.get("rate", 0.0), _names(limits)),
+            _share(limits.get("rate", 0.0), ""),
+            str(e["infeasible"]) if e["infeasible"] else "-",
+            f"{e['peak_over_b_max']:.3f}",
+        )
+    out.print(table)
+    bad = [axis for axis in AXES if summary[axis]["infeasible"]]
+    if bad:
+        notes.print(
+            f"[yellow]b cannot be guaranteed[/yellow] on {', '.join(bad)} for some samples "
+            "(b <= x0_max, d* above the upper limit, or no d within all limits; the paper's "
+            "Remark 2): see peak/b for the guaranteed worst case."
+        )
+    for what, path in result.outputs.items():
+        notes.print(f"{what} written to {path}")
+
+
+def _range(values: list[float]) -> str:
+    lo, hi = values
+    return f"{lo:.4g}" if abs(hi - lo) <= 1e-9 * max(abs(hi), 1.0) else f"{lo:.4g}-{hi:.4g}"
+
+
+def _names(limits: dict[str, float]) -> str:
+    names = [n for n in limits if n not in ("none", "rate")]
+    return f" ({', '.join(names)})" if names else ""
+
+
+def _share(value: float, extra: str) -> str:
+    if value <= 0.0:
+        return "-"
+    return (f"{100 * value:.1f} %" if value >= 1e-3 else "<0.1 %") + extra

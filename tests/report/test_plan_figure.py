@@ -1,0 +1,48 @@
+"""The plan figure: decimation keeps the envelope, and the figure is written."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from impplan_cli.api.plan import plan
+from impplan_cli.report.plan_figure import envelope, plot_plan
+
+X0 = [0.0218, 0.0160, 0.0057, 0.0192, 0.0097, 0.0301]
+XDOT0 = [0.1729, 0.1240, 0.0635, 0.4331, 0.2396, 0.1633]
+
+
+def test_envelope_keeps_extremes() -> None:
+    rng = np.random.default_rng(0)
+    t = np.arange(100_003) * 0.0025
+    y = rng.normal(size=t.size)
+    y[54_321] = 40.0  # a one-sample spike survives
+    td, yd = envelope(t, y, 2000)
+    assert len(td) <= 2100
+    assert yd.max() == 40.0
+    assert yd.min() == y.min()
+    assert np.all(np.diff(td) >= 0)
+    short_t, short_y = envelope(t[:10], y[:10])
+    assert len(short_t) == 10
+    assert np.array_equal(short_y, y[:10])
+
+
+def test_plot_is_written(tmp_path: Path) -> None:
+    bounds = tmp_path / "bounds.yaml"
+    bounds.write_text(
+        "- {t: 0, b: [0.06, 0.055, 0.05, 0.5236, 0.5236, 0.5236]}\n"
+        "- {t: 1, b: [0.02, 0.04, 0.04, 0.01, 0.01, 0.01]}\n"
+    )
+    result = plan(
+        x0_max=X0,
+        xdot0_max=XDOT0,
+        inertia=[30, 30, 30, 1.2, 2.5, 2.8],
+        bounds=bounds,
+        duration=2.0,
+        identified=None,
+    )
+    assert not result.feasible
+    path = plot_plan(result, tmp_path / "plan.svg", force=False)
+    text = path.read_text()
+    assert "<svg" in text
