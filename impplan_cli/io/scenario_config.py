@@ -259,7 +259,7 @@ def check_values(cfg: Mapping[str, Any], name: str, path: Path | None) -> None:
         positive("duration_s", cfg["duration_s"])
     positive("rate_hz", cfg["rate_hz"])
     period = 1e9 / float(cfg["rate_hz"])
-    if abs(period - round(period)) > 1e-6 * period:
+    if abs(period - round(period)) > 1e-3:
         raise bad("rate_hz", cfg["rate_hz"], "a rate whose period is a whole number of ns")
     if cfg["duration_s"] is not None and cfg["duration_s"] < 2 * period * 1e-9:
         raise bad("duration_s", cfg["duration_s"], "at least two samples long")
