@@ -1,0 +1,294 @@
+"""``impplan simulate``: write a realistic log of a scenario, with its ground truth.
+
+Example:
+    >>> from impplan_cli.api.simulate import simulate
+    >>> result = simulate("walk-rough", "walk.mcap", duration_s=10.0)  # doctest: +SKIP
+    >>> result.truth["x0_max"]                                         # doctest: +SKIP
+
+The log holds, at the log rate, the measured state ``/odom`` (nav_msgs/Odometry, twist in
+the body frame), the reference ``/base_ref/pose`` and ``/base_ref/twist`` (world frame), the
+gains ``/impedance/gains`` (``k`` then ``d`` per axis) and the inertia diagonal
+``/impedance/inertia``; events on ``/experiment/event`` (JSON in std_msgs/String); and the
+ground truth as one JSON message on ``/impplan_truth`` and, in MCAP files and ROS 2 bags, as
+metadata ``impplan_truth`` (key ``json``).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from impplan_cli.errors import ConfigError
+from impplan_cli.io.formats import LogFormat
+from impplan_cli.io.writers import Compression
+
+ProgressCallback = Callable[[int, int], None]
+
+TOPICS: dict[str, tuple[str, str]] = {
+    "odom": ("/odom", "nav_msgs/msg/Odometry"),
+    "pose": ("/base_ref/pose", "geometry_msgs/msg/PoseStamped"),
+    "twist": ("/base_ref/twist", "geometry_msgs/msg/TwistStamped"),
+    "gains": ("/impedance/gains", "std_msgs/msg/Float64MultiArray"),
+    "inertia": ("/impedance/inertia", "std_msgs/msg/Float64MultiArray"),
+    "event": ("/experiment/event", "std_msgs/msg/String"),
+    "truth": ("/impplan_truth", "std_msgs/msg/String"),
+}
+"""Role -> (topic, message type) of everything ``simulate`` writes."""
+
+TRUTH_METADATA = "impplan_truth"
+"""Name of the metadata record (MCAP) / custom-data prefix (ROS 2) holding the truth."""
+
+CHUNK = 8192
+"""Samples generated, serialised and written at a time."""
+
+
+@dataclass(frozen=True)
+class SimulateResult:
+    """What :func:`simulate` wrote.
+
+    Attributes:
+        path: The log.
+        format: Its container format.
+        scenario: The scenario name.
+        seed: The seed used.
+        samples: Samples per state topic.
+        duration_s: From the first to the last sample, s.
+        messages: Messages per topic.
+        truth: The ground truth (the JSON of ``/impplan_truth``).
+        truth_json: The ``--truth-json`` file, if one was written.
+        elapsed_s: Wall time of simulating and writing, s.
+    """
+
+    path: Path
+    format: LogFormat
+    scenario: str
+    seed: int
+    samples: int
+    duration_s: float
+    messages: dict[str, int]
+    truth: dict[str, Any]
+    truth_json: Path | None
+    elapsed_s: float
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-able summary (the truth without its config)."""
+        return {
+            "path": str(self.path),
+            "format": self.format.value,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "samples": self.samples,
+            "duration_s": self.duration_s,
+            "messages": self.messages,
+            "truth_json": None if self.truth_json is None else str(self.truth_json),
+            "elapsed_s": self.elapsed_s,
+            "truth": {k: v for k, v in self.truth.items() if k != "config"},
+        }
+
+
+def infer_format(path: str | Path, fmt: LogFormat | str | None = None) -> LogFormat:
+    """The format to write: ``fmt`` if given, else from the suffix (``.mcap`` MCAP, ``.bag``
+    ROS 1, anything else a ROS 2 sqlite3 bag directory)."""
+    if fmt is not None:
+        try:
+            return LogFormat(fmt)
+        except ValueError:
+            raise ConfigError(
+                "unknown log format",
+                value=str(fmt),
+                hint=f"use one of {', '.join(f.value for f in LogFormat)}",
+            ) from None
+    suffix = Path(path).suffix.lower()
+    if suffix == ".mcap":
+        return LogFormat.MCAP
+    if suffix == ".bag":
+        return LogFormat.ROS1
+    return LogFormat.ROS2_SQLITE3
+
+
+COMPRESSIONS: dict[LogFormat, tuple[str, ...]] = {
+    LogFormat.MCAP: ("none", "lz4", "zstd"),
+    LogFormat.ROS1: ("none", "bz2", "lz4"),
+    LogFormat.ROS2_SQLITE3: ("none", "zstd"),
+    LogFormat.ROS2_MCAP: ("none", "zstd"),
+}
+"""The compressions each format can be written with."""
+
+
+def check_compression(fmt: LogFormat, compression: str | None) -> None:
+    """Raise :class:`ConfigError` if ``fmt`` cannot be written with ``compression``."""
+    if compression is not None and compression not in COMPRESSIONS[fmt]:
+        raise ConfigError(
+            f"{fmt.value} logs cannot be compressed with {compression}",
+            hint=f"use one of {', '.join(COMPRESSIONS[fmt])}",
+        )
+
+
+def simulate(
+    scenario: str,
+    output: str | Path,
+    *,
+    fmt: LogFormat | str | None = None,
+    seed: int | None = None,
+    duration_s: float | None = None,
+    config: str | Path | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    truth_json: str | Path | None = None,
+    force: bool = False,
+    compression: Compression | None = None,
+    progress: ProgressCallback | None = None,
+) -> SimulateResult:
+    """Simulate ``scenario`` and write it as a log at ``output``.
+
+    Args:
+        scenario: One of :data:`impplan_cli.core.scenarios.SCENARIOS`.
+        output: The log to write (a directory for ROS 2 bags).
+        fmt: The container format; inferred from ``output`` when None.
+        seed: Overrides the configured seed.
+        duration_s: Overrides the configured duration, s.
+        config: A YAML file overriding the defaults.
+        overrides: Further overrides, shaped like the config file (applied after it).
+        truth_json: Also write the ground truth to this JSON file.
+        force: Replace existing outputs.
+        compression: Container compression (MCAP: none, lz4, zstd; ROS 1: none, bz2, lz4;
+            ROS 2: none, zstd); None for each format's default.
+        progress: Called with ``(samples written, samples in all)``.
+
+    Raises:
+        ConfigError: Unknown scenario or format, or a bad parameter.
+        OutputExistsError: An output exists and ``force`` is false.
+    """
+    from impplan_cli.core.scenarios import build
+    from impplan_cli.io.output import atomic_output, check_writable, write_text
+    from impplan_cli.io.scenario_config import scenario_config
+
+    started = time.perf_counter()
+    log_format = infer_format(output, fmt)
+    check_compression(log_format, compression)
+    cfg = scenario_config(
+        scenario, config=config, overrides=overrides, seed=seed, duration_s=duration_s
+    )
+    output = check_writable(output, force=force)
+    truth_path = None if truth_json is None else check_writable(truth_json, force=force)
+    data = build(scenario, cfg)
+    with atomic_output(
+        output, force=force, directory=log_format.is_rosbag and log_format is not LogFormat.ROS1
+    ) as tmp:
+        counts = write_log(data, tmp, log_format, compression=compression, progress=progress)
+    if truth_path is not None:
+        write_text(
+            truth_path, json.dumps(data.truth, indent=2, allow_nan=False) + "\n", force=force
+        )
+    return SimulateResult(
+        path=output,
+        format=log_format,
+        scenario=scenario,
+        seed=data.seed,
+        samples=data.n,
+        duration_s=(data.n - 1) * data.ts,
+        messages=counts,
+        truth=data.truth,
+        truth_json=truth_path,
+        elapsed_s=time.perf_counter() - started,
+    )
+
+
+def truth_text(truth: dict[str, Any]) -> str:
+    """The ground truth as the JSON text of ``/impplan_truth``."""
+    return json.dumps(truth, allow_nan=False)
+
+
+def write_log(
+    data: Any,
+    path: str | Path,
+    fmt: LogFormat,
+    *,
+    compression: Compression | None = None,
+    progress: ProgressCallback | None = None,
+    fast: bool = True,
+) -> dict[str, int]:
+    """Write the scenario ``data`` (a :class:`~impplan_cli.core.scenarios.ScenarioData`) as a
+    log; returns the number of messages per topic.
+
+    Args:
+        data: The simulated scenario.
+        path: The log to create (must not exist).
+        fmt: The container format.
+        compression: Container compression (see :func:`simulate`).
+        progress: Called with ``(samples written, samples in all)``.
+        fast: Serialise the fixed-layout messages in bulk (byte-identical to rosbags);
+            False serialises every message with rosbags.
+    """
+    import numpy as np
+
+    from impplan_cli.io.fastwrite import CompressingLogWriter, probe, split
+
+    world = str(data.truth["config"]["frames"]["world"])
+    body = str(data.truth["config"]["frames"]["body"])
+    counts = {topic: 0 for topic, _ in TOPICS.values()}
+    with CompressingLogWriter(path, fmt, compression=compression) as log:
+        h = {role: log.add_topic(topic, msgtype) for role, (topic, msgtype) in TOPICS.items()}
+        builders: dict[str, Callable[[int, Sequence[float]], Any]] = {
+            "odom": lambda t, v: log.odometry(t, world, body, v[0:3], v[3:7], v[7:10], v[10:13]),
+            "pose": lambda t, v: log.pose_stamped(t, world, v[0:3], v[3:7]),
+            "twist": lambda t, v: log.twist_stamped(t, world, v[0:3], v[3:6]),
+            "gains": lambda t, v: log.float64_array(v),
+            "inertia": lambda t, v: log.float64_array(v),
+        }
+        widths = {"odom": 13, "pose": 7, "twist": 6, "gains": 12, "inertia": 6}
+
+        def serializer(role: str) -> Callable[[int, Sequence[float]], bytes]:
+            return lambda t, v: log.serialize(h[role], builders[role](t, v))
+
+        layouts = {
+            role: (
+                probe(serializer(role), widths[role], stamped=role in {"odom", "pose", "twist"})
+                if fast
+                else None
+            )
+            for role in builders
+        }
+        t0 = int(data.t_ns(0, 1)[0])
+        text = truth_text(data.truth)
+        log.write(h["truth"], t0, log.string(text))
+        counts[TOPICS["truth"][0]] += 1
+        log.add_metadata(TRUTH_METADATA, {"json": text})
+        events = list(data.events)
+        next_event = 0
+        for chunk in data.chunks(CHUNK):
+            ref, meas = chunk.reference, chunk.measured
+            values = {
+                "odom": np.hstack([meas.p, meas.q, meas.v_body, meas.w_body]),
+                "pose": np.hstack([ref.p, ref.q]),
+                "twist": np.hstack([ref.v, ref.w]),
+                "gains": chunk.gains,
+                "inertia": chunk.inertia,
+            }
+            stamps = chunk.t_ns.tolist()
+            payloads: dict[str, list[bytes]] = {}
+            for role, layout in layouts.items():
+                if layout is not None:
+                    payloads[role] = split(layout.pack(chunk.t_ns, values[role]), layout.size)
+                else:
+                    rows = values[role].tolist()
+                    payloads[role] = [
+                        log.serialize(h[role], builders[role](t, row))
+                        for t, row in zip(stamps, rows, strict=True)
+                    ]
+            order = [(h[role], payloads[role]) for role in builders]
+            for i, t in enumerate(stamps):
+                for handle, msgs in order:
+                    log.write_raw(handle, t, msgs[i])
+                while next_event < len(events) and events[next_event].index == chunk.start + i:
+                    log.write(h["event"], t, log.string(json.dumps(events[next_event].data)))
+                    next_event += 1
+            if progress is not None:
+                progress(chunk.stop, data.n)
+        for role in builders:
+            counts[TOPICS[role][0]] += data.n
+        counts[TOPICS["event"][0]] += next_event
+    return counts
