@@ -1,10 +1,17 @@
-"""ROS 2 sqlite3 storage in bulk: the rows of the wanted topics, blobs joined per batch.
+"""ROS 2 sqlite3 storage in bulk: the rows of the wanted topics, many rows per fetch.
 
 The database is opened read-only and immutable (no ``-wal``/``-shm`` files are
-touched or created) with apsw, the sqlite binding rosbags uses, and queried with
-the same statement as rosbags' storage reader, so ties in ``ORDER BY timestamp``
-come out in the same order. sqlite itself is the limit here: the rows are
-fetched in batches and their blobs joined into one buffer per batch.
+touched or created) with apsw, the sqlite binding rosbags uses.
+
+Order: rosbags asks for ``... ORDER BY timestamp``. When sqlite answers that by
+scanning the timestamp index (``EXPLAIN QUERY PLAN`` says so, with no temporary
+sort), ties come out in rowid order, so the order is exactly ``(timestamp, id)``.
+Then each batch is one aggregate row: the blobs concatenated by ``group_concat``
+and, as hex, each row's timestamp, id, length and topic; keyset pagination on
+``(timestamp, id)`` moves from batch to batch, and each batch is checked to be in
+that order with lengths adding up. Python then touches a few objects per 65536
+rows instead of four per row. Otherwise the rows are fetched one by one with
+rosbags' own statement.
 """
 
 from __future__ import annotations
@@ -12,6 +19,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Iterator, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -43,6 +51,9 @@ def sqlite_batches(path: Path, topic_ids: Mapping[int, str], *, major: int = 0) 
         ids = tuple(topic_ids)
         query = _QUERY.format(marks=",".join("?" for _ in ids))
         try:
+            if _index_ordered(db, query, ids):
+                yield from _aggregated(db, topic_ids, major)
+                return
             cursor = db.execute(query, ids)
         except apsw.Error:
             raise GiveUp from None
@@ -58,6 +69,73 @@ def sqlite_batches(path: Path, topic_ids: Mapping[int, str], *, major: int = 0) 
         db.close()
 
 
+_INNER = (
+    "SELECT id, timestamp, topic_id, data FROM messages WHERE topic_id IN ({marks}) "
+    "AND timestamp >= ? AND (timestamp > ? OR id > ?) ORDER BY timestamp, id LIMIT ?"
+)
+_AGGREGATE = (
+    "SELECT count(*), CAST(group_concat(data, '') AS BLOB), "
+    "group_concat(printf('%016X%016X%08X%08X', timestamp, id, length(data), topic_id), '') "
+    "FROM ({inner})"
+)
+_META = np.dtype([("t", ">i8"), ("id", ">i8"), ("len", ">u4"), ("topic", ">u4")])
+
+
+def _index_ordered(db: Any, query: str, ids: tuple[int, ...]) -> bool:
+    """Whether sqlite answers rosbags' query by a timestamp index scan (ties in rowid order)."""
+    if [row[0] for row in db.execute("PRAGMA encoding")] != ["UTF-8"]:
+        return False  # group_concat would transcode the blobs
+    plan = [str(row[-1]) for row in db.execute("EXPLAIN QUERY PLAN " + query, ids)]
+    if any("TEMP B-TREE" in step for step in plan):
+        return False
+    index = {str(row[1]) for row in db.execute("PRAGMA index_list(messages)")}
+    scans = [step for step in plan if step.startswith(("SCAN messages", "SEARCH messages"))]
+    if len(scans) != 1 or " USING INDEX " not in scans[0]:
+        return False
+    name = scans[0].split(" USING INDEX ", 1)[1].split()[0]
+    if name not in index:
+        return False
+    columns = [str(row[2]) for row in db.execute(f"PRAGMA index_info({name})")]
+    return columns == ["timestamp"]
+
+
+def _aggregated(db: Any, topic_ids: Mapping[int, str], major: int) -> Iterator[Batch]:
+    ids = tuple(topic_ids)
+    marks = ",".join("?" for _ in ids)
+    statement = _AGGREGATE.format(inner=_INNER.format(marks=marks))
+    last_t, last_id = -(2**63), -(2**63)
+    while True:
+        ((count, blob, meta_hex),) = db.execute(
+            statement, (*ids, last_t, last_t, last_id, ROWS_PER_BATCH)
+        )
+        if not count:
+            return
+        meta = np.frombuffer(bytes.fromhex(meta_hex), dtype=_META)
+        t, rowid = meta["t"].astype(np.int64), meta["id"].astype(np.int64)
+        prev_t, prev_id = np.r_[last_t, t[:-1]], np.r_[last_id, rowid[:-1]]
+        ordered = (t > prev_t) | ((t == prev_t) & (rowid > prev_id))
+        length = meta["len"].astype(np.int64)
+        if len(meta) != count or not np.all(ordered) or int(length.sum()) != len(blob):
+            raise GiveUp
+        start = np.cumsum(length) - length
+        buf = np.frombuffer(blob, dtype=np.uint8)
+        yield Batch(buf, _split(meta["topic"].astype(np.int64), t, start, length, topic_ids), major)
+        last_t, last_id = int(t[-1]), int(rowid[-1])
+
+
+def _split(
+    tid: IntArray, log_ns: IntArray, start: IntArray, length: IntArray, topic_ids: Mapping[int, str]
+) -> dict[str, TopicPart]:
+    by_topic: dict[str, list[int]] = {}
+    for i, topic in topic_ids.items():
+        by_topic.setdefault(topic, []).append(i)
+    out: dict[str, TopicPart] = {}
+    for topic, its in by_topic.items():
+        sel: IntArray = np.flatnonzero(np.isin(tid, its) if len(its) > 1 else tid == its[0])
+        out[topic] = TopicPart(log_ns[sel], start[sel], length[sel])
+    return out
+
+
 def _batch(rows: list[tuple[int, int, bytes]], topic_ids: Mapping[int, str], major: int) -> Batch:
     tids, stamps, blobs = zip(*rows, strict=True)
     n = len(rows)
@@ -69,12 +147,4 @@ def _batch(rows: list[tuple[int, int, bytes]], topic_ids: Mapping[int, str], maj
     start = np.cumsum(length) - length
     log_ns = np.fromiter(stamps, dtype=np.int64, count=n)
     tid = np.fromiter(tids, dtype=np.int64, count=n)
-    topics: dict[str, TopicPart] = {}
-    by_topic: dict[str, list[int]] = {}
-    for i, topic in topic_ids.items():
-        by_topic.setdefault(topic, []).append(i)
-    for topic, its in by_topic.items():
-        mask = np.isin(tid, its) if len(its) > 1 else tid == its[0]
-        sel: IntArray = np.flatnonzero(mask)
-        topics[topic] = TopicPart(log_ns[sel], start[sel], length[sel])
-    return Batch(buf, topics, major)
+    return Batch(buf, _split(tid, log_ns, start, length, topic_ids), major)

@@ -275,7 +275,8 @@ def batches(log: Log, topics: list[str]) -> Iterator[Batch]:
 
         summary = log._reader.get_summary()
         channels = {c.id: c.topic for c in summary.channels.values() if c.topic in topics}
-        yield from mcap_batches(log._stream, summary, channels, check_crc=False)
+        check = bool(getattr(log._reader, "_validate_crcs", True))
+        yield from mcap_batches(log._stream, summary, channels, check_crc=check)
     elif fmt is LogFormat.ROS1:
         from impplan_cli.io.fast_ros1 import ros1_batches
 

@@ -56,6 +56,7 @@ def write_mixed_log(
     n: int = 120,
     seed: int = 1,
     small_chunks: bool = True,
+    t0: int = T0,
 ) -> Path:
     """Odometry, PoseStamped, TwistStamped, two Float64MultiArray and a String topic, interleaved.
 
@@ -75,7 +76,7 @@ def write_mixed_log(
         inertia = log.add_topic("/impedance/inertia", "std_msgs/msg/Float64MultiArray")
         dim_type = "std_msgs/msg/MultiArrayDimension"
         for i in range(n):
-            t = T0 + STEP * i - (STEP if i % 17 == 5 else 0)  # a repeated log time now and then
+            t = t0 + STEP * i - (STEP if i % 17 == 5 else 0)  # a repeated log time now and then
             stamp = 0 if i % 23 == 11 else t + 1000
             frame = FRAMES[i % len(FRAMES)]
             child = FRAMES[(i * 5 + 1) % len(FRAMES)]
@@ -335,3 +336,139 @@ def test_single_message_and_header_time_choice(
             want = _reference(monkeypatch, log, SPECS, time)  # type: ignore[arg-type]
             for key, series in fastpath.extract_fast(log, SPECS, time=time).items():  # type: ignore[arg-type]
                 assert_identical(series, want[key])
+
+
+def _two_sources_one_topic(path: Path, fmt: LogFormat) -> Path:
+    """One topic fed by two connections (ROS 1) or two channels (MCAP), with tied log times."""
+    rng = np.random.default_rng(5)
+    with LogWriter(path, fmt) as log:
+        _small_chunks(log)
+        first = log.add_topic("/ref/pose", "geometry_msgs/msg/PoseStamped")
+        if fmt is LogFormat.ROS1:
+            conn = log._writer.add_connection(
+                "/ref/pose", "geometry_msgs/msg/PoseStamped", typestore=log.typestore, callerid="/b"
+            )
+            log._handles.append((conn, "geometry_msgs/msg/PoseStamped"))
+        else:
+            channel, _ = log._handles[first]
+            schema_id = log._writer._Writer__channels[channel].schema_id  # type: ignore[attr-defined]
+            second = log._writer.register_channel("/ref/pose", "cdr", schema_id)
+            log._handles.append((second, "geometry_msgs/msg/PoseStamped"))
+        handles = [first, len(log._handles) - 1]
+        for i in range(150):
+            t = T0 + STEP * (i // 3)  # three messages per log time
+            h = handles[(i * 7 // 3) % 2]
+            log.write(h, t, log.pose_stamped(t, FRAMES[i % 6], rng.normal(size=3), [0, 0, 0, 1]))
+    return path
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.ROS1, LogFormat.MCAP])
+def test_several_sources_on_one_topic_keep_the_library_order(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fmt: LogFormat
+) -> None:
+    name = "two.bag" if fmt is LogFormat.ROS1 else "two.mcap"
+    path = _two_sources_one_topic(tmp_path / name, fmt)
+    specs = {"reference.pose": SignalSpec("/ref/pose")}
+    with open_log(path) as log:
+        assert len(log._connections.get("/ref/pose", [])) == 2 or fmt is LogFormat.MCAP
+        fast = fastpath.extract_fast(log, specs, time="log")
+        want = _reference(monkeypatch, log, specs, "log")
+    assert set(fast) == set(specs)
+    assert_identical(fast["reference.pose"], want["reference.pose"])
+
+
+def _split_bag(tmp_path: Path, fmt: LogFormat) -> Path:
+    """A ROS 2 bag of two storage files (as `ros2 bag record --max-bag-size` writes)."""
+    import yaml
+
+    halves = []
+    for k in range(2):
+        path = tmp_path / f"half{k}"
+        write_mixed_log(path, fmt, n=60, seed=10 + k, small_chunks=False, t0=T0 + k * 70 * STEP)
+        halves.append(path)
+    meta_a = yaml.safe_load((halves[0] / "metadata.yaml").read_text())
+    meta_b = yaml.safe_load((halves[1] / "metadata.yaml").read_text())
+    info_a, info_b = meta_a["rosbag2_bagfile_information"], meta_b["rosbag2_bagfile_information"]
+    (file_b,) = info_b["relative_file_paths"]
+    renamed = "second_" + file_b
+    (halves[1] / file_b).rename(halves[0] / renamed)
+    info_a["relative_file_paths"].append(renamed)
+    info_a["message_count"] += info_b["message_count"]
+    counts = {
+        t["topic_metadata"]["name"]: t["message_count"] for t in info_b["topics_with_message_count"]
+    }
+    for topic in info_a["topics_with_message_count"]:
+        topic["message_count"] += counts[topic["topic_metadata"]["name"]]
+    info_a["files"] = info_a.get("files", []) + info_b.get("files", [])
+    (halves[0] / "metadata.yaml").write_text(yaml.safe_dump(meta_a))
+    return halves[0]
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.ROS2_SQLITE3, LogFormat.ROS2_MCAP])
+def test_split_bags_read_file_after_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fmt: LogFormat
+) -> None:
+    bag = _split_bag(tmp_path, fmt)
+    with open_log(bag) as log:
+        assert len(log._reader.readers[0].storage.storages) == 2
+        fast = fastpath.extract_fast(log, SPECS, time="log")
+        want = _reference(monkeypatch, log, SPECS, "log")
+    assert set(fast) == set(SPECS)
+    for key in SPECS:
+        assert_identical(fast[key], want[key])
+    assert len(want["measured.pose"].t_ns) == 120
+
+
+def test_sqlite_without_timestamp_index_uses_rows_in_query_order(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sqlite3
+
+    bag = _logs(tmp_path, LogFormat.ROS2_SQLITE3, "ros2", None)
+    (db,) = bag.glob("*.db3")
+    with sqlite3.connect(db) as con:  # the test's own copy: made to lack the index
+        con.execute("DROP INDEX timestamp_idx")
+    calls: list[int] = []
+    from impplan_cli.io import fast_sqlite
+
+    original = fast_sqlite._batch
+    monkeypatch.setattr(fast_sqlite, "_batch", lambda *a: calls.append(1) or original(*a))
+    with open_log(bag) as log:
+        fast = fastpath.extract_fast(log, SPECS, time="header")
+        want = _reference(monkeypatch, log, SPECS, "header")
+    assert calls  # the row-by-row reader, not the aggregate one
+    assert set(fast) == set(SPECS)
+    for key in SPECS:
+        assert_identical(fast[key], want[key])
+
+
+@pytest.mark.parametrize(
+    ("fmt", "comp"),
+    [
+        (LogFormat.MCAP, "zstd"),
+        (LogFormat.MCAP, "lz4"),
+        (LogFormat.ROS1, "bz2"),
+        (LogFormat.ROS1, "lz4"),
+        (LogFormat.ROS2_MCAP, None),
+    ],
+)
+def test_corrupt_chunk_gives_the_library_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fmt: LogFormat, comp: Compression | None
+) -> None:
+    path = _logs(tmp_path, fmt, "ros1" if fmt is LogFormat.ROS1 else "ros2", comp)
+    target = next(path.glob("*.mcap")) if path.is_dir() else path
+    size = target.stat().st_size
+    _flip_byte(target, size // 3)
+    _flip_byte(target, size // 3 + 1)
+    outcomes = []
+    for use_fast in (True, False):
+        with monkeypatch.context() as m:
+            if not use_fast:
+                m.setattr(fastpath, "extract_fast", lambda *a, **k: {})
+            try:
+                with open_log(path) as log:
+                    got = extract(log, SPECS, time="header")
+                outcomes.append(("ok", {k: v.t_ns.tobytes() for k, v in got.items()}))
+            except Exception as err:  # compare whatever the library does
+                outcomes.append((type(err).__name__, str(err)))
+    assert outcomes[0] == outcomes[1]
