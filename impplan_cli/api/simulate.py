@@ -229,9 +229,12 @@ def write_log(
 
     world = str(data.truth["config"]["frames"]["world"])
     body = str(data.truth["config"]["frames"]["body"])
-    counts = {topic: 0 for topic, _ in TOPICS.values()}
+    counts = {topic: 0 for role, (topic, _) in TOPICS.items() if role != "event" or data.events}
     with CompressingLogWriter(path, fmt, compression=compression) as log:
-        h = {role: log.add_topic(topic, msgtype) for role, (topic, msgtype) in TOPICS.items()}
+        # The event topic only when there are events: readers see an empty topic as a
+        # missing signal.
+        roles = [r for r in TOPICS if r != "event" or data.events]
+        h = {role: log.add_topic(*TOPICS[role]) for role in roles}
         builders: dict[str, Callable[[int, Sequence[float]], Any]] = {
             "odom": lambda t, v: log.odometry(t, world, body, v[0:3], v[3:7], v[7:10], v[10:13]),
             "pose": lambda t, v: log.pose_stamped(t, world, v[0:3], v[3:7]),
@@ -290,5 +293,6 @@ def write_log(
                 progress(chunk.stop, data.n)
         for role in builders:
             counts[TOPICS[role][0]] += data.n
-        counts[TOPICS["event"][0]] += next_event
+        if data.events:
+            counts[TOPICS["event"][0]] += next_event
     return counts
