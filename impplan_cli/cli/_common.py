@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
-import json
-import math
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
 import click
+
+from impplan_cli.report.jsonout import dumps, to_jsonable
+
+__all__ = ["dumps", "echo_json", "to_jsonable"]
 
 ProgressCallback = Callable[[int, int], None]
 """``callback(done, total)``, e.g. bytes read so far and bytes in all."""
@@ -25,34 +27,6 @@ def json_option(func: Callable[..., Any]) -> Callable[..., Any]:
 def force_option(func: Callable[..., Any]) -> Callable[..., Any]:
     """The ``--force`` flag: overwrite existing outputs."""
     return click.option("--force", is_flag=True, help="Overwrite existing outputs.")(func)
-
-
-def to_jsonable(value: Any) -> Any:
-    """Convert numpy scalars and arrays, tuples and non-finite floats to JSON values.
-
-    Non-finite floats become ``null`` so that the output is strict JSON.
-    """
-    import numpy as np
-
-    if isinstance(value, dict):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [to_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return to_jsonable(value.tolist())
-    if isinstance(value, (np.bool_, bool)):
-        return bool(value)
-    if isinstance(value, (np.integer, int)):
-        return int(value)
-    if isinstance(value, (np.floating, float)):
-        f = float(value)
-        return f if math.isfinite(f) else None
-    return value
-
-
-def dumps(value: Any) -> str:
-    """Strict JSON text of ``value`` (see :func:`to_jsonable`)."""
-    return json.dumps(to_jsonable(value), indent=2, allow_nan=False)
 
 
 def echo_json(value: Any) -> None:

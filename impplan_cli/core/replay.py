@@ -21,13 +21,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from impplan_cli.core.dynamics import discretize, simulate
+from impplan_cli.core.dynamics import discretize, simulate_affine
 
 FloatArray = NDArray[np.float64]
 
 
 def reconstruct_zoh(
-    x: ArrayLike, xdot: ArrayLike, m: ArrayLike, c: ArrayLike, k: ArrayLike, ts: float
+    x: ArrayLike, xdot: ArrayLike, m: ArrayLike, c: ArrayLike, k: ArrayLike, ts: ArrayLike
 ) -> FloatArray:
     """Input ``u = -F_ext`` (N, N m) held over each step that explains the logged error states.
 
@@ -35,7 +35,7 @@ def reconstruct_zoh(
         x, xdot: (N, ...) logged error and error rate, m (rad) and m/s (rad/s).
         m, c, k: Per-step inertia, total damping and stiffness in force during the log,
             broadcastable to (N, ...); only the first N-1 steps are used.
-        ts: Sampling time, s.
+        ts: Step lengths, s: a number or per step, broadcastable to (N-1, ...).
 
     Returns:
         (N-1, ...) inputs; exact (to rounding) when the log follows the sampled model.
@@ -44,11 +44,12 @@ def reconstruct_zoh(
     v_ = np.asarray(xdot, np.float64)
     shape = x_.shape
     m_, c_, k_ = (np.broadcast_to(np.asarray(a, np.float64), shape)[:-1] for a in (m, c, k))
-    phi, gamma = discretize(m_, c_, k_, ts)
+    ts_ = np.broadcast_to(np.asarray(ts, np.float64), m_.shape)
+    phi, gamma = discretize(m_, c_, k_, ts_)
     r0 = x_[1:] - (phi[..., 0, 0] * x_[:-1] + phi[..., 0, 1] * v_[:-1])
     r1 = v_[1:] - (phi[..., 1, 0] * x_[:-1] + phi[..., 1, 1] * v_[:-1])
     # Weight the position row so that both rows count alike (gamma[0] ~ ts/2 gamma[1]).
-    w = 2.0 / ts
+    w = 2.0 / ts_
     g0, g1 = gamma[..., 0] * w, gamma[..., 1]
     return np.asarray((g0 * r0 * w + g1 * r1) / (g0 * g0 + g1 * g1), np.float64)
 
@@ -78,7 +79,7 @@ def reconstruct_savgol(
 
 
 def replay(
-    u: ArrayLike, m: ArrayLike, c: ArrayLike, k: ArrayLike, s0: ArrayLike, ts: float
+    u: ArrayLike, m: ArrayLike, c: ArrayLike, k: ArrayLike, s0: ArrayLike, ts: ArrayLike
 ) -> tuple[FloatArray, FloatArray]:
     """Error ``(x, xdot)`` (N, ...) of the model under gains ``c``, ``k`` driven by ``u``.
 
@@ -86,23 +87,78 @@ def replay(
         u: (N-1, ...) inputs held over each step, e.g. from :func:`reconstruct_zoh`.
         m, c, k: Per-step inertia, total damping and stiffness, broadcastable to (N-1, ...).
         s0: (..., 2) initial ``(x, xdot)``.
-        ts: Sampling time, s.
+        ts: Step lengths, s: a number or per step, broadcastable to (N-1, ...).
     """
     u_ = np.asarray(u, np.float64)
-    m_, c_, k_ = (np.broadcast_to(np.asarray(a, np.float64), u_.shape) for a in (m, c, k))
-    states = simulate(m_, c_, k_, u_, s0, ts)
+    m_, c_, k_, ts_ = (np.broadcast_to(np.asarray(a, np.float64), u_.shape) for a in (m, c, k, ts))
+    phi, gamma = discretize(m_, c_, k_, ts_)
+    states = simulate_affine(phi, gamma, u_, s0)
     return states[..., 0], states[..., 1]
 
 
+def replay_contact(
+    u_free: ArrayLike,
+    m: ArrayLike,
+    c: ArrayLike,
+    k: ArrayLike,
+    s0: ArrayLike,
+    ts: ArrayLike,
+    *,
+    position: float,
+    stiffness: float,
+) -> tuple[FloatArray, FloatArray]:
+    """One axis with a one-sided contact spring at error ``position`` (state-dependent).
+
+    While the error is beyond ``position`` (on its side of zero) the contact adds
+    ``-stiffness (x - position)`` to the input. Each step is exact for the regime in force
+    at its start; the steps run in a Python loop, so this is for one axis at a time.
+
+    Args:
+        u_free: (N-1,) input without the contact, N.
+        m, c, k, ts: (N-1,) or scalars.
+        s0: (2,) initial state.
+        position: Contact surface in error coordinates, m (rad); its sign gives the side.
+        stiffness: Contact stiffness, N/m (N m/rad).
+    """
+    u_ = np.asarray(u_free, np.float64)
+    m_, c_, k_, ts_ = (np.broadcast_to(np.asarray(a, np.float64), u_.shape) for a in (m, c, k, ts))
+    phi_free, gam_free = discretize(m_, c_, k_, ts_)
+    phi_in, gam_in = discretize(m_, c_, k_ + stiffness, ts_)
+    side = 1.0 if position >= 0 else -1.0
+    n = u_.shape[0]
+    out = np.empty((n + 1, 2))
+    out[0] = s0
+    s = np.array(s0, dtype=np.float64)
+    for i in range(n):
+        if side * (s[0] - position) > 0:
+            s = phi_in[i] @ s + gam_in[i] * (u_[i] + stiffness * position)
+        else:
+            s = phi_free[i] @ s + gam_free[i] * u_[i]
+        out[i + 1] = s
+    return out[:, 0], out[:, 1]
+
+
+def contact_input(x: ArrayLike, *, position: float, stiffness: float) -> FloatArray:
+    """The contact spring's share of the input at error ``x``: ``-stiffness (x - position)``
+    beyond the surface, 0 elsewhere."""
+    x_ = np.asarray(x, np.float64)
+    side = 1.0 if position >= 0 else -1.0
+    inside = side * (x_ - position) > 0
+    return np.asarray(np.where(inside, -stiffness * (x_ - position), 0.0), np.float64)
+
+
 def fit_percent(reference: ArrayLike, estimate: ArrayLike) -> FloatArray:
-    """Per column ``100 (1 - ||y - ŷ|| / ||y - mean(y)||)``, %; 100 is a perfect fit."""
+    """Per column ``100 (1 - ||y - ŷ|| / ||y - mean(y)||)``, %; 100 is a perfect fit.
+
+    NaN where the reference does not move (``||y - mean(y)||`` below 1e-12): no fit is defined.
+    """
     y = np.asarray(reference, np.float64)
     e = np.asarray(estimate, np.float64)
     num = np.linalg.norm(y - e, axis=0)
     den = np.linalg.norm(y - y.mean(axis=0), axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         fit = 100.0 * (1.0 - num / den)
-    return np.asarray(np.where(den > 0, fit, np.where(num == 0, 100.0, -np.inf)), np.float64)
+    return np.asarray(np.where(den > 1e-12, fit, np.nan), np.float64)
 
 
 @dataclass(frozen=True)

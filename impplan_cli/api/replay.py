@@ -1,0 +1,417 @@
+"""``impplan replay`` as a library function: :func:`replay_log`.
+
+The logged error and the gains active while it was recorded give the input of the
+closed loop (:func:`impplan_cli.core.replay.reconstruct_zoh`); that input drives the model
+under the new schedule and under any comparison gains, and the results are checked
+against the schedule's bounds, its stability condition (paper eq. 23/24) and the limits.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from impplan_cli.api.signals import TrackingData, load_tracking
+from impplan_cli.core import replay as rp
+from impplan_cli.core.planning import Limits, estimate_mdot
+from impplan_cli.core.ratelimit import eq24_slack
+from impplan_cli.core.schedule import Schedule
+from impplan_cli.errors import ConfigError, SignalError
+from impplan_cli.io.profile import Profile, SignalSpec
+from impplan_cli.io.signals import ProgressCallback
+from impplan_cli.naming import AXES, parse_axes
+from impplan_cli.report.jsonout import to_jsonable
+
+FloatArray = NDArray[np.float64]
+
+PRESETS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    "low": ((500.0,) * 3 + (200.0,) * 3, (90.0,) * 3 + (10.0,) * 3),
+    "high": ((1500.0,) * 3 + (300.0,) * 3, (200.0,) * 3 + (80.0,) * 3),
+}
+"""The paper's fixed gains (Sec. V-B), as (k, d): ``low`` is also the reference controller's."""
+
+LIMIT_TOLERANCE = 1e-9
+"""Relative slack allowed when checking gains against limits (rounding in files)."""
+
+
+@dataclass(frozen=True)
+class Contact:
+    """A one-sided contact spring on one axis, at an error position (m or rad)."""
+
+    axis: str
+    position: float
+    stiffness: float
+
+
+@dataclass(frozen=True)
+class Run:
+    """The model's response under one set of gains.
+
+    Attributes:
+        name: ``schedule``, ``logged``, a preset name or the comparison's text.
+        d, k: (N, 6) controller gains on the replay's time base.
+        x, xdot: (N, 6) replayed error and error rate.
+        force: (N, 6) impedance force ``k x + d x'``, N (N m).
+        bounds: The check of ``x`` against the schedule's bounds.
+    """
+
+    name: str
+    d: FloatArray
+    k: FloatArray
+    x: FloatArray
+    xdot: FloatArray
+    force: FloatArray
+    bounds: rp.BoundCheck
+
+    def axis_json(self, j: int) -> dict[str, Any]:
+        """Figures of axis ``j``."""
+        valid = np.isfinite(self.force[:, j])
+        f = np.abs(self.force[valid, j])
+        return {
+            "max_abs_error": float(self.bounds.max_abs_error[j]),
+            "worst_margin": float(self.bounds.worst_margin[j]),
+            "t_worst": float(self.bounds.t_worst[j]),
+            "violations": int(self.bounds.violations[j]),
+            "peak_force": float(f.max()) if f.size else 0.0,
+            "rms_force": float(np.sqrt(np.mean(f * f))) if f.size else 0.0,
+        }
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """What a replay found; :meth:`to_json` is ``summary.json``."""
+
+    data: TrackingData
+    t: FloatArray
+    m: FloatArray
+    b: FloatArray
+    u: FloatArray
+    logged: Run
+    schedule_run: Run
+    compare: tuple[Run, ...]
+    reconstruction_fit: FloatArray
+    stability_min_slack: FloatArray
+    limit_violations: NDArray[np.int64]
+    contacts: tuple[Contact, ...] = ()
+    inputs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def stability_ok(self) -> NDArray[np.bool_]:
+        """(6,) eq. 24 holds at every step of the schedule."""
+        return np.asarray(self.stability_min_slack > 0)
+
+    @property
+    def axis_pass(self) -> NDArray[np.bool_]:
+        """(6,) no bound violation, stable, within limits."""
+        return np.asarray(
+            (self.schedule_run.bounds.violations == 0)
+            & self.stability_ok
+            & (self.limit_violations == 0)
+        )
+
+    @property
+    def passed(self) -> bool:
+        """Every check on every axis passed."""
+        return bool(self.axis_pass.all())
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``summary.json`` of the report."""
+        axes = {}
+        for j, axis in enumerate(AXES):
+            row = self.schedule_run.axis_json(j)
+            row.update(
+                {
+                    "bound_min": float(self.schedule_run.bounds.bound_min[j]),
+                    "stability_ok": bool(self.stability_ok[j]),
+                    "stability_min_slack": float(self.stability_min_slack[j]),
+                    "limits_ok": bool(self.limit_violations[j] == 0),
+                    "limit_violations": int(self.limit_violations[j]),
+                    "reconstruction_fit_percent": float(self.reconstruction_fit[j]),
+                    "logged_max_abs_error": float(np.abs(self.logged.x[:, j]).max()),
+                    "pass": bool(self.axis_pass[j]),
+                }
+            )
+            axes[axis] = row
+        compare = {
+            run.name: {"axes": {axis: run.axis_json(j) for j, axis in enumerate(AXES)}}
+            for run in self.compare
+        }
+        summary: dict[str, Any] = to_jsonable(
+            {
+                "pass": self.passed,
+                "axes": axes,
+                "compare": compare,
+                "logged": {"axes": {axis: self.logged.axis_json(j) for j, axis in enumerate(AXES)}},
+                "inputs": self.inputs,
+                "contacts": [c.__dict__ for c in self.contacts],
+                "samples": len(self.t),
+                "window": [float(self.t[0]), float(self.t[-1])],
+            }
+        )
+        return summary
+
+
+def parse_gains(text: str) -> tuple[str, FloatArray, FloatArray]:
+    """``low``, ``high`` or 12 numbers (k for the six axes, then d) as ``(name, k, d)``."""
+    if text in PRESETS:
+        k, d = PRESETS[text]
+        return text, np.asarray(k), np.asarray(d)
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 12 or min(values, default=-1.0) < 0:
+        raise ConfigError(
+            "gains must be 12 non-negative numbers (k x y z roll pitch yaw, then d) or low/high",
+            value=text,
+        )
+    return text, np.asarray(values[:6]), np.asarray(values[6:])
+
+
+def parse_contact(text: str) -> Contact:
+    """``axis,position,stiffness``, e.g. ``z,-0.02,20000``."""
+    parts = text.split(",")
+    try:
+        if len(parts) != 3:
+            raise ValueError
+        axis = parse_axes(parts[0])[0]
+        position, stiffness = float(parts[1]), float(parts[2])
+    except (ValueError, ConfigError):
+        raise ConfigError("--contact must be AXIS,POSITION,STIFFNESS", value=text) from None
+    if not stiffness > 0 or position == 0:
+        raise ConfigError("--contact needs a non-zero position and stiffness > 0", value=text)
+    return Contact(axis, position, stiffness)
+
+
+def _sha256(path: Path) -> str | None:
+    if not path.is_file():
+        return None
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _schedule_on(schedule: Schedule, t: FloatArray, path: str | Path) -> NDArray[np.intp]:
+    """Indices of the schedule sample in force at each ``t``; the schedule must cover ``t``."""
+    if len(schedule) > 1:
+        end = schedule.t[-1] + schedule.ts
+        if t[0] < schedule.t[0] - 1e-9 or t[-1] > end + 1e-9:
+            raise ConfigError(
+                "the schedule does not cover the log",
+                value=f"schedule {schedule.t[0]:g}..{end:g} s, log {t[0]:g}..{t[-1]:g} s",
+                path=path,
+                hint="plan over the log (--inertia-log, --duration) or replay a window (--start)",
+            )
+    return schedule.index_at(t)
+
+
+def _check_limits(schedule: Schedule, d_total: FloatArray, limits: Limits) -> NDArray[np.int64]:
+    lo_d, hi_d = np.asarray(limits.l_d), np.asarray(limits.u_d)
+    lo_k, hi_k = np.asarray(limits.l_k), np.asarray(limits.u_k)
+    tol = LIMIT_TOLERANCE
+    bad = (
+        (d_total < lo_d * (1 - tol))
+        | (d_total > hi_d * (1 + tol))
+        | (schedule.k < lo_k * (1 - tol))
+        | (schedule.k > hi_k * (1 + tol))
+    )
+    return np.asarray(bad.sum(axis=0), np.int64)
+
+
+def _run(
+    name: str,
+    t: FloatArray,
+    d: FloatArray,
+    k: FloatArray,
+    d_int: FloatArray,
+    m: FloatArray,
+    u: FloatArray,
+    s0: FloatArray,
+    steps: FloatArray,
+    b: FloatArray,
+    valid: NDArray[np.bool_],
+    contacts: Sequence[Contact],
+) -> Run:
+    c = d + d_int
+    x, xdot = rp.replay(u, m[:-1], c[:-1], k[:-1], s0, steps[:, None])
+    for contact in contacts:
+        j = AXES.index(contact.axis)
+        x[:, j], xdot[:, j] = rp.replay_contact(
+            u[:, j],
+            m[:-1, j],
+            c[:-1, j],
+            k[:-1, j],
+            s0[j],
+            steps,
+            position=contact.position,
+            stiffness=contact.stiffness,
+        )
+    force = rp.impedance_force(x, xdot, d, k)
+    force[~valid] = np.nan
+    return Run(name, d, k, x, xdot, force, rp.check_bounds(t[valid], x[valid], b[valid]))
+
+
+def replay_log(
+    log_path: str | Path,
+    schedule: Schedule,
+    *,
+    schedule_path: str | Path = "<schedule>",
+    profile: Profile | str | Path | None = None,
+    overrides: Sequence[tuple[str, SignalSpec]] = (),
+    d_intrinsic: Sequence[float] | None = None,
+    logged_gains: str | None = None,
+    compare: Sequence[str] = (),
+    contacts: Sequence[Contact] = (),
+    limits: Limits | None = None,
+    reconstruction: str = "savgol",
+    window: int = 21,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    distro: str = "humble",
+    msg_dirs: Sequence[str | Path] = (),
+    progress: ProgressCallback | None = None,
+) -> ReplayResult:
+    """Replay a log's disturbance under ``schedule`` (and ``compare`` gains) and check it.
+
+    Args:
+        log_path: The log; it needs tracking signals and, unless ``logged_gains`` is given,
+            a gains signal (12 values: k then d).
+        schedule: The schedule to verify (:func:`impplan_cli.io.schedule.read_schedule`).
+        schedule_path: Where it came from (for messages and the report's inputs).
+        profile, overrides, distro, msg_dirs: How to read the log.
+        d_intrinsic: (6,) identified intrinsic damping, N s/m; else the schedule's, else 0.
+        logged_gains: ``low``, ``high`` or 12 numbers: the gains the log was recorded with.
+        compare: Other gains to replay beside the schedule (same syntax as ``logged_gains``).
+        contacts: State-dependent contact springs (:func:`impplan_cli.core.replay.replay_contact`).
+        limits: Gain limits to check (default: the paper's).
+        reconstruction: ``savgol``: ``u = m x'' + c x' + k x`` with Savitzky–Golay derivatives
+            of ``x`` (order 3 over ``window`` samples), averaged over each step; robust to
+            sensor noise. ``zoh``: the exact inverse of the sampled model from the logged
+            ``x`` and ``xdot``; exact for noise-free logs, noise-sensitive otherwise.
+        window: Samples of the Savitzky–Golay window (odd); 21 is 52.5 ms at 400 Hz.
+        start_s, end_s: Window, s from the log's first message.
+        progress: Progress callback while reading.
+
+    Raises:
+        SignalError, ConfigError: Missing gains, a schedule that does not cover the log, ...
+    """
+    data = load_tracking(
+        log_path,
+        profile=profile,
+        overrides=overrides,
+        start_s=start_s,
+        end_s=end_s,
+        extras=("inertia", "gains"),
+        distro=distro,
+        msg_dirs=msg_dirs,
+        progress=progress,
+    )
+    t = data.t
+    if len(t) < 3:
+        raise SignalError("too few samples to replay", value=len(t), path=data.path)
+    idx = _schedule_on(schedule, t, schedule_path)
+    if data.gains is not None:
+        held = data.gains.hold(t)
+        if held.shape[1] != 12:
+            raise SignalError(
+                "the gains signal must have 12 values (k then d)",
+                value=held.shape[1],
+                path=data.path,
+            )
+        k_log, d_log = held[:, :6], held[:, 6:]
+        gains_source = "log"
+    elif logged_gains is not None:
+        gains_source, k6, d6 = parse_gains(logged_gains)
+        k_log, d_log = np.broadcast_to(k6, (len(t), 6)), np.broadcast_to(d6, (len(t), 6))
+    else:
+        raise SignalError(
+            "the log has no gains signal",
+            path=data.path,
+            hint="give the gains it was recorded with: --logged-gains low|high|k1,...,k6,d1,...,d6",
+        )
+    m = data.inertia.hold(t) if data.inertia is not None else schedule.m[idx]
+    if d_intrinsic is not None:
+        d_int = np.asarray(d_intrinsic, np.float64)
+    elif schedule.d_intrinsic is not None:
+        d_int = np.asarray(schedule.d_intrinsic, np.float64)
+    else:
+        d_int = np.zeros(6)
+    steps = np.diff(t)
+    s0 = np.stack([data.x[0], data.xdot[0]], axis=-1)
+    c_log = d_log + d_int
+    if reconstruction == "zoh":
+        u = rp.reconstruct_zoh(data.x, data.xdot, m, c_log, k_log, steps[:, None])
+    else:
+        if window < 5 or window % 2 == 0 or window > len(t):
+            raise ConfigError("--window must be odd, >= 5 and shorter than the log", value=window)
+        at_samples = rp.reconstruct_savgol(
+            data.x, m, c_log, k_log, float(np.median(steps)), window=window
+        )
+        u = 0.5 * (at_samples[1:] + at_samples[:-1])
+    step_ok = data.valid[:-1] & data.valid[1:]
+    u[~step_ok] = 0.0
+    for contact in contacts:
+        # The logged input holds the contact's force; keep only the free disturbance.
+        j = AXES.index(contact.axis)
+        u[:, j] -= rp.contact_input(
+            data.x[:-1, j], position=contact.position, stiffness=contact.stiffness
+        )
+    b = schedule.b[idx]
+
+    def run(name: str, d: FloatArray, k: FloatArray) -> Run:
+        return _run(name, t, d, k, d_int, m, u, s0, steps, b, data.valid, contacts)
+
+    logged = run("logged", d_log, k_log)
+    fit = rp.fit_percent(data.x[data.valid], logged.x[data.valid])
+    sched = run("schedule", schedule.d[idx], schedule.k[idx])
+    runs = []
+    for text in compare:
+        name, k6, d6 = parse_gains(text)
+        runs.append(run(name, np.broadcast_to(d6, (len(t), 6)), np.broadcast_to(k6, (len(t), 6))))
+    d_total = schedule.d_total if schedule.d_total is not None else schedule.d + d_int
+    mdot = schedule.mdot if schedule.mdot is not None else estimate_mdot(schedule.m, schedule.ts)
+    slack = (
+        eq24_slack(d_total, schedule.m, mdot, schedule.ts).min(axis=0)
+        if len(schedule) > 1
+        else np.full(6, np.inf)
+    )
+    limits = limits or Limits()
+    inputs = {
+        "log": str(data.path),
+        "log_sha256": _sha256(Path(data.path)),
+        "schedule": str(schedule_path),
+        "schedule_sha256": _sha256(Path(schedule_path)),
+        "schedule_constraint": schedule.constraint,
+        "schedule_ts": schedule.ts,
+        "d_intrinsic": d_int.tolist(),
+        "logged_gains": gains_source,
+        "compare": list(compare),
+        "limits": limits.to_json(),
+        "reconstruction": reconstruction,
+        "savgol_window": window if reconstruction == "savgol" else None,
+        "signals": data.source,
+        "window": [start_s, end_s],
+    }
+    return ReplayResult(
+        data=data,
+        t=t,
+        m=m,
+        b=b,
+        u=u,
+        logged=logged,
+        schedule_run=sched,
+        compare=tuple(runs),
+        reconstruction_fit=fit,
+        stability_min_slack=np.asarray(slack, np.float64),
+        limit_violations=_check_limits(schedule, d_total, limits),
+        contacts=tuple(contacts),
+        inputs=inputs,
+    )

@@ -1,0 +1,252 @@
+"""``impplan replay`` and ``impplan report``: verify a schedule on logged runs."""
+
+from __future__ import annotations
+
+import click
+
+from impplan_cli.cli._common import echo_json, force_option, json_option, progress, stdout_console
+from impplan_cli.cli._logopts import log_options
+
+
+@click.command(
+    "replay",
+    epilog=(
+        "Example: impplan replay sample_logs/push.mcap --schedule schedule.json "
+        "--compare low --compare high -o replay_report"
+    ),
+)
+@click.argument("log", type=click.Path())
+@click.option(
+    "--schedule",
+    "schedule_path",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Schedule to verify (.json or .csv from `impplan plan`, or hand-written).",
+)
+@log_options
+@click.option(
+    "--identified",
+    type=click.Path(dir_okay=False),
+    help="RESULT.json of `impplan identify`: intrinsic damping for the model.",
+)
+@click.option(
+    "--logged-gains",
+    metavar="low|high|K6,D6",
+    help="Gains the log was recorded with, when it has no gains signal (k then d).",
+)
+@click.option(
+    "--compare",
+    multiple=True,
+    metavar="low|high|K6,D6",
+    help="Also replay under these fixed gains (repeatable): the paper's low/high or 12 numbers.",
+)
+@click.option(
+    "--contact",
+    "contacts",
+    multiple=True,
+    metavar="AXIS,POSITION,STIFFNESS",
+    help="A one-sided contact spring at an error position, e.g. z,-0.02,20000 (repeatable).",
+)
+@click.option(
+    "--limits",
+    type=click.Path(dir_okay=False),
+    help="Gain limits YAML (l_k, u_k, l_d, u_d); default: the paper's.",
+)
+@click.option(
+    "--reconstruction",
+    type=click.Choice(["savgol", "zoh"]),
+    default="savgol",
+    show_default=True,
+    help="How the disturbance is recovered from the log (docs/replay.md).",
+)
+@click.option(
+    "--window",
+    type=int,
+    default=21,
+    show_default=True,
+    help="Savitzky-Golay window, samples (odd).",
+)
+@click.option(
+    "--start", "start_s", type=float, help="Window start, s from the log's first message."
+)
+@click.option("--end", "end_s", type=float, help="Window end, s.")
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(file_okay=False),
+    help="Report folder: report.html, summary.json, figures (PNG and SVG).",
+)
+@click.option(
+    "--fail-on",
+    type=click.Choice(["violation", "none"]),
+    default="violation",
+    show_default=True,
+    help="Exit 1 when a check fails (violation) or never (none).",
+)
+@json_option
+@force_option
+def replay_command(
+    log: str,
+    schedule_path: str,
+    profile: str | None,
+    signals: tuple[str, ...],
+    distro: str,
+    msg_dirs: tuple[str, ...],
+    identified: str | None,
+    logged_gains: str | None,
+    compare: tuple[str, ...],
+    contacts: tuple[str, ...],
+    limits: str | None,
+    reconstruction: str,
+    window: int,
+    start_s: float | None,
+    end_s: float | None,
+    output: str | None,
+    fail_on: str,
+    as_json: bool,
+    force: bool,
+) -> None:
+    """Replay LOG's disturbance under a schedule and check bounds, stability and limits.
+
+    The external force is reconstructed from the logged error and the gains the log was
+    recorded with, then drives the closed-loop model under the schedule (and the --compare
+    gains). Exit code 0 when every check passes, 1 when one fails, 2 for bad input.
+    """
+    from impplan_cli.api.replay import parse_contact, parse_gains, replay_log
+    from impplan_cli.errors import CheckFailed
+    from impplan_cli.io.output import check_writable
+    from impplan_cli.io.plan_inputs import load_identified, load_limits
+    from impplan_cli.io.profile import parse_signal_option
+    from impplan_cli.io.schedule import read_schedule
+
+    if output:
+        check_writable(output, force=force)
+    for text in (*compare, *([logged_gains] if logged_gains else [])):
+        parse_gains(text)
+    schedule = read_schedule(schedule_path)
+    d_int = load_identified(identified).d_intrinsic if identified else None
+    with progress("Reading") as callback:
+        result = replay_log(
+            log,
+            schedule,
+            schedule_path=schedule_path,
+            profile=profile,
+            overrides=[parse_signal_option(s) for s in signals],
+            d_intrinsic=None if d_int is None else d_int.tolist(),
+            logged_gains=logged_gains,
+            compare=compare,
+            contacts=[parse_contact(c) for c in contacts],
+            limits=load_limits(limits) if limits else None,
+            reconstruction=reconstruction,
+            window=window,
+            start_s=start_s,
+            end_s=end_s,
+            distro=distro,
+            msg_dirs=msg_dirs,
+            progress=callback,
+        )
+    summary = result.to_json()
+    report = None
+    if output:
+        from impplan_cli.report.replay_report import write_report
+
+        report = write_report(result, output, force=force)
+    if as_json:
+        echo_json(summary)
+    else:
+        _render(summary, report)
+    if not result.passed and fail_on == "violation":
+        failed = [a for a, row in summary["axes"].items() if not row["pass"]]
+        raise CheckFailed(
+            "replay check failed",
+            value=f"axes {', '.join(failed)}",
+            hint=f"see {report}" if report else "rerun with -o DIR for the report",
+        )
+
+
+def _render(summary: dict[str, object], report: object) -> None:
+    from rich.table import Table
+
+    from impplan_cli.naming import AXES
+
+    console = stdout_console()
+    table = Table(title="replay under the schedule", header_style="bold", show_edge=False)
+    cols = (
+        "axis",
+        "peak |x|",
+        "min b",
+        "margin",
+        "violations",
+        "stable",
+        "limits",
+        "peak force",
+        "RMS force",
+        "fit %",
+        "pass",
+    )
+    for col in cols:
+        table.add_column(col, justify="left" if col == "axis" else "right")
+    axes = summary["axes"]
+    assert isinstance(axes, dict)
+
+    def num(value: object) -> str:
+        return "-" if value is None else f"{value:.4g}"
+
+    for axis in AXES:
+        r = axes[axis]
+        table.add_row(
+            axis,
+            num(r["max_abs_error"]),
+            num(r["bound_min"]),
+            num(r["worst_margin"]),
+            str(r["violations"]),
+            "yes" if r["stability_ok"] else "[red]no[/red]",
+            "yes" if r["limits_ok"] else "[red]no[/red]",
+            num(r["peak_force"]),
+            num(r["rms_force"]),
+            num(r["reconstruction_fit_percent"]),
+            "[green]pass[/green]" if r["pass"] else "[red]FAIL[/red]",
+        )
+    console.print(table)
+    compare = summary.get("compare")
+    assert isinstance(compare, dict)
+    for name, run in compare.items():
+        peaks = ", ".join(
+            f"{a} {run['axes'][a]['max_abs_error']:.3g}/{run['axes'][a]['peak_force']:.3g}"
+            for a in AXES
+        )
+        console.print(f"compare {name}: peak |x| / peak force: {peaks}")
+    if report:
+        console.print(f"report: {report}")
+
+
+@click.command("report", epilog="Example: impplan report replay_report/summary.json")
+@click.argument("summary", type=click.Path(dir_okay=False))
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False),
+    help="HTML to write (default: report.html beside SUMMARY).",
+)
+@force_option
+def report_command(summary: str, output: str | None, force: bool) -> None:
+    """Re-render report.html from a replay's saved summary.json and figures, without recomputing."""
+    import json
+    from pathlib import Path
+
+    from impplan_cli.errors import ConfigError
+    from impplan_cli.io.output import write_text
+    from impplan_cli.report.replay_report import render_html
+
+    path = Path(summary)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError("no such file", path=path, hint="give a replay's summary.json") from None
+    except ValueError as err:
+        raise ConfigError("not valid JSON", value=str(err), path=path) from None
+    if not isinstance(data, dict) or "axes" not in data or "pass" not in data:
+        raise ConfigError("not a replay summary", path=path, hint="give a replay's summary.json")
+    target = Path(output) if output else path.with_name("report.html")
+    write_text(target, render_html(data, path.parent), force=force or output is None)
+    click.echo(f"report: {target}")

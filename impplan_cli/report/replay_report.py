@@ -1,0 +1,198 @@
+"""The replay report: figures (PNG and SVG) and one self-contained ``report.html``.
+
+``report.html`` embeds its figures as data URIs and loads nothing from the network, so it
+reads offline and can be attached to a CI run. :func:`render_html` works from
+``summary.json`` and the PNG files beside it, which is what ``impplan report`` re-renders.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from impplan_cli.naming import AXES, unit
+
+if TYPE_CHECKING:
+    from impplan_cli.api.replay import ReplayResult
+
+MAX_POINTS = 20_000
+"""Samples drawn per line at most (longer series are decimated for the figures only)."""
+
+CSS = """
+body { font-family: sans-serif; margin: 2em; color: #222; }
+table { border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }
+th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; }
+tr.ok th { background: #e6f4e6; } tr.bad th { background: #f8e0e0; }
+.verdict { font-size: 1.6em; font-weight: bold; }
+figure { margin: 1em 0; } img { max-width: 100%; }
+pre { background: #f6f6f6; padding: 1em; overflow-x: auto; font-size: 0.8em; }
+"""
+
+COLORS = {"logged": "0.45", "schedule": "tab:blue", "low": "tab:green", "high": "tab:red"}
+
+
+def figure_names(axis: str) -> tuple[str, str]:
+    """File names of an axis's figure (PNG, SVG)."""
+    return f"replay_{axis}.png", f"replay_{axis}.svg"
+
+
+def write_figures(result: ReplayResult, folder: Path) -> list[Path]:
+    """One figure per axis: error against ±b, gains, inertia. Returns the files written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = result.t
+    step = max(1, len(t) // MAX_POINTS)
+    sl = slice(None, None, step)
+    written = []
+    runs = [result.schedule_run, *result.compare]
+    for j, axis in enumerate(AXES):
+        fig, (ax_e, ax_g, ax_m) = plt.subplots(
+            3,
+            1,
+            figsize=(10, 7.5),
+            sharex=True,
+            height_ratios=[2.2, 1.2, 0.8],
+            constrained_layout=True,
+        )
+        b = result.b[:, j]
+        ax_e.fill_between(t[sl], -b[sl], b[sl], color="tab:blue", alpha=0.08, label="±b")
+        ax_e.plot(t[sl], b[sl], color="tab:blue", lw=0.6, alpha=0.5)
+        ax_e.plot(t[sl], -b[sl], color="tab:blue", lw=0.6, alpha=0.5)
+        ax_e.plot(t[sl], result.data.x[sl, j], color=COLORS["logged"], lw=0.7, label="logged")
+        for i, run in enumerate(runs):
+            color = COLORS.get(run.name, f"C{i + 3}")
+            ax_e.plot(t[sl], run.x[sl, j], color=color, lw=0.8, label=f"replay: {run.name}")
+        over = np.abs(result.schedule_run.x[:, j]) > b
+        if over.any():
+            ax_e.plot(
+                t[over],
+                result.schedule_run.x[over, j],
+                "x",
+                color="crimson",
+                ms=3,
+                label="violation",
+            )
+        ax_e.set_ylabel(f"{axis} error [{unit('b', axis)}]")
+        ax_e.legend(loc="upper right", fontsize=7, ncol=3)
+        ax_e.set_title(f"{axis}: replayed error under the schedule and the comparisons")
+        for i, run in enumerate(runs):
+            color = COLORS.get(run.name, f"C{i + 3}")
+            ax_g.plot(t[sl], run.d[sl, j], color=color, lw=0.9, label=f"d {run.name}")
+        ax_g.set_ylabel(f"d [{unit('d', axis)}]")
+        ax_k = ax_g.twinx()
+        for i, run in enumerate(runs):
+            color = COLORS.get(run.name, f"C{i + 3}")
+            ax_k.plot(t[sl], run.k[sl, j], color=color, lw=0.9, ls="--")
+        ax_k.set_ylabel(f"k [{unit('k', axis)}] (dashed)")
+        ax_g.legend(loc="upper right", fontsize=7, ncol=3)
+        ax_m.plot(t[sl], result.m[sl, j], color="tab:purple", lw=0.9)
+        ax_m.set_ylabel(f"m [{unit('m', axis)}]")
+        ax_m.set_xlabel("t [s]")
+        png, svg = figure_names(axis)
+        fig.savefig(folder / png, dpi=100)
+        fig.savefig(folder / svg)
+        plt.close(fig)
+        written += [folder / png, folder / svg]
+    return written
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if value is None:
+        return "-"
+    return html.escape(str(value))
+
+
+def render_html(summary: dict[str, Any], folder: Path) -> str:
+    """The report page for ``summary`` (a ``summary.json``) with the PNGs found in ``folder``."""
+    verdict = "PASS" if summary["pass"] else "FAIL"
+    rows = []
+    cols = [
+        ("max_abs_error", "peak |x|"),
+        ("bound_min", "min b"),
+        ("worst_margin", "worst margin"),
+        ("violations", "violations"),
+        ("stability_ok", "stable (eq. 24)"),
+        ("limits_ok", "within limits"),
+        ("peak_force", "peak force"),
+        ("rms_force", "RMS force"),
+        ("reconstruction_fit_percent", "fit %"),
+        ("pass", "pass"),
+    ]
+    for axis in AXES:
+        row = summary["axes"][axis]
+        cells = "".join(f"<td>{_fmt(row.get(key))}</td>" for key, _ in cols)
+        cls = "ok" if row.get("pass") else "bad"
+        rows.append(f"<tr class='{cls}'><th>{axis}</th>{cells}</tr>")
+    head = "".join(f"<th>{label}</th>" for _, label in cols)
+    compare_rows = []
+    for name, run in [("schedule", {"axes": summary["axes"]}), *summary.get("compare", {}).items()]:
+        cells = "".join(
+            f"<td>{_fmt(run['axes'][a]['max_abs_error'])} / {_fmt(run['axes'][a]['peak_force'])}"
+            f" / {_fmt(run['axes'][a]['violations'])}</td>"
+            for a in AXES
+        )
+        compare_rows.append(f"<tr><th>{html.escape(name)}</th>{cells}</tr>")
+    figures = []
+    for axis in AXES:
+        png, svg = figure_names(axis)
+        path = folder / png
+        if path.exists():
+            data = base64.b64encode(path.read_bytes()).decode()
+            figures.append(
+                f"<figure><img alt='replay of axis {axis}' src='data:image/png;base64,{data}'>"
+                f"<figcaption>{axis} (also <code>{svg}</code>)</figcaption></figure>"
+            )
+    inputs = summary.get("inputs", {})
+    color = "#1a7f1a" if summary["pass"] else "#b00"
+    t0, t1 = (_fmt(v) for v in summary["window"])
+    log = html.escape(str(inputs.get("log", "")))
+    schedule = html.escape(str(inputs.get("schedule", "")))
+    axis_heads = "".join(f"<th>{a}</th>" for a in AXES)
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<title>impplan replay: {verdict}</title>
+<style>{CSS} .verdict {{ color: {color}; }}</style></head><body>
+<h1>impplan replay</h1>
+<p class="verdict">{verdict}</p>
+<p>{summary.get("samples", 0)} samples, t = {t0} .. {t1} s of <code>{log}</code>
+under <code>{schedule}</code>.</p>
+<h2>Checks per axis (schedule)</h2>
+<table><tr><th>axis</th>{head}</tr>{"".join(rows)}</table>
+<p>Forces are the impedance force k x + d x' (N, N m). "fit %" says how well the logged
+gains, replayed with the reconstructed disturbance, reproduce the logged error: the
+replay's own validity.</p>
+<h2>Comparison: peak |x| / peak force / violations</h2>
+<table><tr><th>gains</th>{axis_heads}</tr>{"".join(compare_rows)}</table>
+<h2>Figures</h2>
+{"".join(figures)}
+<h2>Inputs</h2>
+<pre>{html.escape(json.dumps(inputs, indent=2))}</pre>
+</body></html>
+"""
+
+
+def write_report(result: ReplayResult, folder: str | Path, *, force: bool) -> Path:
+    """Write ``summary.json``, the figures and ``report.html`` into ``folder``, atomically."""
+    from impplan_cli.io.output import atomic_output
+    from impplan_cli.report.jsonout import dumps
+
+    folder = Path(folder)
+    with atomic_output(folder, force=force, directory=True) as tmp:
+        tmp.mkdir()
+        summary = result.to_json()
+        (tmp / "summary.json").write_text(dumps(summary) + "\n", encoding="utf-8")
+        write_figures(result, tmp)
+        (tmp / "report.html").write_text(render_html(summary, tmp), encoding="utf-8")
+    return folder / "report.html"

@@ -1,0 +1,153 @@
+"""``replay_log`` on simulated logs: validity, agreement with the simulator, checks, bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from impplan_cli.api.replay import parse_contact, parse_gains, replay_log
+from impplan_cli.api.simulate import simulate
+from impplan_cli.core.schedule import Schedule
+from impplan_cli.errors import ConfigError, SignalError
+from impplan_cli.io.formats import LogFormat
+from tests.logbuilder import trajectory, write_walk_log
+
+D_INTRINSIC = [50.4885, 64.4859, 75.6533, 0.0, 0.0, 0.0]
+QUIET = {"defaults": {"noise": {"enabled": False}, "touchdown": {"enabled": False}}}
+M = np.array([30.0, 30.0, 30.0, 0.6, 1.6, 1.8])
+
+
+def constant_schedule(
+    b: float | list[float] = 0.04, *, d: float = 230.0, k: float = 440.0
+) -> Schedule:
+    bb = np.broadcast_to(np.asarray(b, np.float64), (6,)).copy()
+    dd = np.array([d, d, d, 19.0, 36.0, 38.0])
+    kk = np.array([k, k, k, 200.0, 200.0, 200.0])
+    return Schedule(ts=0.0025, t=np.zeros(1), m=M[None], b=bb[None], d=dd[None], k=kk[None])
+
+
+@pytest.fixture(scope="module")
+def push_quiet(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("push") / "push.mcap"
+    simulate("push", path, duration_s=20.0, overrides=QUIET)
+    return path
+
+
+@pytest.fixture(scope="module")
+def push_noisy(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("pushn") / "push.mcap"
+    simulate("push", path, duration_s=20.0)
+    return path
+
+
+def test_logged_gains_reproduce_the_noise_free_log(push_quiet: Path) -> None:
+    sched = constant_schedule(0.5)
+    exact = replay_log(push_quiet, sched, reconstruction="zoh", d_intrinsic=D_INTRINSIC)
+    moving = np.isfinite(exact.reconstruction_fit)
+    # Only y (the step force) and z (the obstacle) move in this quiet log.
+    np.testing.assert_array_equal(moving, [False, True, True, False, False, False])
+    assert np.all(exact.reconstruction_fit[moving] >= 99.0), exact.reconstruction_fit
+    smooth = replay_log(push_quiet, sched, d_intrinsic=D_INTRINSIC)
+    assert np.all(smooth.reconstruction_fit[moving] >= 96.0), smooth.reconstruction_fit
+    assert exact.to_json()["axes"]["x"]["reconstruction_fit_percent"] is None
+
+
+def test_noisy_log_translational_fit(push_noisy: Path) -> None:
+    # Sensor noise (0.5 mm, 5 mm/s) bounds what any replay can reproduce; translations stay high.
+    result = replay_log(push_noisy, constant_schedule(0.5), d_intrinsic=D_INTRINSIC)
+    assert np.all(result.reconstruction_fit[:3] >= 90.0), result.reconstruction_fit
+
+
+def test_replay_low_under_high_matches_the_simulator_for_the_step_force(push_quiet: Path) -> None:
+    # The push log runs the same step force (y, 170 N at 2 s) with low gains in its first half
+    # and with high gains in its second half (from 10 s).
+    result = replay_log(
+        push_quiet,
+        constant_schedule(0.5),
+        compare=["high"],
+        reconstruction="zoh",
+        d_intrinsic=D_INTRINSIC,
+    )
+    t = result.t
+    first = (t >= 0.0) & (t < 4.9)
+    second = (t >= 10.0) & (t < 14.9)
+    assert first.sum() == second.sum() > 1900
+    predicted = result.compare[0].x[first, 1]
+    simulated = result.data.x[second, 1]
+    assert np.abs(simulated).max() > 0.05
+    np.testing.assert_allclose(predicted, simulated, atol=1e-6)
+
+
+def test_violations_are_real_crossings(push_quiet: Path) -> None:
+    tight = replay_log(push_quiet, constant_schedule(0.01), d_intrinsic=D_INTRINSIC)
+    run = tight.schedule_run
+    crossings = (np.abs(run.x) > 0.01).sum(axis=0)
+    np.testing.assert_array_equal(run.bounds.violations, crossings)
+    assert crossings[1] > 0
+    assert not tight.passed
+    loose = replay_log(
+        push_quiet, constant_schedule([0.5, 0.5, 0.5, 1.0, 1.0, 1.0]), d_intrinsic=D_INTRINSIC
+    )
+    assert loose.passed
+    js = loose.to_json()
+    assert js["pass"] is True
+    assert set(js["axes"]["x"]) >= {
+        "max_abs_error",
+        "bound_min",
+        "worst_margin",
+        "violations",
+        "stability_ok",
+        "peak_force",
+        "rms_force",
+        "reconstruction_fit_percent",
+    }
+    json.dumps(js, allow_nan=False)
+
+
+def test_softer_gains_give_smaller_contact_force(push_quiet: Path) -> None:
+    result = replay_log(
+        push_quiet, constant_schedule(0.5), compare=["low", "high"], d_intrinsic=D_INTRINSIC
+    )
+    low, high = result.compare
+    peak = lambda run: np.nanmax(np.abs(run.force[:, 2]))  # noqa: E731
+    assert peak(low) < peak(high)
+
+
+def test_unstable_schedule_and_limits_are_reported(push_quiet: Path) -> None:
+    n = 8000
+    d = np.tile([300.0, 300.0, 300.0, 30.0, 60.0, 60.0], (n, 1))
+    d[4000:, 0] = 240.0  # an abrupt drop of the damping: eq. 24 is violated there
+    k = d**2 / (4 * M)
+    sched = Schedule(
+        ts=0.0025, t=np.arange(n) * 0.0025, m=np.tile(M, (n, 1)), b=np.full((n, 6), 0.5), d=d, k=k
+    )
+    result = replay_log(push_quiet, sched, d_intrinsic=[0.0] * 6)
+    assert not result.stability_ok[0]
+    assert result.stability_ok[1:].all()
+    assert not result.passed
+
+
+def test_bad_inputs(tmp_path: Path, push_quiet: Path) -> None:
+    short = Schedule(
+        ts=0.0025,
+        t=np.arange(10) * 0.0025,
+        m=np.tile(M, (10, 1)),
+        b=np.full((10, 6), 0.5),
+        d=np.full((10, 6), 230.0),
+        k=np.full((10, 6), 440.0),
+    )
+    with pytest.raises(ConfigError, match="does not cover the log"):
+        replay_log(push_quiet, short)
+    no_gains = write_walk_log(tmp_path / "w.mcap", trajectory(100), LogFormat.MCAP)
+    with pytest.raises(SignalError, match="no gains signal"):
+        replay_log(no_gains, constant_schedule())
+    result = replay_log(no_gains, constant_schedule(), logged_gains="low")
+    assert result.inputs["logged_gains"] == "low"
+    with pytest.raises(ConfigError, match="12 non-negative numbers"):
+        parse_gains("1,2,3")
+    with pytest.raises(ConfigError, match="AXIS,POSITION,STIFFNESS"):
+        parse_contact("q,1,2")
+    assert parse_contact("z,-0.02,20000").position == -0.02

@@ -1,0 +1,130 @@
+"""``impplan replay`` and ``impplan report`` as a user runs them."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from impplan_cli.api.simulate import simulate
+from impplan_cli.cli import main
+
+SCHEDULE = {
+    "ts": 0.0025,
+    "t": [0.0],
+    "axes": {
+        axis: {"m": [m], "b": [b], "d": [d], "k": [k]}
+        for axis, m, b, d, k in [
+            ("x", 30, 0.5, 230, 440),
+            ("y", 30, 0.5, 230, 440),
+            ("z", 30, 0.5, 230, 440),
+            ("roll", 0.6, 1.0, 19, 200),
+            ("pitch", 1.6, 1.0, 36, 200),
+            ("yaw", 1.8, 1.0, 38, 200),
+        ]
+    },
+}
+
+
+@pytest.fixture(scope="module")
+def push_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("push") / "push.mcap"
+    simulate("push", path, duration_s=16.0)
+    return path
+
+
+def run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    out = capsys.readouterr()
+    assert isinstance(exc.value.code, int)
+    return exc.value.code, out.out, out.err
+
+
+def test_replay_report_and_rerender(
+    push_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sched = tmp_path / "schedule.json"
+    sched.write_text(json.dumps(SCHEDULE))
+    report = tmp_path / "report"
+    code, out, err = run(
+        [
+            "replay",
+            str(push_log),
+            "--schedule",
+            str(sched),
+            "--compare",
+            "low",
+            "--compare",
+            "high",
+            "-o",
+            str(report),
+        ],
+        capsys,
+    )
+    assert code == 0, err
+    assert "replay under the schedule" in out
+    names = {p.name for p in report.iterdir()}
+    assert {"report.html", "summary.json", "replay_x.png", "replay_yaw.svg"} <= names
+    summary = json.loads((report / "summary.json").read_text())
+    assert summary["pass"] is True
+    assert set(summary["compare"]) == {"low", "high"}
+    html = (report / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == 6
+    assert "http://" not in html
+    assert "https://" not in html
+    assert "<script" not in html
+    # An existing report is not overwritten without --force.
+    code, _, err = run(
+        ["replay", str(push_log), "--schedule", str(sched), "-o", str(report)], capsys
+    )
+    assert code == 2
+    assert "pass --force" in err
+    # `impplan report` re-renders the page from summary.json alone.
+    (report / "report.html").unlink()
+    code, out, _ = run(["report", str(report / "summary.json")], capsys)
+    assert code == 0
+    assert (report / "report.html").read_text() == html
+
+
+def test_failing_check_exits_1_unless_told_not_to(
+    push_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    tight = json.loads(json.dumps(SCHEDULE))
+    tight["axes"]["y"]["b"] = [0.005]
+    sched = tmp_path / "tight.json"
+    sched.write_text(json.dumps(tight))
+    code, out, err = run(["replay", str(push_log), "--schedule", str(sched), "--json"], capsys)
+    assert code == 1
+    assert json.loads(out)["axes"]["y"]["violations"] > 0
+    assert err.strip() == "Error: replay check failed (axes y); rerun with -o DIR for the report"
+    code, _, _ = run(
+        ["replay", str(push_log), "--schedule", str(sched), "--fail-on", "none", "--json"], capsys
+    )
+    assert code == 0
+
+
+@pytest.mark.parametrize(
+    ("extra", "schedule", "message"),
+    [
+        ([], {"ts": 0.0025, "t": [0.0, 0.0025], "axes": {}}, "axes"),
+        (["--compare", "medium"], SCHEDULE, "12 non-negative numbers"),
+        (["--contact", "z,0,100"], SCHEDULE, "non-zero position"),
+        (["--window", "4"], SCHEDULE, "--window must be odd"),
+    ],
+)
+def test_bad_input_exit_2(
+    push_log: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    extra: list[str],
+    schedule: dict[str, object],
+    message: str,
+) -> None:
+    sched = tmp_path / "s.json"
+    sched.write_text(json.dumps(schedule))
+    code, _, err = run(["replay", str(push_log), "--schedule", str(sched), *extra], capsys)
+    assert code == 2
+    assert message in err
+    assert err.count("\n") == 1
