@@ -1,16 +1,21 @@
 #!/usr/bin/env bash
-# The end-to-end job on the shipped sample logs; `make demo` runs it with .venv/bin on PATH.
-# Each step's output lands in demo_output/; the chain grows as commands are added.
+# The end-to-end job on the shipped sample logs; `make demo` runs it with .venv/bin on PATH:
+# errors of the walking log -> identification -> plan -> replay of the walking and push logs
+# under the schedule, compared with the paper's low and high fixed gains -> demo_output/report.html.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=demo_output
 mkdir -p "$out"
 walk=sample_logs/walk-rough.mcap
-if [ ! -e "$walk" ]; then
-    echo "Error: $walk is missing; regenerate the sample logs (see sample_logs/README.md)" >&2
-    exit 2
-fi
-has() { impplan "$1" --help >/dev/null 2>&1; }
+push=sample_logs/push-ros2-mcap
+ident=sample_logs/identify.mcap
+for f in "$walk" "$push" "$ident"; do
+    if [ ! -e "$f" ]; then
+        echo "Error: $f is missing; regenerate the sample logs (see sample_logs/README.md)" >&2
+        exit 2
+    fi
+done
+bounds=0.04,0.04,0.04,0.5236,0.5236,0.5236   # the paper's b: 4 cm, pi/6 rad
 
 echo "== impplan inspect $walk"
 impplan inspect "$walk"
@@ -20,20 +25,20 @@ impplan errors "$walk" --plot "$out/errors.png" --force
 impplan errors "$walk" --json > "$out/errors.json.part"
 mv "$out/errors.json.part" "$out/errors.json"
 
-ident=$(ls -d sample_logs/identify* 2>/dev/null | head -n 1 || true)
-identified=()
-if has identify && [ -n "$ident" ]; then
-    echo "== impplan identify $ident"
-    impplan identify "$ident" -o "$out/identified.json" --plot "$out/identify" --force
-    identified=(--identified "$out/identified.json")
-fi
+echo "== impplan identify $ident"
+impplan identify "$ident" -o "$out/identified.json" --plot "$out/identify" --force
 
-if has plan; then
-    echo "== impplan plan (paper's bounds and limits)"
-    impplan plan --errors "$out/errors.json" --inertia 30,30,30,1.2,2.5,2.8 \
-        --b 0.04,0.04,0.04,0.5236,0.5236,0.5236 --duration 10 "${identified[@]}" \
-        -o "$out/schedule.json" --plot "$out/schedule.png" --force
-fi
+echo "== impplan plan: the paper's bounds and limits over the push log's inertia"
+impplan plan --errors "$out/errors.json" --inertia-log "$push" --b "$bounds" \
+    --identified "$out/identified.json" -o "$out/schedule.json" --plot "$out/schedule.png" --force
+
+for log in "$walk" "$push"; do
+    name=$(basename "$log" .mcap)
+    echo "== impplan replay $log under the schedule, against the low and high fixed gains"
+    impplan replay "$log" --schedule "$out/schedule.json" --identified "$out/identified.json" \
+        --compare low --compare high --fail-on none -o "$out/replay-$name" --force
+done
+impplan report "$out/replay-push-ros2-mcap/summary.json" -o "$out/report.html" --force
 
 echo
-echo "Outputs written to $out/: $(ls "$out" | tr '\n' ' ')"
+echo "Report: $out/report.html (and $out/replay-walk-rough/report.html); all outputs in $out/"
