@@ -213,11 +213,28 @@ def deserialise(path: Path, fmt: LogFormat, total: int, share: float = 0.1) -> f
     return (time.perf_counter() - start) * total / limit
 
 
-def run_errors(path: Path) -> tuple[float, int, dict[str, Any]]:
+LAZY_ROS1 = """
+import sys
+from rosbags.highlevel import AnyReader
+from impplan_cli.io.fast_ros1 import lazy_index_reader_class
+cls, plain_open = lazy_index_reader_class(), AnyReader.open
+def lazy_open(self):
+    if not self.is2:
+        self.readers = [cls(p) for p in self.paths]
+    plain_open(self)
+AnyReader.open = lazy_open
+from impplan_cli.cli import main
+main(sys.argv[1:])
+"""
+"""``impplan`` with rosbags' ROS 1 reader swapped for the lazy-index one (what-if)."""
+
+
+def run_errors(path: Path, *, lazy_ros1: bool = False) -> tuple[float, int, dict[str, Any]]:
     """``impplan errors LOG --json`` as a subprocess: seconds, peak RSS (bytes), its JSON."""
     import tempfile
 
-    cmd = [sys.executable, "-m", "impplan_cli", "errors", str(path), "--json"]
+    entry = ["-c", LAZY_ROS1] if lazy_ros1 else ["-m", "impplan_cli"]
+    cmd = [sys.executable, *entry, "errors", str(path), "--json"]
     with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
         start = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=out, stderr=err)
@@ -318,6 +335,10 @@ def main() -> None:
         work, out = fast_working_memory(path)
         work_small, out_small = fast_working_memory(small)
         rows.append((name, size, t_a, t_b, t_c, t_err, peak, peak_small))
+        if fmt is LogFormat.ROS1:
+            t_lazy, peak_lazy, _ = run_errors(path, lazy_ros1=True)
+            _, peak_lazy_small, _ = run_errors(small, lazy_ros1=True)
+            rows.append(("ros1 lazy*", size, t_a, t_b, t_c, t_lazy, peak_lazy, peak_lazy_small))
         print(
             f"   {name}: {size / 1e6:.0f} MB, (a) {t_a:.2f} s, (b) {t_b:.2f} s, (c) {t_c:.1f} s,"
             f" errors {t_err:.2f} s, peak {peak / 1e6:.0f} MB ({peak_small / 1e6:.0f} MB at 1/4)",
@@ -346,6 +367,7 @@ def main() -> None:
             f"  {target}: {'met' if ok else 'NOT met'}"
         )
     print("   * (c) timed on the first 10 % of the messages and extrapolated")
+    print("   * ros1 lazy: with rosbags' ROS 1 reader swapped for fast_ros1's lazy-index subclass")
     first = next((r for r in rows), None)
     if first is not None:
         fmt = {f[0]: f for f in FORMATS}[first[0]]

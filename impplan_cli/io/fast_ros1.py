@@ -15,6 +15,11 @@ rank) at the end reproduces it.
 
 from __future__ import annotations
 
+import collections
+import contextlib
+import itertools
+import os
+import re
 import struct
 from collections.abc import Iterator, Mapping
 from typing import Any, BinaryIO
@@ -110,7 +115,8 @@ def ros1_batches(
             parts.setdefault(topic, []).append(part)
         yield from builder.add(buf, {t: concat_parts(p) for t, p in parts.items()})
     yield from builder.flush()
-    if any(found[cid] != len(reader.indexes.get(cid, ())) for cid in conns):
+    counts = {c.id: c.msgcount for c in reader.connections}
+    if any(found[cid] != counts.get(cid) for cid in conns):
         raise GiveUp
 
 
@@ -209,3 +215,139 @@ def _walk(data: bytes, at: int, cid: int, t_ns: int) -> tuple[int, int]:
     if op != bytes([_MSGDATA]) or conn != cid or secs * 1_000_000_000 + nsecs != t_ns:
         raise GiveUp
     return at + 8 + hsize, dsize
+
+
+# -- opening without the per-message index ------------------------------------------------------
+
+
+def lazy_index_reader_class() -> type[Any]:
+    """A subclass of rosbags' ROS 1 ``Reader`` that reads the per-message index lazily.
+
+    rosbags' ``Reader.open`` turns every index entry of the bag into a Python
+    object (about 2 us and 100 bytes per message: 12 s and 1 GB for 5.76 M
+    messages) although topics, counts and times need only the chunk infos and the
+    index records' counts. This subclass reads those and builds the per-message
+    index, exactly as rosbags does (entries per connection in chunk order, sorted
+    by time), the first time ``messages()`` asks for it; the fast path never does.
+
+    Use: ``AnyReader([path])``, then ``reader.readers = [cls(path)]`` before ``open()``.
+    """
+    from rosbags.interfaces import Connection
+    from rosbags.rosbag1 import reader as r1
+
+    class LazyIndexReader(r1.Reader):
+        """rosbags' ROS 1 reader with a lazily built per-message index."""
+
+        _pending: list[tuple[int, int, int, int]] | None = None
+        _indexes: dict[int, list[Any]]
+
+        @property
+        def indexes(self) -> dict[int, list[Any]]:
+            if self._pending is not None:
+                closed = self.bio is None  # close() clears the index: nothing to build
+                self._indexes = {} if closed else self._build_indexes(self._pending)
+                self._pending = None
+            return self._indexes
+
+        @indexes.setter
+        def indexes(self, value: dict[int, list[Any]]) -> None:
+            self._indexes = value
+            self._pending = None
+
+        def open(self) -> None:
+            """Open the bag as rosbags does, without reading the per-message index."""
+            if self.bio is not None:
+                raise r1.ReaderError("Reader is already open.")
+            try:
+                self.bio = self.path.open("rb")
+            except PermissionError:
+                raise
+            except OSError as err:
+                msg = f"Could not open file {str(self.path)!r}: {err.strerror}."
+                raise r1.ReaderError(msg) from err
+            try:
+                self._open_index()
+            except BaseException:
+                with contextlib.suppress(Exception):
+                    self.close()
+                raise
+
+        def _open_index(self) -> None:
+            assert self.bio is not None
+            magic = self.bio.readline().decode()
+            if not magic:
+                raise r1.ReaderError(f"File {str(self.path)!r} seems to be empty.")
+            matches = re.match(r"#ROSBAG V(\d+).(\d+)\n", magic)
+            if not matches:
+                raise r1.ReaderError("File magic is invalid.")
+            major, minor = matches.groups()
+            version = int(major) * 100 + int(minor)
+            if version != 200:
+                raise r1.ReaderError(f"Bag version {version!r} is not supported.")
+            header = r1.Header.read(self.bio, r1.RecordType.BAGHEADER)
+            index_pos = header.get_uint64("index_pos")
+            conn_count = header.get_uint32("conn_count")
+            chunk_count = header.get_uint32("chunk_count")
+            try:
+                encryptor: str | None = header.get_string("encryptor")
+            except r1.ReaderError:
+                encryptor = None
+            if encryptor:
+                raise r1.ReaderError(f"Bag encryption {encryptor!r} is not supported.")
+            if index_pos == 0:
+                raise r1.ReaderError("Bag is not indexed, reindex before reading.")
+            if chunk_count == 0:
+                return
+            self.bio.seek(index_pos)
+            try:
+                self.connections = [self.read_connection() for _ in range(conn_count)]
+                self.chunk_infos = [self.read_chunk_info() for _ in range(chunk_count)]
+            except r1.ReaderError as err:
+                raise r1.ReaderError(f"Bag index looks damaged: {err.args}") from None
+            self.chunks = {}
+            pending: list[tuple[int, int, int, int]] = []
+            counts: dict[int, int] = collections.defaultdict(int)
+            for chunk_info in self.chunk_infos:
+                self.bio.seek(chunk_info.pos)
+                self.chunks[chunk_info.pos] = self.read_chunk()
+                for _ in range(len(chunk_info.connection_counts)):
+                    pending.append(self._skip_index_data(chunk_info.pos, counts))
+            self._indexes = {}
+            self._pending = pending
+            self.connections = [Connection(*x[0:5], counts[x.id], *x[6:]) for x in self.connections]
+
+        def _skip_index_data(self, pos: int, counts: dict[int, int]) -> tuple[int, int, int, int]:
+            """Read an index data record's header (as rosbags does) and skip its entries."""
+            assert self.bio is not None
+            buf = self.bio.read(55)
+            if len(buf) < 55:
+                raise r1.ReaderError("Index data record is truncated.")
+            fields, _, size = parse_header(buf, 0)
+            if size != 47 or fields.get("ver") != b"\x01\x00\x00\x00":
+                raise r1.ReaderError("IDXDATA version or header is not supported.")
+            (conn,) = struct.unpack("<I", fields["conn"])
+            (count,) = struct.unpack("<I", fields["count"])
+            (dsize,) = struct.unpack_from("<I", buf, 51)
+            if dsize != count * 12:
+                raise r1.ReaderError("Index data size does not match its count.")
+            start = self.bio.tell()
+            self.bio.seek(dsize, os.SEEK_CUR)
+            counts[conn] += count
+            return pos, conn, start, count
+
+        def _build_indexes(self, pending: list[tuple[int, int, int, int]]) -> dict[int, list[Any]]:
+            assert self.bio is not None
+            here = self.bio.tell()
+            entries: dict[int, list[Any]] = collections.defaultdict(list)
+            for pos, conn, start, count in pending:
+                self.bio.seek(start)
+                raw = self.bio.read(12 * count)
+                rows = np.frombuffer(raw, dtype="<u4", count=3 * count).reshape(-1, 3)
+                times = rows[:, 0].astype(np.int64) * 1_000_000_000 + rows[:, 1]
+                entries[conn].extend(
+                    map(r1.IndexData, times.tolist(), itertools.repeat(pos), rows[:, 2].tolist())
+                )
+            self.bio.seek(here)
+            return {x.id: sorted(entries[x.id]) for x in self.connections}
+
+    return LazyIndexReader

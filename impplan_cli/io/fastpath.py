@@ -21,13 +21,12 @@ arrays nothing grows with the log's length.
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from impplan_cli.io.fast_batch import Batch, GiveUp, IntArray
-from impplan_cli.io.fast_layout import KINDS_OF_TYPE, Columns, Layout, decode
+from impplan_cli.io.fast_batch import Batch, GiveUp
+from impplan_cli.io.fast_layout import FLOAT64_ARRAY, KINDS_OF_TYPE, Columns, Layout, decode
 from impplan_cli.io.formats import LogFormat
 from impplan_cli.io.profile import KIND, SignalSpec, TimeSource
 
@@ -58,13 +57,13 @@ def extract_fast(
     if not layouts:
         return {}
     try:
-        columns = read_topics(log, layouts)
+        columns = read_topics(log, layouts, time=time)
     except GiveUp:
         return {}
     out: dict[str, Series] = {}
-    for topic, cols in columns.items():
+    for topic, read in columns.items():
         for key in keys_of[topic]:
-            series = _series(key, specs[key], cols, time)
+            series = _series(key, specs[key], read)
             if series is not None:
                 out[key] = series
     return out
@@ -174,19 +173,54 @@ def _node(lookup: Any, nodetype: int, detail: Any, depth: int) -> Any:
 # -- reading ----------------------------------------------------------------------------------
 
 
-@dataclass
-class _Topic:
-    """What has been read of one topic."""
+class _Column:
+    """A growable array of rows, allocated once for the expected count."""
 
-    layout: Layout
-    failed: bool = False
-    log_ns: list[IntArray] = field(default_factory=list)
-    stamp: list[IntArray] = field(default_factory=list)
-    minor: list[IntArray] = field(default_factory=list)
-    major: list[IntArray] = field(default_factory=list)
-    pose: list[Any] = field(default_factory=list)
-    twist: list[Any] = field(default_factory=list)
-    vector: list[Any] = field(default_factory=list)
+    def __init__(self, capacity: int) -> None:
+        self.capacity = max(capacity, 1)
+        self.data: Any = None
+        self.n = 0
+
+    def append(self, values: Any) -> None:
+        m = len(values)
+        if self.data is None:
+            self.data = np.empty((max(self.capacity, m), *values.shape[1:]), values.dtype)
+        elif values.shape[1:] != self.data.shape[1:]:
+            raise _LengthChanged
+        if self.n + m > len(self.data):
+            size = max(2 * len(self.data), self.n + m)
+            grown = np.empty((size, *self.data.shape[1:]), dtype=self.data.dtype)
+            grown[: self.n] = self.data[: self.n]
+            self.data = grown
+        self.data[self.n : self.n + m] = values
+        self.n += m
+
+    def array(self) -> Any:
+        return None if self.data is None else self.data[: self.n]
+
+
+class _LengthChanged(Exception):
+    """A vector's length changed between messages."""
+
+
+class _Topic:
+    """What has been read of one topic, in preallocated columns.
+
+    Only the chosen time (header stamp or log time), the log time when it differs
+    (it is the sort key), and the values are kept; the order keys of several
+    connections or storage files only when a log has them.
+    """
+
+    def __init__(self, layout: Layout, count: int, time: TimeSource) -> None:
+        self.layout = layout
+        self.count = count
+        self.header_time = time == "header" and layout.msgtype in _STAMPED
+        self.failed = False
+        self.t = _Column(count)
+        self.log = _Column(count) if self.header_time else self.t
+        self.values = {kind: _Column(count) for kind in KINDS_OF_TYPE[layout.msgtype]}
+        self.major: _Column | None = None
+        self.minor: _Column | None = None
 
     def add(self, batch: Batch, topic: str) -> None:
         part = batch.topics[topic]
@@ -197,61 +231,70 @@ class _Topic:
         if cols is None:
             self.fail()
             return
-        self.log_ns.append(part.log_ns)
-        self.minor.append(part.minor if part.minor is not None else np.zeros(n, np.int64))
-        self.major.append(np.full(n, batch.major, dtype=np.int64))
-        if cols.stamp_ns is not None:
-            self.stamp.append(cols.stamp_ns)
-        for name in ("pose", "twist", "vector"):
-            value = getattr(cols, name)
-            if value is not None:
-                getattr(self, name).append(value)
-        if self.vector and self.vector[0].shape[1] != self.vector[-1].shape[1]:
-            self.fail()  # the length changes: the library says so
+        done = self.t.n
+        if self.header_time:
+            assert cols.stamp_ns is not None
+            self.t.append(np.where(cols.stamp_ns != 0, cols.stamp_ns, part.log_ns))
+            self.log.append(part.log_ns)
+        else:
+            self.t.append(part.log_ns)
+        self.major = _key(self.major, done, n, np.full(n, batch.major, np.int64), self.count)
+        self.minor = _key(self.minor, done, n, part.minor, self.count)
+        try:
+            for kind, column in self.values.items():
+                column.append(getattr(cols, kind))
+        except _LengthChanged:
+            self.fail()  # the library says so
 
     def fail(self) -> None:
         self.failed = True
-        self.log_ns, self.stamp, self.minor, self.major = [], [], [], []
-        self.pose, self.twist, self.vector = [], [], []
+        self.t = self.log = _Column(0)
+        self.values = {}
+        self.major = self.minor = None
 
-    def finish(self) -> tuple[Columns, IntArray]:
-        """All messages in the library's order, and their log times."""
-        if not self.log_ns:
-            return Columns(), np.zeros(0, np.int64)
-        log_ns = np.concatenate(self.log_ns)
-        major, minor = np.concatenate(self.major), np.concatenate(self.minor)
-        order: Any = slice(None)
-        in_order = (
-            major[0] == major[-1]
-            and np.all(major == major[0])
-            and np.all(minor == minor[0])
-            and np.all(np.diff(log_ns) >= 0)
-        )
-        if not in_order:
-            order = np.lexsort((np.arange(len(log_ns)), minor, log_ns, major))
-
-        def cat(parts: list[Any]) -> Any:
-            return np.concatenate(parts)[order] if parts else None
-
-        cols = Columns(
-            stamp_ns=cat(self.stamp),
-            pose=cat(self.pose),
-            twist=cat(self.twist),
-            vector=cat(self.vector),
-        )
-        return cols, log_ns[order]
+    def finish(self) -> tuple[Any, Columns]:
+        """Times and values of all messages in the library's order."""
+        t, log = self.t.array(), self.log.array()
+        if t is None:
+            return np.zeros(0, np.int64), Columns()
+        values = {kind: column.array() for kind, column in self.values.items()}
+        keys = [k.array() for k in (self.major, self.minor) if k is not None]
+        if any(np.any(k != k[0]) for k in keys) or np.any(log[1:] < log[:-1]):
+            major = keys[0] if self.major is not None else np.zeros(len(t), np.int64)
+            minor = keys[-1] if self.minor is not None else np.zeros(len(t), np.int64)
+            order = np.lexsort((np.arange(len(t)), minor, log, major))
+            t = t[order]
+            values = {kind: v[order] for kind, v in values.items()}
+        return t, Columns(**values)
 
 
-def read_topics(log: Log, layouts: Mapping[str, Layout]) -> dict[str, tuple[Columns, IntArray]]:
+_STAMPED = frozenset(KINDS_OF_TYPE) - {FLOAT64_ARRAY}
+
+
+def _key(column: _Column | None, done: int, n: int, values: Any, count: int) -> _Column | None:
+    """Keep an order key only once it is not all zero."""
+    if column is None:
+        if values is None or not np.any(values):
+            return None
+        column = _Column(count)
+        column.append(np.zeros(done, np.int64))
+    column.append(values if values is not None else np.zeros(n, np.int64))
+    return column
+
+
+def read_topics(
+    log: Log, layouts: Mapping[str, Layout], *, time: TimeSource = "header"
+) -> dict[str, tuple[Any, Columns]]:
     """Read the topics of ``layouts`` from the log in one pass.
 
     Returns:
-        Per topic that could be read, its columns and log times in the library's order.
+        Per topic that could be read: its times (header stamps or log times, as
+        ``time`` says) and values, in the library's order.
 
     Raises:
         GiveUp: The container is not one the fast path reads exactly.
     """
-    topics = {t: _Topic(layout) for t, layout in layouts.items()}
+    topics = {t: _Topic(layout, log.topics[t].count, time) for t, layout in layouts.items()}
     for batch in batches(log, list(layouts)):
         for name in batch.topics:
             topic = topics.get(name)
@@ -316,21 +359,16 @@ def _rosbag2_batches(log: Log, topics: list[str]) -> Iterator[Batch]:
 # -- signals ----------------------------------------------------------------------------------
 
 
-def _series(
-    key: str, spec: SignalSpec, read: tuple[Columns, IntArray], time: TimeSource
-) -> Series | None:
+def _series(key: str, spec: SignalSpec, read: tuple[Any, Columns]) -> Series | None:
     """The signal as the library path builds it, or None where the library would raise."""
     from impplan_cli.io.signals import StampedPoses, StampedTwists, StampedVectors
 
-    cols, log_ns = read
+    t_ns, cols = read
     kind = KIND[key]
     values = {"pose": cols.pose, "twist": cols.twist, "vector": cols.vector}.get(kind)
-    if values is None or len(log_ns) == 0:
+    if values is None or len(t_ns) == 0:
         return None
-    t_ns = log_ns
-    if time == "header" and cols.stamp_ns is not None:
-        t_ns = np.where(cols.stamp_ns != 0, cols.stamp_ns, log_ns)
-    if len(t_ns) > 1 and np.any(np.diff(t_ns) < 0):
+    if len(t_ns) > 1 and np.any(t_ns[1:] < t_ns[:-1]):
         return None
     if not np.all(np.isfinite(values)):
         return None

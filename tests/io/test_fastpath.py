@@ -472,3 +472,66 @@ def test_corrupt_chunk_gives_the_library_error(
             except Exception as err:  # compare whatever the library does
                 outcomes.append((type(err).__name__, str(err)))
     assert outcomes[0] == outcomes[1]
+
+
+def _ros1_bags(tmp_path: Path) -> list[Path]:
+    bags = [
+        write_mixed_log(tmp_path / f"m_{c}.bag", LogFormat.ROS1, compression=c)
+        for c in ("none", "bz2", "lz4")
+    ]
+    bags.append(_two_sources_one_topic(tmp_path / "two.bag", LogFormat.ROS1))
+    return bags
+
+
+def test_lazy_index_reader_matches_rosbags(tmp_path: Path) -> None:
+    from rosbags.highlevel import AnyReader
+
+    from impplan_cli.io.fast_ros1 import lazy_index_reader_class
+
+    lazy_cls = lazy_index_reader_class()
+    for bag in _ros1_bags(tmp_path):
+        with AnyReader([bag]) as plain:
+            lazy = AnyReader([bag])
+            lazy.readers = [lazy_cls(bag)]
+            with lazy:
+                inner = lazy.readers[0]
+                assert inner._pending is not None  # nothing built yet
+                assert [c[:-1] for c in lazy.connections] == [c[:-1] for c in plain.connections]
+                assert inner.chunk_infos == plain.readers[0].chunk_infos
+                assert (lazy.start_time, lazy.end_time) == (plain.start_time, plain.end_time)
+                assert {k: v[:3] for k, v in lazy.topics.items()} == {
+                    k: v[:3] for k, v in plain.topics.items()
+                }
+                want = [(c.id, t, bytes(d)) for c, t, d in plain.messages()]
+                assert [(c.id, t, bytes(d)) for c, t, d in lazy.messages()] == want
+                assert inner.indexes == plain.readers[0].indexes
+                conns = [c for c in lazy.connections if c.topic == "/ref/pose"]
+                got = [(c.id, t) for c, t, _ in lazy.messages(connections=conns)]
+                assert got == [(c.id, t) for c, t, _ in plain.messages(connections=conns)]
+
+
+def test_fast_path_does_not_build_the_lazy_index(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from rosbags.highlevel import AnyReader
+
+    from impplan_cli.io.fast_ros1 import lazy_index_reader_class
+
+    lazy_cls = lazy_index_reader_class()
+    original_open = AnyReader.open
+
+    def open_lazily(self: Any) -> None:
+        self.readers = [lazy_cls(p) for p in self.paths]
+        original_open(self)
+
+    bag = write_mixed_log(tmp_path / "lazy.bag", LogFormat.ROS1, compression="lz4")
+    with open_log(bag) as log:
+        want = _reference(monkeypatch, log, SPECS, "header")
+    monkeypatch.setattr(AnyReader, "open", open_lazily)
+    with open_log(bag) as log:
+        assert isinstance(log._reader.readers[0], lazy_cls)
+        fast = fastpath.extract_fast(log, SPECS, time="header")
+        assert log._reader.readers[0]._pending is not None
+    assert set(fast) == set(SPECS)
+    for key in SPECS:
+        assert_identical(fast[key], want[key])
