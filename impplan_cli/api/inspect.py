@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from impplan_cli.errors import SignalError
+from impplan_cli.io.fastpath import topic_log_times
 from impplan_cli.io.profile import SIGNAL_KEYS, candidates, detect_profile
 from impplan_cli.io.reader import open_log
 from impplan_cli.io.signals import ProgressCallback
@@ -102,12 +103,16 @@ def inspect_log(
     Reads every message's log time once (no decoding).
     """
     with open_log(log_path, distro=distro, msg_dirs=msg_dirs) as log:
-        stamps: dict[str, list[int]] = {name: [] for name in log.topics}
         total = log.message_count
-        for i, msg in enumerate(log.messages(), start=1):
-            stamps[msg.topic].append(msg.t_ns)
-            if progress is not None and i % 8192 == 0:
-                progress(i, total)
+        stamps: dict[str, Any] | None = topic_log_times(log)  # bulk, when the format allows
+        if stamps is not None and progress is not None:
+            progress(total, total)
+        if stamps is None:
+            stamps = {name: [] for name in log.topics}
+            for i, msg in enumerate(log.messages(), start=1):
+                stamps[msg.topic].append(msg.t_ns)
+                if progress is not None and i % 8192 == 0:
+                    progress(i, total)
         suggestions = {key: candidates(log.topics, key) for key in SIGNAL_KEYS}
         serves: dict[str, list[str]] = {}
         for key, names in suggestions.items():

@@ -305,6 +305,32 @@ def read_topics(
     return {name: topic.finish() for name, topic in topics.items() if not topic.failed}
 
 
+def topic_log_times(log: Log) -> dict[str, Any] | None:
+    """Every topic's log times (int64 ns) in the order ``log.messages()`` yields them.
+
+    Reads the containers in bulk as :func:`extract_fast` does (every record is
+    located and checked, chunks are decompressed and CRC-checked as the library
+    does), without decoding any message. Returns None when the fast path cannot
+    read the container exactly; the caller then iterates ``log.messages()``.
+    """
+    parts: dict[str, list[tuple[int, Any]]] = {name: [] for name in log.topics}
+    try:
+        for batch in batches(log, list(log.topics)):
+            for name, part in batch.topics.items():
+                parts[name].append((batch.major, part.log_ns))
+    except GiveUp:
+        return None
+    out: dict[str, Any] = {}
+    for name, pieces in parts.items():
+        if not pieces:
+            out[name] = np.zeros(0, np.int64)
+            continue
+        times = np.concatenate([t for _, t in pieces])
+        major = np.concatenate([np.full(len(t), m, np.int64) for m, t in pieces])
+        out[name] = times[np.lexsort((times, major))]
+    return out
+
+
 def batches(log: Log, topics: list[str]) -> Iterator[Batch]:
     """The container's batches holding the messages of ``topics``.
 

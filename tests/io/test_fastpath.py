@@ -535,3 +535,27 @@ def test_fast_path_does_not_build_the_lazy_index(
     assert set(fast) == set(SPECS)
     for key in SPECS:
         assert_identical(fast[key], want[key])
+
+
+@pytest.mark.parametrize(("fmt", "profile", "comp"), ALL_FORMATS, ids=FORMAT_IDS)
+def test_inspect_is_identical_with_bulk_log_times(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    fmt: LogFormat,
+    profile: McapProfile,
+    comp: Compression | None,
+) -> None:
+    from impplan_cli.api import inspect as inspect_api
+
+    path = _logs(tmp_path, fmt, profile, comp)
+    with open_log(path) as log:
+        times = fastpath.topic_log_times(log)
+        assert times is not None
+        for topic, info in log.topics.items():
+            assert times[topic].dtype == np.int64
+            want = [m.t_ns for m in log.messages([topic])]
+            assert times[topic].tolist() == want
+            assert len(want) == info.count
+    fast = inspect_api.inspect_log(path).to_json()
+    monkeypatch.setattr(inspect_api, "topic_log_times", lambda log: None)
+    assert inspect_api.inspect_log(path).to_json() == fast
