@@ -273,3 +273,58 @@ def damping_kappa(
     if constraint == "exact":
         return exact_kappa(b, x0_max, xdot0_max, zeta=zeta)
     raise ValueError(f"unknown constraint {constraint!r}; use one of {CONSTRAINTS}")
+
+
+# -- scalar forms for the online planner (plain Python, no numpy per call) ---------------------
+
+
+def lambertw0_scalar(z: float) -> float:
+    """``W0(z)`` for ``-1/e <= z <= 0`` in plain Python (Halley's iteration).
+
+    Agrees with :func:`scipy.special.lambertw` to a few ulp away from the branch point.
+    """
+    if z >= 0.0:
+        if z == 0.0:
+            return 0.0
+        raise ValueError("lambertw0_scalar is for -1/e <= z <= 0")
+    branch = 2.0 * (math.e * z + 1.0)
+    if branch <= 0.0:
+        return -1.0
+    if z < -0.3:
+        p = math.sqrt(branch)
+        w = -1.0 + p * (1.0 + p * (-1.0 / 3.0 + p * 11.0 / 72.0))
+    else:
+        w = z * (1.0 - z * (1.0 - 1.5 * z))
+    for _ in range(30):
+        ew = math.exp(w)
+        f = w * ew - z
+        wp1 = w + 1.0
+        if wp1 == 0.0:
+            break
+        step = f / (ew * wp1 - (w + 2.0) * f / (2.0 * wp1))
+        w -= step
+        if abs(step) <= 1e-16 * abs(w):
+            break
+    return w
+
+
+def exact_kappa_scalar(b: float, x0_max: float, xdot0_max: float) -> float:
+    """:func:`exact_kappa` for ``zeta = 1`` and one axis, in plain Python."""
+    if not b > x0_max:
+        return math.inf
+    if xdot0_max <= 0.0:
+        return 0.0
+    ratio = x0_max / b
+    w = -lambertw0_scalar(-ratio / math.e)
+    w_over_ratio = w / ratio if ratio > 0.0 else 1.0 / math.e
+    return 2.0 * xdot0_max * w_over_ratio / ((1.0 - w) * b)
+
+
+def linear_kappa_scalar(b: float, x0_max: float, xdot0_max: float, m2: float, zeta: float) -> float:
+    """:func:`linear_kappa` for one axis, with ``m2 = impulse_peak(zeta)``, in plain Python."""
+    gap = b - x0_max
+    if not gap > 0.0:
+        return math.inf
+    if xdot0_max <= 0.0:
+        return 0.0
+    return 2.0 * zeta * m2 * xdot0_max / gap

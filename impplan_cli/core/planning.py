@@ -21,88 +21,44 @@ control step at a time, in plain Python, with the same arithmetic.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from impplan_cli.core.limits import (
+    PAPER_L_D,
+    PAPER_L_K,
+    PAPER_U_D,
+    PAPER_U_K,
+    Limits,
+    check_positive,
+    clip_axis,
+    clip_to_limits,
+    six,
+)
+from impplan_cli.core.online import Planner
 from impplan_cli.core.peaks import Constraint, check_zeta, damping_kappa, worst_case_peak
 from impplan_cli.core.ratelimit import DEFAULT_MARGIN, rate_limit_mask
 from impplan_cli.core.schedule import LIMIT_CODES, Schedule
 from impplan_cli.errors import ConfigError
 from impplan_cli.naming import AXES
 
+__all__ = [
+    "PAPER_L_D",
+    "PAPER_L_K",
+    "PAPER_U_D",
+    "PAPER_U_K",
+    "Limits",
+    "Planner",
+    "check_positive",
+    "clip_to_limits",
+    "estimate_mdot",
+    "plan_schedule",
+    "row_kappa",
+]
+
 FloatArray = NDArray[np.float64]
-
-PAPER_L_K = (300.0, 300.0, 300.0, 200.0, 200.0, 200.0)
-PAPER_U_K = (1800.0, 1800.0, 1800.0, 400.0, 400.0, 400.0)
-PAPER_L_D = (230.0, 230.0, 230.0, 19.0, 36.0, 38.0)
-PAPER_U_D = (450.0, 450.0, 450.0, 34.0, 85.0, 69.0)
-
-
-def _six(values: ArrayLike, name: str) -> tuple[float, ...]:
-    arr = np.atleast_1d(np.asarray(values, dtype=np.float64))
-    if arr.shape == (1,):
-        arr = np.repeat(arr, len(AXES))
-    if arr.shape != (len(AXES),):
-        raise ConfigError(
-            f"{name} needs {len(AXES)} values, got {arr.size}",
-            value=",".join(f"{v:g}" for v in arr.ravel()),
-            hint=f"give them in axis order {' '.join(AXES)}",
-        )
-    return tuple(float(v) for v in arr)
-
-
-@dataclass(frozen=True)
-class Limits:
-    """Actuation limits per axis: damping ``[l_d, u_d]``, stiffness ``[l_k, u_k]``.
-
-    Defaults are the paper's (Sec. IV). Units N s/m (N m s/rad) and N/m (N m/rad);
-    upper limits may be infinite.
-
-    Raises:
-        ConfigError: A vector without six values, a negative or NaN limit, ``l > u``.
-    """
-
-    l_d: tuple[float, ...] = PAPER_L_D
-    u_d: tuple[float, ...] = PAPER_U_D
-    l_k: tuple[float, ...] = PAPER_L_K
-    u_k: tuple[float, ...] = PAPER_U_K
-
-    def __post_init__(self) -> None:
-        for name in ("l_d", "u_d", "l_k", "u_k"):
-            values = _six(getattr(self, name), name)
-            object.__setattr__(self, name, values)
-            bad = [v for v in values if math.isnan(v) or v < 0.0]
-            if bad:
-                raise ConfigError(f"{name} must be >= 0", value=bad[0])
-        for lower, upper in (("l_d", "u_d"), ("l_k", "u_k")):
-            for axis, lo, hi in zip(AXES, getattr(self, lower), getattr(self, upper), strict=True):
-                if lo > hi or math.isinf(lo):
-                    raise ConfigError(
-                        f"{lower} > {upper} on axis {axis}",
-                        value=f"{lo:g} > {hi:g}",
-                        hint=f"make {lower} <= {upper}",
-                    )
-
-    def to_json(self) -> dict[str, list[float]]:
-        """``{"l_d": [...], "u_d": [...], "l_k": [...], "u_k": [...]}``."""
-        return {name: list(getattr(self, name)) for name in ("l_d", "u_d", "l_k", "u_k")}
-
-
-def check_positive(values: ArrayLike, name: str, *, strict: bool = True) -> FloatArray:
-    """``values`` as a float array; ConfigError unless all are finite and > 0 (or >= 0)."""
-    arr = np.asarray(values, dtype=np.float64)
-    if arr.size == 0:
-        return arr
-    low, high = arr.min(), arr.max()
-    if not ((low > 0.0 if strict else low >= 0.0) and high < math.inf):
-        ok = np.isfinite(arr) & ((arr > 0.0) if strict else (arr >= 0.0))
-        bad = arr[~ok].ravel()[0]
-        raise ConfigError(f"{name} must be {'> 0' if strict else '>= 0'}", value=f"{bad:g}")
-    return arr
 
 
 def estimate_mdot(m: ArrayLike, ts: float, *, window_s: float = 0.1) -> FloatArray:
@@ -152,30 +108,67 @@ def _slope(arr: FloatArray, ts: float) -> FloatArray:
     )
 
 
-_BLOCK_ROWS = 16384
+_BLOCK = 32768
 
 
 def _blocks(n: int) -> list[slice]:
-    """Row slices of a cache-friendly size (the elementwise steps run block by block)."""
-    return [slice(i, min(i + _BLOCK_ROWS, n)) for i in range(0, n, _BLOCK_ROWS)] or [slice(0, 0)]
+    """Slices of a cache-friendly size (the elementwise steps run block by block)."""
+    return [slice(i, min(i + _BLOCK, n)) for i in range(0, n, _BLOCK)] or [slice(0, 0)]
 
 
-def row_kappa(
-    b: FloatArray, x0: FloatArray, xd: FloatArray, constraint: Constraint, zeta: float
+def axis_kappa(
+    b: FloatArray, x0: float, xd: float, constraint: Constraint, zeta: float
 ) -> FloatArray:
-    """``kappa`` for every sample, computed once per run of equal bounds."""
+    """``kappa`` (1/s) for every sample of one axis' bounds, once per run of equal bounds."""
     n = b.shape[0]
     if n <= 1:
         return damping_kappa(b, x0, xd, constraint=constraint, zeta=zeta)
     change = np.empty(n, dtype=bool)
     change[0] = True
-    np.any(b[1:] != b[:-1], axis=1, out=change[1:])
+    np.not_equal(b[1:], b[:-1], out=change[1:])
     starts = np.flatnonzero(change)
     kappa = damping_kappa(b[starts], x0, xd, constraint=constraint, zeta=zeta)
     if len(starts) == n:
         return kappa
-    lengths = np.diff(np.append(starts, n))
-    return np.repeat(kappa, lengths, axis=0)
+    return np.repeat(kappa, np.diff(np.append(starts, n)))
+
+
+def _change_rows(b: FloatArray) -> NDArray[np.intp]:
+    """Rows where any axis' bound differs from the previous row (and row 0)."""
+    n = b.shape[0]
+    change = np.empty(n, dtype=bool)
+    change[0] = True
+    if n > 1:
+        np.any(b[1:] != b[:-1], axis=1, out=change[1:])
+    return np.flatnonzero(change)
+
+
+def _kappa_on_rows(
+    b: FloatArray,
+    starts: NDArray[np.intp],
+    x0: float,
+    xd: float,
+    constraint: Constraint,
+    zeta: float,
+) -> FloatArray:
+    """``kappa`` of one axis' bounds ``b`` (N,), piecewise constant from each of ``starts``."""
+    n = b.shape[0]
+    kappa = damping_kappa(b[starts], x0, xd, constraint=constraint, zeta=zeta)
+    if len(starts) == n:
+        return kappa
+    return np.repeat(kappa, np.diff(np.append(starts, n)))
+
+
+def row_kappa(
+    b: FloatArray, x0: FloatArray, xd: FloatArray, constraint: Constraint, zeta: float
+) -> FloatArray:
+    """:func:`axis_kappa` for (N, 6) bounds."""
+    b = np.asarray(b, np.float64)
+    if b.ndim == 1:
+        return damping_kappa(b, x0, xd, constraint=constraint, zeta=zeta)
+    return np.column_stack(
+        [axis_kappa(b[:, j], float(x0[j]), float(xd[j]), constraint, zeta) for j in range(6)]
+    )
 
 
 def _broadcast_rows(name: str, value: ArrayLike, n: int | None) -> FloatArray:
@@ -247,66 +240,92 @@ def plan_schedule(
     n = max(m_rows.shape[0], b_rows.shape[0])
     m_arr = np.ascontiguousarray(np.broadcast_to(check_positive(m_rows, "m"), (n, len(AXES))))
     b_arr = np.ascontiguousarray(np.broadcast_to(check_positive(b_rows, "b"), (n, len(AXES))))
-    x0 = check_positive(np.asarray(_six(x0_max, "x0_max")), "x0_max", strict=False)
-    xd = check_positive(np.asarray(_six(xdot0_max, "xdot0_max")), "xdot0_max", strict=False)
+    x0 = check_positive(np.asarray(six(x0_max, "x0_max")), "x0_max", strict=False)
+    xd = check_positive(np.asarray(six(xdot0_max, "xdot0_max")), "xdot0_max", strict=False)
     d_int = (
-        np.zeros(len(AXES)) if d_intrinsic is None else np.asarray(_six(d_intrinsic, "d_intrinsic"))
+        np.zeros(len(AXES)) if d_intrinsic is None else np.asarray(six(d_intrinsic, "d_intrinsic"))
     )
     check_positive(d_int, "d_intrinsic", strict=False)
     t_arr = ts * np.arange(n, dtype=np.float64) if t is None else np.asarray(t, np.float64)
     if t_arr.shape != (n,):
         raise ConfigError("t must have one time per sample", value=f"{t_arr.shape} vs {n}")
 
-    if mdot is None:
-        mdot_arr = estimate_mdot(m_arr, ts, window_s=mdot_window_s)
+    # Axis-major layout: every axis contiguous; a constant inertia stays a broadcast view.
+    constant_m = m_rows.shape[0] == 1
+    m_t = np.broadcast_to(m_rows[0][:, None], (len(AXES), n)) if constant_m else m_arr.T.copy()
+    if mdot is not None:
+        given = np.asarray(mdot, dtype=np.float64)
+        if given.ndim < 2:
+            mdot_t = np.broadcast_to(np.asarray(six(given, "mdot"))[:, None], (len(AXES), n))
+        else:
+            mdot_t = np.ascontiguousarray(np.broadcast_to(given, (n, len(AXES))).T)
+    elif constant_m:
+        mdot_t = np.broadcast_to(np.zeros((len(AXES), 1)), (len(AXES), n))
     else:
-        mdot_arr = np.asarray(mdot, dtype=np.float64)
-        if mdot_arr.ndim < 2:
-            mdot_arr = np.asarray(_six(mdot_arr, "mdot"))
-        mdot_arr = np.ascontiguousarray(np.broadcast_to(mdot_arr, (n, len(AXES))))
-    if not np.isfinite(mdot_arr).all():
+        mdot_t = estimate_mdot(m_t.T, ts, window_s=mdot_window_s).T
+    m_lo, m_hi = m_t.min(axis=1), m_t.max(axis=1)
+    md_lo, md_hi = mdot_t.min(axis=1), mdot_t.max(axis=1)
+    if not (np.isfinite(md_lo).all() and np.isfinite(md_hi).all()):
         raise ConfigError("mdot must be finite")
 
-    kappa = row_kappa(b_arr, x0, xd, constraint, zeta)
-    d_star = np.empty_like(m_arr)
-    d_clip = np.empty_like(m_arr)
-    code = np.empty(m_arr.shape, dtype=np.int8)
-    feasible = np.empty(m_arr.shape, dtype=bool)
-    for rows in _blocks(n):
-        np.multiply(kappa[rows], m_arr[rows], out=d_star[rows])
-        d_clip[rows], code[rows], feasible[rows] = clip_to_limits(
-            d_star[rows], m_arr[rows], limits, zeta, d_int
-        )
-    try:
-        d_total, raised = rate_limit_mask(d_clip, m_arr, mdot_arr, ts, margin=margin)
-    except ValueError as err:
-        raise ConfigError(str(err), hint="smooth the inertia or pass --mdot") from None
-    k = np.empty_like(m_arr)
-    peak = np.empty_like(m_arr)
-    d_cmd = np.empty_like(m_arr) if d_intrinsic is not None else d_total
+    starts = _change_rows(b_arr)
+    shape = (len(AXES), n)
+    d_star, d_total, k, peak = (np.empty(shape) for _ in range(4))
+    code = np.empty(shape, dtype=np.int8)
+    feasible = np.empty(shape, dtype=bool)
+    d_cmd = np.empty(shape) if d_intrinsic is not None else d_total
     four_z2 = 4.0 * zeta * zeta
-    for rows in _blocks(n):
-        dt = d_total[rows]
-        np.copyto(code[rows], np.int8(LIMIT_CODES["rate"]), where=raised[rows])
-        k_rows = np.multiply(dt, dt, out=k[rows])
-        k_rows /= m_arr[rows]
-        k_rows /= four_z2
-        peak[rows] = worst_case_peak(dt, m_arr[rows], x0, xd, zeta=zeta)
-        if d_intrinsic is not None:
-            np.subtract(dt, d_int, out=d_cmd[rows])
+    for j in range(len(AXES)):
+        mj = m_t[j]
+        kappa = _kappa_on_rows(b_arr[:, j], starts, float(x0[j]), float(xd[j]), constraint, zeta)
+        lim = limits.axis(j, zeta=zeta, d_intrinsic=float(d_int[j]))
+        m_range = (float(m_lo[j]), float(m_hi[j]))
+        for rows in _blocks(n):
+            np.multiply(kappa[rows], mj[rows], out=d_star[j, rows])
+            d_total[j, rows], code[j, rows], feasible[j, rows] = clip_axis(
+                d_star[j, rows], mj[rows], lim, m_range=m_range
+            )
+        try:
+            _, raised = rate_limit_mask(
+                d_total[j],
+                mj,
+                mdot_t[j],
+                ts,
+                margin=margin,
+                out=d_total[j],
+                ranges=(m_lo[j : j + 1], m_hi[j : j + 1], md_lo[j : j + 1], md_hi[j : j + 1]),
+            )
+        except ValueError as err:
+            raise ConfigError(str(err), hint="smooth the inertia or pass --mdot") from None
+        code[j, raised] = LIMIT_CODES["rate"]
+        positive = lim.l_d > 0.0 or lim.d_intrinsic > 0.0
+        for rows in _blocks(n):
+            _gains_block(
+                d_total[j, rows],
+                mj[rows],
+                float(x0[j]),
+                float(xd[j]),
+                zeta,
+                four_z2,
+                k[j, rows],
+                peak[j, rows],
+                positive=positive,
+            )
+            if d_intrinsic is not None:
+                np.subtract(d_total[j, rows], d_int[j], out=d_cmd[j, rows])
     return Schedule(
         ts=float(ts),
         t=t_arr,
-        m=m_arr,
+        m=m_t.T,
         b=b_arr,
-        d=d_cmd,
-        k=k,
-        d_total=d_total if d_intrinsic is not None else None,
-        mdot=mdot_arr,
-        limit=code,
-        feasible=feasible,
-        peak=peak,
-        d_star=d_star,
+        d=d_cmd.T,
+        k=k.T,
+        d_total=d_total.T if d_intrinsic is not None else None,
+        mdot=mdot_t.T,
+        limit=code.T,
+        feasible=feasible.T,
+        peak=peak.T,
+        d_star=d_star.T,
         constraint=constraint,
         zeta=float(zeta),
         d_intrinsic=d_int if d_intrinsic is not None else None,
@@ -314,209 +333,31 @@ def plan_schedule(
     )
 
 
-def clip_to_limits(
-    d_star: FloatArray,
+def _gains_block(
+    d: FloatArray,
     m: FloatArray,
-    limits: Limits,
+    x0: float,
+    xd: float,
     zeta: float,
-    d_intrinsic: FloatArray,
-) -> tuple[FloatArray, NDArray[np.int8], NDArray[np.bool_]]:
-    """Clip ``d_star`` to the limits' intersection; mark what limited it and feasibility.
-
-    Returns:
-        ``(d, code, feasible)``: the clipped total damping, limit codes (into
-        :data:`~impplan_cli.core.schedule.LIMIT_NAMES`), and whether the sample's bound
-        is guaranteed within the limits (Remark 2: not when the intersection is empty or
-        ``d_star`` is above the upper limit, including ``b <= x0_max`` where it is infinite).
-    """
-    c_lk, c_uk = _stiffness_factors(limits, zeta)
-    l_d = np.asarray(limits.l_d)
-    u_d = np.asarray(limits.u_d)
-    sqrt_m = np.sqrt(m)
-    lo = c_lk * sqrt_m
-    lo_is_k = lo > l_d
-    np.maximum(lo, l_d, out=lo)
-    # Codes as int8 arithmetic on boolean views: l_d = 1 or l_k = 3, u_d = 2 or u_k = 4.
-    lo_code = lo_is_k.view(np.int8) * np.int8(2) + np.int8(LIMIT_CODES["l_d"])
-    hi = np.multiply(c_uk, sqrt_m, out=sqrt_m)
-    hi_is_k = hi < u_d
-    np.minimum(hi, u_d, out=hi)
-    hi_code = hi_is_k.view(np.int8) * np.int8(2) + np.int8(LIMIT_CODES["u_d"])
-    below = d_star < lo
-    over = d_star > hi
-    over |= lo > hi
-    d = np.maximum(d_star, lo, out=lo)
-    np.minimum(d, hi, out=d)
-    code = below.view(np.int8) * lo_code
-    code = np.where(over, hi_code, code)
-    if np.any(d_intrinsic > 0.0):
-        # The commanded damping d_total - d_intrinsic never goes negative, even above the
-        # upper limits (then the limits cannot all hold: not feasible).
-        floor = d < d_intrinsic
-        np.maximum(d, d_intrinsic, out=d)
-        code = np.where(floor, np.int8(LIMIT_CODES["d_intrinsic"]), code)
-        over |= hi < d_intrinsic
-    return d, code, ~over
-
-
-def _stiffness_factors(limits: Limits, zeta: float) -> tuple[FloatArray, FloatArray]:
-    """``(2 zeta sqrt(l_k), 2 zeta sqrt(u_k))``: stiffness limits as damping limits per sqrt(m)."""
-    two_zeta = 2.0 * zeta
-    return (
-        two_zeta * np.sqrt(np.asarray(limits.l_k)),
-        two_zeta * np.sqrt(np.asarray(limits.u_k)),
-    )
-
-
-class Planner:
-    """The planner one control step at a time, for a 400 Hz loop.
-
-    ``step(m, b)`` returns the six commanded damping and stiffness gains; the rate limit's
-    state (the previous total damping) is kept between calls. Fed the same samples, it
-    gives what :func:`plan_schedule` gives offline (to rounding, ~1e-13 relative, on
-    rate-limited samples; identically elsewhere). Plain Python floats; the constraint's
-    ``kappa(b)`` is recomputed only when an axis' bound changes.
-
-    Args:
-        x0_max, xdot0_max: (6,) disturbance box.
-        ts: Sampling time, s.
-        limits: Actuation limits (default the paper's).
-        constraint: ``"exact"`` or ``"linear"``.
-        zeta: Damping ratio.
-        d_intrinsic: (6,) intrinsic damping, or None.
-        mdot: Constant inertia rate(s) for eq. 24 (scalar or six), kg/s; a step may pass
-            its own.
-        margin: Relative strict margin of the rate limit.
-
-    Example:
-        >>> planner = Planner(x0_max=x0, xdot0_max=xd, ts=0.0025)   # doctest: +SKIP
-        >>> d, k = planner.step(m, b)                                # doctest: +SKIP
-    """
-
-    def __init__(
-        self,
-        *,
-        x0_max: ArrayLike,
-        xdot0_max: ArrayLike,
-        ts: float,
-        limits: Limits | None = None,
-        constraint: Constraint = "exact",
-        zeta: float = 1.0,
-        d_intrinsic: ArrayLike | None = None,
-        mdot: ArrayLike = 0.0,
-        margin: float = DEFAULT_MARGIN,
-    ) -> None:
-        if not (math.isfinite(ts) and ts > 0.0):
-            raise ConfigError("ts must be > 0", value=ts)
-        check_zeta(zeta)
-        limits = limits or Limits()
-        self.ts = float(ts)
-        self.constraint: Constraint = constraint
-        self.zeta = float(zeta)
-        self.margin = float(margin)
-        self._x0 = _six(x0_max, "x0_max")
-        self._xd = _six(xdot0_max, "xdot0_max")
-        self._l_d = limits.l_d
-        self._u_d = limits.u_d
-        c_lk, c_uk = _stiffness_factors(limits, zeta)
-        self._c_lk = tuple(float(v) for v in c_lk)
-        self._c_uk = tuple(float(v) for v in c_uk)
-        self._d_int = (
-            (0.0,) * len(AXES) if d_intrinsic is None else _six(d_intrinsic, "d_intrinsic")
-        )
-        self._mdot = _six(mdot, "mdot")
-        self._four_z2 = 4.0 * zeta * zeta
-        self._b: list[float] = [math.nan] * len(AXES)
-        self._kappa: list[float] = [math.nan] * len(AXES)
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget the previous gains (the next step is not rate-limited)."""
-        self._u: list[float] | None = None
-        self._a_next: list[float] = [1.0] * len(AXES)
-        self._b_next: list[float] = [0.0] * len(AXES)
-        self.d_total: tuple[float, ...] = ()
-
-    def _update_kappa(self, axis: int, b: float) -> float:
-        if not (b > 0.0 and math.isfinite(b)):
-            raise ConfigError("b must be > 0", value=b)
-        kappa = float(
-            damping_kappa(
-                b, self._x0[axis], self._xd[axis], constraint=self.constraint, zeta=self.zeta
-            )
-        )
-        self._b[axis] = b
-        self._kappa[axis] = kappa
-        return kappa
-
-    def step(
-        self, m: Sequence[float], b: Sequence[float], mdot: Sequence[float] | None = None
-    ) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """Gains for one control step.
-
-        Args:
-            m: Six inertias of this step, kg / kg m^2.
-            b: Six error bounds, m / rad.
-            mdot: Six inertia rates of this step for the rate limit (default the constant
-                given to the constructor), kg/s.
-
-        Returns:
-            ``(d, k)``: six commanded damping gains and six stiffness gains.
-        """
-        ts = self.ts
-        one_minus_margin = 1.0 - self.margin
-        kappas = self._kappa
-        bounds = self._b
-        u_prev = self._u
-        a_prev = self._a_next
-        b_prev = self._b_next
-        mdots = self._mdot if mdot is None else mdot
-        d_out = []
-        k_out = []
-        totals = []
-        u_new = []
-        a_new = []
-        b_new = []
-        sqrt = math.sqrt
-        four_z2 = self._four_z2
-        for j in range(6):
-            mj = float(m[j])
-            bj = b[j]
-            if not mj > 0.0:
-                raise ConfigError("m must be > 0", value=mj)
-            kappa = kappas[j] if bj == bounds[j] else self._update_kappa(j, float(bj))
-            d = kappa * mj
-            sm = sqrt(mj)
-            lo = self._l_d[j]
-            lo_k = self._c_lk[j] * sm
-            if lo_k > lo:
-                lo = lo_k
-            hi = self._u_d[j]
-            hi_k = self._c_uk[j] * sm
-            if hi_k < hi:
-                hi = hi_k
-            if d < lo:
-                d = lo
-            if d > hi or lo > hi:
-                d = hi
-            if d < self._d_int[j]:
-                d = self._d_int[j]
-            if u_prev is not None:
-                u_lim = a_prev[j] * u_prev[j] + b_prev[j]
-                if u_lim * d < 1.0:
-                    d = 1.0 / u_lim
-            alpha = 1.0 + mdots[j] * ts / mj
-            if not alpha > 0.0:
-                raise ConfigError("the inertia falls faster than m/ts; mdot is not plausible")
-            a_coef = 1.0 / alpha
-            a_new.append(a_coef)
-            b_new.append(one_minus_margin * ts / mj * a_coef * a_coef)
-            u_new.append(1.0 / d if d > 0.0 else math.inf)
-            totals.append(d)
-            d_out.append(d - self._d_int[j])
-            k_out.append(d * d / mj / four_z2)
-        self._u = u_new
-        self._a_next = a_new
-        self._b_next = b_new
-        self.d_total = tuple(totals)
-        return tuple(d_out), tuple(k_out)
+    four_z2: float,
+    k_out: FloatArray,
+    peak_out: FloatArray,
+    *,
+    positive: bool = False,
+) -> None:
+    """``k = d (d/m) / (4 zeta^2)`` and the guaranteed peak, into ``k_out`` and ``peak_out``."""
+    r = d / m
+    np.multiply(d, r, out=k_out)
+    k_out /= four_z2
+    if xd <= 0.0:
+        peak_out[...] = np.where(d > 0.0, x0, np.inf)
+        return
+    if zeta != 1.0 or not (positive or (d.size and d.min() > 0.0)):
+        peak_out[...] = worst_case_peak(d, m, x0, xd, zeta=zeta)
+        return
+    # Eq. 12 with q = 2 m xdot0 / d: peak = (q + x0) exp(-q / (q + x0)).
+    neg_q = np.divide(-2.0 * xd, r, out=r)
+    s = np.subtract(x0, neg_q)
+    np.divide(neg_q, s, out=neg_q)
+    np.exp(neg_q, out=neg_q)
+    np.multiply(s, neg_q, out=peak_out)

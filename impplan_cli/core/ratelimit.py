@@ -35,7 +35,6 @@ DEFAULT_MARGIN = 1e-3
 """Default relative margin on the ``d^2 ts / m`` term of eq. 24."""
 
 _BLOCK = 2048
-_SCAN = 16384
 _SNAP = 1e-12
 
 
@@ -95,61 +94,93 @@ def rate_limit_mask(
     *,
     margin: float = DEFAULT_MARGIN,
     d_prev: FloatArray | None = None,
+    out: FloatArray | None = None,
+    ranges: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None,
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """:func:`rate_limit` and a mask of the samples it raised above ``target``."""
+    """:func:`rate_limit` and a mask of the samples it raised above ``target``.
+
+    Only the neighbourhoods of samples where the target drops faster than allowed are
+    computed: a cheap scalar pre-filter on the reciprocal target's steps finds candidate
+    steps, the exact test confirms them, and the cumulative minimum runs from one sample
+    before each confirmed drop, block after block, while the limit still binds.
+
+    Args:
+        target, m, mdot, ts, margin, d_prev: As for :func:`rate_limit`; shape (N, ...).
+        out: Where to write the result (may be ``target`` itself), or None.
+        ranges: ``(min m, max m, min mdot, max mdot)`` over axis 0 when already known.
+    """
     target = np.asarray(target, np.float64)
-    if target.ndim == 1:
-        limited, mask = rate_limit_mask(
-            target[:, None],
-            np.asarray(m, np.float64).reshape(-1, 1),
-            np.asarray(mdot, np.float64).reshape(-1, 1),
-            ts,
-            margin=margin,
-            d_prev=None if d_prev is None else np.atleast_1d(d_prev),
-        )
-        return np.asarray(limited[:, 0], np.float64), np.asarray(mask[:, 0], np.bool_)
-    n = target.shape[0]
-    m = np.broadcast_to(np.asarray(m, np.float64), target.shape)
-    mdot = np.broadcast_to(np.asarray(mdot, np.float64), target.shape)
-    out: FloatArray = np.array(target, dtype=np.float64, copy=True)
-    mask = np.zeros(target.shape, dtype=bool)
-    # The state entering a block: the reciprocal bound on its first sample, or None.
+    shape = target.shape
+    n = shape[0]
+    m = np.broadcast_to(np.asarray(m, np.float64), shape)
+    mdot = np.broadcast_to(np.asarray(mdot, np.float64), shape)
+    if out is None:
+        out = np.array(target, dtype=np.float64, copy=True)
+    elif out is not target:
+        np.copyto(out, target)
+    mask = np.zeros(shape, dtype=bool)
+    if n == 0:
+        return out, mask
+    # Per-column bounds of mdot/m, B and A over all samples, from the extremes.
+    if ranges is None:
+        m_min, m_max = m.min(axis=0), m.max(axis=0)
+        r_min, r_max = mdot.min(axis=0), mdot.max(axis=0)
+    else:
+        m_min, m_max, r_min, r_max = ranges
+    ratio_lo = np.minimum(r_min / m_min, r_min / m_max)
+    ratio_hi = np.maximum(r_max / m_min, r_max / m_max)
+    if not np.all(1.0 + ratio_lo * ts > 0.0):
+        step_coefficients(m, mdot, ts, margin=margin)  # raises if some alpha <= 0
+    a_min = 1.0 / (1.0 + ratio_hi * ts)
+    b_min = (1.0 - margin) * ts / m_max * a_min * a_min
+    with np.errstate(divide="ignore"):
+        u = 1.0 / target
+    # A step n -> n+1 is limited iff u[n+1] > A_n u[n] + B_n, which needs
+    # u[n+1] - u[n] > B_n + (A_n - 1) u[n] >= b_min + min(0, a_min - 1) max(u).
+    t_min = target.min(axis=0)
+    with np.errstate(divide="ignore"):
+        u_max = 1.0 / t_min  # 1/x is monotone in floating point: max(1/t) = 1/min(t)
+    if not np.all(t_min > 0.0):
+        u_max = np.where(np.isfinite(u), u, 0.0).max(axis=0)
+    threshold = b_min + np.minimum(0.0, a_min - 1.0) * u_max
+    threshold = threshold - 1e-9 * np.abs(threshold)  # rounding: never miss a limited step
+    with np.errstate(invalid="ignore"):
+        candidate = u[1:] - u[:-1] > threshold
+    columns = int(np.prod(shape[1:], dtype=np.intp))
+    rows = np.flatnonzero(candidate.reshape(n - 1, columns).any(axis=1))
+    drops = rows
+    if len(rows):
+        a_c, b_c = step_coefficients(m[rows], mdot[rows], ts, margin=margin)
+        with np.errstate(invalid="ignore"):
+            real = a_c * u[rows] + b_c < u[rows + 1]
+        drops = rows[real.reshape(len(rows), columns).any(axis=1)] + 1
     inbound: FloatArray | None = None
-    if d_prev is not None and n:
+    if d_prev is not None:
         a0, b0 = step_coefficients(m[:1], mdot[:1], ts, margin=margin)
         with np.errstate(divide="ignore"):
             inbound = a0[0] / np.asarray(d_prev, np.float64) + b0[0]
-    for begin in range(0, n, _SCAN):
-        end = min(begin + _SCAN, n)
-        a_coef, b_coef = step_coefficients(m[begin:end], mdot[begin:end], ts, margin=margin)
+    begin = 0
+    while begin < n:
+        if inbound is None or not bool(np.any(inbound < u[begin])):
+            # Nothing binds here: jump to one sample before the next drop after ``begin``.
+            k = int(np.searchsorted(drops, begin + 1))
+            if k == len(drops):
+                break
+            begin = int(drops[k]) - 1
+            inbound = None
+        end = min(begin + _BLOCK, n)
+        rows_b = slice(begin, end)
+        a_coef, b_coef = step_coefficients(m[rows_b], mdot[rows_b], ts, margin=margin)
+        ut = u[rows_b]
+        first = ut[0] if inbound is None else np.minimum(ut[0], inbound)
+        u_block = _cummin_affine(ut, first, a_coef, b_coef)
+        raised = u_block < ut * (1.0 - _SNAP)
+        raised[0] = np.asarray(first < ut[0])
         with np.errstate(divide="ignore"):
-            ut = 1.0 / target[begin:end]
-        # A sample can be limited only where the free target drops faster than allowed.
-        drops = np.zeros(end - begin, dtype=bool)
-        with np.errstate(invalid="ignore"):
-            np.any(a_coef[:-1] * ut[:-1] + b_coef[:-1] < ut[1:], axis=1, out=drops[1:])
-        limited_first = inbound is not None and bool(np.any(inbound < ut[0]))
-        if not (limited_first or drops.any()):
-            inbound = a_coef[-1] * ut[-1] + b_coef[-1]
-            continue
-        # Within the scanned block, the cumulative minimum runs on short sub-blocks.
-        for sub in range(0, end - begin, _BLOCK):
-            rows = slice(sub, min(sub + _BLOCK, end - begin))
-            u_sub = ut[rows]
-            limited_first = inbound is not None and bool(np.any(inbound < u_sub[0]))
-            if limited_first or drops[sub + 1 : rows.stop].any():
-                first = u_sub[0] if inbound is None else np.minimum(u_sub[0], inbound)
-                u_block = _cummin_affine(u_sub, first, a_coef[rows], b_coef[rows])
-                raised = u_block < u_sub * (1.0 - _SNAP)
-                raised[0] = first < u_sub[0]
-                glob = slice(begin + rows.start, begin + rows.stop)
-                with np.errstate(divide="ignore"):
-                    out[glob] = np.where(raised, 1.0 / u_block, target[glob])
-                mask[glob] = raised
-                u_last = u_block[-1]
-            else:
-                u_last = u_sub[-1]
-            inbound = a_coef[rows.stop - 1] * u_last + b_coef[rows.stop - 1]
+            out[rows_b] = np.where(raised, 1.0 / u_block, target[rows_b])
+        mask[rows_b] = raised
+        inbound = a_coef[-1] * u_block[-1] + b_coef[-1]
+        begin = end
     return out, mask
 
 

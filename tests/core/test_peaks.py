@@ -197,3 +197,31 @@ def test_linear_peak_bound_is_an_upper_bound_and_impulse_peaks() -> None:
         d = np.array([50.0, 200.0])
         peak = worst_case_peak(d, 30.0, 0.02, 0.2, zeta=zeta)
         assert np.all(peak <= linear_peak_bound(d, 30.0, 0.02, 0.2, zeta=zeta))
+
+
+def test_plain_python_lambert_w_and_kappas() -> None:
+    from impplan_cli.core.peaks import (
+        exact_kappa_scalar,
+        lambertw0,
+        lambertw0_scalar,
+        linear_kappa_scalar,
+    )
+
+    rng = np.random.default_rng(4)
+    z = -rng.uniform(0, 0.999 / math.e, 2000)
+    got = np.array([lambertw0_scalar(v) for v in z])
+    np.testing.assert_allclose(got, lambertw0(z), rtol=1e-14)
+    assert lambertw0_scalar(0.0) == 0.0
+    assert lambertw0_scalar(-1 / math.e) == pytest.approx(-1.0, abs=1e-7)
+    x0 = rng.uniform(0, 0.05, 300)
+    b = x0 * rng.uniform(1.001, 20, 300) + 1e-6
+    xd = rng.uniform(0, 1, 300)
+    for i in range(300):
+        assert exact_kappa_scalar(b[i], x0[i], xd[i]) == pytest.approx(
+            float(exact_kappa(b[i], x0[i], xd[i])), rel=1e-12
+        )
+        assert linear_kappa_scalar(b[i], x0[i], xd[i], impulse_peak(1.0), 1.0) == float(
+            linear_kappa(b[i], x0[i], xd[i])
+        )
+    assert exact_kappa_scalar(0.01, 0.02, 0.1) == math.inf
+    assert linear_kappa_scalar(0.01, 0.02, 0.1, 0.3, 1.0) == math.inf

@@ -178,7 +178,7 @@ def test_planner_with_constant_mdot_and_reset() -> None:
         planner.reset()
         out = np.array([planner.step(m[n], b[n])[0] for n in range(len(m))])
         np.testing.assert_allclose(out, offline.d, rtol=1e-12)
-    assert planner.d_total == tuple(offline.d[-1])
+    np.testing.assert_allclose(planner.d_total, offline.d[-1], rtol=1e-12)
     with pytest.raises(ConfigError, match="m must be > 0"):
         planner.step([0.0] * 6, B)
     with pytest.raises(ConfigError, match="b must be > 0"):
@@ -257,3 +257,55 @@ def test_estimate_mdot() -> None:
     raw = np.gradient(noisy, ts, axis=0)
     smooth = estimate_mdot(noisy, ts, window_s=0.25)
     assert np.std(smooth[200:-200] - 2.0) < 0.1 * np.std(raw - 2.0)
+
+
+def reference_clip(
+    d_star: np.ndarray, m: np.ndarray, l_d: float, u_d: float, l_k: float, u_k: float, d_int: float
+) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """The clipping rule written out sample by sample (the oracle for the vectorised one)."""
+    d_out, names, feasible = [], [], []
+    for ds, mm in zip(d_star.tolist(), m.tolist(), strict=True):
+        lo_k, hi_k = 2 * math.sqrt(l_k) * math.sqrt(mm), 2 * math.sqrt(u_k) * math.sqrt(mm)
+        lo, lo_name = (lo_k, "l_k") if lo_k > l_d else (l_d, "l_d")
+        hi, hi_name = (hi_k, "u_k") if hi_k < u_d else (u_d, "u_d")
+        d, name, ok = ds, "none", True
+        if ds < lo:
+            d, name = lo, lo_name
+        if ds > hi or lo > hi:
+            d, name, ok = hi, hi_name, False
+        if d < d_int:
+            d, name = d_int, "d_intrinsic"
+        if hi < d_int:
+            ok = False
+        d_out.append(d)
+        names.append(name)
+        feasible.append(ok)
+    return np.array(d_out), names, np.array(feasible)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    m_lo=st.floats(0.1, 50.0),
+    spread=st.floats(1.0, 3.0),
+    d_int=st.sampled_from([0.0, 20.0, 300.0]),
+)
+def test_clip_matches_the_rule_sample_by_sample(
+    seed: int, m_lo: float, spread: float, d_int: float
+) -> None:
+    from impplan_cli.core.limits import clip_axis
+
+    rng = np.random.default_rng(seed)
+    l_d, u_d = sorted(rng.uniform(0, 500, 2))
+    l_k, u_k = sorted(rng.uniform(0, 3000, 2))
+    m = rng.uniform(m_lo, m_lo * spread, 500)
+    d_star = rng.uniform(0, 700, 500)
+    d_star[::17] = np.inf
+    lim = Limits(l_d=[l_d] * 6, u_d=[u_d] * 6, l_k=[l_k] * 6, u_k=[u_k] * 6).axis(
+        0, d_intrinsic=d_int
+    )
+    d, code, feasible = clip_axis(d_star, m, lim)
+    ref_d, ref_names, ref_ok = reference_clip(d_star, m, l_d, u_d, l_k, u_k, d_int)
+    np.testing.assert_array_equal(d, ref_d)
+    assert [LIMIT_NAMES[c] for c in code] == ref_names
+    np.testing.assert_array_equal(feasible, ref_ok)
