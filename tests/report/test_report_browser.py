@@ -1,0 +1,109 @@
+"""The replay report in a real headless browser: no console errors, every figure shown."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from impplan_cli.api.simulate import simulate
+from impplan_cli.cli import main
+
+CHROMIUM = next((p for p in map(shutil.which, ("chromium", "chromium-browser")) if p), None)
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--enable-logging=stderr",
+    "--v=0",
+    "--virtual-time-budget=5000",
+]
+PROBE = """<script>
+window.addEventListener('load', () => {
+  const imgs = Array.from(document.images);
+  const shown = imgs.filter(i => i.complete && i.naturalWidth > 100 && i.naturalHeight > 100);
+  document.title = 'IMAGES ' + shown.length + '/' + imgs.length;
+});
+</script>"""
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (Debian package chromium)")
+def test_report_loads_in_chromium(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log = tmp_path / "push.mcap"
+    simulate("push", log, duration_s=16.0)
+    sched = tmp_path / "schedule.json"
+    axes = {
+        a: {"m": [m], "b": [0.5], "d": [d], "k": [k]}
+        for a, m, d, k in [
+            ("x", 30, 230, 440),
+            ("y", 30, 230, 440),
+            ("z", 30, 230, 440),
+            ("roll", 0.6, 19, 200),
+            ("pitch", 1.6, 36, 200),
+            ("yaw", 1.8, 38, 200),
+        ]
+    }
+    sched.write_text(json.dumps({"ts": 0.0025, "t": [0.0], "axes": axes}))
+    with pytest.raises(SystemExit):
+        main(
+            [
+                "replay",
+                str(log),
+                "--schedule",
+                str(sched),
+                "--compare",
+                "low",
+                "-o",
+                str(tmp_path / "rep"),
+                "--fail-on",
+                "none",
+            ]
+        )
+    capsys.readouterr()
+    page = (tmp_path / "rep" / "report.html").read_text()
+    probed = tmp_path / "probed.html"
+    probed.write_text(page.replace("</body>", PROBE + "</body>"))
+    assert CHROMIUM is not None
+    out = subprocess.run(
+        [
+            CHROMIUM,
+            *FLAGS,
+            f"--user-data-dir={tmp_path / 'profile'}",
+            "--dump-dom",
+            probed.as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "<title>IMAGES 6/6</title>" in out.stdout
+    console = [line for line in out.stderr.splitlines() if "CONSOLE" in line or "Uncaught" in line]
+    assert console == []
+    # The page as shipped (no probe) renders too.
+    shot = tmp_path / "shot.png"
+    res = subprocess.run(
+        [
+            CHROMIUM,
+            *FLAGS,
+            f"--user-data-dir={tmp_path / 'profile2'}",
+            f"--screenshot={shot}",
+            "--window-size=1200,2000",
+            (tmp_path / "rep" / "report.html").as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert shot.stat().st_size > 20_000
