@@ -1,0 +1,112 @@
+"""Replay speed: the simulation core on a 1-hour, 400 Hz, six-axis time-varying schedule, and
+``impplan replay`` end to end against ``impplan errors`` on the same simulated log.
+
+Targets (issue): the core under 0.7 s; the command within 1.5x of ``impplan errors``.
+``IMPPLAN_BENCH_SCALE`` scales the duration (default 1.0 = 3600 s).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+OUT = Path("bench_output")
+
+
+def _core(n: int) -> float:
+    from impplan_cli.core.replay import reconstruct_savgol, replay
+
+    rng = np.random.default_rng(0)
+    ts = 0.0025
+    m = (
+        np.array([30.0, 30.0, 30.0, 0.6, 1.6, 1.8])
+        * (1 + 0.2 * np.sin(np.arange(n) * ts / 30))[:, None]
+    )
+    d = 230.0 + 100.0 * (np.sin(np.arange(n) * ts / 7)[:, None] > 0)
+    k = d**2 / (4 * m)
+    x = np.cumsum(rng.normal(scale=1e-5, size=(n, 6)), axis=0)
+    start = time.perf_counter()
+    u_s = reconstruct_savgol(x, m, d, k, ts)
+    u = 0.5 * (u_s[1:] + u_s[:-1])
+    replay(u, m[:-1], d[:-1], k[:-1], np.zeros((6, 2)), ts)
+    return time.perf_counter() - start
+
+
+def _timed(args: list[str]) -> float:
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "impplan_cli", *args], check=True, capture_output=True)
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    """Print the figures."""
+    scale = float(os.environ.get("IMPPLAN_BENCH_SCALE", "1.0"))
+    duration = 3600.0 * scale
+    n = int(duration * 400)
+    core = min(_core(n) for _ in range(3))
+    print(
+        f"   replay core, {n} samples x 6 axes (reconstruct + exact ZOH scan): {core:.2f} s "
+        f"(target < 0.7 s at 1.44 M)"
+    )
+    OUT.mkdir(exist_ok=True)
+    log = OUT / f"walk-rough-{int(duration)}s.mcap"
+    if not log.exists():
+        print(f"   generating {log} ...", flush=True)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "impplan_cli",
+                "simulate",
+                "walk-rough",
+                "-o",
+                str(log),
+                "--duration",
+                str(duration),
+            ],
+            check=True,
+            capture_output=True,
+        )
+    sched = OUT / f"schedule-{int(duration)}s.json"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "impplan_cli",
+            "plan",
+            "--x0-max",
+            "0.02,0.02,0.01,0.02,0.01,0.01",
+            "--xdot0-max",
+            "0.2,0.15,0.08,0.4,0.15,0.15",
+            "--inertia-log",
+            str(log),
+            "--b",
+            "0.04,0.04,0.04,0.5236,0.5236,0.5236",
+            "-o",
+            str(sched),
+            "--force",
+        ],
+        check=True,
+        capture_output=True,
+    )
+    t_errors = min(_timed(["errors", str(log), "--json"]) for _ in range(2))
+    t_replay = min(
+        _timed(["replay", str(log), "--schedule", str(sched), "--json", "--fail-on", "none"])
+        for _ in range(2)
+    )
+    print(f"   impplan errors {log.name}: {t_errors:.2f} s")
+    print(
+        f"   impplan replay {log.name} (no report): {t_replay:.2f} s "
+        f"= {t_replay / t_errors:.2f}x errors (target <= 1.5x)"
+    )
+    print("   " + json.dumps({"core_s": core, "errors_s": t_errors, "replay_s": t_replay}))
+
+
+if __name__ == "__main__":
+    main()
