@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from itertools import pairwise
 from typing import Protocol
 
 import numpy as np
@@ -44,6 +45,12 @@ FloatArray = NDArray[np.float64]
 
 K_RTOL = 1e-6
 """Stiffness values closer than this (relative) count as the same k."""
+
+WINDOW_PERIODS = 1.0
+"""The linear estimator restarts its integrals every this many natural periods."""
+
+MIN_WINDOW = 8
+"""Fewest samples in one integration window."""
 
 
 class FreeResponse(Protocol):
@@ -272,6 +279,42 @@ class _Problem:
     def n(self) -> int:
         return len(self.t)
 
+    def windowed(self, lengths_s: FloatArray) -> tuple[_Problem, NDArray[np.intp]]:
+        """The same samples cut into windows of about ``lengths_s[j]`` s within trial j.
+
+        Returns the windowed problem and, per trial, the index of its first window. A
+        remainder shorter than half a window joins the window before it; windows keep at
+        least :data:`MIN_WINDOW` samples.
+        """
+        counts: list[int] = []
+        firsts: list[int] = []
+        for j, (start, n) in enumerate(zip(self.seg.starts, self.seg.counts, strict=True)):
+            t = self.t[start : start + n]
+            firsts.append(len(counts))
+            length = float(lengths_s[j])
+            if not (np.isfinite(length) and length > 0):
+                counts.append(int(n))
+                continue
+            edges = np.searchsorted(t, np.arange(length, t[-1], length), side="left")
+            cuts = [0, *[int(e) for e in edges], int(n)]
+            pieces = [b - a for a, b in pairwise(cuts) if b > a]
+            merged: list[int] = []
+            for c in pieces:
+                if merged and (c < MIN_WINDOW or c < 0.5 * pieces[0]):
+                    merged[-1] += c
+                else:
+                    merged.append(c)
+            if merged[0] < MIN_WINDOW and len(merged) > 1:
+                merged[1] += merged.pop(0)
+            counts.extend(merged)
+        q = object.__new__(_Problem)
+        q.seg = Segments.from_counts(counts)
+        q.t, q.x = self.t, self.x
+        q.k = self.k
+        q._integrator = None
+        q._affine = None
+        return q, np.array(firsts, dtype=np.intp)
+
     @property
     def integrator(self) -> Integrator:
         if self._integrator is None:
@@ -321,23 +364,80 @@ class _Problem:
 
 
 def fit_linear(
-    trials: Sequence[FreeResponse], *, mass: float | None = None, _problem: _Problem | None = None
+    trials: Sequence[FreeResponse],
+    *,
+    mass: float | None = None,
+    window_periods: float | None = WINDOW_PERIODS,
+    _problem: _Problem | None = None,
 ) -> Estimate:
     """The integrated-ODE linear least-squares estimate (no initial guess).
 
-    Integrating ``m x'' + d x' + k x = 0`` twice from a trial's start and dividing by ``m``::
+    Integrating ``m x'' + d x' + k x = 0`` twice from the start of a window and dividing
+    by ``m``::
 
         x(t) = x(0) + (x'(0) + β x(0)) t - β ∫x - α k ∫∫x,   β = d/m,  α = 1/m,
 
-    linear in β, α (shared) and the two per-trial terms, which are projected out. The
+    linear in β, α (shared) and two terms per window, which are projected out. The
     measured position is the response, the integrals (which average its noise) the
-    regressors, so the noise biases the estimate far less than with ``m x`` as a regressor.
+    regressors, so the noise biases the estimate far less than with ``m x`` as a
+    regressor. The integrals accumulate noise as they run, so they are restarted every
+    ``window_periods`` natural periods (from a first pass over whole trials); ``None``
+    integrates over whole trials.
 
     Args:
         trials: Free responses with known k.
         mass: Fix the mass and fit ``d_intrinsic`` only, kg (kg m²).
+        window_periods: Integration window in natural periods, or None.
     """
     p = _problem or _Problem(trials)
+    q, firsts = p, np.arange(p.seg.n)
+    if window_periods is not None:
+        m_window = float(mass) if mass is not None else _linear_solve(p, mass=None)[0][1]
+        if np.isfinite(m_window) and m_window > 0:
+            k_trial = p.k[p.seg.starts]
+            q, firsts = p.windowed(window_periods * 2.0 * np.pi * np.sqrt(m_window / k_trial))
+    (beta, m, alpha), perp, a_perp, theta_cols, rest = _linear_solve(q, mass=mass)
+    d = beta * m
+    # The per-window terms are x(0) and x'(0) + β x(0): the trial's from its first window.
+    _, a_w, b_w = q.project_affine(rest)
+    x0 = a_w[firsts]
+    v0 = b_w[firsts] - beta * x0
+    n_par = theta_cols + 2 * p.seg.n
+    dof = max(p.n - n_par, 1)
+    if not (np.isfinite(m) and m > 0):
+        nan = np.full(p.n, np.nan)
+        cov_nan = np.full((theta_cols, theta_cols), np.nan)
+        return _estimate(
+            p, "linear", m, d, cov_nan, mass is not None, x0, v0, nan, float("nan"), dof, None
+        )
+    h0, h1 = basis(m, d, p.k, p.t)
+    fitted = x0[p.seg.ids] * h0 + v0[p.seg.ids] * h1
+    resid = p.x - fitted
+    sigma2 = float(resid @ resid) / dof
+    # Residual = (I + β L + α K L L) e for white position noise e (sandwich covariance);
+    # its transpose applied to a column c is c + Lᵀ(β c + α Lᵀ(K c)).
+    integ = q.integrator
+    mt_a = np.column_stack(
+        [c + integ.adjoint(beta * c + alpha * integ.adjoint(q.k * c)) for c in perp]
+    )
+    g_inv = np.linalg.inv(a_perp.T @ a_perp)
+    cov_ab = sigma2 * g_inv @ (mt_a.T @ mt_a) @ g_inv
+    if mass is None:
+        jac = np.array([[0.0, -m * m], [m, -beta * m * m]])  # ∂(m, d)/∂(β, α)
+        cov_md = jac @ cov_ab @ jac.T
+    else:
+        cov_md = np.array([[cov_ab[0, 0] * m * m]])
+    return _estimate(p, "linear", m, d, cov_md, mass is not None, x0, v0, fitted, sigma2, dof, None)
+
+
+def _linear_solve(
+    p: _Problem, *, mass: float | None
+) -> tuple[tuple[float, float, float], list[FloatArray], FloatArray, int, FloatArray]:
+    """Least squares of the integrated form on ``p``'s segments.
+
+    Returns ``((β, m, α), projected regressors, their matrix, number of shared parameters,
+    the response minus the shared terms)``.
+    """
     integ = p.integrator
     x1 = integ(p.x)
     kx2 = p.k * integ(x1)
@@ -358,36 +458,8 @@ def fit_linear(
     alpha = float(theta[1]) if mass is None else 1.0 / float(mass)
     with np.errstate(divide="ignore"):
         m = 1.0 / alpha if mass is None else float(mass)
-    d = beta * m
-    # The per-trial terms are x(0) and x'(0) + β x(0).
     rest = y - sum((th * c for th, c in zip(theta, cols, strict=True)), np.zeros(p.n))
-    _, x0, b_j = p.project_affine(rest)
-    v0 = b_j - beta * x0
-    n_par = len(theta) + 2 * p.seg.n
-    dof = max(p.n - n_par, 1)
-    if not (np.isfinite(m) and m > 0):
-        nan = np.full(p.n, np.nan)
-        cov_nan = np.full((len(theta), len(theta)), np.nan)
-        return _estimate(
-            p, "linear", m, d, cov_nan, mass is not None, x0, v0, nan, float("nan"), dof, None
-        )
-    h0, h1 = basis(m, d, p.k, p.t)
-    fitted = x0[p.seg.ids] * h0 + v0[p.seg.ids] * h1
-    resid = p.x - fitted
-    sigma2 = float(resid @ resid) / dof
-    # Residual = (I + β L + α K L L) e for white position noise e (sandwich covariance);
-    # its transpose applied to a column c is c + Lᵀ(β c + α Lᵀ(K c)).
-    mt_a = np.column_stack(
-        [c + integ.adjoint(beta * c + alpha * integ.adjoint(p.k * c)) for c in perp]
-    )
-    g_inv = np.linalg.inv(a_perp.T @ a_perp)
-    cov_ab = sigma2 * g_inv @ (mt_a.T @ mt_a) @ g_inv
-    if mass is None:
-        jac = np.array([[0.0, -m * m], [m, -beta * m * m]])  # ∂(m, d)/∂(β, α)
-        cov_md = jac @ cov_ab @ jac.T
-    else:
-        cov_md = np.array([[cov_ab[0, 0] * m * m]])
-    return _estimate(p, "linear", m, d, cov_md, mass is not None, x0, v0, fitted, sigma2, dof, None)
+    return (beta, m, alpha), perp, a_perp, len(theta), rest
 
 
 def fit_output_error(

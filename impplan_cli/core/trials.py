@@ -19,7 +19,7 @@ span then becomes a :class:`Trial` or a :class:`Rejection` with its reason
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -53,6 +53,8 @@ class TrialSpan:
         x0: The nominal displacement when known (events, table), m (rad).
         label: The trial's name or number when known.
         source: Index of the log the span is in.
+        search_from_s: Where the release may be looked for, when earlier than ``start_s``
+            (an event may mark the release itself; the hold before it helps find it).
     """
 
     axis: str
@@ -63,6 +65,7 @@ class TrialSpan:
     x0: float | None = None
     label: str | None = None
     source: int = 0
+    search_from_s: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -165,12 +168,15 @@ def spans_from_events(
     axes: Sequence[str] = AXES,
     gains: tuple[FloatArray, FloatArray] | None = None,
     source: int = 0,
+    lookback_s: float = 0.25,
 ) -> tuple[list[TrialSpan], list[str]]:
     """Trial spans from ``trial_start`` / ``trial_end`` events.
 
     A start is paired with the end of the same axis and ``trial`` number (or, without a
     number, the next end of that axis); without an end the trial runs to the next start or
     to ``t_end``. The stiffness is the event's ``k``, else the logged gains at the start.
+    The release is looked for from ``lookback_s`` before the start (not before the
+    previous trial event), since a start event may mark the release itself.
 
     Args:
         events: ``(t, data)`` pairs, t in s from the log start, data the parsed JSON.
@@ -178,6 +184,7 @@ def spans_from_events(
         axes: Axes to keep.
         gains: ``(t, values)`` of the logged gains (12 columns: k then d), or None.
         source: Index of the log.
+        lookback_s: How far before a start event the release may be, s.
 
     Returns:
         The spans in time order and notes on events that could not be used.
@@ -195,6 +202,7 @@ def spans_from_events(
             ends.append((float(t), data))
     used = [False] * len(ends)
     start_times = sorted(t for t, _ in starts)
+    marks = sorted([t for t, _ in starts] + [t for t, _ in ends])
     spans: list[TrialSpan] = []
     for t0, data in starts:
         axis = str(data.get("axis", ""))
@@ -220,6 +228,8 @@ def spans_from_events(
         k = _number(data.get("k"))
         if k is None and gains is not None:
             k = _gain_at(gains, t0, AXES.index(axis))
+        before = [t for t in marks if t < t0]
+        search = max(t0 - lookback_s, before[-1]) if before else t0 - lookback_s
         spans.append(
             TrialSpan(
                 axis=axis,
@@ -230,6 +240,7 @@ def spans_from_events(
                 x0=_number(data.get("x0")),
                 label=None if number is None else str(number),
                 source=source,
+                search_from_s=search if search < t0 else None,
             )
         )
     spans.sort(key=lambda s: (s.start_s, AXES.index(s.axis)))
@@ -277,12 +288,17 @@ def spans_from_gains(
 
 
 def noise_sigma(y: FloatArray) -> float:
-    """Robust noise standard deviation from second differences (insensitive to slow motion)."""
-    if len(y) < 5:
+    """Robust noise standard deviation from fourth differences.
+
+    The fourth difference of white noise has 70 times its variance, while that of a
+    smooth response is of order ``(ω h)⁴`` of its amplitude: negligible at any usable
+    sample rate, so the estimate does not mistake motion for noise.
+    """
+    if len(y) < 7:
         return 0.0
-    dd = np.diff(np.asarray(y, dtype=float), 2)
-    mad = float(np.median(np.abs(dd - np.median(dd))))
-    return float(mad / 0.6745 / np.sqrt(6.0))
+    d4 = np.diff(np.asarray(y, dtype=float), 4)
+    mad = float(np.median(np.abs(d4 - np.median(d4))))
+    return float(mad / 0.6745 / np.sqrt(70.0))
 
 
 class Release(NamedTuple):
@@ -319,7 +335,8 @@ def locate_release(y: FloatArray, *, sigma: float, t: FloatArray | None = None) 
     ``t_r``, fitted on the early departure (up to half the displacement). The release is
     the first sample at or after ``t_r`` plus two standard errors (a held sample in the
     free response biases the fit more than a lost free one), never before the plateau nor
-    further back than the response needs to leave the noise band. A ``t_r`` before the
+    further back than 1.5 times what the response needs to leave the noise band (so
+    without noise the last held sample stands). A ``t_r`` before the
     first sample means the span starts after the release.
 
     Args:
@@ -373,7 +390,7 @@ def locate_release(y: FloatArray, *, sigma: float, t: FloatArray | None = None) 
     step = float(np.median(np.diff(t[max(0, j - 3) : j + 3])))
     omega = 2.0 * slope
     tau = float(np.arccos(max(1.0 - band / abs(level), -1.0))) / omega
-    earliest = t[j] - 2.0 * tau - step
+    earliest = t[j] - 1.5 * tau
     r = int(np.searchsorted(t, max(t_r, earliest) - 1e-6 * step, side="left"))
     return Release(int(min(max(r, lo), j)), level, t_r)
 
@@ -473,7 +490,8 @@ def extract_trials(
     unexcited: list[TrialSpan] = []
     for span in spans:
         col = AXES.index(span.axis)
-        i0, i1 = np.searchsorted(t, [span.start_s, span.end_s], side="left")
+        first = span.start_s if span.search_from_s is None else span.search_from_s
+        i0, i1 = np.searchsorted(t, [first, span.end_s], side="left")
         pieces: list[tuple[TrialSpan, int, int]] = [(span, int(i0), int(i1))]
         y_all = x[i0:i1, col]
         if span.origin == "gains" and i1 - i0 > 4 and np.all(np.isfinite(y_all)):
@@ -539,9 +557,9 @@ def _one_trial(
             f"the release was {ts[0] - rel.t_release:.3f} s before the span's first sample "
             f"(|x| = {abs(float(y[0])):.4g} there, moving)",
         )
-    run = _flat_run(free_y)
+    run, value = _flat_run(free_y, 10.0 * sigma + 0.05 * amp)
     if run >= crit.saturation_run:
-        return reject(SATURATED, f"{run} equal samples at the peak |x| = {amp:.4g}")
+        return reject(SATURATED, f"{run} equal samples at x = {value:.4g}")
     q = max(n // 4, 1)
     early = float(np.sqrt(np.mean(free_y[:q] ** 2)))
     late = float(np.sqrt(np.mean(free_y[-q:] ** 2)))
@@ -553,22 +571,26 @@ def _one_trial(
     return Trial(span, float(ts[r]), free_t, np.asarray(free_y, dtype=float), vel, sigma)
 
 
-def _flat_run(y: FloatArray) -> int:
-    """Longest run of exactly equal consecutive samples at |y| >= 0.9 of the peak."""
-    high = np.abs(y) >= 0.9 * float(np.max(np.abs(y)))
+def _flat_run(y: FloatArray, floor: float) -> tuple[int, float]:
+    """Longest run of exactly equal consecutive samples with |y| above ``floor``, and its value.
+
+    A free response is never constant away from equilibrium; a clipped sensor or a
+    saturated actuator is.
+    """
+    high = np.abs(y) > floor
     same = np.concatenate([[False], (np.diff(y) == 0.0) & high[1:] & high[:-1]])
     if not same.any():
-        return 1
+        return 1, 0.0
     edges = np.diff(np.concatenate([[0], same.astype(int), [0]]))
-    lengths = np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)
-    return int(lengths.max()) + 1
+    starts = np.flatnonzero(edges == 1)
+    lengths = np.flatnonzero(edges == -1) - starts
+    i = int(np.argmax(lengths))
+    return int(lengths[i]) + 1, float(y[starts[i]])
 
 
 def _sub_span(span: TrialSpan, t: FloatArray, a: int, b: int) -> TrialSpan:
     end = float(t[b]) if b < len(t) else span.end_s
-    return TrialSpan(
-        span.axis, span.k, float(t[a]), end, span.origin, span.x0, span.label, span.source
-    )
+    return replace(span, start_s=float(t[a]), end_s=end, search_from_s=None)
 
 
 def _number(value: Any) -> float | None:

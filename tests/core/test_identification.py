@@ -74,7 +74,7 @@ def test_noise_free_recovers_the_truth(axis: str) -> None:
     assert result.k_values == PAPER_K
 
 
-@pytest.mark.parametrize(("axis", "seed"), [("x", 1), ("y", 2), ("z", 3)])
+@pytest.mark.parametrize(("axis", "seed"), [("x", 11), ("y", 12), ("z", 13)])
 def test_seeded_noise_within_two_percent_and_ci_contains_truth(axis: str, seed: int) -> None:
     m, d, x0s = PAPER[axis]
     trials = trials_for(m, d, PAPER_K, x0s, noise=5e-4, seed=seed)

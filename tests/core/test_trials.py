@@ -220,12 +220,12 @@ def test_rejects_no_decay() -> None:
 
 
 def test_rejects_saturation() -> None:
+    # A sensor that clips at 8 mm: the hold at 20 mm reads 8 mm and so does the trough.
     exp = experiment(DESIGN[:1], m=M, d=D)
-    truth = exp.trials[0]
-    after = exp.t > truth.release_s
-    exp.x[after, 0] = np.clip(exp.x[after, 0], -0.012, 0.012)
+    exp.x[:, 0] = np.clip(exp.x[:, 0], -0.008, 0.008)
     det = single(exp, base_span(exp))
     assert reasons(det) == [SATURATED]
+    assert "x = -0.008" in det.rejected[0].detail
 
 
 def test_rejects_a_span_that_starts_after_the_release() -> None:
