@@ -283,9 +283,9 @@ def profile_errors(path: Path) -> None:
     for (file, _, _), (_, _, tottime, _, _) in stats.stats.items():  # type: ignore[attr-defined]
         groups[_group(file)] = groups.get(_group(file), 0.0) + tottime
     print(f"   profile of compute_errors({path.name}): {wall:.2f} s in process")
-    for name, seconds in sorted(groups.items(), key=lambda kv: -kv[1])[:10]:
+    for name, seconds in sorted(groups.items(), key=lambda kv: -kv[1])[:7]:
         print(f"     {name:<36} {seconds:7.2f} s  {100 * seconds / wall:5.1f} %")
-    top = sorted(stats.stats.items(), key=lambda kv: -kv[1][2])[:8]  # type: ignore[attr-defined]
+    top = sorted(stats.stats.items(), key=lambda kv: -kv[1][2])[:6]  # type: ignore[attr-defined]
     print("   top functions by own time:")
     for (file, line, func), (_, _, tottime, _, _) in top:
         print(f"     {tottime:7.3f} s  {_group(file)}:{func} (line {line})")
@@ -368,10 +368,10 @@ def main() -> None:
         )
     print("   * (c) timed on the first 10 % of the messages and extrapolated")
     print("   * ros1 lazy: with rosbags' ROS 1 reader swapped for fast_ros1's lazy-index subclass")
-    first = next((r for r in rows), None)
-    if first is not None:
-        fmt = {f[0]: f for f in FORMATS}[first[0]]
-        profile_errors(log_path(fmt[2], fmt[1], n))
+    print()
+    for name, fmt, file in FORMATS:
+        if not only or name in only.split(","):
+            profile_errors(log_path(file, fmt, n))
 
 
 if __name__ == "__main__":

@@ -8,15 +8,20 @@ library path would yield it in. Batches are bounded in size, so reading streams.
 
 from __future__ import annotations
 
+import collections
 import itertools
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 U8Array = NDArray[np.uint8]
 IntArray = NDArray[np.int64]
+
+T = TypeVar("T")
+R = TypeVar("R")
 
 BATCH_BYTES = 16 << 20
 """Aim for this many buffer bytes per batch."""
@@ -93,6 +98,26 @@ class BatchBuilder:
         topics = {t: concat_parts(parts) for t, parts in self._parts.items()}
         self._pieces, self._parts, self._size = [], {}, 0
         return Batch(buf, topics, self.major)
+
+
+def prefetch(items: Iterable[T], load: Callable[[T], R], *, ahead: int = 2) -> Iterator[R]:
+    """``load(item)`` for each item in order, run up to ``ahead`` items early in a thread.
+
+    Reading and decompressing (which release the GIL) then overlap the numpy work
+    on the previous items. An exception in ``load`` is raised where its result is due.
+    """
+    from concurrent.futures import Future, ThreadPoolExecutor
+
+    source = iter(items)
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="impplan-read") as pool:
+        pending: collections.deque[Future[R]] = collections.deque(
+            pool.submit(load, item) for item in itertools.islice(source, ahead)
+        )
+        while pending:
+            done = pending.popleft()
+            for item in itertools.islice(source, 1):
+                pending.append(pool.submit(load, item))
+            yield done.result()
 
 
 def concat_parts(parts: list[TopicPart]) -> TopicPart:

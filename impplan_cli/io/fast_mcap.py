@@ -16,7 +16,6 @@ from __future__ import annotations
 import struct
 import zlib
 from collections.abc import Iterator, Mapping
-from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
@@ -30,6 +29,7 @@ from impplan_cli.io.fast_batch import (
     U8Array,
     gather_bytes,
     gather_u64,
+    prefetch,
 )
 
 _CHUNK = 0x06
@@ -44,15 +44,6 @@ def summary_of(stream: BinaryIO) -> Any:
     from mcap.reader import make_reader
 
     return make_reader(stream).get_summary()
-
-
-def channels_for(summary: Any, topics: Mapping[str, str]) -> dict[int, str] | None:
-    """Channel ids of ``topics`` (topic -> schema type), or None if any does not match."""
-    out: dict[int, str] = {}
-    for channel in summary.channels.values():
-        if channel.topic in topics:
-            out[channel.id] = channel.topic
-    return out or None
 
 
 def mcap_batches(
@@ -91,7 +82,8 @@ def mcap_batches(
             chunks.append(ci)
     found = dict.fromkeys(channels, 0)
     builder = BatchBuilder(major=major)
-    for group in _groups(chunks):
+
+    def load(group: list[Any]) -> tuple[bytes, list[tuple[Any, int, U8Array]]]:
         base = group[0].chunk_start_offset
         last = group[-1]
         size = last.chunk_start_offset + last.chunk_length + last.message_index_length - base
@@ -100,11 +92,18 @@ def mcap_batches(
         if len(raw) != size:
             raise GiveUp
         block = np.frombuffer(raw, dtype=np.uint8)
+        out = []
         for ci in group:
-            piece, parts = _chunk(raw, block, ci, ci.chunk_start_offset - base, channels, check_crc)
-            for cid, n in parts[1].items():
+            at = ci.chunk_start_offset - base
+            out.append((ci, at, _records(raw, block, ci, at, check_crc)))
+        return raw, out
+
+    for raw, loaded in prefetch(_groups(chunks), load):
+        for ci, at, records in loaded:
+            parts, counts = _chunk_messages(raw, records, ci, at, channels)
+            for cid, n in counts.items():
                 found[cid] += n
-            yield from builder.add(piece, parts[0])
+            yield from builder.add(records, parts)
     yield from builder.flush()
     counts = stats.channel_message_counts
     if any(found[cid] != int(counts.get(cid, 0)) for cid in channels):
@@ -129,15 +128,8 @@ def _groups(chunks: list[Any]) -> Iterator[list[Any]]:
         yield group
 
 
-def _chunk(
-    raw: bytes,
-    block: U8Array,
-    ci: Any,
-    at: int,
-    channels: Mapping[int, str],
-    check_crc: bool,
-) -> tuple[U8Array, tuple[dict[str, TopicPart], dict[int, int]]]:
-    """One chunk: its decompressed records and, per topic, its messages in file order."""
+def _records(raw: bytes, block: U8Array, ci: Any, at: int, check_crc: bool) -> U8Array:
+    """The decompressed records of the chunk record at ``at`` in ``raw``."""
     try:
         op, _, _, _, usize, crc, clen = struct.unpack_from("<BQQQQII", raw, at)
         comp = raw[at + 41 : at + 41 + clen].decode()
@@ -150,6 +142,13 @@ def _chunk(
     records = _decompress(raw, block, data_at, rlen, comp, usize)
     if check_crc and crc and zlib.crc32(records.data) != crc:
         raise GiveUp  # the library reports the checksum mismatch
+    return records
+
+
+def _chunk_messages(
+    raw: bytes, records: U8Array, ci: Any, at: int, channels: Mapping[int, str]
+) -> tuple[dict[str, TopicPart], dict[int, int]]:
+    """Per topic, the chunk's messages in file order; and the count per channel."""
     by_topic: dict[str, list[tuple[IntArray, int]]] = {}
     counts: dict[int, int] = {}
     for cid, offset in ci.message_index_offsets.items():
@@ -160,7 +159,7 @@ def _chunk(
         counts[cid] = len(pos)
         by_topic.setdefault(topic, []).append((pos, cid))
     parts = {topic: _messages(records, entries) for topic, entries in by_topic.items()}
-    return records, (parts, counts)
+    return parts, counts
 
 
 def _decompress(raw: bytes, block: U8Array, at: int, size: int, comp: str, usize: int) -> U8Array:
@@ -224,8 +223,3 @@ def _messages(records: U8Array, entries: list[tuple[IntArray, int]]) -> TopicPar
         raise GiveUp
     log_ns = gather_u64(records, pos + 15)
     return TopicPart(log_ns, start, length)
-
-
-def storage_path(storage: Any) -> Path:
-    """The file of a rosbags storage reader."""
-    return Path(storage.path)

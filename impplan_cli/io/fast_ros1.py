@@ -36,6 +36,7 @@ from impplan_cli.io.fast_batch import (
     concat_parts,
     gather_bytes,
     gather_u32,
+    prefetch,
 )
 
 _MSGDATA = 2
@@ -89,10 +90,12 @@ def ros1_batches(
     builder = BatchBuilder()
     found = dict.fromkeys(conns, 0)
     template: dict[int, tuple[int, int, int, int]] = {}
-    for info in reader.chunk_infos:
+
+    def wanted(info: Any) -> bool:
+        return any(cid in conns for cid in info.connection_counts)
+
+    def load(info: Any) -> tuple[dict[int, tuple[IntArray, IntArray]], bytes | memoryview]:
         counts = info.connection_counts
-        if not any(cid in conns for cid in counts):
-            continue
         chunk = reader.chunks[info.pos]
         size = chunk.datasize + sum(_IDX_SLACK + 12 * n for n in counts.values())
         stream.seek(chunk.datapos)
@@ -104,6 +107,17 @@ def ros1_batches(
             data = chunk.decompressor(memoryview(raw)[: chunk.datasize])
         except Exception:  # corrupt: the library says so
             raise GiveUp from None
+        return entries, data
+
+    chunks = list(filter(wanted, reader.chunk_infos))
+    from rosbags.rosbag1.reader import Compression, decompressors
+
+    plain = decompressors[Compression.NONE.value]
+    if all(reader.chunks[info.pos].decompressor is plain for info in chunks):
+        loaded: Iterator[Any] = map(load, chunks)  # nothing to overlap with
+    else:
+        loaded = prefetch(chunks, load)
+    for entries, data in loaded:
         buf = np.frombuffer(data, dtype=np.uint8)
         parts: dict[str, list[TopicPart]] = {}
         for cid, (times, offsets) in entries.items():
@@ -149,7 +163,7 @@ def _index_data(raw: bytes, at: int, n_records: int) -> dict[int, tuple[IntArray
 
 
 def _messages(
-    data: bytes,
+    data: bytes | memoryview,
     buf: U8Array,
     times: IntArray,
     offsets: IntArray,
@@ -189,7 +203,7 @@ def _messages(
     return TopicPart(times, start, length, np.full(n, rank, dtype=np.int64))
 
 
-def _template(data: bytes, at: int) -> tuple[int, int, int, int]:
+def _template(data: bytes | memoryview, at: int) -> tuple[int, int, int, int]:
     """Header size and the offsets of op, conn and time values (from the record start)."""
     fields, where, hsize = parse_header(data, at)
     if set(fields) != {"op", "conn", "time"} or fields["op"] != bytes([_MSGDATA]):
@@ -197,7 +211,7 @@ def _template(data: bytes, at: int) -> tuple[int, int, int, int]:
     return hsize, where["op"], where["conn"], where["time"]
 
 
-def _walk(data: bytes, at: int, cid: int, t_ns: int) -> tuple[int, int]:
+def _walk(data: bytes | memoryview, at: int, cid: int, t_ns: int) -> tuple[int, int]:
     """Find a message record as rosbags does: skip connection records, then expect data."""
     while True:
         fields, _, hsize = parse_header(data, at)
