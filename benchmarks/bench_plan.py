@@ -56,6 +56,7 @@ def inputs(seconds: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def best(func: Callable[[], object], runs: int = 5) -> float:
+    """Best wall time of ``runs`` calls, s (the machine may be shared)."""
     times = []
     for _ in range(runs):
         start = time.perf_counter()
@@ -70,6 +71,7 @@ def main() -> None:
     m, b = inputs(seconds)
     n = len(m)
     print(f"   schedule: {seconds:.0f} s at {1 / TS:.0f} Hz = {n} samples x 6 axes")
+    print(f"   load average before: {', '.join(f'{v:.2f}' for v in os.getloadavg())}")
     plan_schedule(m[:100], b[:100], x0_max=X0, xdot0_max=XDOT0, ts=TS)  # imports, warm-up
 
     def offline() -> object:
@@ -86,8 +88,10 @@ def main() -> None:
     mdot = estimate_mdot(m, TS)
     d_star = row_kappa(b, X0, XDOT0, "exact", 1.0) * m
     d_clip, _, _ = clip_to_limits(d_star, m, Limits(), 1.0, np.zeros(6))
-    t_rate = best(lambda: rate_limit_mask(d_clip, m, mdot, TS))
-    t_mdot = best(lambda: estimate_mdot(m, TS))
+    # Axis by axis on contiguous arrays, as plan_schedule runs it.
+    d_t, m_t, mdot_t = (np.ascontiguousarray(a.T) for a in (d_clip, m, mdot))
+    t_rate = best(lambda: [rate_limit_mask(d_t[j], m_t[j], mdot_t[j], TS) for j in range(6)])
+    t_mdot = best(lambda: [estimate_mdot(m_t[j], TS) for j in range(6)])
     print(f"   rate limiter alone:                 {t_rate:.3f} s ({limited} samples limited)")
     print(f"   mdot estimate alone:                {t_mdot:.3f} s")
 

@@ -127,6 +127,7 @@ def clip_axis(
     lim: AxisLimits,
     *,
     m_range: tuple[float, float] | None = None,
+    out: tuple[FloatArray, NDArray[np.int8], NDArray[np.bool_]] | None = None,
 ) -> tuple[FloatArray, NDArray[np.int8], NDArray[np.bool_]]:
     """Clip one axis' damping to its limits; mark what limited it and feasibility.
 
@@ -136,6 +137,7 @@ def clip_axis(
         lim: The axis' limits.
         m_range: ``(min(m), max(m))`` when known: where the stiffness limits cannot bind
             for any sample the damping limits are used as scalars (the same values).
+        out: Arrays to write ``(d, code, feasible)`` into, or None.
 
     Returns:
         ``(d, code, feasible)``: clipped total damping, limit codes (into
@@ -167,20 +169,28 @@ def clip_axis(
         hi = np.multiply(lim.c_uk, sqrt_m, out=sqrt_m)
         hi_code = (hi < lim.u_d).view(np.int8) * np.int8(2) + _U_D
         np.minimum(hi, lim.u_d, out=hi)
+    if out is None:
+        out = (
+            np.empty(d_star.shape),
+            np.empty(d_star.shape, np.int8),
+            np.empty(d_star.shape, bool),
+        )
+    d, code, feasible = out
     below = d_star < lo
     over = d_star > hi
     if not (lo_scalar and hi_scalar):
         over |= lo > hi
-    d = np.maximum(d_star, lo)
+    np.maximum(d_star, lo, out=d)
     np.minimum(d, hi, out=d)
-    code = below.view(np.int8) * lo_code
+    np.multiply(below.view(np.int8), lo_code, out=code)
     np.copyto(code, hi_code, where=over)
     if lim.d_intrinsic > 0.0:
         floor = d < lim.d_intrinsic
         np.maximum(d, lim.d_intrinsic, out=d)
         np.copyto(code, _D_INT, where=floor)
         over |= hi < lim.d_intrinsic
-    return np.asarray(d, np.float64), np.asarray(code, np.int8), ~over
+    np.logical_not(over, out=feasible)
+    return d, code, feasible
 
 
 def clip_to_limits(

@@ -290,11 +290,15 @@ def lambertw0_scalar(z: float) -> float:
     branch = 2.0 * (math.e * z + 1.0)
     if branch <= 0.0:
         return -1.0
+    # Halley's iteration converges cubically: away from the branch point a step below
+    # 1e-6 |w| leaves an error far below one ulp; near it the convergence is slower.
     if z < -0.3:
         p = math.sqrt(branch)
         w = -1.0 + p * (1.0 + p * (-1.0 / 3.0 + p * 11.0 / 72.0))
+        tol = 1e-16
     else:
         w = z * (1.0 - z * (1.0 - 1.5 * z))
+        tol = 1e-6
     for _ in range(30):
         ew = math.exp(w)
         f = w * ew - z
@@ -303,7 +307,7 @@ def lambertw0_scalar(z: float) -> float:
             break
         step = f / (ew * wp1 - (w + 2.0) * f / (2.0 * wp1))
         w -= step
-        if abs(step) <= 1e-16 * abs(w):
+        if abs(step) <= tol * abs(w):
             break
     return w
 

@@ -61,7 +61,7 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
-def estimate_mdot(m: ArrayLike, ts: float, *, window_s: float = 0.1) -> FloatArray:
+def estimate_mdot(m: ArrayLike, ts: float, *, window_s: float = 0.1, axis: int = 0) -> FloatArray:
     """Inertia rate from an inertia series: central differences of a moving average.
 
     The derivative of a centred moving average of ``W = 2h + 1`` samples is a difference
@@ -73,11 +73,14 @@ def estimate_mdot(m: ArrayLike, ts: float, *, window_s: float = 0.1) -> FloatArr
         m: (N, ...) inertia at ``ts`` spacing, kg.
         ts: Sampling time, s.
         window_s: Width of the moving average, s.
+        axis: The time axis of ``m``.
 
     Returns:
-        (N, ...) mdot, kg/s; zeros for a single sample.
+        mdot like ``m``, kg/s; zeros for a single sample.
     """
     arr = np.asarray(m, dtype=np.float64)
+    if axis != 0:
+        return np.moveaxis(estimate_mdot(np.moveaxis(arr, axis, 0), ts, window_s=window_s), 0, axis)
     n = arr.shape[0]
     if n < 2:
         return np.zeros_like(arr)
@@ -108,7 +111,7 @@ def _slope(arr: FloatArray, ts: float) -> FloatArray:
     )
 
 
-_BLOCK = 32768
+_BLOCK = 16384
 
 
 def _blocks(n: int) -> list[slice]:
@@ -133,14 +136,19 @@ def axis_kappa(
     return np.repeat(kappa, np.diff(np.append(starts, n)))
 
 
+def _transpose(arr: FloatArray) -> FloatArray:
+    """``arr.T`` as a C-contiguous copy, in blocks (about twice as fast as ``arr.T.copy()``)."""
+    out = np.empty(arr.shape[::-1])
+    for i in range(0, arr.shape[0], 4096):
+        out[:, i : i + 4096] = arr[i : i + 4096].T
+    return out
+
+
 def _change_rows(b: FloatArray) -> NDArray[np.intp]:
     """Rows where any axis' bound differs from the previous row (and row 0)."""
-    n = b.shape[0]
-    change = np.empty(n, dtype=bool)
-    change[0] = True
-    if n > 1:
-        np.any(b[1:] != b[:-1], axis=1, out=change[1:])
-    return np.flatnonzero(change)
+    flat = np.flatnonzero(b[1:] != b[:-1])  # mostly False: cheaper than any(axis=1)
+    rows = np.unique(flat // b.shape[1]) + 1
+    return np.concatenate([np.zeros(1, dtype=np.intp), rows.astype(np.intp)])
 
 
 def _kappa_on_rows(
@@ -238,8 +246,12 @@ def plan_schedule(
     m_rows = _broadcast_rows("m", m, None)
     b_rows = _broadcast_rows("b", b, None)
     n = max(m_rows.shape[0], b_rows.shape[0])
-    m_arr = np.ascontiguousarray(np.broadcast_to(check_positive(m_rows, "m"), (n, len(AXES))))
-    b_arr = np.ascontiguousarray(np.broadcast_to(check_positive(b_rows, "b"), (n, len(AXES))))
+    for name, rows_ in (("m", m_rows), ("b", b_rows)):
+        if rows_.shape[0] not in (1, n):
+            raise ConfigError(f"{name} has {rows_.shape[0]} samples, the schedule {n}")
+    check_positive(b_rows, "b")
+    constant_m, constant_b = m_rows.shape[0] == 1, b_rows.shape[0] == 1
+    b_arr = np.broadcast_to(b_rows, (n, len(AXES))) if constant_b else b_rows
     x0 = check_positive(np.asarray(six(x0_max, "x0_max")), "x0_max", strict=False)
     xd = check_positive(np.asarray(six(xdot0_max, "xdot0_max")), "xdot0_max", strict=False)
     d_int = (
@@ -251,8 +263,10 @@ def plan_schedule(
         raise ConfigError("t must have one time per sample", value=f"{t_arr.shape} vs {n}")
 
     # Axis-major layout: every axis contiguous; a constant inertia stays a broadcast view.
-    constant_m = m_rows.shape[0] == 1
-    m_t = np.broadcast_to(m_rows[0][:, None], (len(AXES), n)) if constant_m else m_arr.T.copy()
+    if constant_m:
+        m_t = np.broadcast_to(check_positive(m_rows, "m")[0][:, None], (len(AXES), n))
+    else:
+        m_t = _transpose(m_rows)
     if mdot is not None:
         given = np.asarray(mdot, dtype=np.float64)
         if given.ndim < 2:
@@ -262,13 +276,17 @@ def plan_schedule(
     elif constant_m:
         mdot_t = np.broadcast_to(np.zeros((len(AXES), 1)), (len(AXES), n))
     else:
-        mdot_t = estimate_mdot(m_t.T, ts, window_s=mdot_window_s).T
+        mdot_t = np.empty(m_t.shape)
+        for j in range(len(AXES)):  # one contiguous axis at a time
+            mdot_t[j] = estimate_mdot(m_t[j], ts, window_s=mdot_window_s)
     m_lo, m_hi = m_t.min(axis=1), m_t.max(axis=1)
+    if not (np.all(m_lo > 0.0) and np.all(m_hi < math.inf)):
+        check_positive(m_rows, "m")  # raises with the offending value
     md_lo, md_hi = mdot_t.min(axis=1), mdot_t.max(axis=1)
     if not (np.isfinite(md_lo).all() and np.isfinite(md_hi).all()):
         raise ConfigError("mdot must be finite")
 
-    starts = _change_rows(b_arr)
+    starts = np.zeros(1, dtype=np.intp) if constant_b else _change_rows(b_arr)
     shape = (len(AXES), n)
     d_star, d_total, k, peak = (np.empty(shape) for _ in range(4))
     code = np.empty(shape, dtype=np.int8)
@@ -282,8 +300,12 @@ def plan_schedule(
         m_range = (float(m_lo[j]), float(m_hi[j]))
         for rows in _blocks(n):
             np.multiply(kappa[rows], mj[rows], out=d_star[j, rows])
-            d_total[j, rows], code[j, rows], feasible[j, rows] = clip_axis(
-                d_star[j, rows], mj[rows], lim, m_range=m_range
+            clip_axis(
+                d_star[j, rows],
+                mj[rows],
+                lim,
+                m_range=m_range,
+                out=(d_total[j, rows], code[j, rows], feasible[j, rows]),
             )
         try:
             _, raised = rate_limit_mask(

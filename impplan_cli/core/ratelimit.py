@@ -147,7 +147,10 @@ def rate_limit_mask(
     with np.errstate(invalid="ignore"):
         candidate = u[1:] - u[:-1] > threshold
     columns = int(np.prod(shape[1:], dtype=np.intp))
-    rows = np.flatnonzero(candidate.reshape(n - 1, columns).any(axis=1))
+    if columns == 1:
+        rows = np.flatnonzero(candidate)
+    else:
+        rows = np.flatnonzero(candidate.reshape(n - 1, columns).any(axis=1))
     drops = rows
     if len(rows):
         a_c, b_c = step_coefficients(m[rows], mdot[rows], ts, margin=margin)
