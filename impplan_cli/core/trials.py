@@ -392,7 +392,10 @@ def locate_release(y: FloatArray, *, sigma: float, t: FloatArray | None = None) 
     tau = float(np.arccos(max(1.0 - band / abs(level), -1.0))) / omega
     earliest = t[j] - 1.5 * tau
     r = int(np.searchsorted(t, max(t_r, earliest) - 1e-6 * step, side="left"))
-    return Release(int(min(max(r, lo), j)), level, t_r)
+    # One sample later still when moved back at all: losing a free sample costs nothing,
+    # keeping a held one biases the fit.
+    r = min(max(r, lo) + 1, j) if r < j else j
+    return Release(int(r), level, t_r)
 
 
 def split_holds(

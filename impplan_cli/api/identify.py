@@ -1,0 +1,428 @@
+"""``impplan identify`` as a library function: :func:`identify` returns an :class:`IdentifyResult`.
+
+Reads one or more logs, finds the identification trials in each (a trials table, else
+``trial_start``/``trial_end`` events, else spans of damping gain 0 in the logged gains),
+rejects the unusable ones, and fits one ``m`` and one ``d_intrinsic`` per axis over all
+accepted trials of that axis, from every log (docs/identify.md).
+
+Example:
+    >>> from impplan_cli.api.identify import identify
+    >>> result = identify(["identify.mcap"])                    # doctest: +SKIP
+    >>> result.axes["x"].best.d_intrinsic                         # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from impplan_cli.api.signals import TrackingData, load_tracking
+from impplan_cli.core.identification import (
+    AxisIdentification,
+    Estimate,
+    distinct_k,
+    fit_percent,
+    identify_axis,
+    same_k,
+)
+from impplan_cli.core.trials import (
+    Detection,
+    Rejection,
+    Trial,
+    TrialCriteria,
+    TrialSpan,
+    extract_trials,
+    spans_from_events,
+    spans_from_gains,
+)
+from impplan_cli.errors import ConfigError, InputError
+from impplan_cli.io.profile import Profile, SignalSpec
+from impplan_cli.io.signals import ProgressCallback
+from impplan_cli.io.trials_table import TableRow, read_trials_table, rows_for_logs
+from impplan_cli.naming import AXES, TRANSLATIONAL, unit
+
+METHOD = (
+    "joint least squares over all trials of an axis (one m and one d_intrinsic, per-trial "
+    "initial conditions) of m x'' + d_intrinsic x' + k x = 0 with k known: an integrated-ODE "
+    "linear estimate (no initial guess) refined by output error on the closed-form free "
+    "responses (scipy.optimize.least_squares); m, d_intrinsic and the fits are the "
+    "output-error estimate, both estimates are under 'linear' and 'output_error'"
+)
+
+
+@dataclass(frozen=True)
+class LogTrials:
+    """What one log contributed.
+
+    Attributes:
+        path: The log.
+        origin: Where its trials came from: ``table``, ``events``, ``gains`` or ``none``.
+        detection: Its accepted and rejected trials.
+        duration_s: Its time axis, 0 .. this, s.
+        signals: The topics that served each signal.
+        notes: Remarks on events that could not be used.
+    """
+
+    path: Path
+    origin: str
+    detection: Detection
+    duration_s: float
+    signals: dict[str, Any]
+    notes: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class AxisResult:
+    """One axis's identification.
+
+    Attributes:
+        axis: The axis.
+        fit: Both estimates on the accepted trials.
+        rejected: The axis's rejected trials.
+        mass: The fixed mass, when given.
+    """
+
+    axis: str
+    fit: AxisIdentification
+    rejected: tuple[Rejection, ...]
+    mass: float | None = None
+
+    @property
+    def best(self) -> Estimate:
+        """The recommended estimate: the output-error refinement."""
+        return self.fit.output_error
+
+    @property
+    def trials(self) -> tuple[Trial, ...]:
+        """The accepted trials, in fit order."""
+        return tuple(t for t in self.fit.trials if isinstance(t, Trial))
+
+    def to_json(self, sources: Sequence[Path]) -> dict[str, Any]:
+        """The axis entry of the result JSON."""
+        best = self.best
+        axis = self.axis
+        out: dict[str, Any] = {
+            "m": best.m,
+            "m_ci95": list(best.m_ci95),
+            "d_intrinsic": best.d_intrinsic,
+            "d_intrinsic_ci95": list(best.d_intrinsic_ci95),
+            "fit_percent": best.fit_percent,
+            "cv_fit_percent": None if best.cv is None else best.cv.fit_percent,
+            "trials_used": len(self.fit.trials),
+            "trials_rejected": [_rejection_json(r, sources) for r in self.rejected],
+            "m_fixed": best.m_fixed,
+            "residual_rms": best.sigma,
+            "k_values": list(self.fit.k_values),
+            "linear": _estimate_json(self.fit.linear),
+            "output_error": _estimate_json(best),
+            "by_k": self._by_k(),
+            "trials": self._trials_json(sources),
+            "units": {
+                "m": unit("m", axis),
+                "d_intrinsic": unit("d", axis),
+                "k": unit("k", axis),
+                "x": "m" if axis in TRANSLATIONAL else "rad",
+                "omega_n": "rad/s",
+            },
+        }
+        return out
+
+    def _by_k(self) -> list[dict[str, Any]]:
+        best = self.best
+        rows = []
+        cv = {} if best.cv is None else {k: fit for k, fit, _, _ in best.cv.by_k}
+        for k in self.fit.k_values:
+            idx = [i for i, tr in enumerate(self.fit.trials) if same_k(tr.k, k)]
+            y = np.concatenate([self.fit.trials[i].x for i in idx])
+            f = np.concatenate([best.fitted[i] for i in idx])
+            implied = best.implied(k)
+            rows.append(
+                {
+                    "k": k,
+                    "trials": len(idx),
+                    "zeta": implied.zeta,
+                    "zeta_ci95": list(implied.zeta_ci95),
+                    "omega_n": implied.omega_n,
+                    "omega_n_ci95": list(implied.omega_n_ci95),
+                    "fit_percent": fit_percent(y, f),
+                    "cv_fit_percent": cv.get(k),
+                }
+            )
+        return rows
+
+    def _trials_json(self, sources: Sequence[Path]) -> list[dict[str, Any]]:
+        lin, best = self.fit.linear, self.best
+        rows = []
+        for i, tr in enumerate(self.fit.trials):
+            resid = tr.x - best.fitted[i]
+            row: dict[str, Any] = {
+                "k": tr.k,
+                "x0": float(best.x0[i]),
+                "xdot0": float(best.xdot0[i]),
+                "samples": len(tr.t),
+                "fit_percent": float(best.trial_fit_percent[i]),
+                "fit_percent_linear": float(lin.trial_fit_percent[i]),
+                "residual_rms": float(np.sqrt(np.mean(resid * resid))),
+                "residual_max": float(np.max(np.abs(resid))),
+            }
+            if isinstance(tr, Trial):
+                row.update(_span_json(tr.span, sources))
+                row["release"] = tr.release_s
+                row["end"] = tr.end_s
+            rows.append(row)
+        return rows
+
+
+@dataclass(frozen=True)
+class IdentifyResult:
+    """The identification of every axis that had trials.
+
+    Attributes:
+        axes: Per identified axis (in axis order), its result.
+        logs: What each log contributed.
+        skipped: Axes asked for but not identified, and why.
+        method: How the estimates were made.
+    """
+
+    axes: dict[str, AxisResult]
+    logs: tuple[LogTrials, ...]
+    skipped: dict[str, str] = field(default_factory=dict)
+    method: str = METHOD
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON of ``impplan identify --json`` and ``-o RESULT.json`` (SI units)."""
+        paths = [log.path for log in self.logs]
+        return {
+            "axes": {axis: res.to_json(paths) for axis, res in self.axes.items()},
+            "method": self.method,
+            "source": [
+                {
+                    "log": str(log.path),
+                    "trials_from": log.origin,
+                    "trials_found": len(log.detection.trials) + len(log.detection.rejected),
+                    "trials_accepted": len(log.detection.trials),
+                    "duration": log.duration_s,
+                    "signals": log.signals,
+                    "notes": list(log.notes),
+                }
+                for log in self.logs
+            ],
+            "skipped": dict(self.skipped),
+        }
+
+
+def identify(
+    log_paths: Sequence[str | Path],
+    *,
+    profile: Profile | str | Path | None = None,
+    axes: Sequence[str] = TRANSLATIONAL,
+    trials_file: str | Path | None = None,
+    mass: float | Mapping[str, float] | None = None,
+    overrides: Sequence[tuple[str, SignalSpec]] = (),
+    distro: str = "humble",
+    msg_dirs: Sequence[str | Path] = (),
+    criteria: TrialCriteria | None = None,
+    progress: ProgressCallback | None = None,
+) -> IdentifyResult:
+    """Identify ``m`` and ``d_intrinsic`` per axis from the trials in ``log_paths``.
+
+    Args:
+        log_paths: One or more logs (any format); trials of one axis may be spread over them.
+        profile: Profile, profile file, or None to detect standard types.
+        axes: The axes to identify.
+        trials_file: A trials table (CSV/YAML: axis, start, end, k) instead of detection.
+        mass: Fix the mass (one value for every axis, or per axis) and fit d_intrinsic only.
+        overrides, distro, msg_dirs: How to read the logs (see :func:`load_tracking`).
+        criteria: Thresholds of the trial checks.
+        progress: ``callback(done, total)`` while reading each log.
+
+    Raises:
+        InputError: No logs, no trials found, all trials rejected, a single stiffness value
+            on an axis without a fixed mass, NaN in the data; ConfigError: a bad table or mass.
+    """
+    if not log_paths:
+        raise InputError("no logs given", hint="pass one or more logs")
+    axes = tuple(a for a in AXES if a in axes)
+    masses = _masses(mass, axes)
+    table = read_trials_table(trials_file) if trials_file is not None else None
+    loaded: list[TrackingData] = []
+    for path in log_paths:
+        loaded.append(
+            load_tracking(
+                path,
+                profile=profile,
+                overrides=overrides,
+                distro=distro,
+                msg_dirs=msg_dirs,
+                progress=progress,
+            )
+        )
+    durations = [float(d.t[-1]) for d in loaded]
+    rows_per_log = (
+        rows_for_logs(table, logs=list(log_paths), durations=durations, path=trials_file or "")
+        if table is not None
+        else None
+    )
+    logs: list[LogTrials] = []
+    for i, data in enumerate(loaded):
+        rows = None if rows_per_log is None else rows_per_log[i]
+        logs.append(_detect(data, i, axes, rows, criteria))
+    return _fit_all(logs, axes, masses, loaded)
+
+
+def _detect(
+    data: TrackingData,
+    index: int,
+    axes: tuple[str, ...],
+    rows: list[TableRow] | None,
+    criteria: TrialCriteria | None,
+) -> LogTrials:
+    t_end = float(data.t[-1])
+    notes: list[str] = []
+    if rows is not None:
+        origin = "table"
+        spans = [
+            TrialSpan(r.axis, r.k, r.start_s, r.end_s, "table", r.x0, r.label, index)
+            for r in rows
+            if r.axis in axes
+        ]
+    else:
+        events = [(e.t, e.data) for e in data.events]
+        gains = None if data.gains is None else (data.gains.t, data.gains.values)
+        spans, notes = spans_from_events(events, t_end=t_end, axes=axes, gains=gains, source=index)
+        origin = "events"
+        if not spans and not any(
+            e.data and e.data.get("event") == "trial_start" for e in data.events
+        ):
+            origin = "none"
+            if data.gains is not None:
+                origin = "gains"
+                spans = spans_from_gains(
+                    data.gains.t, data.gains.values, t_end=t_end, axes=axes, source=index
+                )
+    detection = extract_trials(
+        data.t, data.x, spans, xdot=data.xdot, valid=data.valid, criteria=criteria
+    )
+    return LogTrials(data.path, origin, detection, t_end, data.source, tuple(notes))
+
+
+def _fit_all(
+    logs: list[LogTrials],
+    axes: tuple[str, ...],
+    masses: dict[str, float],
+    loaded: list[TrackingData],
+) -> IdentifyResult:
+    found = sum(len(log.detection.trials) + len(log.detection.rejected) for log in logs)
+    if found == 0:
+        raise InputError(
+            "no trials found",
+            value=", ".join(log.path.name for log in logs),
+            hint=_looked_for(loaded, axes),
+        )
+    accepted = [tr for log in logs for tr in log.detection.trials]
+    rejected = [r for log in logs for r in log.detection.rejected]
+    if not accepted:
+        raise InputError(
+            f"all {len(rejected)} trials rejected",
+            value=_reasons(rejected),
+            hint="see docs/identify.md for what each reason means and how to record trials",
+        )
+    results: dict[str, AxisResult] = {}
+    skipped: dict[str, str] = {}
+    for axis in axes:
+        trials = [tr for tr in accepted if tr.axis == axis]
+        bad = tuple(r for r in rejected if r.span.axis == axis)
+        if not trials:
+            skipped[axis] = (
+                f"all {len(bad)} trials rejected ({_reasons(bad)})" if bad else "no trials"
+            )
+            continue
+        m_fixed = masses.get(axis)
+        if m_fixed is None and len(distinct_k(trials)) < 2:
+            raise InputError(
+                f"m and d_intrinsic are not separately identifiable on axis {axis} from a "
+                "single stiffness value",
+                value=f"k = {trials[0].k:g}, {len(trials)} trials",
+                hint="record trials with at least two different k, or fix the mass with "
+                "--mass (or leave the axis out with --axes)",
+            )
+        fit = identify_axis(trials, mass=m_fixed, axis=axis)
+        results[axis] = AxisResult(axis, fit, bad, m_fixed)
+    return IdentifyResult(results, tuple(logs), skipped)
+
+
+def _masses(mass: float | Mapping[str, float] | None, axes: tuple[str, ...]) -> dict[str, float]:
+    if mass is None:
+        return {}
+    if isinstance(mass, Mapping):
+        unknown = [a for a in mass if a not in AXES]
+        if unknown:
+            raise ConfigError("--mass names an unknown axis", value=",".join(unknown))
+        values = {str(a): float(v) for a, v in mass.items()}
+    else:
+        values = {a: float(mass) for a in axes}
+    for axis, value in values.items():
+        if not (np.isfinite(value) and value > 0):
+            raise ConfigError(f"the mass of axis {axis} must be positive", value=value)
+    return values
+
+
+def _looked_for(loaded: list[TrackingData], axes: tuple[str, ...]) -> str:
+    events = {str(d.source.get("events", {}).get("topic", "")) for d in loaded} - {""}
+    gains = {str(d.source.get("gains", {}).get("topic", "")) for d in loaded} - {""}
+    parts = [
+        "looked for trial_start/trial_end events"
+        + (f" on {', '.join(sorted(events))}" if events else " (the logs have no events topic)"),
+        f"spans with damping gain 0 on axes {','.join(axes)}"
+        + (f" in {', '.join(sorted(gains))}" if gains else " (the logs have no gains topic)"),
+    ]
+    return "; ".join(parts) + "; or give a trials table with --trials FILE"
+
+
+def _reasons(rejected: Sequence[Rejection]) -> str:
+    counts = Counter(r.reason for r in rejected)
+    return ", ".join(f"{n} {reason}" for reason, n in counts.most_common())
+
+
+def _span_json(span: TrialSpan, sources: Sequence[Path]) -> dict[str, Any]:
+    return {
+        "axis": span.axis,
+        "trial": span.label,
+        "log": str(sources[span.source]) if span.source < len(sources) else None,
+        "origin": span.origin,
+        "start": span.start_s,
+        "k_logged": span.k,
+        "x0_nominal": span.x0,
+    }
+
+
+def _rejection_json(rej: Rejection, sources: Sequence[Path]) -> dict[str, Any]:
+    out = _span_json(rej.span, sources)
+    out.update({"k": rej.span.k, "end": rej.span.end_s, "reason": rej.reason, "detail": rej.detail})
+    del out["k_logged"]
+    return out
+
+
+def _estimate_json(est: Estimate) -> dict[str, Any]:
+    return {
+        "m": est.m,
+        "m_ci95": list(est.m_ci95),
+        "d_intrinsic": est.d_intrinsic,
+        "d_intrinsic_ci95": list(est.d_intrinsic_ci95),
+        "m_fixed": est.m_fixed,
+        "fit_percent": est.fit_percent,
+        "cv_fit_percent": None if est.cv is None else est.cv.fit_percent,
+        "cv_by_k": []
+        if est.cv is None
+        else [
+            {"k": k, "fit_percent": fit, "m": m, "d_intrinsic": d} for k, fit, m, d in est.cv.by_k
+        ],
+        "residual_rms": est.sigma,
+        "dof": est.dof,
+        "function_evaluations": est.nfev,
+    }

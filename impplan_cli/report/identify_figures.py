@@ -1,0 +1,189 @@
+"""Figures of ``impplan identify --plot DIR``.
+
+Per identified axis:
+
+- ``identify_<axis>.png``: every trial's measured free response with the output-error fit
+  (and the linear estimate's, dotted), in a grid of stiffness (rows) by displacement
+  (columns); repetitions share a cell.
+- ``identify_<axis>_residuals.png``: the residuals (measured minus output-error fit) in the
+  same grid, with the ±2 sigma band of the residual noise.
+
+And ``identify_summary.png``: per axis, m and d_intrinsic of both estimators with their
+95 % intervals and the leave-one-stiffness-out estimates, and each trial's fit by k.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from impplan_cli.core.trials import Trial
+from impplan_cli.io.output import atomic_output, check_writable
+from impplan_cli.naming import TRANSLATIONAL, unit
+
+if TYPE_CHECKING:
+    from impplan_cli.api.identify import AxisResult, IdentifyResult
+
+DPI = 110
+
+
+def plot_identification(result: IdentifyResult, out_dir: str | Path, *, force: bool) -> list[Path]:
+    """Write the figures of every identified axis and the summary into ``out_dir``.
+
+    Raises:
+        OutputExistsError: A figure exists already and ``force`` is false (nothing written).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    planned: list[Path] = []
+    for axis in result.axes:
+        planned += [out / f"identify_{axis}.png", out / f"identify_{axis}_residuals.png"]
+    planned.append(out / "identify_summary.png")
+    for path in planned:
+        check_writable(path, force=force)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    for axis, res in result.axes.items():
+        for residuals in (False, True):
+            fig = _grid_figure(plt, res, residuals=residuals)
+            suffix = "_residuals" if residuals else ""
+            written.append(_save(fig, out / f"identify_{axis}{suffix}.png", force=force))
+            plt.close(fig)
+    fig = _summary_figure(plt, result)
+    written.append(_save(fig, out / "identify_summary.png", force=force))
+    plt.close(fig)
+    return written
+
+
+def displacement_groups(res: AxisResult) -> list[int]:
+    """Column of each trial: nominal displacements when every trial has one, else |x0| clusters."""
+    trials = res.trials
+    nominal = [tr.span.x0 for tr in trials]
+    if trials and all(x is not None for x in nominal):
+        values = np.abs(np.array(nominal, dtype=float))
+    else:
+        values = np.abs(res.best.x0)
+    order = np.argsort(values)
+    groups = np.zeros(len(values), dtype=int)
+    current, anchor = 0, None
+    for i in order:
+        v = float(values[i])
+        if anchor is not None and abs(v - anchor) > 0.15 * max(anchor, 1e-12):
+            current += 1
+            anchor = v
+        elif anchor is None:
+            anchor = v
+        groups[i] = current
+    return [int(g) for g in groups]
+
+
+def _grid_figure(plt: Any, res: AxisResult, *, residuals: bool) -> Any:
+    axis = res.axis
+    best, lin = res.best, res.fit.linear
+    ks = list(res.fit.k_values)
+    cols = displacement_groups(res)
+    n_cols = max(cols) + 1 if cols else 1
+    fig, grid = plt.subplots(
+        len(ks),
+        n_cols,
+        figsize=(2.9 * n_cols + 1, 2.2 * len(ks) + 1),
+        sharex=True,
+        squeeze=False,
+        constrained_layout=True,
+    )
+    x_unit = "m" if axis in TRANSLATIONAL else "rad"
+    labels: dict[tuple[int, int], list[float]] = {}
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, tr in enumerate(res.fit.trials):
+        row = next(j for j, k in enumerate(ks) if np.isclose(k, tr.k, rtol=1e-6))
+        cell = grid[row, cols[i]]
+        seen = labels.setdefault((row, cols[i]), [])
+        color = colors[len(seen) % len(colors)]
+        if residuals:
+            cell.plot(tr.t, tr.x - best.fitted[i], lw=0.6, color=color)
+        else:
+            cell.plot(tr.t, tr.x, lw=0.6, color=color, alpha=0.8)
+            cell.plot(tr.t, best.fitted[i], lw=1.0, ls="--", color="black")
+            cell.plot(tr.t, lin.fitted[i], lw=0.8, ls=":", color="tab:red")
+        seen.append(float(best.trial_fit_percent[i]))
+        nominal = tr.span.x0 if isinstance(tr, Trial) else None
+        shown = abs(float(best.x0[i])) if nominal is None else abs(nominal)
+        cell.set_title(
+            f"k = {tr.k:g}, |x0| {'=' if nominal is not None else '~'} {shown:.3g}: fit "
+            + ", ".join(f"{f:.1f}" for f in seen)
+            + " %",
+            fontsize=7,
+        )
+    for (row, col), _ in labels.items():
+        cell = grid[row, col]
+        cell.tick_params(labelsize=7)
+        if residuals:
+            for sign in (-2, 2):
+                cell.axhline(sign * best.sigma, color="0.5", lw=0.6, ls="--")
+    for row in range(len(ks)):
+        grid[row, 0].set_ylabel(
+            f"{'residual' if residuals else axis} [{x_unit}]\nk = {ks[row]:g} {unit('k', axis)}",
+            fontsize=8,
+        )
+    for col in range(n_cols):
+        grid[-1, col].set_xlabel("t since release [s]", fontsize=8)
+    what = "Residuals (measured - output-error fit)" if residuals else "Free responses"
+    fixed = " (fixed)" if best.m_fixed else ""
+    fig.suptitle(
+        f"{what}, axis {axis}: m = {best.m:.4g} {unit('m', axis)}{fixed}, d_intrinsic = "
+        f"{best.d_intrinsic:.4g} {unit('d', axis)}, fit {best.fit_percent:.2f} %"
+        + ("" if residuals else "  (dashed: output error, dotted: linear)"),
+        fontsize=9,
+    )
+    return fig
+
+
+def _summary_figure(plt: Any, result: IdentifyResult) -> Any:
+    axes = list(result.axes)
+    fig, grid = plt.subplots(
+        len(axes), 3, figsize=(12, 2.8 * len(axes) + 0.6), squeeze=False, constrained_layout=True
+    )
+    for row, axis in enumerate(axes):
+        res = result.axes[axis]
+        estimates = (res.fit.linear, res.fit.output_error)
+        for col, (name, sym) in enumerate((("m", "m"), ("d_intrinsic", "d"))):
+            ax = grid[row, col]
+            for j, est in enumerate(estimates):
+                value = est.m if name == "m" else est.d_intrinsic
+                ci = est.m_ci95 if name == "m" else est.d_intrinsic_ci95
+                ax.errorbar(
+                    [j], [value], yerr=[[value - ci[0]], [ci[1] - value]], fmt="o", capsize=4
+                )
+                if est.cv is not None:
+                    folds = [m if name == "m" else d for _, _, m, d in est.cv.by_k]
+                    ax.plot([j + 0.2] * len(folds), folds, "x", color="0.4", ms=5)
+            ax.set_xticks([0, 1], ["linear", "output error"])
+            ax.set_xlim(-0.5, 1.7)
+            ax.set_ylabel(f"{axis}: {name} [{unit(sym, axis)}]", fontsize=8)
+            ax.tick_params(labelsize=7)
+            if row == 0:
+                ax.set_title(f"{name}, 95 % CI (x: leave-one-k-out)", fontsize=9)
+        ax = grid[row, 2]
+        for est, marker in zip(estimates, ("s", "o"), strict=True):
+            ks = [tr.k for tr in res.fit.trials]
+            ax.plot(ks, est.trial_fit_percent, marker, ms=4, alpha=0.7, label=est.method)
+        ax.set_xlabel(f"k [{unit('k', axis)}]", fontsize=8)
+        ax.set_ylabel("fit [%]", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.legend(fontsize=7)
+        if row == 0:
+            ax.set_title("NRMSE fit per trial", fontsize=9)
+    fig.suptitle("Identification summary", fontsize=10)
+    return fig
+
+
+def _save(fig: Any, path: Path, *, force: bool) -> Path:
+    with atomic_output(path, force=force) as tmp:
+        fig.savefig(tmp, format="png", dpi=DPI)
+    return path
