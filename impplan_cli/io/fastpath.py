@@ -20,6 +20,7 @@ arrays nothing grows with the log's length.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator, Mapping
 from typing import TYPE_CHECKING, Any
 
@@ -59,6 +60,10 @@ def extract_fast(
     try:
         columns = read_topics(log, layouts, time=time)
     except GiveUp:
+        return {}
+    except Exception:  # a fast-path bug must not cost a result: the library path reads it
+        if os.environ.get("IMPPLAN_DEBUG"):
+            raise
         return {}
     out: dict[str, Series] = {}
     for topic, read in columns.items():
@@ -320,6 +325,10 @@ def topic_log_times(log: Log) -> dict[str, Any] | None:
                 parts[name].append((batch.major, part.log_ns))
     except GiveUp:
         return None
+    except Exception:  # a fast-path bug must not cost a result: the library path reads it
+        if os.environ.get("IMPPLAN_DEBUG"):
+            raise
+        return None
     out: dict[str, Any] = {}
     for name, pieces in parts.items():
         if not pieces:
@@ -362,7 +371,7 @@ def _rosbag2_batches(log: Log, topics: list[str]) -> Iterator[Batch]:
     if getattr(bag, "metadata", None) is None or bag.metadata.compression_mode == "message":
         raise GiveUp
     wanted = {(c.topic, c.msgtype) for t in topics for c in log._connections[t]}
-    for major, storage in enumerate(bag.storages):
+    for major, storage in enumerate(getattr(bag, "storages", None) or [bag]):
         ids = {c.id: c.topic for c in storage.connections if (c.topic, c.msgtype) in wanted}
         if not ids:
             continue

@@ -34,6 +34,12 @@ SPECS = {
 }
 
 
+@pytest.fixture(autouse=True)
+def _debug(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fast-path exceptions other than its own give-up signal fail the tests."""
+    monkeypatch.setenv("IMPPLAN_DEBUG", "1")
+
+
 def _small_chunks(log: LogWriter) -> None:
     """Make the writers cut chunks of a few kB, so logs have many chunks."""
     if log.format is LogFormat.MCAP:
@@ -559,3 +565,16 @@ def test_inspect_is_identical_with_bulk_log_times(
     fast = inspect_api.inspect_log(path).to_json()
     monkeypatch.setattr(inspect_api, "topic_log_times", lambda log: None)
     assert inspect_api.inspect_log(path).to_json() == fast
+
+
+def test_unexpected_fast_path_errors_fall_back_to_the_library(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = _logs(tmp_path, LogFormat.MCAP, "ros2", "zstd")
+    monkeypatch.setattr(fastpath, "decode", lambda *a: 1 / 0)
+    with open_log(path) as log:
+        with pytest.raises(ZeroDivisionError):
+            fastpath.extract_fast(log, SPECS, time="header")
+        monkeypatch.delenv("IMPPLAN_DEBUG")
+        assert fastpath.extract_fast(log, SPECS, time="header") == {}
+        assert set(extract(log, SPECS)) == set(SPECS)
