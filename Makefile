@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -21,6 +21,10 @@ lint: $(STAMP)
 
 test: lint
 	MPLBACKEND=Agg $(BIN)/pytest --cov --cov-report=term:skip-covered -q
+
+docs: $(STAMP)
+	$(BIN)/python -m impplan_cli.cli.reference > docs/commands.md
+	PATH="$(CURDIR)/$(BIN):$$PATH" bash scripts/paper_figures.sh docs/figures
 
 bench: $(STAMP)
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m benchmarks

@@ -1,0 +1,311 @@
+"""``impplan check``: run the chain on stored logs and compare every figure with expected values.
+
+A check file (JSON or YAML) says which logs to use and how, and holds the expected figures
+and their tolerances::
+
+    {
+      "chain": {
+        "profile": null,
+        "errors": {"log": "../walk-rough.mcap"},
+        "identify": {"logs": ["../identify.mcap"], "axes": ["x", "y", "z"]},
+        "plan": {"inertia_log": "../push-ros2-mcap", "b": [0.04, 0.04, 0.04, 0.52, 0.52, 0.52]},
+        "replay": [{"log": "../push-ros2-mcap", "compare": ["low", "high"]}]
+      },
+      "tolerance": {"abs": 1e-10, "rel": 1e-7},
+      "tolerances": {"identify.*.m": {"rel": 1e-5}},
+      "expected": {"errors.x0_max.x": 0.0261833, ...}
+    }
+
+Paths are relative to the check file. A figure passes when ``|actual - expected| <= abs +
+rel |expected|`` (booleans and counts compare exactly unless a tolerance says otherwise);
+figures that appear or disappear fail too, until ``--update`` records them.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import json
+import math
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from impplan_cli.errors import ConfigError
+from impplan_cli.naming import AXES
+
+Figure = float | int | bool
+CHAIN_KEYS = ("profile", "errors", "identify", "plan", "replay")
+DEFAULT_TOLERANCE = {"abs": 1e-10, "rel": 1e-7}
+
+
+@dataclass(frozen=True)
+class Diff:
+    """A compared figure; ``status``: ``ok``, ``moved`` (out of tolerance), ``new``, ``missing``."""
+
+    name: str
+    expected: Figure | None
+    actual: Figure | None
+    abs_tol: float
+    rel_tol: float
+    status: str
+
+    @property
+    def delta(self) -> float | None:
+        """``actual - expected`` for numbers."""
+        if isinstance(self.expected, (int, float)) and isinstance(self.actual, (int, float)):
+            return float(self.actual) - float(self.expected)
+        return None
+
+    @property
+    def ok(self) -> bool:
+        """Within tolerance."""
+        return self.status == "ok"
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """The figures of a run and their comparison with the expected ones."""
+
+    path: Path
+    actual: dict[str, Figure]
+    diffs: tuple[Diff, ...]
+
+    @property
+    def passed(self) -> bool:
+        """Every figure within its tolerance, none new or missing."""
+        return all(d.ok for d in self.diffs)
+
+    @property
+    def changed(self) -> tuple[Diff, ...]:
+        """Figures that differ at all from the expected value (within tolerance or not)."""
+        return tuple(d for d in self.diffs if d.status != "ok" or d.actual != d.expected)
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON of ``impplan check --json``."""
+        return {
+            "check": str(self.path),
+            "pass": self.passed,
+            "figures": len(self.actual),
+            "failed": [d.name for d in self.diffs if not d.ok],
+            "changed": [
+                {
+                    "name": d.name,
+                    "expected": d.expected,
+                    "actual": d.actual,
+                    "delta": d.delta,
+                    "abs_tol": d.abs_tol,
+                    "rel_tol": d.rel_tol,
+                    "status": d.status,
+                }
+                for d in self.changed
+            ],
+        }
+
+
+def load_check(path: str | Path) -> dict[str, Any]:
+    """Read and validate a check file (JSON, or YAML by suffix)."""
+    from impplan_cli.io.plan_inputs import load_json, load_yaml
+
+    path = Path(path)
+    data = load_yaml(path) if path.suffix in {".yaml", ".yml"} else load_json(path)
+    if not isinstance(data, Mapping) or not isinstance(data.get("chain"), Mapping):
+        raise ConfigError("a check file needs a 'chain' mapping", path=path)
+    if unknown := set(data) - {"chain", "tolerance", "tolerances", "expected", "comment"}:
+        raise ConfigError(
+            "unknown key in the check file", value=", ".join(sorted(unknown)), path=path
+        )
+    if unknown := set(data["chain"]) - set(CHAIN_KEYS):
+        raise ConfigError(
+            "unknown step in the check's chain",
+            value=", ".join(sorted(unknown)),
+            path=path,
+            hint=f"steps are {', '.join(CHAIN_KEYS)}",
+        )
+    return dict(data)
+
+
+def _flatten(prefix: str, value: Any, out: dict[str, Figure]) -> None:
+    if isinstance(value, Mapping):
+        for key, item in value.items():
+            _flatten(f"{prefix}.{key}", item, out)
+    elif isinstance(value, bool | int) or (isinstance(value, float) and math.isfinite(value)):
+        out[prefix] = value
+
+
+def run_chain(spec: Mapping[str, Any], base: Path) -> dict[str, Figure]:
+    """Run the chain of a check file; returns its figures by dotted name."""
+    from impplan_cli.api.errors import compute_errors
+    from impplan_cli.api.identify import identify
+    from impplan_cli.api.plan import LogOptions, plan
+    from impplan_cli.api.replay import replay_log
+
+    chain = spec["chain"]
+
+    def rel(p: str | None) -> Path | None:
+        return None if p is None else base / p
+
+    def need(p: str) -> Path:
+        return base / p
+
+    profile = rel(chain.get("profile"))
+    figures: dict[str, Figure] = {}
+    x0 = xd0 = None
+    if "errors" in chain:
+        step = chain["errors"]
+        res = compute_errors(
+            need(step["log"]),
+            profile=profile,
+            percentile=step.get("percentile"),
+            start_s=step.get("start"),
+            end_s=step.get("end"),
+        )
+        x0, xd0 = res.x0_max, res.xdot0_max
+        js = res.to_json()
+        _flatten(
+            "errors",
+            {"x0_max": js["x0_max"], "xdot0_max": js["xdot0_max"], "samples": js["samples"]},
+            figures,
+        )
+    with tempfile.TemporaryDirectory(prefix="impplan-check-") as scratch:
+        identified = None
+        if "identify" in chain:
+            step = chain["identify"]
+            ident = identify(
+                [need(p) for p in step["logs"]],
+                profile=profile,
+                axes=step.get("axes", ("x", "y", "z")),
+            )
+            js = ident.to_json()
+            for axis, row in js["axes"].items():
+                keep = {
+                    k: row[k]
+                    for k in ("m", "d_intrinsic", "fit_percent", "cv_fit_percent", "trials_used")
+                    if k in row
+                }
+                _flatten(f"identify.{axis}", keep, figures)
+            identified = Path(scratch) / "identified.json"
+            identified.write_text(json.dumps(js))
+        schedule = None
+        if "plan" in chain:
+            step = dict(chain["plan"])
+            if x0 is None and "x0_max" not in step:
+                raise ConfigError("the check's plan step needs an errors step or x0_max/xdot0_max")
+            result = plan(
+                x0_max=step.get("x0_max", x0),
+                xdot0_max=step.get("xdot0_max", xd0),
+                inertia_log=rel(step.get("inertia_log")),
+                inertia=step.get("inertia"),
+                b=step.get("b"),
+                bounds=rel(step.get("bounds")),
+                limits=rel(step.get("limits")),
+                identified=identified,
+                duration=step.get("duration"),
+                constraint=step.get("constraint", "exact"),
+                log_options=LogOptions(profile=profile) if profile else None,
+            )
+            schedule = result.schedule
+            for axis, row in result.axis_summary().items():
+                _flatten(
+                    f"plan.{axis}",
+                    {
+                        "d_min": row["d"][0],
+                        "d_max": row["d"][1],
+                        "k_min": row["k"][0],
+                        "k_max": row["k"][1],
+                        "at_limit": row["at_limit"],
+                        "infeasible": row["infeasible"],
+                        "peak_max": row["peak_max"],
+                    },
+                    figures,
+                )
+            figures["plan.feasible"] = result.feasible
+        for step in chain.get("replay", []):
+            if schedule is None:
+                raise ConfigError("the check's replay steps need a plan step")
+            log = need(step["log"])
+            d_int = None
+            if identified is not None:
+                from impplan_cli.io.plan_inputs import load_identified
+
+                d_int = load_identified(identified).d_intrinsic.tolist()
+            replayed = replay_log(
+                log, schedule, profile=profile, d_intrinsic=d_int, compare=step.get("compare", ())
+            )
+            js = replayed.to_json()
+            name = step.get("name", log.name.split(".")[0])
+            figures[f"replay.{name}.pass"] = js["pass"]
+            for axis in AXES:
+                row = js["axes"][axis]
+                keep = {
+                    k: row[k]
+                    for k in (
+                        "max_abs_error",
+                        "worst_margin",
+                        "violations",
+                        "peak_force",
+                        "rms_force",
+                        "reconstruction_fit_percent",
+                        "stability_ok",
+                        "pass",
+                    )
+                }
+                _flatten(f"replay.{name}.{axis}", keep, figures)
+                for cmp_name, run in js["compare"].items():
+                    keep = {k: run["axes"][axis][k] for k in ("max_abs_error", "peak_force")}
+                    _flatten(f"replay.{name}.compare.{cmp_name}.{axis}", keep, figures)
+    return figures
+
+
+def _tolerance(name: str, spec: Mapping[str, Any]) -> tuple[float, float]:
+    tol = dict(DEFAULT_TOLERANCE)
+    tol.update(spec.get("tolerance", {}))
+    for pattern, override in spec.get("tolerances", {}).items():
+        if fnmatch.fnmatchcase(name, pattern):
+            tol.update(override)
+    return float(tol.get("abs", 0.0)), float(tol.get("rel", 0.0))
+
+
+def compare(
+    expected: Mapping[str, Figure], actual: Mapping[str, Figure], spec: Mapping[str, Any]
+) -> tuple[Diff, ...]:
+    """Compare every figure with its expected value."""
+    diffs = []
+    for name in sorted(set(expected) | set(actual)):
+        a_tol, r_tol = _tolerance(name, spec)
+        exp, act = expected.get(name), actual.get(name)
+        if exp is None:
+            status = "new"
+        elif act is None:
+            status = "missing"
+        elif isinstance(exp, bool) or isinstance(act, bool):
+            status = "ok" if exp == act else "moved"
+        else:
+            status = (
+                "ok" if abs(float(act) - float(exp)) <= a_tol + r_tol * abs(float(exp)) else "moved"
+            )
+        diffs.append(Diff(name, exp, act, a_tol, r_tol, status))
+    return tuple(diffs)
+
+
+def check(path: str | Path) -> CheckResult:
+    """Run the check file at ``path`` and compare; nothing is written."""
+    path = Path(path)
+    spec = load_check(path)
+    actual = run_chain(spec, path.parent)
+    expected = spec.get("expected") or {}
+    if not isinstance(expected, Mapping):
+        raise ConfigError("'expected' must map figure names to values", path=path)
+    return CheckResult(path, actual, compare(expected, actual, spec))
+
+
+def update(result: CheckResult, *, force: bool = True) -> Path:
+    """Rewrite the check file's expected values with the figures of ``result`` (JSON files)."""
+    from impplan_cli.io.output import write_text
+
+    if result.path.suffix in {".yaml", ".yml"}:
+        raise ConfigError("--update rewrites JSON check files only", path=result.path)
+    spec = load_check(result.path)
+    spec["expected"] = dict(sorted(result.actual.items()))
+    return write_text(result.path, json.dumps(spec, indent=2) + "\n", force=force)

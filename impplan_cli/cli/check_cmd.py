@@ -1,0 +1,78 @@
+"""``impplan check``: regression of the whole chain on stored logs."""
+
+from __future__ import annotations
+
+import click
+
+from impplan_cli.cli._common import echo_json, json_option, stdout_console
+
+
+@click.command(
+    "check",
+    epilog="Example: impplan check sample_logs/expected/sample_logs.json   (--update to accept)",
+)
+@click.argument("check_file", type=click.Path(dir_okay=False))
+@click.option("--update", is_flag=True, help="Rewrite the expected values with this run's figures.")
+@json_option
+def check_command(check_file: str, update: bool, as_json: bool) -> None:
+    """Run errors, identify, plan and replay as CHECK_FILE says and compare every figure.
+
+    CHECK_FILE (JSON or YAML) names the logs, profile, bounds and limits, and holds the expected
+    figures with absolute and relative tolerances. Prints the figures that moved; exits 1 when
+    any is outside its tolerance (or new, or missing), 0 otherwise. With --update the expected
+    values are rewritten (JSON files) and the changes listed.
+    """
+    from impplan_cli.api.check import check
+    from impplan_cli.api.check import update as write_update
+    from impplan_cli.errors import CheckFailed
+
+    result = check(check_file)
+    if as_json:
+        echo_json(result.to_json())
+    else:
+        _render(result)
+    if update:
+        write_update(result)
+        click.echo(f"updated {check_file}: {len(result.changed)} figure(s) changed", err=True)
+        return
+    if not result.passed:
+        failed = [d.name for d in result.diffs if not d.ok]
+        shown = ", ".join(failed[:3]) + (f" and {len(failed) - 3} more" if len(failed) > 3 else "")
+        raise CheckFailed(
+            f"{len(failed)} figure(s) outside tolerance",
+            value=shown,
+            hint="if the change is intended, accept it with --update",
+        )
+
+
+def _render(result: object) -> None:
+    from rich.table import Table
+
+    from impplan_cli.api.check import CheckResult
+
+    assert isinstance(result, CheckResult)
+    console = stdout_console()
+    changed = result.changed
+    if not changed:
+        console.print(f"{result.path}: all {len(result.actual)} figures as expected")
+        return
+    table = Table(title=f"{result.path}: figures that moved", header_style="bold", show_edge=False)
+    for col in ("figure", "expected", "actual", "delta", "tolerance", "status"):
+        table.add_column(col, justify="left" if col in {"figure", "status"} else "right")
+
+    def fmt(v: object) -> str:
+        return "-" if v is None else (str(v) if isinstance(v, bool) else f"{v:.8g}")
+
+    for d in changed:
+        style = "green" if d.ok else "red"
+        table.add_row(
+            d.name,
+            fmt(d.expected),
+            fmt(d.actual),
+            fmt(d.delta),
+            f"{d.abs_tol:g} + {d.rel_tol:g} rel",
+            f"[{style}]{d.status}[/{style}]",
+        )
+    console.print(table)
+    ok = sum(1 for d in result.diffs if d.ok)
+    console.print(f"{ok} of {len(result.diffs)} figures within tolerance")

@@ -1,0 +1,124 @@
+"""The sample-log regression (`impplan check` on sample_logs/expected) and the check tool itself."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from impplan_cli.api.check import check
+from impplan_cli.api.simulate import simulate
+from impplan_cli.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "sample_logs" / "expected" / "sample_logs.json"
+
+
+def test_sample_logs_regression() -> None:
+    """Every figure of the chain on the shipped sample logs is as recorded."""
+    result = check(SHIPPED)
+    assert result.actual, "the chain produced no figures"
+    moved = [(d.name, d.expected, d.actual, d.status) for d in result.diffs if not d.ok]
+    assert moved == []
+    assert {
+        "errors.x0_max.x",
+        "identify.x.d_intrinsic",
+        "plan.x.d_min",
+        "replay.push-ros2-mcap.y.max_abs_error",
+    } <= set(result.actual)
+
+
+def _local_copy(tmp_path: Path, **chain_changes: object) -> Path:
+    spec = json.loads(SHIPPED.read_text())
+    base = SHIPPED.parent
+
+    def absolute(p: str) -> str:
+        return str((base / p).resolve())
+
+    chain = spec["chain"]
+    chain["errors"]["log"] = absolute(chain["errors"]["log"])
+    chain["identify"]["logs"] = [absolute(p) for p in chain["identify"]["logs"]]
+    chain["plan"]["inertia_log"] = absolute(chain["plan"]["inertia_log"])
+    for step in chain["replay"]:
+        step["log"] = absolute(step["log"])
+    for key, value in chain_changes.items():
+        step_name, _, field = key.partition("__")
+        chain[step_name][field] = value
+    path = tmp_path / "check.json"
+    path.write_text(json.dumps(spec))
+    return path
+
+
+def run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    out = capsys.readouterr()
+    assert isinstance(exc.value.code, int)
+    return exc.value.code, out.out, out.err
+
+
+def test_perturbed_parameter_fails_with_a_readable_diff(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _local_copy(tmp_path, plan__b=[0.03, 0.04, 0.04, 0.5236, 0.5236, 0.5236])
+    code, out, err = run(["check", str(path)], capsys)
+    assert code == 1
+    assert "figures that moved" in out
+    assert "plan.x.d_min" in out
+    assert "moved" in out
+    assert err.startswith("Error: ")
+    assert "--update" in err
+    # Only x moved: y's plan is untouched.
+    assert "plan.y.d_min" not in out
+
+
+def test_perturbed_log_fails(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    other = tmp_path / "walk-seed2.mcap"
+    simulate("walk-rough", other, seed=2, duration_s=12.0)
+    path = _local_copy(tmp_path, errors__log=str(other))
+    code, out, _ = run(["check", str(path), "--json"], capsys)
+    assert code == 1
+    js = json.loads(out)
+    assert "errors.x0_max.x" in js["failed"]
+    row = next(r for r in js["changed"] if r["name"] == "errors.x0_max.x")
+    assert row["delta"] == pytest.approx(row["actual"] - row["expected"])
+
+
+def test_zero_tolerance_on_unchanged_figures_passes_and_update(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _local_copy(tmp_path)
+    spec = json.loads(path.read_text())
+    spec["tolerance"] = {"abs": 0.0, "rel": 0.0}
+    path.write_text(json.dumps(spec))
+    code, out, _ = run(["check", str(path)], capsys)
+    assert code == 0, out
+    assert "as expected" in out
+    # A new figure fails until it is recorded with --update.
+    spec["expected"].pop("errors.samples")
+    spec["expected"]["errors.obsolete"] = 1.0
+    path.write_text(json.dumps(spec))
+    code, out, _ = run(["check", str(path)], capsys)
+    assert code == 1
+    assert "new" in out
+    assert "missing" in out
+    code, _, err = run(["check", str(path), "--update"], capsys)
+    assert code == 0
+    assert "2 figure(s) changed" in err
+    updated = json.loads(path.read_text())["expected"]
+    assert "errors.samples" in updated
+    assert "errors.obsolete" not in updated
+    assert check(path).passed
+
+
+def test_bad_check_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"chain": {"errrors": {}}}))
+    code, _, err = run(["check", str(bad)], capsys)
+    assert code == 2
+    assert "unknown step" in err
+    bad.write_text("[1, 2]")
+    code, _, err = run(["check", str(bad)], capsys)
+    assert code == 2
+    assert "'chain'" in err
