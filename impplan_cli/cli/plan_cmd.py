@@ -44,7 +44,9 @@ SIX = "V_X,...,V_YAW"
 )
 @click.option("--inertia", metavar=SIX, help="Or a constant inertia (kg, kg m^2).")
 @click.option(
-    "--bounds", type=click.Path(), help="b(t): a bounds YAML table, or a log with bounds events."
+    "--bounds",
+    type=click.Path(),
+    help="b(t): a bounds YAML table, or a log with bounds events (default: the inertia log's).",
 )
 @click.option("--b", "b_values", metavar=SIX, help="Or constant bounds (m, rad).")
 @click.option(

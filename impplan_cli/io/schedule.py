@@ -44,6 +44,8 @@ TOP_KEYS = ("ts", "t", "axes", "constraint", "zeta", "d_intrinsic", "inputs", "u
 GAINS_TOPIC = "/impedance/gains"
 BOUNDS_TOPIC = "/impedance/bounds"
 FORMAT_TAG = "impplan-schedule/1"
+_QUOTED = np.array([json.dumps(name) for name in LIMIT_NAMES], dtype=object)
+_NAMES = np.array(LIMIT_NAMES, dtype=object)
 
 
 def schedule_format(path: str | Path) -> str:
@@ -78,7 +80,7 @@ def _series(values: NDArray[Any]) -> str:
     if values.dtype == np.bool_:
         return "[" + ", ".join("true" if v else "false" for v in values.tolist()) + "]"
     if np.issubdtype(values.dtype, np.integer):
-        return "[" + ", ".join(json.dumps(LIMIT_NAMES[v]) for v in values.tolist()) + "]"
+        return "[" + ", ".join(_QUOTED[values].tolist()) + "]"
     items = values.tolist()
     if not np.isfinite(values).all():
         return "[" + ", ".join(repr(v) if math.isfinite(v) else "null" for v in items) + "]"
@@ -147,7 +149,7 @@ def schedule_csv_text(schedule: Schedule) -> str:
             names.append(f"{field}_{axis}")
             col = arr[:, j]
             if field == "limit":
-                columns.append([LIMIT_NAMES[v] for v in col.tolist()])
+                columns.append(_NAMES[col].tolist())
             elif field == "feasible":
                 columns.append(["1" if v else "0" for v in col.tolist()])
             else:
