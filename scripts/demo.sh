@@ -38,7 +38,9 @@ for log in "$walk" "$push"; do
     impplan replay "$log" --schedule "$out/schedule.json" --identified "$out/identified.json" \
         --compare low --compare high --fail-on none -o "$out/replay-$name" --force
 done
-impplan report "$out/replay-push-ros2-mcap/summary.json" -o "$out/report.html" --force
+impplan report "$out/replay-walk-rough/summary.json" -o "$out/report.html" --force
 
 echo
-echo "Report: $out/report.html (and $out/replay-walk-rough/report.html); all outputs in $out/"
+echo "Report: $out/report.html (the walking log under the schedule)"
+echo "        $out/replay-push-ros2-mcap/report.html (a 170 N push and an obstacle: beyond the bounds' guarantee)"
+echo "All outputs in $out/"
