@@ -32,6 +32,8 @@ Constraint = Literal["linear", "exact"]
 
 CONSTRAINTS: tuple[Constraint, ...] = ("exact", "linear")
 _BISECTION_STEPS = 80
+_SERIES_RATIO = 1e-6
+"""Below this x0_max / b the Lambert W is replaced by its series (error < 1e-18)."""
 
 
 # -- responses -------------------------------------------------------------------------------
@@ -235,7 +237,11 @@ def exact_kappa(
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(b_a > 0.0, x0 / b_a, np.inf)
             w = lambertw0(-np.clip(ratio, 0.0, 1.0) / math.e) * -1.0
-            w_over_ratio = np.where(ratio > 0.0, w / ratio, 1.0 / math.e)
+            # For tiny x0/b (down to subnormals) -W0(-y) = y + y^2 + 1.5 y^3 + ...
+            y = ratio / math.e
+            small = ratio < _SERIES_RATIO
+            w = np.where(small, y * (1.0 + y * (1.0 + 1.5 * y)), w)
+            w_over_ratio = np.where(small, (1.0 + y * (1.0 + 1.5 * y)) / math.e, w / ratio)
             kappa = 2.0 * xd * w_over_ratio / ((1.0 - w) * b_a)
     feasible = b_a > x0
     return np.asarray(np.where(feasible, np.where(xd > 0.0, kappa, 0.0), np.inf), np.float64)
@@ -319,8 +325,13 @@ def exact_kappa_scalar(b: float, x0_max: float, xdot0_max: float) -> float:
     if xdot0_max <= 0.0:
         return 0.0
     ratio = x0_max / b
-    w = -lambertw0_scalar(-ratio / math.e)
-    w_over_ratio = w / ratio if ratio > 0.0 else 1.0 / math.e
+    if ratio < _SERIES_RATIO:
+        y = ratio / math.e
+        series = 1.0 + y * (1.0 + 1.5 * y)
+        w, w_over_ratio = y * series, series / math.e
+    else:
+        w = -lambertw0_scalar(-ratio / math.e)
+        w_over_ratio = w / ratio
     return 2.0 * xdot0_max * w_over_ratio / ((1.0 - w) * b)
 
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
@@ -94,6 +94,7 @@ def test_exact_damping_is_the_root_of_eq12(x0: float, ratio: float, xdot0: float
     xdot0=st.floats(0.0, 2.0),
     zeta=st.sampled_from([0.3, 0.7, 1.0, 1.3, 2.5]),
 )
+@example(x0=5e-324, ratio=2.0, xdot0=1.0, zeta=1.0)  # a subnormal x0/b: the series branch
 def test_exact_never_above_linear(x0: float, ratio: float, xdot0: float, zeta: float) -> None:
     b = max(x0, 1e-6) * ratio
     exact = float(exact_kappa(b, x0, xdot0, zeta=zeta))
