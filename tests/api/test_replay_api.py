@@ -151,3 +151,31 @@ def test_bad_inputs(tmp_path: Path, push_quiet: Path) -> None:
     with pytest.raises(ConfigError, match="AXIS,POSITION,STIFFNESS"):
         parse_contact("q,1,2")
     assert parse_contact("z,-0.02,20000").position == -0.02
+
+
+@pytest.mark.parametrize("scenario", ["crawl", "bound-change"])
+def test_planned_schedule_on_crawl_and_bound_change(tmp_path: Path, scenario: str) -> None:
+    from impplan_cli.api.errors import compute_errors
+    from impplan_cli.api.plan import plan
+
+    log = tmp_path / f"{scenario}.mcap"
+    simulate(scenario, log, duration_s=40.0)
+    errors = compute_errors(log)
+    # Feasible: bounds with room above x0_max; the plan covers the log's inertia and its events.
+    roomy = np.maximum(4.0 * errors.x0_max, [0.06, 0.06, 0.06, 0.5, 0.5, 0.5])
+    planned = plan(
+        x0_max=errors.x0_max, xdot0_max=errors.xdot0_max, inertia_log=log, b=roomy, identified=None
+    )
+    assert planned.feasible
+    result = replay_log(log, planned.schedule)
+    assert result.schedule_run.bounds.violations.sum() == 0
+    assert result.stability_ok.all()
+    # Infeasibly tight on x: the violations reported are real crossings of b by the replay.
+    tight = roomy.copy()
+    tight[0] = 0.05 * errors.x0_max[0]
+    planned = plan(x0_max=errors.x0_max, xdot0_max=errors.xdot0_max, inertia_log=log, b=tight)
+    assert not planned.feasible
+    result = replay_log(log, planned.schedule)
+    run = result.schedule_run
+    crossings = int((np.abs(run.x[:, 0]) > result.b[:, 0]).sum())
+    assert run.bounds.violations[0] == crossings > 0
