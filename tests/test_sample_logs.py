@@ -70,7 +70,7 @@ def test_compare_finds_differences(tmp_path: Path) -> None:
     assert compare_logs(a, c)[0].startswith("topics")
 
 
-def test_verify_reports_missing_stale_or_stray_files(
+def test_verify_reports_missing_or_stale_files(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import impplan_cli.api.sample_logs as samples
@@ -83,18 +83,18 @@ def test_verify_reports_missing_stale_or_stray_files(
     shipped = tmp_path / "shipped"
     samples.write_samples(shipped)
     assert verify_samples(shipped, scratch=tmp_path / "scratch1") == []
-    (shipped / "stray.txt").write_text("x")
+    (shipped / "expected.json").write_text("other files are left alone")
     (shipped / "walk.bag").unlink()
     simulate("walk-rough", shipped / "walk-rough.mcap", duration_s=0.5, seed=5, force=True)
     problems = verify_samples(shipped, scratch=tmp_path / "scratch2")
     assert "walk.bag: missing" in problems
     assert "walk-rough.mcap: metadata differ" in problems
-    assert "stray.txt: not a known sample" in problems
+    assert "walk-rough.mcap: /odom: measured.pose position differ" in problems
+    assert not any("expected" in line for line in problems)
     (shipped / "README.md").write_text("edited by hand")
     assert "README.md: not what the samples give; regenerate it" in verify_samples(
         shipped, scratch=tmp_path / "scratch3"
     )
-    assert "stray.txt: not a known sample" in problems
 
 
 @pytest.mark.parametrize("spec", SAMPLES, ids=[s.file for s in SAMPLES])

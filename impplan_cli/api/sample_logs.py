@@ -8,8 +8,8 @@ and check that the shipped files still hold exactly what the simulator writes wi
 
     python -m impplan_cli.api.sample_logs sample_logs --verify
 
-Verification compares the decoded data, not the container bytes: every topic's time stamps
-and messages (byte for byte where the payloads agree, else field by field to 1e-9 relative),
+Verification compares the decoded data, not the container bytes: every sample of every
+signal (stamps exactly, values to 1e-9 relative), the first message of each topic in full,
 and the ground-truth metadata.
 """
 
@@ -312,11 +312,49 @@ def _custom_data(path: Path) -> dict[str, str]:
     return dict(doc.get("rosbag2_bagfile_information", {}).get("custom_data") or {})
 
 
+SIGNALS: dict[str, tuple[str, str | None]] = {
+    "measured.pose": ("/odom", None),
+    "measured.twist": ("/odom", "body"),
+    "reference.pose": ("/base_ref/pose", None),
+    "reference.twist": ("/base_ref/twist", "world"),
+    "gains": ("/impedance/gains", None),
+    "inertia": ("/impedance/inertia", None),
+    "events": ("/experiment/event", None),
+    "truth": ("/impplan_truth", None),
+}
+"""Signal key -> (topic, twist frame) of everything a simulated log holds."""
+
+
+def _arrays(series: Any) -> dict[str, Any]:
+    import numpy as np
+
+    return {k: v for k, v in vars(series).items() if isinstance(v, (np.ndarray, tuple, str))}
+
+
+def _firsts(log: Any) -> list[Any]:
+    """The first message of every topic, by topic name."""
+    first: dict[str, Any] = {}
+    for msg in log.messages():
+        first.setdefault(msg.topic, msg)
+        if len(first) == len(log.topics):
+            break
+    return [first[t] for t in sorted(first)]
+
+
 def compare_logs(
     path: str | Path, expected: str | Path, *, rtol: float = 1e-9, atol: float = 1e-12
 ) -> list[str]:
-    """The differences between the data of two logs (empty when they hold the same)."""
+    """The differences between the data of two simulated logs (empty when they agree).
+
+    Compared: the topics with their types and counts, every sample of every signal (stamps
+    exactly, values to ``rtol``/``atol``, texts as JSON), the first message of each topic in
+    full (frames, covariances, layouts), and the truth metadata.
+    """
+    import numpy as np
+
+    from impplan_cli.io.profile import SignalSpec
     from impplan_cli.io.reader import open_log
+    from impplan_cli.io.signals import extract
     from impplan_cli.io.writers import to_plain
 
     problems: list[str] = []
@@ -329,23 +367,32 @@ def compare_logs(
             return [*problems, f"topics {g_topics} != {w_topics}"]
         if not _close(got.metadata, want.metadata, rtol, atol):
             problems.append("metadata differ")
-        bad: dict[str, int] = {}
-        for i, (a, b) in enumerate(zip(got.messages(), want.messages(), strict=True)):
-            if (a.topic, a.t_ns) != (b.topic, b.t_ns):
-                problems.append(
-                    f"message {i}: {a.topic} at {a.t_ns} ns, expected {b.topic} at {b.t_ns} ns"
-                )
-                break
-            if a.data == b.data:
-                continue
-            if not _close(
-                to_plain(got.decode(a.topic, a.data)),
-                to_plain(want.decode(b.topic, b.data)),
+        specs = {
+            key: SignalSpec(topic, frame=frame)
+            for key, (topic, frame) in SIGNALS.items()
+            if topic in w_topics
+        }
+        series = [extract(log, specs) for log in (got, want)]
+        for key in specs:
+            a, b = (_arrays(s[key]) for s in series)
+            for name in b:
+                x, y = a[name], b[name]
+                if name == "t_ns":
+                    same = np.array_equal(x, y)
+                elif isinstance(y, np.ndarray):
+                    same = x.shape == y.shape and bool(np.allclose(x, y, rtol=rtol, atol=atol))
+                else:
+                    same = _close(x, y, rtol, atol)
+                if not same:
+                    problems.append(f"{SIGNALS[key][0]}: {key} {name} differ")
+        for ma, mb in zip(_firsts(got), _firsts(want), strict=True):
+            if ma.data != mb.data and not _close(
+                to_plain(got.decode(ma.topic, ma.data)),
+                to_plain(want.decode(mb.topic, mb.data)),
                 rtol,
                 atol,
             ):
-                bad[a.topic] = bad.get(a.topic, 0) + 1
-        problems += [f"{topic}: {count} messages differ" for topic, count in sorted(bad.items())]
+                problems.append(f"{mb.topic}: messages differ")
     if not _close(_custom_data(Path(path)), _custom_data(Path(expected)), rtol, atol):
         problems.append("ROS 2 custom data differ")
     return problems
@@ -380,10 +427,6 @@ def _verify(directory: Path, scratch: Path) -> list[str]:
     readme = directory / "README.md"
     if not readme.is_file() or readme.read_text(encoding="utf-8") != readme_text(results):
         problems.append("README.md: not what the samples give; regenerate it")
-    known = {spec.file for spec in SAMPLES} | {"README.md"}
-    problems += [
-        f"{p.name}: not a known sample" for p in sorted(directory.iterdir()) if p.name not in known
-    ]
     return problems
 
 

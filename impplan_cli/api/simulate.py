@@ -282,13 +282,25 @@ def write_log(
                         log.serialize(h[role], builders[role](t, row))
                         for t, row in zip(stamps, rows, strict=True)
                     ]
-            order = [(h[role], payloads[role]) for role in builders]
-            for i, t in enumerate(stamps):
-                for handle, msgs in order:
-                    log.write_raw(handle, t, msgs[i])
-                while next_event < len(events) and events[next_event].index == chunk.start + i:
-                    log.write(h["event"], t, log.string(json.dumps(events[next_event].data)))
-                    next_event += 1
+            handles = [h[role] for role in builders]
+            columns = [payloads[role] for role in builders]
+            # event samples of this chunk, relative to its start
+            marks: dict[int, list[str]] = {}
+            while next_event < len(events) and events[next_event].index < chunk.stop:
+                ev = events[next_event]
+                marks.setdefault(ev.index - chunk.start, []).append(json.dumps(ev.data))
+                next_event += 1
+            h0, h1, h2, h3, h4 = handles
+            write = log.write_raw
+            for i, (t, m0, m1, m2, m3, m4) in enumerate(zip(stamps, *columns, strict=True)):
+                write(h0, t, m0)
+                write(h1, t, m1)
+                write(h2, t, m2)
+                write(h3, t, m3)
+                write(h4, t, m4)
+                if i in marks:
+                    for text in marks[i]:
+                        log.write(h["event"], t, log.string(text))
             if progress is not None:
                 progress(chunk.stop, data.n)
         for role in builders:

@@ -169,19 +169,43 @@ class WalkReference:
             out += b.rate(t)
         return out
 
+    def _turn_table(self) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+        """Turn starts, durations and angles, sorted, if the turns do not overlap."""
+        if not self.turns:
+            return None
+        table = np.array(sorted(self.turns), dtype=np.float64)
+        starts, durs = table[:, 0], table[:, 1]
+        if np.any(starts[1:] < starts[:-1] + durs[:-1]):
+            return None
+        return starts, durs, table[:, 2]
+
     def heading(self, t: FloatArray) -> FloatArray:
         """Heading at ``t`` (rad): constant-rate turns from ``heading0``."""
-        out = np.full_like(t, self.heading0)
-        for start, dur, angle in self.turns:
-            out += angle * np.clip((t - start) / dur, 0.0, 1.0)
-        return out
+        table = self._turn_table()
+        if table is None:
+            out = np.full_like(t, self.heading0)
+            for start, dur, angle in self.turns:
+                out += angle * np.clip((t - start) / dur, 0.0, 1.0)
+            return out
+        starts, durs, angles = table
+        knots_t = np.column_stack([starts, starts + durs]).ravel()
+        after = self.heading0 + np.cumsum(angles)
+        knots_psi = np.column_stack([after - angles, after]).ravel()
+        return np.interp(t, knots_t, knots_psi)
 
     def heading_rate(self, t: FloatArray) -> FloatArray:
         """Heading rate at ``t`` (rad/s)."""
-        out = np.zeros_like(t)
-        for start, dur, angle in self.turns:
-            out += np.where((t >= start) & (t < start + dur), angle / dur, 0.0)
-        return out
+        table = self._turn_table()
+        if table is None:
+            out = np.zeros_like(t)
+            for start, dur, angle in self.turns:
+                out += np.where((t >= start) & (t < start + dur), angle / dur, 0.0)
+            return out
+        starts, durs, angles = table
+        i = np.searchsorted(starts, t, side="right") - 1
+        j = np.maximum(i, 0)
+        inside = (i >= 0) & (t < starts[j] + durs[j])
+        return np.where(inside, angles[j] / durs[j], 0.0)
 
     def sample(self, start: int, stop: int) -> RefSample:
         """The reference at samples ``start`` (inclusive) to ``stop`` (exclusive)."""

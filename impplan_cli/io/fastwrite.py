@@ -54,6 +54,17 @@ class FixedLayout:
         """Bytes per message."""
         return len(self.template)
 
+    def _runs(self) -> list[tuple[int, int, int]]:
+        """``(first field, count, byte offset)`` of each run of adjacent fields."""
+        runs: list[tuple[int, int, int]] = []
+        for j, off in enumerate(self.float_offsets):
+            if runs and runs[-1][2] + 8 * runs[-1][1] == off:
+                first, count, start = runs[-1]
+                runs[-1] = (first, count + 1, start)
+            else:
+                runs.append((j, 1, off))
+        return runs
+
     def pack(self, t_ns: NDArray[np.int64] | None, values: NDArray[np.float64]) -> bytes:
         """The messages for ``n`` stamps (ns) and value rows (n, fields), back to back."""
         values = np.asarray(values, dtype=np.float64)
@@ -62,9 +73,9 @@ class FixedLayout:
             raise ValueError(f"need {len(self.float_offsets)} values per message")
         buf = np.empty((n, self.size), dtype=np.uint8)
         buf[:] = np.frombuffer(self.template, dtype=np.uint8)
-        fields = np.ascontiguousarray(values, dtype="<f8").view(np.uint8).reshape(n, -1, 8)
-        for j, off in enumerate(self.float_offsets):
-            buf[:, off : off + 8] = fields[:, j]
+        fields = np.ascontiguousarray(values, dtype="<f8").view(np.uint8).reshape(n, -1)
+        for first, count, off in self._runs():
+            buf[:, off : off + 8 * count] = fields[:, 8 * first : 8 * (first + count)]
         if self.stamp_offset is not None:
             if t_ns is None:
                 raise ValueError("this message type needs time stamps")
