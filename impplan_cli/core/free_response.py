@@ -36,14 +36,14 @@ def _ec_es(sigma: float, s: FloatArray, t: FloatArray) -> tuple[FloatArray, Floa
     e = np.exp(-sigma * t)
     w = np.sqrt(np.abs(s))
     wt = w * t
-    under = s > 0
+    under = s > 0  # then w > 0, and sin(w t) / w is accurate however small w is
     if under.all():
-        return e, e * np.cos(wt), e * t * np.sinc(wt / np.pi)
+        return e, e * np.cos(wt), e * np.sin(wt) / w
     ec = np.empty_like(t)
     es = np.empty_like(t)
     u = under
     ec[u] = e[u] * np.cos(wt[u])
-    es[u] = e[u] * t[u] * np.sinc(wt[u] / np.pi)
+    es[u] = e[u] * np.sin(wt[u]) / w[u]
     o = ~under
     wo, to, eo, wto = w[o], t[o], e[o], wt[o]
     # Over-damped: combine exponentials so that neither factor overflows (w < σ when k > 0).

@@ -191,10 +191,10 @@ class AxisIdentification:
 def fit_percent(y: FloatArray, y_hat: FloatArray) -> float:
     """NRMSE fit ``100 (1 - ||y - ŷ|| / ||y - mean(y)||)``, %; 100 is a perfect fit."""
     y, y_hat = np.asarray(y, dtype=float), np.asarray(y_hat, dtype=float)
-    spread = float(np.linalg.norm(y - y.mean()))
+    spread = float(np.sqrt(_sumsq(y - y.mean())))
     if spread == 0.0:
         return float("nan")
-    return 100.0 * (1.0 - float(np.linalg.norm(y - y_hat)) / spread)
+    return 100.0 * (1.0 - float(np.sqrt(_sumsq(y - y_hat))) / spread)
 
 
 def distinct_k(trials: Sequence[FreeResponse]) -> tuple[float, ...]:
@@ -413,15 +413,15 @@ def fit_linear(
     h0, h1 = basis(m, d, p.k, p.t)
     fitted = x0[p.seg.ids] * h0 + v0[p.seg.ids] * h1
     resid = p.x - fitted
-    sigma2 = float(resid @ resid) / dof
+    sigma2 = _sumsq(resid) / dof
     # Residual = (I + β L + α K L L) e for white position noise e (sandwich covariance);
     # its transpose applied to a column c is c + Lᵀ(β c + α Lᵀ(K c)).
     integ = q.integrator
     mt_a = np.column_stack(
         [c + integ.adjoint(beta * c + alpha * integ.adjoint(q.k * c)) for c in perp]
     )
-    g_inv = np.linalg.inv(a_perp.T @ a_perp)
-    cov_ab = sigma2 * g_inv @ (mt_a.T @ mt_a) @ g_inv
+    g_inv = np.linalg.inv(_gram(a_perp))
+    cov_ab = sigma2 * g_inv @ _gram(mt_a) @ g_inv
     if mass is None:
         jac = np.array([[0.0, -m * m], [m, -beta * m * m]])  # ∂(m, d)/∂(β, α)
         cov_md = jac @ cov_ab @ jac.T
@@ -450,7 +450,7 @@ def _linear_solve(
     perp = [p.project_affine(c)[0] for c in cols]
     y_perp, _, _ = p.project_affine(y)
     a_perp = np.column_stack(perp)
-    scale = np.linalg.norm(a_perp, axis=0)
+    scale = np.sqrt(np.einsum("ij,ij->j", a_perp, a_perp))
     scale[scale == 0] = 1.0
     sol, *_ = np.linalg.lstsq(a_perp / scale, y_perp, rcond=None)
     theta = sol / scale
@@ -479,19 +479,25 @@ def fit_output_error(
     p = _problem or _Problem(trials)
     fixed = mass is not None
     m_start = float(mass) if mass is not None else _positive_mass(start.m, p)
-    theta0 = np.array([start.d_intrinsic]) if fixed else np.array([m_start, start.d_intrinsic])
     ids = p.seg.ids
+    # Unknowns: log m (keeps m positive without bounds) and d; d only with a fixed mass.
+    theta0 = (
+        np.array([start.d_intrinsic]) if fixed else np.array([np.log(m_start), start.d_intrinsic])
+    )
+    d_scale = max(abs(start.d_intrinsic), 0.01 * 2.0 * np.sqrt(float(np.mean(p.k)) * m_start))
 
     def params(theta: FloatArray) -> tuple[float, float]:
-        return (m_start, float(theta[0])) if fixed else (float(theta[0]), float(theta[1]))
+        if fixed:
+            return m_start, float(theta[0])
+        return float(np.exp(theta[0])), float(theta[1])
 
     def residual(theta: FloatArray) -> FloatArray:
         m, d = params(theta)
         _, _, fitted = p.initial_conditions(m, d)
         return np.asarray(p.x - fitted)
 
-    def jacobian(theta: FloatArray) -> FloatArray:
-        m, d = params(theta)
+    def jacobian_md(m: float, d: float) -> FloatArray:
+        """∂ residual / ∂ (m, d) (or ∂ / ∂ d), the initial conditions projected out."""
         h0, h1, h0m, h1m, h0d, h1d = basis_derivatives(m, d, p.k, p.t)
         c0, c1 = p.solve2(h0, h1, p.x)
         cols = [] if fixed else [(h0m, h1m)]
@@ -503,15 +509,19 @@ def fit_output_error(
             jac[:, j] = -(deriv - al[ids] * h0 - be[ids] * h1)
         return jac
 
-    scale = np.maximum(np.abs(theta0), 1e-3)
-    lower = np.array([-np.inf]) if fixed else np.array([m_start * 1e-6, -np.inf])
+    def jacobian(theta: FloatArray) -> FloatArray:
+        m, d = params(theta)
+        jac = jacobian_md(m, d)
+        if not fixed:
+            jac[:, 0] *= m  # ∂/∂ log m = m ∂/∂m
+        return jac
+
     sol = optimize.least_squares(
         residual,
         theta0,
         jac=jacobian,
-        bounds=(lower, np.full_like(lower, np.inf)),
-        x_scale=scale,
-        method="trf",
+        x_scale=np.array([d_scale]) if fixed else np.array([1.0, d_scale]),
+        method="lm",
         ftol=1e-12,
         xtol=1e-12,
         gtol=1e-12,
@@ -519,12 +529,12 @@ def fit_output_error(
     )
     m, d = params(sol.x)
     x0, v0, fitted = p.initial_conditions(m, d)
-    jac = jacobian(sol.x)
+    jac = jacobian_md(m, d)
     n_par = len(theta0) + 2 * p.seg.n
     dof = max(p.n - n_par, 1)
     resid = p.x - fitted
-    sigma2 = float(resid @ resid) / dof
-    cov_theta = sigma2 * np.linalg.pinv(jac.T @ jac)
+    sigma2 = _sumsq(resid) / dof
+    cov_theta = np.asarray(sigma2 * np.linalg.pinv(_gram(jac)), dtype=float)
     return _estimate(
         p, "output_error", m, d, cov_theta, fixed, x0, v0, fitted, sigma2, dof, int(sol.nfev)
     )
@@ -540,6 +550,17 @@ def predict(
 
 
 # -- helpers -----------------------------------------------------------------------------
+
+
+def _sumsq(v: FloatArray) -> float:
+    """``Σ v²`` without BLAS: a tall product is memory-bound, and BLAS threads only add
+    their start-up (and, on a busy machine, much waiting) to it."""
+    return float(np.einsum("i,i->", v, v))
+
+
+def _gram(a: FloatArray) -> FloatArray:
+    """``aᵀ a`` of a tall (N, P) matrix, without BLAS (see :func:`_sumsq`)."""
+    return np.asarray(np.einsum("ij,ik->jk", a, a))
 
 
 def _t_quantile(dof: int) -> float:
@@ -616,7 +637,8 @@ def _cross_validate(
         test = [tr for tr in trials if same_k(tr.k, k)]
         problem = _Problem(train)
         f_lin = fit_linear(train, mass=mass, _problem=problem)
-        f_oe = fit_output_error(train, start=f_lin, mass=mass, _problem=problem)
+        # The estimate from every trial is a good start for the fold's refinement.
+        f_oe = fit_output_error(train, start=oe, mass=mass, _problem=problem)
         y = np.concatenate([np.asarray(tr.x, dtype=float) for tr in test])
         for key, est in (("linear", f_lin), ("oe", f_oe)):
             pred = np.concatenate(predict(test, m=est.m, d_intrinsic=est.d_intrinsic))

@@ -1,0 +1,110 @@
+"""Identification speed and accuracy on the paper's full design (Sec. V-A).
+
+Input: ``impplan simulate identify`` with the paper's procedure: 3 translational axes x 3
+stiffness values (800, 1000, 1200 N/m) x 4 displacements x 3 repetitions = 108 trials,
+each a 2 s free response at 400 Hz (after a 0.25 s ramp and a 0.25 s hold), with the
+default sensor noise (0.5 mm) and the paper's d_intrinsic as ground truth, written as an
+MCAP file. ``IMPPLAN_BENCH_SCALE`` scales the number of repetitions.
+
+Figures (best of 3 runs each; the machine may be shared):
+
+- ``identify()`` end to end, log to result (target < 2 s), split into reading the log
+  and everything after it (detection, both estimators, cross-validation);
+- ``impplan identify LOG --json`` as a process (interpreter start and imports included);
+- per axis, the linear estimator vs the output-error refinement on the same trials
+  (target: linear at least 20x faster), and both estimates against the truth.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+FREE_S = 2.0
+
+
+def best(func: Callable[[], object], runs: int = 3) -> float:
+    """Best wall time of ``runs`` calls, s."""
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        func()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def main() -> None:
+    """Simulate the design, then time and check the identification."""
+    from impplan_cli.api.identify import identify
+    from impplan_cli.api.signals import load_tracking
+    from impplan_cli.api.simulate import simulate
+    from impplan_cli.core.identification import _Problem as Problem
+    from impplan_cli.core.identification import fit_linear, fit_output_error
+
+    scale = float(os.environ.get("IMPPLAN_BENCH_SCALE", "1.0"))
+    reps = max(1, round(3 * scale))
+    overrides = {
+        "identify": {"repetitions": reps, "free_s": FREE_S, "ramp_s": 0.25, "hold_s": 0.25}
+    }
+    with tempfile.TemporaryDirectory(prefix="impplan-bench-") as tmp:
+        log = Path(tmp) / "identify.mcap"
+        sim = simulate("identify", log, overrides=overrides)
+        size = log.stat().st_size / 1e6
+        print(
+            f"   design: 3 axes x 3 k x 4 x0 x {reps} reps = {len(sim.truth['trials'])} trials, "
+            f"{FREE_S:g} s free response each at 400 Hz; log {sim.samples} samples, "
+            f"{sum(sim.messages.values())} messages, {size:.1f} MB MCAP"
+        )
+        result = identify([log])
+        t_all = best(lambda: identify([log]))
+        t_read = best(lambda: load_tracking(log))
+        print(
+            f"   identify() end to end: {t_all:.3f} s (target < 2 s) = reading {t_read:.3f} s "
+            f"+ trials, both estimators and cross-validation {t_all - t_read:.3f} s"
+        )
+        cmd = [sys.executable, "-m", "impplan_cli", "identify", str(log), "--json"]
+        t_cli = best(lambda: subprocess.run(cmd, check=True, capture_output=True), runs=2)
+        print(f"   impplan identify LOG --json (a process): {t_cli:.3f} s")
+
+        truth_m = dict(zip(sim.truth["axes"], sim.truth["m"], strict=True))
+        truth_d = dict(zip(sim.truth["axes"], sim.truth["d_intrinsic"], strict=True))
+        ratios = []
+        for axis, res in result.axes.items():
+            trials = list(res.fit.trials)
+            lin = fit_linear(trials)
+            t_lin = best(lambda trials=trials: fit_linear(trials), runs=5)
+            t_oe = best(lambda trials=trials, lin=lin: fit_output_error(trials, start=lin), runs=5)
+            t_prob = best(lambda trials=trials: Problem(trials), runs=5)
+            ratios.append(t_oe / t_lin)
+            n = sum(len(tr.t) for tr in trials)
+            print(
+                f"   {axis}: {len(trials)} trials, {n} samples; linear {t_lin * 1e3:.2f} ms, "
+                f"output error {t_oe * 1e3:.2f} ms ({res.best.nfev} evaluations): "
+                f"ratio {t_oe / t_lin:.1f}x (target >= 20x); laying out the trials "
+                f"{t_prob * 1e3:.2f} ms (in both)"
+            )
+            for est in (res.fit.linear, res.best):
+                m_err = 100 * (est.m / truth_m[axis] - 1)
+                d_err = 100 * (est.d_intrinsic / truth_d[axis] - 1)
+                m_in = est.m_ci95[0] <= truth_m[axis] <= est.m_ci95[1]
+                d_in = est.d_intrinsic_ci95[0] <= truth_d[axis] <= est.d_intrinsic_ci95[1]
+                print(
+                    f"      {est.method:12s} m = {est.m:.4f} kg ({m_err:+.3f} %, truth in CI: "
+                    f"{m_in}), d_intrinsic = {est.d_intrinsic:.4f} N s/m ({d_err:+.3f} %, "
+                    f"truth {truth_d[axis]:g}, in CI: {d_in}), fit {est.fit_percent:.2f} %, "
+                    f"CV fit {est.cv.fit_percent if est.cv else float('nan'):.2f} %"
+                )
+        print(
+            f"   linear vs output error: {min(ratios):.1f}x .. {max(ratios):.1f}x faster "
+            f"(target >= 20x: {'met' if min(ratios) >= 20 else 'NOT met'}); end to end "
+            f"{'met' if t_all < 2.0 else 'NOT met'}"
+        )
+
+
+if __name__ == "__main__":
+    main()
