@@ -21,9 +21,9 @@ def _size(path: Path) -> int:
     return path.stat().st_size
 
 
-def rosbags_alone(path: Path, sample_log: Path, samples: int) -> tuple[float, int]:
+def rosbags_alone(path: Path, sample_log: Path, samples: int) -> tuple[float, float, int]:
     """Write ``samples`` times one message per topic of ``sample_log`` (same payloads) with
-    rosbags' ROS 2 writer; returns the seconds and the number of messages."""
+    rosbags' ROS 2 writer; returns wall and CPU seconds and the number of messages."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -36,7 +36,7 @@ def rosbags_alone(path: Path, sample_log: Path, samples: int) -> tuple[float, in
             if msg.topic not in payloads:
                 payloads[msg.topic] = (log.topics[msg.topic].msgtype, msg.data)
     per_sample = [(t, d) for t, (_, d) in payloads.items() if t != "/impplan_truth"]
-    start = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         conns = {t: writer.add_connection(t, m, typestore=store) for t, (m, _) in payloads.items()}
         writer.write(conns["/impplan_truth"], 0, payloads["/impplan_truth"][1])
@@ -46,44 +46,41 @@ def rosbags_alone(path: Path, sample_log: Path, samples: int) -> tuple[float, in
             for conn, data in order:
                 writer.write(conn, t_ns, data)
             t_ns += 2_500_000
-    return time.perf_counter() - start, samples * len(order) + 1
+    return time.perf_counter() - wall, time.process_time() - cpu, samples * len(order) + 1
 
 
 def main() -> None:
-    """Print the simulate and baseline timings and their ratio."""
+    """Print the simulate and baseline timings (wall and CPU) and their ratios."""
     from impplan_cli.api.simulate import simulate
 
     scale = float(os.environ.get("IMPPLAN_BENCH_SCALE", "1.0"))
     duration = 3600.0 * scale
     scratch = Path(tempfile.mkdtemp(prefix="impplan-bench-"))
     try:
-        runs = {}
-        for label, name, fmt in (
-            ("mcap", "walk.mcap", "mcap"),
-            ("ros2-mcap", "walk-ros2", "ros2-mcap"),
-        ):
+        probe = scratch / "probe.mcap"
+        simulate("walk-rough", probe, duration_s=1.0)
+        samples = round(duration * 400) + 1
+        wall, cpu, count = rosbags_alone(scratch / "baseline", probe, samples)
+        shutil.rmtree(scratch / "baseline")
+        print(
+            f"   rosbags' writer alone (ros2, mcap storage), {count} messages: "
+            f"{wall:.1f} s wall, {cpu:.1f} s CPU"
+        )
+        for label, name in (("mcap", "walk.mcap"), ("ros2-mcap", "walk-ros2")):
             path = scratch / name
-            start = time.perf_counter()
-            result = simulate("walk-rough", path, fmt=fmt, duration_s=duration)
-            seconds = time.perf_counter() - start
-            messages = sum(result.messages.values())
-            runs[label] = seconds
+            w0, c0 = time.perf_counter(), time.process_time()
+            result = simulate("walk-rough", path, fmt=label, duration_s=duration)
+            w1, c1 = time.perf_counter() - w0, time.process_time() - c0
             print(
                 f"   simulate walk-rough --duration {duration:g} --format {label}: "
-                f"{seconds:.1f} s, {result.samples} samples, {messages} messages, "
-                f"{_size(path) / 1e6:.0f} MB"
+                f"{w1:.1f} s wall, {c1:.1f} s CPU, {result.samples} samples, "
+                f"{sum(result.messages.values())} messages, {_size(path) / 1e6:.0f} MB"
             )
-            if label == "mcap":
-                samples = result.samples
-                probe = scratch / "probe.mcap"
-                simulate("walk-rough", probe, duration_s=1.0)
-            shutil.rmtree(path, ignore_errors=True) if path.is_dir() else path.unlink()
-        base, count = rosbags_alone(scratch / "baseline", probe, samples)
-        print(f"   rosbags' writer alone (ros2, mcap storage), {count} messages: {base:.1f} s")
-        for label, seconds in runs.items():
             print(
-                f"   ratio simulate ({label}) / rosbags writer: {seconds / base:.2f} (target <= 3)"
+                f"   ratio simulate ({label}) / rosbags writer: {w1 / wall:.2f} wall, "
+                f"{c1 / cpu:.2f} CPU (target <= 3)"
             )
+            shutil.rmtree(path) if path.is_dir() else path.unlink()
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 

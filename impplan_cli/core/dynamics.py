@@ -38,15 +38,33 @@ _SERIES_TERMS = 24
 _Q_TERMS = 12
 """Terms of the series in ``q`` for ``cosh(sqrt(q))`` and ``sinh(sqrt(q))/sqrt(q)``, |q| <= 1."""
 
+_PIECE = 1 << 15
+"""Parameters discretised at a time (working arrays that fit in the cache)."""
+
 DEFAULT_BLOCK = 8192
 """Samples per block of :func:`scan_affine`."""
+
+
+def _terms(bound: float, most: int, power: int = 1) -> int:
+    """Terms of a series with terms ``(j + 1) bound^(power j) / (power j + 1)!`` for a
+    truncation error below 1e-17 relative to the leading 1 (at most ``most``)."""
+    term = 1.0
+    for j in range(1, most):
+        for i in range(power * (j - 1) + 2, power * j + 2):
+            term /= i
+        term *= bound**power
+        if (j + 1) * term < 1e-17:
+            return j + 1
+    return most
 
 
 def _q_series(q: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``cosh(sqrt(q))`` and ``sinh(sqrt(q))/sqrt(q)`` for |q| <= 1, any sign (entire in q)."""
     cosh_ = np.zeros_like(q)
     sinhc = np.zeros_like(q)
-    for n in range(_Q_TERMS - 1, -1, -1):  # Horner: sum q^n/(2n)!, sum q^n/(2n+1)!
+    bound = float(np.sqrt(np.max(np.abs(q), initial=0.0)))
+    for n in range(_terms(bound, _Q_TERMS, power=2) - 1, -1, -1):
+        # Horner: sum q^n/(2n)!, sum q^n/(2n+1)!
         cosh_ = 1.0 + q * cosh_ / ((2 * n + 1) * (2 * n + 2))
         sinhc = 1.0 + q * sinhc / ((2 * n + 2) * (2 * n + 3))
     return cosh_, sinhc
@@ -65,33 +83,15 @@ def _exp_divided_differences(
 
     each evaluated by the formula that is free of cancellation in its region.
     """
+    rho = np.abs(p) + np.sqrt(np.abs(q))  # bounds |z1| and |z2|
+    small = rho <= 1.0
+    if np.all(small):  # the usual case at log rates: no masking needed
+        return _small_series(p, q, r, rho)
     F = np.empty_like(p)
     E = np.empty_like(p)
     G = np.empty_like(p)
-    rho = np.abs(p) + np.sqrt(np.abs(q))  # bounds |z1| and |z2|
-    small = rho <= 1.0
-
-    # All |z| <= 1: power series in the eigenvalues, through the recurrences of the complete
-    # homogeneous (h_j) symmetric polynomials of z1, z2: h_j = s h_{j-1} - r h_{j-2}.
     if np.any(small):
-        s = -2.0 * p[small]
-        rr = r[small]
-        h_prev = np.zeros_like(s)
-        h = np.ones_like(s)
-        e_sum = np.zeros_like(s)
-        g_sum = np.zeros_like(s)
-        fact1 = 1.0  # (j+1)!
-        fact2 = 2.0  # (j+2)!
-        for j in range(_SERIES_TERMS):
-            e_sum += h / fact1
-            g_sum += h / fact2
-            h, h_prev = s * h - rr * h_prev, h
-            fact1 *= j + 2
-            fact2 *= j + 3
-        E[small] = e_sum
-        G[small] = g_sum
-        cosh_, _ = _q_series(q[small])
-        F[small] = np.exp(-p[small]) * cosh_
+        F[small], E[small], G[small] = _small_series(p[small], q[small], r[small], rho[small])
 
     big = ~small
     if np.any(big):
@@ -133,6 +133,31 @@ def _exp_divided_differences(
     return F, E, G
 
 
+def _small_series(
+    p: FloatArray, q: FloatArray, r: FloatArray, rho: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``F, E, G`` of :func:`_exp_divided_differences` where all |z| <= 1.
+
+    Power series in the eigenvalues, through the recurrence of the complete homogeneous
+    symmetric polynomials of ``z1, z2``: ``h_j = s h_{j-1} - r h_{j-2}`` with ``s = -2p``.
+    """
+    s = -2.0 * p
+    h_prev = np.zeros_like(s)
+    h = np.ones_like(s)
+    e_sum = np.zeros_like(s)
+    g_sum = np.zeros_like(s)
+    fact1 = 1.0  # (j+1)!
+    fact2 = 2.0  # (j+2)!
+    for j in range(_terms(float(np.max(rho, initial=0.0)), _SERIES_TERMS)):
+        e_sum += h / fact1
+        g_sum += h / fact2
+        h, h_prev = s * h - r * h_prev, h
+        fact1 *= j + 2
+        fact2 *= j + 3
+    cosh_, _ = _q_series(q)
+    return np.exp(-p) * cosh_, e_sum, g_sum
+
+
 def _phi1(z: FloatArray) -> FloatArray:
     """``(exp(z) - 1) / z``, equal to 1 at ``z = 0``."""
     out = np.ones_like(z)
@@ -172,19 +197,22 @@ def discretize(m: ArrayLike, c: ArrayLike, k: ArrayLike, ts: ArrayLike) -> tuple
             first = value[bad].flat[0]
             raise ValueError(f"{name} out of range ({first}); need m > 0, c >= 0, k >= 0, ts > 0")
     shape = m_.shape
-    m1, c1, k1, h = (np.ravel(v) for v in (m_, c_, k_, ts_))
-    p = 0.5 * c1 / m1 * h
-    r = k1 / m1 * h * h
-    q = p * p - r
-    F, E, G = _exp_divided_differences(p, q, r)
-    phi = np.empty((m1.size, 2, 2))
-    phi[:, 0, 0] = F + p * E
-    phi[:, 0, 1] = h * E
-    phi[:, 1, 0] = -(r / h) * E
-    phi[:, 1, 1] = F - p * E
-    gamma = np.empty((m1.size, 2))
-    gamma[:, 0] = h * h * G / m1
-    gamma[:, 1] = h * E / m1
+    m_all, c_all, k_all, h_all = (np.ravel(v) for v in (m_, c_, k_, ts_))
+    phi = np.empty((m_all.size, 2, 2))
+    gamma = np.empty((m_all.size, 2))
+    for lo in range(0, m_all.size, _PIECE):  # pieces that stay in cache
+        hi = min(lo + _PIECE, m_all.size)
+        m1, c1, k1, h = m_all[lo:hi], c_all[lo:hi], k_all[lo:hi], h_all[lo:hi]
+        p = 0.5 * c1 / m1 * h
+        r = k1 / m1 * h * h
+        q = p * p - r
+        F, E, G = _exp_divided_differences(p, q, r)
+        phi[lo:hi, 0, 0] = F + p * E
+        phi[lo:hi, 0, 1] = h * E
+        phi[lo:hi, 1, 0] = -(r / h) * E
+        phi[lo:hi, 1, 1] = F - p * E
+        gamma[lo:hi, 0] = h * h * G / m1
+        gamma[lo:hi, 1] = h * E / m1
     return phi.reshape((*shape, 2, 2)), gamma.reshape((*shape, 2))
 
 
