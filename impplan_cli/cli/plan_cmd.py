@@ -46,7 +46,7 @@ SIX = "V_X,...,V_YAW"
 @click.option(
     "--bounds",
     type=click.Path(),
-    help="b(t): a bounds YAML table, or a log with bounds events (default: the inertia log's).",
+    help="b(t): a bounds YAML table, or a log with bounds events.",
 )
 @click.option("--b", "b_values", metavar=SIX, help="Or constant bounds (m, rad).")
 @click.option(
