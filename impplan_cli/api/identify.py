@@ -257,6 +257,7 @@ def identify(
                 path,
                 profile=profile,
                 overrides=overrides,
+                extras=("gains", "events"),
                 distro=distro,
                 msg_dirs=msg_dirs,
                 progress=progress,

@@ -368,6 +368,7 @@ def fit_linear(
     *,
     mass: float | None = None,
     window_periods: float | None = WINDOW_PERIODS,
+    window_mass: float | None = None,
     _problem: _Problem | None = None,
 ) -> Estimate:
     """The integrated-ODE linear least-squares estimate (no initial guess).
@@ -388,11 +389,18 @@ def fit_linear(
         trials: Free responses with known k.
         mass: Fix the mass and fit ``d_intrinsic`` only, kg (kg m²).
         window_periods: Integration window in natural periods, or None.
+        window_mass: The mass that sets the natural periods, kg; default ``mass``, else a
+            first pass over whole trials.
     """
     p = _problem or _Problem(trials)
     q, firsts = p, np.arange(p.seg.n)
     if window_periods is not None:
-        m_window = float(mass) if mass is not None else _linear_solve(p, mass=None)[0][1]
+        if window_mass is not None:
+            m_window = float(window_mass)
+        elif mass is not None:
+            m_window = float(mass)
+        else:
+            m_window = _linear_solve(p, mass=None)[0][1]
         if np.isfinite(m_window) and m_window > 0:
             k_trial = p.k[p.seg.starts]
             q, firsts = p.windowed(window_periods * 2.0 * np.pi * np.sqrt(m_window / k_trial))
@@ -636,7 +644,7 @@ def _cross_validate(
         train = [tr for tr in trials if not same_k(tr.k, k)]
         test = [tr for tr in trials if same_k(tr.k, k)]
         problem = _Problem(train)
-        f_lin = fit_linear(train, mass=mass, _problem=problem)
+        f_lin = fit_linear(train, mass=mass, window_mass=lin.m, _problem=problem)
         # The estimate from every trial is a good start for the fold's refinement.
         f_oe = fit_output_error(train, start=oe, mass=mass, _problem=problem)
         y = np.concatenate([np.asarray(tr.x, dtype=float) for tr in test])
