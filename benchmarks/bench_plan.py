@@ -56,13 +56,19 @@ def inputs(seconds: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def best(func: Callable[[], object], runs: int = 5) -> float:
-    """Best wall time of ``runs`` calls, s (the machine may be shared)."""
-    times = []
+    """Best wall time of ``runs`` calls, s."""
+    return best_wall_cpu(func, runs)[0]
+
+
+def best_wall_cpu(func: Callable[[], object], runs: int = 5) -> tuple[float, float]:
+    """Best wall and best CPU time of ``runs`` calls, s (CPU time: the machine may be shared)."""
+    walls, cpus = [], []
     for _ in range(runs):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         func()
-        times.append(time.perf_counter() - start)
-    return min(times)
+        walls.append(time.perf_counter() - start)
+        cpus.append(time.process_time() - cpu)
+    return min(walls), min(cpus)
 
 
 def main() -> None:
@@ -80,10 +86,15 @@ def main() -> None:
     sched = plan_schedule(m, b, x0_max=X0, xdot0_max=XDOT0, ts=TS)
     assert sched.limit is not None
     limited = int(np.count_nonzero(sched.limit == LIMIT_CODES["rate"]))
-    t_plan = best(offline)
-    t_const = best(lambda: plan_schedule(m, b, x0_max=X0, xdot0_max=XDOT0, ts=TS, mdot=0.5))
-    print(f"   plan_schedule, mdot estimated:      {t_plan:.3f} s (target < 0.5 s)")
-    print(f"   plan_schedule, constant mdot:       {t_const:.3f} s")
+    t_plan, c_plan = best_wall_cpu(offline)
+    t_const, c_const = best_wall_cpu(
+        lambda: plan_schedule(m, b, x0_max=X0, xdot0_max=XDOT0, ts=TS, mdot=0.5)
+    )
+    print(
+        f"   plan_schedule, mdot estimated:      {t_plan:.3f} s wall, {c_plan:.3f} s CPU "
+        "(target < 0.5 s)"
+    )
+    print(f"   plan_schedule, constant mdot:       {t_const:.3f} s wall, {c_const:.3f} s CPU")
 
     mdot = estimate_mdot(m, TS)
     d_star = row_kappa(b, X0, XDOT0, "exact", 1.0) * m

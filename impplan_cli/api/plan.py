@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from impplan_cli.core.peaks import CONSTRAINTS, Constraint
-from impplan_cli.core.planning import Limits, check_positive, plan_schedule, row_kappa
+from impplan_cli.core.planning import Limits, check_positive, d_star_range, plan_schedule
 from impplan_cli.core.ratelimit import DEFAULT_MARGIN
 from impplan_cli.core.schedule import LIMIT_CODES, LIMIT_NAMES, BoundsTable, Schedule
 from impplan_cli.errors import ConfigError, SignalError
@@ -47,12 +47,13 @@ class PlanResult:
 
     Attributes:
         schedule: The gains at every sample (with limits, feasibility and peaks).
-        d_star: Per constraint (``exact``, ``linear``), (N, 6) damping before the limits.
+        d_star: Per constraint (``exact``, ``linear``), per axis ``(min, max)`` of the
+            damping before the limits, N s/m / N m s/rad.
         outputs: Files written for this result (filled in by the caller).
     """
 
     schedule: Schedule
-    d_star: dict[str, FloatArray]
+    d_star: dict[str, tuple[FloatArray, FloatArray]]
     outputs: dict[str, str] = field(default_factory=dict)
 
     def axis_summary(self) -> dict[str, dict[str, Any]]:
@@ -69,8 +70,7 @@ class PlanResult:
                 "d": [float(s.d[:, j].min()), float(s.d[:, j].max())],
                 "k": [float(s.k[:, j].min()), float(s.k[:, j].max())],
                 "d_star": {
-                    name: [float(v[:, j].min()), float(v[:, j].max())]
-                    for name, v in self.d_star.items()
+                    name: [float(lo[j]), float(hi[j])] for name, (lo, hi) in self.d_star.items()
                 },
                 "at_limit": float(1.0 - codes[LIMIT_CODES["none"]] / n),
                 "limits": {
@@ -214,13 +214,10 @@ def plan(
         mdot_window_s=mdot_window_s,
         inputs=inputs,
     )
-    other: Constraint = "linear" if constraint == "exact" else "exact"
-    assert schedule.d_star is not None
-    d_star = {
-        constraint: schedule.d_star,
-        other: row_kappa(schedule.b, x0, xd, other, zeta) * schedule.m,
+    d_star: dict[str, tuple[FloatArray, FloatArray]] = {
+        c: d_star_range(schedule.b, schedule.m, x0, xd, c, zeta) for c in CONSTRAINTS
     }
-    return PlanResult(schedule, {k: d_star[k] for k in CONSTRAINTS})
+    return PlanResult(schedule, d_star)
 
 
 def _six(value: ArrayLike, name: str) -> FloatArray:

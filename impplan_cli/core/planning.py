@@ -53,6 +53,7 @@ __all__ = [
     "Planner",
     "check_positive",
     "clip_to_limits",
+    "d_star_range",
     "estimate_mdot",
     "plan_schedule",
     "row_kappa",
@@ -167,6 +168,32 @@ def _kappa_on_rows(
     return np.repeat(kappa, np.diff(np.append(starts, n)))
 
 
+def d_star_range(
+    b: FloatArray,
+    m: FloatArray,
+    x0: FloatArray,
+    xd: FloatArray,
+    constraint: Constraint,
+    zeta: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Per axis ``(min, max)`` over the samples of ``d* = kappa(b) m``, without an (N, 6) array.
+
+    ``kappa`` is constant on each run of equal bounds and >= 0, so the extremes are those of
+    ``kappa`` times each run's inertia extremes.
+    """
+    b = np.broadcast_to(np.asarray(b, np.float64), np.shape(m))
+    lo, hi = np.empty(len(AXES)), np.empty(len(AXES))
+    starts = _change_rows(b) if b.shape[0] > 1 else np.zeros(1, dtype=np.intp)
+    for j in range(len(AXES)):
+        kappa = damping_kappa(b[starts, j], x0[j], xd[j], constraint=constraint, zeta=zeta)
+        col = np.ascontiguousarray(m[:, j])
+        with np.errstate(invalid="ignore"):
+            seg_lo = kappa * np.minimum.reduceat(col, starts)
+            seg_hi = kappa * np.maximum.reduceat(col, starts)
+        lo[j], hi[j] = float(np.nanmin(seg_lo)), float(np.nanmax(seg_hi))
+    return lo, hi
+
+
 def row_kappa(
     b: FloatArray, x0: FloatArray, xd: FloatArray, constraint: Constraint, zeta: float
 ) -> FloatArray:
@@ -208,6 +235,7 @@ def plan_schedule(
     margin: float = DEFAULT_MARGIN,
     mdot_window_s: float = 0.1,
     inputs: dict[str, Any] | None = None,
+    keep_d_star: bool = False,
 ) -> Schedule:
     """Plan damping and stiffness for every sample (offline, vectorised).
 
@@ -227,6 +255,8 @@ def plan_schedule(
         margin: Relative strict margin of the rate limit.
         mdot_window_s: Smoothing window of the mdot estimate, s.
         inputs: JSON-ready description of the inputs, stored in the schedule.
+        keep_d_star: Also return the constraint's damping before the limits (N, 6)
+            (:func:`d_star_range` gives its range without the array).
 
     Returns:
         The schedule, with per-sample limit codes, feasibility and guaranteed peak.
@@ -288,7 +318,9 @@ def plan_schedule(
 
     starts = np.zeros(1, dtype=np.intp) if constant_b else _change_rows(b_arr)
     shape = (len(AXES), n)
-    d_star, d_total, k, peak = (np.empty(shape) for _ in range(4))
+    d_total, k, peak = (np.empty(shape) for _ in range(3))
+    d_star = np.empty(shape) if keep_d_star else None
+    scratch = np.empty(min(n, _BLOCK))
     code = np.empty(shape, dtype=np.int8)
     feasible = np.empty(shape, dtype=bool)
     d_cmd = np.empty(shape) if d_intrinsic is not None else d_total
@@ -299,9 +331,10 @@ def plan_schedule(
         lim = limits.axis(j, zeta=zeta, d_intrinsic=float(d_int[j]))
         m_range = (float(m_lo[j]), float(m_hi[j]))
         for rows in _blocks(n):
-            np.multiply(kappa[rows], mj[rows], out=d_star[j, rows])
+            target = scratch[: rows.stop - rows.start] if d_star is None else d_star[j, rows]
+            np.multiply(kappa[rows], mj[rows], out=target)
             clip_axis(
-                d_star[j, rows],
+                target,
                 mj[rows],
                 lim,
                 m_range=m_range,
@@ -347,7 +380,7 @@ def plan_schedule(
         limit=code.T,
         feasible=feasible.T,
         peak=peak.T,
-        d_star=d_star.T,
+        d_star=None if d_star is None else d_star.T,
         constraint=constraint,
         zeta=float(zeta),
         d_intrinsic=d_int if d_intrinsic is not None else None,

@@ -22,8 +22,10 @@ M = np.array([30.0, 30.0, 30.0, 1.2, 2.5, 2.8])
 
 
 def test_paper_numbers_with_the_paper_limits() -> None:
-    linear = plan_schedule(M, B, x0_max=X0, xdot0_max=XDOT0, ts=0.0025, constraint="linear")
-    exact = plan_schedule(M, B, x0_max=X0, xdot0_max=XDOT0, ts=0.0025)
+    linear = plan_schedule(
+        M, B, x0_max=X0, xdot0_max=XDOT0, ts=0.0025, constraint="linear", keep_d_star=True
+    )
+    exact = plan_schedule(M, B, x0_max=X0, xdot0_max=XDOT0, ts=0.0025, keep_d_star=True)
     assert linear.d_star[0, 0] == pytest.approx(209.69, abs=0.005)  # type: ignore[index]
     assert exact.d_star[0, 0] == pytest.approx(167.23, abs=0.005)  # type: ignore[index]
     for sched in (linear, exact):
@@ -309,3 +311,15 @@ def test_clip_matches_the_rule_sample_by_sample(
     np.testing.assert_array_equal(d, ref_d)
     assert [LIMIT_NAMES[c] for c in code] == ref_names
     np.testing.assert_array_equal(feasible, ref_ok)
+
+
+def test_d_star_range_without_the_array() -> None:
+    from impplan_cli.core.planning import d_star_range
+
+    m, b = varying_inputs(9, 3000, 0.0025)
+    sched = plan_schedule(m, b, x0_max=X0, xdot0_max=XDOT0, ts=0.0025, keep_d_star=True)
+    assert sched.d_star is not None
+    lo, hi = d_star_range(b, m, X0, XDOT0, "exact", 1.0)
+    np.testing.assert_allclose(lo, sched.d_star.min(axis=0), rtol=1e-15)
+    np.testing.assert_allclose(hi, sched.d_star.max(axis=0), rtol=1e-15)
+    assert plan_schedule(m, b, x0_max=X0, xdot0_max=XDOT0, ts=0.0025).d_star is None
