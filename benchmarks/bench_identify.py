@@ -28,19 +28,20 @@ from pathlib import Path
 FREE_S = 2.0
 
 
-def best(func: Callable[[], object], runs: int = 3) -> float:
-    """Best wall time of ``runs`` calls, s."""
-    times = []
+def best(func: Callable[[], object], runs: int = 3) -> tuple[float, float]:
+    """Best wall time and best CPU time of ``runs`` calls, s."""
+    wall, cpu = [], []
     for _ in range(runs):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         func()
-        times.append(time.perf_counter() - start)
-    return min(times)
+        wall.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    return min(wall), min(cpu)
 
 
 def main() -> None:
     """Simulate the design, then time and check the identification."""
-    from impplan_cli.api.identify import identify
+    from impplan_cli.api.identify import _detect, _fit_all, identify
     from impplan_cli.api.signals import load_tracking
     from impplan_cli.api.simulate import simulate
     from impplan_cli.core.identification import _Problem as Problem
@@ -61,15 +62,21 @@ def main() -> None:
             f"{sum(sim.messages.values())} messages, {size:.1f} MB MCAP"
         )
         result = identify([log])
-        t_all = best(lambda: identify([log]))
-        t_read = best(lambda: load_tracking(log))
+        t_all, c_all = best(lambda: identify([log]))
+        t_read, c_read = best(lambda: load_tracking(log, extras=("gains", "events")))
+        data = load_tracking(log, extras=("gains", "events"))
+        axes = ("x", "y", "z")
+        t_rest, c_rest = best(
+            lambda: _fit_all([_detect(data, 0, axes, None, None)], axes, {}, [data])
+        )
         print(
-            f"   identify() end to end: {t_all:.3f} s (target < 2 s) = reading {t_read:.3f} s "
-            f"+ trials, both estimators and cross-validation {t_all - t_read:.3f} s"
+            f"   identify() end to end: {t_all:.3f} s wall, {c_all:.3f} s CPU (target < 2 s); "
+            f"reading the log {t_read:.3f} s ({c_read:.3f} s CPU), finding the trials, both "
+            f"estimators and the cross-validation {t_rest:.3f} s ({c_rest:.3f} s CPU)"
         )
         cmd = [sys.executable, "-m", "impplan_cli", "identify", str(log), "--json"]
-        t_cli = best(lambda: subprocess.run(cmd, check=True, capture_output=True), runs=2)
-        print(f"   impplan identify LOG --json (a process): {t_cli:.3f} s")
+        t_cli, _ = best(lambda: subprocess.run(cmd, check=True, capture_output=True), runs=2)
+        print(f"   impplan identify LOG --json (a process): {t_cli:.3f} s wall")
 
         truth_m = dict(zip(sim.truth["axes"], sim.truth["m"], strict=True))
         truth_d = dict(zip(sim.truth["axes"], sim.truth["d_intrinsic"], strict=True))
@@ -77,16 +84,18 @@ def main() -> None:
         for axis, res in result.axes.items():
             trials = list(res.fit.trials)
             lin = fit_linear(trials)
-            t_lin = best(lambda trials=trials: fit_linear(trials), runs=5)
-            t_oe = best(lambda trials=trials, lin=lin: fit_output_error(trials, start=lin), runs=5)
-            t_prob = best(lambda trials=trials: Problem(trials), runs=5)
-            ratios.append(t_oe / t_lin)
+            t_lin, c_lin = best(lambda trials=trials: fit_linear(trials), runs=5)
+            t_oe, c_oe = best(
+                lambda trials=trials, lin=lin: fit_output_error(trials, start=lin), runs=5
+            )
+            t_prob, _ = best(lambda trials=trials: Problem(trials), runs=5)
+            ratios.append(c_oe / c_lin)
             n = sum(len(tr.t) for tr in trials)
             print(
-                f"   {axis}: {len(trials)} trials, {n} samples; linear {t_lin * 1e3:.2f} ms, "
-                f"output error {t_oe * 1e3:.2f} ms ({res.best.nfev} evaluations): "
-                f"ratio {t_oe / t_lin:.1f}x (target >= 20x); laying out the trials "
-                f"{t_prob * 1e3:.2f} ms (in both)"
+                f"   {axis}: {len(trials)} trials, {n} samples; linear {t_lin * 1e3:.1f} ms "
+                f"({c_lin * 1e3:.1f} ms CPU), output error {t_oe * 1e3:.1f} ms "
+                f"({c_oe * 1e3:.1f} ms CPU, {res.best.nfev} evaluations): {c_oe / c_lin:.1f}x in "
+                f"CPU time (target >= 20x); laying out the trials {t_prob * 1e3:.2f} ms (in both)"
             )
             for est in (res.fit.linear, res.best):
                 m_err = 100 * (est.m / truth_m[axis] - 1)
@@ -99,11 +108,48 @@ def main() -> None:
                     f"truth {truth_d[axis]:g}, in CI: {d_in}), fit {est.fit_percent:.2f} %, "
                     f"CV fit {est.cv.fit_percent if est.cv else float('nan'):.2f} %"
                 )
+        x_trials = list(result.axes["x"].fit.trials)
+        t_plain, c_plain, m_plain, d_plain = _plain_output_error(x_trials)
+        print(
+            f"   for scale, x by the textbook output error (m, d and every trial's x0, xdot0 as "
+            f"unknowns, finite-difference Jacobian, scipy trf): {t_plain * 1e3:.0f} ms "
+            f"({c_plain * 1e3:.0f} ms CPU), m = {m_plain:.4f}, d_intrinsic = {d_plain:.4f}"
+        )
         print(
             f"   linear vs output error: {min(ratios):.1f}x .. {max(ratios):.1f}x faster "
             f"(target >= 20x: {'met' if min(ratios) >= 20 else 'NOT met'}); end to end "
-            f"{'met' if t_all < 2.0 else 'NOT met'}"
+            f"{'met' if t_all < 2.0 else 'NOT met'} (wall), "
+            f"{'met' if c_all < 2.0 else 'NOT met'} (CPU)"
         )
+
+
+def _plain_output_error(trials: list[object]) -> tuple[float, float, float, float]:
+    """The same fit without variable projection or analytic Jacobian, for comparison."""
+    import numpy as np
+    from scipy import optimize
+
+    from impplan_cli.core.free_response import basis
+    from impplan_cli.core.identification import fit_linear
+
+    lin = fit_linear(trials)  # type: ignore[arg-type]
+    ts = [np.asarray(tr.t) for tr in trials]  # type: ignore[attr-defined]
+    xs = [np.asarray(tr.x) for tr in trials]  # type: ignore[attr-defined]
+    ks = [float(tr.k) for tr in trials]  # type: ignore[attr-defined]
+    n = len(trials)
+
+    def residual(theta: np.ndarray) -> np.ndarray:
+        m, d = theta[0], theta[1]
+        out = []
+        for j in range(n):
+            h0, h1 = basis(m, d, ks[j], ts[j])
+            out.append(xs[j] - theta[2 + j] * h0 - theta[2 + n + j] * h1)
+        return np.concatenate(out)
+
+    theta0 = np.concatenate([[lin.m, lin.d_intrinsic], lin.x0, lin.xdot0])
+    start, start_cpu = time.perf_counter(), time.process_time()
+    sol = optimize.least_squares(residual, theta0, method="trf", x_scale="jac")
+    wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
+    return wall, cpu, float(sol.x[0]), float(sol.x[1])
 
 
 if __name__ == "__main__":
