@@ -187,7 +187,7 @@ def plan(
         }
 
     t, m, t0_ns, log_events = _inertia(
-        inertia_log, inertia, ts, duration, bounds, b, opts, progress, inputs
+        inertia_log, inertia, ts, duration, bounds, opts, progress, inputs
     )
     b_rows = _bounds(bounds, b, t, t0_ns, log_events, inertia_log, opts, progress, inputs)
     if mdot is not None:
@@ -327,7 +327,6 @@ def _inertia(
     ts: float,
     duration: float | None,
     bounds: str | Path | None,
-    b: ArrayLike | None,
     opts: LogOptions,
     progress: ProgressCallback | None,
     inputs: dict[str, Any],
@@ -351,7 +350,7 @@ def _inertia(
             return np.zeros(1), m[None, :], None, ()
         n = _samples(duration, ts)
         inputs["duration"] = duration
-        return _grid(n, ts), np.broadcast_to(m, (n, len(AXES))), None, ()
+        return _grid(n, ts), m[None, :], None, ()  # one row: constant over the grid
 
     data = _load(inertia_log, opts, progress)
     series = data.inertia

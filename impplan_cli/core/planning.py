@@ -244,7 +244,8 @@ def plan_schedule(
         b: (N, 6) or (6,) error bounds, m / rad.
         x0_max, xdot0_max: (6,) worst-case initial errors, m (rad) and m/s (rad/s).
         ts: Sampling time, s.
-        t: (N,) sample times, s; default ``ts * arange(N)``.
+        t: (N,) sample times, s; default ``ts * arange(N)``. With ``t``, constant ``m`` and
+            ``b`` (one row) are held over all of its samples.
         limits: Actuation limits; default the paper's.
         constraint: ``"exact"`` (Lambert W, less conservative) or ``"linear"`` (eq. 20).
         zeta: Damping ratio (1 = critically damped, the paper's choice).
@@ -276,6 +277,8 @@ def plan_schedule(
     m_rows = _broadcast_rows("m", m, None)
     b_rows = _broadcast_rows("b", b, None)
     n = max(m_rows.shape[0], b_rows.shape[0])
+    if t is not None:
+        n = max(n, int(np.shape(t)[0]) if np.ndim(t) else 1)
     for name, rows_ in (("m", m_rows), ("b", b_rows)):
         if rows_.shape[0] not in (1, n):
             raise ConfigError(f"{name} has {rows_.shape[0]} samples, the schedule {n}")

@@ -50,6 +50,9 @@ def test_paper_numbers_constant_gains(tmp_path: Path) -> None:
     assert doc["feasible"] is True
     lin = run([*PAPER, "--inertia", M, "--b", B, "--constraint", "linear"])
     assert lin["constraint"] == "linear"
+    held = run([*PAPER, "--inertia", M, "--b", B, "--duration", "1"])
+    assert held["samples"] == 401
+    assert held["constant"] is True
 
 
 def test_table_output_and_files(tmp_path: Path) -> None:
