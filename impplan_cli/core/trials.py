@@ -398,30 +398,31 @@ def locate_release(y: FloatArray, *, sigma: float, t: FloatArray | None = None) 
     return Release(int(r), level, t_r)
 
 
-def split_holds(
+def find_holds(
     t: FloatArray, y: FloatArray, *, sigma: float, min_hold_s: float
 ) -> list[tuple[int, int]]:
-    """Sub-spans of one long span, one per hold plateau: ``(hold start, end)`` indices.
+    """Hold plateaus in one span: ``(first, stop)`` sample indices.
 
-    A hold is at least ``min_hold_s`` of samples within a narrow band at a displacement
-    well above the noise. Each sub-span runs from its hold's start to just before the
-    displacement towards the next hold begins (or to the span's end).
+    A hold is at least ``min_hold_s`` of samples whose mean is well above the noise
+    (10 standard deviations and 1 % of the span's largest displacement) and whose
+    least-squares slope and curvature over the window are within the noise: a free
+    response is never that still away from equilibrium, not even at its peaks.
     """
     n = len(y)
     if n < 4:
-        return [(0, n)]
+        return []
     amp = float(np.max(np.abs(y)))
     dt = float(np.median(np.diff(t)))
     w = max(3, round(min_hold_s / dt)) if dt > 0 else 3
     if w >= n:
-        return [(0, n)]
+        return []
     # Per window of w samples: mean, slope and curvature (orthogonal polynomials in u).
     u = np.linspace(-1.0, 1.0, w)
     p2 = u * u - np.mean(u * u)
     m0 = np.correlate(y, np.full(w, 1.0 / w), "valid")
     m1 = np.correlate(y, u / (u @ u), "valid")
     m2 = np.correlate(y, p2 / (p2 @ p2), "valid")
-    level_min = 20.0 * sigma + 0.01 * amp
+    level_min = 10.0 * sigma + 0.01 * amp
     tol = 0.005 * np.abs(m0)
     ok = np.zeros(n, dtype=bool)
     ok[: n - w + 1] = (
@@ -440,8 +441,22 @@ def split_holds(
                 holds[-1] = (holds[-1][0], int(b))
                 continue
         holds.append((int(a), int(b)))
+    return holds
+
+
+def split_holds(
+    t: FloatArray, y: FloatArray, *, sigma: float, min_hold_s: float
+) -> list[tuple[int, int]]:
+    """Sub-spans of one long span, one per hold plateau (:func:`find_holds`).
+
+    Each sub-span runs from where the previous one ends to just before the displacement
+    towards the next hold begins (or to the span's end). Without two holds, the whole span.
+    """
+    n = len(y)
+    holds = find_holds(t, y, sigma=sigma, min_hold_s=min_hold_s)
     if len(holds) <= 1:
         return [(0, n)]
+    dt = float(np.median(np.diff(t)))
     smooth = np.convolve(y, np.ones(5) / 5, "same")
     guard = max(1, round(0.05 / dt)) if dt > 0 else 1
     cuts = [0]
@@ -497,12 +512,16 @@ def extract_trials(
         i0, i1 = np.searchsorted(t, [first, span.end_s], side="left")
         pieces: list[tuple[TrialSpan, int, int]] = [(span, int(i0), int(i1))]
         y_all = x[i0:i1, col]
+        holdless = False
         if span.origin == "gains" and i1 - i0 > 4 and np.all(np.isfinite(y_all)):
-            sub = split_holds(t[i0:i1], y_all, sigma=noise_sigma(y_all), min_hold_s=crit.min_hold_s)
+            # A gains span is a trial only where the base was held and released in it.
+            sigma = noise_sigma(y_all)
+            holdless = not find_holds(t[i0:i1], y_all, sigma=sigma, min_hold_s=crit.min_hold_s)
+            sub = split_holds(t[i0:i1], y_all, sigma=sigma, min_hold_s=crit.min_hold_s)
             if len(sub) > 1:
                 pieces = [(_sub_span(span, t, i0 + a, i0 + b), i0 + a, i0 + b) for a, b in sub]
         for piece, a, b in pieces:
-            outcome = _one_trial(t, x[:, col], xdot, col, ok, piece, a, b, crit)
+            outcome = _one_trial(t, x[:, col], xdot, col, ok, piece, a, b, crit, holdless)
             if isinstance(outcome, Trial):
                 trials.append(outcome)
             elif outcome is None:
@@ -522,6 +541,7 @@ def _one_trial(
     i0: int,
     i1: int,
     crit: TrialCriteria,
+    holdless: bool = False,
 ) -> Trial | Rejection | None:
     def reject(reason: str, detail: str) -> Rejection:
         return Rejection(span, reason, detail)
@@ -546,6 +566,11 @@ def _one_trial(
         if span.origin == "gains":
             return None
         return reject(NO_DECAY, f"no motion above the noise (peak {amp:.3g}, noise {sigma:.2g})")
+    if holdless:
+        return reject(
+            CLIPPED,
+            f"no hold in the span: |x| up to {amp:.3g} from motion under way when it began",
+        )
     rel = locate_release(y, sigma=sigma, t=ts)
     r = rel.sample
     free_t, free_y = ts[r:] - ts[r], y[r:]

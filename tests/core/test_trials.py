@@ -270,3 +270,21 @@ def test_velocity_is_carried_when_given() -> None:
     (trial,) = det.trials
     assert trial.xdot is not None
     assert trial.xdot.shape == trial.x.shape
+
+
+def test_a_gains_span_without_a_hold_is_not_a_trial() -> None:
+    # Motion left over from a trial before the gains changed: free, but never held.
+    t = np.arange(1200) / 400
+    y = response(30.0, 50.0, 800.0, t + 0.3, x0=0.02)
+    x = np.zeros((len(t), 6))
+    x[:, 0] = y + np.random.default_rng(1).normal(scale=2e-4, size=len(t))
+    span = TrialSpan("x", 800.0, 0.0, 3.0, "gains")
+    det = extract_trials(t, x, [span])
+    assert [r.reason for r in det.rejected] == [CLIPPED]
+    assert "no hold in the span" in det.rejected[0].detail
+    # Said to be a trial (by an event), it starts at its first extremum, where it is at
+    # rest: from there on it is a free response like any other.
+    det = extract_trials(t, x, [TrialSpan("x", 800.0, 0.0, 3.0, "events")])
+    (trial,) = det.trials
+    omega_d = np.sqrt(800.0 / 30.0 - (50.0 / 60.0) ** 2)
+    assert trial.release_s == pytest.approx(np.pi / omega_d - 0.3, abs=0.03)
