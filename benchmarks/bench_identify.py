@@ -44,7 +44,7 @@ def main() -> None:
     from impplan_cli.api.identify import _detect, _fit_all, identify
     from impplan_cli.api.signals import load_tracking
     from impplan_cli.api.simulate import simulate
-    from impplan_cli.core.identification import _Problem as Problem
+    from impplan_cli.core.estimators import TrialSet
     from impplan_cli.core.identification import fit_linear, fit_output_error
 
     scale = float(os.environ.get("IMPPLAN_BENCH_SCALE", "1.0"))
@@ -88,7 +88,7 @@ def main() -> None:
             t_oe, c_oe = best(
                 lambda trials=trials, lin=lin: fit_output_error(trials, start=lin), runs=5
             )
-            t_prob, _ = best(lambda trials=trials: Problem(trials), runs=5)
+            t_prob, _ = best(lambda trials=trials: TrialSet(trials), runs=5)
             ratios.append(c_oe / c_lin)
             n = sum(len(tr.t) for tr in trials)
             print(

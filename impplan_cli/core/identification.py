@@ -1,174 +1,55 @@
 """Least-squares identification of an axis's intrinsic mass and damping from free responses.
 
-Each trial is a free response of ``m x'' + d_intrinsic x' + k x = 0`` with ``k`` known
-(the controller's stiffness, damping gain 0). One ``m`` and one ``d_intrinsic`` are
-shared by all trials of the axis; each trial has its own initial position and velocity.
-Two estimators (docs/identify.md):
-
-1. :func:`fit_linear` needs no initial guess. Integrating the ODE twice from the trial
-   start gives ``m x(t) + d ∫x + k ∫∫x = m x(0) + (m x'(0) + d x(0)) t``, which is linear
-   in ``m``, ``d`` and two per-trial unknowns; positions are integrated, never
-   differentiated. Solved with :func:`numpy.linalg.lstsq` after projecting the per-trial
-   unknowns out.
-2. :func:`fit_output_error` simulates every trial's closed-form response and minimises
-   the position residual over ``m`` and ``d`` with :func:`scipy.optimize.least_squares`,
-   starting from (1). The initial conditions, linear in the response, are solved for
-   exactly at every step (variable projection).
-
-Confidence intervals are 95 %, t-distribution, from the residual variance; those of the
-linear estimator propagate white position noise through the integrals (a sandwich
-estimate), since its equation residual is integrated noise, not white.
+:func:`identify_axis` fits one ``m`` and one ``d_intrinsic`` to all trials of an axis
+(trials of different k, each a free response of ``m x'' + d_intrinsic x' + k x = 0``)
+with both estimators of :mod:`impplan_cli.core.estimators`, and cross-validates them by
+leaving out one stiffness value at a time (docs/identify.md).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from itertools import pairwise
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import optimize, stats
 
-from impplan_cli.core.free_response import (
-    Integrator,
-    Segments,
-    basis,
-    basis_derivatives,
-    damping_ratio,
-    natural_frequency,
+from impplan_cli.core.estimators import (
+    CrossValidation,
+    Estimate,
+    FreeResponse,
+    Implied,
+    TrialData,
+    TrialSet,
+    fit_linear,
+    fit_output_error,
+    fit_percent,
+    predict,
 )
 from impplan_cli.errors import InputError
+
+__all__ = [
+    "K_RTOL",
+    "AxisIdentification",
+    "CrossValidation",
+    "Estimate",
+    "FreeResponse",
+    "Implied",
+    "TrialData",
+    "check_identifiable",
+    "distinct_k",
+    "fit_linear",
+    "fit_output_error",
+    "fit_percent",
+    "identify_axis",
+    "predict",
+    "same_k",
+]
 
 FloatArray = NDArray[np.float64]
 
 K_RTOL = 1e-6
 """Stiffness values closer than this (relative) count as the same k."""
-
-WINDOW_PERIODS = 1.0
-"""The linear estimator restarts its integrals every this many natural periods."""
-
-MIN_WINDOW = 8
-"""Fewest samples in one integration window."""
-
-
-class FreeResponse(Protocol):
-    """One trial: ``t`` (n,) s from its start, ``x`` (n,) position error, ``k`` stiffness."""
-
-    @property
-    def t(self) -> FloatArray: ...
-
-    @property
-    def x(self) -> FloatArray: ...
-
-    @property
-    def k(self) -> float: ...
-
-
-@dataclass(frozen=True, eq=False)
-class TrialData:
-    """A free response as plain arrays (satisfies :class:`FreeResponse`).
-
-    Attributes:
-        t: (n,) s from the trial's start.
-        x: (n,) position error, m (rad on rotational axes).
-        k: Stiffness of the trial, N/m (N m/rad).
-    """
-
-    t: FloatArray
-    x: FloatArray
-    k: float
-
-
-@dataclass(frozen=True)
-class Implied:
-    """What an estimate implies for one stiffness value.
-
-    Attributes:
-        k: Stiffness, N/m (N m/rad).
-        zeta: Damping ratio ``d_intrinsic / (2 sqrt(k m))``, and its 95 % interval.
-        omega_n: Natural frequency ``sqrt(k / m)``, rad/s, and its 95 % interval.
-    """
-
-    k: float
-    zeta: float
-    zeta_ci95: tuple[float, float]
-    omega_n: float
-    omega_n_ci95: tuple[float, float]
-
-
-@dataclass(frozen=True)
-class CrossValidation:
-    """Leave-one-stiffness-out prediction.
-
-    Attributes:
-        fit_percent: NRMSE fit of all held-out predictions together, %.
-        by_k: ``(k, fit %, m, d_intrinsic)`` of each fold: the held-out stiffness, the fit
-            of its trials predicted by the estimate from the other stiffness values, and that
-            estimate.
-    """
-
-    fit_percent: float
-    by_k: tuple[tuple[float, float, float, float], ...]
-
-
-@dataclass(frozen=True, eq=False)
-class Estimate:
-    """One estimator's result for one axis.
-
-    Attributes:
-        method: ``linear`` or ``output_error``.
-        m: Mass, kg (kg m²); fixed when ``m_fixed``.
-        d_intrinsic: Intrinsic damping, N s/m (N m s/rad).
-        m_ci95, d_intrinsic_ci95: 95 % confidence intervals.
-        cov: Covariance of (m, d_intrinsic); zero row and column for a fixed mass.
-        m_fixed: The mass was given, not fitted.
-        x0, xdot0: (J,) each trial's initial position and velocity in this estimate.
-        fitted: Each trial's simulated response from those initial conditions.
-        trial_fit_percent: (J,) NRMSE fit per trial, %.
-        fit_percent: NRMSE fit of all trials together, %.
-        sigma: Standard deviation of the position residual, m (rad).
-        dof: Residual degrees of freedom.
-        nfev: Function evaluations (output error) or None.
-        cv: Leave-one-stiffness-out cross-validation, or None when not possible.
-    """
-
-    method: str
-    m: float
-    d_intrinsic: float
-    m_ci95: tuple[float, float]
-    d_intrinsic_ci95: tuple[float, float]
-    cov: tuple[tuple[float, float], tuple[float, float]]
-    m_fixed: bool
-    x0: FloatArray
-    xdot0: FloatArray
-    fitted: tuple[FloatArray, ...]
-    trial_fit_percent: FloatArray
-    fit_percent: float
-    sigma: float
-    dof: int
-    nfev: int | None = None
-    cv: CrossValidation | None = None
-
-    def residuals(self, trials: Sequence[FreeResponse]) -> tuple[FloatArray, ...]:
-        """Measured minus fitted, per trial."""
-        return tuple(
-            np.asarray(tr.x - f, dtype=float) for tr, f in zip(trials, self.fitted, strict=True)
-        )
-
-    def implied(self, k: float) -> Implied:
-        """Damping ratio and natural frequency at stiffness ``k``, with delta-method intervals."""
-        m, d = self.m, self.d_intrinsic
-        cov = np.asarray(self.cov)
-        tq = _t_quantile(self.dof)
-        zeta = damping_ratio(m, d, k)
-        wn = natural_frequency(m, k)
-        g_zeta = np.array([-zeta / (2.0 * m), 1.0 / (2.0 * np.sqrt(k * m))])
-        g_wn = np.array([-wn / (2.0 * m), 0.0])
-        hz = tq * float(np.sqrt(max(g_zeta @ cov @ g_zeta, 0.0)))
-        hw = tq * float(np.sqrt(max(g_wn @ cov @ g_wn, 0.0)))
-        return Implied(float(k), zeta, (zeta - hz, zeta + hz), wn, (wn - hw, wn + hw))
 
 
 @dataclass(frozen=True, eq=False)
@@ -186,15 +67,6 @@ class AxisIdentification:
     linear: Estimate
     output_error: Estimate
     k_values: tuple[float, ...]
-
-
-def fit_percent(y: FloatArray, y_hat: FloatArray) -> float:
-    """NRMSE fit ``100 (1 - ||y - ŷ|| / ||y - mean(y)||)``, %; 100 is a perfect fit."""
-    y, y_hat = np.asarray(y, dtype=float), np.asarray(y_hat, dtype=float)
-    spread = float(np.sqrt(_sumsq(y - y.mean())))
-    if spread == 0.0:
-        return float("nan")
-    return 100.0 * (1.0 - float(np.sqrt(_sumsq(y - y_hat))) / spread)
 
 
 def distinct_k(trials: Sequence[FreeResponse]) -> tuple[float, ...]:
@@ -246,388 +118,12 @@ def identify_axis(
         InputError: No trials, a single stiffness value without ``mass``, a bad mass.
     """
     check_identifiable(trials, mass=mass, axis=axis)
-    problem = _Problem(trials)
-    lin = fit_linear(trials, mass=mass, _problem=problem)
-    oe = fit_output_error(trials, start=lin, mass=mass, _problem=problem)
+    problem = TrialSet(trials)
+    lin = fit_linear(trials, mass=mass, trial_set=problem)
+    oe = fit_output_error(trials, start=lin, mass=mass, trial_set=problem)
     if cross_validate:
         lin, oe = _cross_validate(trials, lin, oe, mass=mass)
     return AxisIdentification(tuple(trials), lin, oe, distinct_k(trials))
-
-
-# -- the two estimators ------------------------------------------------------------------
-
-
-class _Problem:
-    """The trials of one axis laid end to end."""
-
-    def __init__(self, trials: Sequence[FreeResponse]) -> None:
-        if not trials:
-            raise InputError("no trials to fit")
-        ts = [np.asarray(tr.t, dtype=float) - float(tr.t[0]) for tr in trials]
-        xs = [np.asarray(tr.x, dtype=float) for tr in trials]
-        counts = [len(t) for t in ts]
-        self.seg = Segments.from_counts(counts)
-        self.t = np.concatenate(ts)
-        self.x = np.concatenate(xs)
-        self.k = np.repeat(np.array([float(tr.k) for tr in trials]), counts)
-        if not (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.t))):
-            raise InputError("a trial has NaN or infinite samples", hint="reject it first")
-        self._integrator: Integrator | None = None
-        self._affine: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None
-
-    @property
-    def n(self) -> int:
-        return len(self.t)
-
-    def windowed(self, lengths_s: FloatArray) -> tuple[_Problem, NDArray[np.intp]]:
-        """The same samples cut into windows of about ``lengths_s[j]`` s within trial j.
-
-        Returns the windowed problem and, per trial, the index of its first window. A
-        remainder shorter than half a window joins the window before it; windows keep at
-        least :data:`MIN_WINDOW` samples.
-        """
-        counts: list[int] = []
-        firsts: list[int] = []
-        for j, (start, n) in enumerate(zip(self.seg.starts, self.seg.counts, strict=True)):
-            t = self.t[start : start + n]
-            firsts.append(len(counts))
-            length = float(lengths_s[j])
-            if not (np.isfinite(length) and length > 0):
-                counts.append(int(n))
-                continue
-            edges = np.searchsorted(t, np.arange(length, t[-1], length), side="left")
-            cuts = [0, *[int(e) for e in edges], int(n)]
-            pieces = [b - a for a, b in pairwise(cuts) if b > a]
-            merged: list[int] = []
-            for c in pieces:
-                if merged and (c < MIN_WINDOW or c < 0.5 * pieces[0]):
-                    merged[-1] += c
-                else:
-                    merged.append(c)
-            if merged[0] < MIN_WINDOW and len(merged) > 1:
-                merged[1] += merged.pop(0)
-            counts.extend(merged)
-        q = object.__new__(_Problem)
-        q.seg = Segments.from_counts(counts)
-        q.t, q.x = self.t, self.x
-        q.k = self.k
-        q._integrator = None
-        q._affine = None
-        return q, np.array(firsts, dtype=np.intp)
-
-    @property
-    def integrator(self) -> Integrator:
-        if self._integrator is None:
-            self._integrator = Integrator(self.t, self.seg)
-        return self._integrator
-
-    def split(self, v: FloatArray) -> tuple[FloatArray, ...]:
-        return tuple(np.split(v, self.seg.starts[1:]))
-
-    def project_affine(self, v: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """``v`` (N,) minus its per-trial least-squares fit ``a + b t``; returns (v⊥, a, b)."""
-        seg, t = self.seg, self.t
-        if self._affine is None:
-            s0 = seg.counts.astype(float)
-            s1, s2 = seg.sums(t), seg.sums(t * t)
-            self._affine = (s0, s1, s2, s0 * s2 - s1 * s1)
-        s0, s1, s2, det = self._affine
-        sv, stv = seg.sums(v), seg.sums(t * v)
-        a = (s2 * sv - s1 * stv) / det
-        b = (s0 * stv - s1 * sv) / det
-        return v - a[seg.ids] - b[seg.ids] * t, a, b
-
-    def trial_fits(self, fitted: FloatArray) -> FloatArray:
-        """NRMSE fit of each trial, %."""
-        seg = self.seg
-        err = seg.sums((self.x - fitted) ** 2)
-        mean = seg.sums(self.x) / seg.counts
-        spread = seg.sums(self.x * self.x) - seg.counts * mean * mean
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.asarray(100.0 * (1.0 - np.sqrt(err / spread)))
-
-    def initial_conditions(self, m: float, d: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Least-squares x0, xdot0 per trial for the given m, d; and the fitted response."""
-        h0, h1 = basis(m, d, self.k, self.t)
-        c0, c1 = self.solve2(h0, h1, self.x)
-        return c0, c1, c0[self.seg.ids] * h0 + c1[self.seg.ids] * h1
-
-    def solve2(
-        self, h0: FloatArray, h1: FloatArray, y: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
-        seg = self.seg
-        g00, g01, g11 = seg.sums(h0 * h0), seg.sums(h0 * h1), seg.sums(h1 * h1)
-        b0, b1 = seg.sums(h0 * y), seg.sums(h1 * y)
-        det = g00 * g11 - g01 * g01
-        det = np.where(det == 0.0, np.finfo(float).tiny, det)
-        return (g11 * b0 - g01 * b1) / det, (g00 * b1 - g01 * b0) / det
-
-
-def fit_linear(
-    trials: Sequence[FreeResponse],
-    *,
-    mass: float | None = None,
-    window_periods: float | None = WINDOW_PERIODS,
-    window_mass: float | None = None,
-    _problem: _Problem | None = None,
-) -> Estimate:
-    """The integrated-ODE linear least-squares estimate (no initial guess).
-
-    Integrating ``m x'' + d x' + k x = 0`` twice from the start of a window and dividing
-    by ``m``::
-
-        x(t) = x(0) + (x'(0) + β x(0)) t - β ∫x - α k ∫∫x,   β = d/m,  α = 1/m,
-
-    linear in β, α (shared) and two terms per window, which are projected out. The
-    measured position is the response, the integrals (which average its noise) the
-    regressors, so the noise biases the estimate far less than with ``m x`` as a
-    regressor. The integrals accumulate noise as they run, so they are restarted every
-    ``window_periods`` natural periods (from a first pass over whole trials); ``None``
-    integrates over whole trials.
-
-    Args:
-        trials: Free responses with known k.
-        mass: Fix the mass and fit ``d_intrinsic`` only, kg (kg m²).
-        window_periods: Integration window in natural periods, or None.
-        window_mass: The mass that sets the natural periods, kg; default ``mass``, else a
-            first pass over whole trials.
-    """
-    p = _problem or _Problem(trials)
-    q, firsts = p, np.arange(p.seg.n)
-    if window_periods is not None:
-        if window_mass is not None:
-            m_window = float(window_mass)
-        elif mass is not None:
-            m_window = float(mass)
-        else:
-            m_window = _linear_solve(p, mass=None)[0][1]
-        if np.isfinite(m_window) and m_window > 0:
-            k_trial = p.k[p.seg.starts]
-            q, firsts = p.windowed(window_periods * 2.0 * np.pi * np.sqrt(m_window / k_trial))
-    (beta, m, alpha), perp, a_perp, theta_cols, rest = _linear_solve(q, mass=mass)
-    d = beta * m
-    # The per-window terms are x(0) and x'(0) + β x(0): the trial's from its first window.
-    _, a_w, b_w = q.project_affine(rest)
-    x0 = a_w[firsts]
-    v0 = b_w[firsts] - beta * x0
-    n_par = theta_cols + 2 * p.seg.n
-    dof = max(p.n - n_par, 1)
-    if not (np.isfinite(m) and m > 0):
-        nan = np.full(p.n, np.nan)
-        cov_nan = np.full((theta_cols, theta_cols), np.nan)
-        return _estimate(
-            p, "linear", m, d, cov_nan, mass is not None, x0, v0, nan, float("nan"), dof, None
-        )
-    h0, h1 = basis(m, d, p.k, p.t)
-    fitted = x0[p.seg.ids] * h0 + v0[p.seg.ids] * h1
-    resid = p.x - fitted
-    sigma2 = _sumsq(resid) / dof
-    # Residual = (I + β L + α K L L) e for white position noise e (sandwich covariance);
-    # its transpose applied to a column c is c + Lᵀ(β c + α Lᵀ(K c)).
-    integ = q.integrator
-    mt_a = np.column_stack(
-        [c + integ.adjoint(beta * c + alpha * integ.adjoint(q.k * c)) for c in perp]
-    )
-    g_inv = np.linalg.inv(_gram(a_perp))
-    cov_ab = sigma2 * g_inv @ _gram(mt_a) @ g_inv
-    if mass is None:
-        jac = np.array([[0.0, -m * m], [m, -beta * m * m]])  # ∂(m, d)/∂(β, α)
-        cov_md = jac @ cov_ab @ jac.T
-    else:
-        cov_md = np.array([[cov_ab[0, 0] * m * m]])
-    return _estimate(p, "linear", m, d, cov_md, mass is not None, x0, v0, fitted, sigma2, dof, None)
-
-
-def _linear_solve(
-    p: _Problem, *, mass: float | None
-) -> tuple[tuple[float, float, float], list[FloatArray], FloatArray, int, FloatArray]:
-    """Least squares of the integrated form on ``p``'s segments.
-
-    Returns ``((β, m, α), projected regressors, their matrix, number of shared parameters,
-    the response minus the shared terms)``.
-    """
-    integ = p.integrator
-    x1 = integ(p.x)
-    kx2 = p.k * integ(x1)
-    if mass is None:
-        cols = [-x1, -kx2]
-        y = p.x
-    else:
-        cols = [-x1]
-        y = p.x + kx2 / mass
-    perp = [p.project_affine(c)[0] for c in cols]
-    y_perp, _, _ = p.project_affine(y)
-    a_perp = np.column_stack(perp)
-    scale = np.sqrt(np.einsum("ij,ij->j", a_perp, a_perp))
-    scale[scale == 0] = 1.0
-    sol, *_ = np.linalg.lstsq(a_perp / scale, y_perp, rcond=None)
-    theta = sol / scale
-    beta = float(theta[0])
-    alpha = float(theta[1]) if mass is None else 1.0 / float(mass)
-    with np.errstate(divide="ignore"):
-        m = 1.0 / alpha if mass is None else float(mass)
-    rest = y - sum((th * c for th, c in zip(theta, cols, strict=True)), np.zeros(p.n))
-    return (beta, m, alpha), perp, a_perp, len(theta), rest
-
-
-def fit_output_error(
-    trials: Sequence[FreeResponse],
-    *,
-    start: Estimate,
-    mass: float | None = None,
-    _problem: _Problem | None = None,
-) -> Estimate:
-    """The output-error refinement: simulated responses fitted to the measured positions.
-
-    Args:
-        trials: Free responses with known k.
-        start: The estimate to start from (normally :func:`fit_linear`'s).
-        mass: Fix the mass and fit ``d_intrinsic`` only.
-    """
-    p = _problem or _Problem(trials)
-    fixed = mass is not None
-    m_start = float(mass) if mass is not None else _positive_mass(start.m, p)
-    ids = p.seg.ids
-    # Unknowns: log m (keeps m positive without bounds) and d; d only with a fixed mass.
-    theta0 = (
-        np.array([start.d_intrinsic]) if fixed else np.array([np.log(m_start), start.d_intrinsic])
-    )
-    d_scale = max(abs(start.d_intrinsic), 0.01 * 2.0 * np.sqrt(float(np.mean(p.k)) * m_start))
-
-    def params(theta: FloatArray) -> tuple[float, float]:
-        if fixed:
-            return m_start, float(theta[0])
-        return float(np.exp(theta[0])), float(theta[1])
-
-    def residual(theta: FloatArray) -> FloatArray:
-        m, d = params(theta)
-        _, _, fitted = p.initial_conditions(m, d)
-        return np.asarray(p.x - fitted)
-
-    def jacobian_md(m: float, d: float) -> FloatArray:
-        """∂ residual / ∂ (m, d) (or ∂ / ∂ d), the initial conditions projected out."""
-        h0, h1, h0m, h1m, h0d, h1d = basis_derivatives(m, d, p.k, p.t)
-        c0, c1 = p.solve2(h0, h1, p.x)
-        cols = [] if fixed else [(h0m, h1m)]
-        cols.append((h0d, h1d))
-        jac = np.empty((p.n, len(cols)))
-        for j, (dh0, dh1) in enumerate(cols):
-            deriv = c0[ids] * dh0 + c1[ids] * dh1
-            al, be = p.solve2(h0, h1, deriv)
-            jac[:, j] = -(deriv - al[ids] * h0 - be[ids] * h1)
-        return jac
-
-    def jacobian(theta: FloatArray) -> FloatArray:
-        m, d = params(theta)
-        jac = jacobian_md(m, d)
-        if not fixed:
-            jac[:, 0] *= m  # ∂/∂ log m = m ∂/∂m
-        return jac
-
-    sol = optimize.least_squares(
-        residual,
-        theta0,
-        jac=jacobian,
-        x_scale=np.array([d_scale]) if fixed else np.array([1.0, d_scale]),
-        method="lm",
-        ftol=1e-12,
-        xtol=1e-12,
-        gtol=1e-12,
-        max_nfev=200,
-    )
-    m, d = params(sol.x)
-    x0, v0, fitted = p.initial_conditions(m, d)
-    jac = jacobian_md(m, d)
-    n_par = len(theta0) + 2 * p.seg.n
-    dof = max(p.n - n_par, 1)
-    resid = p.x - fitted
-    sigma2 = _sumsq(resid) / dof
-    cov_theta = np.asarray(sigma2 * np.linalg.pinv(_gram(jac)), dtype=float)
-    return _estimate(
-        p, "output_error", m, d, cov_theta, fixed, x0, v0, fitted, sigma2, dof, int(sol.nfev)
-    )
-
-
-def predict(
-    trials: Sequence[FreeResponse], *, m: float, d_intrinsic: float
-) -> tuple[FloatArray, ...]:
-    """Each trial's response under (m, d_intrinsic), from its least-squares initial conditions."""
-    p = _Problem(trials)
-    _, _, fitted = p.initial_conditions(m, d_intrinsic)
-    return p.split(fitted)
-
-
-# -- helpers -----------------------------------------------------------------------------
-
-
-def _sumsq(v: FloatArray) -> float:
-    """``Σ v²`` without BLAS: a tall product is memory-bound, and BLAS threads only add
-    their start-up (and, on a busy machine, much waiting) to it."""
-    return float(np.einsum("i,i->", v, v))
-
-
-def _gram(a: FloatArray) -> FloatArray:
-    """``aᵀ a`` of a tall (N, P) matrix, without BLAS (see :func:`_sumsq`)."""
-    return np.asarray(np.einsum("ij,ik->jk", a, a))
-
-
-def _t_quantile(dof: int) -> float:
-    return float(stats.t.ppf(0.975, max(dof, 1)))
-
-
-def _estimate(
-    p: _Problem,
-    method: str,
-    m: float,
-    d: float,
-    cov_theta: FloatArray,
-    fixed: bool,
-    x0: FloatArray,
-    v0: FloatArray,
-    fitted: FloatArray,
-    sigma2: float,
-    dof: int,
-    nfev: int | None,
-) -> Estimate:
-    cov = np.zeros((2, 2))
-    if fixed:
-        cov[1, 1] = cov_theta[0, 0]
-    else:
-        cov[:, :] = cov_theta
-    tq = _t_quantile(dof)
-    hm = tq * float(np.sqrt(max(cov[0, 0], 0.0)))
-    hd = tq * float(np.sqrt(max(cov[1, 1], 0.0)))
-    return Estimate(
-        method=method,
-        m=m,
-        d_intrinsic=d,
-        m_ci95=(m - hm, m + hm),
-        d_intrinsic_ci95=(d - hd, d + hd),
-        cov=((float(cov[0, 0]), float(cov[0, 1])), (float(cov[1, 0]), float(cov[1, 1]))),
-        m_fixed=fixed,
-        x0=np.asarray(x0, dtype=float),
-        xdot0=np.asarray(v0, dtype=float),
-        fitted=p.split(fitted),
-        trial_fit_percent=p.trial_fits(fitted),
-        fit_percent=fit_percent(p.x, fitted),
-        sigma=float(np.sqrt(sigma2)),
-        dof=dof,
-        nfev=nfev,
-    )
-
-
-def _positive_mass(m: float, p: _Problem) -> float:
-    """``m`` if usable as a start, else a rough mass from each trial's zero-crossing rate."""
-    if np.isfinite(m) and m > 0:
-        return float(m)
-    guesses = []
-    for t, x, k in zip(p.split(p.t), p.split(p.x), p.split(p.k), strict=True):
-        y = x - np.median(x)
-        crossings = np.count_nonzero(np.diff(np.signbit(y)))
-        if crossings >= 2 and t[-1] > 0:
-            omega = np.pi * crossings / t[-1]
-            guesses.append(k[0] / omega**2)
-    return float(np.median(guesses)) if guesses else 1.0
 
 
 def _cross_validate(
@@ -643,10 +139,10 @@ def _cross_validate(
     for k in ks:
         train = [tr for tr in trials if not same_k(tr.k, k)]
         test = [tr for tr in trials if same_k(tr.k, k)]
-        problem = _Problem(train)
-        f_lin = fit_linear(train, mass=mass, window_mass=lin.m, _problem=problem)
+        problem = TrialSet(train)
+        f_lin = fit_linear(train, mass=mass, window_mass=lin.m, trial_set=problem)
         # The estimate from every trial is a good start for the fold's refinement.
-        f_oe = fit_output_error(train, start=oe, mass=mass, _problem=problem)
+        f_oe = fit_output_error(train, start=oe, mass=mass, trial_set=problem)
         y = np.concatenate([np.asarray(tr.x, dtype=float) for tr in test])
         for key, est in (("linear", f_lin), ("oe", f_oe)):
             pred = np.concatenate(predict(test, m=est.m, d_intrinsic=est.d_intrinsic))

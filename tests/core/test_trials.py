@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from impplan_cli.core.free_response import response
+from impplan_cli.core.release import find_release, locate_release, noise_sigma, split_holds
 from impplan_cli.core.trials import (
     CLIPPED,
     GAP,
@@ -17,12 +18,8 @@ from impplan_cli.core.trials import (
     TrialCriteria,
     TrialSpan,
     extract_trials,
-    find_release,
-    locate_release,
-    noise_sigma,
     spans_from_events,
     spans_from_gains,
-    split_holds,
 )
 from tests.identify_synth import PAPER_D, Experiment, experiment
 
