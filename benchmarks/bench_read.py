@@ -2,7 +2,7 @@
 
 Generates a 1-hour, 400 Hz walking log (measured and reference PoseStamped and
 TwistStamped: 4 topics x 1.44 M messages, about 730 MB of messages) in bare
-MCAP (zstd chunks), ROS 2 sqlite3, ROS 1 and ROS 2 mcap, cached under
+MCAP (uncompressed chunks, and zstd chunks), ROS 2 sqlite3, ROS 1 and ROS 2 mcap, cached under
 ``bench_output/read/`` so reruns skip generation. ``IMPPLAN_BENCH_SCALE``
 (default 1.0) scales the duration. Then, per format, in the same run:
 
@@ -30,7 +30,7 @@ import subprocess
 import sys
 import time
 import tracemalloc
-from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -39,17 +39,20 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from impplan_cli.io.formats import LogFormat
-from impplan_cli.io.writers import LogWriter
+from impplan_cli.io.writers import Compression, LogWriter
 
 OUT = Path("bench_output/read")
 RATE_HZ = 400
 T0_NS = 1_700_000_000_000_000_000
 FORMATS: list[tuple[str, LogFormat, str]] = [
-    ("mcap", LogFormat.MCAP, "walk.mcap"),
+    ("mcap", LogFormat.MCAP, "walk_raw.mcap"),
+    ("mcap-zstd", LogFormat.MCAP, "walk.mcap"),
     ("ros2-sqlite3", LogFormat.ROS2_SQLITE3, "walk_sqlite"),
     ("ros1", LogFormat.ROS1, "walk.bag"),
     ("ros2-mcap", LogFormat.ROS2_MCAP, "walk_ros2mcap"),
 ]
+COMPRESSION: dict[str, Compression] = {"walk_raw.mcap": "none"}
+"""Bare MCAP twice: uncompressed chunks (the ~730 MB of the issue) and zstd (the writer default)."""
 TOPICS = [
     ("/state/pose", "geometry_msgs/msg/PoseStamped"),
     ("/state/twist", "geometry_msgs/msg/TwistStamped"),
@@ -100,7 +103,7 @@ def _values(i0: int, n: int, seed: int) -> dict[str, NDArray[np.float64]]:
     }
 
 
-def generate(path: Path, fmt: LogFormat, n: int) -> None:
+def generate(path: Path, fmt: LogFormat, n: int, compression: Compression | None = None) -> None:
     """Write ``n`` messages per topic: one template per topic, stamps and values patched in."""
     tmp = path.with_name(path.name + ".partial")
     if tmp.is_dir():
@@ -109,7 +112,7 @@ def generate(path: Path, fmt: LogFormat, n: int) -> None:
         tmp.rmdir()
     elif tmp.exists():
         tmp.unlink()
-    with LogWriter(tmp, fmt) as log:
+    with LogWriter(tmp, fmt, compression=compression) as log:
         handles = [log.add_topic(topic, msgtype) for topic, msgtype in TOPICS]
         templates = [_template(log, h, mt) for h, (_, mt) in zip(handles, TOPICS, strict=True)]
         write = log.write_raw
@@ -143,7 +146,7 @@ def log_path(name: str, fmt: LogFormat, n: int) -> Path:
     if not path.exists():
         OUT.mkdir(parents=True, exist_ok=True)
         start = time.perf_counter()
-        generate(path, fmt, n)
+        generate(path, fmt, n, COMPRESSION.get(name))
         print(f"   generated {path} in {time.perf_counter() - start:.0f} s", flush=True)
     return path
 
@@ -156,61 +159,83 @@ def files_of(path: Path) -> list[Path]:
     return sorted(f for f in path.iterdir() if f.is_file()) if path.is_dir() else [path]
 
 
-def read_bytes(path: Path) -> float:
-    """(a) Seconds to read every byte of the log once."""
+@dataclass(frozen=True)
+class Timing:
+    """Wall-clock and CPU seconds of one measurement (CPU: user + system).
+
+    The machine is shared: wall-clock time includes waiting for a core, CPU time
+    does not, so ratios are given for both.
+    """
+
+    wall: float
+    cpu: float
+
+
+class _Clock:
+    def __enter__(self) -> _Clock:
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.timing = Timing(time.perf_counter() - self.wall, time.process_time() - self.cpu)
+
+
+def read_bytes(path: Path) -> Timing:
+    """(a) Reading every byte of the log once."""
     block = bytearray(16 << 20)
-    start = time.perf_counter()
-    for f in files_of(path):
-        with f.open("rb", buffering=0) as fh:
-            while fh.readinto(block):
-                pass
-    return time.perf_counter() - start
+    with _Clock() as clock:
+        for f in files_of(path):
+            with f.open("rb", buffering=0) as fh:
+                while fh.readinto(block):
+                    pass
+    return clock.timing
 
 
-def raw_iteration(path: Path, fmt: LogFormat) -> tuple[float, int]:
-    """(b) Seconds for the library's raw iteration over every message, and the count."""
-    start = time.perf_counter()
+def raw_iteration(path: Path, fmt: LogFormat) -> tuple[Timing, int]:
+    """(b) The library's raw iteration over every message (opening included), and the count."""
     count = 0
-    if fmt is LogFormat.MCAP:
-        from mcap.reader import make_reader
+    with _Clock() as clock:
+        if fmt is LogFormat.MCAP:
+            from mcap.reader import make_reader
 
-        with path.open("rb") as f:
-            for _ in make_reader(f).iter_messages():
-                count += 1
-    else:
-        from rosbags.highlevel import AnyReader
+            with path.open("rb") as f:
+                for _ in make_reader(f).iter_messages():
+                    count += 1
+        else:
+            from rosbags.highlevel import AnyReader
 
-        with AnyReader([path]) as reader:
-            for _ in reader.messages():
-                count += 1
-    return time.perf_counter() - start, count
+            with AnyReader([path]) as reader:
+                for _ in reader.messages():
+                    count += 1
+    return clock.timing, count
 
 
-def deserialise(path: Path, fmt: LogFormat, total: int, share: float = 0.1) -> float:
-    """(c) Seconds to iterate and deserialise every message with rosbags (from a share)."""
+def deserialise(path: Path, fmt: LogFormat, total: int, share: float = 0.1) -> Timing:
+    """(c) Iterating and deserialising every message with rosbags, extrapolated from a share."""
     from rosbags.typesys import Stores, get_typestore
 
     limit = max(1, int(total * share))
-    start = time.perf_counter()
-    if fmt is LogFormat.MCAP:
-        from mcap.reader import make_reader
+    with _Clock() as clock:
+        if fmt is LogFormat.MCAP:
+            from mcap.reader import make_reader
 
-        store = get_typestore(Stores.ROS2_HUMBLE)
-        types = dict(TOPICS)
-        with path.open("rb") as f:
-            for i, (_, channel, message) in enumerate(make_reader(f).iter_messages()):
-                store.deserialize_cdr(message.data, types[channel.topic])
-                if i + 1 >= limit:
-                    break
-    else:
-        from rosbags.highlevel import AnyReader
+            store = get_typestore(Stores.ROS2_HUMBLE)
+            types = dict(TOPICS)
+            with path.open("rb") as f:
+                for i, (_, channel, message) in enumerate(make_reader(f).iter_messages()):
+                    store.deserialize_cdr(message.data, types[channel.topic])
+                    if i + 1 >= limit:
+                        break
+        else:
+            from rosbags.highlevel import AnyReader
 
-        with AnyReader([path]) as reader:
-            for i, (conn, _, data) in enumerate(reader.messages()):
-                reader.deserialize(data, conn.msgtype)
-                if i + 1 >= limit:
-                    break
-    return (time.perf_counter() - start) * total / limit
+            with AnyReader([path]) as reader:
+                for i, (conn, _, data) in enumerate(reader.messages()):
+                    reader.deserialize(data, conn.msgtype)
+                    if i + 1 >= limit:
+                        break
+    scale = total / limit
+    return Timing(clock.timing.wall * scale, clock.timing.cpu * scale)
 
 
 LAZY_ROS1 = """
@@ -229,24 +254,26 @@ main(sys.argv[1:])
 """``impplan`` with rosbags' ROS 1 reader swapped for the lazy-index one (what-if)."""
 
 
-def run_errors(path: Path, *, lazy_ros1: bool = False) -> tuple[float, int, dict[str, Any]]:
-    """``impplan errors LOG --json`` as a subprocess: seconds, peak RSS (bytes), its JSON."""
+def run_errors(path: Path, *, lazy_ros1: bool = False) -> tuple[Timing, int, dict[str, Any]]:
+    """``impplan errors LOG --json`` as a subprocess under ``/usr/bin/time``.
+
+    Returns its wall and CPU seconds, its peak RSS (bytes) and its JSON output.
+    """
     import tempfile
 
     entry = ["-c", LAZY_ROS1] if lazy_ros1 else ["-m", "impplan_cli"]
     cmd = [sys.executable, *entry, "errors", str(path), "--json"]
-    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
-        start = time.perf_counter()
-        proc = subprocess.Popen(cmd, stdout=out, stderr=err)
-        _, status, usage = os.wait4(proc.pid, 0)
-        elapsed = time.perf_counter() - start
-        proc.returncode = os.waitstatus_to_exitcode(status)
-        out.seek(0)
-        err.seek(0)
+    with tempfile.NamedTemporaryFile("r") as usage:
+        proc = subprocess.run(
+            ["/usr/bin/time", "-o", usage.name, "-f", "%e %U %S %M", *cmd],
+            capture_output=True,
+            check=False,
+        )
         if proc.returncode:
-            raise RuntimeError(f"impplan errors failed: {err.read().decode()[-500:]}")
-        result = json.loads(out.read())
-    return elapsed, usage.ru_maxrss * 1024, result
+            raise RuntimeError(f"impplan errors failed: {proc.stderr.decode()[-500:]}")
+        wall, user, system, peak_kb = usage.read().split()[-4:]
+    timing = Timing(float(wall), float(user) + float(system))
+    return timing, int(peak_kb) * 1024, json.loads(proc.stdout)
 
 
 def fast_working_memory(path: Path) -> tuple[int, int]:
@@ -304,10 +331,105 @@ def _group(file: str) -> str:
 # -- report -------------------------------------------------------------------------------------
 
 
-def _timed(func: Callable[[], Any]) -> tuple[float, Any]:
-    start = time.perf_counter()
-    value = func()
-    return time.perf_counter() - start, value
+def split_errors(path: Path, *, lazy_ros1: bool = False) -> dict[str, Timing]:
+    """``compute_errors``' stages timed in process: open, read signals, align, errors."""
+    from rosbags.highlevel import AnyReader
+
+    from impplan_cli.api.signals import TRACKING_KEYS, resolve_profile
+    from impplan_cli.core.tracking import error_maxima, tracking_errors
+    from impplan_cli.io.align import align
+    from impplan_cli.io.fast_ros1 import lazy_index_reader_class
+    from impplan_cli.io.reader import open_log
+    from impplan_cli.io.signals import extract
+
+    plain_open = AnyReader.open
+    if lazy_ros1:
+        cls = lazy_index_reader_class()
+
+        def lazy_open(self: Any) -> None:
+            if not self.is2:
+                self.readers = [cls(p) for p in self.paths]
+            plain_open(self)
+
+        AnyReader.open = lazy_open  # type: ignore[method-assign]
+    stages: dict[str, Timing] = {}
+    try:
+        with _Clock() as clock:
+            log = open_log(path)
+            prof = resolve_profile(log, None, needed=("measured.pose", "reference.pose"))
+            specs = {k: s for k in TRACKING_KEYS if (s := prof.get(k)) is not None}
+        stages["open"] = clock.timing
+        with _Clock() as clock:
+            series: Any = extract(log, specs, time=prof.time)
+        stages["read"] = clock.timing
+        log.close()
+    finally:
+        AnyReader.open = plain_open  # type: ignore[method-assign]
+    with _Clock() as clock:
+        a = align(
+            log.start_ns,
+            series["measured.pose"],
+            series["reference.pose"],
+            series.get("measured.twist"),
+            series.get("reference.twist"),
+        )
+    stages["align"] = clock.timing
+    with _Clock() as clock:
+        x, xdot = tracking_errors(
+            a.p_meas, a.q_meas, a.p_ref, a.q_ref, a.v_meas, a.w_meas, a.v_ref, a.w_ref
+        )
+        error_maxima(a.t, x, xdot, valid=a.valid)
+    stages["errors"] = clock.timing
+    return stages
+
+
+@dataclass(frozen=True)
+class Row:
+    """The figures of one format."""
+
+    name: str
+    size: int
+    a: Timing
+    b: Timing
+    c: Timing
+    err: Timing
+    peak: int
+    peak_small: int
+    stages: dict[str, Timing]
+
+
+def _verdict(row: Row, attr: str) -> str:
+    err, a, b = (getattr(t, attr) for t in (row.err, row.a, row.b))
+    sqlite = row.name.startswith("ros2-sqlite3")
+    ok = err <= (1.0 if sqlite else 0.25) * b and (sqlite or err <= 4 * a)
+    return "met" if ok and row.peak < 1.5e9 else "NOT met"
+
+
+def report(rows: list[Row]) -> None:
+    """The table: seconds (wall / CPU), ratios, peak memory, stages."""
+    print()
+    print(
+        f"   {'format':<14}{'MB':>5}{'(a) s':>7}{'(b) s wall/cpu':>16}{'(c) s*':>8}"
+        f"{'errors wall/cpu':>17}{'err/(b) w/c':>13}{'err/(a) w/c':>13}"
+        f"{'peak MB':>8}{'1/4':>6}  wall  cpu"
+    )
+    for r in rows:
+        print(
+            f"   {r.name:<14}{r.size / 1e6:5.0f}{r.a.wall:7.2f}{r.b.wall:9.1f}/{r.b.cpu:6.1f}"
+            f"{r.c.wall:8.0f}{r.err.wall:10.1f}/{r.err.cpu:6.1f}"
+            f"{r.err.wall / r.b.wall:7.2f}/{r.err.cpu / r.b.cpu:5.2f}"
+            f"{r.err.wall / r.a.wall:7.0f}/{r.err.cpu / max(r.a.cpu, 1e-3):5.0f}"
+            f"{r.peak / 1e6:8.0f}{r.peak_small / 1e6:6.0f}"
+            f"  {_verdict(r, 'wall'):<8} {_verdict(r, 'cpu')}"
+        )
+    print("   targets: MCAP, ROS 1: errors <= 0.25x (b) and <= 4x (a); sqlite3 <= 1.0x (b);")
+    print("   peak < 1.5 GB. (c) timed on the first 10 % and extrapolated. ros1 lazy: rosbags'")
+    print("   ROS 1 reader swapped for fast_ros1.lazy_index_reader_class() (a what-if).")
+    print()
+    print("   compute_errors in process, CPU s per stage (wall in brackets):")
+    for r in rows:
+        text = "  ".join(f"{k} {t.cpu:5.2f} ({t.wall:5.2f})" for k, t in r.stages.items())
+        print(f"   {r.name:<14}{text}")
 
 
 def main() -> None:
@@ -328,50 +450,33 @@ def main() -> None:
         t_a = read_bytes(path)
         t_b, count = raw_iteration(path, fmt)
         t_c = deserialise(path, fmt, count)
-        t_err, peak, result = run_errors(path)
-        if result["samples"] < n * 0.99:
-            raise RuntimeError(f"impplan errors used only {result['samples']} samples")
-        _, peak_small, _ = run_errors(small)
+        variants = [(name, False)] + ([(f"{name} lazy", True)] if fmt is LogFormat.ROS1 else [])
+        for label, lazy in variants:
+            t_err, peak, result = run_errors(path, lazy_ros1=lazy)
+            if result["samples"] < n * 0.99:
+                raise RuntimeError(f"impplan errors used only {result['samples']} samples")
+            _, peak_small, _ = run_errors(small, lazy_ros1=lazy)
+            stages = split_errors(path, lazy_ros1=lazy)
+            rows.append(Row(label, size, t_a, t_b, t_c, t_err, peak, peak_small, stages))
+            print(
+                f"   {label}: {size / 1e6:.0f} MB, (a) {t_a.wall:.2f} s, (b) {t_b.wall:.1f} s"
+                f" (cpu {t_b.cpu:.1f}), (c) {t_c.wall:.0f} s, errors {t_err.wall:.1f} s"
+                f" (cpu {t_err.cpu:.1f}), peak {peak / 1e6:.0f} MB"
+                f" ({peak_small / 1e6:.0f} MB at 1/4 length)",
+                flush=True,
+            )
         work, out = fast_working_memory(path)
         work_small, out_small = fast_working_memory(small)
-        rows.append((name, size, t_a, t_b, t_c, t_err, peak, peak_small))
-        if fmt is LogFormat.ROS1:
-            t_lazy, peak_lazy, _ = run_errors(path, lazy_ros1=True)
-            _, peak_lazy_small, _ = run_errors(small, lazy_ros1=True)
-            rows.append(("ros1 lazy*", size, t_a, t_b, t_c, t_lazy, peak_lazy, peak_lazy_small))
         print(
-            f"   {name}: {size / 1e6:.0f} MB, (a) {t_a:.2f} s, (b) {t_b:.2f} s, (c) {t_c:.1f} s,"
-            f" errors {t_err:.2f} s, peak {peak / 1e6:.0f} MB ({peak_small / 1e6:.0f} MB at 1/4)",
-            flush=True,
-        )
-        print(
-            f"     fast path working memory beyond outputs: {(work - out) / 1e6:.0f} MB"
+            f"     fast path working memory beyond its outputs: {(work - out) / 1e6:.0f} MB"
             f" (outputs {out / 1e6:.0f} MB); at 1/4 length {(work_small - out_small) / 1e6:.0f} MB"
             f" (outputs {out_small / 1e6:.0f} MB)",
             flush=True,
         )
-    print()
-    head = (
-        f"   {'format':<13}{'MB':>6}{'(a) s':>8}{'(b) s':>8}{'(c) s*':>8}{'errors s':>10}"
-        f"{'err/(b)':>9}{'err/(a)':>9}{'peak MB':>9}{'1/4 MB':>8}  target"
-    )
-    print(head)
-    for name, size, t_a, t_b, t_c, t_err, peak, peak_small in rows:
-        limit_b = 1.0 if name == "ros2-sqlite3" else 0.25
-        ok = t_err <= limit_b * t_b and (name == "ros2-sqlite3" or t_err <= 4 * t_a)
-        ok = ok and peak < 1.5e9
-        target = f"<= {limit_b}x(b)" + ("" if name == "ros2-sqlite3" else ", <= 4x(a)")
-        print(
-            f"   {name:<13}{size / 1e6:6.0f}{t_a:8.2f}{t_b:8.2f}{t_c:8.1f}{t_err:10.2f}"
-            f"{t_err / t_b:9.3f}{t_err / t_a:9.2f}{peak / 1e6:9.0f}{peak_small / 1e6:8.0f}"
-            f"  {target}: {'met' if ok else 'NOT met'}"
-        )
-    print("   * (c) timed on the first 10 % of the messages and extrapolated")
-    print("   * ros1 lazy: with rosbags' ROS 1 reader swapped for fast_ros1's lazy-index subclass")
-    print()
-    for name, fmt, file in FORMATS:
-        if not only or name in only.split(","):
-            profile_errors(log_path(file, fmt, n))
+    report(rows)
+    if not only or "mcap" in only.split(","):
+        print()
+        profile_errors(log_path(FORMATS[0][2], FORMATS[0][1], n))
 
 
 if __name__ == "__main__":

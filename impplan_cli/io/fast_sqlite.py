@@ -6,12 +6,13 @@ touched or created) with apsw, the sqlite binding rosbags uses.
 Order: rosbags asks for ``... ORDER BY timestamp``. When sqlite answers that by
 scanning the timestamp index (``EXPLAIN QUERY PLAN`` says so, with no temporary
 sort), ties come out in rowid order, so the order is exactly ``(timestamp, id)``.
-Then each batch is one aggregate row: the blobs concatenated by ``group_concat``
-and, as hex, each row's timestamp, id, length and topic; keyset pagination on
-``(timestamp, id)`` moves from batch to batch, and each batch is checked to be in
-that order with lengths adding up. Python then touches a few objects per 65536
-rows instead of four per row. Otherwise the rows are fetched one by one with
-rosbags' own statement.
+Then the table is read in rowid order (a plain scan, cheaper than following the
+index) and the fast path's final stable sort by log time gives that same order.
+Each batch is one aggregate row over a range of rowids: the blobs concatenated
+by ``group_concat``, and each row's id, timestamp, length and topic as text
+(checked: ids increasing, lengths adding up). Python then touches a few objects
+per 65536 rows instead of four per row. Otherwise the rows are fetched one by
+one with rosbags' own statement, in its order.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from impplan_cli.io.fast_batch import Batch, GiveUp, IntArray, TopicPart
+from impplan_cli.io.fast_batch import Batch, GiveUp, IntArray, TopicPart, prefetch
 
 ROWS_PER_BATCH = 1 << 16
 
@@ -69,16 +70,11 @@ def sqlite_batches(path: Path, topic_ids: Mapping[int, str], *, major: int = 0) 
         db.close()
 
 
-_INNER = (
-    "SELECT id, timestamp, topic_id, data FROM messages WHERE topic_id IN ({marks}) "
-    "AND timestamp >= ? AND (timestamp > ? OR id > ?) ORDER BY timestamp, id LIMIT ?"
-)
 _AGGREGATE = (
-    "SELECT count(*), CAST(group_concat(data, '') AS BLOB), "
-    "group_concat(printf('%016X%016X%08X%08X', timestamp, id, length(data), topic_id), '') "
-    "FROM ({inner})"
+    "SELECT count(*), CAST(group_concat(data, '') AS BLOB), group_concat(id), "
+    "group_concat(timestamp), group_concat(length(data)), group_concat(topic_id) "
+    "FROM messages WHERE topic_id IN ({marks}) AND id >= ? AND id < ?"
 )
-_META = np.dtype([("t", ">i8"), ("id", ">i8"), ("len", ">u4"), ("topic", ">u4")])
 
 
 def _index_ordered(db: Any, query: str, ids: tuple[int, ...]) -> bool:
@@ -100,27 +96,47 @@ def _index_ordered(db: Any, query: str, ids: tuple[int, ...]) -> bool:
 
 
 def _aggregated(db: Any, topic_ids: Mapping[int, str], major: int) -> Iterator[Batch]:
+    """Rows in rowid order, one aggregate row per range of ``ROWS_PER_BATCH`` rowids."""
     ids = tuple(topic_ids)
-    marks = ",".join("?" for _ in ids)
-    statement = _AGGREGATE.format(inner=_INNER.format(marks=marks))
-    last_t, last_id = -(2**63), -(2**63)
-    while True:
-        ((count, blob, meta_hex),) = db.execute(
-            statement, (*ids, last_t, last_t, last_id, ROWS_PER_BATCH)
-        )
+    statement = _AGGREGATE.format(marks=",".join("?" for _ in ids))
+    ((low, high),) = db.execute("SELECT min(id), max(id) FROM messages")
+    if low is None:
+        return
+
+    def load(lo: int) -> tuple[int, Any]:
+        # apsw releases the GIL while sqlite works: the next range is read meanwhile
+        ((*row,),) = db.execute(statement, (*ids, lo, lo + ROWS_PER_BATCH))
+        return lo, row
+
+    for lo, (count, blob, rowid, stamps, lengths, tids) in prefetch(
+        range(int(low), int(high) + 1, ROWS_PER_BATCH), load
+    ):
         if not count:
-            return
-        meta = np.frombuffer(bytes.fromhex(meta_hex), dtype=_META)
-        t, rowid = meta["t"].astype(np.int64), meta["id"].astype(np.int64)
-        prev_t, prev_id = np.r_[last_t, t[:-1]], np.r_[last_id, rowid[:-1]]
-        ordered = (t > prev_t) | ((t == prev_t) & (rowid > prev_id))
-        length = meta["len"].astype(np.int64)
-        if len(meta) != count or not np.all(ordered) or int(length.sum()) != len(blob):
+            continue
+        rowids, log_ns, length, tid = (
+            _integers(text, count) for text in (rowid, stamps, lengths, tids)
+        )
+        if (
+            not isinstance(blob, bytes)
+            or int(length.sum()) != len(blob)
+            or np.any(rowids[1:] <= rowids[:-1])
+            or rowids[0] < lo
+            or rowids[-1] >= lo + ROWS_PER_BATCH
+        ):
             raise GiveUp
         start = np.cumsum(length) - length
         buf = np.frombuffer(blob, dtype=np.uint8)
-        yield Batch(buf, _split(meta["topic"].astype(np.int64), t, start, length, topic_ids), major)
-        last_t, last_id = int(t[-1]), int(rowid[-1])
+        yield Batch(buf, _split(tid, log_ns, start, length, topic_ids), major)
+
+
+def _integers(text: Any, count: int) -> IntArray:
+    """The comma-separated integers of a ``group_concat``, exactly ``count`` of them."""
+    if not isinstance(text, str):
+        raise GiveUp
+    values = np.fromstring(text, dtype=np.int64, sep=",")
+    if len(values) != count:
+        raise GiveUp
+    return values
 
 
 def _split(
