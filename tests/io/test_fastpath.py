@@ -578,3 +578,97 @@ def test_unexpected_fast_path_errors_fall_back_to_the_library(
         monkeypatch.delenv("IMPPLAN_DEBUG")
         assert fastpath.extract_fast(log, SPECS, time="header") == {}
         assert set(extract(log, SPECS)) == set(SPECS)
+
+
+def _random_messages(
+    enc: str, msgtype: str, n: int, rng: np.random.Generator, *, same_frames: bool
+) -> tuple[list[bytes], list[Any]]:
+    """``n`` random messages of ``msgtype`` (stamps, frames, values), serialised by rosbags."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC if enc == "ros1" else Stores.ROS2_HUMBLE)
+    t = store.types
+    specials = np.array([0.0, -0.0, 5e-324, -1e308, np.pi])
+    datas, objs = [], []
+    for i in range(n):
+        sec = int(rng.integers(-(2**31), 2**31)) if enc == "cdr" else int(rng.integers(0, 2**31))
+        stamp = t["builtin_interfaces/msg/Time"](sec=sec, nanosec=int(rng.integers(0, 10**9)))
+        frame = "f" * (3 if same_frames else int(rng.integers(0, 12)))
+        kw: dict[str, Any] = {"stamp": stamp, "frame_id": frame}
+        if enc == "ros1":
+            kw["seq"] = i
+        header = t["std_msgs/msg/Header"](**kw)
+        v = rng.normal(size=13)
+        v[rng.integers(0, 13)] = specials[i % len(specials)]
+        point = t["geometry_msgs/msg/Point"](x=v[0], y=v[1], z=v[2])
+        quat = t["geometry_msgs/msg/Quaternion"](x=v[3], y=v[4], z=v[5], w=v[6])
+        pose = t["geometry_msgs/msg/Pose"](position=point, orientation=quat)
+        vec = t["geometry_msgs/msg/Vector3"]
+        twist = t["geometry_msgs/msg/Twist"](linear=vec(*v[7:10]), angular=vec(*v[10:13]))
+        if msgtype.endswith("PoseStamped"):
+            msg = t[msgtype](header=header, pose=pose)
+        elif msgtype.endswith("TwistStamped"):
+            msg = t[msgtype](header=header, twist=twist)
+        elif msgtype.endswith("Odometry"):
+            cov = rng.normal(size=36)
+            msg = t[msgtype](
+                header=header,
+                child_frame_id="c" * (2 if same_frames else int(rng.integers(0, 9))),
+                pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov),
+                twist=t["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=cov),
+            )
+        else:
+            dim = t["std_msgs/msg/MultiArrayDimension"]
+            dims = [dim(label="l" * int(rng.integers(0, 5)), size=1, stride=1)] * (i % 3)
+            layout = t["std_msgs/msg/MultiArrayLayout"](dim=dims, data_offset=0)
+            msg = t[msgtype](layout=layout, data=v[:7].copy())
+        raw = (
+            store.serialize_ros1(msg, msgtype)
+            if enc == "ros1"
+            else store.serialize_cdr(msg, msgtype)
+        )
+        datas.append(bytes(raw))
+        objs.append(
+            store.deserialize_ros1(raw, msgtype)
+            if enc == "ros1"
+            else store.deserialize_cdr(raw, msgtype)
+        )
+    return datas, objs
+
+
+@pytest.mark.parametrize("enc", ["cdr", "ros1"])
+@pytest.mark.parametrize(
+    "msgtype",
+    [
+        "geometry_msgs/msg/PoseStamped",
+        "geometry_msgs/msg/TwistStamped",
+        "nav_msgs/msg/Odometry",
+        "std_msgs/msg/Float64MultiArray",
+    ],
+)
+@pytest.mark.parametrize("same_frames", [True, False])
+def test_layout_decoder_matches_rosbags_bit_for_bit(
+    enc: str, msgtype: str, same_frames: bool
+) -> None:
+    from impplan_cli.io.fast_layout import Layout, decode
+    from impplan_cli.io.signals import header_stamp_ns, pose_values, twist_values, vector_values
+
+    rng = np.random.default_rng(11)
+    datas, objs = _random_messages(enc, msgtype, 300, rng, same_frames=same_frames)
+    pads = [bytes(int(k)) for k in rng.integers(0, 9, size=len(datas))]
+    blob = b"".join(p + d for p, d in zip(pads, datas, strict=True))
+    length = np.array([len(d) for d in datas])
+    start = np.cumsum([len(p) + len(d) for p, d in zip(pads, datas, strict=True)]) - length
+    cols = decode(np.frombuffer(blob, np.uint8), start, length, Layout(msgtype, enc))  # type: ignore[arg-type]
+    assert cols is not None
+    if cols.stamp_ns is not None:
+        assert cols.stamp_ns.tolist() == [header_stamp_ns(m) for m in objs]
+    pairs = [(cols.pose, pose_values), (cols.twist, twist_values), (cols.vector, vector_values)]
+    for got, values in pairs:
+        if got is not None:
+            want = np.array([values(m) for m in objs], dtype=np.float64)
+            assert got.dtype == np.float64
+            assert got.tobytes() == want.tobytes()
+    # one byte short or three too many: the library decoder would refuse, so must the fast path
+    short = decode(np.frombuffer(blob, np.uint8), start, length - 1, Layout(msgtype, enc))  # type: ignore[arg-type]
+    assert short is None
