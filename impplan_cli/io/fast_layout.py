@@ -312,26 +312,22 @@ def _decode_rows(rows: U8Array, layout: Layout) -> Columns | None:
     stamp_at = origin if cdr else 4
     if cdr and (size < 4 or np.any(rows[:, 0] != 0) or np.any(rows[:, 1] != 1)):
         return None
-    strings = [origin + 8 if cdr else 12]
-    if layout.msgtype == ODOMETRY:
-        strings.append(-1)
-    pos = 0
-    for i, at in enumerate(strings):
-        if at < 0:  # the second string follows the first (CDR: 4-aligned)
-            at = origin + ((pos - origin + 3) & -4) if cdr else pos
+    at = origin + 8 if cdr else 12  # frame_id
+    for _ in range(2 if layout.msgtype == ODOMETRY else 1):  # then child_frame_id
         n_bytes = _row_u32(rows, at)
         if n_bytes is None or (cdr and n_bytes == 0) or at + 4 + n_bytes > size:
             return None
         chars = rows[:, at + 4 : at + 4 + n_bytes - (1 if cdr else 0)]
         if layout.ascii_strings and chars.size and int(chars.max()) >= 0x80:
             return None
-        pos = at + 4 + n_bytes
-        strings[i] = at
-    body = origin + ((pos - origin + 7) & -8) if cdr else pos
-    blocks = {POSE_STAMPED: (7, 0), TWIST_STAMPED: (0, 6), ODOMETRY: (7, 6)}[layout.msgtype]
-    n_pose, n_twist = blocks
-    twist_at = body + (56 + _COV if n_pose else 0)
-    end = twist_at + (48 + _COV if layout.msgtype == ODOMETRY else 48) if n_twist else body + 56
+        at += 4 + n_bytes
+        if cdr:  # the next string is 4-aligned, the numbers 8-aligned
+            at = origin + ((at - origin + 3) & -4)
+    body = origin + ((at - origin + 7) & -8) if cdr else at
+    n_pose = 7 if layout.msgtype in (POSE_STAMPED, ODOMETRY) else 0
+    n_twist = 6 if layout.msgtype in (TWIST_STAMPED, ODOMETRY) else 0
+    twist_at = body + 8 * n_pose + (_COV if layout.msgtype == ODOMETRY else 0)
+    end = twist_at + 8 * n_twist + (_COV if layout.msgtype == ODOMETRY else 0)
     slack = 3 if cdr else 0
     if end > size or (layout.exact_size and size - end > slack):
         return None
