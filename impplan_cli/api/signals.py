@@ -141,7 +141,10 @@ def load_tracking(
         prof = resolve_profile(
             log, profile, overrides=overrides, needed=("measured.pose", "reference.pose")
         )
-        keys = [k for k in (*TRACKING_KEYS, *extras) if prof.get(k) is not None]
+        keys = [k for k in TRACKING_KEYS if prof.get(k) is not None]
+        # Extras named by a profile or option are read (and their problems reported); detected
+        # ones only when their topic has messages.
+        keys += [k for k in extras if _wanted(log, prof.get(k))]
         specs = {k: spec for k in keys if (spec := prof.get(k)) is not None}
         series = extract(log, specs, time=prof.time, progress=progress)
         t0_ns = log.start_ns
@@ -193,6 +196,15 @@ def load_tracking(
         source=source,
         gaps=aligned.gaps,
     )
+
+
+def _wanted(log: Log, spec: SignalSpec | None) -> bool:
+    if spec is None:
+        return False
+    if spec.derived != "detected":
+        return True
+    info = log.topics.get(spec.topic)
+    return info is not None and info.count > 0
 
 
 def _vectors(series: object, t0_ns: int) -> VectorSeries | None:

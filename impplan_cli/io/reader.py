@@ -174,7 +174,8 @@ class Log:
         if self.format is not LogFormat.ROS1:
             custom: dict[str, str] = {}
             for sub in reader.readers:
-                meta = getattr(sub, "metadata", None)
+                # rosbags keeps metadata.yaml's custom_data on the bag's directory reader.
+                meta = getattr(getattr(sub, "storage", None), "metadata", None)
                 custom.update(getattr(meta, "custom", None) or {})
             for key, value in custom.items():
                 group, _, field = key.partition(".")
@@ -240,7 +241,7 @@ class Log:
             if self.format is LogFormat.MCAP:
                 selected = None if topics is None else list(topics)
                 for _, channel, message in self._reader.iter_messages(
-                    topics=selected, start_time=start_ns, end_time=stop_ns
+                    topics=selected, starting_at=start_ns, ending_before=stop_ns
                 ):
                     yield RawMessage(channel.topic, message.log_time, message.data)
             else:

@@ -218,3 +218,28 @@ def test_msg_dir_custom_types(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="cannot parse message definition") as err:
         msg_dir_types([tmp_path / "bad"])
     assert "\n" not in err.value.message
+
+
+def test_ros2_bag_custom_data_is_metadata(tmp_path: Path) -> None:
+    from impplan_cli.api.signals import load_tracking
+
+    path = write_walk_log(tmp_path / "bag", trajectory(50), LogFormat.ROS2_SQLITE3)
+    shutil.rmtree(path)
+    traj = trajectory(50)
+    with LogWriter(path, LogFormat.ROS2_SQLITE3) as log:
+        odom = log.add_topic("/odom", "nav_msgs/msg/Odometry")
+        ref = log.add_topic("/base_ref/pose", "geometry_msgs/msg/PoseStamped")
+        log.add_topic("/experiment/event", "std_msgs/msg/String")  # no messages
+        for i, t in enumerate(traj.t_ns.tolist()):
+            log.write(
+                odom,
+                t,
+                log.odometry(t, "o", "b", traj.p_meas[i], traj.q_meas[i], [0, 0, 0], [0, 0, 0]),
+            )
+            log.write(ref, t, log.pose_stamped(t, "o", traj.p_ref[i], traj.q_ref[i]))
+        log.add_metadata("impplan_truth", {"json": '{"scenario": "test"}'})
+    with open_log(path) as opened:
+        assert opened.metadata == {"impplan_truth": {"json": '{"scenario": "test"}'}}
+    data = load_tracking(path)  # the empty, detected events topic is skipped
+    assert data.truth == {"scenario": "test"}
+    assert data.events == ()
