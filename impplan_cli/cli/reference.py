@@ -14,6 +14,7 @@ WIDTH = 100
 
 
 def _help(command: click.Command, name: str, parent: click.Context | None) -> str:
+    # The contexts carry the group's settings (``-h`` for help), as on the command line.
     ctx = click.Context(command, info_name=name, parent=parent, max_content_width=WIDTH)
     formatter = ctx.make_formatter()
     formatter.width = WIDTH
@@ -21,9 +22,17 @@ def _help(command: click.Command, name: str, parent: click.Context | None) -> st
     return formatter.getvalue().rstrip()
 
 
+def _help_root(root: click.Context) -> str:
+    formatter = root.make_formatter()
+    formatter.width = WIDTH
+    cli.format_help(root, formatter)
+    return formatter.getvalue().rstrip()
+
+
 def command_reference() -> str:
     """Markdown with the ``--help`` of ``impplan`` and of every subcommand."""
-    root = click.Context(cli, info_name="impplan", max_content_width=WIDTH)
+    settings = {**cli.context_settings, "max_content_width": WIDTH}
+    root = click.Context(cli, info_name="impplan", **settings)
     parts = [
         "# Command reference",
         "",
@@ -33,7 +42,7 @@ def command_reference() -> str:
         "## impplan",
         "",
         "```text",
-        _help(cli, "impplan", None),
+        _help_root(root),
         "```",
     ]
     for name in COMMANDS:
