@@ -179,3 +179,22 @@ def test_planned_schedule_on_crawl_and_bound_change(tmp_path: Path, scenario: st
     run = result.schedule_run
     crossings = int((np.abs(run.x[:, 0]) > result.b[:, 0]).sum())
     assert run.bounds.violations[0] == crossings > 0
+
+
+def test_contact_model_limits_the_replayed_penetration(push_quiet: Path) -> None:
+    from impplan_cli.api.replay import Contact
+
+    soft = constant_schedule(0.5, d=120.0, k=200.0)
+    plain = replay_log(push_quiet, soft, d_intrinsic=D_INTRINSIC, reconstruction="zoh")
+    surface = -0.01
+    contact = Contact("z", surface, 20000.0)
+    with_contact = replay_log(
+        push_quiet, soft, d_intrinsic=D_INTRINSIC, reconstruction="zoh", contacts=[contact]
+    )
+    z_plain = plain.schedule_run.x[:, 2].min()
+    z_contact = with_contact.schedule_run.x[:, 2].min()
+    assert z_plain < surface  # without the contact the softer gains sink through the surface
+    assert z_plain < z_contact  # the contact spring holds the base up
+    assert with_contact.to_json()["contacts"] == [
+        {"axis": "z", "position": surface, "stiffness": 20000.0}
+    ]

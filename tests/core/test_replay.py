@@ -92,3 +92,26 @@ def test_bound_check_and_forces() -> None:
     assert check.violations[1:].sum() == 0
     f = impedance_force(x, np.ones((5, 6)), 90.0, 500.0)
     assert f[2, 0] == pytest.approx(500 * 0.05 + 90)
+
+
+def test_contact_replay_matches_each_regime() -> None:
+    from impplan_cli.core.replay import contact_input, replay_contact
+
+    n, m, c, k = 800, 30.0, 120.0, 500.0
+    u = np.full(n - 1, 50.0)  # pushes x towards +0.1 m at rest
+    # Surface far away: never touched, the free response.
+    free_x, _ = replay(u[:, None], m, c, k, np.zeros((1, 2)), TS)
+    x, _ = replay_contact(u, m, c, k, np.zeros(2), TS, position=1.0, stiffness=1e4)
+    np.testing.assert_allclose(x, free_x[:, 0], atol=1e-14)
+    # Starting inside the contact and pushed further in: the stiffer system with the offset.
+    p, kc = -0.05, 2e4
+    u_in = np.full(n - 1, -400.0)
+    s0 = np.array([-0.06, 0.0])
+    x, _ = replay_contact(u_in, m, c, k, s0, TS, position=p, stiffness=kc)
+    stiff, _ = replay((u_in + kc * p)[:, None], m, c, k + kc, s0[None], TS)
+    assert np.all(x < p)
+    np.testing.assert_allclose(x, stiff[:, 0], atol=1e-12)
+    # The contact's input: restoring beyond the surface, zero before it.
+    np.testing.assert_allclose(
+        contact_input(np.array([-0.04, -0.05, -0.07]), position=p, stiffness=kc), [0.0, 0.0, 400.0]
+    )
