@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import collections
 import itertools
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -138,31 +138,72 @@ def concat_parts(parts: list[TopicPart]) -> TopicPart:
 
 
 def gather_bytes(buf: U8Array, pos: IntArray, size: int) -> U8Array:
-    """(n, size) bytes at each position (the caller checked the bounds).
+    """(n, size) bytes at each position (the caller checked the bounds)."""
+    out: U8Array = gather_fields(buf, pos, [(0, "u1", size)])[0]
+    return out
 
-    Messages of one topic usually sit at a constant stride inside a chunk (the
-    topics repeat in the same pattern), so the positions are split into runs of
-    constant stride, each copied from a strided view of ``buf``; irregular
-    positions are gathered with fancy indexing.
+
+Runs = list[tuple[int, int, int]] | None
+Field = tuple[int, str, int]
+"""``(offset, dtype, count)``: ``count`` values of ``dtype`` at ``offset`` from each position."""
+
+
+def gather_fields(
+    buf: U8Array, pos: IntArray, fields: Sequence[Field], runs: Runs | str = "find"
+) -> list[Any]:
+    """For each field, an (n, count) array of its values at ``pos + offset``.
+
+    The caller checked that every field lies within ``buf``. Messages of one
+    topic usually sit at a constant stride inside a chunk (the topics repeat in
+    the same pattern), so the positions are split into runs of constant stride;
+    each field of a run is then copied from one strided view of ``buf`` that
+    holds it as one opaque value per message (any alignment, one copy each).
+    Irregular positions are gathered byte-wise with fancy indexing. ``runs``
+    (from :func:`find_runs`) saves finding them again.
     """
     n = len(pos)
+    types = [np.dtype(dtype) for _, dtype, _ in fields]
+    sizes = [count * t.itemsize for (_, _, count), t in zip(fields, types, strict=True)]
+    if isinstance(runs, str):
+        runs = find_runs(pos)
+    if runs is None:
+        raws = [
+            _fancy(buf, pos + off, size).reshape(-1)
+            for (off, _, _), size in zip(fields, sizes, strict=True)
+        ]
+    else:  # each field as one opaque value per message: one copy per message and field
+        raws = [np.empty(n, dtype=f"V{max(size, 1)}") for size in sizes]
+        for a, b, stride in runs:
+            for raw, (off, _, _), size in zip(raws, fields, sizes, strict=True):
+                if size:
+                    raw[a:b] = np.ndarray(
+                        (b - a,),
+                        f"V{size}",
+                        buffer=buf,
+                        offset=int(pos[a]) + off,
+                        strides=(stride,),
+                    )
+    return [
+        raw.view(np.uint8)[: n * size].view(t).reshape(n, count)
+        for raw, (_, _, count), t, size in zip(raws, fields, types, sizes, strict=True)
+    ]
+
+
+def find_runs(pos: IntArray) -> Runs:
+    """``(first, stop, stride)`` of the runs of constant stride, or None when they are short."""
+    n = len(pos)
     if n < 64:
-        return _fancy(buf, pos, size)
+        return None
     step = np.diff(pos)
     cuts = np.flatnonzero(step[1:] != step[:-1]) + 2
     if len(cuts) > n // 32 or np.any(step < 0):
-        return _fancy(buf, pos, size)
+        return None
     bounds = [0, *cuts.tolist(), n]
-    out = np.empty((n, size), dtype=np.uint8)
-    for a, b in itertools.pairwise(bounds):
-        if b <= a:
-            continue
-        stride = int(pos[a + 1] - pos[a]) if b - a > 1 else size
-        view = np.lib.stride_tricks.as_strided(
-            buf[int(pos[a]) :], shape=(b - a, size), strides=(stride, 1), writeable=False
-        )
-        out[a:b] = view
-    return out
+    return [
+        (a, b, int(pos[a + 1] - pos[a]) if b - a > 1 else 1)
+        for a, b in itertools.pairwise(bounds)
+        if b > a
+    ]
 
 
 def _fancy(buf: U8Array, pos: IntArray, size: int) -> U8Array:

@@ -21,7 +21,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.io.fast_batch import gather_bytes
+from impplan_cli.io.fast_batch import find_runs, gather_bytes, gather_fields
 
 Encoding = Literal["cdr", "ros1"]
 U8Array = NDArray[np.uint8]
@@ -104,7 +104,7 @@ def decode(buf: U8Array, start: IntArray, length: IntArray, layout: Layout) -> C
     if len(start) and layout.msgtype != FLOAT64_ARRAY and np.all(length == length[0]):
         if int(start.min()) < 0 or int(end.max()) > len(buf):
             return None
-        uniform = _decode_rows(gather_bytes(buf, start, int(length[0])), layout)
+        uniform = _decode_fixed(buf, start, int(length[0]), layout)
         if uniform is not None:
             return uniform
     reader = _Reader(buf, end, layout)
@@ -301,25 +301,33 @@ def _ros1_vector(r: _Reader, start: IntArray) -> tuple[IntArray, int]:
 # -- one layout for the whole batch ----------------------------------------------------------
 
 
-def _decode_rows(rows: U8Array, layout: Layout) -> Columns | None:
-    """All messages as rows of one length; None unless their strings all have one length too.
+def _decode_fixed(buf: U8Array, start: IntArray, size: int, layout: Layout) -> Columns | None:
+    """All messages ``size`` bytes long; None unless their strings all have one length too.
 
-    Then every field sits at the same offset in each row and is a column slice.
+    Then every field sits at the same offset in each message, and all are copied
+    straight from the buffer as columns (see :func:`gather_fields`).
     """
     cdr = layout.encoding == "cdr"
-    size = rows.shape[1]
     origin = 4 if cdr else 0
-    stamp_at = origin if cdr else 4
-    if cdr and (size < 4 or np.any(rows[:, 0] != 0) or np.any(rows[:, 1] != 1)):
-        return None
+    runs = find_runs(start)
+
+    def fields(*wanted: tuple[int, str, int]) -> list[Any]:
+        return gather_fields(buf, start, wanted, runs)
+
+    if cdr:
+        (head,) = fields((0, "u1", 2))
+        if np.any(head[:, 0] != 0) or np.any(head[:, 1] != 1):
+            return None
     at = origin + 8 if cdr else 12  # frame_id
+    chars: list[tuple[int, str, int]] = []
     for _ in range(2 if layout.msgtype == ODOMETRY else 1):  # then child_frame_id
-        n_bytes = _row_u32(rows, at)
-        if n_bytes is None or (cdr and n_bytes == 0) or at + 4 + n_bytes > size:
+        if at + 4 > size:
             return None
-        chars = rows[:, at + 4 : at + 4 + n_bytes - (1 if cdr else 0)]
-        if layout.ascii_strings and chars.size and int(chars.max()) >= 0x80:
+        (lengths,) = fields((at, "<u4", 1))
+        n_bytes = int(lengths[0, 0])
+        if np.any(lengths != n_bytes) or (cdr and n_bytes == 0) or at + 4 + n_bytes > size:
             return None
+        chars.append((at + 4, "u1", n_bytes - (1 if cdr else 0)))
         at += 4 + n_bytes
         if cdr:  # the next string is 4-aligned, the numbers 8-aligned
             at = origin + ((at - origin + 3) & -4)
@@ -328,26 +336,13 @@ def _decode_rows(rows: U8Array, layout: Layout) -> Columns | None:
     n_twist = 6 if layout.msgtype in (TWIST_STAMPED, ODOMETRY) else 0
     twist_at = body + 8 * n_pose + (_COV if layout.msgtype == ODOMETRY else 0)
     end = twist_at + 8 * n_twist + (_COV if layout.msgtype == ODOMETRY else 0)
-    slack = 3 if cdr else 0
-    if end > size or (layout.exact_size and size - end > slack):
+    if end > size or (layout.exact_size and size - end > (3 if cdr else 0)):
         return None
-    raw = np.ascontiguousarray(rows[:, stamp_at : stamp_at + 8])
-    sec = raw.view("<i4" if layout.signed_sec else "<u4")[:, 0].astype(np.int64)
-    stamp = sec * 1_000_000_000 + raw.view("<u4")[:, 1].astype(np.int64)
-    pose = _row_f64(rows, body, n_pose) if n_pose else None
-    twist = _row_f64(rows, twist_at, n_twist) if n_twist else None
-    return Columns(stamp_ns=stamp, pose=pose, twist=twist)
-
-
-def _row_u32(rows: U8Array, at: int) -> int | None:
-    """The uint32 at ``at`` when it is the same in every row."""
-    if at + 4 > rows.shape[1]:
+    wanted = [(origin if cdr else 4, "<u4", 2), (body, "<f8", n_pose), (twist_at, "<f8", n_twist)]
+    texts = [c for c in chars if c[2] > 0] if layout.ascii_strings else []
+    stamp_raw, pose, twist, *text_raw = fields(*wanted, *texts)
+    if any(int(t.max()) >= 0x80 for t in text_raw if t.size):
         return None
-    values = np.ascontiguousarray(rows[:, at : at + 4]).view("<u4")[:, 0]
-    first = int(values[0])
-    return first if np.all(values == first) else None
-
-
-def _row_f64(rows: U8Array, at: int, k: int) -> FloatArray:
-    out: FloatArray = np.ascontiguousarray(rows[:, at : at + 8 * k]).view("<f8")
-    return out
+    sec = stamp_raw.view("<i4" if layout.signed_sec else "<u4")[:, 0].astype(np.int64)
+    stamp = sec * 1_000_000_000 + stamp_raw[:, 1].astype(np.int64)
+    return Columns(stamp_ns=stamp, pose=pose if n_pose else None, twist=twist if n_twist else None)

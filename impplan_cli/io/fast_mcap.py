@@ -21,14 +21,13 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from impplan_cli.io.fast_batch import (
+    BATCH_BYTES,
     Batch,
-    BatchBuilder,
     GiveUp,
     IntArray,
     TopicPart,
     U8Array,
-    gather_bytes,
-    gather_u64,
+    gather_fields,
     prefetch,
 )
 
@@ -81,9 +80,8 @@ def mcap_batches(
                 raise GiveUp
             chunks.append(ci)
     found = dict.fromkeys(channels, 0)
-    builder = BatchBuilder(major=major)
 
-    def load(group: list[Any]) -> tuple[bytes, list[tuple[Any, int, U8Array]]]:
+    def load(group: list[Any]) -> tuple[bytes, U8Array, list[tuple[Any, int, U8Array]]]:
         base = group[0].chunk_start_offset
         last = group[-1]
         size = last.chunk_start_offset + last.chunk_length + last.message_index_length - base
@@ -96,15 +94,30 @@ def mcap_batches(
         for ci in group:
             at = ci.chunk_start_offset - base
             out.append((ci, at, _records(raw, block, ci, at, check_crc)))
-        return raw, out
+        return raw, block, out
 
-    for raw, loaded in prefetch(_groups(chunks), load):
+    pending = _Pending(major)
+    for raw, block, loaded in prefetch(_groups(chunks), load):
+        in_place = all(np.may_share_memory(records, block) for _, _, records in loaded)
+        if in_place and pending.size:
+            yield pending.take()
         for ci, at, records in loaded:
-            parts, counts = _chunk_messages(raw, records, ci, at, channels)
+            positions, counts = _chunk_messages(raw, ci, at, channels)
             for cid, n in counts.items():
                 found[cid] += n
-            yield from builder.add(records, parts)
-    yield from builder.flush()
+            if in_place:  # uncompressed: the records are where they were read, use them there
+                start = (
+                    records.__array_interface__["data"][0] - block.__array_interface__["data"][0]
+                )
+                pending.add(records, positions, within=(block, start))
+            else:
+                pending.add(records, positions)
+                if pending.size >= BATCH_BYTES:
+                    yield pending.take()
+        if in_place and pending.size:
+            yield pending.take()
+    if pending.size:
+        yield pending.take()
     counts = stats.channel_message_counts
     if any(found[cid] != int(counts.get(cid, 0)) for cid in channels):
         raise GiveUp
@@ -146,9 +159,10 @@ def _records(raw: bytes, block: U8Array, ci: Any, at: int, check_crc: bool) -> U
 
 
 def _chunk_messages(
-    raw: bytes, records: U8Array, ci: Any, at: int, channels: Mapping[int, str]
-) -> tuple[dict[str, TopicPart], dict[int, int]]:
-    """Per topic, the chunk's messages in file order; and the count per channel."""
+    raw: bytes, ci: Any, at: int, channels: Mapping[int, str]
+) -> tuple[dict[str, tuple[IntArray, IntArray]], dict[int, int]]:
+    """Per topic, the record offsets of the chunk's messages in file order and their
+    channels; and the count per channel."""
     by_topic: dict[str, list[tuple[IntArray, int]]] = {}
     counts: dict[int, int] = {}
     for cid, offset in ci.message_index_offsets.items():
@@ -158,8 +172,67 @@ def _chunk_messages(
         pos = _message_index(raw, offset - ci.chunk_start_offset + at, cid)
         counts[cid] = len(pos)
         by_topic.setdefault(topic, []).append((pos, cid))
-    parts = {topic: _messages(records, entries) for topic, entries in by_topic.items()}
-    return parts, counts
+    out = {}
+    for topic, entries in by_topic.items():
+        pos = np.concatenate([p for p, _ in entries])
+        cids = np.concatenate([np.full(len(p), cid, dtype=np.int64) for p, cid in entries])
+        if len(entries) > 1 or (len(pos) > 1 and np.any(pos[1:] <= pos[:-1])):
+            order = np.argsort(pos, kind="stable")
+            pos, cids = pos[order], cids[order]
+            if len(pos) > 1 and np.any(pos[1:] == pos[:-1]):
+                raise GiveUp
+        out[topic] = (pos, cids)
+    return out, counts
+
+
+class _Pending:
+    """Chunks' records and their messages' offsets, gathered into one batch at a time.
+
+    Locating and checking the message records once per batch (not per chunk)
+    keeps the number of numpy calls low; each message keeps its own chunk's end
+    as the bound its record must stay within.
+    """
+
+    def __init__(self, major: int) -> None:
+        self.major = major
+        self.pieces: list[U8Array] = []
+        self.parts: dict[str, list[tuple[IntArray, IntArray, IntArray]]] = {}
+        self.size = 0
+
+    def add(
+        self,
+        records: U8Array,
+        positions: Mapping[str, tuple[IntArray, IntArray]],
+        *,
+        within: tuple[U8Array, int] | None = None,
+    ) -> None:
+        """Add a chunk's records; ``within``: they lie at an offset in a block used whole."""
+        if within is not None:
+            block, offset = within
+            if self.pieces and self.pieces[0] is not block:
+                raise ValueError("chunks from another block")
+            self.pieces = [block]
+            self.size = len(block)
+        else:
+            offset = self.size
+        end = offset + len(records)
+        for topic, (pos, cids) in positions.items():
+            if len(pos) and (pos.min() < 0 or pos.max() + 31 > len(records)):
+                raise GiveUp
+            limit = np.full(len(pos), end, dtype=np.int64)
+            self.parts.setdefault(topic, []).append((pos + offset, cids, limit))
+        if within is None:
+            self.pieces.append(records)
+            self.size = end
+
+    def take(self) -> Batch:
+        buf = self.pieces[0] if len(self.pieces) == 1 else np.concatenate(self.pieces)
+        topics = {}
+        for topic, parts in self.parts.items():
+            pos, cids, limit = (np.concatenate(p) for p in zip(*parts, strict=True))
+            topics[topic] = _messages(buf, pos, cids, limit)
+        self.pieces, self.parts, self.size = [], {}, 0
+        return Batch(buf, topics, self.major)
 
 
 def _decompress(raw: bytes, block: U8Array, at: int, size: int, comp: str, usize: int) -> U8Array:
@@ -196,30 +269,24 @@ def _message_index(raw: bytes, at: int, cid: int) -> IntArray:
     return pairs[:, 1].astype(np.int64)
 
 
-def _messages(records: U8Array, entries: list[tuple[IntArray, int]]) -> TopicPart:
-    """Check the message records at the indexed offsets and locate their payloads."""
-    pos = np.concatenate([p for p, _ in entries])
-    cids = np.concatenate([np.full(len(p), cid, dtype=np.int64) for p, cid in entries])
-    if len(entries) > 1 or (len(pos) > 1 and np.any(np.diff(pos) <= 0)):
-        order = np.argsort(pos, kind="stable")
-        pos, cids = pos[order], cids[order]
-        if len(pos) > 1 and np.any(np.diff(pos) == 0):
-            raise GiveUp
-    if len(pos) and (pos.min() < 0 or pos.max() + 31 > len(records)):
-        raise GiveUp
-    head = gather_bytes(records, pos, 11)
-    rec_len = head[:, 1:9].copy().view("<u8")[:, 0]
-    channel = head[:, 9:11].copy().view("<u2")[:, 0]
+def _messages(buf: U8Array, pos: IntArray, cids: IntArray, limit: IntArray) -> TopicPart:
+    """Check the message records at ``pos`` (opcode, channel, length within ``limit``) and
+    locate their payloads and log times."""
+    opcode, rec_len, channel, log_ns = (
+        column[:, 0]
+        for column in gather_fields(
+            buf, pos, [(0, "u1", 1), (1, "<u8", 1), (9, "<u2", 1), (15, "<i8", 1)]
+        )
+    )  # opcode, record length, channel, (sequence), log time
     if (
-        np.any(head[:, 0] != _MESSAGE)
+        np.any(opcode != _MESSAGE)
         or np.any(channel != cids)
         or np.any(rec_len < 22)
-        or np.any(rec_len > len(records))
+        or np.any(rec_len > len(buf))
     ):
         raise GiveUp
     length = rec_len.astype(np.int64) - 22
     start = pos + 31
-    if np.any(start + length > len(records)):
+    if np.any(start + length > limit):
         raise GiveUp
-    log_ns = gather_u64(records, pos + 15)
     return TopicPart(log_ns, start, length)
