@@ -21,7 +21,7 @@ arrays nothing grows with the log's length.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -37,7 +37,11 @@ if TYPE_CHECKING:
 
 
 def extract_fast(
-    log: Log, specs: Mapping[str, SignalSpec], *, time: TimeSource = "header"
+    log: Log,
+    specs: Mapping[str, SignalSpec],
+    *,
+    time: TimeSource = "header",
+    progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, Series]:
     """The signals of ``specs`` that the fast path reads exactly; the others are left out.
 
@@ -45,6 +49,7 @@ def extract_fast(
         log: The open log.
         specs: Signal key -> where it comes from (as for :func:`impplan_cli.io.signals.extract`).
         time: ``header`` (header stamps, log time where a stamp is zero) or ``log``.
+        progress: ``callback(done, total)`` in messages of the topics read, once per batch.
     """
     keys_of: dict[str, list[str]] = {}
     for key, spec in specs.items():
@@ -58,7 +63,7 @@ def extract_fast(
     if not layouts:
         return {}
     try:
-        columns = read_topics(log, layouts, time=time)
+        columns = read_topics(log, layouts, time=time, progress=progress)
     except GiveUp:
         return {}
     except Exception:  # a fast-path bug must not cost a result: the library path reads it
@@ -288,7 +293,11 @@ def _key(column: _Column | None, done: int, n: int, values: Any, count: int) -> 
 
 
 def read_topics(
-    log: Log, layouts: Mapping[str, Layout], *, time: TimeSource = "header"
+    log: Log,
+    layouts: Mapping[str, Layout],
+    *,
+    time: TimeSource = "header",
+    progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, tuple[Any, Columns]]:
     """Read the topics of ``layouts`` from the log in one pass.
 
@@ -300,13 +309,18 @@ def read_topics(
         GiveUp: The container is not one the fast path reads exactly.
     """
     topics = {t: _Topic(layout, log.topics[t].count, time) for t, layout in layouts.items()}
+    total = sum(log.topics[t].count for t in layouts)
+    done = 0
     for batch in batches(log, list(layouts)):
-        for name in batch.topics:
+        for name, part in batch.topics.items():
             topic = topics.get(name)
+            done += len(part.log_ns)
             if topic is not None and not topic.failed:
                 topic.add(batch, name)
         if all(t.failed for t in topics.values()):
             break
+        if progress is not None:
+            progress(min(done, total), total)
     return {name: topic.finish() for name, topic in topics.items() if not topic.failed}
 
 

@@ -672,3 +672,22 @@ def test_layout_decoder_matches_rosbags_bit_for_bit(
     # one byte short or three too many: the library decoder would refuse, so must the fast path
     short = decode(np.frombuffer(blob, np.uint8), start, length - 1, Layout(msgtype, enc))  # type: ignore[arg-type]
     assert short is None
+
+
+def test_progress_is_reported_per_batch(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from impplan_cli.io import fast_mcap
+
+    monkeypatch.setattr(fast_mcap, "BATCH_BYTES", 5000)
+    path = _logs(tmp_path, LogFormat.MCAP, "ros2", "zstd", n=300)
+    calls: list[tuple[int, int]] = []
+    with open_log(path) as log:
+        fast = fastpath.extract_fast(
+            log, SPECS, time="header", progress=lambda d, t: calls.append((d, t))
+        )
+        total = sum(
+            log.topics[s.topic].count for s in {s.topic: s for s in SPECS.values()}.values()
+        )
+    assert set(fast) == set(SPECS)
+    assert len(calls) > 5
+    assert [d for d, _ in calls] == sorted(d for d, _ in calls)
+    assert calls[-1] == (total, total)
