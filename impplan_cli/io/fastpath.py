@@ -20,6 +20,7 @@ arrays nothing grows with the log's length.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable, Iterator, Mapping
 from typing import TYPE_CHECKING, Any
@@ -216,21 +217,21 @@ class _LengthChanged(Exception):
 class _Topic:
     """What has been read of one topic, in preallocated columns.
 
-    Only the chosen time (header stamp or log time), the log time when it differs
-    (it is the sort key), and the values are kept; the order keys of several
-    connections or storage files only when a log has them.
+    Only the chosen time (header stamp or log time) and the values are kept. The
+    library yields messages sorted by (storage file, log time, connection rank),
+    ties in container order; while the messages arrive in that order (the usual
+    case) nothing else is needed. Otherwise :meth:`finish` reads the order keys
+    again in a second pass and sorts.
     """
 
     def __init__(self, layout: Layout, count: int, time: TimeSource) -> None:
         self.layout = layout
-        self.count = count
         self.header_time = time == "header" and layout.msgtype in _STAMPED
         self.failed = False
         self.t = _Column(count)
-        self.log = _Column(count) if self.header_time else self.t
         self.values = {kind: _Column(count) for kind in KINDS_OF_TYPE[layout.msgtype]}
-        self.major: _Column | None = None
-        self.minor: _Column | None = None
+        self.in_order = True
+        self.last: tuple[int, int, int] | None = None
 
     def add(self, batch: Batch, topic: str) -> None:
         part = batch.topics[topic]
@@ -241,38 +242,48 @@ class _Topic:
         if cols is None:
             self.fail()
             return
-        done = self.t.n
         if self.header_time:
             assert cols.stamp_ns is not None
             self.t.append(np.where(cols.stamp_ns != 0, cols.stamp_ns, part.log_ns))
-            self.log.append(part.log_ns)
         else:
             self.t.append(part.log_ns)
-        self.major = _key(self.major, done, n, np.full(n, batch.major, np.int64), self.count)
-        self.minor = _key(self.minor, done, n, part.minor, self.count)
+        self._check_order(batch.major, part.log_ns, part.minor)
         try:
             for kind, column in self.values.items():
                 column.append(getattr(cols, kind))
         except _LengthChanged:
             self.fail()  # the library says so
 
+    def _check_order(self, major: int, log_ns: Any, minor: Any) -> None:
+        minor = np.zeros(len(log_ns), np.int64) if minor is None else minor
+        if self.in_order:
+            if self.last is not None and (major, int(log_ns[0]), int(minor[0])) < self.last:
+                self.in_order = False
+            step = log_ns[1:] - log_ns[:-1]
+            if np.any(step < 0) or np.any((step == 0) & (minor[1:] < minor[:-1])):
+                self.in_order = False
+        self.last = (major, int(log_ns[-1]), int(minor[-1]))
+
     def fail(self) -> None:
         self.failed = True
-        self.t = self.log = _Column(0)
+        self.t = _Column(0)
         self.values = {}
-        self.major = self.minor = None
 
-    def finish(self) -> tuple[Any, Columns]:
-        """Times and values of all messages in the library's order."""
-        t, log = self.t.array(), self.log.array()
+    def finish(self, keys: Callable[[], tuple[Any, Any, Any]]) -> tuple[Any, Columns]:
+        """Times and values of all messages in the library's order.
+
+        Args:
+            keys: Reads (major, log time, minor) of every message again, in arrival order.
+        """
+        t = self.t.array()
         if t is None:
             return np.zeros(0, np.int64), Columns()
         values = {kind: column.array() for kind, column in self.values.items()}
-        keys = [k.array() for k in (self.major, self.minor) if k is not None]
-        if any(np.any(k != k[0]) for k in keys) or np.any(log[1:] < log[:-1]):
-            major = keys[0] if self.major is not None else np.zeros(len(t), np.int64)
-            minor = keys[-1] if self.minor is not None else np.zeros(len(t), np.int64)
-            order = np.lexsort((np.arange(len(t)), minor, log, major))
+        if not self.in_order:
+            major, log_ns, minor = keys()
+            if len(log_ns) != len(t):
+                raise GiveUp
+            order = np.lexsort((np.arange(len(t)), minor, log_ns, major))
             t = t[order]
             values = {kind: v[order] for kind, v in values.items()}
         return t, Columns(**values)
@@ -281,15 +292,20 @@ class _Topic:
 _STAMPED = frozenset(KINDS_OF_TYPE) - {FLOAT64_ARRAY}
 
 
-def _key(column: _Column | None, done: int, n: int, values: Any, count: int) -> _Column | None:
-    """Keep an order key only once it is not all zero."""
-    if column is None:
-        if values is None or not np.any(values):
-            return None
-        column = _Column(count)
-        column.append(np.zeros(done, np.int64))
-    column.append(values if values is not None else np.zeros(n, np.int64))
-    return column
+def _order_keys(log: Log, topic: str) -> tuple[Any, Any, Any]:
+    """(major, log time, minor) of every message of ``topic``, in arrival order."""
+    majors, stamps, minors = [], [], []
+    for batch in batches(log, [topic]):
+        part = batch.topics.get(topic)
+        if part is None or len(part.log_ns) == 0:
+            continue
+        n = len(part.log_ns)
+        majors.append(np.full(n, batch.major, np.int64))
+        stamps.append(part.log_ns)
+        minors.append(part.minor if part.minor is not None else np.zeros(n, np.int64))
+    if not stamps:
+        return (np.zeros(0, np.int64),) * 3
+    return np.concatenate(majors), np.concatenate(stamps), np.concatenate(minors)
 
 
 def read_topics(
@@ -321,7 +337,11 @@ def read_topics(
             break
         if progress is not None:
             progress(min(done, total), total)
-    return {name: topic.finish() for name, topic in topics.items() if not topic.failed}
+    return {
+        name: topic.finish(functools.partial(_order_keys, log, name))
+        for name, topic in topics.items()
+        if not topic.failed
+    }
 
 
 def topic_log_times(log: Log) -> dict[str, Any] | None:

@@ -691,3 +691,36 @@ def test_progress_is_reported_per_batch(tmp_path: Path, monkeypatch: pytest.Monk
     assert len(calls) > 5
     assert [d for d, _ in calls] == sorted(d for d, _ in calls)
     assert calls[-1] == (total, total)
+
+
+@pytest.mark.parametrize(("fmt", "profile", "comp"), ALL_FORMATS, ids=FORMAT_IDS)
+def test_messages_written_out_of_time_order_come_out_sorted(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    fmt: LogFormat,
+    profile: McapProfile,
+    comp: Compression | None,
+) -> None:
+    """The library sorts by log time; the fast path sorts too (in a second pass for the keys)."""
+    rng = np.random.default_rng(8)
+    name = "o.bag" if fmt is LogFormat.ROS1 else ("o.mcap" if fmt is LogFormat.MCAP else "obag")
+    with LogWriter(tmp_path / name, fmt, mcap_profile=profile, compression=comp) as log:
+        _small_chunks(log)
+        pose = log.add_topic("/ref/pose", "geometry_msgs/msg/PoseStamped")
+        order = rng.permutation(200)
+        order[50:60] = order[50]  # and some ties
+        for i, k in enumerate(order):
+            t = T0 + STEP * int(k)
+            log.write(pose, t, log.pose_stamped(t, FRAMES[i % 6], rng.normal(size=3), [0, 0, 0, 1]))
+    specs = {"reference.pose": SignalSpec("/ref/pose")}
+    calls: list[str] = []
+    original = fastpath._order_keys
+    monkeypatch.setattr(fastpath, "_order_keys", lambda lg, t: calls.append(t) or original(lg, t))
+    with open_log(tmp_path / name) as log:
+        fast = fastpath.extract_fast(log, specs, time="header")
+        want = _reference(monkeypatch, log, specs, "header")
+    if profile == "json":
+        assert fast == {}
+        return
+    assert calls == ["/ref/pose"]
+    assert_identical(fast["reference.pose"], want["reference.pose"])
