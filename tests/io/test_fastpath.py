@@ -724,3 +724,25 @@ def test_messages_written_out_of_time_order_come_out_sorted(
         return
     assert calls == ["/ref/pose"]
     assert_identical(fast["reference.pose"], want["reference.pose"])
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.MCAP, LogFormat.ROS2_SQLITE3, LogFormat.ROS2_MCAP])
+def test_topic_without_messages_gives_the_library_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fmt: LogFormat
+) -> None:
+    name = "e.mcap" if fmt is LogFormat.MCAP else "ebag"
+    with LogWriter(tmp_path / name, fmt) as log:
+        log.add_topic("/odom", "nav_msgs/msg/Odometry")
+        pose = log.add_topic("/ref/pose", "geometry_msgs/msg/PoseStamped")
+        for i in range(5):
+            log.write(pose, T0 + i, log.pose_stamped(T0 + i, "m", [i, 0, 0], [0, 0, 0, 1]))
+    specs = {"measured.pose": SignalSpec("/odom"), "reference.pose": SignalSpec("/ref/pose")}
+    with open_log(tmp_path / name) as log:
+        assert set(fastpath.extract_fast(log, specs, time="header")) == {"reference.pose"}
+        with pytest.raises(SignalError, match="no samples") as fast_err:
+            extract(log, specs)
+        with monkeypatch.context() as m:
+            m.setattr(fastpath, "extract_fast", lambda *a, **k: {})
+            with pytest.raises(SignalError) as lib_err:
+                extract(log, specs)
+    assert str(fast_err.value) == str(lib_err.value)
