@@ -182,19 +182,19 @@ def _messages(
         template[cid] = _template(data, int(offsets[0]))
     hsize, op_at, conn_at, time_at = template[cid]
     if hsize < 0 or len(buf) < 8 + hsize:
-        walked = [_walk(data, int(o), cid, int(t)) for o, t in zip(offsets, times, strict=True)]
-        start, length = (np.array(v, dtype=np.int64) for v in zip(*walked, strict=True))
-        return TopicPart(times, start, length, np.full(n, rank, dtype=np.int64))
-    ok = gather_u32(buf, offsets) == hsize
-    safe = np.where(ok & (offsets + 8 + hsize <= len(buf)), offsets, 0)
-    ok &= safe == offsets
-    head = gather_bytes(buf, safe, 8 + hsize)
-    ok &= head[:, op_at] == _MSGDATA
-    ok &= head[:, conn_at : conn_at + 4].copy().view("<u4")[:, 0] == cid
-    stamp = head[:, time_at : time_at + 8].copy().view("<u4").astype(np.int64)
-    ok &= stamp[:, 0] * 1_000_000_000 + stamp[:, 1] == times
-    length = head[:, 4 + hsize : 8 + hsize].copy().view("<u4")[:, 0].astype(np.int64)
-    start = offsets + 8 + hsize
+        ok = np.zeros(n, dtype=bool)  # no usable template: walk every record
+        start, length = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    else:
+        ok = gather_u32(buf, offsets) == hsize
+        safe = np.where(ok & (offsets + 8 + hsize <= len(buf)), offsets, 0)
+        ok &= safe == offsets
+        head = gather_bytes(buf, safe, 8 + hsize)
+        ok &= head[:, op_at] == _MSGDATA
+        ok &= head[:, conn_at : conn_at + 4].copy().view("<u4")[:, 0] == cid
+        stamp = head[:, time_at : time_at + 8].copy().view("<u4").astype(np.int64)
+        ok &= stamp[:, 0] * 1_000_000_000 + stamp[:, 1] == times
+        length = head[:, 4 + hsize : 8 + hsize].copy().view("<u4")[:, 0].astype(np.int64)
+        start = offsets + 8 + hsize
     if not ok.all():
         for i in np.flatnonzero(~ok):
             start[i], length[i] = _walk(data, int(offsets[i]), cid, int(times[i]))
@@ -204,8 +204,19 @@ def _messages(
 
 
 def _template(data: bytes | memoryview, at: int) -> tuple[int, int, int, int]:
-    """Header size and the offsets of op, conn and time values (from the record start)."""
-    fields, where, hsize = parse_header(data, at)
+    """Header size and the offsets of op, conn and time values (from the record start).
+
+    Taken from the message record at (or, past connection records, after) ``at``.
+    """
+    while True:
+        fields, where, hsize = parse_header(data, at)
+        if fields.get("op") != bytes([_CONNECTION]):
+            break
+        try:
+            (dsize,) = struct.unpack_from("<I", data, at + 4 + hsize)
+        except struct.error:
+            raise GiveUp from None
+        at += 8 + hsize + dsize
     if set(fields) != {"op", "conn", "time"} or fields["op"] != bytes([_MSGDATA]):
         return (-1, 0, 0, 0)  # not a plain message record: every message is walked
     return hsize, where["op"], where["conn"], where["time"]
@@ -218,7 +229,10 @@ def _walk(data: bytes | memoryview, at: int, cid: int, t_ns: int) -> tuple[int, 
         op = fields.get("op", b"")
         if op != bytes([_CONNECTION]):
             break
-        (dsize,) = struct.unpack_from("<I", data, at + 4 + hsize)
+        try:
+            (dsize,) = struct.unpack_from("<I", data, at + 4 + hsize)
+        except struct.error:
+            raise GiveUp from None
         at += 8 + hsize + dsize
     try:
         (conn,) = struct.unpack("<I", fields["conn"])

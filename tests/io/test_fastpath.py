@@ -746,3 +746,43 @@ def test_topic_without_messages_gives_the_library_error(
             with pytest.raises(SignalError) as lib_err:
                 extract(log, specs)
     assert str(fast_err.value) == str(lib_err.value)
+
+
+def test_ros1_index_pointing_at_connection_records_is_walked_as_rosbags_does(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """rosbags skips connection records at an indexed offset; the fast path walks them too."""
+    import struct as st
+
+    bag = write_mixed_log(tmp_path / "w.bag", LogFormat.ROS1, compression="none")
+    with open_log(bag) as log:
+        reader = log._reader.readers[0]
+        first = reader.chunk_infos[0]
+        chunk = reader.chunks[first.pos]
+        conn = log._connections["/odom"][0].id
+    data = bytearray(bag.read_bytes())
+    at = chunk.datapos + chunk.datasize
+    for _ in range(len(first.connection_counts)):  # find /odom's index data after the chunk
+        (hsize,) = st.unpack_from("<I", data, at)
+        header = bytes(data[at + 4 : at + 4 + hsize])
+        entries = at + 8 + hsize
+        (dsize,) = st.unpack_from("<I", data, at + 4 + hsize)
+        if b"conn=" + st.pack("<I", conn) in header:
+            st.pack_into("<I", data, entries + 8, 0)  # the first entry now points at offset 0
+            break
+        at = entries + dsize
+    else:
+        raise AssertionError("no index data for /odom")
+    bag.write_bytes(bytes(data))
+    from impplan_cli.io import fast_ros1
+
+    walks: list[int] = []
+    original = fast_ros1._walk
+    monkeypatch.setattr(fast_ros1, "_walk", lambda *a: walks.append(a[1]) or original(*a))
+    with open_log(bag) as log:
+        want = _reference(monkeypatch, log, SPECS, "header")
+        fast = fastpath.extract_fast(log, SPECS, time="header")
+    assert walks == [0]
+    assert set(fast) == set(SPECS)
+    for key in SPECS:
+        assert_identical(fast[key], want[key])
