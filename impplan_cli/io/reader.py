@@ -156,6 +156,12 @@ class Log:
             source = Path(self._scratch.name) / f"{source.name}.bag"
             source.symlink_to(self.path.resolve())
         reader = AnyReader([source], default_typestore=store)
+        if self.format is LogFormat.ROS1:
+            # rosbags' ROS 1 reader builds an object per message at open; this subclass
+            # reads the per-message index only when messages are iterated.
+            from impplan_cli.io.fast_ros1 import lazy_index_reader_class
+
+            reader.readers = [lazy_index_reader_class()(source)]
         reader.open()
         self._reader = reader
         self.profile = "ros1" if self.format is LogFormat.ROS1 else "ros2"
@@ -309,15 +315,23 @@ class Log:
         raise self._undecodable(info)
 
     def _cdr_decoder(self, info: TopicInfo, schema: Any) -> Decoder:
-        from rosbags.typesys import get_types_from_idl, get_types_from_msg
+        from rosbags.typesys import TypesysError, get_types_from_idl, get_types_from_msg
 
         store = default_typestore(self._distro, self._msg_dirs)
         text = schema.data.decode()
-        if schema.encoding == "ros2idl":
-            types = get_types_from_idl(text)
-        else:
-            types = get_types_from_msg(text, info.msgtype)
-        store.register(types)
+        try:
+            if schema.encoding == "ros2idl":
+                types = get_types_from_idl(text)
+            else:
+                types = get_types_from_msg(text, info.msgtype)
+            store.register(types)
+        except TypesysError as err:
+            raise SignalError(
+                f"cannot use the message definition on {info.name}",
+                value=" ".join(str(err).split())[:200],
+                path=self.path,
+                hint="pass --distro matching the recording, or --msg-dir with its .msg files",
+            ) from None
         msgtype = info.msgtype
         return lambda data: store.deserialize_cdr(data, msgtype)
 

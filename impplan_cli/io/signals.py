@@ -86,7 +86,7 @@ def extract(
         _check_type(log, key, spec)
     from impplan_cli.io import fastpath
 
-    fast = fastpath.extract_fast(log, specs, time=time)
+    fast = fastpath.extract_fast(log, specs, time=time, progress=progress)
     rest = {key: spec for key, spec in specs.items() if key not in fast}
     if not rest:
         return dict(fast)

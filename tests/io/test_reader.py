@@ -243,3 +243,19 @@ def test_ros2_bag_custom_data_is_metadata(tmp_path: Path) -> None:
     data = load_tracking(path)  # the empty, detected events topic is skipped
     assert data.truth == {"scenario": "test"}
     assert data.events == ()
+
+
+def test_clashing_definition_in_bare_mcap_is_a_signal_error(tmp_path: Path) -> None:
+    path = tmp_path / "clash.mcap"
+    with LogWriter(path, LogFormat.MCAP) as log:
+        raw = log._writer
+        schema = raw.register_schema("geometry_msgs/msg/Point", "ros2msg", b"int32 x\n")
+        channel = raw.register_channel("/point", "cdr", schema)
+        raw.add_message(
+            channel, log_time=1, data=b"\x00\x01\x00\x00\x05\x00\x00\x00", publish_time=1
+        )
+    with (
+        open_log(path) as opened,
+        pytest.raises(SignalError, match="cannot use the message definition"),
+    ):
+        opened.decoder("/point")
