@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from impplan_cli.cli._common import echo_json, json_option, progress, stdout_console
-from impplan_cli.cli._logopts import DISTROS
+from impplan_cli.cli._logopts import type_options
 
 
 @click.command(
@@ -14,20 +14,7 @@ from impplan_cli.cli._logopts import DISTROS
 )
 @click.argument("log", type=click.Path())
 @json_option
-@click.option(
-    "--distro",
-    type=click.Choice(DISTROS),
-    default="humble",
-    show_default=True,
-    help="Standard message definitions for bags that store none.",
-)
-@click.option(
-    "--msg-dir",
-    "msg_dirs",
-    multiple=True,
-    type=click.Path(file_okay=False),
-    help="Folder of .msg files for custom message types (repeatable).",
-)
+@type_options
 def inspect_command(log: str, as_json: bool, distro: str, msg_dirs: tuple[str, ...]) -> None:
     """Show what is in LOG: format, duration, topics with type, count, rate and largest gap,
     and which topics can serve which signal.

@@ -170,16 +170,8 @@ def test_missing_path_and_not_a_log(tmp_path: Path) -> None:
 
 
 def test_unknown_type_on_unneeded_topic(tmp_path: Path) -> None:
+    # A protobuf camera topic no decoder knows, beside the walking topics.
     traj = trajectory(100)
-    path = tmp_path / "walk.mcap"
-    with LogWriter(path, LogFormat.MCAP) as log:
-        raw = log._writer
-        schema = raw.register_schema("vendor.CameraFrame", "protobuf", b"\x00\x01")
-        channel = raw.register_channel("/camera", "protobuf", schema)
-        raw.add_message(channel, log_time=int(traj.t_ns[0]), data=b"\x08\x01", publish_time=0)
-    path.unlink()
-    # Same content plus the walking topics: write them in one log.
-    write_walk_log(tmp_path / "w.mcap", traj, LogFormat.MCAP)
     with LogWriter(tmp_path / "mixed.mcap", LogFormat.MCAP) as log:
         raw = log._writer
         schema = raw.register_schema("vendor.CameraFrame", "protobuf", b"\x00\x01")
