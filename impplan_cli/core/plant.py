@@ -2,7 +2,7 @@
 
 Per axis ``m(t) x'' + (d(t) + d_intrinsic) x' + k(t) x = -F_ext(t)``, with ``m``, the gains
 and the forces held over each sampling step. Away from obstacles the recursion is exact
-(:func:`impplan_cli.core.dynamics.discretize`) and runs as a blocked prefix scan. Inside an
+(:func:`impplan_cli.core.dynamics.discretize`) and runs block by block. Inside an
 obstacle's window the contact switches with the state, so that axis is integrated on a
 finer step (``substeps`` per sample), exactly on each sub-step with the contact on or off.
 """
@@ -170,7 +170,7 @@ def simulate_errors(
         x0: Initial ``(x, xdot)`` per axis, (6, 2); zero when None.
         coordinate: The reference's coordinate along an axis (needed for obstacles).
         substeps: Sub-steps per sample inside obstacle windows.
-        block: Samples per block of the prefix scan.
+        block: Samples per block of per-step maps (working memory).
 
     Returns:
         The error at samples ``0 .. n-1``; sample ``i`` is at ``i * ts`` seconds.
@@ -187,7 +187,7 @@ def simulate_errors(
         for b0 in range(seg_start, seg_stop, block):
             b1 = min(b0 + block, seg_stop)
             phi, offset, _ = _step_maps(plant, b0, b1, ts)
-            states[b0 : b1 + 1] = scan_affine(phi, offset, states[b0], block=block)
+            states[b0 : b1 + 1] = scan_affine(phi, offset, states[b0])
         for index, ob in enumerate(plant.obstacles):
             if ob.start <= seg_start and seg_stop <= ob.stop and seg_stop > seg_start:
                 if coordinate is None:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from impplan_cli.core.dynamics import discretize, simulate_affine
+from impplan_cli.core.dynamics import invert_steps, simulate, simulate_contact
 
 FloatArray = NDArray[np.float64]
 
@@ -41,17 +41,8 @@ def reconstruct_zoh(
         (N-1, ...) inputs; exact (to rounding) when the log follows the sampled model.
     """
     x_ = np.asarray(x, np.float64)
-    v_ = np.asarray(xdot, np.float64)
-    shape = x_.shape
-    m_, c_, k_ = (np.broadcast_to(np.asarray(a, np.float64), shape)[:-1] for a in (m, c, k))
-    ts_ = np.broadcast_to(np.asarray(ts, np.float64), m_.shape)
-    phi, gamma = discretize(m_, c_, k_, ts_)
-    r0 = x_[1:] - (phi[..., 0, 0] * x_[:-1] + phi[..., 0, 1] * v_[:-1])
-    r1 = v_[1:] - (phi[..., 1, 0] * x_[:-1] + phi[..., 1, 1] * v_[:-1])
-    # Weight the position row so that both rows count alike (gamma[0] ~ ts/2 gamma[1]).
-    w = 2.0 / ts_
-    g0, g1 = gamma[..., 0] * w, gamma[..., 1]
-    return np.asarray((g0 * r0 * w + g1 * r1) / (g0 * g0 + g1 * g1), np.float64)
+    m_, c_, k_ = (np.broadcast_to(np.asarray(a, np.float64), x_.shape)[:-1] for a in (m, c, k))
+    return invert_steps(x_, xdot, m_, c_, k_, ts)
 
 
 def reconstruct_savgol(
@@ -89,10 +80,7 @@ def replay(
         s0: (..., 2) initial ``(x, xdot)``.
         ts: Step lengths, s: a number or per step, broadcastable to (N-1, ...).
     """
-    u_ = np.asarray(u, np.float64)
-    m_, c_, k_, ts_ = (np.broadcast_to(np.asarray(a, np.float64), u_.shape) for a in (m, c, k, ts))
-    phi, gamma = discretize(m_, c_, k_, ts_)
-    states = simulate_affine(phi, gamma, u_, s0)
+    states = simulate(m, c, k, u, s0, ts)
     return states[..., 0], states[..., 1]
 
 
@@ -111,7 +99,7 @@ def replay_contact(
 
     While the error is beyond ``position`` (on its side of zero) the contact adds
     ``-stiffness (x - position)`` to the input. Each step is exact for the regime in force
-    at its start; the steps run in a Python loop, so this is for one axis at a time.
+    at its start.
 
     Args:
         u_free: (N-1,) input without the contact, N.
@@ -120,22 +108,10 @@ def replay_contact(
         position: Contact surface in error coordinates, m (rad); its sign gives the side.
         stiffness: Contact stiffness, N/m (N m/rad).
     """
-    u_ = np.asarray(u_free, np.float64)
-    m_, c_, k_, ts_ = (np.broadcast_to(np.asarray(a, np.float64), u_.shape) for a in (m, c, k, ts))
-    phi_free, gam_free = discretize(m_, c_, k_, ts_)
-    phi_in, gam_in = discretize(m_, c_, k_ + stiffness, ts_)
-    side = 1.0 if position >= 0 else -1.0
-    n = u_.shape[0]
-    out = np.empty((n + 1, 2))
-    out[0] = s0
-    s = np.array(s0, dtype=np.float64)
-    for i in range(n):
-        if side * (s[0] - position) > 0:
-            s = phi_in[i] @ s + gam_in[i] * (u_[i] + stiffness * position)
-        else:
-            s = phi_free[i] @ s + gam_free[i] * u_[i]
-        out[i + 1] = s
-    return out[:, 0], out[:, 1]
+    states = simulate_contact(
+        u_free, m, c, k, s0, ts, position=float(position), stiffness=float(stiffness)
+    )
+    return states[:, 0], states[:, 1]
 
 
 def contact_input(x: ArrayLike, *, position: float, stiffness: float) -> FloatArray:

@@ -32,12 +32,14 @@ POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
 ODOMETRY = "nav_msgs/msg/Odometry"
 FLOAT64_ARRAY = "std_msgs/msg/Float64MultiArray"
+STRING = "std_msgs/msg/String"
 
 KINDS_OF_TYPE: dict[str, frozenset[str]] = {
     POSE_STAMPED: frozenset({"pose"}),
     TWIST_STAMPED: frozenset({"twist"}),
     ODOMETRY: frozenset({"pose", "twist"}),
     FLOAT64_ARRAY: frozenset({"vector"}),
+    STRING: frozenset({"text"}),
 }
 """The types the fast path reads and the signal kinds each gives."""
 
@@ -74,12 +76,14 @@ class Columns:
         pose: (n, 7) x, y, z, qx, qy, qz, qw, or None.
         twist: (n, 6) vx, vy, vz, wx, wy, wz, or None.
         vector: (n, k) numbers of a Float64MultiArray, or None.
+        text: (n,) object array of the str of std_msgs/String messages, or None.
     """
 
     stamp_ns: IntArray | None = None
     pose: FloatArray | None = None
     twist: FloatArray | None = None
     vector: FloatArray | None = None
+    text: NDArray[np.object_] | None = None
 
 
 class _Invalid(Exception):
@@ -101,6 +105,8 @@ def decode(buf: U8Array, start: IntArray, length: IntArray, layout: Layout) -> C
     start = np.asarray(start, dtype=np.int64)
     length = np.asarray(length, dtype=np.int64)
     end = start + length
+    if layout.msgtype == STRING:
+        return _decode_strings(buf, start, length, layout)
     if len(start) and layout.msgtype != FLOAT64_ARRAY and np.all(length == length[0]):
         if int(start.min()) < 0 or int(end.max()) > len(buf):
             return None
@@ -296,6 +302,37 @@ def _ros1_vector(r: _Reader, start: IntArray) -> tuple[IntArray, int]:
     data = pos + 4
     r.check_end(data + 8 * k, 0)
     return data, k
+
+
+def _decode_strings(
+    buf: U8Array, start: IntArray, length: IntArray, layout: Layout
+) -> Columns | None:
+    """std_msgs/String, one message at a time: such topics carry few messages (events).
+
+    The text is decoded as strict UTF-8, as rosbags does; anything else (a missing NUL in
+    CDR, a length past the end, trailing bytes the library would reject, text that is not
+    UTF-8) is left to the library.
+    """
+    texts = np.empty(len(start), dtype=object)
+    cdr = layout.encoding == "cdr"
+    head = 8 if cdr else 4
+    for i, (s, n) in enumerate(zip(start.tolist(), length.tolist(), strict=True)):
+        if s < 0 or s + n > len(buf) or n < head:
+            return None
+        raw = buf[s : s + n].tobytes()
+        if cdr and (raw[0] != 0 or raw[1] != 1):
+            return None  # only little-endian plain CDR
+        size = int.from_bytes(raw[head - 4 : head], "little")
+        stop = head + size
+        if stop > n or (cdr and (size == 0 or raw[stop - 1] != 0)):
+            return None
+        if layout.exact_size and n - stop > (3 if cdr else 0):
+            return None
+        try:
+            texts[i] = raw[head : stop - 1 if cdr else stop].decode("utf-8")
+        except UnicodeDecodeError:
+            return None
+    return Columns(text=texts)
 
 
 # -- one layout for the whole batch ----------------------------------------------------------

@@ -6,7 +6,8 @@ libraries. Every signal it returns is bit-identical to the library path's: the
 same messages in the same order, the same stamps and the same float64 values.
 
 It reads the standard layouts of geometry_msgs/PoseStamped, TwistStamped,
-nav_msgs/Odometry (pose and twist in one pass) and std_msgs/Float64MultiArray,
+nav_msgs/Odometry (pose and twist in one pass), std_msgs/Float64MultiArray and
+std_msgs/String (events: few messages, decoded one by one from the raw bytes),
 in CDR and ROS 1 encoding, from MCAP (bare or ROS 2 bag storage), ROS 1 bags and
 ROS 2 sqlite3 bags. A topic is left to the library path when its message
 definition is not the standard one, its bytes are anything the library decoder
@@ -28,7 +29,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from impplan_cli.io.fast_batch import Batch, GiveUp
-from impplan_cli.io.fast_layout import FLOAT64_ARRAY, KINDS_OF_TYPE, Columns, Layout, decode
+from impplan_cli.io.fast_layout import (
+    FLOAT64_ARRAY,
+    KINDS_OF_TYPE,
+    STRING,
+    Columns,
+    Layout,
+    decode,
+)
 from impplan_cli.io.formats import LogFormat
 from impplan_cli.io.profile import KIND, SignalSpec, TimeSource
 
@@ -289,7 +297,7 @@ class _Topic:
         return t, Columns(**values)
 
 
-_STAMPED = frozenset(KINDS_OF_TYPE) - {FLOAT64_ARRAY}
+_STAMPED = frozenset(KINDS_OF_TYPE) - {FLOAT64_ARRAY, STRING}
 
 
 def _order_keys(log: Log, topic: str) -> tuple[Any, Any, Any]:
@@ -430,15 +438,18 @@ def _rosbag2_batches(log: Log, topics: list[str]) -> Iterator[Batch]:
 
 def _series(key: str, spec: SignalSpec, read: tuple[Any, Columns]) -> Series | None:
     """The signal as the library path builds it, or None where the library would raise."""
-    from impplan_cli.io.signals import StampedPoses, StampedTwists, StampedVectors
+    from impplan_cli.io.signals import StampedPoses, StampedTexts, StampedTwists, StampedVectors
 
     t_ns, cols = read
     kind = KIND[key]
-    values = {"pose": cols.pose, "twist": cols.twist, "vector": cols.vector}.get(kind)
+    values = {"pose": cols.pose, "twist": cols.twist, "vector": cols.vector, "text": cols.text}
+    values = values.get(kind)
     if values is None or len(t_ns) == 0:
         return None
     if len(t_ns) > 1 and np.any(t_ns[1:] < t_ns[:-1]):
         return None
+    if kind == "text":
+        return StampedTexts(t_ns, tuple(values.tolist()))
     if not np.all(np.isfinite(values)):
         return None
     if kind == "pose":

@@ -11,7 +11,14 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from impplan_cli.core.dynamics import discretize, scan_affine, simulate, simulate_affine
+from impplan_cli.core.dynamics import (
+    discretize,
+    invert_steps,
+    scan_affine,
+    simulate,
+    simulate_affine,
+    simulate_contact,
+)
 
 
 def expm_reference(m: float, c: float, k: float, ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -153,7 +160,7 @@ def test_piecewise_constant_run_matches_solve_ivp() -> None:
     c = np.concatenate([[s[2]] * s[0] for s in segments])
     k = np.concatenate([[s[3]] * s[0] for s in segments])
     u = np.concatenate([[s[4]] * s[0] for s in segments])
-    states = simulate(m, c, k, u, [0.01, -0.1], ts, block=97)
+    states = simulate(m, c, k, u, [0.01, -0.1], ts)
     state = np.array([0.01, -0.1])
     i = 0
     for steps, mm, cc, kk, uu in segments:
@@ -196,13 +203,12 @@ def test_constant_segments_match_python_control() -> None:
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 7, 64, 1000])
-@pytest.mark.parametrize("block", [1, 3, 8192])
-def test_scan_equals_sequential_recursion(n: int, block: int) -> None:
-    rng = np.random.default_rng(n * 31 + block)
+def test_scan_equals_sequential_recursion(n: int) -> None:
+    rng = np.random.default_rng(n * 31)
     a = rng.normal(size=(n, 4, 2, 2)) * 0.6
     b = rng.normal(size=(n, 4, 2))
     x0 = rng.normal(size=(4, 2))
-    states = scan_affine(a, b, x0, block=block)
+    states = scan_affine(a, b, x0)
     expect = np.empty((n + 1, 4, 2))
     expect[0] = x0
     for i in range(n):
@@ -219,8 +225,77 @@ def test_scan_of_empty_run_is_the_initial_state() -> None:
 def test_scan_rejects_bad_shapes() -> None:
     with pytest.raises(ValueError, match="need A"):
         scan_affine(np.zeros((3, 2, 3)), np.zeros((3, 2)), [0.0, 0.0])
-    with pytest.raises(ValueError, match="block"):
-        scan_affine(np.zeros((3, 2, 2)), np.zeros((3, 2)), [0.0, 0.0], block=0)
+
+
+def _time_varying(n: int, seed: int) -> tuple[np.ndarray, ...]:
+    """Per-step m, c, k, u over (n, 3) spanning under-, critically and over-damped steps."""
+    rng = np.random.default_rng(seed)
+    m = rng.uniform(0.3, 40.0, size=(n, 3))
+    c = rng.uniform(0.0, 400.0, size=(n, 3))
+    k = rng.uniform(0.0, 3.0, size=(n, 3)) * c**2 / (4 * m)
+    k[::7] = 0.0
+    u = rng.normal(scale=50.0, size=(n, 3))
+    return m, c, k, u
+
+
+@pytest.mark.parametrize("ts", [0.0025, 0.05, 0.5])
+def test_simulate_equals_the_recursion_of_discretize(ts: float) -> None:
+    m, c, k, u = _time_varying(500, 3)
+    x0 = np.array([[0.01, 0.0], [0.0, -0.2], [0.03, 0.1]])
+    states = simulate(m, c, k, u, x0, ts)
+    phi, gamma = discretize(m, c, k, ts)
+    expect = np.empty_like(states)
+    expect[0] = x0
+    for i in range(u.shape[0]):
+        expect[i + 1] = np.einsum("aij,aj->ai", phi[i], expect[i]) + gamma[i] * u[i][:, None]
+    assert np.allclose(states, expect, rtol=1e-13, atol=1e-15)
+
+
+def test_simulate_reuses_coefficients_only_for_equal_parameters() -> None:
+    m, c, k, u = _time_varying(200, 5)
+    m[50:120], c[50:120], k[50:120] = m[50], c[50], k[50]  # a constant run, then changes
+    states = simulate(m, c, k, u, np.zeros((3, 2)), 0.01)
+    for j in range(3):
+        one = simulate(m[:, j], c[:, j], k[:, j], u[:, j], [0.0, 0.0], 0.01)
+        assert np.array_equal(one, states[:, j])
+    phi, gamma = discretize(m, c, k, 0.01)
+    expect = np.zeros((201, 3, 2))
+    for i in range(200):
+        expect[i + 1] = np.einsum("aij,aj->ai", phi[i], expect[i]) + gamma[i] * u[i][:, None]
+    assert np.allclose(states, expect, rtol=1e-13, atol=1e-15)
+
+
+def test_invert_steps_recovers_the_input() -> None:
+    m, c, k, u = _time_varying(400, 7)
+    ts = np.random.default_rng(1).uniform(0.002, 0.003, size=(400, 1))  # jittered steps
+    states = simulate(m, c, k, u, np.zeros((3, 2)), ts)
+    u_back = invert_steps(states[..., 0], states[..., 1], m, c, k, ts)
+    assert u_back.shape == u.shape
+    assert np.allclose(u_back, u, rtol=1e-8, atol=1e-8)
+
+
+def test_simulate_contact_switches_the_spring_on_beyond_the_surface() -> None:
+    n, ts = 4000, 0.0025
+    u = np.full(n, 100.0)  # pushes towards +x
+    states = simulate_contact(u, 30.0, 200.0, 500.0, [0.0, 0.0], ts, position=0.05, stiffness=5e4)
+    free = simulate(30.0, 200.0, 500.0, u, [0.0, 0.0], ts)
+    assert free[-1, 0] == pytest.approx(0.2, rel=1e-3)  # static u / k without the contact
+    # With the contact, the rest position is where k x = u + k_c (position - x).
+    rest = (100.0 + 5e4 * 0.05) / (500.0 + 5e4)
+    assert states[-1, 0] == pytest.approx(rest, rel=1e-6)
+    inside = states[:-1, 0] > 0.05
+    # Until the surface is reached the two runs are identical.
+    first = int(np.argmax(inside))
+    assert np.array_equal(states[: first + 1], free[: first + 1])
+
+
+def test_simulate_contact_rejects_bad_input() -> None:
+    with pytest.raises(ValueError, match="one axis"):
+        simulate_contact(np.zeros((3, 2)), 1.0, 0.0, 0.0, [0, 0], 0.01, position=0.1, stiffness=1)
+    with pytest.raises(ValueError, match="contact out of range"):
+        simulate_contact(np.zeros(3), 1.0, 0.0, 0.0, [0, 0], 0.01, position=0.1, stiffness=-1)
+    with pytest.raises(ValueError, match="m out of range"):
+        simulate_contact(np.zeros(3), 0.0, 0.0, 0.0, [0, 0], 0.01, position=0.1, stiffness=1)
 
 
 def test_simulate_affine_applies_the_input() -> None:

@@ -31,6 +31,7 @@ SPECS = {
     "reference.twist": SignalSpec("/ref/twist", frame="world"),
     "gains": SignalSpec("/impedance/gains"),
     "inertia": SignalSpec("/impedance/inertia"),
+    "events": SignalSpec("/diagnostics_text"),
 }
 
 
@@ -95,7 +96,7 @@ def write_mixed_log(
             log.write(odom, t, log.odometry(stamp, frame, child, p, q, v, w))
             log.write(pose, t, log.pose_stamped(stamp, FRAMES[(i + 2) % 6], p + 1, q))
             if i % 9 == 4:
-                log.write(text, t, log.string(f"event {'x' * (i % 5)}"))
+                log.write(text, t, log.string(f"event {'xé日'[i % 3] * (i % 5)}"))
             log.write(twist, t + 7, log.twist_stamped(stamp, FRAMES[(i + 3) % 6], v, w))
             if i % 10 == 0:
                 msg = log.float64_array(rng.normal(size=12))
@@ -210,10 +211,11 @@ def test_unrelated_and_unknown_topics_are_left_alone(
         "measured.pose": SignalSpec("/odom"),
         "events": SignalSpec("/diagnostics_text"),
         "reference.pose": SignalSpec("/ref/pose", field="pose"),
+        "inertia": SignalSpec("/odom", field="pose.covariance"),
     }
     with open_log(path) as log:
         fast = fastpath.extract_fast(log, specs, time="header")
-        assert set(fast) == {"measured.pose"}
+        assert set(fast) == {"measured.pose", "events"}  # field paths are the library's
         got = extract(log, specs, time="header")
         want = _reference(monkeypatch, log, specs, "header")
     for key in specs:
@@ -337,10 +339,11 @@ def test_single_message_and_header_time_choice(
     comp: Compression | None,
 ) -> None:
     path = _logs(tmp_path, fmt, profile, comp, n=1, small_chunks=False)
+    specs = {key: spec for key, spec in SPECS.items() if key != "events"}  # none in one step
     with open_log(path) as log:
         for time in ("header", "log"):
-            want = _reference(monkeypatch, log, SPECS, time)  # type: ignore[arg-type]
-            for key, series in fastpath.extract_fast(log, SPECS, time=time).items():  # type: ignore[arg-type]
+            want = _reference(monkeypatch, log, specs, time)  # type: ignore[arg-type]
+            for key, series in fastpath.extract_fast(log, specs, time=time).items():  # type: ignore[arg-type]
                 assert_identical(series, want[key])
 
 
@@ -617,6 +620,8 @@ def _random_messages(
                 pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov),
                 twist=t["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=cov),
             )
+        elif msgtype.endswith("String"):
+            msg = t[msgtype](data="".join(rng.choice(list("ab é日\n{}"), int(rng.integers(0, 9)))))
         else:
             dim = t["std_msgs/msg/MultiArrayDimension"]
             dims = [dim(label="l" * int(rng.integers(0, 5)), size=1, stride=1)] * (i % 3)
@@ -644,6 +649,7 @@ def _random_messages(
         "geometry_msgs/msg/TwistStamped",
         "nav_msgs/msg/Odometry",
         "std_msgs/msg/Float64MultiArray",
+        "std_msgs/msg/String",
     ],
 )
 @pytest.mark.parametrize("same_frames", [True, False])
@@ -651,7 +657,13 @@ def test_layout_decoder_matches_rosbags_bit_for_bit(
     enc: str, msgtype: str, same_frames: bool
 ) -> None:
     from impplan_cli.io.fast_layout import Layout, decode
-    from impplan_cli.io.signals import header_stamp_ns, pose_values, twist_values, vector_values
+    from impplan_cli.io.signals import (
+        header_stamp_ns,
+        pose_values,
+        text_value,
+        twist_values,
+        vector_values,
+    )
 
     rng = np.random.default_rng(11)
     datas, objs = _random_messages(enc, msgtype, 300, rng, same_frames=same_frames)
@@ -669,6 +681,8 @@ def test_layout_decoder_matches_rosbags_bit_for_bit(
             want = np.array([values(m) for m in objs], dtype=np.float64)
             assert got.dtype == np.float64
             assert got.tobytes() == want.tobytes()
+    if cols.text is not None:
+        assert cols.text.tolist() == [text_value(m) for m in objs]
     # one byte short or three too many: the library decoder would refuse, so must the fast path
     short = decode(np.frombuffer(blob, np.uint8), start, length - 1, Layout(msgtype, enc))  # type: ignore[arg-type]
     assert short is None
@@ -786,3 +800,30 @@ def test_ros1_index_pointing_at_connection_records_is_walked_as_rosbags_does(
     assert set(fast) == set(SPECS)
     for key in SPECS:
         assert_identical(fast[key], want[key])
+
+
+@pytest.mark.parametrize("enc", ["cdr", "ros1"])
+def test_string_bytes_the_library_would_not_read_are_left_to_it(enc: str) -> None:
+    from impplan_cli.io.fast_layout import Layout, decode
+
+    def one(raw: bytes) -> Any:
+        arr = np.frombuffer(raw, np.uint8)
+        return decode(arr, np.array([0]), np.array([len(raw)]), Layout(STRING, enc))  # type: ignore[arg-type]
+
+    head = b"\x00\x01\x00\x00" if enc == "cdr" else b""
+    nul = b"\x00" if enc == "cdr" else b""
+
+    def msg(text: bytes, extra: int = 0) -> bytes:
+        return head + struct.pack("<I", len(text) + len(nul) + extra) + text + nul
+
+    assert one(msg("héllo".encode())).text.tolist() == ["héllo"]
+    assert one(msg(b"\xff\xfe")) is None  # not UTF-8
+    assert one(msg(b"abc", extra=1)) is None  # length past the end
+    assert one(msg(b"abc") + b"\x00" * 4) is None  # trailing bytes
+    assert one(b"\x00\x01") is None  # shorter than its header
+    if enc == "cdr":
+        assert one(b"\x01\x01\x00\x00" + msg(b"abc")[4:]) is None  # big-endian CDR
+        assert one(head + struct.pack("<I", 3) + b"abc") is None  # no terminating NUL
+
+
+STRING = "std_msgs/msg/String"

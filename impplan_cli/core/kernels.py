@@ -1,0 +1,246 @@
+"""Compiled per-sample loops of the exact sampled mass-spring-damper (numba).
+
+The closed forms are those of :mod:`impplan_cli.core.dynamics`: with ``p = c ts / (2 m)``,
+``r = k ts^2 / m`` and ``q = p^2 - r``, the eigenvalues of ``A ts`` are ``-p ± sqrt(q)`` and
+
+    Phi   = [[F + p E, ts E], [-(r / ts) E, F - p E]],
+    Gamma = [ts^2 G / m, ts E / m],
+
+with ``F = exp(-p) cosh(sqrt(q))``, ``E = exp(-p) sinh(sqrt(q)) / sqrt(q)`` and ``G`` the second
+divided difference of ``exp`` at ``0`` and the two eigenvalues. Each is evaluated by the formula
+free of cancellation in its region (power series when both eigenvalues lie in the unit disc,
+the trigonometric or exponential form outside it), so any damping ratio, ``k = 0`` included,
+is exact to rounding.
+
+The loops run sample by sample with the state in registers, which is what a time-varying
+recursion needs; numba compiles them once and caches the machine code beside this module.
+Arrays are float64; the callers in :mod:`impplan_cli.core.dynamics` check shapes and ranges.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+_TINY = 1e-17
+"""Truncation error of the power series, relative to their leading term 1."""
+
+_INV_FACT = np.array([1.0 / math.factorial(j) for j in range(40)])
+"""``1 / j!``: the series below multiply rather than divide."""
+
+
+def _series_terms(rho: float) -> int:
+    """Terms ``j = 0 .. N-1`` after which ``rho^j / j!`` is below the truncation error."""
+    n = 0
+    while rho**n / math.factorial(n) >= _TINY:
+        n += 1
+    return n
+
+
+_G_TERMS = np.array([_series_terms(rho) for rho in (0.02, 0.25, 1.0)])
+"""Terms of the series of G for |eigenvalues ts| up to 0.02, 0.25 and 1."""
+
+
+def _jit(fn: _F) -> _F:
+    """Compile ``fn`` in nopython mode, with the machine code cached on disk."""
+    return cast(_F, numba.njit(cache=True, nogil=True)(fn))
+
+
+@_jit
+def _cosh_sinhc(q: float) -> tuple[float, float]:
+    """``cosh(sqrt(q))`` and ``sinh(sqrt(q)) / sqrt(q)`` for |q| <= 1, any sign (entire in q).
+
+    Horner sums of ``q^n / (2n)!`` and ``q^n / (2n+1)!`` with as many terms as |q| needs for
+    a truncation error below 1e-17 (few at log rates, where |q| is tiny).
+    """
+    aq = abs(q)
+    terms = 4 if aq <= 1e-4 else 6 if aq <= 1e-2 else 11
+    cosh_ = _INV_FACT[2 * terms]
+    sinhc = _INV_FACT[2 * terms + 1]
+    for n in range(terms - 1, -1, -1):
+        cosh_ = _INV_FACT[2 * n] + q * cosh_
+        sinhc = _INV_FACT[2 * n + 1] + q * sinhc
+    return cosh_, sinhc
+
+
+@_jit
+def _phi1(z: float) -> float:
+    """``(exp(z) - 1) / z``, equal to 1 at ``z = 0``."""
+    if z == 0.0:
+        return 1.0
+    return math.expm1(z) / z
+
+
+@_jit
+def step(m: float, c: float, k: float, h: float) -> tuple[float, float, float, float, float, float]:
+    """``(Phi11, Phi12, Phi21, Phi22, Gamma1, Gamma2)`` of one step of length ``h`` s.
+
+    ``m`` kg (kg m^2) > 0, ``c`` N s/m (N m s/rad) >= 0, ``k`` N/m (N m/rad) >= 0.
+    """
+    inv_m = 1.0 / m
+    p = 0.5 * c * inv_m * h
+    w2 = k * inv_m * h  # r / h
+    r = w2 * h
+    q = p * p - r
+    if abs(q) <= 1.0:
+        cosh_, sinhc = _cosh_sinhc(q)
+        decay = math.exp(-p)
+        f = decay * cosh_
+        e = decay * sinhc
+    elif q < -1.0:
+        w = math.sqrt(-q)
+        decay = math.exp(-p)
+        f = decay * math.cos(w)
+        e = decay * math.sin(w) / w
+    else:
+        mu = math.sqrt(q)
+        e_small = math.exp(-r / (p + mu))  # exp(-p + mu) without cancellation
+        e_large = math.exp(-p - mu)
+        f = 0.5 * (e_small + e_large)
+        e = (e_small - e_large) / (2.0 * mu)
+    if r >= 0.1:
+        # 1 - Phi11 is at least of the order of r here: at most one digit lost.
+        g = (1.0 - (f + p * e)) / r
+    else:
+        rho = abs(p) + math.sqrt(abs(q))  # bounds both |eigenvalue ts|
+        if rho <= 1.0:
+            # G = sum h_j / (j + 2)! over the complete homogeneous symmetric polynomials
+            # h_j of the eigenvalues: h_j = s h_{j-1} - r h_{j-2}, s = -2p; the term j is at
+            # most (j + 1) rho^j / (j + 2)! <= rho^j / j!.
+            s = -2.0 * p
+            hj_prev = 0.0
+            hj = 1.0
+            g = 0.0
+            terms = _G_TERMS[0] if rho <= 0.02 else _G_TERMS[1] if rho <= 0.25 else _G_TERMS[2]
+            for j in range(terms):
+                g += hj * _INV_FACT[j + 2]
+                hj, hj_prev = s * hj - r * hj_prev, hj
+        else:
+            # r < 0.1 with rho > 1: two real eigenvalues at least 0.9 apart.
+            mu = math.sqrt(q)
+            z_small = -r / (p + mu)
+            z_large = -p - mu
+            g = (_phi1(z_small) - _phi1(z_large)) / (z_small - z_large)
+    return f + p * e, h * e, -w2 * e, f - p * e, h * h * g * inv_m, h * e * inv_m
+
+
+@_jit
+def discretize_into(
+    m: FloatArray,
+    c: FloatArray,
+    k: FloatArray,
+    h: FloatArray,
+    phi: FloatArray,
+    gamma: FloatArray,
+) -> None:
+    """Fill ``phi`` (n, 2, 2) and ``gamma`` (n, 2) from 1-D parameters of length n."""
+    for i in range(m.shape[0]):
+        p11, p12, p21, p22, g1, g2 = step(m[i], c[i], k[i], h[i])
+        phi[i, 0, 0] = p11
+        phi[i, 0, 1] = p12
+        phi[i, 1, 0] = p21
+        phi[i, 1, 1] = p22
+        gamma[i, 0] = g1
+        gamma[i, 1] = g2
+
+
+@_jit
+def affine_into(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
+    """``out[n+1] = a[n] @ out[n] + b[n]`` for a (N, T, 2, 2), b (N, T, 2); ``out[0]`` is set."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            x = out[i, j, 0]
+            v = out[i, j, 1]
+            out[i + 1, j, 0] = a[i, j, 0, 0] * x + a[i, j, 0, 1] * v + b[i, j, 0]
+            out[i + 1, j, 1] = a[i, j, 1, 0] * x + a[i, j, 1, 1] * v + b[i, j, 1]
+
+
+@_jit
+def simulate_into(
+    m: FloatArray,
+    c: FloatArray,
+    k: FloatArray,
+    u: FloatArray,
+    h: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Advance ``m x'' + c x' + k x = u`` over N steps of T axes (inputs (N, T)).
+
+    ``out`` is (N + 1, T, 2) with ``out[0]`` the initial ``(x, xdot)``; a step whose
+    parameters equal the previous step's reuses its coefficients.
+    """
+    n_ax = m.shape[1]
+    last = np.full((n_ax, 4), np.nan)
+    coef = np.zeros((n_ax, 6))
+    for i in range(m.shape[0]):
+        for j in range(n_ax):
+            mi, ci, ki, hi = m[i, j], c[i, j], k[i, j], h[i, j]
+            if mi != last[j, 0] or ci != last[j, 1] or ki != last[j, 2] or hi != last[j, 3]:
+                p11, p12, p21, p22, g1, g2 = step(mi, ci, ki, hi)
+                coef[j, 0], coef[j, 1], coef[j, 2] = p11, p12, p21
+                coef[j, 3], coef[j, 4], coef[j, 5] = p22, g1, g2
+                last[j, 0], last[j, 1], last[j, 2], last[j, 3] = mi, ci, ki, hi
+            x = out[i, j, 0]
+            v = out[i, j, 1]
+            f = u[i, j]
+            out[i + 1, j, 0] = coef[j, 0] * x + coef[j, 1] * v + coef[j, 4] * f
+            out[i + 1, j, 1] = coef[j, 2] * x + coef[j, 3] * v + coef[j, 5] * f
+
+
+@_jit
+def invert_into(
+    x: FloatArray,
+    v: FloatArray,
+    m: FloatArray,
+    c: FloatArray,
+    k: FloatArray,
+    h: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Least-squares input of each step between logged states (x, v) (N, T) into out (N-1, T).
+
+    The position row is weighted by ``2 / h`` so that both rows count alike.
+    """
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            hi = h[i, j]
+            p11, p12, p21, p22, g1, g2 = step(m[i, j], c[i, j], k[i, j], hi)
+            r0 = x[i + 1, j] - (p11 * x[i, j] + p12 * v[i, j])
+            r1 = v[i + 1, j] - (p21 * x[i, j] + p22 * v[i, j])
+            w = 2.0 / hi
+            g0 = g1 * w
+            out[i, j] = (g0 * r0 * w + g2 * r1) / (g0 * g0 + g2 * g2)
+
+
+@_jit
+def contact_into(
+    u: FloatArray,
+    m: FloatArray,
+    c: FloatArray,
+    k: FloatArray,
+    h: FloatArray,
+    position: float,
+    stiffness: float,
+    out: FloatArray,
+) -> None:
+    """One axis (inputs (N,)) with a one-sided spring beyond ``position``; out (N + 1, 2)."""
+    side = 1.0 if position >= 0.0 else -1.0
+    for i in range(u.shape[0]):
+        x = out[i, 0]
+        v = out[i, 1]
+        if side * (x - position) > 0.0:
+            p11, p12, p21, p22, g1, g2 = step(m[i], c[i], k[i] + stiffness, h[i])
+            f = u[i] + stiffness * position
+        else:
+            p11, p12, p21, p22, g1, g2 = step(m[i], c[i], k[i], h[i])
+            f = u[i]
+        out[i + 1, 0] = p11 * x + p12 * v + g1 * f
+        out[i + 1, 1] = p21 * x + p22 * v + g2 * f
