@@ -442,15 +442,12 @@ def _series(key: str, spec: SignalSpec, read: tuple[Any, Columns]) -> Series | N
 
     t_ns, cols = read
     kind = KIND[key]
-    values = {"pose": cols.pose, "twist": cols.twist, "vector": cols.vector, "text": cols.text}
-    values = values.get(kind)
-    if values is None or len(t_ns) == 0:
-        return None
-    if len(t_ns) > 1 and np.any(t_ns[1:] < t_ns[:-1]):
+    if len(t_ns) == 0 or (len(t_ns) > 1 and np.any(t_ns[1:] < t_ns[:-1])):
         return None
     if kind == "text":
-        return StampedTexts(t_ns, tuple(values.tolist()))
-    if not np.all(np.isfinite(values)):
+        return None if cols.text is None else StampedTexts(t_ns, tuple(cols.text.tolist()))
+    values = {"pose": cols.pose, "twist": cols.twist, "vector": cols.vector}.get(kind)
+    if values is None or not np.all(np.isfinite(values)):
         return None
     if kind == "pose":
         return StampedPoses(t_ns, values[:, :3], values[:, 3:])
