@@ -352,10 +352,9 @@ def replay_log(
     else:
         if window < 5 or window % 2 == 0 or window > len(t):
             raise ConfigError("--window must be odd, >= 5 and shorter than the log", value=window)
-        at_samples = rp.reconstruct_savgol(
-            data.x, m, c_log, k_log, float(np.median(steps)), window=window
+        u = rp.reconstruct_savgol(
+            data.x, m, c_log, k_log, float(np.median(steps)), window=window, held=True
         )
-        u = 0.5 * (at_samples[1:] + at_samples[:-1])
     step_ok = data.valid[:-1] & data.valid[1:]
     u[~step_ok] = 0.0
     for contact in contacts:

@@ -244,3 +244,48 @@ def contact_into(
             f = u[i]
         out[i + 1, 0] = p11 * x + p12 * v + g1 * f
         out[i + 1, 1] = p21 * x + p22 * v + g2 * f
+
+
+@_jit
+def savgol_input_into(
+    x: FloatArray,
+    m: FloatArray,
+    c: FloatArray,
+    k: FloatArray,
+    coef1: FloatArray,
+    coef2: FloatArray,
+    held: bool,
+    out: FloatArray,
+) -> None:
+    """``u = m x'' + c x' + k x`` with the derivatives from Savitzky–Golay weights.
+
+    ``coef1``/``coef2`` (W, W) hold, per position p in a window of W samples, the weights
+    that give the first/second derivative at p from the window's samples (in order). Inside
+    the log the window is centred; within W//2 samples of an end it is the first or last
+    W samples, the polynomial fit evaluated off-centre (scipy's ``mode="interp"``).
+    With ``held`` the output (N - 1, T) is the mean of each step's two ends, else (N, T).
+    """
+    n, n_ax = x.shape
+    w = coef1.shape[0]
+    half = w // 2
+    prev = np.zeros(n_ax)
+    for i in range(n):
+        if i < half:
+            w0, p = 0, i
+        elif i >= n - half:
+            w0, p = n - w, i - (n - w)
+        else:
+            w0, p = i - half, half
+        for j in range(n_ax):
+            d1 = 0.0
+            d2 = 0.0
+            for q in range(w):
+                xv = x[w0 + q, j]
+                d1 += coef1[p, q] * xv
+                d2 += coef2[p, q] * xv
+            u = m[i, j] * d2 + c[i, j] * d1 + k[i, j] * x[i, j]
+            if not held:
+                out[i, j] = u
+            elif i > 0:
+                out[i - 1, j] = 0.5 * (prev[j] + u)
+            prev[j] = u

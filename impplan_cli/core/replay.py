@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from impplan_cli.core import kernels
 from impplan_cli.core.dynamics import invert_steps, simulate, simulate_contact
 
 FloatArray = NDArray[np.float64]
@@ -54,19 +55,47 @@ def reconstruct_savgol(
     *,
     window: int = 11,
     polyorder: int = 3,
+    held: bool = False,
 ) -> FloatArray:
     """Input ``u = m x'' + c x' + k x`` from ``x`` alone, derivatives by Savitzky–Golay.
 
     ``window`` samples (odd) and ``polyorder`` set the filter (at 400 Hz the default
-    window spans 27.5 ms). Returns (N, ...) inputs at the samples.
+    window spans 27.5 ms); within half a window of the ends the fit over the first or
+    last ``window`` samples is evaluated off-centre, as scipy's ``savgol_filter`` does
+    with ``mode="interp"``.
+
+    Args:
+        x: (N, ...) error, m (rad).
+        m, c, k: Inertia, total damping and stiffness, broadcastable to ``x``.
+        ts: Sample period, s.
+        window, polyorder: The filter.
+        held: Return the mean over each step's two ends, (N-1, ...), the input to hold
+            over the step; else the input at the samples, (N, ...).
     """
-    from scipy.signal import savgol_filter
+    from scipy.signal import savgol_coeffs
 
     x_ = np.asarray(x, np.float64)
-    xd = savgol_filter(x_, window, polyorder, deriv=1, delta=ts, axis=0)
-    xdd = savgol_filter(x_, window, polyorder, deriv=2, delta=ts, axis=0)
-    m_, c_, k_ = (np.broadcast_to(np.asarray(a, np.float64), x_.shape) for a in (m, c, k))
-    return np.asarray(m_ * xdd + c_ * xd + k_ * x_, np.float64)
+    if x_.ndim == 0 or not (polyorder < window <= x_.shape[0]) or window % 2 == 0:
+        raise ValueError(
+            f"need an odd window ({window}) above polyorder ({polyorder}) and within the samples"
+        )
+    coef1, coef2 = (
+        np.array(
+            [
+                savgol_coeffs(window, polyorder, deriv=d, delta=ts, pos=p, use="dot")
+                for p in range(window)
+            ]
+        )
+        for d in (1, 2)
+    )
+    n = x_.shape[0]
+    flat = x_.reshape(n, -1)
+    m_, c_, k_ = (
+        np.broadcast_to(np.asarray(a, np.float64), x_.shape).reshape(n, -1) for a in (m, c, k)
+    )
+    out = np.empty((n - 1 if held else n, *x_.shape[1:]))
+    kernels.savgol_input_into(flat, m_, c_, k_, coef1, coef2, held, out.reshape(out.shape[0], -1))
+    return out
 
 
 def replay(

@@ -66,6 +66,36 @@ def test_savgol_reconstruction_of_a_smooth_force() -> None:
     np.testing.assert_allclose(u[10:-10], exact[10:-10], atol=1e-3 * np.abs(exact).max())
 
 
+@pytest.mark.parametrize(("window", "polyorder"), [(5, 2), (11, 3), (21, 3), (31, 4)])
+def test_savgol_reconstruction_equals_scipy_savgol_filter(window: int, polyorder: int) -> None:
+    from scipy.signal import savgol_filter
+
+    rng = np.random.default_rng(window)
+    x = np.cumsum(rng.normal(scale=1e-4, size=(700, 6)), axis=0)
+    m = rng.uniform(0.5, 40.0, size=(700, 6))
+    c, k = rng.uniform(0, 300, size=6), rng.uniform(0, 2000, size=6)
+    xd = savgol_filter(x, window, polyorder, deriv=1, delta=TS, axis=0)
+    xdd = savgol_filter(x, window, polyorder, deriv=2, delta=TS, axis=0)
+    want = m * xdd + c * xd + k * x
+    scale = np.abs(want).max()
+    got = reconstruct_savgol(x, m, c, k, TS, window=window, polyorder=polyorder)
+    half = window // 2
+    inner = slice(half, -half)
+    np.testing.assert_allclose(got[inner], want[inner], rtol=0, atol=1e-11 * scale)
+    # At the ends scipy fits with numpy.polyfit, here with the same least squares' weights.
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-8 * scale)
+    held = reconstruct_savgol(x, m, c, k, TS, window=window, polyorder=polyorder, held=True)
+    np.testing.assert_allclose(held, 0.5 * (got[1:] + got[:-1]), rtol=0, atol=1e-14 * scale)
+    one = reconstruct_savgol(x[:, 2], m[:, 2], c[2], k[2], TS, window=window, polyorder=polyorder)
+    np.testing.assert_array_equal(one, got[:, 2])
+
+
+@pytest.mark.parametrize(("window", "polyorder", "n"), [(4, 2, 100), (5, 5, 100), (11, 3, 10)])
+def test_savgol_reconstruction_rejects_bad_windows(window: int, polyorder: int, n: int) -> None:
+    with pytest.raises(ValueError, match="odd window"):
+        reconstruct_savgol(np.zeros((n, 2)), 1.0, 0.0, 0.0, TS, window=window, polyorder=polyorder)
+
+
 def test_critically_damped_free_response_peak() -> None:
     # Paper eq. (6): with F = 0 the replayed error is the closed form, and its peak is eq. (12).
     m, d, x0, v0 = 30.0, 167.23, 0.0218, 0.1729
