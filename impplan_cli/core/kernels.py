@@ -49,12 +49,12 @@ _G_TERMS = np.array([_series_terms(rho) for rho in (0.02, 0.25, 1.0)])
 """Terms of the series of G for |eigenvalues ts| up to 0.02, 0.25 and 1."""
 
 
-def _jit(fn: _F) -> _F:
+def compiled(fn: _F) -> _F:
     """Compile ``fn`` in nopython mode, with the machine code cached on disk."""
     return cast(_F, numba.njit(cache=True, nogil=True)(fn))
 
 
-@_jit
+@compiled
 def _cosh_sinhc(q: float) -> tuple[float, float]:
     """``cosh(sqrt(q))`` and ``sinh(sqrt(q)) / sqrt(q)`` for |q| <= 1, any sign (entire in q).
 
@@ -71,7 +71,7 @@ def _cosh_sinhc(q: float) -> tuple[float, float]:
     return cosh_, sinhc
 
 
-@_jit
+@compiled
 def _phi1(z: float) -> float:
     """``(exp(z) - 1) / z``, equal to 1 at ``z = 0``."""
     if z == 0.0:
@@ -79,7 +79,7 @@ def _phi1(z: float) -> float:
     return math.expm1(z) / z
 
 
-@_jit
+@compiled
 def step(m: float, c: float, k: float, h: float) -> tuple[float, float, float, float, float, float]:
     """``(Phi11, Phi12, Phi21, Phi22, Gamma1, Gamma2)`` of one step of length ``h`` s.
 
@@ -132,7 +132,7 @@ def step(m: float, c: float, k: float, h: float) -> tuple[float, float, float, f
     return f + p * e, h * e, -w2 * e, f - p * e, h * h * g * inv_m, h * e * inv_m
 
 
-@_jit
+@compiled
 def discretize_into(
     m: FloatArray,
     c: FloatArray,
@@ -152,7 +152,7 @@ def discretize_into(
         gamma[i, 1] = g2
 
 
-@_jit
+@compiled
 def affine_into(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
     """``out[n+1] = a[n] @ out[n] + b[n]`` for a (N, T, 2, 2), b (N, T, 2); ``out[0]`` is set."""
     for i in range(a.shape[0]):
@@ -163,7 +163,7 @@ def affine_into(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
             out[i + 1, j, 1] = a[i, j, 1, 0] * x + a[i, j, 1, 1] * v + b[i, j, 1]
 
 
-@_jit
+@compiled
 def simulate_into(
     m: FloatArray,
     c: FloatArray,
@@ -195,7 +195,7 @@ def simulate_into(
             out[i + 1, j, 1] = coef[j, 2] * x + coef[j, 3] * v + coef[j, 5] * f
 
 
-@_jit
+@compiled
 def invert_into(
     x: FloatArray,
     v: FloatArray,
@@ -220,7 +220,7 @@ def invert_into(
             out[i, j] = (g0 * r0 * w + g2 * r1) / (g0 * g0 + g2 * g2)
 
 
-@_jit
+@compiled
 def contact_into(
     u: FloatArray,
     m: FloatArray,
@@ -246,7 +246,7 @@ def contact_into(
         out[i + 1, 1] = p21 * x + p22 * v + g2 * f
 
 
-@_jit
+@compiled
 def savgol_input_into(
     x: FloatArray,
     m: FloatArray,

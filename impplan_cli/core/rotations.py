@@ -1,55 +1,99 @@
-"""Orientation helpers on arrays of quaternions (x, y, z, w), built on scipy's ``Rotation``."""
+"""Orientation helpers on arrays of quaternions (x, y, z, w).
+
+The conventions are scipy's ``Rotation`` (scalar-last Hamilton quaternions, normalised on
+input, rotation vectors on the principal branch); the per-sample work runs in the compiled
+loops of :mod:`impplan_cli.core.quaternions`, which agree with scipy to rounding (tested).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation, Slerp
+
+from impplan_cli.core import quaternions as qk
 
 FloatArray = NDArray[np.float64]
 
 
-def as_rotation(quat: FloatArray) -> Rotation:
-    """Rotations from (N, 4) quaternions in (x, y, z, w) order; normalised by scipy."""
-    return Rotation.from_quat(np.asarray(quat, dtype=np.float64))
+def _quats(quat: FloatArray) -> FloatArray:
+    """(N, 4) float64 quaternions, checked: finite and of non-zero norm."""
+    q = np.ascontiguousarray(quat, dtype=np.float64)
+    if q.ndim != 2 or q.shape[1] != 4:
+        raise ValueError(f"quaternions must be (N, 4); got shape {q.shape}")
+    norm2 = np.einsum("ij,ij->i", q, q)
+    if not np.all((norm2 > 0) & np.isfinite(norm2)):
+        raise ValueError("found a quaternion of zero or non-finite norm")
+    return q
+
+
+def _vectors(v: FloatArray, n: int) -> FloatArray:
+    out = np.ascontiguousarray(v, dtype=np.float64)
+    if out.shape != (n, 3):
+        raise ValueError(f"vectors must be ({n}, 3); got shape {out.shape}")
+    return out
 
 
 def orientation_error(q_meas: FloatArray, q_ref: FloatArray) -> FloatArray:
     """Rotation vector of ``R_meas R_ref^T`` (rad), expressed in the world frame, (N, 3)."""
-    return np.asarray((as_rotation(q_meas) * as_rotation(q_ref).inv()).as_rotvec())
+    a, b = _quats(q_meas), _quats(q_ref)
+    if a.shape != b.shape:
+        raise ValueError(f"quaternion arrays differ in shape: {a.shape} and {b.shape}")
+    out = np.empty((len(a), 3))
+    qk.relative_log_into(a, b, out)
+    return out
 
 
 def to_world(quat: FloatArray, body: FloatArray) -> FloatArray:
     """Rotate body-frame vectors (N, 3) into the world frame by orientations ``quat`` (N, 4)."""
-    return np.asarray(as_rotation(quat).apply(body))
+    q = _quats(quat)
+    out = np.empty((len(q), 3))
+    qk.rotate_into(q, _vectors(body, len(q)), False, out)
+    return out
 
 
 def to_body(quat: FloatArray, world: FloatArray) -> FloatArray:
     """Rotate world-frame vectors (N, 3) into the body frame of orientations ``quat``."""
-    return np.asarray(as_rotation(quat).apply(world, inverse=True))
+    q = _quats(quat)
+    out = np.empty((len(q), 3))
+    qk.rotate_into(q, _vectors(world, len(q)), True, out)
+    return out
 
 
 def heading_only(quat: FloatArray) -> FloatArray:
     """The yaw part of each orientation, as quaternions (the heading frame, z up)."""
-    forward = as_rotation(quat).apply([1.0, 0.0, 0.0])
-    yaw = np.arctan2(forward[:, 1], forward[:, 0])
-    return np.asarray(Rotation.from_euler("Z", yaw[:, None]).as_quat())
+    q = _quats(quat)
+    out = np.empty((len(q), 4))
+    qk.heading_into(q, out)
+    return out
 
 
 def slerp(t_src: FloatArray, quat: FloatArray, t_dst: FloatArray) -> FloatArray:
     """Spherical linear interpolation of orientations sampled at ``t_src`` onto ``t_dst``.
 
     ``t_src`` must be strictly increasing and ``t_dst`` inside its range. At
-    ``t_dst`` equal to a sample time the sample itself is returned.
+    ``t_dst`` equal to a sample time the sample itself (normalised) is returned.
+
+    Raises:
+        ValueError: Times not increasing, or ``t_dst`` outside ``t_src``'s range.
     """
-    quat = np.asarray(quat, dtype=np.float64)
-    if len(t_src) == 1:
-        return np.repeat(quat[:1], len(t_dst), axis=0)
-    out = np.asarray(Slerp(t_src, as_rotation(quat))(t_dst).as_quat())
-    idx = np.searchsorted(t_src, t_dst)
-    idx = np.clip(idx, 0, len(t_src) - 1)
-    exact = t_src[idx] == t_dst
-    out[exact] = quat[idx[exact]] / np.linalg.norm(quat[idx[exact]], axis=1, keepdims=True)
+    q = _quats(quat)
+    ts = np.ascontiguousarray(t_src, dtype=np.float64)
+    td = np.ascontiguousarray(t_dst, dtype=np.float64)
+    if len(ts) != len(q):
+        raise ValueError(f"{len(ts)} times for {len(q)} orientations")
+    if len(ts) == 1:
+        return np.repeat(q[:1] / np.linalg.norm(q[0]), len(td), axis=0)
+    if np.any(ts[1:] <= ts[:-1]):
+        raise ValueError("orientation sample times must be strictly increasing")
+    if len(td) and (td.min() < ts[0] or td.max() > ts[-1]):
+        raise ValueError("interpolation times must be within the samples' range")
+    idx = np.clip(np.searchsorted(ts, td, side="right") - 1, 0, len(ts) - 2).astype(np.intp)
+    out = np.empty((len(td), 4))
+    qk.slerp_into(ts, q, td, idx, out)
+    exact = np.searchsorted(ts, td)
+    exact = np.clip(exact, 0, len(ts) - 1)
+    hit = ts[exact] == td
+    out[hit] = q[exact[hit]] / np.linalg.norm(q[exact[hit]], axis=1, keepdims=True)
     return out
 
 
@@ -58,13 +102,13 @@ def angular_velocity_world(t: FloatArray, quat: FloatArray) -> FloatArray:
 
     ``w_k = rotvec(R_{k+1} R_{k-1}^T) / (t_{k+1} - t_{k-1})``, one-sided at the ends.
     """
-    rot = as_rotation(quat)
+    q = _quats(quat)
     n = len(t)
     if n < 2:
         return np.zeros((n, 3))
     hi = np.minimum(np.arange(n) + 1, n - 1)
     lo = np.maximum(np.arange(n) - 1, 0)
-    delta = (rot[hi] * rot[lo].inv()).as_rotvec()
+    delta = orientation_error(q[hi], q[lo])
     return np.asarray(delta / (t[hi] - t[lo])[:, None])
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -95,3 +96,57 @@ def test_maxima_and_percentile() -> None:
     p = error_maxima(t, x, xd, percentile=50.0)
     assert p.x0_max[0] == np.percentile(np.abs(x[:, 0]), 50.0)
     assert p.t_x0[0] == 1.0  # |0.2| is the smallest sample at or above the median 0.15
+
+
+def _random_quats(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(n, 4)) * rng.uniform(0.2, 5.0, size=(n, 1))  # not normalised
+    q[::5, :3] *= 1e-5  # small angles (the Taylor branches)
+    q[1::7] = [0.0, 0.0, 0.0, -1.0]  # identity with w < 0
+    return q
+
+
+def test_kernels_agree_with_scipy_rotation() -> None:
+    n = 2000
+    qa, qb = _random_quats(n, 1), _random_quats(n, 2)
+    qb[::3] = qa[::3] * -2.0  # the same rotation: zero error
+    v = np.random.default_rng(3).normal(size=(n, 3))
+    ra, rb = Rotation.from_quat(qa), Rotation.from_quat(qb)
+    np.testing.assert_allclose(
+        rotations.orientation_error(qa, qb), (ra * rb.inv()).as_rotvec(), rtol=0, atol=1e-12
+    )
+    np.testing.assert_allclose(rotations.to_world(qa, v), ra.apply(v), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(
+        rotations.to_body(qa, v), ra.apply(v, inverse=True), rtol=0, atol=1e-13
+    )
+    forward = ra.apply([1.0, 0.0, 0.0])
+    want = Rotation.from_euler("Z", np.arctan2(forward[:, 1], forward[:, 0])[:, None])
+    got = Rotation.from_quat(rotations.heading_only(qa))
+    np.testing.assert_allclose((got * want.inv()).magnitude(), 0.0, atol=1e-12)
+
+
+def test_slerp_agrees_with_scipy_slerp() -> None:
+    from scipy.spatial.transform import Slerp
+
+    rng = np.random.default_rng(4)
+    t_src = np.cumsum(rng.uniform(0.001, 0.01, size=300))
+    rotvecs = np.cumsum(rng.normal(scale=0.3, size=(300, 3)), axis=0)
+    q = Rotation.from_rotvec(rotvecs).as_quat() * rng.choice([-1.0, 1.0], size=(300, 1))
+    t_dst = np.sort(rng.uniform(t_src[0], t_src[-1], size=1000))
+    t_dst[:20] = t_src[50:70]  # exact sample times
+    t_dst.sort()
+    want = Slerp(t_src, Rotation.from_quat(q))(t_dst)
+    got = Rotation.from_quat(rotations.slerp(t_src, q, t_dst))
+    np.testing.assert_allclose((got * want.inv()).magnitude(), 0.0, atol=1e-12)
+
+
+def test_rotation_inputs_are_checked() -> None:
+    good = np.array([[0.0, 0.0, 0.0, 1.0]] * 3)
+    with pytest.raises(ValueError, match="zero or non-finite"):
+        rotations.orientation_error(good, np.array([[0.0, 0.0, 0.0, 0.0]] * 3))
+    with pytest.raises(ValueError, match=r"\(N, 4\)"):
+        rotations.to_world(np.zeros((3, 3)), np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="within the samples"):
+        rotations.slerp(np.array([0.0, 1.0, 2.0]), good, np.array([2.5]))
+    with pytest.raises(ValueError, match="strictly increasing"):
+        rotations.slerp(np.array([0.0, 1.0, 1.0]), good, np.array([0.5]))
