@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
 _F = TypeVar("_F", bound=Callable[..., Any])
 
 _TINY = 1e-17
@@ -289,3 +290,26 @@ def savgol_input_into(
             elif i > 0:
                 out[i - 1, j] = 0.5 * (prev[j] + u)
             prev[j] = u
+
+
+@compiled
+def interp_rows_into(
+    t_src: FloatArray, values: FloatArray, t_dst: FloatArray, idx: IntArray, out: FloatArray
+) -> None:
+    """Linear interpolation of the rows of ``values`` (M, K) at ``t_dst`` (N,) into out (N, K).
+
+    ``idx[i]`` is the interval ``[t_src[j], t_src[j+1]]`` holding ``t_dst[i]``. The formula
+    is numpy's ``interp`` (``slope (t - t_j) + v_j``); samples hit exactly are copied.
+    """
+    for i in range(t_dst.shape[0]):
+        j = idx[i]
+        t = t_dst[i]
+        if t == t_src[j]:
+            out[i, :] = values[j, :]
+        elif t == t_src[j + 1]:
+            out[i, :] = values[j + 1, :]
+        else:
+            h = t_src[j + 1] - t_src[j]
+            dt = t - t_src[j]
+            for c in range(values.shape[1]):
+                out[i, c] = (values[j + 1, c] - values[j, c]) / h * dt + values[j, c]

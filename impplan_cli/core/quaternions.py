@@ -79,7 +79,7 @@ def _exp(rx: float, ry: float, rz: float) -> tuple[float, float, float, float]:
 
 @compiled
 def relative_log_into(qa: FloatArray, qb: FloatArray, out: FloatArray) -> None:
-    """``out[i]`` = rotation vector of ``R(qa[i]) R(qb[i])^T``, for (N, 4) rows."""
+    """``out[i]`` = rotation vector of ``R(qa[i]) R(qb[i])^T``, for (N, 4) rows; out (N, >= 3)."""
     for i in range(qa.shape[0]):
         ax, ay, az, aw = _unit(qa, i)
         bx, by, bz, bw = _unit(qb, i)
@@ -126,14 +126,22 @@ def slerp_into(
     """``out[i]``: orientation at ``t_dst[i]`` on the arc from sample ``idx[i]`` to the next.
 
     Along the shortest arc between the two samples, as scipy's ``Slerp``:
-    ``q_a exp(alpha log(q_a^-1 q_b))`` with ``alpha`` the fraction of the interval.
+    ``q_a exp(alpha log(q_a^-1 q_b))`` with ``alpha`` the fraction of the interval. At a
+    sample's own time the sample itself, normalised.
     """
     for i in range(t_dst.shape[0]):
         j = idx[i]
+        t = t_dst[i]
+        if t == t_src[j]:
+            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = _unit(q, j)
+            continue
+        if t == t_src[j + 1]:
+            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = _unit(q, j + 1)
+            continue
         ax, ay, az, aw = _unit(q, j)
         bx, by, bz, bw = _unit(q, j + 1)
         dx, dy, dz, dw = _mul(-ax, -ay, -az, aw, bx, by, bz, bw)
         rx, ry, rz = _log(dx, dy, dz, dw)
-        alpha = (t_dst[i] - t_src[j]) / (t_src[j + 1] - t_src[j])
+        alpha = (t - t_src[j]) / (t_src[j + 1] - t_src[j])
         ex, ey, ez, ew = _exp(alpha * rx, alpha * ry, alpha * rz)
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = _mul(ax, ay, az, aw, ex, ey, ez, ew)

@@ -33,12 +33,20 @@ def _vectors(v: FloatArray, n: int) -> FloatArray:
     return out
 
 
-def orientation_error(q_meas: FloatArray, q_ref: FloatArray) -> FloatArray:
-    """Rotation vector of ``R_meas R_ref^T`` (rad), expressed in the world frame, (N, 3)."""
+def orientation_error(
+    q_meas: FloatArray, q_ref: FloatArray, *, out: FloatArray | None = None
+) -> FloatArray:
+    """Rotation vector of ``R_meas R_ref^T`` (rad), expressed in the world frame, (N, 3).
+
+    ``out``: an (N, 3) array (or view) to write the result into.
+    """
     a, b = _quats(q_meas), _quats(q_ref)
     if a.shape != b.shape:
         raise ValueError(f"quaternion arrays differ in shape: {a.shape} and {b.shape}")
-    out = np.empty((len(a), 3))
+    if out is None:
+        out = np.empty((len(a), 3))
+    elif out.shape != (len(a), 3):
+        raise ValueError(f"out must be ({len(a)}, 3); got shape {out.shape}")
     qk.relative_log_into(a, b, out)
     return out
 
@@ -76,24 +84,38 @@ def slerp(t_src: FloatArray, quat: FloatArray, t_dst: FloatArray) -> FloatArray:
     Raises:
         ValueError: Times not increasing, or ``t_dst`` outside ``t_src``'s range.
     """
-    q = _quats(quat)
     ts = np.ascontiguousarray(t_src, dtype=np.float64)
     td = np.ascontiguousarray(t_dst, dtype=np.float64)
-    if len(ts) != len(q):
-        raise ValueError(f"{len(ts)} times for {len(q)} orientations")
-    if len(ts) == 1:
-        return np.repeat(q[:1] / np.linalg.norm(q[0]), len(td), axis=0)
-    if np.any(ts[1:] <= ts[:-1]):
-        raise ValueError("orientation sample times must be strictly increasing")
-    if len(td) and (td.min() < ts[0] or td.max() > ts[-1]):
+    return slerp_at(ts, quat, td, intervals(ts, td))
+
+
+def intervals(t_src: FloatArray, t_dst: FloatArray) -> NDArray[np.intp]:
+    """Per ``t_dst``, the index ``j`` of the interval ``[t_src[j], t_src[j+1]]`` holding it.
+
+    Raises:
+        ValueError: ``t_src`` not strictly increasing, or ``t_dst`` outside its range.
+    """
+    if len(t_src) < 2:
+        return np.zeros(len(t_dst), dtype=np.intp)
+    if np.any(t_src[1:] <= t_src[:-1]):
+        raise ValueError("sample times must be strictly increasing")
+    if len(t_dst) and (t_dst.min() < t_src[0] or t_dst.max() > t_src[-1]):
         raise ValueError("interpolation times must be within the samples' range")
-    idx = np.clip(np.searchsorted(ts, td, side="right") - 1, 0, len(ts) - 2).astype(np.intp)
-    out = np.empty((len(td), 4))
-    qk.slerp_into(ts, q, td, idx, out)
-    exact = np.searchsorted(ts, td)
-    exact = np.clip(exact, 0, len(ts) - 1)
-    hit = ts[exact] == td
-    out[hit] = q[exact[hit]] / np.linalg.norm(q[exact[hit]], axis=1, keepdims=True)
+    idx = np.searchsorted(t_src, t_dst, side="right") - 1
+    return np.minimum(idx, len(t_src) - 2).astype(np.intp, copy=False)
+
+
+def slerp_at(
+    t_src: FloatArray, quat: FloatArray, t_dst: FloatArray, idx: NDArray[np.intp]
+) -> FloatArray:
+    """:func:`slerp` with the intervals from :func:`intervals` (shared by several streams)."""
+    q = _quats(quat)
+    if len(t_src) != len(q):
+        raise ValueError(f"{len(t_src)} times for {len(q)} orientations")
+    if len(t_src) == 1:
+        return np.repeat(q[:1] / np.linalg.norm(q[0]), len(t_dst), axis=0)
+    out = np.empty((len(t_dst), 4))
+    qk.slerp_into(t_src, q, t_dst, idx, out)
     return out
 
 

@@ -45,16 +45,19 @@ def tracking_errors(
     Returns:
         ``(x, xdot)``: columns x, y, z (m, m/s) then roll, pitch, yaw (rad, rad/s).
     """
-    e_pos = p_meas - p_ref
-    e_rot = rotations.orientation_error(q_meas, q_ref)
-    e_vel = v_meas - v_ref
-    e_ang = w_meas - w_ref
+    n = len(p_meas)
+    x = np.empty((n, 6))
+    xdot = np.empty((n, 6))
+    np.subtract(p_meas, p_ref, out=x[:, :3])
+    rotations.orientation_error(q_meas, q_ref, out=x[:, 3:])
+    np.subtract(v_meas, v_ref, out=xdot[:, :3])
+    np.subtract(w_meas, w_ref, out=xdot[:, 3:])
     if frame != "world":
         q_frame = q_meas if frame == "base" else rotations.heading_only(q_meas)
-        e_pos, e_rot, e_vel, e_ang = (
-            rotations.to_body(q_frame, e) for e in (e_pos, e_rot, e_vel, e_ang)
-        )
-    return np.hstack([e_pos, e_rot]), np.hstack([e_vel, e_ang])
+        for e in (x, xdot):
+            e[:, :3] = rotations.to_body(q_frame, e[:, :3])
+            e[:, 3:] = rotations.to_body(q_frame, e[:, 3:])
+    return x, xdot
 
 
 @dataclass(frozen=True)

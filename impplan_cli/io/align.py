@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.core import rotations
+from impplan_cli.core import kernels, rotations
 from impplan_cli.io.signals import StampedPoses, StampedTwists
 
 FloatArray = NDArray[np.float64]
@@ -78,7 +78,10 @@ def find_gaps(name: str, t: FloatArray, *, gap_factor: float = GAP_FACTOR) -> li
     if len(t) < 3:
         return []
     dt = np.diff(t)
-    limit = gap_factor * float(np.median(dt))
+    steps = dt[dt > 0]  # samples sharing a stamp are not a sample period
+    if len(steps) == 0:
+        return []
+    limit = gap_factor * float(np.median(steps))
     idx = np.flatnonzero(dt > limit)
     return [Gap(name, float(t[i]), float(t[i + 1])) for i in idx]
 
@@ -98,11 +101,35 @@ def _near(t: FloatArray, gaps: list[Gap]) -> BoolArray:
     return mask
 
 
-def _interp(t_src: FloatArray, values: FloatArray, t_dst: FloatArray) -> FloatArray:
-    if len(t_src) == 1:
-        return np.repeat(values[:1], len(t_dst), axis=0)
-    cols = [np.interp(t_dst, t_src, values[:, j]) for j in range(values.shape[1])]
-    return np.column_stack(cols) if cols else np.zeros((len(t_dst), 0))
+class _Resampler:
+    """Linear interpolation and slerp from one stream's times onto ``t`` (intervals found once)."""
+
+    def __init__(self, t_src: FloatArray, t: FloatArray) -> None:
+        t_src = np.ascontiguousarray(t_src, dtype=np.float64)
+        # Samples that share a stamp: the last one counts (the stamps never go backwards).
+        self.keep: NDArray[np.bool_] | None = None
+        if len(t_src) > 1 and np.any(t_src[1:] == t_src[:-1]):
+            self.keep = np.append(t_src[1:] != t_src[:-1], True)
+            t_src = t_src[self.keep]
+        self.t_src = t_src
+        self.t = np.ascontiguousarray(t, dtype=np.float64)
+        self.idx = rotations.intervals(self.t_src, self.t)
+
+    def kept(self, values: FloatArray) -> FloatArray:
+        """The rows of ``values`` (at the stream's times) that are used."""
+        return values if self.keep is None else values[self.keep]
+
+    def rows(self, values: FloatArray, *, kept: bool = False) -> FloatArray:
+        """(M, K) values at the stream's times -> (N, K) at ``t`` (``numpy.interp`` per column)."""
+        v = np.ascontiguousarray(values if kept else self.kept(values), dtype=np.float64)
+        if len(self.t_src) == 1:
+            return np.repeat(v[:1], len(self.t), axis=0)
+        out = np.empty((len(self.t), v.shape[1]))
+        kernels.interp_rows_into(self.t_src, v, self.t, self.idx, out)
+        return out
+
+    def slerp(self, quat: FloatArray) -> FloatArray:
+        return rotations.slerp_at(self.t_src, self.kept(quat), self.t, self.idx)
 
 
 def align(
@@ -136,7 +163,8 @@ def align(
         lo = max(lo, start_s)
     if end_s is not None:
         hi = min(hi, end_s)
-    keep = (tm >= lo) & (tm <= hi)
+    # The stamps never go backwards: the window is one run of samples (views, no copies).
+    keep = slice(int(np.searchsorted(tm, lo, "left")), int(np.searchsorted(tm, hi, "right")))
     t = tm[keep]
     gaps: list[Gap] = []
     invalid = np.zeros(len(t), dtype=bool)
@@ -147,8 +175,9 @@ def align(
 
     p_meas = meas_pose.position[keep]
     q_meas = meas_pose.quat[keep]
-    p_ref = _interp(tr, ref_pose.position, t)
-    q_ref = rotations.slerp(tr, ref_pose.quat, t) if len(t) else np.zeros((0, 4))
+    at_ref = _Resampler(tr, t)
+    p_ref = at_ref.rows(ref_pose.position)
+    q_ref = at_ref.slerp(ref_pose.quat) if len(t) else np.zeros((0, 4))
     derived: list[str] = []
 
     def velocities(
@@ -161,12 +190,14 @@ def align(
         nonlocal invalid
         if twist is None:
             derived.append(name)
-            v = rotations.linear_velocity(t_pose, pose.position)
-            w = rotations.angular_velocity_world(t_pose, pose.quat)
+            at_pose = _Resampler(t_pose, t)
+            ts = at_pose.t_src
+            v = rotations.linear_velocity(ts, at_pose.kept(pose.position))
+            w = rotations.angular_velocity_world(ts, at_pose.kept(pose.quat))
             invalid |= _near(t, find_gaps(name, t_pose, gap_factor=gap_factor))
-            return _interp(t_pose, v, t), _interp(t_pose, w, t)
-        ts = seconds(twist.t_ns, t0_ns)
-        v, w = _interp(ts, twist.linear, t), _interp(ts, twist.angular, t)
+            return at_pose.rows(v, kept=True), at_pose.rows(w, kept=True)
+        at_twist = _Resampler(seconds(twist.t_ns, t0_ns), t)
+        v, w = at_twist.rows(twist.linear), at_twist.rows(twist.angular)
         if twist.frame == "body" and len(t):
             v, w = rotations.to_world(q_here, v), rotations.to_world(q_here, w)
         return v, w

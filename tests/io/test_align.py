@@ -1,0 +1,62 @@
+"""Alignment onto the measured pose's stamps: interpolation, slerp, repeated stamps, gaps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from impplan_cli.core import rotations
+from impplan_cli.io.align import align, seconds
+from impplan_cli.io.signals import StampedPoses, StampedTwists
+
+T0 = 1_700_000_000_000_000_000
+
+
+def _poses(t_ns: np.ndarray, seed: int) -> StampedPoses:
+    rng = np.random.default_rng(seed)
+    n = len(t_ns)
+    q = Rotation.from_rotvec(np.cumsum(rng.normal(scale=0.05, size=(n, 3)), axis=0)).as_quat()
+    return StampedPoses(t_ns, rng.normal(size=(n, 3)), q * rng.uniform(0.5, 2.0, size=(n, 1)))
+
+
+def _stamps(n: int, seed: int, period_ns: int = 2_500_000) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return T0 + np.cumsum(rng.integers(period_ns // 2, 2 * period_ns, size=n))
+
+
+def test_reference_is_interpolated_as_numpy_interp_and_slerp() -> None:
+    meas = _poses(_stamps(500, 1), 2)
+    ref = _poses(np.concatenate([[T0], _stamps(400, 3, 3_000_000)]), 4)
+    rng = np.random.default_rng(5)
+    twist = StampedTwists(ref.t_ns, rng.normal(size=(401, 3)), rng.normal(size=(401, 3)), "world")
+    out = align(T0, meas, ref, None, twist)
+    tr, t = seconds(ref.t_ns, T0), out.t
+    assert len(t) > 300
+    for j in range(3):
+        assert np.array_equal(out.p_ref[:, j], np.interp(t, tr, ref.position[:, j]))
+        assert np.array_equal(out.v_ref[:, j], np.interp(t, tr, twist.linear[:, j]))
+    np.testing.assert_array_equal(out.q_ref, rotations.slerp(tr, ref.quat, t))
+    assert out.derived == ("measured.twist",)
+
+
+def test_repeated_stamps_take_the_last_sample() -> None:
+    t_ns = _stamps(300, 6)
+    ref = _poses(np.repeat(t_ns, 2), 7)  # every stamp twice
+    meas = _poses(t_ns, 8)
+    out = align(T0, meas, ref, None, None)
+    last = slice(1, None, 2)
+    np.testing.assert_array_equal(out.p_ref, ref.position[last])
+    want = ref.quat[last] / np.linalg.norm(ref.quat[last], axis=1, keepdims=True)
+    np.testing.assert_allclose(out.q_ref, want, rtol=0, atol=1e-15)
+    assert np.all(out.valid)
+
+
+def test_a_gap_is_reported_and_its_samples_marked_invalid() -> None:
+    t_ns = T0 + np.arange(400) * 2_500_000
+    ref_t = np.concatenate([t_ns[:100], t_ns[160:]])  # 150 ms without reference
+    out = align(T0, _poses(t_ns, 9), _poses(ref_t, 10), None, None)
+    assert [g.signal for g in out.gaps] == ["reference.pose"]
+    assert out.gaps[0].duration == pytest.approx(0.1525)
+    # 60 samples inside the gap, and its two edges: the derived reference twist spans it there.
+    assert np.count_nonzero(~out.valid) == 62
