@@ -17,7 +17,7 @@ FloatArray = NDArray[np.float64]
 
 def _quats(quat: FloatArray) -> FloatArray:
     """(N, 4) float64 quaternions, checked: finite and of non-zero norm."""
-    q = np.ascontiguousarray(quat, dtype=np.float64)
+    q = np.asarray(quat, dtype=np.float64)  # the loops take strided views
     if q.ndim != 2 or q.shape[1] != 4:
         raise ValueError(f"quaternions must be (N, 4); got shape {q.shape}")
     norm2 = np.einsum("ij,ij->i", q, q)
@@ -27,7 +27,7 @@ def _quats(quat: FloatArray) -> FloatArray:
 
 
 def _vectors(v: FloatArray, n: int) -> FloatArray:
-    out = np.ascontiguousarray(v, dtype=np.float64)
+    out = np.asarray(v, dtype=np.float64)
     if out.shape != (n, 3):
         raise ValueError(f"vectors must be ({n}, 3); got shape {out.shape}")
     return out

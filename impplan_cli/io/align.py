@@ -121,7 +121,7 @@ class _Resampler:
 
     def rows(self, values: FloatArray, *, kept: bool = False) -> FloatArray:
         """(M, K) values at the stream's times -> (N, K) at ``t`` (``numpy.interp`` per column)."""
-        v = np.ascontiguousarray(values if kept else self.kept(values), dtype=np.float64)
+        v = np.asarray(values if kept else self.kept(values), dtype=np.float64)
         if len(self.t_src) == 1:
             return np.repeat(v[:1], len(self.t), axis=0)
         out = np.empty((len(self.t), v.shape[1]))
