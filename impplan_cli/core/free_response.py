@@ -19,10 +19,12 @@ cubics, fourth-order accurate, as an explicit linear operator with its adjoint
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import sparse
+
+from impplan_cli.core import kernels
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -194,68 +196,30 @@ class Integrator:
             raise ValueError("every trial needs at least 4 samples to integrate")
         self.segments = segments
         n = len(t)
-        first = np.zeros(n, dtype=bool)
-        first[segments.starts] = True
-        # Row i holds the integral over [t_{i-1}, t_i]; rows of first samples stay empty.
-        rows = np.flatnonzero(~first)
-        seg_start = segments.starts[segments.ids[rows]]
-        seg_end = seg_start + segments.counts[segments.ids[rows]]
-        lo = np.clip(rows - 2, seg_start, seg_end - 4)
-        nodes = lo[:, None] + np.arange(4)
-        h = t[rows] - t[rows - 1]
-        if np.ptp(h) <= 1e-9 * h[0]:
-            # Uniform sampling: three stencils (trial start, inside, trial end) scaled by h.
-            unit = _lagrange_integrals(
-                np.arange(4.0)[None, :] + np.array([[-2.0], [-1.0], [0.0]]), np.ones(3)
-            )
-            weights = unit[lo - rows + 3] * h[:, None]
-        else:
-            origin = t[rows - 1]
-            weights = _lagrange_integrals(t[nodes] - origin[:, None], h)
-        indptr = np.zeros(n + 1, dtype=np.intp)
-        indptr[1:] = np.cumsum(np.where(first, 0, 4))
-        self._b = sparse.csr_matrix((weights.ravel(), nodes.ravel(), indptr), shape=(n, n))
+        self._starts = np.ascontiguousarray(segments.starts, dtype=np.intp)
+        self._counts = np.ascontiguousarray(segments.counts, dtype=np.intp)
+        self._lo = np.empty(n, dtype=np.intp)
+        self._w = np.empty((n, 4))
+        kernels.cubic_weights_into(
+            np.ascontiguousarray(t, dtype=np.float64), self._starts, self._counts, self._lo, self._w
+        )
 
     def __call__(self, f: FloatArray) -> FloatArray:
         """``L f``: the cumulative integral of ``f`` ((N,) or (N, P)) from each trial's start."""
-        return self._segment_cumsum(np.asarray(self._b @ np.asarray(f, dtype=float)))
+        return self._apply(kernels.cumulative_into, f)
 
     def adjoint(self, v: FloatArray) -> FloatArray:
         """``Lᵀ v``, for propagating noise through the integrals."""
-        return np.asarray(self._b.T @ self._segment_revcumsum(np.asarray(v, dtype=float)))
+        return self._apply(kernels.cumulative_adjoint_into, v)
 
-    def _segment_cumsum(self, v: FloatArray) -> FloatArray:
-        c = np.cumsum(v, axis=0)
-        base = c[self.segments.starts] - v[self.segments.starts]
-        return np.asarray(c - base[self.segments.ids])
-
-    def _segment_revcumsum(self, v: FloatArray) -> FloatArray:
-        c = np.cumsum(v, axis=0)
-        total = c[self.segments.starts + self.segments.counts - 1]
-        return np.asarray(total[self.segments.ids] - c + v)
-
-
-def _lagrange_integrals(nodes: FloatArray, b: FloatArray) -> FloatArray:
-    """Integrals over [0, b] of the cubic Lagrange basis polynomials on four nodes, row by row.
-
-    Args:
-        nodes: (R, 4) interpolation nodes per row (distinct), relative to the lower limit 0.
-        b: (R,) upper limits.
-
-    Returns:
-        (R, 4) weights: ``∫_0^b p = Σ_j w_j p(nodes_j)`` for every cubic p.
-    """
-    b2 = b * b
-    b3 = b2 * b
-    q1, q2, q3, q4 = b, b2 / 2.0, b3 / 3.0, b3 * b / 4.0  # ∫_0^b s^p ds, p = 0..3
-    cols = [nodes[:, j] for j in range(4)]
-    weights = np.empty_like(nodes)
-    for j in range(4):
-        r1, r2, r3 = (cols[m] for m in range(4) if m != j)
-        e1 = r1 + r2 + r3
-        e2 = r1 * r2 + r1 * r3 + r2 * r3
-        e3 = r1 * r2 * r3
-        tj = cols[j]
-        denom = (tj - r1) * (tj - r2) * (tj - r3)
-        weights[:, j] = (q4 - e1 * q3 + e2 * q2 - e3 * q1) / denom
-    return weights
+    def _apply(self, kernel: Any, values: FloatArray) -> FloatArray:
+        arr = np.asarray(values, dtype=np.float64)
+        out = np.empty(arr.shape)
+        cols = arr.reshape(arr.shape[0], -1)
+        res = out.reshape(arr.shape[0], -1)
+        for j in range(cols.shape[1]):
+            col = np.ascontiguousarray(cols[:, j])
+            dst = np.empty(len(col))
+            kernel(col, self._starts, self._counts, self._lo, self._w, dst)
+            res[:, j] = dst
+        return out

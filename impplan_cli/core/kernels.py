@@ -313,3 +313,92 @@ def interp_rows_into(
             dt = t - t_src[j]
             for c in range(values.shape[1]):
                 out[i, c] = (values[j + 1, c] - values[j, c]) / h * dt + values[j, c]
+
+
+@compiled
+def cubic_weights_into(
+    t: FloatArray, starts: IntArray, counts: IntArray, lo: IntArray, w: FloatArray
+) -> None:
+    """Per sample i, the integral over ``[t[i-1], t[i]]`` of the cubic through four samples.
+
+    The four are ``lo[i] .. lo[i] + 3``: the interval's two, one before and one after, shifted
+    inwards at a segment's ends; ``w[i]`` (4,) are the Lagrange basis integrals, so the
+    integral is ``w[i] . f[lo[i] : lo[i] + 4]``. Each segment's first row is zero.
+    """
+    for g in range(starts.shape[0]):
+        s, n = starts[g], counts[g]
+        e = s + n
+        lo[s] = s
+        w[s, :] = 0.0
+        for i in range(s + 1, e):
+            first = min(max(i - 2, s), e - 4)
+            lo[i] = first
+            origin = t[i - 1]
+            b = t[i] - origin
+            q1 = b
+            q2 = b * b / 2.0
+            q3 = b * b * b / 3.0
+            q4 = b * b * b * b / 4.0  # integrals over [0, b] of s^0 .. s^3
+            for j in range(4):
+                tj = t[first + j] - origin
+                denom = 1.0
+                others = 0
+                r1 = r2 = r3 = 0.0
+                for m in range(4):
+                    if m != j:
+                        rm = t[first + m] - origin
+                        if others == 0:
+                            r1 = rm
+                        elif others == 1:
+                            r2 = rm
+                        else:
+                            r3 = rm
+                        others += 1
+                        denom *= tj - rm
+                e1 = r1 + r2 + r3
+                e2 = r1 * r2 + r1 * r3 + r2 * r3
+                e3 = r1 * r2 * r3
+                w[i, j] = (q4 - e1 * q3 + e2 * q2 - e3 * q1) / denom
+
+
+@compiled
+def cumulative_into(
+    f: FloatArray,
+    starts: IntArray,
+    counts: IntArray,
+    lo: IntArray,
+    w: FloatArray,
+    out: FloatArray,
+) -> None:
+    """``out`` = running integral of ``f`` (N,) from each segment's start (weights above)."""
+    for g in range(starts.shape[0]):
+        s, n = starts[g], counts[g]
+        acc = 0.0
+        out[s] = 0.0
+        for i in range(s + 1, s + n):
+            k = lo[i]
+            acc += w[i, 0] * f[k] + w[i, 1] * f[k + 1] + w[i, 2] * f[k + 2] + w[i, 3] * f[k + 3]
+            out[i] = acc
+
+
+@compiled
+def cumulative_adjoint_into(
+    v: FloatArray,
+    starts: IntArray,
+    counts: IntArray,
+    lo: IntArray,
+    w: FloatArray,
+    out: FloatArray,
+) -> None:
+    """``out`` = the transpose of :func:`cumulative_into`'s operator applied to ``v`` (N,)."""
+    out[:] = 0.0
+    for g in range(starts.shape[0]):
+        s, n = starts[g], counts[g]
+        acc = 0.0
+        for i in range(s + n - 1, s, -1):
+            acc += v[i]
+            k = lo[i]
+            out[k] += w[i, 0] * acc
+            out[k + 1] += w[i, 1] * acc
+            out[k + 2] += w[i, 2] * acc
+            out[k + 3] += w[i, 3] * acc
