@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.api.signals import TrackingData, load_tracking
+from impplan_cli.api.signals import TrackingData, load_tracking, take_rows
 from impplan_cli.core import replay as rp
 from impplan_cli.core.planning import Limits, estimate_mdot
 from impplan_cli.core.ratelimit import eq24_slack
@@ -255,6 +255,8 @@ def _run(
             stiffness=contact.stiffness,
         )
     force = rp.impedance_force(x, xdot, d, k)
+    if valid.all():  # the usual case: no copies of the whole run
+        return Run(name, d, k, x, xdot, force, rp.check_bounds(t, x, b))
     force[~valid] = np.nan
     return Run(name, d, k, x, xdot, force, rp.check_bounds(t[valid], x[valid], b[valid]))
 
@@ -337,7 +339,7 @@ def replay_log(
             path=data.path,
             hint="give the gains it was recorded with: --logged-gains low|high|k1,...,k6,d1,...,d6",
         )
-    m = data.inertia.hold(t) if data.inertia is not None else schedule.m[idx]
+    m = data.inertia.hold(t) if data.inertia is not None else take_rows(schedule.m, idx)
     if d_intrinsic is not None:
         d_int = np.asarray(d_intrinsic, np.float64)
     elif schedule.d_intrinsic is not None:
@@ -363,14 +365,14 @@ def replay_log(
         u[:, j] -= rp.contact_input(
             data.x[:-1, j], position=contact.position, stiffness=contact.stiffness
         )
-    b = schedule.b[idx]
+    b = take_rows(schedule.b, idx)
 
     def run(name: str, d: FloatArray, k: FloatArray) -> Run:
         return _run(name, t, d, k, d_int, m, u, s0, steps, b, data.valid, contacts)
 
     logged = run("logged", d_log, k_log)
     fit = rp.fit_percent(data.x[data.valid], logged.x[data.valid])
-    sched = run("schedule", schedule.d[idx], schedule.k[idx])
+    sched = run("schedule", take_rows(schedule.d, idx), take_rows(schedule.k, idx))
     runs = []
     for text in compare:
         name, k6, d6 = parse_gains(text)

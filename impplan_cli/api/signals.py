@@ -45,7 +45,15 @@ class VectorSeries:
     def hold(self, t: FloatArray) -> FloatArray:
         """Values at times ``t`` by zero-order hold (the last sample at or before ``t``)."""
         idx = np.searchsorted(self.t, t, side="right") - 1
-        return self.values[np.clip(idx, 0, len(self.t) - 1)]
+        return take_rows(self.values, np.clip(idx, 0, len(self.t) - 1))
+
+
+def take_rows(values: NDArray[Any], idx: NDArray[np.intp]) -> NDArray[Any]:
+    """``values[idx]``, as a view (no copy) when ``idx`` is one run of consecutive rows."""
+    n = len(idx)
+    if n and int(idx[-1]) - int(idx[0]) == n - 1 and np.all(idx[1:] - idx[:-1] == 1):
+        return values[int(idx[0]) : int(idx[0]) + n]
+    return values[idx]
 
 
 @dataclass(frozen=True)

@@ -180,24 +180,23 @@ class BoundCheck:
 def check_bounds(t: ArrayLike, x: ArrayLike, b: ArrayLike) -> BoundCheck:
     """Compare the error ``x`` (N, 6) with the bounds ``b`` (N, 6 or 6,) sample by sample."""
     t_ = np.asarray(t, np.float64)
-    ax = np.abs(np.asarray(x, np.float64))
-    b_ = np.broadcast_to(np.asarray(b, np.float64), ax.shape)
-    margin = b_ - ax
+    margin = np.abs(np.asarray(x, np.float64))
+    max_abs = margin.max(axis=0)
+    b_ = np.broadcast_to(np.asarray(b, np.float64), margin.shape)
+    np.subtract(b_, margin, out=margin)  # b - |x|, in place
     worst = np.argmin(margin, axis=0)
-    cols = np.arange(ax.shape[1])
+    cols = np.arange(margin.shape[1])
     return BoundCheck(
-        max_abs_error=ax.max(axis=0),
+        max_abs_error=max_abs,
         bound_min=b_.min(axis=0),
         worst_margin=margin[worst, cols],
         t_worst=t_[worst],
-        violations=(margin < 0).sum(axis=0).astype(np.int64),
+        violations=np.count_nonzero(margin < 0, axis=0).astype(np.int64),
     )
 
 
 def impedance_force(x: ArrayLike, xdot: ArrayLike, d: ArrayLike, k: ArrayLike) -> FloatArray:
     """The controller's force ``k x + d x'`` (N or N m) that the robot exerts against the error."""
-    return np.asarray(
-        np.asarray(k, np.float64) * np.asarray(x, np.float64)
-        + np.asarray(d, np.float64) * np.asarray(xdot, np.float64),
-        np.float64,
-    )
+    force = np.multiply(np.asarray(k, np.float64), np.asarray(x, np.float64))
+    force += np.asarray(d, np.float64) * np.asarray(xdot, np.float64)
+    return np.asarray(force, np.float64)
