@@ -57,8 +57,7 @@ class Run:
         name: ``schedule``, ``logged``, a preset name or the comparison's text.
         d, k: (N, 6) controller gains on the replay's time base.
         x, xdot: (N, 6) replayed error and error rate.
-        force: (N, 6) impedance force ``k x + d x'``, N (N m).
-        bounds: The check of ``x`` against the schedule's bounds.
+        figures: Its bound check and impedance-force figures (valid samples only).
     """
 
     name: str
@@ -66,20 +65,27 @@ class Run:
     k: FloatArray
     x: FloatArray
     xdot: FloatArray
-    force: FloatArray
-    bounds: rp.BoundCheck
+    figures: rp.RunFigures
+
+    @property
+    def bounds(self) -> rp.BoundCheck:
+        """The check of ``x`` against the schedule's bounds."""
+        return self.figures.bounds
+
+    @property
+    def force(self) -> FloatArray:
+        """(N, 6) impedance force ``k x + d x'``, N (N m) (computed on each access)."""
+        return rp.impedance_force(self.x, self.xdot, self.d, self.k)
 
     def axis_json(self, j: int) -> dict[str, Any]:
         """Figures of axis ``j``."""
-        valid = np.isfinite(self.force[:, j])
-        f = np.abs(self.force[valid, j])
         return {
             "max_abs_error": float(self.bounds.max_abs_error[j]),
             "worst_margin": float(self.bounds.worst_margin[j]),
             "t_worst": float(self.bounds.t_worst[j]),
             "violations": int(self.bounds.violations[j]),
-            "peak_force": float(f.max()) if f.size else 0.0,
-            "rms_force": float(np.sqrt(np.mean(f * f))) if f.size else 0.0,
+            "peak_force": float(self.figures.peak_force[j]),
+            "rms_force": float(self.figures.rms_force[j]),
         }
 
 
@@ -254,11 +260,7 @@ def _run(
             position=contact.position,
             stiffness=contact.stiffness,
         )
-    force = rp.impedance_force(x, xdot, d, k)
-    if valid.all():  # the usual case: no copies of the whole run
-        return Run(name, d, k, x, xdot, force, rp.check_bounds(t, x, b))
-    force[~valid] = np.nan
-    return Run(name, d, k, x, xdot, force, rp.check_bounds(t[valid], x[valid], b[valid]))
+    return Run(name, d, k, x, xdot, rp.run_figures(t, x, xdot, d, k, b, valid))
 
 
 def replay_log(
@@ -371,7 +373,10 @@ def replay_log(
         return _run(name, t, d, k, d_int, m, u, s0, steps, b, data.valid, contacts)
 
     logged = run("logged", d_log, k_log)
-    fit = rp.fit_percent(data.x[data.valid], logged.x[data.valid])
+    if data.valid.all():
+        fit = rp.fit_percent(data.x, logged.x)
+    else:
+        fit = rp.fit_percent(data.x[data.valid], logged.x[data.valid])
     sched = run("schedule", take_rows(schedule.d, idx), take_rows(schedule.k, idx))
     runs = []
     for text in compare:

@@ -402,3 +402,52 @@ def cumulative_adjoint_into(
             out[k + 1] += w[i, 1] * acc
             out[k + 2] += w[i, 2] * acc
             out[k + 3] += w[i, 3] * acc
+
+
+@compiled
+def run_figures_into(
+    x: FloatArray,
+    xdot: FloatArray,
+    d: FloatArray,
+    k: FloatArray,
+    b: FloatArray,
+    valid: NDArray[np.bool_],
+    floats: FloatArray,
+    ints: NDArray[np.int64],
+) -> None:
+    """Per axis over the valid samples of (N, T) arrays, in one pass.
+
+    ``floats`` (5, T): max |x|, min b, min (b - |x|), max |k x + d xdot|, sum (k x + d xdot)^2;
+    ``ints`` (3, T): the sample of the min margin, the samples with |x| > b, the samples used.
+    """
+    n_ax = x.shape[1]
+    for j in range(n_ax):
+        floats[0, j] = 0.0
+        floats[1, j] = np.inf
+        floats[2, j] = np.inf
+        floats[3, j] = 0.0
+        floats[4, j] = 0.0
+        ints[0, j] = 0
+        ints[1, j] = 0
+        ints[2, j] = 0
+    for i in range(x.shape[0]):
+        if not valid[i]:
+            continue
+        for j in range(n_ax):
+            xi = x[i, j]
+            ax = abs(xi)
+            bi = b[i, j]
+            margin = bi - ax
+            if ax > floats[0, j] or ax != ax:  # NaN propagates, as numpy's max
+                floats[0, j] = ax
+            if bi < floats[1, j]:
+                floats[1, j] = bi
+            if margin < floats[2, j]:
+                floats[2, j] = margin
+                ints[0, j] = i
+            if margin < 0.0:
+                ints[1, j] += 1
+            force = k[i, j] * xi + d[i, j] * xdot[i, j]
+            floats[3, j] = max(floats[3, j], abs(force))
+            floats[4, j] += force * force
+            ints[2, j] += 1

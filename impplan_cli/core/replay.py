@@ -16,6 +16,7 @@ not captured by a replay of ``u``; see docs/replay.md.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,22 +73,12 @@ def reconstruct_savgol(
         held: Return the mean over each step's two ends, (N-1, ...), the input to hold
             over the step; else the input at the samples, (N, ...).
     """
-    from scipy.signal import savgol_coeffs
-
     x_ = np.asarray(x, np.float64)
     if x_.ndim == 0 or not (polyorder < window <= x_.shape[0]) or window % 2 == 0:
         raise ValueError(
             f"need an odd window ({window}) above polyorder ({polyorder}) and within the samples"
         )
-    coef1, coef2 = (
-        np.array(
-            [
-                savgol_coeffs(window, polyorder, deriv=d, delta=ts, pos=p, use="dot")
-                for p in range(window)
-            ]
-        )
-        for d in (1, 2)
-    )
+    coef1, coef2 = (savgol_weights(window, polyorder, d, ts) for d in (1, 2))
     n = x_.shape[0]
     flat = x_.reshape(n, -1)
     m_, c_, k_ = (
@@ -95,6 +86,23 @@ def reconstruct_savgol(
     )
     out = np.empty((n - 1 if held else n, *x_.shape[1:]))
     kernels.savgol_input_into(flat, m_, c_, k_, coef1, coef2, held, out.reshape(out.shape[0], -1))
+    return out
+
+
+def savgol_weights(window: int, polyorder: int, deriv: int, ts: float) -> FloatArray:
+    """Savitzky–Golay weights: row p gives the ``deriv``-th derivative at sample p of a window.
+
+    The least-squares polynomial of degree ``polyorder`` through the ``window`` samples,
+    differentiated at sample p (in units of 1/s^deriv for samples ``ts`` seconds apart):
+    ``deriv! / ts^deriv`` times row ``deriv`` of the pseudo-inverse of the Vandermonde matrix
+    in ``(i - p)``. Row ``window // 2`` is scipy's ``savgol_coeffs(..., use="dot")``.
+    """
+    out = np.empty((window, window))
+    powers = np.arange(polyorder + 1)
+    scale = math.factorial(deriv) / ts**deriv
+    for p in range(window):
+        vander = (np.arange(window, dtype=np.float64) - p)[:, None] ** powers
+        out[p] = scale * np.linalg.pinv(vander)[deriv]
     return out
 
 
@@ -177,22 +185,61 @@ class BoundCheck:
     violations: NDArray[np.int64]
 
 
+@dataclass(frozen=True)
+class RunFigures:
+    """A run's bound check and impedance-force figures: ``peak_force``, ``rms_force`` (6,) N."""
+
+    bounds: BoundCheck
+    peak_force: FloatArray
+    rms_force: FloatArray
+
+
+def run_figures(
+    t: ArrayLike,
+    x: ArrayLike,
+    xdot: ArrayLike,
+    d: ArrayLike,
+    k: ArrayLike,
+    b: ArrayLike,
+    valid: ArrayLike | None = None,
+) -> RunFigures:
+    """Bounds and forces of a run over its valid samples, in one pass without copies.
+
+    Args:
+        t: (N,) s.
+        x, xdot: (N, T) error and rate, m (rad) and m/s (rad/s).
+        d, k: Controller damping and stiffness, broadcastable to (N, T).
+        b: Bounds, m (rad), broadcastable to (N, T).
+        valid: (N,) samples to use; all when None.
+
+    Returns:
+        The check of ``|x| <= b`` (as :func:`check_bounds`) and the peak and RMS of the
+        impedance force ``k x + d xdot`` (0 where no sample is valid).
+    """
+    t_ = np.asarray(t, np.float64)
+    x_ = np.asarray(x, np.float64)
+    shape = x_.shape
+    xdot_, d_, k_, b_ = (np.broadcast_to(np.asarray(a, np.float64), shape) for a in (xdot, d, k, b))
+    use = np.ones(shape[0], bool) if valid is None else np.asarray(valid, bool)
+    floats = np.empty((5, shape[1]))
+    ints = np.empty((3, shape[1]), np.int64)
+    kernels.run_figures_into(x_, xdot_, d_, k_, b_, use, floats, ints)
+    count = ints[2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rms = np.where(count > 0, np.sqrt(floats[4] / np.maximum(count, 1)), 0.0)
+    bounds = BoundCheck(
+        max_abs_error=floats[0],
+        bound_min=floats[1],
+        worst_margin=floats[2],
+        t_worst=t_[ints[0]] if len(t_) else np.full(shape[1], np.nan),
+        violations=ints[1],
+    )
+    return RunFigures(bounds, floats[3], np.asarray(rms, np.float64))
+
+
 def check_bounds(t: ArrayLike, x: ArrayLike, b: ArrayLike) -> BoundCheck:
     """Compare the error ``x`` (N, 6) with the bounds ``b`` (N, 6 or 6,) sample by sample."""
-    t_ = np.asarray(t, np.float64)
-    margin = np.abs(np.asarray(x, np.float64))
-    max_abs = margin.max(axis=0)
-    b_ = np.broadcast_to(np.asarray(b, np.float64), margin.shape)
-    np.subtract(b_, margin, out=margin)  # b - |x|, in place
-    worst = np.argmin(margin, axis=0)
-    cols = np.arange(margin.shape[1])
-    return BoundCheck(
-        max_abs_error=max_abs,
-        bound_min=b_.min(axis=0),
-        worst_margin=margin[worst, cols],
-        t_worst=t_[worst],
-        violations=np.count_nonzero(margin < 0, axis=0).astype(np.int64),
-    )
+    return run_figures(t, x, 0.0, 0.0, 0.0, b).bounds
 
 
 def impedance_force(x: ArrayLike, xdot: ArrayLike, d: ArrayLike, k: ArrayLike) -> FloatArray:

@@ -353,21 +353,35 @@ def _axis_series(value: Any, name: str, axis: str, n: int, path: str | Path) -> 
             hint="give one value per t, or one value for all",
         )
     if name == "limit":
-        if any(v not in LIMIT_CODES for v in value):
+        try:
+            names = set(value)
+        except TypeError:  # lists or objects in the series
+            names = {repr(v) for v in value}
+        unknown = sorted(str(v) for v in names if v not in LIMIT_CODES)
+        if unknown:
             raise ConfigError(
                 f"unknown limit in axis {axis}",
-                value=next(v for v in value if v not in LIMIT_CODES),
+                value=unknown[0],
                 path=path,
                 hint=f"known: {', '.join(LIMIT_NAMES)}",
             )
-        arr: NDArray[Any] = np.array([LIMIT_CODES[v] for v in value], dtype=np.int8)
+        codes = map(LIMIT_CODES.__getitem__, value)
+        arr: NDArray[Any] = np.fromiter(codes, dtype=np.int8, count=len(value))
     elif name == "feasible":
-        arr = np.array([bool(v) for v in value], dtype=bool)
+        arr = np.array(value, dtype=bool)
     else:
-        if any(isinstance(v, bool) or not isinstance(v, (int, float, type(None))) for v in value):
-            raise ConfigError(f"{name} of axis {axis} must be numbers", path=path)
-        arr = np.array([math.inf if v is None else v for v in value], dtype=np.float64)
+        arr = _numbers(value, name, axis, path)
     return np.broadcast_to(arr, (n,)) if len(arr) == 1 else arr
+
+
+def _numbers(value: list[Any], name: str, axis: str, path: str | Path) -> NDArray[np.float64]:
+    """JSON numbers as float64, ``null`` as inf; anything else (true, strings) is an error."""
+    raw = np.array(value)
+    if raw.dtype.kind in "if":  # numbers only: numpy checked every element
+        return raw.astype(np.float64, copy=False)
+    if any(isinstance(v, bool) or not isinstance(v, (int, float, type(None))) for v in value):
+        raise ConfigError(f"{name} of axis {axis} must be numbers", path=path)
+    return np.array([math.inf if v is None else v for v in value], dtype=np.float64)
 
 
 def _from_csv(text: str, path: str | Path) -> Schedule:
@@ -497,8 +511,10 @@ def _build(
             stacked[name] = None
         elif any(c is None for c in cols):
             raise ConfigError(f"{name} is given for some axes only", path=path)
+        elif all(c.strides == (0,) for c in cols):  # one value per axis: a read-only view
+            stacked[name] = np.broadcast_to(np.array([c[0] for c in cols]), (len(t), len(cols)))
         else:
-            stacked[name] = np.ascontiguousarray(np.stack(cols, axis=1))
+            stacked[name] = np.stack(cols, axis=1)
     for name, strict in (("m", True), ("b", True), ("d", False), ("k", False)):
         arr = stacked[name]
         bad = ~(np.isfinite(arr) & ((arr > 0) if strict else (arr >= 0)))

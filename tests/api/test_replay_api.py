@@ -112,8 +112,9 @@ def test_softer_gains_give_smaller_contact_force(push_quiet: Path) -> None:
         push_quiet, constant_schedule(0.5), compare=["low", "high"], d_intrinsic=D_INTRINSIC
     )
     low, high = result.compare
-    peak = lambda run: np.nanmax(np.abs(run.force[:, 2]))  # noqa: E731
+    peak = lambda run: np.max(np.abs(run.force[result.data.valid, 2]))  # noqa: E731
     assert peak(low) < peak(high)
+    assert low.figures.peak_force[2] == peak(low)  # the one-pass figure is the series' peak
 
 
 def test_unstable_schedule_and_limits_are_reported(push_quiet: Path) -> None:

@@ -13,6 +13,7 @@ from impplan_cli.core.replay import (
     reconstruct_savgol,
     reconstruct_zoh,
     replay,
+    savgol_weights,
 )
 
 TS = 0.0025
@@ -90,6 +91,16 @@ def test_savgol_reconstruction_equals_scipy_savgol_filter(window: int, polyorder
     np.testing.assert_array_equal(one, got[:, 2])
 
 
+@pytest.mark.parametrize(("window", "polyorder", "deriv"), [(5, 2, 1), (11, 3, 2), (21, 4, 1)])
+def test_savgol_weights_are_scipys(window: int, polyorder: int, deriv: int) -> None:
+    from scipy.signal import savgol_coeffs
+
+    got = savgol_weights(window, polyorder, deriv, TS)
+    for p in range(window):
+        want = savgol_coeffs(window, polyorder, deriv=deriv, delta=TS, pos=p, use="dot")
+        np.testing.assert_allclose(got[p], want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+
+
 @pytest.mark.parametrize(("window", "polyorder", "n"), [(4, 2, 100), (5, 5, 100), (11, 3, 10)])
 def test_savgol_reconstruction_rejects_bad_windows(window: int, polyorder: int, n: int) -> None:
     with pytest.raises(ValueError, match="odd window"):
@@ -122,6 +133,32 @@ def test_bound_check_and_forces() -> None:
     assert check.violations[1:].sum() == 0
     f = impedance_force(x, np.ones((5, 6)), 90.0, 500.0)
     assert f[2, 0] == pytest.approx(500 * 0.05 + 90)
+
+
+def test_run_figures_equal_their_numpy_definitions() -> None:
+    from impplan_cli.core.replay import run_figures
+
+    rng = np.random.default_rng(8)
+    n = 3000
+    t = np.arange(n) * TS
+    x, xdot = rng.normal(scale=0.02, size=(n, 6)), rng.normal(scale=0.2, size=(n, 6))
+    d, k = rng.uniform(50, 300, size=(n, 6)), rng.uniform(100, 2000, size=6)
+    b = np.full(n, 0.04)[:, None] * rng.uniform(0.8, 1.2, size=(n, 6))
+    valid = rng.uniform(size=n) > 0.1
+    got = run_figures(t, x, xdot, d, k, b, valid)
+    xv, bv = np.abs(x[valid]), b[valid]
+    force = (k * x + d * xdot)[valid]
+    margin = bv - xv
+    np.testing.assert_array_equal(got.bounds.max_abs_error, xv.max(axis=0))
+    np.testing.assert_array_equal(got.bounds.bound_min, bv.min(axis=0))
+    np.testing.assert_array_equal(got.bounds.worst_margin, margin.min(axis=0))
+    np.testing.assert_array_equal(got.bounds.t_worst, t[valid][margin.argmin(axis=0)])
+    np.testing.assert_array_equal(got.bounds.violations, (margin < 0).sum(axis=0))
+    np.testing.assert_array_equal(got.peak_force, np.abs(force).max(axis=0))
+    np.testing.assert_allclose(got.rms_force, np.sqrt((force**2).mean(axis=0)), rtol=1e-12)
+    none = run_figures(t, x, xdot, d, k, b, np.zeros(n, bool))
+    assert np.all(none.peak_force == 0)
+    assert np.all(none.rms_force == 0)
 
 
 def test_contact_replay_matches_each_regime() -> None:
