@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from impplan_cli.api.signals import TrackingData, load_tracking, take_rows
 from impplan_cli.core import replay as rp
 from impplan_cli.core.planning import Limits, estimate_mdot
-from impplan_cli.core.ratelimit import eq24_slack
+from impplan_cli.core.ratelimit import eq24_min_slack
 from impplan_cli.core.schedule import Schedule
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.profile import Profile, SignalSpec
@@ -384,11 +384,7 @@ def replay_log(
         runs.append(run(name, np.broadcast_to(d6, (len(t), 6)), np.broadcast_to(k6, (len(t), 6))))
     d_total = schedule.d_total if schedule.d_total is not None else schedule.d + d_int
     mdot = schedule.mdot if schedule.mdot is not None else estimate_mdot(schedule.m, schedule.ts)
-    slack = (
-        eq24_slack(d_total, schedule.m, mdot, schedule.ts).min(axis=0)
-        if len(schedule) > 1
-        else np.full(6, np.inf)
-    )
+    slack = eq24_min_slack(d_total, schedule.m, mdot, schedule.ts)
     limits = limits or Limits()
     inputs = {
         "log": str(data.path),

@@ -223,3 +223,23 @@ def eq24_slack(d: FloatArray, m: FloatArray, mdot: FloatArray, ts: float) -> Flo
     mdot = np.broadcast_to(np.asarray(mdot, np.float64), d.shape)
     bound = d[:-1] - d[:-1] ** 2 * ts / m[:-1] + d[:-1] * mdot[:-1] * ts / m[:-1]
     return np.asarray(d[1:] - bound, np.float64)
+
+
+def eq24_min_slack(
+    d: FloatArray, m: FloatArray, mdot: FloatArray, ts: float, *, block: int = 1 << 14
+) -> FloatArray:
+    """The smallest :func:`eq24_slack` over all steps, per column (inf for a single sample).
+
+    Computed ``block`` steps at a time, so that the working arrays stay small however long
+    the schedule is.
+    """
+    d = np.asarray(d, np.float64)
+    m = np.broadcast_to(np.asarray(m, np.float64), d.shape)
+    mdot = np.broadcast_to(np.asarray(mdot, np.float64), d.shape)
+    out = np.full(d.shape[1:], np.inf)
+    for lo in range(0, max(d.shape[0] - 1, 0), block):
+        hi = min(lo + block + 1, d.shape[0])
+        part = eq24_slack(d[lo:hi], m[lo:hi], mdot[lo:hi], ts)
+        np.minimum(out, part.min(axis=0), out=out)
+    return out
+

@@ -107,10 +107,11 @@ def decode(buf: U8Array, start: IntArray, length: IntArray, layout: Layout) -> C
     end = start + length
     if layout.msgtype == STRING:
         return _decode_strings(buf, start, length, layout)
-    if len(start) and layout.msgtype != FLOAT64_ARRAY and np.all(length == length[0]):
+    if len(start) and np.all(length == length[0]):
         if int(start.min()) < 0 or int(end.max()) > len(buf):
             return None
-        uniform = _decode_fixed(buf, start, int(length[0]), layout)
+        fixed = _decode_fixed_vector if layout.msgtype == FLOAT64_ARRAY else _decode_fixed
+        uniform = fixed(buf, start, int(length[0]), layout)
         if uniform is not None:
             return uniform
     reader = _Reader(buf, end, layout)
@@ -383,3 +384,34 @@ def _decode_fixed(buf: U8Array, start: IntArray, size: int, layout: Layout) -> C
     sec = stamp_raw.view("<i4" if layout.signed_sec else "<u4")[:, 0].astype(np.int64)
     stamp = sec * 1_000_000_000 + stamp_raw[:, 1].astype(np.int64)
     return Columns(stamp_ns=stamp, pose=pose if n_pose else None, twist=twist if n_twist else None)
+
+
+def _decode_fixed_vector(
+    buf: U8Array, start: IntArray, size: int, layout: Layout
+) -> Columns | None:
+    """Float64MultiArray messages all ``size`` bytes long with no dimensions in their layout.
+
+    Then the count and the numbers sit at the same offsets in every message (CDR: after the
+    encapsulation, ``dim`` length, ``data_offset`` and count, 8-aligned; ROS 1: unaligned),
+    and the numbers are copied as one (n, k) column. None when any message has dimensions or
+    its size does not match its count (the general decoder then reads or refuses them).
+    """
+    cdr = layout.encoding == "cdr"
+    data_at = 20 if cdr else 12
+    k = (size - data_at) // 8
+    slack = size - data_at - 8 * k
+    if k <= 0 or (layout.exact_size and slack > (3 if cdr else 0)):
+        return None
+    runs = find_runs(start)
+    n_dims_at, count_at = (4, 12) if cdr else (0, 8)
+    wanted: list[tuple[int, str, int]] = [(n_dims_at, "<u4", 1), (count_at, "<u4", 1)]
+    if cdr:
+        wanted.append((0, "u1", 2))
+    n_dims, count, *head = gather_fields(buf, start, wanted, runs)
+    if np.any(n_dims != 0) or np.any(count != k):
+        return None
+    if head and (np.any(head[0][:, 0] != 0) or np.any(head[0][:, 1] != 1)):
+        return None
+    (vector,) = gather_fields(buf, start, [(data_at, "<f8", k)], runs)
+    return Columns(vector=vector)
+

@@ -481,9 +481,10 @@ def _scalar(value: Any, name: str, path: str | Path) -> float:
 def _float_array(value: Any, name: str, path: str | Path) -> FloatArray:
     if not isinstance(value, list) or not value:
         raise ConfigError(f"{name} must be a non-empty list of numbers", path=path)
-    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+    raw = np.array(value)
+    if raw.dtype.kind not in "if":  # numpy found something other than numbers
         raise ConfigError(f"{name} must be numbers", path=path)
-    arr = np.array(value, dtype=np.float64)
+    arr = raw.astype(np.float64, copy=False)
     if not np.isfinite(arr).all():
         raise ConfigError(f"{name} must be finite", path=path)
     if name == "t" and len(arr) > 1 and not np.all(np.diff(arr) > 0):

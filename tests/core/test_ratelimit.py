@@ -95,3 +95,17 @@ def test_every_step_satisfies_eq24_strictly(seed: int, n: int, ts: float, margin
     slack = eq24_slack(d, m, mdot, ts)
     assert np.all(slack > 0.0)
     assert np.all(d >= target)
+
+
+def test_eq24_min_slack_is_the_minimum_over_all_steps_in_blocks() -> None:
+    from impplan_cli.core.ratelimit import eq24_min_slack, eq24_slack
+
+    rng = np.random.default_rng(3)
+    n = 1000
+    d = rng.uniform(100, 300, size=(n, 6))
+    m = rng.uniform(1, 30, size=(n, 6))
+    mdot = rng.normal(size=(n, 6))
+    want = eq24_slack(d, m, mdot, 0.0025).min(axis=0)
+    for block in (1, 7, 999, 5000):
+        np.testing.assert_array_equal(eq24_min_slack(d, m, mdot, 0.0025, block=block), want)
+    assert np.all(eq24_min_slack(d[:1], m[:1], mdot[:1], 0.0025) == np.inf)

@@ -827,3 +827,34 @@ def test_string_bytes_the_library_would_not_read_are_left_to_it(enc: str) -> Non
 
 
 STRING = "std_msgs/msg/String"
+
+
+@pytest.mark.parametrize("enc", ["cdr", "ros1"])
+def test_float64_arrays_without_dimensions_are_read_as_one_column(enc: str) -> None:
+    from rosbags.typesys import Stores, get_typestore
+
+    from impplan_cli.io.fast_layout import FLOAT64_ARRAY, Layout, decode
+
+    store = get_typestore(Stores.ROS1_NOETIC if enc == "ros1" else Stores.ROS2_HUMBLE)
+    t = store.types
+    rng = np.random.default_rng(12)
+    values = rng.normal(size=(200, 12))
+    values[::7, 3] = [np.nan, -0.0, 5e-324, np.inf, -np.inf, 1e308, np.pi][0]
+    layout = t["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0)
+    serialize = store.serialize_ros1 if enc == "ros1" else store.serialize_cdr
+    datas = [
+        bytes(serialize(t[FLOAT64_ARRAY](layout=layout, data=v), FLOAT64_ARRAY)) for v in values
+    ]
+    blob = np.frombuffer(b"".join(datas), np.uint8)
+    length = np.array([len(d) for d in datas])
+    start = np.cumsum(length) - length
+    cols = decode(blob, start, length, Layout(FLOAT64_ARRAY, enc))  # type: ignore[arg-type]
+    assert cols is not None
+    assert cols.vector is not None
+    assert cols.vector.tobytes() == values.tobytes()
+    # A count that disagrees with the size: the library would refuse it, so the fast path does.
+    bad = bytearray(b"".join(datas))
+    at = int(start[5]) + (12 if enc == "cdr" else 8)
+    bad[at : at + 4] = (11).to_bytes(4, "little")
+    arr = np.frombuffer(bytes(bad), np.uint8)
+    assert decode(arr, start, length, Layout(FLOAT64_ARRAY, enc)) is None  # type: ignore[arg-type]
