@@ -232,6 +232,13 @@ def _check_limits(schedule: Schedule, d_total: FloatArray, limits: Limits) -> ND
     return np.asarray(bad.sum(axis=0), np.int64)
 
 
+def _plus_row(a: FloatArray, row: FloatArray) -> FloatArray:
+    """``a + row`` for (N, 6) ``a``; a one-row view when ``a`` repeats one row (no copy)."""
+    if a.ndim == 2 and a.strides[0] == 0:
+        return np.broadcast_to(a[0] + row, a.shape)
+    return np.asarray(a + row, np.float64)
+
+
 def _run(
     name: str,
     t: FloatArray,
@@ -246,7 +253,7 @@ def _run(
     valid: NDArray[np.bool_],
     contacts: Sequence[Contact],
 ) -> Run:
-    c = d + d_int
+    c = _plus_row(d, d_int)
     x, xdot = rp.replay(u, m[:-1], c[:-1], k[:-1], s0, steps[:, None])
     for contact in contacts:
         j = AXES.index(contact.axis)
@@ -350,7 +357,7 @@ def replay_log(
         d_int = np.zeros(6)
     steps = np.diff(t)
     s0 = np.stack([data.x[0], data.xdot[0]], axis=-1)
-    c_log = d_log + d_int
+    c_log = _plus_row(d_log, d_int)
     if reconstruction == "zoh":
         u = rp.reconstruct_zoh(data.x, data.xdot, m, c_log, k_log, steps[:, None])
     else:

@@ -27,6 +27,9 @@ from impplan_cli.core.dynamics import invert_steps, simulate, simulate_contact
 
 FloatArray = NDArray[np.float64]
 
+_BLOCK = 1 << 14
+"""Rows per block of the sums in :func:`fit_percent`."""
+
 
 def reconstruct_zoh(
     x: ArrayLike, xdot: ArrayLike, m: ArrayLike, c: ArrayLike, k: ArrayLike, ts: ArrayLike
@@ -167,8 +170,14 @@ def fit_percent(reference: ArrayLike, estimate: ArrayLike) -> FloatArray:
     """
     y = np.asarray(reference, np.float64)
     e = np.asarray(estimate, np.float64)
-    num = np.linalg.norm(y - e, axis=0)
-    den = np.linalg.norm(y - y.mean(axis=0), axis=0)
+    mean = y.mean(axis=0)
+    num2 = np.zeros(y.shape[1:])
+    den2 = np.zeros(y.shape[1:])
+    for lo in range(0, y.shape[0], _BLOCK):  # small working arrays however long the run
+        yb = y[lo : lo + _BLOCK]
+        num2 += np.square(yb - e[lo : lo + _BLOCK]).sum(axis=0)
+        den2 += np.square(yb - mean).sum(axis=0)
+    num, den = np.sqrt(num2), np.sqrt(den2)
     with np.errstate(divide="ignore", invalid="ignore"):
         fit = 100.0 * (1.0 - num / den)
     return np.asarray(np.where(den > 1e-12, fit, np.nan), np.float64)
