@@ -242,4 +242,3 @@ def eq24_min_slack(
         part = eq24_slack(d[lo:hi], m[lo:hi], mdot[lo:hi], ts)
         np.minimum(out, part.min(axis=0), out=out)
     return out
-

@@ -414,4 +414,3 @@ def _decode_fixed_vector(
         return None
     (vector,) = gather_fields(buf, start, [(data_at, "<f8", k)], runs)
     return Columns(vector=vector)
-
