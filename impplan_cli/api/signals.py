@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from impplan_cli.core.tracking import ErrorFrame, tracking_errors
 from impplan_cli.errors import SignalError
-from impplan_cli.io.align import Gap, align, seconds
+from impplan_cli.io.align import Gap, align, same_times_offset, seconds
 from impplan_cli.io.profile import Profile, SignalSpec, detect_profile, load_profile
 from impplan_cli.io.reader import Log, open_log
 from impplan_cli.io.signals import (
@@ -44,6 +44,9 @@ class VectorSeries:
 
     def hold(self, t: FloatArray) -> FloatArray:
         """Values at times ``t`` by zero-order hold (the last sample at or before ``t``)."""
+        same = same_times_offset(self.t, np.asarray(t, np.float64))
+        if same is not None:  # sampled at the very times asked for: the rows themselves
+            return self.values[same : same + len(t)]
         idx = np.searchsorted(self.t, t, side="right") - 1
         return take_rows(self.values, np.clip(idx, 0, len(self.t) - 1))
 

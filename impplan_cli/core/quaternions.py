@@ -145,3 +145,10 @@ def slerp_into(
         alpha = (t - t_src[j]) / (t_src[j + 1] - t_src[j])
         ex, ey, ez, ew = _exp(alpha * rx, alpha * ry, alpha * rz)
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = _mul(ax, ay, az, aw, ex, ey, ez, ew)
+
+
+@compiled
+def normalize_into(q: FloatArray, out: FloatArray) -> None:
+    """``out[i]`` = ``q[i]`` divided by its norm (as every loop here normalises), (N, 4)."""
+    for i in range(q.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = _unit(q, i)

@@ -33,6 +33,14 @@ def _vectors(v: FloatArray, n: int) -> FloatArray:
     return out
 
 
+def normalized(quat: FloatArray) -> FloatArray:
+    """Unit quaternions (N, 4), normalised exactly as the interpolation loops normalise."""
+    q = _quats(quat)
+    out = np.empty(q.shape)
+    qk.normalize_into(q, out)
+    return out
+
+
 def orientation_error(
     q_meas: FloatArray, q_ref: FloatArray, *, out: FloatArray | None = None
 ) -> FloatArray:

@@ -113,7 +113,12 @@ class _Resampler:
             t_src = t_src[self.keep]
         self.t_src = t_src
         self.t = np.ascontiguousarray(t, dtype=np.float64)
-        self.idx = rotations.intervals(self.t_src, self.t)
+        # Streams stamped at the same ticks as the time base (common: state and reference
+        # published together) need no interpolation: their rows are taken as they are.
+        self.offset = same_times_offset(self.t_src, self.t)
+        self.idx = (
+            rotations.intervals(self.t_src, self.t) if self.offset is None else np.zeros(0, np.intp)
+        )
 
     def kept(self, values: FloatArray) -> FloatArray:
         """The rows of ``values`` (at the stream's times) that are used."""
@@ -122,6 +127,8 @@ class _Resampler:
     def rows(self, values: FloatArray, *, kept: bool = False) -> FloatArray:
         """(M, K) values at the stream's times -> (N, K) at ``t`` (``numpy.interp`` per column)."""
         v = np.asarray(values if kept else self.kept(values), dtype=np.float64)
+        if self.offset is not None:
+            return v[self.offset : self.offset + len(self.t)]
         if len(self.t_src) == 1:
             return np.repeat(v[:1], len(self.t), axis=0)
         out = np.empty((len(self.t), v.shape[1]))
@@ -129,7 +136,20 @@ class _Resampler:
         return out
 
     def slerp(self, quat: FloatArray) -> FloatArray:
+        if self.offset is not None:
+            q = np.asarray(self.kept(quat), dtype=np.float64)
+            return rotations.normalized(q[self.offset : self.offset + len(self.t)])
         return rotations.slerp_at(self.t_src, self.kept(quat), self.t, self.idx)
+
+
+def same_times_offset(t_src: FloatArray, t: FloatArray) -> int | None:
+    """``j`` such that ``t_src[j : j + len(t)]`` equals ``t`` exactly, or None."""
+    if len(t) == 0 or len(t_src) < len(t):
+        return None
+    j = int(np.searchsorted(t_src, t[0]))
+    if j + len(t) <= len(t_src) and np.array_equal(t_src[j : j + len(t)], t):
+        return j
+    return None
 
 
 def align(

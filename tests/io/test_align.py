@@ -60,3 +60,16 @@ def test_a_gap_is_reported_and_its_samples_marked_invalid() -> None:
     assert out.gaps[0].duration == pytest.approx(0.1525)
     # 60 samples inside the gap, and its two edges: the derived reference twist spans it there.
     assert np.count_nonzero(~out.valid) == 62
+
+
+def test_streams_on_the_same_ticks_are_taken_as_they_are() -> None:
+    t_ns = _stamps(400, 11)
+    meas, ref = _poses(t_ns, 12), _poses(t_ns, 13)
+    twist = StampedTwists(t_ns, ref.position * 2, ref.position * 3, "world")
+    out = align(T0, meas, ref, None, twist, start_s=0.1, end_s=0.5)  # a window inside the log
+    first = int(np.searchsorted(seconds(t_ns, T0), out.t[0]))
+    rows = slice(first, first + len(out.t))
+    assert np.shares_memory(out.p_ref, ref.position)  # no interpolation, no copy
+    np.testing.assert_array_equal(out.p_ref, ref.position[rows])
+    np.testing.assert_array_equal(out.v_ref, twist.linear[rows])
+    np.testing.assert_array_equal(out.q_ref, rotations.slerp(seconds(t_ns, T0), ref.quat, out.t))
