@@ -234,7 +234,7 @@ def _check_limits(schedule: Schedule, d_total: FloatArray, limits: Limits) -> ND
 
 def _plus_row(a: FloatArray, row: FloatArray) -> FloatArray:
     """``a + row`` for (N, 6) ``a``; a one-row view when ``a`` repeats one row (no copy)."""
-    if a.ndim == 2 and a.strides[0] == 0:
+    if a.ndim == 2 and len(a) and (a.strides[0] == 0 or bool(np.all(a == a[0]))):
         return np.broadcast_to(a[0] + row, a.shape)
     return np.asarray(a + row, np.float64)
 

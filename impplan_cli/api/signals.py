@@ -52,8 +52,11 @@ class VectorSeries:
 
 
 def take_rows(values: NDArray[Any], idx: NDArray[np.intp]) -> NDArray[Any]:
-    """``values[idx]``, as a view (no copy) when ``idx`` is one run of consecutive rows."""
+    """``values[idx]``, as a view (no copy) when ``idx`` is one run of consecutive rows or
+    ``values`` repeats one row."""
     n = len(idx)
+    if values.ndim and values.strides[0] == 0 and len(values):
+        return np.broadcast_to(values[0], (n, *values.shape[1:]))
     if n and int(idx[-1]) - int(idx[0]) == n - 1 and np.all(idx[1:] - idx[:-1] == 1):
         return values[int(idx[0]) : int(idx[0]) + n]
     return values[idx]
