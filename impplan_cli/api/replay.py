@@ -355,7 +355,9 @@ def replay_log(
         d_int = np.asarray(schedule.d_intrinsic, np.float64)
     else:
         d_int = np.zeros(6)
-    steps = np.diff(t)
+    # The stamps are whole nanoseconds: so are the steps (float seconds since the start carry
+    # ~1e-13 s of rounding), and equal steps let the recursion reuse its coefficients.
+    steps = np.round(np.diff(t) * 1e9) / 1e9
     s0 = np.stack([data.x[0], data.xdot[0]], axis=-1)
     c_log = _plus_row(d_log, d_int)
     if reconstruction == "zoh":
