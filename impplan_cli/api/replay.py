@@ -9,7 +9,8 @@ against the schedule's bounds, its stability condition (paper eq. 23/24) and the
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Sequence
+import threading
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -195,6 +196,29 @@ def parse_contact(text: str) -> Contact:
     return Contact(axis, position, stiffness)
 
 
+class _Background:
+    """``func()`` in a daemon thread (an error exit does not wait for it); :meth:`result` joins."""
+
+    def __init__(self, func: Callable[[], list[str | None]]) -> None:
+        self._value: list[str | None] = []
+        self._error: BaseException | None = None
+
+        def run() -> None:
+            try:
+                self._value = func()
+            except BaseException as err:  # re-raised by result(), in the caller's thread
+                self._error = err
+
+        self._thread = threading.Thread(target=run, name="impplan-hash", daemon=True)
+        self._thread.start()
+
+    def result(self) -> list[str | None]:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
+
+
 def _sha256(path: Path) -> str | None:
     if not path.is_file():
         return None
@@ -314,6 +338,9 @@ def replay_log(
     Raises:
         SignalError, ConfigError: Missing gains, a schedule that does not cover the log, ...
     """
+    # The inputs' hashes (for the report) are computed on the other core while the log is read:
+    # hashlib releases the GIL on large blocks.
+    hashes = _Background(lambda: [_sha256(Path(p)) for p in (log_path, schedule_path)])
     data = load_tracking(
         log_path,
         profile=profile,
@@ -397,9 +424,9 @@ def replay_log(
     limits = limits or Limits()
     inputs = {
         "log": str(data.path),
-        "log_sha256": _sha256(Path(data.path)),
+        "log_sha256": hashes.result()[0],
         "schedule": str(schedule_path),
-        "schedule_sha256": _sha256(Path(schedule_path)),
+        "schedule_sha256": hashes.result()[1],
         "schedule_constraint": schedule.constraint,
         "schedule_ts": schedule.ts,
         "d_intrinsic": d_int.tolist(),
