@@ -99,15 +99,20 @@ def main() -> None:
         check=True,
         capture_output=True,
     )
-    t_errors = min(_timed(["errors", str(log), "--json"]) for _ in range(2))
-    t_replay = min(
-        _timed(["replay", str(log), "--schedule", str(sched), "--json", "--fail-on", "none"])
-        for _ in range(2)
-    )
-    print(f"   impplan errors {log.name}: {t_errors:.2f} s")
+    # Interleaved, so that both see the machine in the same states; best and median of 4.
+    errors_runs, replay_runs = [], []
+    for _ in range(4):
+        errors_runs.append(_timed(["errors", str(log), "--json"]))
+        replay_runs.append(
+            _timed(["replay", str(log), "--schedule", str(sched), "--json", "--fail-on", "none"])
+        )
+    t_errors, t_replay = min(errors_runs), min(replay_runs)
+    med_errors, med_replay = float(np.median(errors_runs)), float(np.median(replay_runs))
+    print(f"   impplan errors {log.name}: best {t_errors:.2f} s, median {med_errors:.2f} s")
     print(
-        f"   impplan replay {log.name} (no report): {t_replay:.2f} s "
-        f"= {t_replay / t_errors:.2f}x errors (target <= 1.5x)"
+        f"   impplan replay {log.name} (no report): best {t_replay:.2f} s, median "
+        f"{med_replay:.2f} s = {t_replay / t_errors:.2f}x errors (best), "
+        f"{med_replay / med_errors:.2f}x (median) (target <= 1.5x)"
     )
     print(
         "   "
