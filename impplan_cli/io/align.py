@@ -45,7 +45,8 @@ class Aligned:
     Attributes:
         t: (N,) s from the log start.
         p_meas, p_ref: (N, 3) positions, m.
-        q_meas, q_ref: (N, 4) orientations (x, y, z, w).
+        q_meas, q_ref: (N, 4) orientations (x, y, z, w): as recorded (not necessarily of unit
+            norm) where the stream is sampled on the time base's ticks, else slerped (unit).
         v_meas, v_ref: (N, 3) linear velocities, m/s.
         w_meas, w_ref: (N, 3) angular velocities, rad/s.
         valid: (N,) False inside a gap of any stream.
@@ -136,9 +137,9 @@ class _Resampler:
         return out
 
     def slerp(self, quat: FloatArray) -> FloatArray:
-        if self.offset is not None:
+        if self.offset is not None:  # as recorded (every consumer normalises)
             q = np.asarray(self.kept(quat), dtype=np.float64)
-            return rotations.normalized(q[self.offset : self.offset + len(self.t)])
+            return q[self.offset : self.offset + len(self.t)]
         return rotations.slerp_at(self.t_src, self.kept(quat), self.t, self.idx)
 
 

@@ -47,8 +47,7 @@ def test_repeated_stamps_take_the_last_sample() -> None:
     out = align(T0, meas, ref, None, None)
     last = slice(1, None, 2)
     np.testing.assert_array_equal(out.p_ref, ref.position[last])
-    want = ref.quat[last] / np.linalg.norm(ref.quat[last], axis=1, keepdims=True)
-    np.testing.assert_allclose(out.q_ref, want, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(out.q_ref, ref.quat[last])
     assert np.all(out.valid)
 
 
@@ -72,4 +71,7 @@ def test_streams_on_the_same_ticks_are_taken_as_they_are() -> None:
     assert np.shares_memory(out.p_ref, ref.position)  # no interpolation, no copy
     np.testing.assert_array_equal(out.p_ref, ref.position[rows])
     np.testing.assert_array_equal(out.v_ref, twist.linear[rows])
-    np.testing.assert_array_equal(out.q_ref, rotations.slerp(seconds(t_ns, T0), ref.quat, out.t))
+    np.testing.assert_array_equal(out.q_ref, ref.quat[rows])  # as recorded
+    np.testing.assert_array_equal(
+        rotations.normalized(out.q_ref), rotations.slerp(seconds(t_ns, T0), ref.quat, out.t)
+    )
