@@ -164,3 +164,85 @@ def _batch(rows: list[tuple[int, int, bytes]], topic_ids: Mapping[int, str], maj
     log_ns = np.fromiter(stamps, dtype=np.int64, count=n)
     tid = np.fromiter(tids, dtype=np.int64, count=n)
     return Batch(buf, _split(tid, log_ns, start, length, topic_ids), major)
+
+
+_COUNT_JOIN = " LEFT JOIN messages ON topics.id == messages.topic_id"
+
+
+def countless_reader_class() -> type[Any]:
+    """A subclass of rosbags' sqlite3 storage reader that skips counting every message.
+
+    rosbags' storage ``_open`` lists the topics with ``count(messages.id)`` over a LEFT JOIN
+    of the whole messages table (3 s for an hour at 400 Hz on four topics), while the bag
+    reader above it takes every count from metadata.yaml and uses the storage's
+    connections only for their ids, types and definitions. This subclass runs the same
+    ``_open`` with that one query asking for the topics alone (counts 0). Any other query,
+    or a rosbags whose query reads differently, runs unchanged.
+
+    Use :func:`use_countless_storage` on a rosbags ``rosbag2.Reader`` before ``open()``.
+    """
+    from rosbags.rosbag2 import storage_sqlite3
+
+    module: Any = storage_sqlite3  # its apsw is swapped for the length of one _open
+
+    class CountlessSqlite3Reader(storage_sqlite3.Sqlite3Reader):
+        """rosbags' sqlite3 storage reader without the per-topic message count."""
+
+        def _open(self) -> None:
+            real = module.apsw
+            module.apsw = _Apsw(real)
+            try:
+                super()._open()
+            finally:
+                module.apsw = real
+
+    return CountlessSqlite3Reader
+
+
+def use_countless_storage(reader: Any) -> None:
+    """Make a rosbags ``rosbag2.Reader`` of a bag directory open its sqlite3 files countless.
+
+    Only a directory's reader takes its counts from metadata.yaml; a bare ``.db3`` file's
+    counts are the storage's own, so it is left as it is.
+    """
+    directory: Any = getattr(reader, "storage", None)
+    plugins = getattr(directory, "STORAGE_PLUGINS", None)
+    if isinstance(plugins, Mapping) and "sqlite3" in plugins and hasattr(directory, "storages"):
+        directory.STORAGE_PLUGINS = {**plugins, "sqlite3": countless_reader_class()}
+
+
+class _Apsw:
+    """apsw, with connections whose cursors drop the message count from the topic listing."""
+
+    def __init__(self, real: Any) -> None:
+        self._real = real
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._real, name)
+
+    def Connection(self, *args: Any, **kwargs: Any) -> Any:
+        return _Connection(self._real.Connection(*args, **kwargs))
+
+
+class _Connection:
+    def __init__(self, real: Any) -> None:
+        self._real = real
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._real, name)
+
+    def cursor(self) -> Any:
+        return _Cursor(self._real.cursor())
+
+
+class _Cursor:
+    def __init__(self, real: Any) -> None:
+        self._real = real
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._real, name)
+
+    def execute(self, sql: str, *args: Any, **kwargs: Any) -> Any:
+        if "count(messages.id)" in sql and _COUNT_JOIN in sql:
+            sql = sql.replace("count(messages.id)", "0").replace(_COUNT_JOIN, "")
+        return self._real.execute(sql, *args, **kwargs)

@@ -162,6 +162,13 @@ class Log:
             from impplan_cli.io.fast_ros1 import lazy_index_reader_class
 
             reader.readers = [lazy_index_reader_class()(source)]
+        elif self.format is LogFormat.ROS2_SQLITE3:
+            # rosbags' sqlite3 storage counts every message at open; a bag directory's counts
+            # come from its metadata.yaml, so this subclass leaves that scan out there.
+            from impplan_cli.io.fast_sqlite import use_countless_storage
+
+            for sub in reader.readers:
+                use_countless_storage(sub)
         reader.open()
         self._reader = reader
         self.profile = "ros1" if self.format is LogFormat.ROS1 else "ros2"

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import hashlib
+import itertools
 import shutil
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -251,3 +253,40 @@ def test_clashing_definition_in_bare_mcap_is_a_signal_error(tmp_path: Path) -> N
         pytest.raises(SignalError, match="cannot use the message definition"),
     ):
         opened.decoder("/point")
+
+
+def _plain_and_countless(path: Path) -> tuple[Any, Any]:
+    """rosbags' own view of a sqlite3 bag, and ours (without the message-count scan)."""
+    from rosbags.highlevel import AnyReader
+
+    from impplan_cli.io.fast_sqlite import use_countless_storage
+
+    def summary(countless: bool) -> Any:
+        reader = AnyReader([path], default_typestore=default_typestore("humble", ()))
+        if countless:
+            for sub in reader.readers:
+                use_countless_storage(sub)
+        with reader:
+            files: Any = [db for sub in reader.readers for db in sub.storage.storages]  # type: ignore[union-attr]
+            storage = [c.msgcount for db in files for c in db.connections]
+            conns = [(c.id, c.topic, c.msgtype, c.msgdef, c.msgcount) for c in reader.connections]
+            head = [
+                (c.topic, t, bytes(raw)) for c, t, raw in itertools.islice(reader.messages(), 50)
+            ]
+            return (conns, reader.start_time, reader.end_time, reader.message_count, head), storage
+
+    return summary(False), summary(True)
+
+
+def test_sqlite_bags_open_without_counting_every_message(tmp_path: Path, realworld: Path) -> None:
+    ours = write_walk_log(tmp_path / "bag", trajectory(n=300), LogFormat.ROS2_SQLITE3)
+    for path in (ours, realworld / "facontidavide_PlotJuggler" / "rosbag2_test"):
+        (plain, plain_counts), (countless, counts) = _plain_and_countless(path)
+        assert countless == plain  # topics, counts (from metadata.yaml), times, messages
+        assert any(plain_counts)  # rosbags' storage counted the messages...
+        assert not any(counts)  # ...this one did not
+    (plain, _), _ = _plain_and_countless(ours)
+    with open_log(ours) as log:  # what impplan opens
+        assert {t: i.count for t, i in log.topics.items()} == {c[1]: c[4] for c in plain[0]}
+        files = log._reader.readers[0].storage.storages
+        assert [type(db).__name__ for db in files] == ["CountlessSqlite3Reader"]
