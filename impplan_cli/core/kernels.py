@@ -1,4 +1,6 @@
-"""Compiled per-sample loops of the exact sampled mass-spring-damper (numba).
+"""Compiled per-sample loops (numba): the exact sampled mass-spring-damper, and the other
+loops over samples that numpy would run as many passes with temporaries (Savitzky–Golay
+input, row interpolation, cubic cumulative integration, a run's bound and force figures).
 
 The closed forms are those of :mod:`impplan_cli.core.dynamics`: with ``p = c ts / (2 m)``,
 ``r = k ts^2 / m`` and ``q = p^2 - r``, the eigenvalues of ``A ts`` are ``-p ± sqrt(q)`` and
@@ -7,14 +9,18 @@ The closed forms are those of :mod:`impplan_cli.core.dynamics`: with ``p = c ts 
     Gamma = [ts^2 G / m, ts E / m],
 
 with ``F = exp(-p) cosh(sqrt(q))``, ``E = exp(-p) sinh(sqrt(q)) / sqrt(q)`` and ``G`` the second
-divided difference of ``exp`` at ``0`` and the two eigenvalues. Each is evaluated by the formula
-free of cancellation in its region (power series when both eigenvalues lie in the unit disc,
-the trigonometric or exponential form outside it), so any damping ratio, ``k = 0`` included,
-is exact to rounding.
+divided difference of ``exp`` at ``0`` and the two eigenvalues. Each is evaluated by a formula
+free of cancellation in its region: ``F`` and ``E`` by the series of ``cosh(sqrt(q))`` and
+``sinh(sqrt(q))/sqrt(q)`` in ``q`` where |q| <= 1, else their trigonometric or exponential
+forms; ``G`` by ``(1 - Phi11) / r`` where ``r >= 0.1``, else by the series in the eigenvalues'
+symmetric polynomials (or, for two real eigenvalues far apart, their divided difference of
+``(exp(z) - 1) / z``). So any damping ratio, ``k = 0`` included, is exact to rounding.
 
 The loops run sample by sample with the state in registers, which is what a time-varying
 recursion needs; numba compiles them once and caches the machine code beside this module.
-Arrays are float64; the callers in :mod:`impplan_cli.core.dynamics` check shapes and ranges.
+Arrays are float64 (indices intp); the callers (:mod:`impplan_cli.core.dynamics`,
+:mod:`impplan_cli.core.replay`, :mod:`impplan_cli.core.free_response`,
+:mod:`impplan_cli.io.align`) check shapes and ranges.
 """
 
 from __future__ import annotations
