@@ -271,9 +271,15 @@ def read_schedule(path: str | Path) -> Schedule:
     Raises:
         ConfigError: Unknown format or key, a missing field, wrong lengths, bad values.
     """
-    fmt = schedule_format(path)
-    if fmt == "mcap":
-        raise ConfigError("schedules are read from .json or .csv", value=Path(path).name, path=path)
+    suffix = Path(path).suffix.lower().lstrip(".")
+    if suffix not in ("json", "csv"):
+        raise ConfigError(
+            "schedules are read from .json or .csv",
+            value=Path(path).name,
+            path=path,
+            hint="write the schedule with `impplan plan -o NAME.json`",
+        )
+    fmt = suffix
     if fmt == "json":
         return _from_json(load_json(path), path)
     return _from_csv(read_text(path), path)

@@ -150,8 +150,9 @@ def test_bad_schedules(tmp_path: Path, doc: dict[str, object], message: str) -> 
 def test_unknown_suffix(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="unknown schedule format"):
         write_schedule(planned(10), tmp_path / "plan.txt")
-    with pytest.raises(ConfigError, match=r"read from \.json or \.csv"):
-        read_schedule(tmp_path / "plan.mcap")
+    for name in ("plan.mcap", "plan.bag"):
+        with pytest.raises(ConfigError, match=r"read from \.json or \.csv"):
+            read_schedule(tmp_path / name)
 
 
 def test_mcap_gains_and_bounds(tmp_path: Path) -> None:
