@@ -213,13 +213,10 @@ class Integrator:
         return self._apply(kernels.cumulative_adjoint_into, v)
 
     def _apply(self, kernel: Any, values: FloatArray) -> FloatArray:
-        arr = np.asarray(values, dtype=np.float64)
-        out = np.empty(arr.shape)
-        cols = arr.reshape(arr.shape[0], -1)
-        res = out.reshape(arr.shape[0], -1)
-        for j in range(cols.shape[1]):
-            col = np.ascontiguousarray(cols[:, j])
-            dst = np.empty(len(col))
-            kernel(col, self._starts, self._counts, self._lo, self._w, dst)
-            res[:, j] = dst
+        arr = np.ascontiguousarray(values, dtype=np.float64)
+        if arr.ndim > 1:  # column by column
+            cols = [self._apply(kernel, arr[:, j]) for j in range(arr.shape[1])]
+            return np.column_stack(cols) if cols else np.empty(arr.shape)
+        out = np.empty(len(arr))
+        kernel(arr, self._starts, self._counts, self._lo, self._w, out)
         return out

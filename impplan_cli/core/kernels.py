@@ -347,20 +347,11 @@ def cubic_weights_into(
             q4 = b * b * b * b / 4.0  # integrals over [0, b] of s^0 .. s^3
             for j in range(4):
                 tj = t[first + j] - origin
-                denom = 1.0
-                others = 0
-                r1 = r2 = r3 = 0.0
-                for m in range(4):
-                    if m != j:
-                        rm = t[first + m] - origin
-                        if others == 0:
-                            r1 = rm
-                        elif others == 1:
-                            r2 = rm
-                        else:
-                            r3 = rm
-                        others += 1
-                        denom *= tj - rm
+                # The three other nodes, in ascending order.
+                r1 = t[first + (1 if j == 0 else 0)] - origin
+                r2 = t[first + (2 if j <= 1 else 1)] - origin
+                r3 = t[first + (3 if j <= 2 else 2)] - origin
+                denom = (tj - r1) * (tj - r2) * (tj - r3)
                 e1 = r1 + r2 + r3
                 e2 = r1 * r2 + r1 * r3 + r2 * r3
                 e3 = r1 * r2 * r3
