@@ -22,15 +22,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from itertools import pairwise
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import optimize, stats
+from scipy import optimize, special
 
+from impplan_cli.core import linear_kernels
 from impplan_cli.core.free_response import (
-    Integrator,
     Segments,
     basis,
     basis_derivatives,
@@ -184,86 +183,87 @@ class TrialSet:
     def __init__(self, trials: Sequence[FreeResponse]) -> None:
         if not trials:
             raise InputError("no trials to fit")
-        ts = [np.asarray(tr.t, dtype=float) - float(tr.t[0]) for tr in trials]
-        xs = [np.asarray(tr.x, dtype=float) for tr in trials]
-        counts = [len(t) for t in ts]
+        raw_t = [np.asarray(tr.t, dtype=float) for tr in trials]
+        counts = [len(t) for t in raw_t]
         self.seg = Segments.from_counts(counts)
-        self.t = np.concatenate(ts)
-        self.x = np.concatenate(xs)
-        self.k = np.repeat(np.array([float(tr.k) for tr in trials]), counts)
-        if not (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.t))):
+        t0 = np.array([t[0] for t in raw_t])
+        self.t = np.concatenate(raw_t) - np.repeat(t0, counts)  # from each trial's start
+        self.x = np.concatenate([np.asarray(tr.x, dtype=float) for tr in trials])
+        k_trial = np.array([float(tr.k) for tr in trials])
+        self.k = np.repeat(k_trial, counts)
+        self.k_positive = bool(np.all(k_trial > 0))
+        if not (np.isfinite(self.x).all() and np.isfinite(self.t).all()):
             raise InputError("a trial has NaN or infinite samples", hint="reject it first")
-        self._integrator: Integrator | None = None
-        self._affine: tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None = None
 
     @property
     def n(self) -> int:
         return len(self.t)
 
-    def windowed(self, lengths_s: FloatArray) -> tuple[TrialSet, NDArray[np.intp]]:
-        """The same samples cut into windows of about ``lengths_s[j]`` s within trial j.
+    def windows(self, lengths_s: FloatArray) -> tuple[Segments, NDArray[np.intp]]:
+        """The samples cut into windows of about ``lengths_s[j]`` s within trial j.
 
-        Returns the windowed problem and, per trial, the index of its first window. A
-        remainder shorter than half a window joins the window before it; windows keep at
-        least :data:`MIN_WINDOW` samples.
+        Returns the windows and, per trial, the index of its first window. A remainder
+        shorter than half a window joins the window before it; windows keep at least
+        :data:`MIN_WINDOW` samples.
         """
-        counts: list[int] = []
-        firsts: list[int] = []
-        for j, (start, n) in enumerate(zip(self.seg.starts, self.seg.counts, strict=True)):
-            t = self.t[start : start + n]
-            firsts.append(len(counts))
-            length = float(lengths_s[j])
-            if not (np.isfinite(length) and length > 0):
-                counts.append(int(n))
-                continue
-            edges = np.searchsorted(t, np.arange(length, t[-1], length), side="left")
-            cuts = [0, *[int(e) for e in edges], int(n)]
-            pieces = [b - a for a, b in pairwise(cuts) if b > a]
-            merged: list[int] = []
-            for c in pieces:
-                if merged and (c < MIN_WINDOW or c < 0.5 * pieces[0]):
-                    merged[-1] += c
-                else:
-                    merged.append(c)
-            if merged[0] < MIN_WINDOW and len(merged) > 1:
-                merged[1] += merged.pop(0)
-            counts.extend(merged)
-        q = object.__new__(TrialSet)
-        q.seg = Segments.from_counts(counts)
-        q.t, q.x = self.t, self.x
-        q.k = self.k
-        q._integrator = None
-        q._affine = None
-        return q, np.array(firsts, dtype=np.intp)
+        sizes = np.empty(self.n, dtype=np.intp)
+        firsts = np.empty(self.seg.n, dtype=np.intp)
+        count = linear_kernels.windows_into(
+            self.t,
+            self.seg.starts,
+            self.seg.counts,
+            np.ascontiguousarray(lengths_s, dtype=np.float64),
+            MIN_WINDOW,
+            sizes,
+            firsts,
+        )
+        return Segments.from_counts(sizes[:count]), firsts
 
-    @property
-    def integrator(self) -> Integrator:
-        if self._integrator is None:
-            self._integrator = Integrator(self.t, self.seg)
-        return self._integrator
+    def free_responses(
+        self, m: float, d: float, x0: FloatArray, v0: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Each trial's response from ``x0``, ``v0``; and per trial ``Σ (x - fitted)²``,
+        ``Σ x``, ``Σ x²`` (J, 3)."""
+        seg = self.seg
+        if not self.k_positive:  # the recursion's transition matrix needs k > 0
+            h0, h1 = basis(m, d, self.k, self.t)
+            fitted = np.asarray(x0[seg.ids] * h0 + v0[seg.ids] * h1)
+            sums = np.column_stack(
+                [seg.sums((self.x - fitted) ** 2), seg.sums(self.x), seg.sums(self.x**2)]
+            )
+            return fitted, sums
+        fitted = np.empty(self.n)
+        sums = np.empty((seg.n, 3))
+        linear_kernels.free_response_into(
+            self.t,
+            self.x,
+            self.k,
+            seg.starts,
+            seg.counts,
+            float(m),
+            float(d),
+            np.ascontiguousarray(x0, dtype=np.float64),
+            np.ascontiguousarray(v0, dtype=np.float64),
+            fitted,
+            sums,
+        )
+        return fitted, sums
 
     def split(self, v: FloatArray) -> tuple[FloatArray, ...]:
-        return tuple(np.split(v, self.seg.starts[1:]))
+        """``v`` (N,) cut into the trials' pieces (views)."""
+        ends = (self.seg.starts + self.seg.counts).tolist()
+        return tuple(v[a:b] for a, b in zip(self.seg.starts.tolist(), ends, strict=True))
 
-    def project_affine(self, v: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """``v`` (N,) minus its per-trial least-squares fit ``a + b t``; returns (v⊥, a, b)."""
-        seg, t = self.seg, self.t
-        if self._affine is None:
-            s0 = seg.counts.astype(float)
-            s1, s2 = seg.sums(t), seg.sums(t * t)
-            self._affine = (s0, s1, s2, s0 * s2 - s1 * s1)
-        s0, s1, s2, det = self._affine
-        sv, stv = seg.sums(v), seg.sums(t * v)
-        a = (s2 * sv - s1 * stv) / det
-        b = (s0 * stv - s1 * sv) / det
-        return v - a[seg.ids] - b[seg.ids] * t, a, b
-
-    def trial_fits(self, fitted: FloatArray) -> FloatArray:
-        """NRMSE fit of each trial, %."""
+    def trial_fits(self, fitted: FloatArray, sums: FloatArray | None = None) -> FloatArray:
+        """NRMSE fit of each trial, %; ``sums`` as from :meth:`free_responses` if at hand."""
         seg = self.seg
-        err = seg.sums((self.x - fitted) ** 2)
-        mean = seg.sums(self.x) / seg.counts
-        spread = seg.sums(self.x * self.x) - seg.counts * mean * mean
+        if sums is None:
+            sums = np.column_stack(
+                [seg.sums((self.x - fitted) ** 2), seg.sums(self.x), seg.sums(self.x * self.x)]
+            )
+        err = sums[:, 0]
+        mean = sums[:, 1] / seg.counts
+        spread = sums[:, 2] - seg.counts * mean * mean
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.asarray(100.0 * (1.0 - np.sqrt(err / spread)))
 
@@ -303,8 +303,10 @@ def fit_linear(
     measured position is the response, the integrals (which average its noise) the
     regressors, so the noise biases the estimate far less than with ``m x`` as a
     regressor. The integrals accumulate noise as they run, so they are restarted every
-    ``window_periods`` natural periods (from a first pass over whole trials); ``None``
-    integrates over whole trials.
+    ``window_periods`` natural periods (from a first pass over whole trials): each window
+    gets its own two terms, which is the same as restarting the integrals there. ``None``
+    integrates over whole trials. The passes over the samples are compiled loops
+    (:mod:`impplan_cli.core.linear_kernels`).
 
     Args:
         trials: Free responses with known k.
@@ -314,23 +316,28 @@ def fit_linear(
             first pass over whole trials.
     """
     p = trial_set or TrialSet(trials)
-    q, firsts = p, np.arange(p.seg.n)
+    work = _Integrated(p)
+    windows, firsts = p.seg, np.arange(p.seg.n, dtype=np.intp)
     if window_periods is not None:
         if window_mass is not None:
             m_window = float(window_mass)
         elif mass is not None:
             m_window = float(mass)
         else:
-            m_window = _linear_solve(p, mass=None)[0][1]
+            m_window = _inverse(work.solve(p.seg, mass=None)[1])
         if np.isfinite(m_window) and m_window > 0:
             k_trial = p.k[p.seg.starts]
-            q, firsts = p.windowed(window_periods * 2.0 * np.pi * np.sqrt(m_window / k_trial))
-    (beta, m, alpha), perp, a_perp, theta_cols, rest = _linear_solve(q, mass=mass)
+            lengths = window_periods * 2.0 * np.pi * np.sqrt(m_window / k_trial)
+            windows, firsts = p.windows(lengths)
+    beta, alpha = work.solve(windows, mass=mass)
+    m = _inverse(alpha) if mass is None else float(mass)
     d = beta * m
     # The per-window terms are x(0) and x'(0) + β x(0): the trial's from its first window.
-    _, a_w, b_w = q.project_affine(rest)
-    x0 = a_w[firsts]
-    v0 = b_w[firsts] - beta * x0
+    # They are the affine fit of x + β ∫x + α k ∫∫x, i.e. of the columns' fits combined.
+    fit = work.coef[firsts]
+    x0 = fit[:, 2, 0] - beta * fit[:, 0, 0] - alpha * fit[:, 1, 0]
+    v0 = fit[:, 2, 1] - beta * fit[:, 0, 1] - alpha * fit[:, 1, 1] - beta * x0
+    theta_cols = 1 if mass is not None else 2
     n_par = theta_cols + 2 * p.seg.n
     dof = max(p.n - n_par, 1)
     if not (np.isfinite(m) and m > 0):
@@ -339,56 +346,89 @@ def fit_linear(
         return _estimate(
             p, "linear", m, d, cov_nan, mass is not None, x0, v0, nan, float("nan"), dof, None
         )
-    h0, h1 = basis(m, d, p.k, p.t)
-    fitted = x0[p.seg.ids] * h0 + v0[p.seg.ids] * h1
-    resid = p.x - fitted
-    sigma2 = _sumsq(resid) / dof
-    # Residual = (I + β L + α K L L) e for white position noise e (sandwich covariance);
-    # its transpose applied to a column c is c + Lᵀ(β c + α Lᵀ(K c)).
-    integ = q.integrator
-    mt_a = np.column_stack(
-        [c + integ.adjoint(beta * c + alpha * integ.adjoint(q.k * c)) for c in perp]
-    )
-    g_inv = np.linalg.inv(_gram(a_perp))
-    cov_ab = sigma2 * g_inv @ _gram(mt_a) @ g_inv
+    fitted, sums = p.free_responses(m, d, x0, v0)
+    sigma2 = float(sums[:, 0].sum()) / dof
+    # Residual = (I + β L + α K L L) e for white position noise e (sandwich covariance).
+    meat = work.sandwich(beta, alpha)
+    gram = work.gram[:2, :2]
     if mass is None:
+        det = gram[0, 0] * gram[1, 1] - gram[0, 1] * gram[1, 0]
+        g_inv = np.array([[gram[1, 1], -gram[0, 1]], [-gram[1, 0], gram[0, 0]]]) / det
+        cov_ab = sigma2 * g_inv @ meat @ g_inv
         jac = np.array([[0.0, -m * m], [m, -beta * m * m]])  # ∂(m, d)/∂(β, α)
         cov_md = jac @ cov_ab @ jac.T
     else:
-        cov_md = np.array([[cov_ab[0, 0] * m * m]])
-    return _estimate(p, "linear", m, d, cov_md, mass is not None, x0, v0, fitted, sigma2, dof, None)
+        cov_md = np.array([[sigma2 * meat[0, 0] / gram[0, 0] ** 2 * m * m]])
+    return _estimate(
+        p, "linear", m, d, cov_md, mass is not None, x0, v0, fitted, sigma2, dof, None, sums
+    )
 
 
-def _linear_solve(
-    p: TrialSet, *, mass: float | None
-) -> tuple[tuple[float, float, float], list[FloatArray], FloatArray, int, FloatArray]:
-    """Least squares of the integrated form on ``p``'s segments.
+class _Integrated:
+    """The integrated form's columns on a trial set, projected on trials or on windows.
 
-    Returns ``((β, m, α), projected regressors, their matrix, number of shared parameters,
-    the response minus the shared terms)``.
+    The integrals run from each trial's start. A window that restarts them within a trial
+    changes ``∫x`` by a constant and ``∫∫x`` by a constant and a term linear in time, which
+    the window's own affine terms absorb: projecting the trial's integrals on the window is
+    the same as restarting them there (and keeps the interior rule at the window's edges).
     """
-    integ = p.integrator
-    x1 = integ(p.x)
-    kx2 = p.k * integ(x1)
-    if mass is None:
-        cols = [-x1, -kx2]
-        y = p.x
-    else:
-        cols = [-x1]
-        y = p.x + kx2 / mass
-    perp = [p.project_affine(c)[0] for c in cols]
-    y_perp, _, _ = p.project_affine(y)
-    a_perp = np.column_stack(perp)
-    scale = np.sqrt(np.einsum("ij,ij->j", a_perp, a_perp))
-    scale[scale == 0] = 1.0
-    sol, *_ = np.linalg.lstsq(a_perp / scale, y_perp, rcond=None)
-    theta = sol / scale
-    beta = float(theta[0])
-    alpha = float(theta[1]) if mass is None else 1.0 / float(mass)
-    with np.errstate(divide="ignore"):
-        m = 1.0 / alpha if mass is None else float(mass)
-    rest = y - sum((th * c for th, c in zip(theta, cols, strict=True)), np.zeros(p.n))
-    return (beta, m, alpha), perp, a_perp, len(theta), rest
+
+    def __init__(self, p: TrialSet) -> None:
+        if np.any(p.seg.counts < 4):
+            raise ValueError("every trial needs at least 4 samples to integrate")
+        self.p = p
+        self.seg = p.seg
+        self.w = np.empty((p.n, 4))
+        self.x1 = np.empty(p.n)
+        self.x2 = np.empty(p.n)
+        linear_kernels.integrate_into(
+            p.t, p.x, p.seg.starts, p.seg.counts, self.w, self.x1, self.x2
+        )
+        self.gram = np.empty((3, 3))
+        self.coef = np.empty((0, 3, 2))
+
+    def solve(self, seg: Segments, *, mass: float | None) -> tuple[float, float]:
+        """``(β, α)`` with the affine terms of ``seg`` (α = 1/mass when the mass is fixed);
+        NaN when singular."""
+        p = self.p
+        self.seg = seg
+        self.coef = np.empty((seg.n, 3, 2))
+        linear_kernels.projected_gram_into(
+            p.t, p.x, p.k, self.x1, self.x2, seg.starts, seg.counts, self.coef, self.gram
+        )
+        g = self.gram
+        if mass is not None:
+            beta = (g[0, 2] - g[0, 1] / mass) / g[0, 0] if g[0, 0] > 0 else float("nan")
+            return float(beta), 1.0 / float(mass)
+        # Cramer's rule on the 2 x 2 normal equations, scaled to unit diagonal.
+        d0, d1 = float(np.sqrt(abs(g[0, 0]))) or 1.0, float(np.sqrt(abs(g[1, 1]))) or 1.0
+        g00, g01, g11 = g[0, 0] / (d0 * d0), g[0, 1] / (d0 * d1), g[1, 1] / (d1 * d1)
+        r0, r1 = g[0, 2] / d0, g[1, 2] / d1
+        det = float(g00 * g11 - g01 * g01)
+        if not det > 1e-15:
+            return float("nan"), float("nan")
+        return float((g11 * r0 - g01 * r1) / det / d0), float((g00 * r1 - g01 * r0) / det / d1)
+
+    def sandwich(self, beta: float, alpha: float) -> FloatArray:
+        """Gram matrix of ``Mᵀ`` applied to the projected columns of the last :meth:`solve`."""
+        p, seg = self.p, self.seg
+        out = np.empty((2, 2))
+        linear_kernels.sandwich_into(
+            p.t,
+            p.k,
+            self.x1,
+            self.x2,
+            p.seg.starts,
+            p.seg.counts,
+            self.w,
+            seg.starts,
+            seg.counts,
+            self.coef,
+            beta,
+            alpha,
+            out,
+        )
+        return out
 
 
 def fit_output_error(
@@ -493,7 +533,8 @@ def _gram(a: FloatArray) -> FloatArray:
 
 
 def _t_quantile(dof: int) -> float:
-    return float(stats.t.ppf(0.975, max(dof, 1)))
+    """The 97.5 % quantile of Student's t (what ``scipy.stats.t.ppf`` computes, directly)."""
+    return float(special.stdtrit(max(dof, 1), 0.975))
 
 
 def _estimate(
@@ -509,6 +550,7 @@ def _estimate(
     sigma2: float,
     dof: int,
     nfev: int | None,
+    sums: FloatArray | None = None,
 ) -> Estimate:
     cov = np.zeros((2, 2))
     if fixed:
@@ -529,12 +571,29 @@ def _estimate(
         x0=np.asarray(x0, dtype=float),
         xdot0=np.asarray(v0, dtype=float),
         fitted=p.split(fitted),
-        trial_fit_percent=p.trial_fits(fitted),
-        fit_percent=fit_percent(p.x, fitted),
+        trial_fit_percent=p.trial_fits(fitted, sums),
+        fit_percent=fit_percent(p.x, fitted) if sums is None else _overall_fit(p, sums),
         sigma=float(np.sqrt(sigma2)),
         dof=dof,
         nfev=nfev,
     )
+
+
+def _overall_fit(p: TrialSet, sums: FloatArray) -> float:
+    """:func:`fit_percent` of all trials together from per-trial ``Σ r²``, ``Σ x``, ``Σ x²``."""
+    counts = p.seg.counts
+    means = sums[:, 1] / counts
+    mean = float(sums[:, 1].sum()) / p.n
+    # Each trial's spread about its mean, plus its mean's about the overall mean.
+    spread = float(np.sum(sums[:, 2] - counts * means * means + counts * (means - mean) ** 2))
+    if not spread > 0.0:
+        return float("nan")
+    return 100.0 * (1.0 - float(np.sqrt(float(sums[:, 0].sum()) / spread)))
+
+
+def _inverse(a: float) -> float:
+    """``1 / a``, infinite at 0 (NaN stays NaN)."""
+    return 1.0 / a if a != 0.0 else float("inf")
 
 
 def _positive_mass(m: float, p: TrialSet) -> float:

@@ -19,6 +19,7 @@ cubics, fourth-order accurate, as an explicit linear operator with its adjoint
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -158,15 +159,19 @@ class Segments:
 
     starts: IntArray
     counts: IntArray
-    ids: IntArray
 
     @classmethod
     def from_counts(cls, counts: list[int] | IntArray) -> Segments:
         """Segments of the given lengths, in order."""
         c = np.asarray(counts, dtype=np.intp)
-        starts = np.concatenate([[0], np.cumsum(c)[:-1]]).astype(np.intp)
-        ids = np.repeat(np.arange(len(c), dtype=np.intp), c)
-        return cls(starts, c, ids)
+        starts = np.zeros(len(c), dtype=np.intp)
+        np.cumsum(c[:-1], out=starts[1:])
+        return cls(starts, c)
+
+    @cached_property
+    def ids(self) -> IntArray:
+        """(N,) the trial each sample belongs to."""
+        return np.repeat(np.arange(len(self.counts), dtype=np.intp), self.counts)
 
     @property
     def n(self) -> int:

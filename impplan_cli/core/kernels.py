@@ -61,6 +61,11 @@ def compiled(fn: _F) -> _F:
     return cast(_F, numba.njit(cache=True, nogil=True)(fn))
 
 
+def inlined(fn: _F) -> _F:
+    """:func:`compiled`, and inlined into the compiled loops that call it."""
+    return cast(_F, numba.njit(cache=True, nogil=True, inline="always")(fn))
+
+
 @compiled
 def _cosh_sinhc(q: float) -> tuple[float, float]:
     """``cosh(sqrt(q))`` and ``sinh(sqrt(q)) / sqrt(q)`` for |q| <= 1, any sign (entire in q).
@@ -321,15 +326,67 @@ def interp_rows_into(
                 out[i, c] = (values[j + 1, c] - values[j, c]) / h * dt + values[j, c]
 
 
+@inlined
+def interval_weights(
+    t: FloatArray, i: int, s: int, e: int
+) -> tuple[int, float, float, float, float]:
+    """The integral over ``[t[i-1], t[i]]`` of the cubic through four samples of a segment.
+
+    The segment is ``s .. e - 1`` (at least 4 samples, ``s < i < e``). The four samples are
+    ``first .. first + 3``: the interval's two, one before and one after, shifted inwards at
+    the segment's ends. Returns ``first`` and the Lagrange basis integrals ``w0 .. w3``, so
+    the integral is ``w . f[first : first + 4]``.
+    """
+    first = min(max(i - 2, s), e - 4)
+    origin = t[i - 1]
+    b = t[i] - origin
+    if first == i - 2:
+        # Inside the segment: samples at a < 0 = origin < b < c; the weights in closed
+        # form, and the origin's from their sum, which is b (constants integrate exactly).
+        a = t[i - 2] - origin
+        c = t[i + 1] - origin
+        b3 = b * b * b
+        wa = b3 * (2.0 * c - b) / (12.0 * a * (a - b) * (a - c))
+        wb = b * (3.0 * b * b - 4.0 * (a + c) * b + 6.0 * a * c) / (12.0 * (b - a) * (b - c))
+        wc = b3 * (2.0 * a - b) / (12.0 * c * (c - a) * (c - b))
+        return first, wa, b - wa - wb - wc, wb, wc
+    q1 = b
+    q2 = b * b / 2.0
+    q3 = b * b * b / 3.0
+    q4 = b * b * b * b / 4.0  # integrals over [0, b] of s^0 .. s^3
+    r0 = t[first] - origin
+    r1 = t[first + 1] - origin
+    r2 = t[first + 2] - origin
+    r3 = t[first + 3] - origin
+    return (
+        first,
+        _basis_integral(r0, r1, r2, r3, q1, q2, q3, q4),
+        _basis_integral(r1, r0, r2, r3, q1, q2, q3, q4),
+        _basis_integral(r2, r0, r1, r3, q1, q2, q3, q4),
+        _basis_integral(r3, r0, r1, r2, q1, q2, q3, q4),
+    )
+
+
+@inlined
+def _basis_integral(
+    tj: float, r1: float, r2: float, r3: float, q1: float, q2: float, q3: float, q4: float
+) -> float:
+    """Integral of the Lagrange basis polynomial of node ``tj`` (other nodes ``r1 .. r3``),
+    from the integrals ``q1 .. q4`` of ``s^0 .. s^3``."""
+    denom = (tj - r1) * (tj - r2) * (tj - r3)
+    e1 = r1 + r2 + r3
+    e2 = r1 * r2 + r1 * r3 + r2 * r3
+    e3 = r1 * r2 * r3
+    return (q4 - e1 * q3 + e2 * q2 - e3 * q1) / denom
+
+
 @compiled
 def cubic_weights_into(
     t: FloatArray, starts: IntArray, counts: IntArray, lo: IntArray, w: FloatArray
 ) -> None:
-    """Per sample i, the integral over ``[t[i-1], t[i]]`` of the cubic through four samples.
-
-    The four are ``lo[i] .. lo[i] + 3``: the interval's two, one before and one after, shifted
-    inwards at a segment's ends; ``w[i]`` (4,) are the Lagrange basis integrals, so the
-    integral is ``w[i] . f[lo[i] : lo[i] + 4]``. Each segment's first row is zero.
+    """Per sample i, :func:`interval_weights` of the interval ``[t[i-1], t[i]]`` in its segment:
+    ``lo[i]`` the first of the four samples, ``w[i]`` (4,) their weights. Each segment's first
+    row is zero.
     """
     for g in range(starts.shape[0]):
         s, n = starts[g], counts[g]
@@ -337,25 +394,9 @@ def cubic_weights_into(
         lo[s] = s
         w[s, :] = 0.0
         for i in range(s + 1, e):
-            first = min(max(i - 2, s), e - 4)
+            first, w0, w1, w2, w3 = interval_weights(t, i, s, e)
             lo[i] = first
-            origin = t[i - 1]
-            b = t[i] - origin
-            q1 = b
-            q2 = b * b / 2.0
-            q3 = b * b * b / 3.0
-            q4 = b * b * b * b / 4.0  # integrals over [0, b] of s^0 .. s^3
-            for j in range(4):
-                tj = t[first + j] - origin
-                # The three other nodes, in ascending order.
-                r1 = t[first + (1 if j == 0 else 0)] - origin
-                r2 = t[first + (2 if j <= 1 else 1)] - origin
-                r3 = t[first + (3 if j <= 2 else 2)] - origin
-                denom = (tj - r1) * (tj - r2) * (tj - r3)
-                e1 = r1 + r2 + r3
-                e2 = r1 * r2 + r1 * r3 + r2 * r3
-                e3 = r1 * r2 * r3
-                w[i, j] = (q4 - e1 * q3 + e2 * q2 - e3 * q1) / denom
+            w[i, 0], w[i, 1], w[i, 2], w[i, 3] = w0, w1, w2, w3
 
 
 @compiled

@@ -1,0 +1,345 @@
+"""Compiled loops of the integrated-form (linear) estimator (:func:`estimators.fit_linear`).
+
+Each loop makes one pass per segment (a trial, or an integration window within one) with the
+running integrals in registers, where numpy would make a pass and a temporary per term:
+
+- :func:`integrated_into`: the cumulative integrals ``x1 = ∫x`` and ``x2 = ∫x1`` from each
+  segment's start (the cubic rule of :func:`kernels.cubic_weights_into`), the regressors
+  ``-x1`` and ``-k x2`` and the response ``x`` with their per-segment least-squares affine
+  fits ``a + b (t - t_start)`` removed, and the Gram matrix of the three projected columns;
+- :func:`sandwich_into`: the Gram matrix of ``Mᵀ c`` for the two projected regressors ``c``,
+  ``Mᵀ c = c + Lᵀ(β c + α Lᵀ(k c))`` (``L`` the integration operator), which carries white
+  position noise into the covariance of the estimate;
+- :func:`free_response_into`: each trial's free response ``m x'' + d x' + k x = 0`` from its
+  initial conditions, by the exact transition matrix of each sample interval, with the
+  per-trial sums of the fit.
+
+Arrays are float64 (indices intp); :mod:`impplan_cli.core.estimators` checks shapes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from impplan_cli.core.kernels import (
+    FloatArray,
+    IntArray,
+    compiled,
+    inlined,
+    interval_weights,
+    step,
+)
+
+
+@inlined
+def _first(i: int, s: int, e: int) -> int:
+    """The first of the four samples whose cubic integrates interval i of segment s .. e-1."""
+    return min(max(i - 2, s), e - 4)
+
+
+@compiled
+def integrate_into(
+    t: FloatArray,
+    x: FloatArray,
+    starts: IntArray,
+    counts: IntArray,
+    w: FloatArray,
+    x1: FloatArray,
+    x2: FloatArray,
+) -> None:
+    """``x1 = ∫x`` and ``x2 = ∫x1`` (N,) from each trial's start, by the cubic rule.
+
+    Also writes ``w`` (N, 4), the weights of every sample interval
+    (:func:`kernels.interval_weights`; the first row of a trial is zero), for :func:`sandwich_into`.
+    """
+    for g in range(starts.shape[0]):
+        s = starts[g]
+        e = s + counts[g]
+        w[s, 0] = w[s, 1] = w[s, 2] = w[s, 3] = 0.0
+        acc = 0.0
+        x1[s] = 0.0
+        for i in range(s + 1, e):
+            f, w0, w1, w2, w3 = interval_weights(t, i, s, e)
+            w[i, 0], w[i, 1], w[i, 2], w[i, 3] = w0, w1, w2, w3
+            acc += w0 * x[f] + w1 * x[f + 1] + w2 * x[f + 2] + w3 * x[f + 3]
+            x1[i] = acc
+        acc = 0.0
+        x2[s] = 0.0
+        for i in range(s + 1, e):
+            f = _first(i, s, e)
+            acc += w[i, 0] * x1[f] + w[i, 1] * x1[f + 1]
+            acc += w[i, 2] * x1[f + 2] + w[i, 3] * x1[f + 3]
+            x2[i] = acc
+
+
+@compiled
+def projected_gram_into(
+    t: FloatArray,
+    x: FloatArray,
+    k: FloatArray,
+    x1: FloatArray,
+    x2: FloatArray,
+    starts: IntArray,
+    counts: IntArray,
+    coef: FloatArray,
+    gram: FloatArray,
+) -> None:
+    """The columns ``-x1``, ``-k x2`` and ``x`` (N,), each segment's affine fit removed.
+
+    Writes ``coef`` (G, 3, 2), per segment the least-squares fits ``(a, b)`` of the three
+    columns in ``a + b (t - t_first)``, and ``gram`` (3, 3), the sums over all samples of
+    the products of the columns with their fits removed.
+    """
+    g00 = g01 = g02 = g11 = g12 = g22 = 0.0
+    for g in range(starts.shape[0]):
+        s = starts[g]
+        e = s + counts[g]
+        t0 = t[s]
+        st = stt = 0.0
+        s1 = s2 = sy = st1 = st2 = sty = 0.0
+        for i in range(s, e):
+            tau = t[i] - t0
+            c1 = -x1[i]
+            c2 = -k[i] * x2[i]
+            y = x[i]
+            st += tau
+            stt += tau * tau
+            s1 += c1
+            s2 += c2
+            sy += y
+            st1 += tau * c1
+            st2 += tau * c2
+            sty += tau * y
+        n = float(e - s)
+        det = n * stt - st * st
+        a1, b1 = (stt * s1 - st * st1) / det, (n * st1 - st * s1) / det
+        a2, b2 = (stt * s2 - st * st2) / det, (n * st2 - st * s2) / det
+        ay, by = (stt * sy - st * sty) / det, (n * sty - st * sy) / det
+        coef[g, 0, 0], coef[g, 0, 1] = a1, b1
+        coef[g, 1, 0], coef[g, 1, 1] = a2, b2
+        coef[g, 2, 0], coef[g, 2, 1] = ay, by
+        # The products of the projected columns (a second pass: the segment is in cache).
+        for i in range(s, e):
+            tau = t[i] - t0
+            p1 = -x1[i] - a1 - b1 * tau
+            p2 = -k[i] * x2[i] - a2 - b2 * tau
+            py = x[i] - ay - by * tau
+            g00 += p1 * p1
+            g01 += p1 * p2
+            g02 += p1 * py
+            g11 += p2 * p2
+            g12 += p2 * py
+            g22 += py * py
+    gram[0, 0], gram[0, 1], gram[0, 2] = g00, g01, g02
+    gram[1, 0], gram[1, 1], gram[1, 2] = g01, g11, g12
+    gram[2, 0], gram[2, 1], gram[2, 2] = g02, g12, g22
+
+
+@inlined
+def _adjoint(v: FloatArray, n: int, w: FloatArray, s: int, out: FloatArray) -> None:
+    """``out[:n]`` = ``Lᵀ v[:n]`` (both (n, 2)) on one trial; ``w[s + i]`` its weights.
+
+    Backwards through the trial: the suffix sum of ``v`` times each interval's weights
+    lands on that interval's four samples, which move down by at most one per interval, so
+    they are kept in registers and each is written once, when no interval reaches it again.
+    """
+    acc0 = acc1 = 0.0
+    base = _first(n - 1, 0, n)
+    r00 = r01 = r02 = r03 = r10 = r11 = r12 = r13 = 0.0
+    for i in range(n - 1, 0, -1):
+        if base > _first(i, 0, n):
+            out[base + 3, 0], out[base + 3, 1] = r03, r13
+            r03, r02, r01, r00 = r02, r01, r00, 0.0
+            r13, r12, r11, r10 = r12, r11, r10, 0.0
+            base -= 1
+        acc0 += v[i, 0]
+        acc1 += v[i, 1]
+        w0, w1, w2, w3 = w[s + i, 0], w[s + i, 1], w[s + i, 2], w[s + i, 3]
+        r00 += w0 * acc0
+        r01 += w1 * acc0
+        r02 += w2 * acc0
+        r03 += w3 * acc0
+        r10 += w0 * acc1
+        r11 += w1 * acc1
+        r12 += w2 * acc1
+        r13 += w3 * acc1
+    out[3, 0], out[3, 1] = r03, r13
+    out[2, 0], out[2, 1] = r02, r12
+    out[1, 0], out[1, 1] = r01, r11
+    out[0, 0], out[0, 1] = r00, r10
+
+
+@compiled
+def sandwich_into(
+    t: FloatArray,
+    k: FloatArray,
+    x1: FloatArray,
+    x2: FloatArray,
+    starts: IntArray,
+    counts: IntArray,
+    w: FloatArray,
+    win_starts: IntArray,
+    win_counts: IntArray,
+    coef: FloatArray,
+    beta: float,
+    alpha: float,
+    out: FloatArray,
+) -> None:
+    """``out`` (2, 2) = the Gram matrix of ``Mᵀ c`` for the two projected regressors ``c``.
+
+    ``Mᵀ c = c + Lᵀ(β c + α Lᵀ(k c))`` per trial (``starts``, ``counts``), ``Lᵀ`` the transpose
+    of :func:`integrate_into`'s integration with its weights ``w``; ``c`` are ``-x1`` and
+    ``-k x2`` with the affine fits ``coef`` of the windows (``win_starts``, ``win_counts``,
+    within the trials, in order) removed, as from :func:`projected_gram_into`.
+    """
+    longest = 0
+    for g in range(counts.shape[0]):
+        longest = max(longest, counts[g])
+    c = np.empty((longest, 2))  # one trial at a time: stays in cache
+    z = np.empty((longest, 2))
+    u = np.empty((longest, 2))
+    o00 = o01 = o11 = 0.0
+    win = 0
+    for g in range(starts.shape[0]):
+        s = starts[g]
+        n = counts[g]
+        while win < win_starts.shape[0] and win_starts[win] < s + n:
+            ws = win_starts[win]
+            t0 = t[ws]
+            a1, b1, a2, b2 = coef[win, 0, 0], coef[win, 0, 1], coef[win, 1, 0], coef[win, 1, 1]
+            for i in range(ws, ws + win_counts[win]):
+                tau = t[i] - t0
+                c0 = -x1[i] - a1 - b1 * tau
+                c1 = -k[i] * x2[i] - a2 - b2 * tau
+                c[i - s, 0], c[i - s, 1] = c0, c1
+                z[i - s, 0], z[i - s, 1] = k[i] * c0, k[i] * c1
+            win += 1
+        _adjoint(z, n, w, s, u)
+        for i in range(n):
+            z[i, 0] = beta * c[i, 0] + alpha * u[i, 0]
+            z[i, 1] = beta * c[i, 1] + alpha * u[i, 1]
+        _adjoint(z, n, w, s, u)
+        for i in range(n):
+            m0 = c[i, 0] + u[i, 0]
+            m1 = c[i, 1] + u[i, 1]
+            o00 += m0 * m0
+            o01 += m0 * m1
+            o11 += m1 * m1
+    out[0, 0], out[0, 1], out[1, 0], out[1, 1] = o00, o01, o01, o11
+
+
+@compiled
+def free_response_into(
+    t: FloatArray,
+    x: FloatArray,
+    k: FloatArray,
+    starts: IntArray,
+    counts: IntArray,
+    m: float,
+    d: float,
+    x0: FloatArray,
+    v0: FloatArray,
+    fitted: FloatArray,
+    sums: FloatArray,
+) -> None:
+    """Each trial's free response from ``x0``, ``v0`` (J,), and the sums of its fit to ``x``.
+
+    ``fitted`` (N,) is the response of ``m x'' + d x' + k x = 0`` (m kg, d N s/m, k N/m per
+    sample) at the samples' times ``t`` s. Each interval applies the exact transition matrix
+    of :func:`kernels.step`; intervals within 1e-10 of the last computed one (relative) share
+    its matrix (sample times from nanosecond stamps differ by rounding), so a trial's time
+    is kept to 1e-10 of its duration. ``sums`` (J, 3): per
+    trial ``Σ (x - fitted)²``, ``Σ x`` and ``Σ x²``.
+    """
+    h_last = k_last = -1.0
+    p11 = p12 = p21 = p22 = 0.0
+    for g in range(starts.shape[0]):
+        s = starts[g]
+        e = s + counts[g]
+        pos = x0[g]
+        vel = v0[g]
+        fitted[s] = pos
+        r = x[s] - pos
+        ssr = r * r
+        sx = x[s]
+        sxx = x[s] * x[s]
+        for i in range(s + 1, e):
+            h = t[i] - t[i - 1]
+            if k[i] != k_last or abs(h - h_last) > 1e-10 * abs(h_last):
+                p11, p12, p21, p22, _, _ = step(m, d, k[i], h)
+                h_last, k_last = h, k[i]
+            pos, vel = p11 * pos + p12 * vel, p21 * pos + p22 * vel
+            fitted[i] = pos
+            r = x[i] - pos
+            ssr += r * r
+            sx += x[i]
+            sxx += x[i] * x[i]
+        sums[g, 0], sums[g, 1], sums[g, 2] = ssr, sx, sxx
+
+
+@compiled
+def windows_into(
+    t: FloatArray,
+    starts: IntArray,
+    counts: IntArray,
+    lengths: FloatArray,
+    min_window: int,
+    out: IntArray,
+    firsts: IntArray,
+) -> int:
+    """Cut each trial into windows of about ``lengths[j]`` s; returns the number of windows.
+
+    Trial j (samples ``starts[j] ..``, ``t`` s from its start) is cut before the first
+    sample at or after each multiple of ``lengths[j]`` short of its last sample. A piece
+    shorter than ``min_window`` samples or than half the first piece joins the window before
+    it; a first piece shorter than ``min_window`` joins the second. A length that is not
+    finite and positive leaves the trial whole. Writes the window sizes to ``out`` and the
+    index of each trial's first window to ``firsts``.
+    """
+    pos = 0
+    for j in range(starts.shape[0]):
+        s = starts[j]
+        n = counts[j]
+        firsts[j] = pos
+        length = lengths[j]
+        if not (math.isfinite(length) and length > 0.0):
+            out[pos] = n
+            pos += 1
+            continue
+        t_last = t[s + n - 1]
+        first_piece = -1
+        prev = 0
+        idx = 0
+        i = 1
+        while True:
+            cut = n
+            edge = i * length
+            if edge < t_last:
+                while t[s + idx] < edge:
+                    idx += 1
+                cut = idx
+            piece = cut - prev
+            if piece > 0:
+                if first_piece < 0:
+                    first_piece = piece
+                    out[pos] = piece
+                    pos += 1
+                elif piece < min_window or piece < 0.5 * first_piece:
+                    out[pos - 1] += piece
+                else:
+                    out[pos] = piece
+                    pos += 1
+                prev = cut
+            if cut == n:
+                break
+            # Edges before the next sample would cut nothing: skip to the last of them.
+            i = max(i + 1, int(t[s + idx] // length))
+        head = firsts[j]
+        if out[head] < min_window and pos - head > 1:
+            out[head + 1] += out[head]
+            for g in range(head, pos - 1):
+                out[g] = out[g + 1]
+            pos -= 1
+    return pos
