@@ -12,11 +12,15 @@ Figures (best of 3 runs each; the machine may be shared):
   and everything after it (detection, both estimators, cross-validation);
 - ``impplan identify LOG --json`` as a process (interpreter start and imports included);
 - per axis, the linear estimator vs the output-error refinement on the same trials
-  (target: linear at least 20x faster), and both estimates against the truth.
+  (target: linear at least 20x faster), and both estimates against the truth. This part
+  runs in a child process with BLAS on one thread: scipy's least squares calls BLAS, whose
+  idle worker threads spin for a while after each call, which doubles the refinement's
+  CPU time (not its wall time) on this 2-core machine without doing any of its work.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -44,8 +48,6 @@ def main() -> None:
     from impplan_cli.api.identify import _detect, _fit_all, identify
     from impplan_cli.api.signals import load_tracking
     from impplan_cli.api.simulate import simulate
-    from impplan_cli.core.estimators import TrialSet
-    from impplan_cli.core.identification import fit_linear, fit_output_error
 
     scale = float(os.environ.get("IMPPLAN_BENCH_SCALE", "1.0"))
     reps = max(1, round(3 * scale))
@@ -61,7 +63,7 @@ def main() -> None:
             f"{FREE_S:g} s free response each at 400 Hz; log {sim.samples} samples, "
             f"{sum(sim.messages.values())} messages, {size:.1f} MB MCAP"
         )
-        result = identify([log])
+        identify([log])  # compiles the loops once
         t_all, c_all = best(lambda: identify([log]))
         t_read, c_read = best(lambda: load_tracking(log, extras=("gains", "events")))
         data = load_tracking(log, extras=("gains", "events"))
@@ -78,49 +80,66 @@ def main() -> None:
         t_cli, _ = best(lambda: subprocess.run(cmd, check=True, capture_output=True), runs=2)
         print(f"   impplan identify LOG --json (a process): {t_cli:.3f} s wall")
 
-        truth_m = dict(zip(sim.truth["axes"], sim.truth["m"], strict=True))
-        truth_d = dict(zip(sim.truth["axes"], sim.truth["d_intrinsic"], strict=True))
-        ratios = []
-        for axis, res in result.axes.items():
-            trials = list(res.fit.trials)
-            lin = fit_linear(trials)
-            t_lin, c_lin = best(lambda trials=trials: fit_linear(trials), runs=5)
-            t_oe, c_oe = best(
-                lambda trials=trials, lin=lin: fit_output_error(trials, start=lin), runs=5
-            )
-            t_prob, _ = best(lambda trials=trials: TrialSet(trials), runs=5)
-            ratios.append(c_oe / c_lin)
-            n = sum(len(tr.t) for tr in trials)
-            print(
-                f"   {axis}: {len(trials)} trials, {n} samples; linear {t_lin * 1e3:.1f} ms "
-                f"({c_lin * 1e3:.1f} ms CPU), output error {t_oe * 1e3:.1f} ms "
-                f"({c_oe * 1e3:.1f} ms CPU, {res.best.nfev} evaluations): {c_oe / c_lin:.1f}x in "
-                f"CPU time (target >= 20x); laying out the trials {t_prob * 1e3:.2f} ms (in both)"
-            )
-            for est in (res.fit.linear, res.best):
-                m_err = 100 * (est.m / truth_m[axis] - 1)
-                d_err = 100 * (est.d_intrinsic / truth_d[axis] - 1)
-                m_in = est.m_ci95[0] <= truth_m[axis] <= est.m_ci95[1]
-                d_in = est.d_intrinsic_ci95[0] <= truth_d[axis] <= est.d_intrinsic_ci95[1]
-                print(
-                    f"      {est.method:12s} m = {est.m:.4f} kg ({m_err:+.3f} %, truth in CI: "
-                    f"{m_in}), d_intrinsic = {est.d_intrinsic:.4f} N s/m ({d_err:+.3f} %, "
-                    f"truth {truth_d[axis]:g}, in CI: {d_in}), fit {est.fit_percent:.2f} %, "
-                    f"CV fit {est.cv.fit_percent if est.cv else float('nan'):.2f} %"
-                )
-        x_trials = list(result.axes["x"].fit.trials)
-        t_plain, c_plain, m_plain, d_plain = _plain_output_error(x_trials)
+        truth = Path(tmp) / "truth.json"
+        truth.write_text(json.dumps(sim.truth))
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+        child = [sys.executable, "-m", "benchmarks.bench_identify", str(log), str(truth)]
+        subprocess.run(child, check=True, env=env)
         print(
-            f"   for scale, x by the textbook output error (m, d and every trial's x0, xdot0 as "
-            f"unknowns, finite-difference Jacobian, scipy trf): {t_plain * 1e3:.0f} ms "
-            f"({c_plain * 1e3:.0f} ms CPU), m = {m_plain:.4f}, d_intrinsic = {d_plain:.4f}"
-        )
-        print(
-            f"   linear vs output error: {min(ratios):.1f}x .. {max(ratios):.1f}x faster "
-            f"(target >= 20x: {'met' if min(ratios) >= 20 else 'NOT met'}); end to end "
-            f"{'met' if t_all < 2.0 else 'NOT met'} (wall), "
+            f"   end to end {'met' if t_all < 2.0 else 'NOT met'} (wall), "
             f"{'met' if c_all < 2.0 else 'NOT met'} (CPU)"
         )
+
+
+def compare_estimators(log: Path, truth_file: Path) -> None:
+    """Per axis: the two estimators on the same trials, timed, and against the truth."""
+    from impplan_cli.api.identify import identify
+    from impplan_cli.core.estimators import TrialSet
+    from impplan_cli.core.identification import fit_linear, fit_output_error
+
+    result = identify([log])
+    truth = json.loads(truth_file.read_text())
+    truth_m = dict(zip(truth["axes"], truth["m"], strict=True))
+    truth_d = dict(zip(truth["axes"], truth["d_intrinsic"], strict=True))
+    ratios = []
+    for axis, res in result.axes.items():
+        trials = list(res.fit.trials)
+        lin = fit_linear(trials)
+        t_lin, c_lin = best(lambda trials=trials: fit_linear(trials), runs=5)
+        t_oe, c_oe = best(
+            lambda trials=trials, lin=lin: fit_output_error(trials, start=lin), runs=5
+        )
+        t_prob, _ = best(lambda trials=trials: TrialSet(trials), runs=5)
+        ratios.append(t_oe / t_lin)
+        n = sum(len(tr.t) for tr in trials)
+        print(
+            f"   {axis}: {len(trials)} trials, {n} samples; linear {t_lin * 1e3:.1f} ms "
+            f"({c_lin * 1e3:.1f} ms CPU), output error {t_oe * 1e3:.1f} ms "
+            f"({c_oe * 1e3:.1f} ms CPU, {res.best.nfev} evaluations): {t_oe / t_lin:.1f}x "
+            f"(target >= 20x); laying out the trials {t_prob * 1e3:.2f} ms (in both)"
+        )
+        for est in (res.fit.linear, res.best):
+            m_err = 100 * (est.m / truth_m[axis] - 1)
+            d_err = 100 * (est.d_intrinsic / truth_d[axis] - 1)
+            m_in = est.m_ci95[0] <= truth_m[axis] <= est.m_ci95[1]
+            d_in = est.d_intrinsic_ci95[0] <= truth_d[axis] <= est.d_intrinsic_ci95[1]
+            print(
+                f"      {est.method:12s} m = {est.m:.4f} kg ({m_err:+.3f} %, truth in CI: "
+                f"{m_in}), d_intrinsic = {est.d_intrinsic:.4f} N s/m ({d_err:+.3f} %, "
+                f"truth {truth_d[axis]:g}, in CI: {d_in}), fit {est.fit_percent:.2f} %, "
+                f"CV fit {est.cv.fit_percent if est.cv else float('nan'):.2f} %"
+            )
+    x_trials = list(result.axes["x"].fit.trials)
+    t_plain, c_plain, m_plain, d_plain = _plain_output_error(x_trials)
+    print(
+        f"   for scale, x by the textbook output error (m, d and every trial's x0, xdot0 as "
+        f"unknowns, finite-difference Jacobian, scipy trf): {t_plain * 1e3:.0f} ms "
+        f"({c_plain * 1e3:.0f} ms CPU), m = {m_plain:.4f}, d_intrinsic = {d_plain:.4f}"
+    )
+    print(
+        f"   linear vs output error: {min(ratios):.1f}x .. {max(ratios):.1f}x faster "
+        f"(target >= 20x: {'met' if min(ratios) >= 20 else 'NOT met'})"
+    )
 
 
 def _plain_output_error(trials: list[object]) -> tuple[float, float, float, float]:
@@ -153,4 +172,7 @@ def _plain_output_error(trials: list[object]) -> tuple[float, float, float, floa
 
 
 if __name__ == "__main__":
-    main()
+    if len(sys.argv) == 3:
+        compare_estimators(Path(sys.argv[1]), Path(sys.argv[2]))
+    else:
+        main()
