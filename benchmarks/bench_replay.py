@@ -17,6 +17,12 @@ from pathlib import Path
 import numpy as np
 
 OUT = Path("bench_output")
+IMPPLAN = [sys.executable, "-m", "impplan_cli"]
+PLAN_ARGS = [
+    *("--x0-max", "0.02,0.02,0.01,0.02,0.01,0.01"),
+    *("--xdot0-max", "0.2,0.15,0.08,0.4,0.15,0.15"),
+    *("--b", "0.04,0.04,0.04,0.5236,0.5236,0.5236"),
+]
 
 
 def _core(n: int) -> tuple[float, float]:
@@ -58,46 +64,46 @@ def main() -> None:
         f"{sim:.3f} s (target < 0.7 s at 1.44 M); Savitzky–Golay reconstruction {recon:.3f} s; "
         f"both {core:.3f} s (best of 3)"
     )
+    figures: dict[str, float] = {"simulation_s": sim, "reconstruction_s": recon}
+    for scenario in ("crawl", "walk-rough"):
+        figures.update(_command(scenario, duration))
+    print("   " + json.dumps(figures))
+
+
+def _command(scenario: str, duration: float) -> dict[str, float]:
+    """``impplan replay`` against ``impplan errors`` on one simulated log and its plan.
+
+    ``crawl`` walks, changes its configuration and crawls: the inertia, and with it the
+    planned d and k, change over time (a time-varying schedule, as the issue asks).
+    ``walk-rough`` has a constant inertia, so its plan is one value per axis.
+    """
     OUT.mkdir(exist_ok=True)
-    log = OUT / f"walk-rough-{int(duration)}s.mcap"
+    log = OUT / f"{scenario}-{int(duration)}s.mcap"
     if not log.exists():
         print(f"   generating {log} ...", flush=True)
         subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "impplan_cli",
-                "simulate",
-                "walk-rough",
-                "-o",
-                str(log),
-                "--duration",
-                str(duration),
-            ],
+            [*IMPPLAN, "simulate", scenario, "-o", str(log), "--duration", str(duration)],
             check=True,
             capture_output=True,
         )
-    sched = OUT / f"schedule-{int(duration)}s.json"
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "impplan_cli",
-            "plan",
-            "--x0-max",
-            "0.02,0.02,0.01,0.02,0.01,0.01",
-            "--xdot0-max",
-            "0.2,0.15,0.08,0.4,0.15,0.15",
-            "--inertia-log",
-            str(log),
-            "--b",
-            "0.04,0.04,0.04,0.5236,0.5236,0.5236",
-            "-o",
-            str(sched),
-            "--force",
-        ],
-        check=True,
-        capture_output=True,
+    sched = OUT / f"{scenario}-schedule-{int(duration)}s.json"
+    if not sched.exists() or sched.stat().st_mtime < log.stat().st_mtime:
+        subprocess.run(
+            [*IMPPLAN, "plan", "--inertia-log", str(log), *PLAN_ARGS, "-o", str(sched), "--force"],
+            check=True,
+            capture_output=True,
+        )
+    from impplan_cli.io.schedule import read_schedule
+
+    start = time.perf_counter()
+    schedule = read_schedule(sched)
+    t_read = time.perf_counter() - start
+    changes = int(np.count_nonzero(np.any(np.diff(schedule.d, axis=0) != 0, axis=1)))
+    kind = f"time-varying d, k ({changes} changes of d)" if changes else "constant"
+    print(
+        f"   {scenario}: schedule {sched.name}, {len(schedule)} samples, {kind}, "
+        f"{sched.stat().st_size / 1e6:.0f} MB; read_schedule {t_read:.2f} s",
+        flush=True,
     )
     # Interleaved, so that both see the machine in the same states; best and median of 4.
     errors_runs, replay_runs = [], []
@@ -112,19 +118,10 @@ def main() -> None:
     print(
         f"   impplan replay {log.name} (no report): best {t_replay:.2f} s, median "
         f"{med_replay:.2f} s = {t_replay / t_errors:.2f}x errors (best), "
-        f"{med_replay / med_errors:.2f}x (median) (target <= 1.5x)"
+        f"{med_replay / med_errors:.2f}x (median) (target <= 1.5x)",
+        flush=True,
     )
-    print(
-        "   "
-        + json.dumps(
-            {
-                "simulation_s": sim,
-                "reconstruction_s": recon,
-                "errors_s": t_errors,
-                "replay_s": t_replay,
-            }
-        )
-    )
+    return {f"{scenario}_errors_s": t_errors, f"{scenario}_replay_s": t_replay}
 
 
 if __name__ == "__main__":
