@@ -86,25 +86,25 @@ def _command(scenario: str, duration: float) -> dict[str, float]:
             check=True,
             capture_output=True,
         )
-    sched = OUT / f"{scenario}-schedule-{int(duration)}s.json"
-    if not sched.exists() or sched.stat().st_mtime < log.stat().st_mtime:
-        subprocess.run(
-            [*IMPPLAN, "plan", "--inertia-log", str(log), *PLAN_ARGS, "-o", str(sched), "--force"],
-            check=True,
-            capture_output=True,
-        )
     from impplan_cli.io.schedule import read_schedule
 
-    start = time.perf_counter()
-    schedule = read_schedule(sched)
-    t_read = time.perf_counter() - start
+    reads: dict[str, tuple[float, float]] = {}
+    for suffix in ("json", "npz"):
+        path = OUT / f"{scenario}-schedule-{int(duration)}s.{suffix}"
+        if not path.exists() or path.stat().st_mtime < log.stat().st_mtime:
+            plan = [*IMPPLAN, "plan", "--inertia-log", str(log), *PLAN_ARGS]
+            subprocess.run([*plan, "-o", str(path), "--force"], check=True, capture_output=True)
+        start = time.perf_counter()
+        schedule = read_schedule(path)
+        reads[suffix] = (time.perf_counter() - start, path.stat().st_size / 1e6)
     changes = int(np.count_nonzero(np.any(np.diff(schedule.d, axis=0) != 0, axis=1)))
     kind = f"time-varying d, k ({changes} changes of d)" if changes else "constant"
     print(
-        f"   {scenario}: schedule {sched.name}, {len(schedule)} samples, {kind}, "
-        f"{sched.stat().st_size / 1e6:.0f} MB; read_schedule {t_read:.2f} s",
+        f"   {scenario}: schedule of {len(schedule)} samples, {kind}; read_schedule: "
+        + ", ".join(f".{sfx} {sec:.2f} s ({mb:.0f} MB)" for sfx, (sec, mb) in reads.items()),
         flush=True,
     )
+    sched = OUT / f"{scenario}-schedule-{int(duration)}s.npz"
     # Interleaved, so that both see the machine in the same states; best and median of 4.
     errors_runs, replay_runs = [], []
     for _ in range(4):

@@ -98,7 +98,12 @@ SIX = "V_X,...,V_YAW"
     show_default=True,
     help="Relative strict margin of the eq. 24 rate limit.",
 )
-@click.option("-o", "--output", type=click.Path(), help="Write the schedule: .json, .csv or .mcap.")
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(),
+    help="Write the schedule: .json, .csv, .npz (long schedules) or .mcap.",
+)
 @click.option(
     "--ros-params",
     type=click.Path(dir_okay=False),

@@ -21,7 +21,7 @@ from impplan_cli.cli._logopts import log_options
     "schedule_path",
     required=True,
     type=click.Path(dir_okay=False),
-    help="Schedule to verify (.json or .csv from `impplan plan`, or hand-written).",
+    help="Schedule to verify (.json, .csv or .npz from `impplan plan`, or hand-written).",
 )
 @log_options
 @click.option(

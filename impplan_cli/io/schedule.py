@@ -1,4 +1,5 @@
-"""Write gain schedules (JSON, CSV, MCAP, ROS 2 parameters) and read them back (JSON, CSV).
+"""Write gain schedules (JSON, CSV, NPZ, MCAP, ROS 2 parameters) and read them back (JSON,
+CSV, NPZ).
 
 JSON: ``{"ts": ..., "t": [...], "axes": {"x": {"m": [...], "b": [...], "d": [...],
 "k": [...], "limit": [...], "feasible": [...], "peak": [...], "mdot": [...]}, ...},
@@ -9,6 +10,12 @@ equal is written as a one-element list; with intrinsic damping an axis also carr
 
 CSV: comment lines ``# key: value`` (``ts``, ``constraint``, ``zeta``), a header ``t,
 m_x, ..., k_yaw, ...`` and one row per sample.
+
+NPZ (numpy's ``savez``, uncompressed, no pickled objects): for long schedules, which JSON
+and CSV hold as text (an hour at 400 Hz is ~0.6 GB of JSON). ``t`` (N,) and per series an
+(N, 6) array in the axis order x y z roll pitch yaw, or (1, 6) when every sample is equal;
+``limit`` as int8 codes into ``meta["limit_names"]``; ``meta`` a JSON string with
+``format``, ``ts``, ``constraint``, ``zeta``, ``d_intrinsic``, ``inputs``, ``axes``.
 
 MCAP: the gains as ``std_msgs/Float64MultiArray`` on ``/impedance/gains`` (k for the six
 axes, then d) and the bounds on ``/impedance/bounds``, stamped on the source log's clock,
@@ -37,7 +44,8 @@ from impplan_cli.naming import AXES
 
 FloatArray = NDArray[np.float64]
 
-FORMATS = ("json", "csv", "mcap")
+FORMATS = ("json", "csv", "npz", "mcap")
+READABLE = ("json", "csv", "npz")
 REQUIRED = ("m", "b", "d", "k")
 OPTIONAL = ("d_total", "mdot", "limit", "feasible", "peak")
 TOP_KEYS = ("ts", "t", "axes", "constraint", "zeta", "d_intrinsic", "inputs", "units", "format")
@@ -55,7 +63,7 @@ def schedule_format(path: str | Path) -> str:
         raise ConfigError(
             "unknown schedule format",
             value=Path(path).suffix or Path(path).name,
-            hint="name the output .json, .csv or .mcap",
+            hint="name the output .json, .csv, .npz or .mcap",
         )
     return suffix
 
@@ -67,6 +75,8 @@ def write_schedule(schedule: Schedule, path: str | Path, *, force: bool = False)
         return write_text(path, schedule_json_text(schedule), force=force)
     if fmt == "csv":
         return write_text(path, schedule_csv_text(schedule), force=force)
+    if fmt == "npz":
+        return write_schedule_npz(schedule, path, force=force)
     return write_schedule_mcap(schedule, path, force=force)
 
 
@@ -164,6 +174,168 @@ def schedule_csv_text(schedule: Schedule) -> str:
         head.append("# d_intrinsic: " + " ".join(repr(v) for v in schedule.d_intrinsic.tolist()))
     rows = [",".join(cells) for cells in zip(*columns, strict=True)]
     return "\n".join([*head, ",".join(names), *rows]) + "\n"
+
+
+# -- NPZ --------------------------------------------------------------------------------------
+
+
+def write_schedule_npz(schedule: Schedule, path: str | Path, *, force: bool = False) -> Path:
+    """Write ``schedule`` as an uncompressed ``.npz`` (see the module docstring), atomically."""
+    arrays: dict[str, NDArray[Any]] = {"t": np.ascontiguousarray(schedule.t, dtype=np.float64)}
+    for name in (*REQUIRED, *OPTIONAL):
+        arr = getattr(schedule, name)
+        if arr is None:
+            continue
+        arr = np.asarray(arr)
+        one = len(arr) > 0 and bool(np.all(arr == arr[0]))
+        arrays[name] = np.ascontiguousarray(arr[:1] if one else arr)
+    meta = {
+        "format": FORMAT_TAG,
+        "ts": schedule.ts,
+        "constraint": schedule.constraint,
+        "zeta": schedule.zeta,
+        "d_intrinsic": None if schedule.d_intrinsic is None else schedule.d_intrinsic.tolist(),
+        "inputs": _jsonable(schedule.inputs),
+        "axes": list(AXES),
+        "limit_names": list(LIMIT_NAMES),
+    }
+    arrays["meta"] = np.array(json.dumps(meta, allow_nan=False))
+    with atomic_output(path, force=force) as tmp, open(tmp, "wb") as f:
+        np.savez(f, **arrays)  # type: ignore[arg-type]
+    return Path(path)
+
+
+def _npz_arrays(path: Path) -> dict[str, NDArray[Any]]:
+    """The arrays of an ``.npz``; large uncompressed ones are mapped read-only from the file.
+
+    A mapped array is read from the page cache as it is used, without a copy (an hour's
+    schedule is ~0.4 GB). Small, compressed (``savez_compressed``) or unusual members are
+    read as numpy reads them; no member may hold Python objects.
+    """
+    import zipfile
+
+    from numpy.lib import format as npy
+
+    out: dict[str, NDArray[Any]] = {}
+    with (
+        np.load(path, allow_pickle=False) as whole,
+        zipfile.ZipFile(path) as archive,
+        open(path, "rb") as raw,
+    ):
+        for info in archive.infolist():
+            name = info.filename.removesuffix(".npy")
+            if info.compress_type != zipfile.ZIP_STORED or info.file_size < _MAP_BYTES:
+                out[name] = whole[name]
+                continue
+            raw.seek(info.header_offset)
+            local = raw.read(30)  # the member's local header; its name and extra field follow
+            if local[:4] != b"PK\x03\x04":
+                raise ValueError(f"bad zip member {info.filename}")
+            skip = int.from_bytes(local[26:28], "little") + int.from_bytes(local[28:30], "little")
+            raw.seek(info.header_offset + 30 + skip)
+            version = npy.read_magic(raw)
+            if version not in ((1, 0), (2, 0)):
+                out[name] = whole[name]
+                continue
+            header = npy.read_array_header_1_0 if version == (1, 0) else npy.read_array_header_2_0
+            shape, fortran, dtype = header(raw)
+            if dtype.hasobject:
+                raise ValueError(f"{name} holds Python objects, which are not read")
+            out[name] = np.memmap(
+                path,
+                dtype=dtype,
+                mode="r",
+                offset=raw.tell(),
+                shape=shape,
+                order="F" if fortran else "C",
+            )
+    return out
+
+
+_MAP_BYTES = 1 << 20
+"""Members of an ``.npz`` at least this large are mapped, not read."""
+
+
+_NPZ_KINDS = {"limit": "i", "feasible": "b"}
+"""The dtype kind of the series that are not floating point."""
+
+
+def _from_npz(path: str | Path) -> Schedule:
+    import zipfile
+
+    try:
+        contents = _npz_arrays(Path(path))
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise ConfigError(
+            f"not a schedule .npz ({exc})".replace("\n", " "),
+            path=path,
+            hint="write it with `impplan plan -o NAME.npz`",
+        ) from None
+    known = {"t", "meta", *REQUIRED, *OPTIONAL}
+    unknown = sorted(set(contents) - known)
+    if unknown:
+        raise ConfigError(
+            "unknown array in the schedule",
+            value=",".join(unknown),
+            path=path,
+            hint=f"known: {', '.join(sorted(known))}",
+        )
+    for key in ("meta", "t", *REQUIRED):
+        if key not in contents:
+            raise ConfigError(f"the schedule has no {key!r}", path=path)
+    try:
+        meta = json.loads(str(contents["meta"][()]))
+    except (ValueError, IndexError):
+        meta = None
+    if not isinstance(meta, Mapping):
+        raise ConfigError("the schedule's 'meta' must be a JSON object", path=path)
+    if list(meta.get("axes") or AXES) != list(AXES):
+        raise ConfigError("the schedule's axes must be " + " ".join(AXES), path=path)
+    if list(meta.get("limit_names") or LIMIT_NAMES) != list(LIMIT_NAMES):
+        raise ConfigError("the schedule's limit names are not impplan's", path=path)
+    t = contents["t"]
+    if t.ndim != 1 or t.dtype.kind != "f" or len(t) == 0:
+        raise ConfigError("'t' must be a non-empty 1-D float array", path=path)
+    _check_times(t.astype(np.float64, copy=False), path)
+    n = len(t)
+    stacked: dict[str, Any] = {}
+    for name in (*REQUIRED, *OPTIONAL):
+        arr = contents.get(name)
+        if arr is None:
+            stacked[name] = None
+            continue
+        kind = _NPZ_KINDS.get(name, "f")
+        if arr.ndim != 2 or arr.shape[1] != len(AXES) or arr.shape[0] not in (1, n):
+            raise ConfigError(
+                f"{name} must be ({n}, 6) or (1, 6)", value=f"shape {arr.shape}", path=path
+            )
+        if arr.dtype.kind != kind and not (kind == "i" and arr.dtype.kind == "u"):
+            raise ConfigError(f"{name} has the wrong type", value=str(arr.dtype), path=path)
+        if name == "limit":
+            if arr.size and (arr.min() < 0 or arr.max() >= len(LIMIT_NAMES)):
+                raise ConfigError("unknown limit code", value=int(arr.max()), path=path)
+            arr = arr.astype(np.int8, copy=False)
+        elif kind == "f":
+            arr = arr.astype(np.float64, copy=False)
+        stacked[name] = np.broadcast_to(arr, (n, len(AXES))) if len(arr) == 1 < n else arr
+    d_int = meta.get("d_intrinsic")
+    d_int_arr = None
+    if d_int is not None:
+        from impplan_cli.io.plan_inputs import six_numbers
+
+        d_int_arr = np.array(six_numbers(d_int, name="d_intrinsic", path=path))
+    if "ts" not in meta:
+        raise ConfigError("the schedule has no 'ts'", path=path)
+    return _checked(
+        ts=_scalar(meta["ts"], "ts", path),
+        t=t.astype(np.float64, copy=False),
+        stacked=stacked,
+        constraint=meta.get("constraint"),
+        zeta=_scalar(meta.get("zeta", 1.0), "zeta", path),
+        d_intrinsic=d_int_arr,
+        inputs=dict(meta.get("inputs") or {}),
+        path=path,
+    )
 
 
 # -- MCAP and ROS 2 parameters ------------------------------------------------------------------
@@ -272,9 +444,9 @@ def read_schedule(path: str | Path) -> Schedule:
         ConfigError: Unknown format or key, a missing field, wrong lengths, bad values.
     """
     suffix = Path(path).suffix.lower().lstrip(".")
-    if suffix not in ("json", "csv"):
+    if suffix not in READABLE:
         raise ConfigError(
-            "schedules are read from .json or .csv",
+            "schedules are read from .json, .csv or .npz",
             value=Path(path).name,
             path=path,
             hint="write the schedule with `impplan plan -o NAME.json`",
@@ -282,6 +454,8 @@ def read_schedule(path: str | Path) -> Schedule:
     fmt = suffix
     if fmt == "json":
         return _from_json(load_json(path), path)
+    if fmt == "npz":
+        return _from_npz(path)
     return _from_csv(read_text(path), path)
 
 
@@ -491,14 +665,22 @@ def _float_array(value: Any, name: str, path: str | Path) -> FloatArray:
     if raw.dtype.kind not in "if":  # numpy found something other than numbers
         raise ConfigError(f"{name} must be numbers", path=path)
     arr = raw.astype(np.float64, copy=False)
-    if not np.isfinite(arr).all():
+    if name == "t":
+        _check_times(arr, path)
+    elif not np.isfinite(arr).all():
         raise ConfigError(f"{name} must be finite", path=path)
-    if name == "t" and len(arr) > 1 and not np.all(np.diff(arr) > 0):
-        i = int(np.flatnonzero(np.diff(arr) <= 0)[0])
-        raise ConfigError(
-            "t must be strictly increasing", value=f"t[{i + 1}] = {arr[i + 1]:g}", path=path
-        )
     return arr
+
+
+def _check_times(t: FloatArray, path: str | Path) -> None:
+    """Raise unless the times ``t`` are finite and strictly increasing."""
+    if not np.isfinite(t).all():
+        raise ConfigError("t must be finite", path=path)
+    if len(t) > 1 and not np.all(np.diff(t) > 0):
+        i = int(np.flatnonzero(np.diff(t) <= 0)[0])
+        raise ConfigError(
+            "t must be strictly increasing", value=f"t[{i + 1}] = {t[i + 1]:g}", path=path
+        )
 
 
 def _build(
@@ -522,6 +704,29 @@ def _build(
             stacked[name] = np.broadcast_to(np.array([c[0] for c in cols]), (len(t), len(cols)))
         else:
             stacked[name] = np.stack(cols, axis=1)
+    return _checked(
+        ts=ts,
+        t=t,
+        stacked=stacked,
+        constraint=constraint,
+        zeta=zeta,
+        d_intrinsic=d_intrinsic,
+        inputs=inputs,
+        path=path,
+    )
+
+
+def _checked(
+    *,
+    ts: float,
+    t: FloatArray,
+    stacked: dict[str, Any],
+    constraint: Any,
+    zeta: float,
+    d_intrinsic: FloatArray | None,
+    inputs: dict[str, Any],
+    path: str | Path,
+) -> Schedule:
     for name, strict in (("m", True), ("b", True), ("d", False), ("k", False)):
         arr = stacked[name]
         bad = ~(np.isfinite(arr) & ((arr > 0) if strict else (arr >= 0)))

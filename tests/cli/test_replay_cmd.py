@@ -128,3 +128,22 @@ def test_bad_input_exit_2(
     assert code == 2
     assert message in err
     assert err.count("\n") == 1
+
+
+def test_plan_to_npz_replays_as_its_json(
+    push_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plan = ["plan", "--inertia-log", str(push_log), "--x0-max", "0.02,0.02,0.01,0.02,0.01,0.01"]
+    plan += ["--xdot0-max", "0.2,0.15,0.08,0.4,0.15,0.15", "--b", "0.04,0.04,0.04,0.52,0.52,0.52"]
+    summaries = []
+    for name in ("plan.json", "plan.npz"):
+        code, _, err = run([*plan, "-o", str(tmp_path / name)], capsys)
+        assert code == 0, err
+        args = ["replay", str(push_log), "--schedule", str(tmp_path / name), "--json"]
+        code, out, err = run([*args, "--fail-on", "none"], capsys)
+        assert code == 0, err
+        summary = json.loads(out)
+        assert summary["inputs"].pop("schedule").endswith(name)
+        summary["inputs"].pop("schedule_sha256")
+        summaries.append(summary)
+    assert summaries[0] == summaries[1]

@@ -41,7 +41,7 @@ def planned(n: int = 1500, *, d_intrinsic: bool = True) -> Schedule:
     )
 
 
-@pytest.mark.parametrize("suffix", ["json", "csv"])
+@pytest.mark.parametrize("suffix", ["json", "csv", "npz"])
 def test_round_trip(tmp_path: Path, suffix: str) -> None:
     sched = planned()
     path = write_schedule(sched, tmp_path / f"plan.{suffix}")
@@ -151,7 +151,7 @@ def test_unknown_suffix(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="unknown schedule format"):
         write_schedule(planned(10), tmp_path / "plan.txt")
     for name in ("plan.mcap", "plan.bag"):
-        with pytest.raises(ConfigError, match=r"read from \.json or \.csv"):
+        with pytest.raises(ConfigError, match=r"read from \.json, \.csv or \.npz"):
             read_schedule(tmp_path / name)
 
 
@@ -189,3 +189,91 @@ def test_ros_params_for_constant_gains(tmp_path: Path) -> None:
     assert path.read_text().startswith("# Impedance gains planned by impplan")
     with pytest.raises(ConfigError, match="needs constant gains"):
         write_ros_params(planned(50), tmp_path / "varying.yaml")
+
+
+def test_npz_same_schedule_as_json_and_constant_series_as_one_row(tmp_path: Path) -> None:
+    sched = planned()
+    from_json = read_schedule(write_schedule(sched, tmp_path / "plan.json"))
+    path = write_schedule(sched, tmp_path / "plan.npz")
+    from_npz = read_schedule(path)
+    for name in ("t", *FIELDS):
+        np.testing.assert_array_equal(getattr(from_npz, name), getattr(from_json, name), name)
+    assert from_npz.inputs == from_json.inputs
+    assert from_npz.zeta == from_json.zeta
+    with np.load(path, allow_pickle=False) as z:
+        assert z["m"].shape == (len(sched), 6)
+        assert z["limit"].dtype == np.int8
+        meta = json.loads(str(z["meta"][()]))
+    assert meta["format"] == "impplan-schedule/1"
+    constant = planned(50)
+    constant_m = Schedule(**{**constant.__dict__, "m": np.broadcast_to(M, (50, 6))})
+    path = write_schedule(constant_m, tmp_path / "constant.npz")
+    with np.load(path, allow_pickle=False) as z:
+        assert z["m"].shape == (1, 6)
+    back = read_schedule(path)
+    assert back.m.shape == (50, 6)
+    assert back.m.strides[0] == 0  # one row, broadcast: no copy per sample
+
+
+def _npz(path: Path, **change: object) -> Path:
+    sched = planned(40)
+    write_schedule(sched, path)
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {name: z[name] for name in z.files}
+    for name, value in change.items():
+        if value is None:
+            arrays.pop(name)
+        else:
+            arrays[name] = value  # type: ignore[assignment]
+    with open(path, "wb") as f:
+        np.savez(f, **arrays)  # type: ignore[arg-type]
+    return path
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"d": None}, "has no 'd'"),
+        ({"meta": None}, "has no 'meta'"),
+        ({"extra": np.zeros(3)}, "unknown array"),
+        ({"m": np.ones((7, 6))}, r"m must be \(40, 6\) or \(1, 6\)"),
+        ({"m": np.ones((40, 5))}, r"m must be"),
+        ({"k": np.ones((40, 6), dtype=np.int64)}, "k has the wrong type"),
+        ({"m": -np.ones((40, 6))}, "m must be > 0"),
+        ({"limit": np.full((1, 6), 99, np.int8)}, "unknown limit code"),
+        ({"t": np.zeros(40)}, "strictly increasing"),
+        ({"meta": np.array("[1, 2]")}, "'meta' must be a JSON object"),
+        ({"meta": np.array(json.dumps({"axes": ["a"]}))}, "axes must be"),
+        ({"meta": np.array(json.dumps({"constraint": "exact"}))}, "no 'ts'"),
+    ],
+)
+def test_bad_npz_schedules(tmp_path: Path, change: dict[str, object], message: str) -> None:
+    path = _npz(tmp_path / "plan.npz", **change)
+    with pytest.raises(ConfigError, match=message):
+        read_schedule(path)
+
+
+def test_npz_that_is_not_one(tmp_path: Path) -> None:
+    path = tmp_path / "plan.npz"
+    path.write_bytes(b"not a zip file")
+    with pytest.raises(ConfigError, match=r"not a schedule \.npz"):
+        read_schedule(path)
+    pickled = tmp_path / "pickled.npz"
+    with open(pickled, "wb") as f:
+        np.savez(f, t=np.arange(3.0), meta=np.array([{"ts": 1.0}], dtype=object))
+    with pytest.raises(ConfigError, match=r"not a schedule \.npz"):
+        read_schedule(pickled)
+
+
+def test_large_npz_series_are_mapped_from_the_file(tmp_path: Path) -> None:
+    sched = planned(25_000)  # (25000, 6) doubles: 1.2 MB per series
+    path = write_schedule(sched, tmp_path / "long.npz")
+    back = read_schedule(path)
+    for name in ("t", *FIELDS):
+        np.testing.assert_array_equal(getattr(back, name), getattr(sched, name), name)
+    assert isinstance(back.m, np.memmap) or isinstance(back.m.base, np.memmap)
+    assert not back.m.flags.writeable  # the input is never modified
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(ConfigError, match=r"not a schedule \.npz"):
+        read_schedule(truncated)
