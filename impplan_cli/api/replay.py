@@ -277,8 +277,8 @@ def _run(
     valid: NDArray[np.bool_],
     contacts: Sequence[Contact],
 ) -> Run:
-    c = _plus_row(d, d_int)
-    x, xdot = rp.replay(u, m[:-1], c[:-1], k[:-1], s0, steps[:, None])
+    x, xdot = rp.replay(u, m[:-1], d[:-1], k[:-1], s0, steps[:, None], c_offset=d_int)
+    c = _plus_row(d, d_int) if contacts else d
     for contact in contacts:
         j = AXES.index(contact.axis)
         x[:, j], xdot[:, j] = rp.replay_contact(

@@ -69,8 +69,11 @@ def discretize(m: ArrayLike, c: ArrayLike, k: ArrayLike, ts: ArrayLike) -> tuple
     return phi.reshape((*shape, 2, 2)), gamma.reshape((*shape, 2))
 
 
-def _params(*values: ArrayLike, shape: tuple[int, ...] | None = None) -> list[FloatArray]:
-    """``m, c, k, ts`` as float64 arrays broadcast together (to ``shape`` when given), checked.
+def _params(
+    *values: ArrayLike, shape: tuple[int, ...] | None = None, c_offset: FloatArray | None = None
+) -> list[FloatArray]:
+    """``m, c, k, ts`` as float64 arrays broadcast together (to ``shape`` when given), checked;
+    ``c`` is checked with ``c_offset`` added (``c + c_offset >= 0``).
 
     Raises:
         ValueError: naming the first parameter that is not finite or out of its range.
@@ -81,11 +84,16 @@ def _params(*values: ArrayLike, shape: tuple[int, ...] | None = None) -> list[Fl
         if shape is None
         else [np.broadcast_to(a, shape) for a in arrays]
     )
+    floors = (0.0, 0.0 if c_offset is None else -c_offset, 0.0, 0.0)
     rules = (np.greater, np.greater_equal, np.greater_equal, np.greater)
-    for name, value, rule in zip(("m", "c", "k", "ts"), out, rules, strict=True):
-        bad = ~(np.isfinite(value) & rule(value, 0.0))
+    for name, value, rule, floor in zip(("m", "c", "k", "ts"), out, rules, floors, strict=True):
+        # A broadcast (zero-stride) axis repeats its values: check them once. The damping's
+        # floor differs per axis, so only its leading axis is cut.
+        cut = [st == 0 and (i == 0 or np.ndim(floor) == 0) for i, st in enumerate(value.strides)]
+        rows = value[tuple(slice(0, 1) if c else slice(None) for c in cut)]
+        bad = ~(np.isfinite(rows) & rule(rows, floor))
         if np.any(bad):
-            first = value[bad].flat[0]
+            first = rows[bad].flat[0]
             raise ValueError(f"{name} out of range ({first}); need m > 0, c >= 0, k >= 0, ts > 0")
     return list(out)
 
@@ -139,7 +147,14 @@ def simulate_affine(Phi: ArrayLike, Gamma: ArrayLike, u: ArrayLike, x0: ArrayLik
 
 
 def simulate(
-    m: ArrayLike, c: ArrayLike, k: ArrayLike, u: ArrayLike, x0: ArrayLike, ts: ArrayLike
+    m: ArrayLike,
+    c: ArrayLike,
+    k: ArrayLike,
+    u: ArrayLike,
+    x0: ArrayLike,
+    ts: ArrayLike,
+    *,
+    c_offset: ArrayLike | None = None,
 ) -> FloatArray:
     """Simulate ``m x'' + c x' + k x = u`` with per-step parameters held over each step.
 
@@ -149,6 +164,8 @@ def simulate(
         u: Force held over each step, N (N m), shape ``(N, ...)``.
         x0: Initial ``(x, xdot)``, shape ``(..., 2)``.
         ts: Step length, s: a number or per step, broadcastable to ``(N, ...)``.
+        c_offset: Damping added to ``c`` at every step, shape ``u.shape[1:]`` (e.g. the
+            intrinsic damping beside a controller's); saves forming ``c + c_offset``.
 
     Returns:
         States ``(x, xdot)`` at the step boundaries, shape ``(N + 1, ..., 2)``; row 0 is ``x0``.
@@ -159,13 +176,21 @@ def simulate(
     u_ = np.asarray(u, dtype=np.float64)
     if u_.ndim == 0:
         raise ValueError("u needs a leading axis of steps")
-    m_, c_, k_, ts_ = _params(m, c, k, ts, shape=u_.shape)
+    add = np.zeros(u_.shape[1:]) if c_offset is None else np.asarray(c_offset, np.float64)
+    add = np.ascontiguousarray(np.broadcast_to(add, u_.shape[1:]))
+    m_, c_, k_, ts_ = _params(m, c, k, ts, shape=u_.shape, c_offset=add)
     n = u_.shape[0]
     out = np.empty((n + 1, *u_.shape[1:], 2))
     out[0] = np.broadcast_to(np.asarray(x0, dtype=np.float64), (*u_.shape[1:], 2))
     width = int(np.prod(u_.shape[1:], dtype=np.int64))
     kernels.simulate_into(
-        _as_2d(m_), _as_2d(c_), _as_2d(k_), _as_2d(u_), _as_2d(ts_), out.reshape(n + 1, width, 2)
+        _as_2d(m_),
+        _as_2d(c_),
+        add.reshape(width),
+        _as_2d(k_),
+        _as_2d(u_),
+        _as_2d(ts_),
+        out.reshape(n + 1, width, 2),
     )
     return out
 

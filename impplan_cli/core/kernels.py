@@ -179,12 +179,14 @@ def affine_into(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
 def simulate_into(
     m: FloatArray,
     c: FloatArray,
+    c_add: FloatArray,
     k: FloatArray,
     u: FloatArray,
     h: FloatArray,
     out: FloatArray,
 ) -> None:
-    """Advance ``m x'' + c x' + k x = u`` over N steps of T axes (inputs (N, T)).
+    """Advance ``m x'' + (c + c_add) x' + k x = u`` over N steps of T axes (inputs (N, T),
+    ``c_add`` (T,)).
 
     ``out`` is (N + 1, T, 2) with ``out[0]`` the initial ``(x, xdot)``; a step whose
     parameters equal the previous step's reuses its coefficients.
@@ -194,7 +196,7 @@ def simulate_into(
     coef = np.zeros((n_ax, 6))
     for i in range(m.shape[0]):
         for j in range(n_ax):
-            mi, ci, ki, hi = m[i, j], c[i, j], k[i, j], h[i, j]
+            mi, ci, ki, hi = m[i, j], c[i, j] + c_add[j], k[i, j], h[i, j]
             if mi != last[j, 0] or ci != last[j, 1] or ki != last[j, 2] or hi != last[j, 3]:
                 p11, p12, p21, p22, g1, g2 = step(mi, ci, ki, hi)
                 coef[j, 0], coef[j, 1], coef[j, 2] = p11, p12, p21

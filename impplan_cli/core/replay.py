@@ -110,7 +110,14 @@ def savgol_weights(window: int, polyorder: int, deriv: int, ts: float) -> FloatA
 
 
 def replay(
-    u: ArrayLike, m: ArrayLike, c: ArrayLike, k: ArrayLike, s0: ArrayLike, ts: ArrayLike
+    u: ArrayLike,
+    m: ArrayLike,
+    c: ArrayLike,
+    k: ArrayLike,
+    s0: ArrayLike,
+    ts: ArrayLike,
+    *,
+    c_offset: ArrayLike | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Error ``(x, xdot)`` (N, ...) of the model under gains ``c``, ``k`` driven by ``u``.
 
@@ -119,8 +126,9 @@ def replay(
         m, c, k: Per-step inertia, total damping and stiffness, broadcastable to (N-1, ...).
         s0: (..., 2) initial ``(x, xdot)``.
         ts: Step lengths, s: a number or per step, broadcastable to (N-1, ...).
+        c_offset: Damping added to ``c`` at every step (e.g. the intrinsic damping).
     """
-    states = simulate(m, c, k, u, s0, ts)
+    states = simulate(m, c, k, u, s0, ts, c_offset=c_offset)
     return states[..., 0], states[..., 1]
 
 

@@ -307,3 +307,22 @@ def test_simulate_affine_applies_the_input() -> None:
     )
     assert states[-1, 0] == pytest.approx(3.0 / 60.0, rel=1e-12)
     assert states[-1, 1] == pytest.approx(0.1, rel=1e-12)
+
+
+def test_damping_offset_is_added_at_every_step() -> None:
+    rng = np.random.default_rng(5)
+    n = 400
+    m = 30.0 * (1 + 0.1 * rng.random((n, 3)))
+    c = np.broadcast_to(np.array([200.0, 10.0, 0.0]), (n, 3))
+    k = 400.0 + 50 * rng.random((n, 3))
+    u = rng.normal(size=(n, 3))
+    offset = np.array([50.0, 0.0, 3.5])
+    x0 = np.zeros((3, 2))
+    direct = simulate(m, c + offset, k, u, x0, 0.0025)
+    np.testing.assert_array_equal(simulate(m, c, k, u, x0, 0.0025, c_offset=offset), direct)
+    # c may be below zero where the offset makes the total damping non-negative, not beyond.
+    simulate(m, c - np.array([0.0, 0.0, 3.5]), k, u, x0, 0.0025, c_offset=offset)
+    with pytest.raises(ValueError, match="c out of range"):
+        simulate(m, c - np.array([0.0, 10.5, 0.0]), k, u, x0, 0.0025, c_offset=offset)
+    with pytest.raises(ValueError, match="ts out of range"):
+        simulate(m, c, k, u, x0, np.broadcast_to(-1.0, (n, 1)))
