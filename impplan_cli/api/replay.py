@@ -12,6 +12,7 @@ import hashlib
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -57,16 +58,32 @@ class Run:
     Attributes:
         name: ``schedule``, ``logged``, a preset name or the comparison's text.
         d, k: (N, 6) controller gains on the replay's time base.
-        x, xdot: (N, 6) replayed error and error rate.
         figures: Its bound check and impedance-force figures (valid samples only).
+        max_abs_all: (6,) max |x| over every sample, valid or not.
+        states: Computes ``(x, xdot)``; :attr:`x` and :attr:`xdot` call it once, when first
+            read (the figures come from a pass that keeps no states).
     """
 
     name: str
     d: FloatArray
     k: FloatArray
-    x: FloatArray
-    xdot: FloatArray
     figures: rp.RunFigures
+    max_abs_all: FloatArray
+    states: Callable[[], tuple[FloatArray, FloatArray]] = field(repr=False)
+
+    @cached_property
+    def _states(self) -> tuple[FloatArray, FloatArray]:
+        return self.states()
+
+    @property
+    def x(self) -> FloatArray:
+        """(N, 6) replayed error, m (rad)."""
+        return self._states[0]
+
+    @property
+    def xdot(self) -> FloatArray:
+        """(N, 6) replayed error rate, m/s (rad/s)."""
+        return self._states[1]
 
     @property
     def bounds(self) -> rp.BoundCheck:
@@ -140,7 +157,7 @@ class ReplayResult:
                     "limits_ok": bool(self.limit_violations[j] == 0),
                     "limit_violations": int(self.limit_violations[j]),
                     "reconstruction_fit_percent": float(self.reconstruction_fit[j]),
-                    "logged_max_abs_error": float(np.abs(self.logged.x[:, j]).max()),
+                    "logged_max_abs_error": float(self.logged.max_abs_all[j]),
                     "pass": bool(self.axis_pass[j]),
                 }
             )
@@ -276,22 +293,52 @@ def _run(
     b: FloatArray,
     valid: NDArray[np.bool_],
     contacts: Sequence[Contact],
-) -> Run:
-    x, xdot = rp.replay(u, m[:-1], d[:-1], k[:-1], s0, steps[:, None], c_offset=d_int)
-    c = _plus_row(d, d_int) if contacts else d
-    for contact in contacts:
-        j = AXES.index(contact.axis)
-        x[:, j], xdot[:, j] = rp.replay_contact(
-            u[:, j],
-            m[:-1, j],
-            c[:-1, j],
-            k[:-1, j],
-            s0[j],
-            steps,
-            position=contact.position,
-            stiffness=contact.stiffness,
-        )
-    return Run(name, d, k, x, xdot, rp.run_figures(t, x, xdot, d, k, b, valid))
+    reference: FloatArray | None = None,
+) -> tuple[Run, FloatArray | None]:
+    """The run under gains ``d``, ``k``; and, with a ``reference`` error, the replay's fit to
+    it over the valid samples (%)."""
+    ref_rows = None if reference is None else (reference if valid.all() else reference[valid])
+
+    def states() -> tuple[FloatArray, FloatArray]:
+        x, xdot = rp.replay(u, m[:-1], d[:-1], k[:-1], s0, steps[:, None], c_offset=d_int)
+        c = _plus_row(d, d_int) if contacts else d
+        for contact in contacts:
+            j = AXES.index(contact.axis)
+            x[:, j], xdot[:, j] = rp.replay_contact(
+                u[:, j],
+                m[:-1, j],
+                c[:-1, j],
+                k[:-1, j],
+                s0[j],
+                steps,
+                position=contact.position,
+                stiffness=contact.stiffness,
+            )
+        return x, xdot
+
+    if contacts:  # state-dependent: the states are needed to take the figures
+        x, xdot = states()
+        figures = rp.run_figures(t, x, xdot, d, k, b, valid)
+        fit = None if ref_rows is None else rp.fit_percent(ref_rows, x[valid])
+        run = Run(name, d, k, figures, np.abs(x).max(axis=0), lambda: (x, xdot))
+        return run, fit
+    summary = rp.simulate_run(
+        u,
+        m[:-1],
+        d[:-1],
+        k[:-1],
+        s0,
+        steps[:, None],
+        t=t,
+        d_force=d,
+        k_force=k,
+        b=b,
+        valid=valid,
+        c_offset=d_int,
+        reference=reference,
+    )
+    fit = None if ref_rows is None else rp.fit_from_residual(ref_rows, summary.residual2)
+    return Run(name, d, k, summary.figures, summary.max_abs_all, states), fit
 
 
 def replay_log(
@@ -351,6 +398,7 @@ def replay_log(
         distro=distro,
         msg_dirs=msg_dirs,
         progress=progress,
+        held=("inertia", "gains"),
     )
     t = data.t
     if len(t) < 3:
@@ -406,13 +454,12 @@ def replay_log(
     b = take_rows(schedule.b, idx)
 
     def run(name: str, d: FloatArray, k: FloatArray) -> Run:
-        return _run(name, t, d, k, d_int, m, u, s0, steps, b, data.valid, contacts)
+        return _run(name, t, d, k, d_int, m, u, s0, steps, b, data.valid, contacts)[0]
 
-    logged = run("logged", d_log, k_log)
-    if data.valid.all():
-        fit = rp.fit_percent(data.x, logged.x)
-    else:
-        fit = rp.fit_percent(data.x[data.valid], logged.x[data.valid])
+    logged, fit = _run(
+        "logged", t, d_log, k_log, d_int, m, u, s0, steps, b, data.valid, contacts, data.x
+    )
+    assert fit is not None
     sched = run("schedule", take_rows(schedule.d, idx), take_rows(schedule.k, idx))
     runs = []
     for text in compare:

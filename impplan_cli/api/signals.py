@@ -55,7 +55,7 @@ def take_rows(values: NDArray[Any], idx: NDArray[np.intp]) -> NDArray[Any]:
     """``values[idx]``, as a view (no copy) when ``idx`` is one run of consecutive rows or
     ``values`` repeats one row."""
     n = len(idx)
-    if values.ndim and values.strides[0] == 0 and len(values):
+    if values.ndim and len(values) and (values.strides[0] == 0 or len(values) == 1):
         return np.broadcast_to(values[0], (n, *values.shape[1:]))
     if n and int(idx[-1]) - int(idx[0]) == n - 1 and np.all(idx[1:] - idx[:-1] == 1):
         return values[int(idx[0]) : int(idx[0]) + n]
@@ -135,6 +135,7 @@ def load_tracking(
     distro: str = "humble",
     msg_dirs: Sequence[str | Path] = (),
     progress: ProgressCallback | None = None,
+    held: Sequence[str] = (),
 ) -> TrackingData:
     """Read a log once and compute its tracking errors on the measured pose's time base.
 
@@ -147,6 +148,9 @@ def load_tracking(
         extras: Which of inertia, gains, events, truth to read when the log has them.
         distro, msg_dirs: Type definitions for bags without stored definitions or custom types.
         progress: ``callback(done, total)`` in messages.
+        held: Extras the caller only reads by :meth:`Series.hold` (gains, inertia): they may
+            hold just the first sample of each run of equal values, which is much less to
+            keep for a signal that rarely changes.
 
     Raises:
         LogError, SignalError, ConfigError: Bad log, missing or bad signals, empty window.
@@ -160,7 +164,7 @@ def load_tracking(
         # ones only when their topic has messages.
         keys += [k for k in extras if _wanted(log, prof.get(k))]
         specs = {k: spec for k in keys if (spec := prof.get(k)) is not None}
-        series = extract(log, specs, time=prof.time, progress=progress)
+        series = extract(log, specs, time=prof.time, progress=progress, held=held)
         t0_ns = log.start_ns
         metadata = log.metadata
         path = log.path

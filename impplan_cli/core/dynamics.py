@@ -98,6 +98,23 @@ def _params(
     return list(out)
 
 
+def check_params(
+    m: ArrayLike,
+    c: ArrayLike,
+    k: ArrayLike,
+    ts: ArrayLike,
+    *,
+    shape: tuple[int, ...],
+    c_offset: FloatArray | None = None,
+) -> list[FloatArray]:
+    """``m, c, k, ts`` broadcast to ``shape`` and checked as :func:`simulate` checks them.
+
+    Raises:
+        ValueError: naming the first parameter that is not finite or out of its range.
+    """
+    return _params(m, c, k, ts, shape=shape, c_offset=c_offset)
+
+
 def _as_2d(a: FloatArray) -> FloatArray:
     """(N, ...) as (N, T) for the kernels (a view when the layout allows)."""
     return a if a.ndim == 2 else a.reshape(a.shape[0], int(np.prod(a.shape[1:], dtype=np.int64)))

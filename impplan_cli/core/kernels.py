@@ -491,3 +491,83 @@ def run_figures_into(
             floats[3, j] = max(floats[3, j], abs(force))
             floats[4, j] += force * force
             ints[2, j] += 1
+
+
+@compiled
+def simulate_figures_into(
+    m: FloatArray,
+    c: FloatArray,
+    c_add: FloatArray,
+    k: FloatArray,
+    u: FloatArray,
+    h: FloatArray,
+    x0: FloatArray,
+    d_force: FloatArray,
+    k_force: FloatArray,
+    b: FloatArray,
+    valid: NDArray[np.bool_],
+    reference: FloatArray,
+    floats: FloatArray,
+    ints: NDArray[np.int64],
+) -> None:
+    """:func:`simulate_into` and :func:`run_figures_into` in one pass, keeping no states.
+
+    The N - 1 steps (``m``, ``c``, ``k``, ``u``, ``h`` as for :func:`simulate_into`) from
+    ``x0`` (T, 2) give the states at N samples; each sample enters the figures of
+    :func:`run_figures_into` (gains ``d_force``, ``k_force`` and bounds ``b``, (N, T)) as it
+    is reached. ``floats`` (7, T): those five, then max |x| over every sample and, over the
+    valid samples, sum (reference - x)^2 (zero when ``reference`` has no rows).
+    """
+    n_ax = m.shape[1]
+    n = d_force.shape[0]
+    with_ref = reference.shape[0] > 0
+    for j in range(n_ax):
+        floats[0, j] = 0.0
+        floats[1, j] = np.inf
+        floats[2, j] = np.inf
+        floats[3, j] = 0.0
+        floats[4, j] = 0.0
+        floats[5, j] = 0.0
+        floats[6, j] = 0.0
+        ints[0, j] = 0
+        ints[1, j] = 0
+        ints[2, j] = 0
+    state = x0.copy()
+    last = np.full((n_ax, 4), np.nan)
+    coef = np.zeros((n_ax, 6))
+    for i in range(n):
+        for j in range(n_ax):
+            xi = state[j, 0]
+            vi = state[j, 1]
+            ax = abs(xi)
+            if ax > floats[5, j] or ax != ax:
+                floats[5, j] = ax
+            if valid[i]:
+                bi = b[i, j]
+                margin = bi - ax
+                if ax > floats[0, j] or ax != ax:  # NaN propagates, as numpy's max
+                    floats[0, j] = ax
+                if bi < floats[1, j]:
+                    floats[1, j] = bi
+                if margin < floats[2, j]:
+                    floats[2, j] = margin
+                    ints[0, j] = i
+                if margin < 0.0:
+                    ints[1, j] += 1
+                force = k_force[i, j] * xi + d_force[i, j] * vi
+                floats[3, j] = max(floats[3, j], abs(force))
+                floats[4, j] += force * force
+                ints[2, j] += 1
+                if with_ref:
+                    r = reference[i, j] - xi
+                    floats[6, j] += r * r
+            if i < n - 1:
+                mi, ci, ki, hi = m[i, j], c[i, j] + c_add[j], k[i, j], h[i, j]
+                if mi != last[j, 0] or ci != last[j, 1] or ki != last[j, 2] or hi != last[j, 3]:
+                    p11, p12, p21, p22, g1, g2 = step(mi, ci, ki, hi)
+                    coef[j, 0], coef[j, 1], coef[j, 2] = p11, p12, p21
+                    coef[j, 3], coef[j, 4], coef[j, 5] = p22, g1, g2
+                    last[j, 0], last[j, 1], last[j, 2], last[j, 3] = mi, ci, ki, hi
+                f = u[i, j]
+                state[j, 0] = coef[j, 0] * xi + coef[j, 1] * vi + coef[j, 4] * f
+                state[j, 1] = coef[j, 2] * xi + coef[j, 3] * vi + coef[j, 5] * f

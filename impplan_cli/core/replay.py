@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from impplan_cli.core import kernels
-from impplan_cli.core.dynamics import invert_steps, simulate, simulate_contact
+from impplan_cli.core.dynamics import check_params, invert_steps, simulate, simulate_contact
 
 FloatArray = NDArray[np.float64]
 
@@ -178,14 +178,20 @@ def fit_percent(reference: ArrayLike, estimate: ArrayLike) -> FloatArray:
     """
     y = np.asarray(reference, np.float64)
     e = np.asarray(estimate, np.float64)
-    mean = y.mean(axis=0)
     num2 = np.zeros(y.shape[1:])
-    den2 = np.zeros(y.shape[1:])
     for lo in range(0, y.shape[0], _BLOCK):  # small working arrays however long the run
-        yb = y[lo : lo + _BLOCK]
-        num2 += np.square(yb - e[lo : lo + _BLOCK]).sum(axis=0)
-        den2 += np.square(yb - mean).sum(axis=0)
-    num, den = np.sqrt(num2), np.sqrt(den2)
+        num2 += np.square(y[lo : lo + _BLOCK] - e[lo : lo + _BLOCK]).sum(axis=0)
+    return fit_from_residual(y, num2)
+
+
+def fit_from_residual(reference: ArrayLike, residual2: ArrayLike) -> FloatArray:
+    """:func:`fit_percent` from ``Σ (y - ŷ)²`` per column (e.g. from :func:`simulate_run`)."""
+    y = np.asarray(reference, np.float64)
+    mean = y.mean(axis=0)
+    den2 = np.zeros(y.shape[1:])
+    for lo in range(0, y.shape[0], _BLOCK):
+        den2 += np.square(y[lo : lo + _BLOCK] - mean).sum(axis=0)
+    num, den = np.sqrt(np.asarray(residual2, np.float64)), np.sqrt(den2)
     with np.errstate(divide="ignore", invalid="ignore"):
         fit = 100.0 * (1.0 - num / den)
     return np.asarray(np.where(den > 1e-12, fit, np.nan), np.float64)
@@ -241,17 +247,89 @@ def run_figures(
     floats = np.empty((5, shape[1]))
     ints = np.empty((3, shape[1]), np.int64)
     kernels.run_figures_into(x_, xdot_, d_, k_, b_, use, floats, ints)
+    return _figures(t_, floats, ints, shape[1])
+
+
+def _figures(t: FloatArray, floats: FloatArray, ints: NDArray[np.int64], width: int) -> RunFigures:
+    """The figures from the sums of :func:`kernels.run_figures_into`."""
     count = ints[2]
     with np.errstate(invalid="ignore", divide="ignore"):
         rms = np.where(count > 0, np.sqrt(floats[4] / np.maximum(count, 1)), 0.0)
     bounds = BoundCheck(
-        max_abs_error=floats[0],
-        bound_min=floats[1],
-        worst_margin=floats[2],
-        t_worst=t_[ints[0]] if len(t_) else np.full(shape[1], np.nan),
-        violations=ints[1],
+        max_abs_error=floats[0].copy(),
+        bound_min=floats[1].copy(),
+        worst_margin=floats[2].copy(),
+        t_worst=t[ints[0]] if len(t) else np.full(width, np.nan),
+        violations=ints[1].copy(),
     )
-    return RunFigures(bounds, floats[3], np.asarray(rms, np.float64))
+    return RunFigures(bounds, floats[3].copy(), np.asarray(rms, np.float64))
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """What :func:`simulate_run` keeps of a run: its figures, not its states.
+
+    Attributes:
+        figures: As :func:`run_figures` computes them from the states.
+        max_abs_all: (T,) max |x| over every sample, valid or not, m (rad).
+        residual2: (T,) ``Σ (reference - x)²`` over the valid samples (0 without a reference).
+    """
+
+    figures: RunFigures
+    max_abs_all: FloatArray
+    residual2: FloatArray
+
+
+def simulate_run(
+    u: ArrayLike,
+    m: ArrayLike,
+    c: ArrayLike,
+    k: ArrayLike,
+    s0: ArrayLike,
+    ts: ArrayLike,
+    *,
+    t: ArrayLike,
+    d_force: ArrayLike,
+    k_force: ArrayLike,
+    b: ArrayLike,
+    valid: ArrayLike,
+    c_offset: ArrayLike | None = None,
+    reference: ArrayLike | None = None,
+) -> RunSummary:
+    """:func:`replay` and :func:`run_figures` in one pass that keeps no states.
+
+    The same recursion as :func:`replay` (so the same states, bit for bit), each sample's
+    figures taken as it is reached: for a long log this saves the (N, T, 2) states.
+
+    Args:
+        u, m, c, k, s0, ts, c_offset: As for :func:`replay`, u (N-1, T).
+        t: (N,) s.
+        d_force, k_force: Controller gains of the impedance force, broadcastable to (N, T).
+        b: Bounds, broadcastable to (N, T).
+        valid: (N,) samples that count in the figures.
+        reference: (N, T) error to compare the states with (for :func:`fit_from_residual`).
+    """
+    u_ = np.asarray(u, np.float64)
+    if u_.ndim != 2:
+        raise ValueError("u must be (N-1, T)")
+    n, width = u_.shape[0] + 1, u_.shape[1]
+    add = np.zeros(width) if c_offset is None else np.asarray(c_offset, np.float64)
+    add = np.ascontiguousarray(np.broadcast_to(add, (width,)))
+    m_, c_, k_, ts_ = check_params(m, c, k, ts, shape=u_.shape, c_offset=add)
+    shape = (n, width)
+    d_, kf_, b_ = (np.broadcast_to(np.asarray(a, np.float64), shape) for a in (d_force, k_force, b))
+    ref = np.zeros((0, width)) if reference is None else np.asarray(reference, np.float64)
+    if ref.shape[0] and ref.shape != shape:
+        raise ValueError(f"reference must be {shape}")
+    floats = np.empty((7, width))
+    ints = np.empty((3, width), np.int64)
+    x0 = np.ascontiguousarray(np.broadcast_to(np.asarray(s0, np.float64), (width, 2)))
+    kernels.simulate_figures_into(
+        m_, c_, add, k_, u_, ts_, x0, d_, kf_, b_, np.asarray(valid, bool), ref, floats, ints
+    )
+    t_ = np.asarray(t, np.float64)
+    figures = _figures(t_, floats[:5], ints, width)
+    return RunSummary(figures, floats[5].copy(), floats[6].copy())
 
 
 def check_bounds(t: ArrayLike, x: ArrayLike, b: ArrayLike) -> BoundCheck:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import functools
 import os
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Collection, Iterator, Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -51,6 +51,7 @@ def extract_fast(
     *,
     time: TimeSource = "header",
     progress: Callable[[int, int], None] | None = None,
+    held: Collection[str] = (),
 ) -> dict[str, Series]:
     """The signals of ``specs`` that the fast path reads exactly; the others are left out.
 
@@ -59,6 +60,8 @@ def extract_fast(
         specs: Signal key -> where it comes from (as for :func:`impplan_cli.io.signals.extract`).
         time: ``header`` (header stamps, log time where a stamp is zero) or ``log``.
         progress: ``callback(done, total)`` in messages of the topics read, once per batch.
+        held: Keys read only by zero-order hold: their topics keep the first sample of each
+            run of equal values (when every key of the topic is held).
     """
     keys_of: dict[str, list[str]] = {}
     for key, spec in specs.items():
@@ -72,7 +75,8 @@ def extract_fast(
     if not layouts:
         return {}
     try:
-        columns = read_topics(log, layouts, time=time, progress=progress)
+        hold = {t for t, keys in keys_of.items() if t in layouts and set(keys) <= set(held)}
+        columns = read_topics(log, layouts, time=time, progress=progress, held=hold)
     except GiveUp:
         return {}
     except Exception:  # a fast-path bug must not cost a result: the library path reads it
@@ -232,7 +236,7 @@ class _Topic:
     again in a second pass and sorts.
     """
 
-    def __init__(self, layout: Layout, count: int, time: TimeSource) -> None:
+    def __init__(self, layout: Layout, count: int, time: TimeSource, *, held: bool = False) -> None:
         self.layout = layout
         self.header_time = time == "header" and layout.msgtype in _STAMPED
         self.failed = False
@@ -240,6 +244,10 @@ class _Topic:
         self.values = {kind: _Column(count) for kind in KINDS_OF_TYPE[layout.msgtype]}
         self.in_order = True
         self.last: tuple[int, int, int] | None = None
+        # Held: only the first sample of each run of equal values is kept (see read_topics).
+        self.held = held and len(self.values) == 1
+        self.last_t: int | None = None
+        self.last_row: Any = None
 
     def add(self, batch: Batch, topic: str) -> None:
         part = batch.topics[topic]
@@ -252,15 +260,40 @@ class _Topic:
             return
         if self.header_time:
             assert cols.stamp_ns is not None
-            self.t.append(np.where(cols.stamp_ns != 0, cols.stamp_ns, part.log_ns))
+            t = np.where(cols.stamp_ns != 0, cols.stamp_ns, part.log_ns)
         else:
-            self.t.append(part.log_ns)
+            t = part.log_ns
         self._check_order(batch.major, part.log_ns, part.minor)
+        if self.held:
+            self._add_held(t, cols)
+            return
+        self.t.append(t)
         try:
             for kind, column in self.values.items():
                 column.append(getattr(cols, kind))
         except _LengthChanged:
             self.fail()  # the library says so
+
+    def _add_held(self, t: Any, cols: Columns) -> None:
+        """Append the samples whose values differ from the sample before them."""
+        ((kind, column),) = self.values.items()
+        values = getattr(cols, kind)
+        backwards = np.any(t[1:] < t[:-1]) or (self.last_t is not None and t[0] < self.last_t)
+        if not self.in_order or backwards:
+            self.fail()  # a sort, or an error the library reports, needs every sample
+            return
+        # Equal bit for bit: -0.0 and 0.0 stay apart; a NaN is kept and reported as usual.
+        bits = np.ascontiguousarray(values).view(np.uint8).reshape(len(t), -1)
+        keep = np.empty(len(t), bool)
+        keep[1:] = np.any(bits[1:] != bits[:-1], axis=1)
+        last = self.last_row
+        keep[0] = last is None or last.shape != bits[0].shape or bool(np.any(last != bits[0]))
+        self.last_t, self.last_row = int(t[-1]), bits[-1].copy()
+        self.t.append(t[keep])
+        try:
+            column.append(values[keep])
+        except _LengthChanged:
+            self.fail()
 
     def _check_order(self, major: int, log_ns: Any, minor: Any) -> None:
         minor = np.zeros(len(log_ns), np.int64) if minor is None else minor
@@ -322,8 +355,14 @@ def read_topics(
     *,
     time: TimeSource = "header",
     progress: Callable[[int, int], None] | None = None,
+    held: Collection[str] = (),
 ) -> dict[str, tuple[Any, Columns]]:
     """Read the topics of ``layouts`` from the log in one pass.
+
+    A ``held`` topic (a signal read by zero-order hold, like gains) keeps only the first
+    sample of each run of equal values: the hold of what is kept is the hold of every
+    sample, at any time. A held topic whose samples come out of order, or whose stamps go
+    backwards, is left to the library path.
 
     Returns:
         Per topic that could be read: its times (header stamps or log times, as
@@ -332,7 +371,10 @@ def read_topics(
     Raises:
         GiveUp: The container is not one the fast path reads exactly.
     """
-    topics = {t: _Topic(layout, log.topics[t].count, time) for t, layout in layouts.items()}
+    topics = {
+        t: _Topic(layout, log.topics[t].count, time, held=t in held)
+        for t, layout in layouts.items()
+    }
     total = sum(log.topics[t].count for t in layouts)
     done = 0
     for batch in batches(log, list(layouts)):

@@ -11,7 +11,7 @@ sequence of numbers.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -71,11 +71,14 @@ def extract(
     *,
     time: TimeSource = "header",
     progress: ProgressCallback | None = None,
+    held: Collection[str] = (),
 ) -> dict[str, Series]:
     """Read every signal in ``specs`` (keys as in :data:`impplan_cli.io.profile.SIGNAL_KEYS`).
 
     The log is read once; a topic that serves several signals (``/odom`` gives pose
-    and twist) is decoded once per message.
+    and twist) is decoded once per message. Signals named in ``held`` are only read by
+    zero-order hold afterwards: they may come back as the first sample of each run of
+    equal values (the same hold at every time; see :func:`fastpath.read_topics`).
 
     Raises:
         SignalError: Missing topic, wrong type, a field path that does not exist, NaN or
@@ -86,7 +89,7 @@ def extract(
         _check_type(log, key, spec)
     from impplan_cli.io import fastpath
 
-    fast = fastpath.extract_fast(log, specs, time=time, progress=progress)
+    fast = fastpath.extract_fast(log, specs, time=time, progress=progress, held=held)
     rest = {key: spec for key, spec in specs.items() if key not in fast}
     if not rest:
         return dict(fast)

@@ -8,12 +8,15 @@ import pytest
 from impplan_cli.core.dynamics import simulate
 from impplan_cli.core.replay import (
     check_bounds,
+    fit_from_residual,
     fit_percent,
     impedance_force,
     reconstruct_savgol,
     reconstruct_zoh,
     replay,
+    run_figures,
     savgol_weights,
+    simulate_run,
 )
 
 TS = 0.0025
@@ -182,3 +185,63 @@ def test_contact_replay_matches_each_regime() -> None:
     np.testing.assert_allclose(
         contact_input(np.array([-0.04, -0.05, -0.07]), position=p, stiffness=kc), [0.0, 0.0, 400.0]
     )
+
+
+@pytest.mark.parametrize("gaps", [False, True])
+def test_one_pass_run_equals_states_then_figures(gaps: bool) -> None:
+    rng = np.random.default_rng(11)
+    n, ts = 3000, 0.0025
+    t = np.arange(n) * ts
+    m = np.array([30.0, 30.0, 30.0, 0.6, 1.6, 1.8]) * (1 + 0.1 * np.sin(t / 3))[:, None]
+    d = 200.0 + 100.0 * (np.sin(t / 2)[:, None] > 0)
+    k = d**2 / (4 * m)
+    d_int = np.array([50.0, 64.0, 75.0, 0.0, 0.0, 0.0])
+    u = rng.normal(scale=20.0, size=(n - 1, 6))
+    s0 = rng.normal(scale=1e-3, size=(6, 2))
+    b = np.broadcast_to(np.array([0.01, 0.01, 0.02, 0.1, 0.1, 0.1]), (n, 6))
+    valid = np.ones(n, bool)
+    if gaps:
+        valid[700:900] = False
+    reference = rng.normal(scale=1e-2, size=(n, 6))
+    x, xdot = replay(u, m[:-1], d[:-1], k[:-1], s0, ts, c_offset=d_int)
+    want = run_figures(t, x, xdot, d, k, b, valid)
+    got = simulate_run(
+        u,
+        m[:-1],
+        d[:-1],
+        k[:-1],
+        s0,
+        ts,
+        t=t,
+        d_force=d,
+        k_force=k,
+        b=b,
+        valid=valid,
+        c_offset=d_int,
+        reference=reference,
+    )
+    for name in ("max_abs_error", "bound_min", "worst_margin", "t_worst", "violations"):
+        np.testing.assert_array_equal(getattr(got.figures.bounds, name), getattr(want.bounds, name))
+    np.testing.assert_array_equal(got.figures.peak_force, want.peak_force)
+    np.testing.assert_allclose(got.figures.rms_force, want.rms_force, rtol=1e-13)
+    np.testing.assert_array_equal(got.max_abs_all, np.abs(x).max(axis=0))
+    np.testing.assert_allclose(
+        got.residual2, np.square(reference - x)[valid].sum(axis=0), rtol=1e-12
+    )
+    fit = fit_from_residual(reference[valid], got.residual2)
+    np.testing.assert_allclose(fit, fit_percent(reference[valid], x[valid]), rtol=1e-12)
+    with pytest.raises(ValueError, match="c out of range"):
+        simulate_run(
+            u,
+            m[:-1],
+            d[:-1] - 300.0,
+            k[:-1],
+            s0,
+            ts,
+            t=t,
+            d_force=d,
+            k_force=k,
+            b=b,
+            valid=valid,
+            c_offset=d_int,
+        )

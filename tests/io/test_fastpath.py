@@ -858,3 +858,68 @@ def test_float64_arrays_without_dimensions_are_read_as_one_column(enc: str) -> N
     bad[at : at + 4] = (11).to_bytes(4, "little")
     arr = np.frombuffer(bytes(bad), np.uint8)
     assert decode(arr, start, length, Layout(FLOAT64_ARRAY, enc)) is None  # type: ignore[arg-type]
+
+
+def _step_log(path: Path, fmt: LogFormat, profile: McapProfile, n: int) -> Path:
+    """Gains that hold for runs of samples (and change in one value, or its sign of zero)."""
+    rng = np.random.default_rng(4)
+    base = rng.normal(size=12)
+    with LogWriter(path, fmt, mcap_profile=profile) as log:
+        _small_chunks(log)
+        gains = log.add_topic("/impedance/gains", "std_msgs/msg/Float64MultiArray")
+        for i in range(n):
+            values = base.copy()
+            values[i // 37 % 12] += i // 37  # runs of 37 samples, across chunk boundaries
+            values[11] = -0.0 if i // 53 % 2 else 0.0
+            log.write(gains, T0 + STEP * i, log.float64_array(values))
+    return path
+
+
+def _hold(series: Series, t_ns: np.ndarray) -> np.ndarray:
+    idx = np.searchsorted(series.t_ns, t_ns, side="right") - 1  # type: ignore[attr-defined]
+    return series.values[np.clip(idx, 0, None)]  # type: ignore[attr-defined,no-any-return]
+
+
+@pytest.mark.parametrize(("fmt", "profile", "comp"), ALL_FORMATS, ids=FORMAT_IDS)
+def test_held_signals_keep_the_first_sample_of_each_run(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    fmt: LogFormat,
+    profile: McapProfile,
+    comp: Compression | None,
+) -> None:
+    name = "h.bag" if fmt is LogFormat.ROS1 else ("h.mcap" if fmt is LogFormat.MCAP else "hbag")
+    n = 500
+    path = _step_log(tmp_path / name, fmt, profile, n)
+    specs = {"gains": SignalSpec("/impedance/gains")}
+    with open_log(path) as log:
+        held = extract(log, specs, time="log", held=("gains",))["gains"]
+        every = _reference(monkeypatch, log, specs, "log")["gains"]
+    full = every.values  # type: ignore[attr-defined]
+    first_of_run = np.concatenate([[True], np.any(full[1:] != full[:-1], axis=1)])
+    first_of_run[1:] |= np.signbit(full[1:, 11]) != np.signbit(full[:-1, 11])
+    if profile == "json":  # the library's: every sample
+        assert_identical(held, every)
+        return
+    assert len(held.t_ns) == int(first_of_run.sum()) < n // 10  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(held.t_ns, every.t_ns[first_of_run])  # type: ignore[attr-defined]
+    queries = T0 + np.sort(np.random.default_rng(1).integers(-STEP, STEP * (n + 5), 3000))
+    got, want = _hold(held, queries), _hold(every, queries)
+    assert got.tobytes() == want.tobytes()  # bit for bit, signs of zero included
+
+
+def test_held_signal_with_stamps_going_back_is_the_library_s(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = tmp_path / "back.mcap"
+    rng = np.random.default_rng(2)
+    with LogWriter(path, LogFormat.MCAP) as log:
+        pose = log.add_topic("/ref/pose", "geometry_msgs/msg/PoseStamped")
+        for i in range(300):
+            stamp = T0 + STEP * (i - 40 if i == 200 else i)  # one header stamp goes back
+            log.write(
+                pose, T0 + STEP * i, log.pose_stamped(stamp, "m", rng.normal(size=3), [0, 0, 0, 1])
+            )
+    specs = {"reference.pose": SignalSpec("/ref/pose")}
+    with open_log(path) as log, pytest.raises(SignalError, match="backwards"):
+        extract(log, specs, time="header", held=("reference.pose",))
