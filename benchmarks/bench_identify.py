@@ -32,10 +32,11 @@ from pathlib import Path
 FREE_S = 2.0
 
 
-def best(func: Callable[[], object], runs: int = 3) -> tuple[float, float]:
-    """Best wall time and best CPU time of ``runs`` calls, s."""
+def best(func: Callable[[], object], runs: int = 3, *, for_s: float = 0.0) -> tuple[float, float]:
+    """Best wall time and best CPU time of ``runs`` calls, or of as many as take ``for_s``, s."""
     wall, cpu = [], []
-    for _ in range(runs):
+    end = time.perf_counter() + for_s
+    while len(wall) < runs or time.perf_counter() < end:
         start, start_cpu = time.perf_counter(), time.process_time()
         func()
         wall.append(time.perf_counter() - start)
@@ -105,9 +106,11 @@ def compare_estimators(log: Path, truth_file: Path) -> None:
     for axis, res in result.axes.items():
         trials = list(res.fit.trials)
         lin = fit_linear(trials)
-        t_lin, c_lin = best(lambda trials=trials: fit_linear(trials), runs=5)
+        # Best of at least 0.5 s of calls each (as timeit does): a 2 ms call is at the
+        # mercy of this machine's neighbours in any handful of runs.
+        t_lin, c_lin = best(lambda trials=trials: fit_linear(trials), runs=5, for_s=0.5)
         t_oe, c_oe = best(
-            lambda trials=trials, lin=lin: fit_output_error(trials, start=lin), runs=5
+            lambda trials=trials, lin=lin: fit_output_error(trials, start=lin), runs=5, for_s=0.5
         )
         t_prob, _ = best(lambda trials=trials: TrialSet(trials), runs=5)
         ratios.append(t_oe / t_lin)

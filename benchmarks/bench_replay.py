@@ -105,9 +105,9 @@ def _command(scenario: str, duration: float) -> dict[str, float]:
         flush=True,
     )
     sched = OUT / f"{scenario}-schedule-{int(duration)}s.npz"
-    # Interleaved, so that both see the machine in the same states; best and median of 4.
+    # Interleaved, so that both see the machine in the same states; best and median of 6.
     errors_runs, replay_runs = [], []
-    for _ in range(4):
+    for _ in range(6):
         errors_runs.append(_timed(["errors", str(log), "--json"]))
         replay_runs.append(
             _timed(["replay", str(log), "--schedule", str(sched), "--json", "--fail-on", "none"])

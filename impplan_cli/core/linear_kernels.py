@@ -53,7 +53,13 @@ def integrate_into(
 
     Also writes ``w`` (N, 4), the weights of every sample interval
     (:func:`kernels.interval_weights`; the first row of a trial is zero), for :func:`sandwich_into`.
+    An interval inside a trial whose three spacings agree with the last computed ones to
+    1e-12 of its length (regular sampling, up to the rounding of the times) takes their
+    weights, which then agree to about as much.
     """
+    tol = 1e-12
+    ra = rb = rc = math.nan  # spacings of the last computed interior interval
+    r0 = r1 = r2 = r3 = 0.0
     for g in range(starts.shape[0]):
         s = starts[g]
         e = s + counts[g]
@@ -61,7 +67,18 @@ def integrate_into(
         acc = 0.0
         x1[s] = 0.0
         for i in range(s + 1, e):
-            f, w0, w1, w2, w3 = interval_weights(t, i, s, e)
+            f = _first(i, s, e)
+            if f == i - 2:
+                origin = t[i - 1]
+                a, b, c = t[i - 2] - origin, t[i] - origin, t[i + 1] - origin
+                near = tol * b
+                if abs(a - ra) <= near and abs(b - rb) <= near and abs(c - rc) <= near:
+                    w0, w1, w2, w3 = r0, r1, r2, r3
+                else:
+                    _, w0, w1, w2, w3 = interval_weights(t, i, s, e)
+                    ra, rb, rc, r0, r1, r2, r3 = a, b, c, w0, w1, w2, w3
+            else:
+                _, w0, w1, w2, w3 = interval_weights(t, i, s, e)
             w[i, 0], w[i, 1], w[i, 2], w[i, 3] = w0, w1, w2, w3
             acc += w0 * x[f] + w1 * x[f + 1] + w2 * x[f + 2] + w3 * x[f + 3]
             x1[i] = acc
