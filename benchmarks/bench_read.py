@@ -6,14 +6,17 @@ MCAP (uncompressed chunks, and zstd chunks), ROS 2 sqlite3, ROS 1 and ROS 2 mcap
 ``bench_output/read/`` so reruns skip generation. ``IMPPLAN_BENCH_SCALE``
 (default 1.0) scales the duration. Then, per format, in the same run:
 
-- (a) reading the file's bytes once (warm page cache, after one warm-up read);
+- (a) reading the file's bytes once: from a warm page cache (after one warm-up read: a
+  memory copy), and cold (the file's pages dropped from the cache first, with
+  ``posix_fadvise(DONTNEED)``: the storage's own read speed, the I/O limit of a log that is
+  not already in memory);
 - (b) the library's raw iteration: rosbags' ``AnyReader.messages()`` (bare MCAP:
   the mcap reader's ``iter_messages()``), without deserialising;
 - (c) deserialising every message with rosbags, timed on the first 10 % and
   extrapolated;
 - ``impplan errors LOG --json`` end to end as a subprocess, with its peak RSS,
   and again on a log a quarter as long (streaming: memory beyond the output
-  arrays must not grow with the log's length).
+  arrays must not grow with the log's length); and once more cold, beside cold (a).
 
 Also the fast path's own working memory (tracemalloc peak minus its output
 arrays) for both lengths, and a cProfile of ``compute_errors`` on the MCAP log
@@ -178,6 +181,16 @@ class _Clock:
 
     def __exit__(self, *exc: object) -> None:
         self.timing = Timing(time.perf_counter() - self.wall, time.process_time() - self.cpu)
+
+
+def evict(path: Path) -> None:
+    """Drop the log's pages from the page cache (clean pages; the next read is the storage's)."""
+    for f in files_of(path):
+        fd = os.open(f, os.O_RDONLY)
+        try:
+            os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_DONTNEED)
+        finally:
+            os.close(fd)
 
 
 def read_bytes(path: Path) -> Timing:
@@ -396,6 +409,8 @@ class Row:
     peak: int
     peak_small: int
     stages: dict[str, Timing]
+    a_cold: Timing
+    err_cold: Timing
 
 
 def _verdict(row: Row, attr: str) -> str:
@@ -423,6 +438,13 @@ def report(rows: list[Row]) -> None:
             f"  {_verdict(r, 'wall'):<8} {_verdict(r, 'cpu')}"
         )
     print("   targets: MCAP, ROS 1: errors <= 0.25x (b) and <= 4x (a); sqlite3 <= 1.0x (b);")
+    print("   the verdict takes (a) warm, a memory copy. Cold, both from the storage:")
+    for r in rows:
+        print(
+            f"   {r.name:<14}(a) cold {r.a_cold.wall:6.2f} s, errors cold {r.err_cold.wall:6.2f} s:"
+            f" {r.err_cold.wall / r.a_cold.wall:5.1f}x (a) cold (4x: "
+            f"{'met' if r.err_cold.wall <= 4 * r.a_cold.wall else 'NOT met'})"
+        )
     print("   peak < 1.5 GB. (c) timed on the first 10 % and extrapolated. ros1 lazy: rosbags'")
     print("   ROS 1 reader swapped for fast_ros1.lazy_index_reader_class() (a what-if).")
     print()
@@ -446,8 +468,9 @@ def main() -> None:
         path = log_path(file, fmt, n)
         small = log_path(file, fmt, quarter)
         size = sum(f.stat().st_size for f in files_of(path))
-        read_bytes(path)  # warm the page cache
-        t_a = read_bytes(path)
+        evict(path)
+        t_a_cold = read_bytes(path)
+        t_a = read_bytes(path)  # warm now
         t_b, count = raw_iteration(path, fmt)
         t_c = deserialise(path, fmt, count)
         variants = [(name, False)] + ([(f"{name} lazy", True)] if fmt is LogFormat.ROS1 else [])
@@ -457,7 +480,10 @@ def main() -> None:
                 raise RuntimeError(f"impplan errors used only {result['samples']} samples")
             _, peak_small, _ = run_errors(small, lazy_ros1=lazy)
             stages = split_errors(path, lazy_ros1=lazy)
-            rows.append(Row(label, size, t_a, t_b, t_c, t_err, peak, peak_small, stages))
+            evict(path)
+            t_err_cold, _, _ = run_errors(path, lazy_ros1=lazy)
+            cold = {"a_cold": t_a_cold, "err_cold": t_err_cold}
+            rows.append(Row(label, size, t_a, t_b, t_c, t_err, peak, peak_small, stages, **cold))
             print(
                 f"   {label}: {size / 1e6:.0f} MB, (a) {t_a.wall:.2f} s, (b) {t_b.wall:.1f} s"
                 f" (cpu {t_b.cpu:.1f}), (c) {t_c.wall:.0f} s, errors {t_err.wall:.1f} s"
