@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -95,11 +96,13 @@ def test_exact_damping_is_the_root_of_eq12(x0: float, ratio: float, xdot0: float
     zeta=st.sampled_from([0.3, 0.7, 1.0, 1.3, 2.5]),
 )
 @example(x0=5e-324, ratio=2.0, xdot0=1.0, zeta=1.0)  # a subnormal x0/b: the series branch
+@example(x0=0.0, ratio=2.0, xdot0=2.2250738585e-313, zeta=0.7)  # subnormal results
 def test_exact_never_above_linear(x0: float, ratio: float, xdot0: float, zeta: float) -> None:
     b = max(x0, 1e-6) * ratio
     exact = float(exact_kappa(b, x0, xdot0, zeta=zeta))
     linear = float(linear_kappa(b, x0, xdot0, zeta=zeta))
-    assert exact <= linear * (1 + 1e-12)
+    # Below the smallest normal double a result carries fewer digits than 1e-12 asks for.
+    assert exact <= linear * (1 + 1e-12) + sys.float_info.min * 1e-3
 
 
 def test_x0_limit_and_degenerate_cases() -> None:
