@@ -196,17 +196,39 @@ def simulate_into(
     coef = np.zeros((n_ax, 6))
     for i in range(m.shape[0]):
         for j in range(n_ax):
-            mi, ci, ki, hi = m[i, j], c[i, j] + c_add[j], k[i, j], h[i, j]
-            if mi != last[j, 0] or ci != last[j, 1] or ki != last[j, 2] or hi != last[j, 3]:
-                p11, p12, p21, p22, g1, g2 = step(mi, ci, ki, hi)
-                coef[j, 0], coef[j, 1], coef[j, 2] = p11, p12, p21
-                coef[j, 3], coef[j, 4], coef[j, 5] = p22, g1, g2
-                last[j, 0], last[j, 1], last[j, 2], last[j, 3] = mi, ci, ki, hi
-            x = out[i, j, 0]
-            v = out[i, j, 1]
-            f = u[i, j]
-            out[i + 1, j, 0] = coef[j, 0] * x + coef[j, 1] * v + coef[j, 4] * f
-            out[i + 1, j, 1] = coef[j, 2] * x + coef[j, 3] * v + coef[j, 5] * f
+            out[i + 1, j, 0], out[i + 1, j, 1] = _advance(
+                m, c, c_add, k, u, h, i, j, out[i, j, 0], out[i, j, 1], last, coef
+            )
+
+
+@inlined
+def _advance(
+    m: FloatArray,
+    c: FloatArray,
+    c_add: FloatArray,
+    k: FloatArray,
+    u: FloatArray,
+    h: FloatArray,
+    i: int,
+    j: int,
+    x: float,
+    v: float,
+    last: FloatArray,
+    coef: FloatArray,
+) -> tuple[float, float]:
+    """The state after step i of axis j from ``(x, v)``; the step's coefficients are those of
+    the previous step when its parameters are equal (``last``, ``coef`` (T, 4), (T, 6))."""
+    mi, ci, ki, hi = m[i, j], c[i, j] + c_add[j], k[i, j], h[i, j]
+    if mi != last[j, 0] or ci != last[j, 1] or ki != last[j, 2] or hi != last[j, 3]:
+        p11, p12, p21, p22, g1, g2 = step(mi, ci, ki, hi)
+        coef[j, 0], coef[j, 1], coef[j, 2] = p11, p12, p21
+        coef[j, 3], coef[j, 4], coef[j, 5] = p22, g1, g2
+        last[j, 0], last[j, 1], last[j, 2], last[j, 3] = mi, ci, ki, hi
+    f = u[i, j]
+    return (
+        coef[j, 0] * x + coef[j, 1] * v + coef[j, 4] * f,
+        coef[j, 2] * x + coef[j, 3] * v + coef[j, 5] * f,
+    )
 
 
 @compiled
@@ -460,37 +482,52 @@ def run_figures_into(
     ``floats`` (5, T): max |x|, min b, min (b - |x|), max |k x + d xdot|, sum (k x + d xdot)^2;
     ``ints`` (3, T): the sample of the min margin, the samples with |x| > b, the samples used.
     """
-    n_ax = x.shape[1]
-    for j in range(n_ax):
-        floats[0, j] = 0.0
-        floats[1, j] = np.inf
-        floats[2, j] = np.inf
-        floats[3, j] = 0.0
-        floats[4, j] = 0.0
-        ints[0, j] = 0
-        ints[1, j] = 0
-        ints[2, j] = 0
+    _start_figures(floats, ints)
     for i in range(x.shape[0]):
         if not valid[i]:
             continue
-        for j in range(n_ax):
-            xi = x[i, j]
-            ax = abs(xi)
-            bi = b[i, j]
-            margin = bi - ax
-            if ax > floats[0, j] or ax != ax:  # NaN propagates, as numpy's max
-                floats[0, j] = ax
-            if bi < floats[1, j]:
-                floats[1, j] = bi
-            if margin < floats[2, j]:
-                floats[2, j] = margin
-                ints[0, j] = i
-            if margin < 0.0:
-                ints[1, j] += 1
-            force = k[i, j] * xi + d[i, j] * xdot[i, j]
-            floats[3, j] = max(floats[3, j], abs(force))
-            floats[4, j] += force * force
-            ints[2, j] += 1
+        for j in range(x.shape[1]):
+            _add_figures(floats, ints, i, j, x[i, j], xdot[i, j], b[i, j], k[i, j], d[i, j])
+
+
+@inlined
+def _start_figures(floats: FloatArray, ints: NDArray[np.int64]) -> None:
+    """The empty figures: zero sums and maxima, infinite minima."""
+    for j in range(floats.shape[1]):
+        for r in range(floats.shape[0]):
+            floats[r, j] = np.inf if r in (1, 2) else 0.0
+        for r in range(ints.shape[0]):
+            ints[r, j] = 0
+
+
+@inlined
+def _add_figures(
+    floats: FloatArray,
+    ints: NDArray[np.int64],
+    i: int,
+    j: int,
+    xi: float,
+    vi: float,
+    bi: float,
+    ki: float,
+    di: float,
+) -> None:
+    """Sample i of axis j into the figures of :func:`run_figures_into`."""
+    ax = abs(xi)
+    margin = bi - ax
+    if ax > floats[0, j] or ax != ax:  # NaN propagates, as numpy's max
+        floats[0, j] = ax
+    if bi < floats[1, j]:
+        floats[1, j] = bi
+    if margin < floats[2, j]:
+        floats[2, j] = margin
+        ints[0, j] = i
+    if margin < 0.0:
+        ints[1, j] += 1
+    force = ki * xi + di * vi
+    floats[3, j] = max(floats[3, j], abs(force))
+    floats[4, j] += force * force
+    ints[2, j] += 1
 
 
 @compiled
@@ -521,17 +558,7 @@ def simulate_figures_into(
     n_ax = m.shape[1]
     n = d_force.shape[0]
     with_ref = reference.shape[0] > 0
-    for j in range(n_ax):
-        floats[0, j] = 0.0
-        floats[1, j] = np.inf
-        floats[2, j] = np.inf
-        floats[3, j] = 0.0
-        floats[4, j] = 0.0
-        floats[5, j] = 0.0
-        floats[6, j] = 0.0
-        ints[0, j] = 0
-        ints[1, j] = 0
-        ints[2, j] = 0
+    _start_figures(floats, ints)
     state = x0.copy()
     last = np.full((n_ax, 4), np.nan)
     coef = np.zeros((n_ax, 6))
@@ -543,31 +570,9 @@ def simulate_figures_into(
             if ax > floats[5, j] or ax != ax:
                 floats[5, j] = ax
             if valid[i]:
-                bi = b[i, j]
-                margin = bi - ax
-                if ax > floats[0, j] or ax != ax:  # NaN propagates, as numpy's max
-                    floats[0, j] = ax
-                if bi < floats[1, j]:
-                    floats[1, j] = bi
-                if margin < floats[2, j]:
-                    floats[2, j] = margin
-                    ints[0, j] = i
-                if margin < 0.0:
-                    ints[1, j] += 1
-                force = k_force[i, j] * xi + d_force[i, j] * vi
-                floats[3, j] = max(floats[3, j], abs(force))
-                floats[4, j] += force * force
-                ints[2, j] += 1
+                _add_figures(floats, ints, i, j, xi, vi, b[i, j], k_force[i, j], d_force[i, j])
                 if with_ref:
                     r = reference[i, j] - xi
                     floats[6, j] += r * r
             if i < n - 1:
-                mi, ci, ki, hi = m[i, j], c[i, j] + c_add[j], k[i, j], h[i, j]
-                if mi != last[j, 0] or ci != last[j, 1] or ki != last[j, 2] or hi != last[j, 3]:
-                    p11, p12, p21, p22, g1, g2 = step(mi, ci, ki, hi)
-                    coef[j, 0], coef[j, 1], coef[j, 2] = p11, p12, p21
-                    coef[j, 3], coef[j, 4], coef[j, 5] = p22, g1, g2
-                    last[j, 0], last[j, 1], last[j, 2], last[j, 3] = mi, ci, ki, hi
-                f = u[i, j]
-                state[j, 0] = coef[j, 0] * xi + coef[j, 1] * vi + coef[j, 4] * f
-                state[j, 1] = coef[j, 2] * xi + coef[j, 3] * vi + coef[j, 5] * f
+                state[j, 0], state[j, 1] = _advance(m, c, c_add, k, u, h, i, j, xi, vi, last, coef)

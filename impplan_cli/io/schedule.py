@@ -318,12 +318,7 @@ def _from_npz(path: str | Path) -> Schedule:
         elif kind == "f":
             arr = arr.astype(np.float64, copy=False)
         stacked[name] = np.broadcast_to(arr, (n, len(AXES))) if len(arr) == 1 < n else arr
-    d_int = meta.get("d_intrinsic")
-    d_int_arr = None
-    if d_int is not None:
-        from impplan_cli.io.plan_inputs import six_numbers
-
-        d_int_arr = np.array(six_numbers(d_int, name="d_intrinsic", path=path))
+    d_int_arr = _d_intrinsic(meta.get("d_intrinsic"), path)
     if "ts" not in meta:
         raise ConfigError("the schedule has no 'ts'", path=path)
     return _checked(
@@ -505,12 +500,7 @@ def _from_json(data: Any, path: str | Path) -> Schedule:
                 series[name].append(None)
                 continue
             series[name].append(_axis_series(entry[name], name, axis, len(t), path))
-    d_int = data.get("d_intrinsic")
-    d_int_arr = None
-    if d_int is not None:
-        from impplan_cli.io.plan_inputs import six_numbers
-
-        d_int_arr = np.array(six_numbers(d_int, name="d_intrinsic", path=path))
+    d_int_arr = _d_intrinsic(data.get("d_intrinsic"), path)
     return _build(
         ts=_scalar(data["ts"], "ts", path),
         t=t,
@@ -521,6 +511,15 @@ def _from_json(data: Any, path: str | Path) -> Schedule:
         inputs=dict(data.get("inputs") or {}),
         path=path,
     )
+
+
+def _d_intrinsic(value: Any, path: str | Path) -> FloatArray | None:
+    """The six intrinsic dampings of a schedule's ``d_intrinsic`` entry, or None without one."""
+    if value is None:
+        return None
+    from impplan_cli.io.plan_inputs import six_numbers
+
+    return np.array(six_numbers(value, name="d_intrinsic", path=path))
 
 
 def _axis_series(value: Any, name: str, axis: str, n: int, path: str | Path) -> NDArray[Any]:
