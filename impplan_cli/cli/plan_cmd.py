@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import click
@@ -184,6 +185,7 @@ def plan_command(**options: Any) -> None:
         result.outputs["ros_params"] = ros_params
     if output:
         result.write(output, force=force)
+        _suggest_npz(Path(output))
     if plot:
         from impplan_cli.report.plan_figure import plot_plan
 
@@ -193,6 +195,20 @@ def plan_command(**options: Any) -> None:
         echo_json(result.to_json())
         return
     _render(result)
+
+
+LARGE_TEXT_BYTES = 100e6
+"""A text schedule this large is better written as .npz (docs/replay.md, "Schedule files")."""
+
+
+def _suggest_npz(path: Path) -> None:
+    if path.suffix.lower() in (".json", ".csv") and path.stat().st_size > LARGE_TEXT_BYTES:
+        stderr_console().print(
+            f"[yellow]note[/yellow]: {path} holds {path.stat().st_size / 1e6:.0f} MB of text; "
+            "`-o NAME.npz` writes the same plan in binary, which `impplan replay` reads in a "
+            "fraction of the time",
+            soft_wrap=True,
+        )
 
 
 def _render(result: Any) -> None:

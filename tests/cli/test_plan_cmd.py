@@ -243,3 +243,21 @@ def test_bad_input_is_one_line_and_exit_2(
     assert len(lines) == 1, err
     assert lines[0].startswith("Error: ")
     assert message in lines[0]
+
+
+def test_large_text_schedule_suggests_npz(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import impplan_cli.cli.plan_cmd as plan_cmd
+
+    args = ["plan", *PAPER, "--inertia", M, "--b", B, "--duration", "2"]
+    small = CliRunner().invoke(cli, [*args, "-o", str(tmp_path / "small.json")])
+    assert small.exit_code == 0, small.output
+    assert ".npz" not in small.stderr
+    monkeypatch.setattr(plan_cmd, "LARGE_TEXT_BYTES", 1000)
+    big = CliRunner().invoke(cli, [*args, "-o", str(tmp_path / "big.csv"), "--json"])
+    assert big.exit_code == 0, big.output
+    assert "`-o NAME.npz` writes the same plan in binary" in " ".join(big.stderr.split())
+    json.loads(big.stdout)  # the note stays off stdout
+    npz = CliRunner().invoke(cli, [*args, "-o", str(tmp_path / "plan.npz")])
+    assert npz.exit_code == 0, npz.output
+    assert "of text" not in npz.stderr
+    assert read_schedule(tmp_path / "plan.npz").d.shape == (801, 6)
