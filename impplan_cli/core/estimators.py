@@ -228,10 +228,7 @@ class TrialSet:
         if not self.k_positive:  # the recursion's transition matrix needs k > 0
             h0, h1 = basis(m, d, self.k, self.t)
             fitted = np.asarray(x0[seg.ids] * h0 + v0[seg.ids] * h1)
-            sums = np.column_stack(
-                [seg.sums((self.x - fitted) ** 2), seg.sums(self.x), seg.sums(self.x**2)]
-            )
-            return fitted, sums
+            return fitted, self.fit_sums(fitted)
         fitted = np.empty(self.n)
         sums = np.empty((seg.n, 3))
         linear_kernels.free_response_into(
@@ -254,13 +251,16 @@ class TrialSet:
         ends = (self.seg.starts + self.seg.counts).tolist()
         return tuple(v[a:b] for a, b in zip(self.seg.starts.tolist(), ends, strict=True))
 
+    def fit_sums(self, fitted: FloatArray) -> FloatArray:
+        """Per trial ``Σ (x - fitted)²``, ``Σ x`` and ``Σ x²`` (J, 3)."""
+        seg, x = self.seg, self.x
+        return np.column_stack([seg.sums((x - fitted) ** 2), seg.sums(x), seg.sums(x * x)])
+
     def trial_fits(self, fitted: FloatArray, sums: FloatArray | None = None) -> FloatArray:
         """NRMSE fit of each trial, %; ``sums`` as from :meth:`free_responses` if at hand."""
         seg = self.seg
         if sums is None:
-            sums = np.column_stack(
-                [seg.sums((self.x - fitted) ** 2), seg.sums(self.x), seg.sums(self.x * self.x)]
-            )
+            sums = self.fit_sums(fitted)
         err = sums[:, 0]
         mean = sums[:, 1] / seg.counts
         spread = sums[:, 2] - seg.counts * mean * mean

@@ -13,7 +13,7 @@ from itertools import pairwise
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from impplan_cli.core.estimators import MIN_WINDOW, TrialSet, fit_linear
@@ -134,7 +134,8 @@ def _windows_by_rule(t: np.ndarray, length: float) -> list[int]:
         else:
             merged.append(c)
     if merged[0] < MIN_WINDOW and len(merged) > 1:
-        merged[1] += merged.pop(0)
+        head = merged.pop(0)  # (``merged[1] += merged.pop(0)`` would add to the third)
+        merged[0] += head
     return merged
 
 
@@ -148,6 +149,8 @@ def _windows_by_rule(t: np.ndarray, length: float) -> list[int]:
     ),
     seed=st.integers(0, 100),
 )
+@example(counts=[4, 84, 23], lengths=[1.0, float("nan"), 0.021484375, 1.0], seed=96)
+@example(counts=[4, 84, 15], lengths=[1.0, float("nan"), 0.021484375, 1.0], seed=96)
 def test_windows_follow_the_rule(counts: list[int], lengths: list[float], seed: int) -> None:
     rng = np.random.default_rng(seed)
     trials = []
