@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from impplan_cli.core.schedule import LIMIT_CODES, LIMIT_NAMES, Schedule
-from impplan_cli.errors import ConfigError
+from impplan_cli.errors import ConfigError, InputError
 from impplan_cli.io.output import atomic_output, write_text
 from impplan_cli.io.plan_inputs import load_json, read_text
 from impplan_cli.naming import AXES
@@ -263,6 +263,14 @@ _NPZ_KINDS = {"limit": "i", "feasible": "b"}
 def _from_npz(path: str | Path) -> Schedule:
     import zipfile
 
+    if not Path(path).is_file():
+        raise InputError("no such file", path=path, hint="check the path")
+    if not zipfile.is_zipfile(path):
+        raise ConfigError(
+            "not a schedule .npz (not a zip archive)",
+            path=path,
+            hint="write it with `impplan plan -o NAME.npz`",
+        )
     try:
         contents = _npz_arrays(Path(path))
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:

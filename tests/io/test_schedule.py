@@ -12,7 +12,7 @@ import yaml
 
 from impplan_cli.core.planning import plan_schedule
 from impplan_cli.core.schedule import Schedule
-from impplan_cli.errors import ConfigError, OutputExistsError
+from impplan_cli.errors import ConfigError, InputError, OutputExistsError
 from impplan_cli.io.reader import open_log
 from impplan_cli.io.schedule import read_schedule, write_ros_params, write_schedule
 
@@ -255,8 +255,10 @@ def test_bad_npz_schedules(tmp_path: Path, change: dict[str, object], message: s
 
 def test_npz_that_is_not_one(tmp_path: Path) -> None:
     path = tmp_path / "plan.npz"
+    with pytest.raises(InputError, match="no such file"):
+        read_schedule(path)
     path.write_bytes(b"not a zip file")
-    with pytest.raises(ConfigError, match=r"not a schedule \.npz"):
+    with pytest.raises(ConfigError, match=r"not a schedule \.npz \(not a zip archive\)"):
         read_schedule(path)
     pickled = tmp_path / "pickled.npz"
     with open(pickled, "wb") as f:
