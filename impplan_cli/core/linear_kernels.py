@@ -1,18 +1,20 @@
 """Compiled loops of the integrated-form (linear) estimator (:func:`estimators.fit_linear`).
 
-Each loop makes one pass per segment (a trial, or an integration window within one) with the
-running integrals in registers, where numpy would make a pass and a temporary per term:
+Each loop makes one pass per segment (a trial, or an integration window within one) with its
+running sums in registers, where numpy would make a pass and a temporary per term:
 
-- :func:`integrated_into`: the cumulative integrals ``x1 = ∫x`` and ``x2 = ∫x1`` from each
-  segment's start (the cubic rule of :func:`kernels.cubic_weights_into`), the regressors
-  ``-x1`` and ``-k x2`` and the response ``x`` with their per-segment least-squares affine
-  fits ``a + b (t - t_start)`` removed, and the Gram matrix of the three projected columns;
+- :func:`integrate_into`: the cumulative integrals ``x1 = ∫x`` and ``x2 = ∫x1`` from each
+  trial's start, by the cubic rule of :func:`kernels.interval_weights`, and those weights;
+- :func:`projected_gram_into`: the regressors ``-x1`` and ``-k x2`` and the response ``x``
+  with their per-segment least-squares affine fits ``a + b (t - t_start)`` removed, and the
+  Gram matrix of the three projected columns;
 - :func:`sandwich_into`: the Gram matrix of ``Mᵀ c`` for the two projected regressors ``c``,
   ``Mᵀ c = c + Lᵀ(β c + α Lᵀ(k c))`` (``L`` the integration operator), which carries white
   position noise into the covariance of the estimate;
 - :func:`free_response_into`: each trial's free response ``m x'' + d x' + k x = 0`` from its
   initial conditions, by the exact transition matrix of each sample interval, with the
-  per-trial sums of the fit.
+  per-trial sums of the fit;
+- :func:`windows_into`: the integration windows, about a natural period each, within trials.
 
 Arrays are float64 (indices intp); :mod:`impplan_cli.core.estimators` checks shapes.
 """

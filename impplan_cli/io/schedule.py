@@ -29,7 +29,7 @@ from __future__ import annotations
 import io
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -279,15 +279,10 @@ def _from_npz(path: str | Path) -> Schedule:
             path=path,
             hint="write it with `impplan plan -o NAME.npz`",
         ) from None
-    known = {"t", "meta", *REQUIRED, *OPTIONAL}
-    unknown = sorted(set(contents) - known)
-    if unknown:
-        raise ConfigError(
-            "unknown array in the schedule",
-            value=",".join(unknown),
-            path=path,
-            hint=f"known: {', '.join(sorted(known))}",
-        )
+    known = sorted({"t", "meta", *REQUIRED, *OPTIONAL})
+    _refuse_unknown(
+        sorted(contents), known, "unknown array in the schedule", path, f"known: {', '.join(known)}"
+    )
     for key in ("meta", "t", *REQUIRED):
         if key not in contents:
             raise ConfigError(f"the schedule has no {key!r}", path=path)
@@ -465,14 +460,9 @@ def read_schedule(path: str | Path) -> Schedule:
 def _from_json(data: Any, path: str | Path) -> Schedule:
     if not isinstance(data, Mapping):
         raise ConfigError("a schedule must be a JSON object", path=path)
-    unknown = [k for k in data if k not in TOP_KEYS]
-    if unknown:
-        raise ConfigError(
-            "unknown key in the schedule",
-            value=",".join(unknown),
-            path=path,
-            hint=f"known keys: {', '.join(TOP_KEYS)}",
-        )
+    _refuse_unknown(
+        data, TOP_KEYS, "unknown key in the schedule", path, f"known keys: {', '.join(TOP_KEYS)}"
+    )
     for key in ("ts", "t", "axes"):
         if key not in data:
             raise ConfigError(f"the schedule has no {key!r}", path=path)
@@ -493,14 +483,10 @@ def _from_json(data: Any, path: str | Path) -> Schedule:
         entry = axes[axis]
         if not isinstance(entry, Mapping):
             raise ConfigError(f"axis {axis} must be a mapping of series", path=path)
-        bad = [k for k in entry if k not in (*REQUIRED, *OPTIONAL)]
-        if bad:
-            raise ConfigError(
-                f"unknown series in axis {axis}",
-                value=",".join(bad),
-                path=path,
-                hint=f"known: {', '.join((*REQUIRED, *OPTIONAL))}",
-            )
+        names = (*REQUIRED, *OPTIONAL)
+        _refuse_unknown(
+            entry, names, f"unknown series in axis {axis}", path, f"known: {', '.join(names)}"
+        )
         for name in (*REQUIRED, *OPTIONAL):
             if name not in entry:
                 if name in REQUIRED:
@@ -519,6 +505,15 @@ def _from_json(data: Any, path: str | Path) -> Schedule:
         inputs=dict(data.get("inputs") or {}),
         path=path,
     )
+
+
+def _refuse_unknown(
+    found: Iterable[str], known: Collection[str], message: str, path: str | Path, hint: str
+) -> None:
+    """Raise ConfigError naming the entries of ``found`` (in order) that are not ``known``."""
+    unknown = [name for name in found if name not in known]
+    if unknown:
+        raise ConfigError(message, value=",".join(unknown), path=path, hint=hint)
 
 
 def _d_intrinsic(value: Any, path: str | Path) -> FloatArray | None:
@@ -594,14 +589,8 @@ def _from_csv(text: str, path: str | Path) -> Schedule:
         if len(row) != len(header):
             raise ConfigError(f"row {i} has {len(row)} cells, the header {len(header)}", path=path)
     known = {"t"} | {f"{f}_{a}" for f in (*REQUIRED, *OPTIONAL) for a in AXES}
-    unknown = [h for h in header if h not in known]
-    if unknown:
-        raise ConfigError(
-            "unknown column in the schedule",
-            value=",".join(unknown),
-            path=path,
-            hint="columns are t and <m|b|d|k|...>_<axis>",
-        )
+    hint = "columns are t and <m|b|d|k|...>_<axis>"
+    _refuse_unknown(header, known, "unknown column in the schedule", path, hint)
     cols = {name: [row[j].strip() for row in rows] for j, name in enumerate(header)}
     if "t" not in cols:
         raise ConfigError("the CSV schedule has no 't' column", path=path)
