@@ -74,7 +74,9 @@ def cli(ctx: click.Context, debug: bool) -> None:
 def main(argv: list[str] | None = None) -> None:
     """Run the command line and turn errors into one line on stderr and an exit code."""
     from impplan_cli.errors import ImpplanError
+    from impplan_cli.memory import prefer_base_pages
 
+    prefer_base_pages()
     args = sys.argv[1:] if argv is None else argv
     debug = "--debug" in args or bool(os.environ.get("IMPPLAN_DEBUG"))
     try:

@@ -1,0 +1,61 @@
+"""Page size of the process's memory: base pages on VMs that report free pages to the host.
+
+A virtio balloon with free page reporting (``VIRTIO_BALLOON_F_REPORTING``) hands every
+free block of huge-page size back to the host a few seconds after it is freed. The first
+touch of a transparent huge page on such a block then waits for the host to back 2 MB at
+once: on a 2-core VM of this kind, touching 400 MB of new memory takes about 3 s with
+huge pages and 0.2 s with base pages, and reading an hour-long log allocates several
+hundred MB. :func:`prefer_base_pages` turns transparent huge pages off for this process
+(and its children) there, and does nothing elsewhere. The command line calls it at
+start-up; ``IMPPLAN_HUGEPAGES=1`` keeps huge pages.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+VIRTIO_DEVICES = Path("/sys/bus/virtio/devices")
+_BALLOON = 5  # virtio device id of the memory balloon
+_F_REPORTING = 5  # feature bit: free page reporting
+_PR_SET_THP_DISABLE = 41
+
+
+def free_page_reporting(devices: Path = VIRTIO_DEVICES) -> bool:
+    """Whether a virtio balloon with free page reporting is bound under ``devices``."""
+    try:
+        entries = list(devices.iterdir())
+    except OSError:
+        return False
+    for dev in entries:
+        try:
+            if int((dev / "device").read_text().strip(), 16) != _BALLOON:
+                continue
+            features = (dev / "features").read_text().strip()
+        except (OSError, ValueError):
+            continue
+        # One character per feature bit, bit 0 first.
+        if len(features) > _F_REPORTING and features[_F_REPORTING] == "1":
+            return True
+    return False
+
+
+def prefer_base_pages(devices: Path = VIRTIO_DEVICES) -> bool:
+    """Turn transparent huge pages off for this process where free pages are reported.
+
+    Returns:
+        True when the setting was applied (Linux, free page reporting on, and
+        ``IMPPLAN_HUGEPAGES`` not set to 1).
+    """
+    if not sys.platform.startswith("linux") or os.environ.get("IMPPLAN_HUGEPAGES") == "1":
+        return False
+    if not free_page_reporting(devices):
+        return False
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return int(libc.prctl(_PR_SET_THP_DISABLE, 1, 0, 0, 0)) == 0
+    except (OSError, AttributeError):
+        return False
