@@ -15,7 +15,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.core import rotations
+from impplan_cli.core import kernels, rotations
 
 FloatArray = NDArray[np.float64]
 ErrorFrame = Literal["world", "base", "heading"]
@@ -93,16 +93,20 @@ def error_maxima(
     is returned instead, and its time is that of the smallest sample at or above it.
     """
     mask = np.ones(len(t), dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
-    tt = t[mask]
+    samples = int(np.count_nonzero(mask))
+    if samples == 0:
+        raise ValueError("no valid samples")
     peaks = []
-    for series in (np.abs(x[mask]), np.abs(xdot[mask])):
-        if percentile is None:
-            idx = np.argmax(series, axis=0)
-            value = series[idx, np.arange(series.shape[1])]
-        else:
-            value = np.percentile(series, percentile, axis=0)
-            above = np.where(series >= value, series, np.inf)
-            idx = np.argmin(above, axis=0)
-        peaks.append((value, tt[idx]))
+    for series in (x, xdot):
+        if percentile is None:  # one compiled pass over the samples, no copies
+            value = np.empty(series.shape[1])
+            idx = np.empty(series.shape[1], np.int64)
+            kernels.abs_peaks_into(np.asarray(series, dtype=np.float64), mask, value, idx)
+            peaks.append((value, t[idx]))
+            continue
+        absolute = np.abs(series[mask])
+        value = np.percentile(absolute, percentile, axis=0)
+        above = np.where(absolute >= value, absolute, np.inf)
+        peaks.append((value, t[mask][np.argmin(above, axis=0)]))
     (x0, t_x0), (xd0, t_xd0) = peaks
-    return ErrorMaxima(x0, xd0, t_x0, t_xd0, int(mask.sum()))
+    return ErrorMaxima(x0, xd0, t_x0, t_xd0, samples)

@@ -150,3 +150,25 @@ def test_rotation_inputs_are_checked() -> None:
         rotations.slerp(np.array([0.0, 1.0, 2.0]), good, np.array([2.5]))
     with pytest.raises(ValueError, match="strictly increasing"):
         rotations.slerp(np.array([0.0, 1.0, 1.0]), good, np.array([0.5]))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_maxima_are_numpys_argmax_of_the_valid_samples(seed: int) -> None:
+    """The compiled pass picks what np.argmax(np.abs(x[valid])) picks: first maximum, first NaN."""
+    rng = np.random.default_rng(seed)
+    n = 200
+    wide = rng.choice([-2.0, -1.0, 0.0, 1.0, 2.0, -0.0], size=(n, 7))  # many ties
+    if seed % 2:
+        wide[rng.integers(0, n, 5), rng.integers(0, 7, 5)] = np.nan
+    x, xd = wide[:, :6], wide[:, 1:]  # strided views, as the callers may pass
+    t = np.arange(n) * 0.01
+    valid = rng.random(n) < 0.7
+    m = error_maxima(t, x, xd, valid=valid)
+    for got, got_t, series in ((m.x0_max, m.t_x0, x), (m.xdot0_max, m.t_xdot0, xd)):
+        absolute = np.abs(series[valid])
+        idx = np.argmax(absolute, axis=0)
+        np.testing.assert_array_equal(got, absolute[idx, np.arange(6)])
+        np.testing.assert_array_equal(got_t, t[valid][idx])
+    assert m.samples == int(valid.sum())
+    with pytest.raises(ValueError, match="no valid samples"):
+        error_maxima(t, x, xd, valid=np.zeros(n, bool))
