@@ -328,31 +328,6 @@ def savgol_input_into(
 
 
 @compiled
-def abs_peaks_into(
-    x: FloatArray, valid: NDArray[np.bool_], value: FloatArray, index: IntArray
-) -> None:
-    """Per column of ``x`` (N, K), the largest ``|x|`` over the rows marked ``valid``.
-
-    ``value[j]`` and ``index[j]`` (the row) are what ``np.argmax(np.abs(x[valid]), axis=0)``
-    picks: the first row of the maximum, or the first NaN; ``index[j]`` is -1 when no row
-    is valid. One pass, no temporaries.
-    """
-    k = x.shape[1]
-    for j in range(k):
-        value[j] = 0.0
-        index[j] = -1
-    for i in range(x.shape[0]):
-        if not valid[i]:
-            continue
-        for j in range(k):
-            a = abs(x[i, j])
-            v = value[j]
-            if index[j] < 0 or a > v or (a != a and v == v):
-                value[j] = a
-                index[j] = i
-
-
-@compiled
 def interp_rows_into(
     t_src: FloatArray, values: FloatArray, t_dst: FloatArray, idx: IntArray, out: FloatArray
 ) -> None:

@@ -15,7 +15,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.core import kernels, rotations
+from impplan_cli.core import rotations
 
 FloatArray = NDArray[np.float64]
 ErrorFrame = Literal["world", "base", "heading"]
@@ -98,11 +98,9 @@ def error_maxima(
         raise ValueError("no valid samples")
     peaks = []
     for series in (x, xdot):
-        if percentile is None:  # one compiled pass over the samples, no copies
-            value = np.empty(series.shape[1])
-            idx = np.empty(series.shape[1], np.int64)
-            kernels.abs_peaks_into(np.asarray(series, dtype=np.float64), mask, value, idx)
-            peaks.append((value, t[idx]))
+        if percentile is None:  # per column, without masked copies of the whole array
+            idx = np.array([_abs_argmax(series[:, j], mask) for j in range(series.shape[1])])
+            peaks.append((np.abs(series[idx, np.arange(series.shape[1])]), t[idx]))
             continue
         absolute = np.abs(series[mask])
         value = np.percentile(absolute, percentile, axis=0)
@@ -110,3 +108,11 @@ def error_maxima(
         peaks.append((value, t[mask][np.argmin(above, axis=0)]))
     (x0, t_x0), (xd0, t_xd0) = peaks
     return ErrorMaxima(x0, xd0, t_x0, t_xd0, samples)
+
+
+def _abs_argmax(column: FloatArray, mask: NDArray[np.bool_]) -> int:
+    """The row of ``np.argmax(np.abs(column[mask]))`` in ``column`` (first maximum or NaN)."""
+    absolute = np.abs(column)
+    if not mask.all():
+        absolute[~mask] = -1.0  # below any |x|; a NaN still wins, as in argmax
+    return int(np.argmax(absolute))

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.core import kernels, rotations
+from impplan_cli.core import rotations
 from impplan_cli.io.signals import StampedPoses, StampedTwists
 
 FloatArray = NDArray[np.float64]
@@ -132,6 +132,8 @@ class _Resampler:
             return v[self.offset : self.offset + len(self.t)]
         if len(self.t_src) == 1:
             return np.repeat(v[:1], len(self.t), axis=0)
+        from impplan_cli.core import kernels  # compiled: only where the times differ
+
         out = np.empty((len(self.t), v.shape[1]))
         kernels.interp_rows_into(self.t_src, v, self.t, self.idx, out)
         return out

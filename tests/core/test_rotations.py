@@ -172,3 +172,38 @@ def test_maxima_are_numpys_argmax_of_the_valid_samples(seed: int) -> None:
     assert m.samples == int(valid.sum())
     with pytest.raises(ValueError, match="no valid samples"):
         error_maxima(t, x, xd, valid=np.zeros(n, bool))
+
+
+def _quaternion_pairs(seed: int, n: int = 5000) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs far apart, close (the series branch), opposite (w < 0) and unnormalised."""
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(n, 4)) * rng.uniform(0.1, 10.0, size=(n, 1))
+    spread = rng.choice([1e-9, 1e-5, 1e-3, 0.3, 3.0], size=(n, 1))
+    b = a + rng.normal(size=(n, 4)) * spread * np.abs(a).max(axis=1, keepdims=True)
+    b[::7] *= -1.0
+    return a, b
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_numpy_orientation_error_is_the_compiled_loop_to_rounding(seed: int) -> None:
+    from impplan_cli.core import quaternions as qk
+
+    wide_a, wide_b = (np.column_stack([q, q[:, :1]]) for q in _quaternion_pairs(seed))
+    a, b = wide_a[:, :4], wide_b[:, :4]  # strided rows, as the aligned views are
+    loop = np.empty((len(a), 3))
+    qk.relative_log_into(np.ascontiguousarray(a), np.ascontiguousarray(b), loop)
+    got = rotations.orientation_error(a, b)
+    scale = np.linalg.norm(loop, axis=1, keepdims=True)
+    assert np.all(np.abs(got - loop) <= 4 * np.finfo(float).eps * np.maximum(scale, 1e-300))
+
+
+@pytest.mark.parametrize("inverse", [False, True])
+def test_numpy_rotation_is_the_compiled_loop_bit_for_bit(inverse: bool) -> None:
+    from impplan_cli.core import quaternions as qk
+
+    q, _ = _quaternion_pairs(3)
+    v = np.random.default_rng(4).normal(size=(len(q), 3)) * 5.0
+    loop = np.empty((len(q), 3))
+    qk.rotate_into(q, v, inverse, loop)
+    got = rotations.to_body(q, v) if inverse else rotations.to_world(q, v)
+    np.testing.assert_array_equal(got, loop)
