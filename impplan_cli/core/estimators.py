@@ -324,7 +324,7 @@ def fit_linear(
         elif mass is not None:
             m_window = float(mass)
         else:
-            m_window = _inverse(work.solve(p.seg, mass=None)[1])
+            m_window = work.rough_mass()
         if np.isfinite(m_window) and m_window > 0:
             k_trial = p.k[p.seg.starts]
             lengths = window_periods * 2.0 * np.pi * np.sqrt(m_window / k_trial)
@@ -381,11 +381,16 @@ class _Integrated:
         self.w = np.empty((p.n, 4))
         self.x1 = np.empty(p.n)
         self.x2 = np.empty(p.n)
+        self.rough = np.empty((3, 3))
         linear_kernels.integrate_into(
-            p.t, p.x, p.seg.starts, p.seg.counts, self.w, self.x1, self.x2
+            p.t, p.x, p.k, p.seg.starts, p.seg.counts, self.w, self.x1, self.x2, self.rough
         )
         self.gram = np.empty((3, 3))
         self.coef = np.empty((0, 3, 2))
+
+    def rough_mass(self) -> float:
+        """The mass of the estimate on whole trials, to a few digits (it sizes the windows)."""
+        return _inverse(_solve_gram(self.rough, mass=None)[1])
 
     def solve(self, seg: Segments, *, mass: float | None) -> tuple[float, float]:
         """``(β, α)`` with the affine terms of ``seg`` (α = 1/mass when the mass is fixed);
@@ -396,18 +401,7 @@ class _Integrated:
         linear_kernels.projected_gram_into(
             p.t, p.x, p.k, self.x1, self.x2, seg.starts, seg.counts, self.coef, self.gram
         )
-        g = self.gram
-        if mass is not None:
-            beta = (g[0, 2] - g[0, 1] / mass) / g[0, 0] if g[0, 0] > 0 else float("nan")
-            return float(beta), 1.0 / float(mass)
-        # Cramer's rule on the 2 x 2 normal equations, scaled to unit diagonal.
-        d0, d1 = float(np.sqrt(abs(g[0, 0]))) or 1.0, float(np.sqrt(abs(g[1, 1]))) or 1.0
-        g00, g01, g11 = g[0, 0] / (d0 * d0), g[0, 1] / (d0 * d1), g[1, 1] / (d1 * d1)
-        r0, r1 = g[0, 2] / d0, g[1, 2] / d1
-        det = float(g00 * g11 - g01 * g01)
-        if not det > 1e-15:
-            return float("nan"), float("nan")
-        return float((g11 * r0 - g01 * r1) / det / d0), float((g00 * r1 - g01 * r0) / det / d1)
+        return _solve_gram(self.gram, mass=mass)
 
     def sandwich(self, beta: float, alpha: float) -> FloatArray:
         """Gram matrix of ``Mᵀ`` applied to the projected columns of the last :meth:`solve`."""
@@ -429,6 +423,21 @@ class _Integrated:
             out,
         )
         return out
+
+
+def _solve_gram(g: FloatArray, *, mass: float | None) -> tuple[float, float]:
+    """``(β, α)`` from the Gram matrix of ``-x1``, ``-k x2``, ``x`` (α = 1/mass when fixed)."""
+    if mass is not None:
+        beta = (g[0, 2] - g[0, 1] / mass) / g[0, 0] if g[0, 0] > 0 else float("nan")
+        return float(beta), 1.0 / float(mass)
+    # Cramer's rule on the 2 x 2 normal equations, scaled to unit diagonal.
+    d0, d1 = float(np.sqrt(abs(g[0, 0]))) or 1.0, float(np.sqrt(abs(g[1, 1]))) or 1.0
+    g00, g01, g11 = g[0, 0] / (d0 * d0), g[0, 1] / (d0 * d1), g[1, 1] / (d1 * d1)
+    r0, r1 = g[0, 2] / d0, g[1, 2] / d1
+    det = float(g00 * g11 - g01 * g01)
+    if not det > 1e-15:
+        return float("nan"), float("nan")
+    return float((g11 * r0 - g01 * r1) / det / d0), float((g00 * r1 - g01 * r0) / det / d1)
 
 
 def fit_output_error(

@@ -45,11 +45,13 @@ def _first(i: int, s: int, e: int) -> int:
 def integrate_into(
     t: FloatArray,
     x: FloatArray,
+    k: FloatArray,
     starts: IntArray,
     counts: IntArray,
     w: FloatArray,
     x1: FloatArray,
     x2: FloatArray,
+    rough: FloatArray,
 ) -> None:
     """``x1 = ∫x`` and ``x2 = ∫x1`` (N,) from each trial's start, by the cubic rule.
 
@@ -58,10 +60,16 @@ def integrate_into(
     An interval inside a trial whose three spacings agree with the last computed ones to
     1e-12 of its length (regular sampling, up to the rounding of the times) takes their
     weights, which then agree to about as much.
+
+    ``rough`` (3, 3): :func:`projected_gram_into`'s Gram matrix on whole trials, from the
+    moments gathered in the same pass (the products less their affine fits' part, in closed
+    form). That loses a few digits to cancellation, so it only serves to size the
+    integration windows; the estimate itself takes the two-pass sums.
     """
     tol = 1e-12
     ra = rb = rc = math.nan  # spacings of the last computed interior interval
     r0 = r1 = r2 = r3 = 0.0
+    g00 = g01 = g02 = g11 = g12 = 0.0
     for g in range(starts.shape[0]):
         s = starts[g]
         e = s + counts[g]
@@ -86,11 +94,42 @@ def integrate_into(
             x1[i] = acc
         acc = 0.0
         x2[s] = 0.0
+        t0 = t[s]
+        y = x[s]
+        st = stt = s1 = s2 = st1 = st2 = c11 = c12 = c22 = 0.0
+        sy, sty, c1y, c2y = y, 0.0, 0.0, 0.0
         for i in range(s + 1, e):
             f = _first(i, s, e)
             acc += w[i, 0] * x1[f] + w[i, 1] * x1[f + 1]
             acc += w[i, 2] * x1[f + 2] + w[i, 3] * x1[f + 3]
             x2[i] = acc
+            tau = t[i] - t0
+            a = -x1[i]
+            b = -k[i] * acc
+            y = x[i]
+            st += tau
+            stt += tau * tau
+            s1 += a
+            s2 += b
+            sy += y
+            st1 += tau * a
+            st2 += tau * b
+            sty += tau * y
+            c11 += a * a
+            c12 += a * b
+            c22 += b * b
+            c1y += a * y
+            c2y += b * y
+        n = float(e - s)
+        det = n * stt - st * st
+        g00 += c11 - (stt * s1 * s1 - 2.0 * st * s1 * st1 + n * st1 * st1) / det
+        g11 += c22 - (stt * s2 * s2 - 2.0 * st * s2 * st2 + n * st2 * st2) / det
+        g01 += c12 - (stt * s1 * s2 - st * (s1 * st2 + st1 * s2) + n * st1 * st2) / det
+        g02 += c1y - (stt * s1 * sy - st * (s1 * sty + st1 * sy) + n * st1 * sty) / det
+        g12 += c2y - (stt * s2 * sy - st * (s2 * sty + st2 * sy) + n * st2 * sty) / det
+    rough[0, 0], rough[0, 1], rough[0, 2] = g00, g01, g02
+    rough[1, 0], rough[1, 1], rough[1, 2] = g01, g11, g12
+    rough[2, 0], rough[2, 1], rough[2, 2] = g02, g12, math.nan
 
 
 @compiled
