@@ -26,15 +26,15 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
+from impplan_cli.io import fast_batch
 from impplan_cli.io.fast_batch import (
     Batch,
-    BatchBuilder,
     GiveUp,
     IntArray,
     TopicPart,
     U8Array,
     concat_parts,
-    gather_bytes,
+    gather_fields,
     gather_u32,
     prefetch,
 )
@@ -87,7 +87,6 @@ def ros1_batches(
     Raises:
         GiveUp: Anything other than the records rosbags would read.
     """
-    builder = BatchBuilder()
     found = dict.fromkeys(conns, 0)
     template: dict[int, tuple[int, int, int, int]] = {}
 
@@ -117,21 +116,66 @@ def ros1_batches(
         loaded: Iterator[Any] = map(load, chunks)  # nothing to overlap with
     else:
         loaded = prefetch(chunks, load)
+    pending = _Pending(conns, template)
     for entries, data in loaded:
-        buf = np.frombuffer(data, dtype=np.uint8)
-        parts: dict[str, list[TopicPart]] = {}
-        for cid, (times, offsets) in entries.items():
-            if cid not in conns:
-                continue
-            topic, rank = conns[cid]
-            found[cid] += len(times)
-            part = _messages(data, buf, times, offsets, cid, rank, template)
-            parts.setdefault(topic, []).append(part)
-        yield from builder.add(buf, {t: concat_parts(p) for t, p in parts.items()})
-    yield from builder.flush()
+        for cid, (_, offsets) in entries.items():
+            if cid in conns:
+                found[cid] += len(offsets)
+                if cid not in template and len(offsets):
+                    template[cid] = _template(data, int(offsets[0]))
+        pending.add(np.frombuffer(data, dtype=np.uint8), entries)
+        if pending.size >= fast_batch.BATCH_BYTES:
+            yield pending.take()
+    if pending.size:
+        yield pending.take()
     counts = {c.id: c.msgcount for c in reader.connections}
     if any(found[cid] != counts.get(cid) for cid in conns):
         raise GiveUp
+
+
+class _Pending:
+    """Chunks and their index entries, located as one batch at a time.
+
+    Locating and checking the message records once per batch of chunks (not per chunk)
+    keeps the number of numpy calls low; each entry keeps its own chunk's bounds, which
+    its record must lie within, as when rosbags reads the chunk alone.
+    """
+
+    def __init__(
+        self, conns: Mapping[int, tuple[str, int]], template: dict[int, tuple[int, int, int, int]]
+    ) -> None:
+        self.conns = conns
+        self.template = template
+        self.pieces: list[U8Array] = []
+        self.entries: dict[int, list[tuple[IntArray, IntArray, int, int]]] = {}
+        self.size = 0
+
+    def add(self, piece: U8Array, entries: Mapping[int, tuple[IntArray, IntArray]]) -> None:
+        """Add a decompressed chunk with its index entries (offsets within the chunk)."""
+        end = self.size + len(piece)
+        for cid, (times, offsets) in entries.items():
+            if cid in self.conns and len(offsets):
+                if offsets.min() < 0:
+                    raise GiveUp
+                self.entries.setdefault(cid, []).append(
+                    (times, offsets + self.size, self.size, end)
+                )
+        self.pieces.append(piece)
+        self.size = end
+
+    def take(self) -> Batch:
+        buf = self.pieces[0] if len(self.pieces) == 1 else np.concatenate(self.pieces)
+        parts: dict[str, list[TopicPart]] = {}
+        for cid, chunks in self.entries.items():
+            times = np.concatenate([c[0] for c in chunks])
+            offsets = np.concatenate([c[1] for c in chunks])
+            bounds = np.array([(c[2], c[3]) for c in chunks], dtype=np.int64)
+            counts = [len(c[0]) for c in chunks]
+            topic, rank = self.conns[cid]
+            part = _messages(buf, times, offsets, bounds, counts, cid, rank, self.template)
+            parts.setdefault(topic, []).append(part)
+        self.pieces, self.entries, self.size = [], {}, 0
+        return Batch(buf, {t: concat_parts(p) for t, p in parts.items()})
 
 
 def _index_data(raw: bytes, at: int, n_records: int) -> dict[int, tuple[IntArray, IntArray]]:
@@ -163,42 +207,54 @@ def _index_data(raw: bytes, at: int, n_records: int) -> dict[int, tuple[IntArray
 
 
 def _messages(
-    data: bytes | memoryview,
     buf: U8Array,
     times: IntArray,
     offsets: IntArray,
+    bounds: IntArray,
+    counts: list[int],
     cid: int,
     rank: int,
     template: dict[int, tuple[int, int, int, int]],
 ) -> TopicPart:
-    """Locate the message data records at ``offsets``; check op, connection and time."""
+    """Locate the message data records at ``offsets``; check op, connection and time.
+
+    ``bounds`` (C, 2): the start and end in ``buf`` of each chunk the entries come from,
+    ``counts[c]`` entries each, in order.
+    """
     n = len(offsets)
-    if n == 0:
-        empty = np.zeros(0, np.int64)
-        return TopicPart(empty, empty, empty, empty)
-    if offsets.min() < 0 or offsets.max() + 4 > len(buf):
+    lo = np.repeat(bounds[:, 0], counts)
+    hi = np.repeat(bounds[:, 1], counts)
+    if np.any(offsets + 4 > hi):
         raise GiveUp
-    if cid not in template:
-        template[cid] = _template(data, int(offsets[0]))
-    hsize, op_at, conn_at, time_at = template[cid]
-    if hsize < 0 or len(buf) < 8 + hsize:
+    hsize, op_at, conn_at, time_at = template.get(cid, (-1, 0, 0, 0))
+    if hsize < 0:
         ok = np.zeros(n, dtype=bool)  # no usable template: walk every record
         start, length = np.zeros(n, np.int64), np.zeros(n, np.int64)
     else:
         ok = gather_u32(buf, offsets) == hsize
-        safe = np.where(ok & (offsets + 8 + hsize <= len(buf)), offsets, 0)
+        safe = np.where(ok & (offsets + 8 + hsize <= hi), offsets, 0)
         ok &= safe == offsets
-        head = gather_bytes(buf, safe, 8 + hsize)
-        ok &= head[:, op_at] == _MSGDATA
-        ok &= head[:, conn_at : conn_at + 4].copy().view("<u4")[:, 0] == cid
-        stamp = head[:, time_at : time_at + 8].copy().view("<u4").astype(np.int64)
-        ok &= stamp[:, 0] * 1_000_000_000 + stamp[:, 1] == times
-        length = head[:, 4 + hsize : 8 + hsize].copy().view("<u4")[:, 0].astype(np.int64)
+        if len(buf) < 8 + hsize:
+            ok[:] = False
+            length = np.zeros(n, np.int64)
+        else:  # only the fields checked: op, conn, time and the data length
+            op, conn, stamp, size = gather_fields(
+                buf,
+                safe,
+                [(op_at, "u1", 1), (conn_at, "<u4", 1), (time_at, "<u4", 2), (4 + hsize, "<u4", 1)],
+            )
+            ok &= op[:, 0] == _MSGDATA
+            ok &= conn[:, 0] == cid
+            ok &= stamp[:, 0].astype(np.int64) * 1_000_000_000 + stamp[:, 1] == times
+            length = size[:, 0].astype(np.int64)
         start = offsets + 8 + hsize
     if not ok.all():
         for i in np.flatnonzero(~ok):
-            start[i], length[i] = _walk(data, int(offsets[i]), cid, int(times[i]))
-    if np.any(start + length > len(buf)):
+            a, b = int(lo[i]), int(hi[i])
+            chunk = buf[a:b].data  # as rosbags reads it: the chunk alone
+            at, size = _walk(chunk, int(offsets[i]) - a, cid, int(times[i]))
+            start[i], length[i] = at + a, size
+    if np.any(start + length > hi):
         raise GiveUp
     return TopicPart(times, start, length, np.full(n, rank, dtype=np.int64))
 
