@@ -15,12 +15,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from impplan_cli.core.kernels import compiled
+from impplan_cli.core.rotations import SMALL_ANGLE
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
-
-_SMALL_ANGLE = 1e-3
-"""Below this angle (rad) the rotation-vector scale factors come from their Taylor series."""
 
 
 @compiled
@@ -57,7 +55,7 @@ def _log(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
     if w < 0.0:
         x, y, z, w = -x, -y, -z, -w
     angle = 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), w)
-    if angle <= _SMALL_ANGLE:
+    if angle <= SMALL_ANGLE:
         a2 = angle * angle
         scale = 2.0 + a2 / 12.0 + 7.0 * a2 * a2 / 2880.0
     else:
@@ -69,7 +67,7 @@ def _log(x: float, y: float, z: float, w: float) -> tuple[float, float, float]:
 def _exp(rx: float, ry: float, rz: float) -> tuple[float, float, float, float]:
     """Unit quaternion of a rotation vector (rad)."""
     angle = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if angle <= _SMALL_ANGLE:
+    if angle <= SMALL_ANGLE:
         a2 = angle * angle
         scale = 0.5 - a2 / 48.0 + a2 * a2 / 3840.0
     else:

@@ -15,9 +15,9 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-_SMALL_ANGLE = 1e-3
-"""Below this angle (rad) the rotation-vector scale factor comes from its Taylor series
-(as in :mod:`impplan_cli.core.quaternions`)."""
+SMALL_ANGLE = 1e-3
+"""Below this angle (rad) the rotation-vector scale factors come from their Taylor series
+(here and in :mod:`impplan_cli.core.quaternions`)."""
 
 _BLOCK = 1 << 14
 """Rows per block of the numpy loops: the temporaries stay in cache."""
@@ -90,7 +90,7 @@ def _relative_log(qa: FloatArray, qb: FloatArray, out: FloatArray) -> None:
             angle = 2.0 * np.arctan2(np.sqrt(px * px + py * py + pz * pz), pw)
             a2 = angle * angle
             series = 2.0 + a2 / 12.0 + 7.0 * a2 * a2 / 2880.0
-            scale = np.where(angle <= _SMALL_ANGLE, series, angle / np.sin(0.5 * angle))
+            scale = np.where(angle <= SMALL_ANGLE, series, angle / np.sin(0.5 * angle))
             out[s:e, 0] = scale * px
             out[s:e, 1] = scale * py
             out[s:e, 2] = scale * pz

@@ -222,7 +222,6 @@ def _messages(
     ``counts[c]`` entries each, in order.
     """
     n = len(offsets)
-    lo = np.repeat(bounds[:, 0], counts)
     hi = np.repeat(bounds[:, 1], counts)
     if np.any(offsets + 4 > hi):
         raise GiveUp
@@ -234,8 +233,7 @@ def _messages(
         ok = gather_u32(buf, offsets) == hsize
         safe = np.where(ok & (offsets + 8 + hsize <= hi), offsets, 0)
         ok &= safe == offsets
-        if len(buf) < 8 + hsize:
-            ok[:] = False
+        if not ok.any():  # (also when the buffer is shorter than one record's header)
             length = np.zeros(n, np.int64)
         else:  # only the fields checked: op, conn, time and the data length
             op, conn, stamp, size = gather_fields(
@@ -249,6 +247,7 @@ def _messages(
             length = size[:, 0].astype(np.int64)
         start = offsets + 8 + hsize
     if not ok.all():
+        lo = np.repeat(bounds[:, 0], counts)
         for i in np.flatnonzero(~ok):
             a, b = int(lo[i]), int(hi[i])
             chunk = buf[a:b].data  # as rosbags reads it: the chunk alone
