@@ -2,7 +2,8 @@
 
 rosbags has already read the bag's index section (connections, chunk infos,
 chunk positions and their decompressors) when the log was opened; this module
-reads each chunk with the index data records that follow it in one call,
+reads each chunk with the index data records that follow it (nearby uncompressed
+chunks up to a batch's size in one call, straight into the batch's buffer),
 decompresses it with rosbags' own decompressor, and locates the message data
 records of the wanted connections through the index data with numpy.
 
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import functools
 import itertools
 import os
 import re
@@ -89,48 +91,103 @@ def ros1_batches(
     """
     found = dict.fromkeys(conns, 0)
     template: dict[int, tuple[int, int, int, int]] = {}
-
-    def wanted(info: Any) -> bool:
-        return any(cid in conns for cid in info.connection_counts)
-
-    def load(info: Any) -> tuple[dict[int, tuple[IntArray, IntArray]], bytes | memoryview]:
-        counts = info.connection_counts
-        chunk = reader.chunks[info.pos]
-        size = chunk.datasize + sum(_IDX_SLACK + 12 * n for n in counts.values())
-        stream.seek(chunk.datapos)
-        raw = stream.read(size)
-        if len(raw) < chunk.datasize:
-            raise GiveUp
-        entries = _index_data(raw, chunk.datasize, len(counts))
-        try:
-            data = chunk.decompressor(memoryview(raw)[: chunk.datasize])
-        except Exception:  # corrupt: the library says so
-            raise GiveUp from None
-        return entries, data
-
-    chunks = list(filter(wanted, reader.chunk_infos))
-    from rosbags.rosbag1.reader import Compression, decompressors
-
-    plain = decompressors[Compression.NONE.value]
-    if all(reader.chunks[info.pos].decompressor is plain for info in chunks):
-        loaded: Iterator[Any] = map(load, chunks)  # nothing to overlap with
-    else:
-        loaded = prefetch(chunks, load)
+    chunks = [i for i in reader.chunk_infos if any(c in conns for c in i.connection_counts)]
+    groups = _groups(reader, chunks)
+    loaded: Iterator[_Loaded] = (
+        map(functools.partial(_load, stream, reader), groups)  # one read per batch
+        if all(len(g) > 1 or _is_plain(reader, g[0]) for g in groups)
+        else prefetch(groups, functools.partial(_load, stream, reader))
+    )
     pending = _Pending(conns, template)
-    for entries, data in loaded:
-        for cid, (_, offsets) in entries.items():
-            if cid in conns:
-                found[cid] += len(offsets)
-                if cid not in template and len(offsets):
-                    template[cid] = _template(data, int(offsets[0]))
-        pending.add(np.frombuffer(data, dtype=np.uint8), entries)
-        if pending.size >= fast_batch.BATCH_BYTES:
+    for buf, pieces in loaded:
+        for at, size, entries in pieces:
+            for cid, (_, offsets) in entries.items():
+                if cid in conns:
+                    found[cid] += len(offsets)
+                    if cid not in template and len(offsets):
+                        template[cid] = _template(buf[at : at + size].data, int(offsets[0]))
+        if pending.size and pending.size + len(buf) > fast_batch.BATCH_BYTES:
             yield pending.take()
+        pending.add(buf, pieces)
     if pending.size:
         yield pending.take()
     counts = {c.id: c.msgcount for c in reader.connections}
     if any(found[cid] != counts.get(cid) for cid in conns):
         raise GiveUp
+
+
+_Piece = tuple[int, int, dict[int, tuple[IntArray, IntArray]]]
+"""A chunk's data in a loaded buffer: its offset, its size, and its index entries."""
+_Loaded = tuple[U8Array, list[_Piece]]
+_GAP = 1 << 16
+"""Bytes of unwanted records between two chunks that are still read past, not sought over."""
+
+
+def _is_plain(reader: Any, info: Any) -> bool:
+    from rosbags.rosbag1.reader import Compression, decompressors
+
+    return bool(reader.chunks[info.pos].decompressor is decompressors[Compression.NONE.value])
+
+
+def _region(reader: Any, info: Any) -> tuple[int, int]:
+    """Where a chunk's data starts, and the most its data and index data records can end at."""
+    chunk = reader.chunks[info.pos]
+    index = sum(_IDX_SLACK + 12 * n for n in info.connection_counts.values())
+    return chunk.datapos, chunk.datapos + chunk.datasize + index
+
+
+def _data_end(reader: Any, info: Any) -> int:
+    chunk = reader.chunks[info.pos]
+    return int(chunk.datapos + chunk.datasize)
+
+
+def _groups(reader: Any, chunks: list[Any]) -> list[list[Any]]:
+    """The chunks in groups loaded at once: runs of nearby uncompressed chunks up to a
+    batch's size (read in one call, no copy to join them), a compressed chunk alone."""
+    groups: list[list[Any]] = []
+    begin = end = -1
+    for info in chunks:
+        at, stop = _region(reader, info)
+        plain = _is_plain(reader, info)
+        group = groups[-1] if groups else None
+        if (
+            group is not None
+            and plain
+            and _is_plain(reader, group[-1])
+            and _data_end(reader, group[-1]) <= at <= end + _GAP
+            and stop - begin <= fast_batch.BATCH_BYTES
+        ):
+            group.append(info)
+            end = max(end, stop)
+            continue
+        groups.append([info])
+        begin, end = at, stop
+    return groups
+
+
+def _load(stream: BinaryIO, reader: Any, group: list[Any]) -> _Loaded:
+    """The bytes of a group of chunks (decompressed) and where each chunk's data lies."""
+    begin, _ = _region(reader, group[0])
+    end = max(_region(reader, info)[1] for info in group)
+    stream.seek(begin)
+    raw = stream.read(end - begin)
+    pieces: list[_Piece] = []
+    for info in group:
+        chunk = reader.chunks[info.pos]
+        at, stop = (x - begin for x in _region(reader, info))
+        if len(raw) < at + chunk.datasize:
+            raise GiveUp
+        entries = _index_data(raw, at + chunk.datasize, len(info.connection_counts), stop)
+        pieces.append((at, chunk.datasize, entries))
+    if len(group) > 1 or _is_plain(reader, group[0]):
+        return np.frombuffer(raw, dtype=np.uint8), pieces
+    ((_, size, entries),) = pieces
+    try:
+        data = reader.chunks[group[0].pos].decompressor(memoryview(raw)[:size])
+    except Exception:  # corrupt: the library says so
+        raise GiveUp from None
+    buf = np.frombuffer(data, dtype=np.uint8)
+    return buf, [(0, len(buf), entries)]
 
 
 class _Pending:
@@ -150,18 +207,18 @@ class _Pending:
         self.entries: dict[int, list[tuple[IntArray, IntArray, int, int]]] = {}
         self.size = 0
 
-    def add(self, piece: U8Array, entries: Mapping[int, tuple[IntArray, IntArray]]) -> None:
-        """Add a decompressed chunk with its index entries (offsets within the chunk)."""
-        end = self.size + len(piece)
-        for cid, (times, offsets) in entries.items():
-            if cid in self.conns and len(offsets):
-                if offsets.min() < 0:
-                    raise GiveUp
-                self.entries.setdefault(cid, []).append(
-                    (times, offsets + self.size, self.size, end)
-                )
-        self.pieces.append(piece)
-        self.size = end
+    def add(self, buf: U8Array, pieces: list[_Piece]) -> None:
+        """Add a loaded buffer: its chunks' offsets and sizes, and their index entries
+        (offsets within each chunk's data)."""
+        for at, size, entries in pieces:
+            lo = self.size + at
+            for cid, (times, offsets) in entries.items():
+                if cid in self.conns and len(offsets):
+                    if offsets.min() < 0:
+                        raise GiveUp
+                    self.entries.setdefault(cid, []).append((times, offsets + lo, lo, lo + size))
+        self.pieces.append(buf)
+        self.size += len(buf)
 
     def take(self) -> Batch:
         buf = self.pieces[0] if len(self.pieces) == 1 else np.concatenate(self.pieces)
@@ -178,8 +235,11 @@ class _Pending:
         return Batch(buf, {t: concat_parts(p) for t, p in parts.items()})
 
 
-def _index_data(raw: bytes, at: int, n_records: int) -> dict[int, tuple[IntArray, IntArray]]:
-    """The index data records after a chunk: per connection, entry times (ns) and offsets."""
+def _index_data(
+    raw: bytes, at: int, n_records: int, limit: int
+) -> dict[int, tuple[IntArray, IntArray]]:
+    """The index data records after a chunk (within ``raw[at:limit]``): per connection, entry
+    times (ns) and offsets."""
     out: dict[int, tuple[IntArray, IntArray]] = {}
     for _ in range(n_records):
         fields, _, hsize = parse_header(raw, at)
@@ -193,7 +253,7 @@ def _index_data(raw: bytes, at: int, n_records: int) -> dict[int, tuple[IntArray
         if op != bytes([_IDXDATA]) or ver != b"\x01\x00\x00\x00" or dsize != 12 * count:
             raise GiveUp
         start = at + 8 + hsize
-        if start + dsize > len(raw):
+        if start + dsize > min(len(raw), limit):
             raise GiveUp
         rows = np.frombuffer(raw, dtype="<u4", count=3 * count, offset=start).reshape(-1, 3)
         times = rows[:, 0].astype(np.int64) * 1_000_000_000 + rows[:, 1].astype(np.int64)

@@ -330,6 +330,55 @@ def test_batches_stream_in_bounded_pieces(tmp_path: Path, monkeypatch: pytest.Mo
     assert max(sizes) < 20_000
 
 
+def _bursts(path: Path, compression: Compression | None) -> Path:
+    """A ROS 1 bag whose chunks hold one topic each, in bursts: /a's chunks have /b's between."""
+    rng = np.random.default_rng(5)
+    with LogWriter(path, LogFormat.ROS1, compression=compression) as log:
+        _small_chunks(log)
+        a = log.add_topic("/a", "geometry_msgs/msg/PoseStamped")
+        b = log.add_topic("/b", "geometry_msgs/msg/PoseStamped")
+        for i in range(600):
+            topic = a if (i // 40) % 3 else b  # two bursts of /a, then one of /b
+            p, q = rng.normal(size=3), rng.normal(size=4)
+            log.write(topic, T0 + STEP * i, log.pose_stamped(T0 + STEP * i, "odom", p, q))
+    return path
+
+
+@pytest.mark.parametrize("batch", [6_000, 40_000, 1 << 24])
+@pytest.mark.parametrize("gap", [0, 1 << 16])
+def test_ros1_chunks_read_in_runs_are_bit_identical(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, batch: int, gap: int
+) -> None:
+    """Nearby uncompressed chunks are read in one call, unwanted chunks between them read
+    past or sought over; a compressed bag (one chunk at a time) gives the same."""
+    from impplan_cli.io import fast_batch, fast_ros1
+
+    monkeypatch.setattr(fast_batch, "BATCH_BYTES", batch)
+    monkeypatch.setattr(fast_ros1, "_GAP", gap)
+    specs = {"measured.pose": SignalSpec("/a")}
+    got = {}
+    for comp in (None, "lz4"):
+        path = _bursts(tmp_path / f"{comp}.bag", comp)
+        with open_log(path) as log:
+            reader = log._reader.readers[0]
+            wanted = [
+                i for i in reader.chunk_infos if reader.connections[0].id in i.connection_counts
+            ]
+            runs = fast_ros1._groups(reader, wanted)
+            assert len(wanted) < len(reader.chunk_infos)  # some chunks are /b's alone
+            if comp is None and batch > 6_000:
+                assert max(map(len, runs)) > 1
+            if comp is None and batch > 40_000:
+                assert (len(runs) == 1) == (gap > 0)  # past the gaps, or sought over them
+            if comp is not None:
+                assert set(map(len, runs)) == {1}
+            got[comp] = fastpath.extract_fast(log, specs, time="header")["measured.pose"]
+            assert_identical(
+                got[comp], _reference(monkeypatch, log, specs, "header")["measured.pose"]
+            )
+    assert_identical(got[None], got["lz4"])
+
+
 @pytest.mark.parametrize(("fmt", "profile", "comp"), ALL_FORMATS, ids=FORMAT_IDS)
 def test_single_message_and_header_time_choice(
     tmp_path: Path,
