@@ -16,7 +16,8 @@ MCAP (uncompressed chunks, and zstd chunks), ROS 2 sqlite3, ROS 1 and ROS 2 mcap
   extrapolated;
 - ``impplan errors LOG --json`` end to end as a subprocess, with its peak RSS,
   and again on a log a quarter as long (streaming: memory beyond the output
-  arrays must not grow with the log's length); and once more cold, beside cold (a).
+  arrays must not grow with the log's length); and cold, in turn with cold (a), the best
+  of three of each (the storage's speed drifts from run to run).
 
 The 4x target is judged against (a) cold, the I/O limit: a warm read is a memory copy
 (about 0.1 s for 730 MB here), which no command that starts an interpreter and imports
@@ -197,6 +198,22 @@ def evict(path: Path) -> None:
             os.close(fd)
 
 
+COLD_RUNS = 3
+
+
+def cold_pair(path: Path) -> tuple[Timing, Timing]:
+    """(a) and ``impplan errors`` from the storage: the best of ``COLD_RUNS`` of each, taken
+    in turn (the storage's speed drifts), each after the log's pages were dropped."""
+    a: list[Timing] = []
+    err: list[Timing] = []
+    for _ in range(COLD_RUNS):
+        evict(path)
+        a.append(read_bytes(path))
+        evict(path)
+        err.append(run_errors(path)[0])
+    return min(a, key=lambda t: t.wall), min(err, key=lambda t: t.wall)
+
+
 def read_bytes(path: Path) -> Timing:
     """(a) Reading every byte of the log once."""
     block = bytearray(16 << 20)
@@ -255,31 +272,14 @@ def deserialise(path: Path, fmt: LogFormat, total: int, share: float = 0.1) -> T
     return Timing(clock.timing.wall * scale, clock.timing.cpu * scale)
 
 
-LAZY_ROS1 = """
-import sys
-from rosbags.highlevel import AnyReader
-from impplan_cli.io.fast_ros1 import lazy_index_reader_class
-cls, plain_open = lazy_index_reader_class(), AnyReader.open
-def lazy_open(self):
-    if not self.is2:
-        self.readers = [cls(p) for p in self.paths]
-    plain_open(self)
-AnyReader.open = lazy_open
-from impplan_cli.cli import main
-main(sys.argv[1:])
-"""
-"""``impplan`` with rosbags' ROS 1 reader swapped for the lazy-index one (what-if)."""
-
-
-def run_errors(path: Path, *, lazy_ros1: bool = False) -> tuple[Timing, int, dict[str, Any]]:
+def run_errors(path: Path) -> tuple[Timing, int, dict[str, Any]]:
     """``impplan errors LOG --json`` as a subprocess under ``/usr/bin/time``.
 
     Returns its wall and CPU seconds, its peak RSS (bytes) and its JSON output.
     """
     import tempfile
 
-    entry = ["-c", LAZY_ROS1] if lazy_ros1 else ["-m", "impplan_cli"]
-    cmd = [sys.executable, *entry, "errors", str(path), "--json"]
+    cmd = [sys.executable, "-m", "impplan_cli", "errors", str(path), "--json"]
     with tempfile.NamedTemporaryFile("r") as usage:
         proc = subprocess.run(
             ["/usr/bin/time", "-o", usage.name, "-f", "%e %U %S %M", *cmd],
@@ -348,40 +348,24 @@ def _group(file: str) -> str:
 # -- report -------------------------------------------------------------------------------------
 
 
-def split_errors(path: Path, *, lazy_ros1: bool = False) -> dict[str, Timing]:
+def split_errors(path: Path) -> dict[str, Timing]:
     """``compute_errors``' stages timed in process: open, read signals, align, errors."""
-    from rosbags.highlevel import AnyReader
-
     from impplan_cli.api.signals import TRACKING_KEYS, resolve_profile
     from impplan_cli.core.tracking import error_maxima, tracking_errors
     from impplan_cli.io.align import align
-    from impplan_cli.io.fast_ros1 import lazy_index_reader_class
     from impplan_cli.io.reader import open_log
     from impplan_cli.io.signals import extract
 
-    plain_open = AnyReader.open
-    if lazy_ros1:
-        cls = lazy_index_reader_class()
-
-        def lazy_open(self: Any) -> None:
-            if not self.is2:
-                self.readers = [cls(p) for p in self.paths]
-            plain_open(self)
-
-        AnyReader.open = lazy_open  # type: ignore[method-assign]
     stages: dict[str, Timing] = {}
-    try:
-        with _Clock() as clock:
-            log = open_log(path)
-            prof = resolve_profile(log, None, needed=("measured.pose", "reference.pose"))
-            specs = {k: s for k in TRACKING_KEYS if (s := prof.get(k)) is not None}
-        stages["open"] = clock.timing
-        with _Clock() as clock:
-            series: Any = extract(log, specs, time=prof.time)
-        stages["read"] = clock.timing
-        log.close()
-    finally:
-        AnyReader.open = plain_open  # type: ignore[method-assign]
+    with _Clock() as clock:
+        log = open_log(path)
+        prof = resolve_profile(log, None, needed=("measured.pose", "reference.pose"))
+        specs = {k: s for k in TRACKING_KEYS if (s := prof.get(k)) is not None}
+    stages["open"] = clock.timing
+    with _Clock() as clock:
+        series: Any = extract(log, specs, time=prof.time)
+    stages["read"] = clock.timing
+    log.close()
     with _Clock() as clock:
         a = align(
             log.start_ns,
@@ -452,8 +436,8 @@ def report(rows: list[Row]) -> None:
             f" {r.err_cold.wall / r.a_cold.wall:5.1f}x (a) cold (4x: "
             f"{'met' if r.err_cold.wall <= 4 * r.a_cold.wall else 'NOT met'})"
         )
-    print("   peak < 1.5 GB. (c) timed on the first 10 % and extrapolated. ros1 lazy: rosbags'")
-    print("   ROS 1 reader swapped for fast_ros1.lazy_index_reader_class() (a what-if).")
+    print("   peak < 1.5 GB. (c) timed on the first 10 % and extrapolated.")
+    print(f"   Cold: best of {COLD_RUNS} of (a) and of errors, in turn, pages dropped each time.")
     print()
     print("   compute_errors in process, CPU s per stage (wall in brackets):")
     for r in rows:
@@ -475,29 +459,24 @@ def main() -> None:
         path = log_path(file, fmt, n)
         small = log_path(file, fmt, quarter)
         size = sum(f.stat().st_size for f in files_of(path))
-        evict(path)
-        t_a_cold = read_bytes(path)
+        t_a_cold, t_err_cold = cold_pair(path)
         t_a = read_bytes(path)  # warm now
         t_b, count = raw_iteration(path, fmt)
         t_c = deserialise(path, fmt, count)
-        variants = [(name, False)] + ([(f"{name} lazy", True)] if fmt is LogFormat.ROS1 else [])
-        for label, lazy in variants:
-            t_err, peak, result = run_errors(path, lazy_ros1=lazy)
-            if result["samples"] < n * 0.99:
-                raise RuntimeError(f"impplan errors used only {result['samples']} samples")
-            _, peak_small, _ = run_errors(small, lazy_ros1=lazy)
-            stages = split_errors(path, lazy_ros1=lazy)
-            evict(path)
-            t_err_cold, _, _ = run_errors(path, lazy_ros1=lazy)
-            cold = {"a_cold": t_a_cold, "err_cold": t_err_cold}
-            rows.append(Row(label, size, t_a, t_b, t_c, t_err, peak, peak_small, stages, **cold))
-            print(
-                f"   {label}: {size / 1e6:.0f} MB, (a) {t_a.wall:.2f} s, (b) {t_b.wall:.1f} s"
-                f" (cpu {t_b.cpu:.1f}), (c) {t_c.wall:.0f} s, errors {t_err.wall:.1f} s"
-                f" (cpu {t_err.cpu:.1f}), peak {peak / 1e6:.0f} MB"
-                f" ({peak_small / 1e6:.0f} MB at 1/4 length)",
-                flush=True,
-            )
+        t_err, peak, result = run_errors(path)
+        if result["samples"] < n * 0.99:
+            raise RuntimeError(f"impplan errors used only {result['samples']} samples")
+        _, peak_small, _ = run_errors(small)
+        stages = split_errors(path)
+        cold = {"a_cold": t_a_cold, "err_cold": t_err_cold}
+        rows.append(Row(name, size, t_a, t_b, t_c, t_err, peak, peak_small, stages, **cold))
+        print(
+            f"   {name}: {size / 1e6:.0f} MB, (a) {t_a.wall:.2f} s, (b) {t_b.wall:.1f} s"
+            f" (cpu {t_b.cpu:.1f}), (c) {t_c.wall:.0f} s, errors {t_err.wall:.1f} s"
+            f" (cpu {t_err.cpu:.1f}), peak {peak / 1e6:.0f} MB"
+            f" ({peak_small / 1e6:.0f} MB at 1/4 length)",
+            flush=True,
+        )
         work, out = fast_working_memory(path)
         work_small, out_small = fast_working_memory(small)
         print(
