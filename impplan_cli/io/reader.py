@@ -20,11 +20,11 @@ from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
-from impplan_cli.errors import LogError, SignalError
+from impplan_cli.errors import InputError, LogError, SignalError
 from impplan_cli.io.formats import LogFormat, bag_root, detect_format
-from impplan_cli.io.typestores import default_typestore
+from impplan_cli.io.typestores import DeferredTypestore, default_typestore
 from impplan_cli.io.writers import normalize_msgtype
 
 Decoder = Callable[[bytes], Any]
@@ -135,7 +135,7 @@ class Log:
                 self._open_mcap()
             else:
                 self._open_rosbag()
-        except LogError:
+        except InputError:  # already says what is wrong (a log, a --distro, a --msg-dir)
             self.close()
             raise
         except Exception as err:  # a backend's failure is wrapped once, here
@@ -148,14 +148,15 @@ class Log:
     def _open_rosbag(self) -> None:
         from rosbags.highlevel import AnyReader
 
-        store = default_typestore(self._distro, self._msg_dirs)
+        store = DeferredTypestore(self._distro, self._msg_dirs)
         source = self.path
         if self.format is LogFormat.ROS1 and source.suffix != ".bag":
             # rosbags tells ROS 1 from ROS 2 by the suffix; the format was detected by content.
             self._scratch = tempfile.TemporaryDirectory(prefix="impplan-")
             source = Path(self._scratch.name) / f"{source.name}.bag"
             source.symlink_to(self.path.resolve())
-        reader = AnyReader([source], default_typestore=store)
+        # AnyReader reads only the default store's ``fielddefs``, for bags without definitions.
+        reader = AnyReader([source], default_typestore=cast(Any, store))
         if self.format is LogFormat.ROS1:
             # rosbags' ROS 1 reader builds an object per message at open; this subclass
             # reads the per-message index only when messages are iterated.

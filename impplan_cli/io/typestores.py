@@ -35,15 +35,52 @@ def default_typestore(distro: str = "humble", msg_dirs: Sequence[str | Path] = (
     """
     from rosbags.typesys import Stores, get_typestore
 
+    store = get_typestore(getattr(Stores, _store_name(distro)))
+    store.register(msg_dir_types(msg_dirs))
+    return store
+
+
+class DeferredTypestore:
+    """``default_typestore(distro, msg_dirs)``, built when its types are first asked for.
+
+    rosbags' ``AnyReader`` reads a default store's ``fielddefs`` only for a bag that
+    stores no message definitions (ROS 1 bags and newer ROS 2 bags store them); building
+    a distribution's store takes about 0.1 s, which most logs then never need. The
+    distribution's name and the ``.msg`` folders are checked at once.
+
+    Raises:
+        ConfigError: As :func:`default_typestore`.
+    """
+
+    def __init__(self, distro: str = "humble", msg_dirs: Sequence[str | Path] = ()) -> None:
+        _store_name(distro)
+        self._extra = msg_dir_types(msg_dirs)
+        self._distro = distro
+        self._store: Any = None
+
+    @property
+    def built(self) -> bool:
+        """Whether the store has been built."""
+        return self._store is not None
+
+    @property
+    def fielddefs(self) -> Any:
+        """The store's type definitions (building it now)."""
+        if self._store is None:
+            from rosbags.typesys import Stores, get_typestore
+
+            self._store = get_typestore(getattr(Stores, _store_name(self._distro)))
+            self._store.register(self._extra)
+        return self._store.fielddefs
+
+
+def _store_name(distro: str) -> str:
     name = distro.lower()
     if name not in DISTROS:
         raise ConfigError(
             "unknown ROS distribution", value=distro, hint=f"use one of {', '.join(DISTROS)}"
         )
-    store_name = "ROS1_NOETIC" if name == "noetic" else f"ROS2_{name.upper()}"
-    store = get_typestore(getattr(Stores, store_name))
-    store.register(msg_dir_types(msg_dirs))
-    return store
+    return "ROS1_NOETIC" if name == "noetic" else f"ROS2_{name.upper()}"
 
 
 def msg_dir_types(msg_dirs: Sequence[str | Path]) -> dict[str, Any]:

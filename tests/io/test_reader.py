@@ -64,6 +64,21 @@ def test_bz2_ros1_bag(realworld: Path) -> None:
     assert tf.transforms[0].child_frame_id
 
 
+@pytest.mark.parametrize("fmt", [LogFormat.ROS1, LogFormat.ROS2_SQLITE3, LogFormat.ROS2_MCAP])
+def test_bags_with_definitions_do_not_build_the_default_store(
+    tmp_path: Path, fmt: LogFormat
+) -> None:
+    traj = trajectory(50)
+    path = write_walk_log(tmp_path / ("walk.bag" if fmt is LogFormat.ROS1 else "walk"), traj, fmt)
+    with open_log(path) as log:
+        assert not log._reader.default_typestore.built
+        msg = next(log.messages(["/odom"]))
+        assert log.decode("/odom", msg.data).pose.pose.position.x == traj.p_meas[0, 0]
+        assert not log._reader.default_typestore.built
+    with pytest.raises(ConfigError, match="unknown ROS distribution"):
+        open_log(path, distro="rolling2")
+
+
 def test_early_rosbag2_without_definitions(realworld: Path, tmp_path: Path) -> None:
     # Work on a writable copy, so that a write by the reader would be noticed.
     bag = tmp_path / "rosbag2_test"
@@ -79,6 +94,7 @@ def test_early_rosbag2_without_definitions(realworld: Path, tmp_path: Path) -> N
         "/rosout": ("rcl_interfaces/msg/Log", 0),
     }
     with open_log(bag, distro="foxy") as log:
+        assert log._reader.default_typestore.built  # the bag's types came from it
         msg = next(log.messages(["/pose"]))
         pose = log.decode("/pose", msg.data)
     assert pose.header.stamp.sec > 1_500_000_000
