@@ -149,7 +149,11 @@ Field = tuple[int, str, int]
 
 
 def gather_fields(
-    buf: U8Array, pos: IntArray, fields: Sequence[Field], runs: Runs | str = "find"
+    buf: U8Array,
+    pos: IntArray,
+    fields: Sequence[Field],
+    runs: Runs | str = "find",
+    out: Sequence[Any] = (),
 ) -> list[Any]:
     """For each field, an (n, count) array of its values at ``pos + offset``.
 
@@ -159,11 +163,14 @@ def gather_fields(
     each field of a run is then copied from one strided view of ``buf`` that
     holds it as one opaque value per message (any alignment, one copy each).
     Irregular positions are gathered byte-wise with fancy indexing. ``runs``
-    (from :func:`find_runs`) saves finding them again.
+    (from :func:`find_runs`) saves finding them again. ``out[i]``, where given and not
+    None, is a C-contiguous (n, count) array of field i's dtype to write the values into
+    (it is then what is returned for that field).
     """
     n = len(pos)
     types = [np.dtype(dtype) for _, dtype, _ in fields]
     sizes = [count * t.itemsize for (_, _, count), t in zip(fields, types, strict=True)]
+    dests = [*out, *[None] * (len(fields) - len(out))]
     if isinstance(runs, str):
         runs = find_runs(pos)
     if runs is None:
@@ -171,8 +178,14 @@ def gather_fields(
             _fancy(buf, pos + off, size).reshape(-1)
             for (off, _, _), size in zip(fields, sizes, strict=True)
         ]
+        for raw, dest in zip(raws, dests, strict=True):
+            if dest is not None:
+                dest.reshape(-1).view(np.uint8)[:] = raw
     else:  # each field as one opaque value per message: one copy per message and field
-        raws = [np.empty(n, dtype=f"V{max(size, 1)}") for size in sizes]
+        raws = [
+            np.empty(n, dtype=f"V{max(size, 1)}") if dest is None or not size else _opaque(dest)
+            for size, dest in zip(sizes, dests, strict=True)
+        ]
         for a, b, stride in runs:
             for raw, (off, _, _), size in zip(raws, fields, sizes, strict=True):
                 if size:
@@ -184,9 +197,17 @@ def gather_fields(
                         strides=(stride,),
                     )
     return [
-        raw.view(np.uint8)[: n * size].view(t).reshape(n, count)
-        for raw, (_, _, count), t, size in zip(raws, fields, types, sizes, strict=True)
+        dest if dest is not None else raw.view(np.uint8)[: n * size].view(t).reshape(n, count)
+        for raw, (_, _, count), t, size, dest in zip(raws, fields, types, sizes, dests, strict=True)
     ]
+
+
+def _opaque(dest: Any) -> Any:
+    """A C-contiguous (n, ...) array as n opaque values (one per row), sharing its memory."""
+    if not dest.flags.c_contiguous:
+        raise ValueError("gather_fields writes only into C-contiguous arrays")
+    n = len(dest)
+    return dest.reshape(n, -1).view(np.uint8).view(f"V{dest[0].nbytes}").reshape(n)
 
 
 def find_runs(pos: IntArray) -> Runs:

@@ -15,6 +15,7 @@ would have to decode), so the caller leaves the topic to the library path.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -90,7 +91,14 @@ class _Invalid(Exception):
     """The bytes are not what the layout expects: leave the topic to the library."""
 
 
-def decode(buf: U8Array, start: IntArray, length: IntArray, layout: Layout) -> Columns | None:
+Sink = Callable[[str, int, int], FloatArray | None]
+"""``sink(kind, n, k)``: an (n, k) float64 C-contiguous array to write the ``kind`` column of
+the next n messages into (``pose``, ``twist`` or ``vector``), or None for a new array."""
+
+
+def decode(
+    buf: U8Array, start: IntArray, length: IntArray, layout: Layout, sink: Sink | None = None
+) -> Columns | None:
     """Gather the fields of the messages at ``buf[start[i] : start[i] + length[i]]``.
 
     Args:
@@ -98,6 +106,8 @@ def decode(buf: U8Array, start: IntArray, length: IntArray, layout: Layout) -> C
         start: (n,) message starts in ``buf``.
         length: (n,) message lengths in bytes.
         layout: The topic's layout.
+        sink: Where messages of one size (the usual case) have their numbers copied to,
+            straight from ``buf``; the columns returned are then those arrays.
 
     Returns:
         The columns, or None when any message does not fit the layout exactly.
@@ -111,7 +121,7 @@ def decode(buf: U8Array, start: IntArray, length: IntArray, layout: Layout) -> C
         if int(start.min()) < 0 or int(end.max()) > len(buf):
             return None
         fixed = _decode_fixed_vector if layout.msgtype == FLOAT64_ARRAY else _decode_fixed
-        uniform = fixed(buf, start, int(length[0]), layout)
+        uniform = fixed(buf, start, int(length[0]), layout, sink)
         if uniform is not None:
             return uniform
     reader = _Reader(buf, end, layout)
@@ -339,7 +349,9 @@ def _decode_strings(
 # -- one layout for the whole batch ----------------------------------------------------------
 
 
-def _decode_fixed(buf: U8Array, start: IntArray, size: int, layout: Layout) -> Columns | None:
+def _decode_fixed(
+    buf: U8Array, start: IntArray, size: int, layout: Layout, sink: Sink | None
+) -> Columns | None:
     """All messages ``size`` bytes long; None unless their strings all have one length too.
 
     Then every field sits at the same offset in each message, and all are copied
@@ -349,8 +361,8 @@ def _decode_fixed(buf: U8Array, start: IntArray, size: int, layout: Layout) -> C
     origin = 4 if cdr else 0
     runs = find_runs(start)
 
-    def fields(*wanted: tuple[int, str, int]) -> list[Any]:
-        return gather_fields(buf, start, wanted, runs)
+    def fields(*wanted: tuple[int, str, int], out: Sequence[Any] = ()) -> list[Any]:
+        return gather_fields(buf, start, wanted, runs, out)
 
     if cdr:
         (head,) = fields((0, "u1", 2))
@@ -378,7 +390,11 @@ def _decode_fixed(buf: U8Array, start: IntArray, size: int, layout: Layout) -> C
         return None
     wanted = [(origin if cdr else 4, "<u4", 2), (body, "<f8", n_pose), (twist_at, "<f8", n_twist)]
     texts = [c for c in chars if c[2] > 0] if layout.ascii_strings else []
-    stamp_raw, pose, twist, *text_raw = fields(*wanted, *texts)
+    out: list[FloatArray | None] = [None] * len(wanted)
+    if sink is not None:
+        out[1] = sink("pose", len(start), n_pose) if n_pose else None
+        out[2] = sink("twist", len(start), n_twist) if n_twist else None
+    stamp_raw, pose, twist, *text_raw = fields(*wanted, *texts, out=out)
     if any(int(t.max()) >= 0x80 for t in text_raw if t.size):
         return None
     sec = stamp_raw.view("<i4" if layout.signed_sec else "<u4")[:, 0].astype(np.int64)
@@ -387,7 +403,7 @@ def _decode_fixed(buf: U8Array, start: IntArray, size: int, layout: Layout) -> C
 
 
 def _decode_fixed_vector(
-    buf: U8Array, start: IntArray, size: int, layout: Layout
+    buf: U8Array, start: IntArray, size: int, layout: Layout, sink: Sink | None
 ) -> Columns | None:
     """Float64MultiArray messages all ``size`` bytes long with no dimensions in their layout.
 
@@ -412,5 +428,6 @@ def _decode_fixed_vector(
         return None
     if head and (np.any(head[0][:, 0] != 0) or np.any(head[0][:, 1] != 1)):
         return None
-    (vector,) = gather_fields(buf, start, [(data_at, "<f8", k)], runs)
+    out = [sink("vector", len(start), k) if sink is not None else None]
+    (vector,) = gather_fields(buf, start, [(data_at, "<f8", k)], runs, out)
     return Columns(vector=vector)

@@ -203,6 +203,7 @@ class _Column:
         self.capacity = max(capacity, 1)
         self.data: Any = None
         self.n = 0
+        self.reserved: Any = None
 
     def append(self, values: Any) -> None:
         m = len(values)
@@ -217,6 +218,28 @@ class _Column:
             self.data = grown
         self.data[self.n : self.n + m] = values
         self.n += m
+
+    def reserve(self, m: int, width: int) -> Any:
+        """An (m, width) float64 block after the rows so far, for :meth:`commit` to keep;
+        None when this column holds rows of another kind."""
+        if self.data is None:
+            self.data = np.empty((max(self.capacity, m), width), np.dtype("<f8"))
+        elif self.data.shape[1:] != (width,) or self.data.dtype != np.dtype("<f8"):
+            return None
+        if self.n + m > len(self.data):
+            grown = np.empty((max(2 * len(self.data), self.n + m), width), self.data.dtype)
+            grown[: self.n] = self.data[: self.n]
+            self.data = grown
+        self.reserved = self.data[self.n : self.n + m]
+        return self.reserved
+
+    def commit(self, block: Any) -> bool:
+        """Keep ``block`` when it is the one :meth:`reserve` gave last; False otherwise."""
+        if block is None or block is not self.reserved:
+            return False
+        self.n += len(block)
+        self.reserved = None
+        return True
 
     def array(self) -> Any:
         return None if self.data is None else self.data[: self.n]
@@ -254,7 +277,8 @@ class _Topic:
         n = len(part.log_ns)
         if n == 0:
             return
-        cols = decode(batch.buf, part.start, part.length, self.layout)
+        sink = None if self.held else self._reserve
+        cols = decode(batch.buf, part.start, part.length, self.layout, sink)
         if cols is None:
             self.fail()
             return
@@ -270,9 +294,15 @@ class _Topic:
         self.t.append(t)
         try:
             for kind, column in self.values.items():
-                column.append(getattr(cols, kind))
+                values = getattr(cols, kind)
+                if not column.commit(values):  # decoded in place, or copied here
+                    column.append(values)
         except _LengthChanged:
             self.fail()  # the library says so
+
+    def _reserve(self, kind: str, n: int, width: int) -> Any:
+        column = self.values.get(kind)
+        return None if column is None else column.reserve(n, width)
 
     def _add_held(self, t: Any, cols: Columns) -> None:
         """Append the samples whose values differ from the sample before them."""

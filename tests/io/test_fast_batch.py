@@ -1,0 +1,96 @@
+"""Field gathering of the fast path: strided runs, irregular positions, and in-place output."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from impplan_cli.io import fast_batch, fastpath
+from impplan_cli.io.fast_batch import find_runs, gather_fields
+from impplan_cli.io.formats import LogFormat
+from impplan_cli.io.reader import open_log
+from tests.logbuilder import trajectory, write_walk_log
+
+FIELDS = [(0, "<u4", 2), (8, "<f8", 3), (3, "u1", 5)]
+
+
+def _expected(buf: np.ndarray, pos: np.ndarray) -> list[np.ndarray]:
+    """Each field read message by message with ``np.frombuffer``."""
+    out = []
+    for off, dtype, count in FIELDS:
+        size = np.dtype(dtype).itemsize * count
+        rows = [np.frombuffer(buf[p + off : p + off + size].tobytes(), dtype) for p in pos]
+        out.append(np.array(rows, dtype=dtype).reshape(len(pos), count))
+    return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(0, 300),
+    stride=st.integers(32, 40),
+    jitter=st.booleans(),
+    seed=st.integers(0, 2**16),
+    into=st.booleans(),
+)
+def test_fields_match_a_message_by_message_read(
+    n: int, stride: int, jitter: bool, seed: int, into: bool
+) -> None:
+    rng = np.random.default_rng(seed)
+    pos = np.arange(n, dtype=np.int64) * stride + 3
+    if jitter and n:
+        pos += np.sort(rng.integers(0, 3, size=n))  # runs of changing stride, or irregular
+    buf = rng.integers(0, 256, size=int(pos[-1]) + 64 if n else 8, dtype=np.uint8)
+    out = [None, np.full((n, 3), np.nan), None] if into else []
+    got = gather_fields(buf, pos, FIELDS, out=out)
+    for g, w in zip(got, _expected(buf, pos), strict=True):
+        assert g.dtype == w.dtype
+        assert g.shape == w.shape
+        assert g.tobytes() == w.tobytes()
+    if into:
+        assert got[1] is out[1]  # written in place
+
+
+def test_both_ways_of_gathering_are_exercised() -> None:
+    regular = np.arange(300, dtype=np.int64) * 36
+    assert find_runs(regular) == [(0, 300, 36)]  # one strided copy per field
+    irregular = np.cumsum(np.random.default_rng(0).integers(33, 40, size=300))
+    assert find_runs(irregular) is None  # byte-wise fancy indexing
+
+
+def test_only_contiguous_arrays_are_written_into() -> None:
+    buf = np.zeros(4096, np.uint8)
+    pos = np.arange(100, dtype=np.int64) * 40
+    with pytest.raises(ValueError, match="C-contiguous"):
+        gather_fields(buf, pos, FIELDS, out=[None, np.zeros((100, 6))[:, ::2]])
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.MCAP, LogFormat.ROS1, LogFormat.ROS2_SQLITE3])
+def test_fixed_size_messages_are_decoded_into_the_output_columns(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fmt: LogFormat
+) -> None:
+    """Messages of one size are copied once, from the batch straight into the columns."""
+    monkeypatch.setattr(fast_batch, "BATCH_BYTES", 20_000)
+    copies: list[int] = []
+    append = fastpath._Column.append
+
+    def counted(self: fastpath._Column, values: np.ndarray) -> None:
+        if values.dtype.kind == "f":
+            copies.append(len(values))
+        append(self, values)
+
+    monkeypatch.setattr(fastpath._Column, "append", counted)
+    name = "walk.bag" if fmt is LogFormat.ROS1 else "walk"
+    traj = trajectory(3000)
+    path = write_walk_log(tmp_path / name, traj, fmt, measured="stamped", extra_topics=False)
+    with open_log(path) as log:
+        layouts = {t: fastpath.layout_for(log, t) for t in log.topics}
+        read = fastpath.read_topics(log, {t: lay for t, lay in layouts.items() if lay})
+    assert set(read) == set(log.topics)
+    assert copies == []  # no float column was copied after decoding
+    _, cols = read["/base_ref/pose"]
+    assert cols.pose is not None
+    assert np.array_equal(cols.pose[:, :3], traj.p_ref)
