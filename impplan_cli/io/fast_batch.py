@@ -120,6 +120,58 @@ def prefetch(items: Iterable[T], load: Callable[[T], R], *, ahead: int = 2) -> I
             yield done.result()
 
 
+def run_ahead(source: Iterator[T], *, depth: int = 1) -> Iterator[T]:
+    """The items of ``source``, each produced in a thread while the one before is used.
+
+    Reading, decompressing and locating a batch (file reads and numpy copies, which
+    release the GIL) then overlap decoding the previous one, on a second core. At most
+    ``depth`` items wait. An exception in ``source`` is raised where its item is due; when
+    the consumer stops early, the thread stops after the item it is on and closes
+    ``source`` (in the thread that ran it).
+    """
+    import queue
+    import threading
+
+    box: queue.Queue[tuple[bool, Any]] = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def offer(entry: tuple[bool, Any]) -> bool:
+        while not stop.is_set():
+            try:
+                box.put(entry, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def produce() -> None:
+        try:
+            for item in source:
+                if not offer((True, item)):
+                    return
+            offer((False, None))
+        except BaseException as err:
+            offer((False, err))
+        finally:
+            close = getattr(source, "close", None)
+            if close is not None:
+                close()
+
+    worker = threading.Thread(target=produce, name="impplan-read", daemon=True)
+    worker.start()
+    try:
+        while True:
+            more, item = box.get()
+            if not more:
+                if item is not None:
+                    raise item
+                return
+            yield item
+    finally:
+        stop.set()
+        worker.join()
+
+
 def concat_parts(parts: list[TopicPart]) -> TopicPart:
     """One part from several of the same topic, in order."""
     if len(parts) == 1:

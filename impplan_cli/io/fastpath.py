@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from impplan_cli.io.fast_batch import Batch, GiveUp
+from impplan_cli.io.fast_batch import Batch, GiveUp, run_ahead
 from impplan_cli.io.fast_layout import (
     FLOAT64_ARRAY,
     KINDS_OF_TYPE,
@@ -407,7 +407,7 @@ def read_topics(
     }
     total = sum(log.topics[t].count for t in layouts)
     done = 0
-    for batch in batches(log, list(layouts)):
+    for batch in run_ahead(batches(log, list(layouts))):
         for name, part in batch.topics.items():
             topic = topics.get(name)
             done += len(part.log_ns)

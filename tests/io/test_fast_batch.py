@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from impplan_cli.io import fast_batch, fastpath
-from impplan_cli.io.fast_batch import find_runs, gather_fields
+from impplan_cli.io.fast_batch import find_runs, gather_fields, run_ahead
 from impplan_cli.io.formats import LogFormat
 from impplan_cli.io.reader import open_log
 from tests.logbuilder import trajectory, write_walk_log
@@ -94,3 +95,68 @@ def test_fixed_size_messages_are_decoded_into_the_output_columns(
     _, cols = read["/base_ref/pose"]
     assert cols.pose is not None
     assert np.array_equal(cols.pose[:, :3], traj.p_ref)
+
+
+def test_run_ahead_yields_in_order_and_raises_where_due() -> None:
+    import threading
+
+    where: list[str] = []
+
+    def source() -> Iterator[int]:
+        for i in range(5):
+            where.append(threading.current_thread().name)
+            yield i
+        raise fast_batch.GiveUp
+
+    got: list[int] = []
+
+    def consume() -> None:
+        got.extend(run_ahead(source()))
+
+    with pytest.raises(fast_batch.GiveUp):
+        consume()
+    assert got == [0, 1, 2, 3, 4]  # every item before the error, in order
+    assert set(where) == {"impplan-read"}  # produced in the thread
+
+
+def test_run_ahead_stops_and_closes_its_source_when_left_early() -> None:
+    import threading
+
+    closed = threading.Event()
+    produced: list[int] = []
+
+    def source() -> Iterator[int]:
+        try:
+            for i in range(1000):
+                produced.append(i)
+                yield i
+        finally:
+            closed.set()
+
+    items = run_ahead(source(), depth=1)
+    for item in items:
+        if item == 2:
+            break
+    items.close()  # as when the loop's frame ends
+    assert closed.is_set()
+    assert len(produced) <= 5  # at most the waiting item and the one being made
+    assert not any(t.name == "impplan-read" for t in threading.enumerate())
+
+
+def test_a_failing_consumer_stops_the_thread(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import threading
+
+    monkeypatch.setattr(fast_batch, "BATCH_BYTES", 5_000)
+    path = write_walk_log(tmp_path / "w.bag", trajectory(2000), LogFormat.ROS1, extra_topics=False)
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("decoder bug")
+
+    monkeypatch.setattr(fastpath, "decode", broken)
+    with open_log(path) as log:
+        layouts = {t: lay for t in log.topics if (lay := fastpath.layout_for(log, t))}
+        with pytest.raises(RuntimeError, match="decoder bug"):
+            fastpath.read_topics(log, layouts)
+    assert not any(t.name == "impplan-read" for t in threading.enumerate())
