@@ -379,11 +379,21 @@ class _Integrated:
         self.p = p
         self.seg = p.seg
         self.w = np.empty((p.n, 4))
+        self.regular = np.empty(p.seg.n, dtype=np.bool_)
         self.x1 = np.empty(p.n)
         self.x2 = np.empty(p.n)
         self.rough = np.empty((3, 3))
         linear_kernels.integrate_into(
-            p.t, p.x, p.k, p.seg.starts, p.seg.counts, self.w, self.x1, self.x2, self.rough
+            p.t,
+            p.x,
+            p.k,
+            p.seg.starts,
+            p.seg.counts,
+            self.w,
+            self.regular,
+            self.x1,
+            self.x2,
+            self.rough,
         )
         self.gram = np.empty((3, 3))
         self.coef = np.empty((0, 3, 2))
@@ -415,6 +425,7 @@ class _Integrated:
             p.seg.starts,
             p.seg.counts,
             self.w,
+            self.regular,
             seg.starts,
             seg.counts,
             self.coef,

@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
 _F = TypeVar("_F", bound=Callable[..., Any])
 
 _TINY = 1e-17

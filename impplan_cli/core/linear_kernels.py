@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from impplan_cli.core.kernels import (
+    BoolArray,
     FloatArray,
     IntArray,
     compiled,
@@ -41,6 +42,21 @@ def _first(i: int, s: int, e: int) -> int:
     return min(max(i - 2, s), e - 4)
 
 
+@inlined
+def _regular(t: FloatArray, s: int, e: int, tol: float) -> bool:
+    """Whether every interior interval of the trial ``s .. e-1`` has the spacings of its first
+    one (``t[s .. s+3]``) to ``tol`` of its length: then all share that interval's weights."""
+    origin = t[s + 1]
+    ra, rb, rc = t[s] - origin, t[s + 2] - origin, t[s + 3] - origin
+    ok = True
+    for i in range(s + 3, e - 1):
+        origin = t[i - 1]
+        a, b, c = t[i - 2] - origin, t[i] - origin, t[i + 1] - origin
+        near = tol * b
+        ok &= (abs(a - ra) <= near) & (abs(b - rb) <= near) & (abs(c - rc) <= near)
+    return ok
+
+
 @compiled
 def integrate_into(
     t: FloatArray,
@@ -49,17 +65,21 @@ def integrate_into(
     starts: IntArray,
     counts: IntArray,
     w: FloatArray,
+    regular: BoolArray,
     x1: FloatArray,
     x2: FloatArray,
     rough: FloatArray,
 ) -> None:
     """``x1 = ∫x`` and ``x2 = ∫x1`` (N,) from each trial's start, by the cubic rule.
 
-    Also writes ``w`` (N, 4), the weights of every sample interval
-    (:func:`kernels.interval_weights`; the first row of a trial is zero), for :func:`sandwich_into`.
-    An interval inside a trial whose three spacings agree with the last computed ones to
-    1e-12 of its length (regular sampling, up to the rounding of the times) takes their
-    weights, which then agree to about as much.
+    Also writes the weights of every sample interval (:func:`kernels.interval_weights`), for
+    :func:`sandwich_into`: ``regular[g]`` tells whether trial g's interior intervals (all but
+    its first and last) have the spacings of its first interior interval to 1e-12 of their
+    length (regular sampling, up to the rounding of the times). They then share its weights,
+    which are in ``w``'s row of the trial's first sample (otherwise zero); the trial's other
+    rows hold its first and last intervals' own. Otherwise every interval's row holds its
+    weights, where an interval whose spacings agree with the last computed ones to 1e-12
+    takes their weights, which then agree to about as much.
 
     ``rough`` (3, 3): :func:`projected_gram_into`'s Gram matrix on whole trials, from the
     moments gathered in the same pass (the products less their affine fits' part, in closed
@@ -73,25 +93,44 @@ def integrate_into(
     for g in range(starts.shape[0]):
         s = starts[g]
         e = s + counts[g]
-        w[s, 0] = w[s, 1] = w[s, 2] = w[s, 3] = 0.0
+        reg = e - s >= 5 and _regular(t, s, e, tol)
+        regular[g] = reg
         acc = 0.0
         x1[s] = 0.0
-        for i in range(s + 1, e):
-            f = _first(i, s, e)
-            if f == i - 2:
-                origin = t[i - 1]
-                a, b, c = t[i - 2] - origin, t[i] - origin, t[i + 1] - origin
-                near = tol * b
-                if abs(a - ra) <= near and abs(b - rb) <= near and abs(c - rc) <= near:
-                    w0, w1, w2, w3 = r0, r1, r2, r3
+        if reg:  # the interior's weights once, from its first interval
+            _, c0, c1, c2, c3 = interval_weights(t, s + 2, s, e)
+            w[s, 0], w[s, 1], w[s, 2], w[s, 3] = c0, c1, c2, c3
+            for i in (s + 1, e - 1):
+                _, w0, w1, w2, w3 = interval_weights(t, i, s, e)
+                w[i, 0], w[i, 1], w[i, 2], w[i, 3] = w0, w1, w2, w3
+            w0, w1, w2, w3 = w[s + 1, 0], w[s + 1, 1], w[s + 1, 2], w[s + 1, 3]
+            acc += w0 * x[s] + w1 * x[s + 1] + w2 * x[s + 2] + w3 * x[s + 3]
+            x1[s + 1] = acc
+            for i in range(s + 2, e - 1):
+                acc += c0 * x[i - 2] + c1 * x[i - 1] + c2 * x[i] + c3 * x[i + 1]
+                x1[i] = acc
+            f = e - 4
+            w0, w1, w2, w3 = w[e - 1, 0], w[e - 1, 1], w[e - 1, 2], w[e - 1, 3]
+            acc += w0 * x[f] + w1 * x[f + 1] + w2 * x[f + 2] + w3 * x[f + 3]
+            x1[e - 1] = acc
+        else:
+            w[s, 0] = w[s, 1] = w[s, 2] = w[s, 3] = 0.0
+            for i in range(s + 1, e):
+                f = _first(i, s, e)
+                if f == i - 2:
+                    origin = t[i - 1]
+                    a, b, c = t[i - 2] - origin, t[i] - origin, t[i + 1] - origin
+                    near = tol * b
+                    if abs(a - ra) <= near and abs(b - rb) <= near and abs(c - rc) <= near:
+                        w0, w1, w2, w3 = r0, r1, r2, r3
+                    else:
+                        _, w0, w1, w2, w3 = interval_weights(t, i, s, e)
+                        ra, rb, rc, r0, r1, r2, r3 = a, b, c, w0, w1, w2, w3
                 else:
                     _, w0, w1, w2, w3 = interval_weights(t, i, s, e)
-                    ra, rb, rc, r0, r1, r2, r3 = a, b, c, w0, w1, w2, w3
-            else:
-                _, w0, w1, w2, w3 = interval_weights(t, i, s, e)
-            w[i, 0], w[i, 1], w[i, 2], w[i, 3] = w0, w1, w2, w3
-            acc += w0 * x[f] + w1 * x[f + 1] + w2 * x[f + 2] + w3 * x[f + 3]
-            x1[i] = acc
+                w[i, 0], w[i, 1], w[i, 2], w[i, 3] = w0, w1, w2, w3
+                acc += w0 * x[f] + w1 * x[f + 1] + w2 * x[f + 2] + w3 * x[f + 3]
+                x1[i] = acc
         acc = 0.0
         x2[s] = 0.0
         t0 = t[s]
@@ -100,8 +139,9 @@ def integrate_into(
         sy, sty, c1y, c2y = y, 0.0, 0.0, 0.0
         for i in range(s + 1, e):
             f = _first(i, s, e)
-            acc += w[i, 0] * x1[f] + w[i, 1] * x1[f + 1]
-            acc += w[i, 2] * x1[f + 2] + w[i, 3] * x1[f + 3]
+            row = s if reg and f == i - 2 else i
+            acc += w[row, 0] * x1[f] + w[row, 1] * x1[f + 1]
+            acc += w[row, 2] * x1[f + 2] + w[row, 3] * x1[f + 3]
             x2[i] = acc
             tau = t[i] - t0
             a = -x1[i]
@@ -229,6 +269,44 @@ def _adjoint(v: FloatArray, n: int, w: FloatArray, s: int, out: FloatArray) -> N
     out[0, 0], out[0, 1] = r00, r10
 
 
+@inlined
+def _adjoint_regular(v: FloatArray, n: int, w: FloatArray, s: int, out: FloatArray) -> None:
+    """:func:`_adjoint` on a regular trial (n >= 5): the interior intervals' weights in ``w[s]``
+    (see :func:`integrate_into`), its first and last intervals' in ``w[s + 1]``, ``w[s + n - 1]``.
+
+    The same sums in the same order, without loading weights per interval: interval i
+    (interior) adds its weights times the suffix sum of ``v`` to samples i-2 .. i+1, after
+    which sample i+1 is complete.
+    """
+    c0, c1, c2, c3 = w[s, 0], w[s, 1], w[s, 2], w[s, 3]
+    e = s + n - 1
+    acc0, acc1 = v[n - 1, 0], v[n - 1, 1]
+    r00, r01, r02, r03 = w[e, 0] * acc0, w[e, 1] * acc0, w[e, 2] * acc0, w[e, 3] * acc0
+    r10, r11, r12, r13 = w[e, 0] * acc1, w[e, 1] * acc1, w[e, 2] * acc1, w[e, 3] * acc1
+    for i in range(n - 2, 1, -1):  # registers: samples i-2 .. i+1
+        acc0 += v[i, 0]
+        acc1 += v[i, 1]
+        r00 += c0 * acc0
+        r01 += c1 * acc0
+        r02 += c2 * acc0
+        r03 += c3 * acc0
+        r10 += c0 * acc1
+        r11 += c1 * acc1
+        r12 += c2 * acc1
+        r13 += c3 * acc1
+        out[i + 1, 0], out[i + 1, 1] = r03, r13
+        r03, r02, r01, r00 = r02, r01, r00, 0.0
+        r13, r12, r11, r10 = r12, r11, r10, 0.0
+    acc0 += v[1, 0]
+    acc1 += v[1, 1]
+    f0, f1, f2, f3 = w[s + 1, 0], w[s + 1, 1], w[s + 1, 2], w[s + 1, 3]
+    out[3, 0] += f3 * acc0
+    out[3, 1] += f3 * acc1
+    out[2, 0], out[2, 1] = r03 + f2 * acc0, r13 + f2 * acc1
+    out[1, 0], out[1, 1] = r02 + f1 * acc0, r12 + f1 * acc1
+    out[0, 0], out[0, 1] = r01 + f0 * acc0, r11 + f0 * acc1
+
+
 @compiled
 def sandwich_into(
     t: FloatArray,
@@ -238,6 +316,7 @@ def sandwich_into(
     starts: IntArray,
     counts: IntArray,
     w: FloatArray,
+    regular: BoolArray,
     win_starts: IntArray,
     win_counts: IntArray,
     coef: FloatArray,
@@ -248,9 +327,9 @@ def sandwich_into(
     """``out`` (2, 2) = the Gram matrix of ``Mᵀ c`` for the two projected regressors ``c``.
 
     ``Mᵀ c = c + Lᵀ(β c + α Lᵀ(k c))`` per trial (``starts``, ``counts``), ``Lᵀ`` the transpose
-    of :func:`integrate_into`'s integration with its weights ``w``; ``c`` are ``-x1`` and
-    ``-k x2`` with the affine fits ``coef`` of the windows (``win_starts``, ``win_counts``,
-    within the trials, in order) removed, as from :func:`projected_gram_into`.
+    of :func:`integrate_into`'s integration with its weights ``w`` and ``regular``; ``c``
+    are ``-x1`` and ``-k x2`` with the affine fits ``coef`` of the windows (``win_starts``,
+    ``win_counts``, within the trials, in order) removed, as from :func:`projected_gram_into`.
     """
     longest = 0
     for g in range(counts.shape[0]):
@@ -274,11 +353,17 @@ def sandwich_into(
                 c[i - s, 0], c[i - s, 1] = c0, c1
                 z[i - s, 0], z[i - s, 1] = k[i] * c0, k[i] * c1
             win += 1
-        _adjoint(z, n, w, s, u)
+        if regular[g]:
+            _adjoint_regular(z, n, w, s, u)
+        else:
+            _adjoint(z, n, w, s, u)
         for i in range(n):
             z[i, 0] = beta * c[i, 0] + alpha * u[i, 0]
             z[i, 1] = beta * c[i, 1] + alpha * u[i, 1]
-        _adjoint(z, n, w, s, u)
+        if regular[g]:
+            _adjoint_regular(z, n, w, s, u)
+        else:
+            _adjoint(z, n, w, s, u)
         for i in range(n):
             m0 = c[i, 0] + u[i, 0]
             m1 = c[i, 1] + u[i, 1]

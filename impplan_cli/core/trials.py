@@ -381,7 +381,7 @@ def _one_trial(
         )
     rel = locate_release(y, sigma=sigma, t=ts)
     r = rel.sample
-    free_t, free_y = ts[r:] - ts[r], y[r:]
+    free_t, free_y = _since(ts[r:], ts[r]), y[r:]
     n = len(free_y)
     duration = float(free_t[-1]) if n else 0.0
     if n < crit.min_samples or duration < crit.min_duration_s:
@@ -405,6 +405,18 @@ def _one_trial(
         )
     vel = None if xdot is None else np.asarray(xdot[i0 + r : i1, col], dtype=float)
     return Trial(span, float(ts[r]), free_t, np.asarray(free_y, dtype=float), vel, sigma)
+
+
+def _since(ts: FloatArray, origin: float) -> FloatArray:
+    """``ts - origin``, s, rounded to whole nanoseconds.
+
+    Log stamps are integer nanoseconds. As seconds from the log's first message they carry
+    float rounding (up to 2.8e-14 s at 300 s, 2.3e-13 s after an hour) that makes equal
+    sample intervals differ in their last digits; rounded to the nanosecond, the times from
+    the release are the exact stamp differences again (while the error stays below 0.5 ns:
+    for logs shorter than 97 days).
+    """
+    return np.asarray(np.round((ts - origin) * 1e9) / 1e9)
 
 
 def _flat_run(y: FloatArray, floor: float) -> tuple[int, float]:

@@ -207,3 +207,68 @@ def test_the_rough_mass_is_the_whole_trial_estimate(zeta: float, jitter: float) 
     scale = np.sqrt(np.outer(np.diag(work.gram), np.diag(work.gram)))
     np.testing.assert_allclose(rough[:2] / scale[:2], work.gram[:2] / scale[:2], rtol=0, atol=1e-9)
     assert work.rough_mass() == pytest.approx(exact, rel=1e-8)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    counts=st.lists(st.integers(4, 120), min_size=1, max_size=5),
+    irregular=st.lists(st.booleans(), min_size=5, max_size=5),
+    seed=st.integers(0, 1000),
+)
+def test_regular_trials_share_their_weights_exactly(
+    counts: list[int], irregular: list[bool], seed: int
+) -> None:
+    """Trials sampled at one rate keep one set of interior weights; the integrals and the
+    sandwich are then the very numbers the per-interval weights give."""
+    from impplan_cli.core import linear_kernels as lk
+    from impplan_cli.core.estimators import _Integrated
+    from impplan_cli.core.kernels import interval_weights
+
+    rng = np.random.default_rng(seed)
+    trials = []
+    for n, bad in zip(counts, irregular, strict=False):
+        t = np.arange(n) / 400.0  # what the ns-rounded times from a release look like
+        if bad and n > 6:
+            t[n // 2 :] += 1e-5  # one longer interval
+        trials.append(type("T", (), {"t": t, "x": rng.normal(size=n), "k": 900.0})())
+    p = TrialSet(trials)
+    work = _Integrated(p)
+    want_regular = [
+        n >= 5 and not (bad and n > 6) for n, bad in zip(counts, irregular, strict=False)
+    ]
+    assert work.regular.tolist() == want_regular
+    # Every interval's own weights; the irregular path reuses the last ones within 1e-12.
+    own = np.zeros((p.n, 4))
+    for s, n in zip(p.seg.starts, p.seg.counts, strict=True):
+        for i in range(s + 1, s + n):
+            own[i] = interval_weights(p.t, i, s, s + n)[1:]
+    full = work.w.copy()  # what the irregular path would have for every interval
+    for g, (s, n) in enumerate(zip(p.seg.starts, p.seg.counts, strict=True)):
+        if work.regular[g]:  # the first interior interval's, and the two edges' own
+            np.testing.assert_array_equal(work.w[s], own[s + 2])
+            np.testing.assert_array_equal(work.w[[s + 1, s + n - 1]], own[[s + 1, s + n - 1]])
+            full[s + 2 : s + n - 1] = work.w[s]
+        np.testing.assert_allclose(full[s + 1 : s + n], own[s + 1 : s + n], rtol=1e-11)
+    integ = Integrator(p.t, p.seg)
+    np.testing.assert_allclose(work.x1, integ(p.x), rtol=1e-10, atol=1e-15)
+    seg = p.seg
+    beta, alpha = work.solve(seg, mass=None)
+    meat = work.sandwich(beta, alpha)
+    general = np.empty((2, 2))
+    lk.sandwich_into(
+        p.t,
+        p.k,
+        work.x1,
+        work.x2,
+        seg.starts,
+        seg.counts,
+        full,
+        np.zeros(seg.n, np.bool_),
+        seg.starts,
+        seg.counts,
+        work.coef,
+        beta,
+        alpha,
+        general,
+    )
+    np.testing.assert_array_equal(meat, general)  # bit for bit

@@ -285,3 +285,18 @@ def test_a_gains_span_without_a_hold_is_not_a_trial() -> None:
     (trial,) = det.trials
     omega_d = np.sqrt(800.0 / 30.0 - (50.0 / 60.0) ** 2)
     assert trial.release_s == pytest.approx(np.pi / omega_d - 0.3, abs=0.03)
+
+
+def test_times_from_the_release_are_whole_nanoseconds_late_in_a_long_log() -> None:
+    """An hour into a log, seconds from its start carry rounding of 1e-13 s; the trial's
+    times from its release are the stamps' differences exactly (integer ns / 1e9)."""
+    exp = experiment(DESIGN[:2], m=M, d=D)
+    late = 3600.0 + np.round(exp.t * 1e9) / 1e9  # seconds from the log's first message
+    assert len(np.unique(np.diff(late))) > 1  # the rounding shows in the spacings
+    events = [(t + 3600.0, ev) for t, ev in exp.events]
+    spans, _ = spans_from_events(events, t_end=float(late[-1]))
+    det = extract_trials(late, exp.x, spans, valid=exp.valid)
+    assert len(det.trials) == 2
+    for trial in det.trials:
+        exact = np.arange(len(trial.t)) * 2_500_000 / 1e9
+        np.testing.assert_array_equal(trial.t, exact)
