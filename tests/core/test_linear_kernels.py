@@ -251,24 +251,24 @@ def test_regular_trials_share_their_weights_exactly(
         np.testing.assert_allclose(full[s + 1 : s + n], own[s + 1 : s + n], rtol=1e-11)
     integ = Integrator(p.t, p.seg)
     np.testing.assert_allclose(work.x1, integ(p.x), rtol=1e-10, atol=1e-15)
-    seg = p.seg
-    beta, alpha = work.solve(seg, mass=None)
-    meat = work.sandwich(beta, alpha)
-    general = np.empty((2, 2))
-    lk.sandwich_into(
-        p.t,
-        p.k,
-        work.x1,
-        work.x2,
-        seg.starts,
-        seg.counts,
-        full,
-        np.zeros(seg.n, np.bool_),
-        seg.starts,
-        seg.counts,
-        work.coef,
-        beta,
-        alpha,
-        general,
-    )
-    np.testing.assert_array_equal(meat, general)  # bit for bit
+    for seg in (p.seg, p.windows(np.full(p.seg.n, 0.04))[0]):  # whole trials, and windows
+        beta, alpha = work.solve(seg, mass=None)
+        meat = work.sandwich(beta, alpha)
+        general = np.empty((2, 2))
+        lk.sandwich_into(
+            p.t,
+            p.k,
+            work.x1,
+            work.x2,
+            p.seg.starts,
+            p.seg.counts,
+            full,
+            np.zeros(p.seg.n, np.bool_),
+            seg.starts,
+            seg.counts,
+            work.coef,
+            beta,
+            alpha,
+            general,
+        )
+        np.testing.assert_array_equal(meat, general)  # bit for bit
