@@ -186,8 +186,10 @@ class TrialSet:
         raw_t = [np.asarray(tr.t, dtype=float) for tr in trials]
         counts = [len(t) for t in raw_t]
         self.seg = Segments.from_counts(counts)
+        self.t = np.concatenate(raw_t)
         t0 = np.array([t[0] for t in raw_t])
-        self.t = np.concatenate(raw_t) - np.repeat(t0, counts)  # from each trial's start
+        if np.any(t0 != 0.0):
+            self.t -= np.repeat(t0, counts)  # from each trial's start
         self.x = np.concatenate([np.asarray(tr.x, dtype=float) for tr in trials])
         k_trial = np.array([float(tr.k) for tr in trials])
         self.k = np.repeat(k_trial, counts)
@@ -349,16 +351,24 @@ def fit_linear(
     fitted, sums = p.free_responses(m, d, x0, v0)
     sigma2 = float(sums[:, 0].sum()) / dof
     # Residual = (I + β L + α K L L) e for white position noise e (sandwich covariance).
-    meat = work.sandwich(beta, alpha)
-    gram = work.gram[:2, :2]
-    if mass is None:
-        det = gram[0, 0] * gram[1, 1] - gram[0, 1] * gram[1, 0]
-        g_inv = np.array([[gram[1, 1], -gram[0, 1]], [-gram[1, 0], gram[0, 0]]]) / det
-        cov_ab = sigma2 * g_inv @ meat @ g_inv
-        jac = np.array([[0.0, -m * m], [m, -beta * m * m]])  # ∂(m, d)/∂(β, α)
-        cov_md = jac @ cov_ab @ jac.T
+    (s00, s01), (_, s11) = work.sandwich(beta, alpha).tolist()
+    (g00, g01, _), (_, g11, _), _ = work.gram.tolist()
+    if mass is None:  # 2 x 2 products in floats: numpy's per-call cost is far larger here
+        det = g00 * g11 - g01 * g01
+        i00, i01, i11 = g11 / det, -g01 / det, g00 / det  # the Gram matrix's inverse
+        a00, a01 = i00 * s00 + i01 * s01, i00 * s01 + i01 * s11  # inverse @ meat
+        a10, a11 = i01 * s00 + i11 * s01, i01 * s01 + i11 * s11
+        c00 = sigma2 * (a00 * i00 + a01 * i01)  # σ² inverse @ meat @ inverse: cov(β, α)
+        c01 = sigma2 * (a00 * i01 + a01 * i11)
+        c11 = sigma2 * (a10 * i01 + a11 * i11)
+        # ∂(m, d)/∂(β, α) = [[0, -m²], [m, -β m²]]: cov(m, d) = J cov(β, α) Jᵀ.
+        mm = m * m
+        v_m = mm * mm * c11
+        c_md = -mm * (m * c01 - beta * mm * c11)
+        v_d = mm * c00 - 2.0 * beta * mm * m * c01 + beta * beta * mm * mm * c11
+        cov_md = np.array([[v_m, c_md], [c_md, v_d]])
     else:
-        cov_md = np.array([[sigma2 * meat[0, 0] / gram[0, 0] ** 2 * m * m]])
+        cov_md = np.array([[sigma2 * s00 / g00**2 * m * m]])
     return _estimate(
         p, "linear", m, d, cov_md, mass is not None, x0, v0, fitted, sigma2, dof, None, sums
     )

@@ -404,7 +404,8 @@ def _one_trial(
             NO_DECAY, f"RMS of the last quarter {late:.3g} vs {early:.3g} in the first quarter"
         )
     vel = None if xdot is None else np.asarray(xdot[i0 + r : i1, col], dtype=float)
-    return Trial(span, float(ts[r]), free_t, np.asarray(free_y, dtype=float), vel, sigma)
+    free_x = np.array(free_y, dtype=float)  # its own contiguous copy (y is a column)
+    return Trial(span, float(ts[r]), free_t, free_x, vel, sigma)
 
 
 def _since(ts: FloatArray, origin: float) -> FloatArray:
