@@ -403,13 +403,16 @@ class _Integrated:
             self.regular,
             self.x1,
             self.x2,
-            self.rough,
         )
         self.gram = np.empty((3, 3))
         self.coef = np.empty((0, 3, 2))
 
     def rough_mass(self) -> float:
         """The mass of the estimate on whole trials, to a few digits (it sizes the windows)."""
+        p = self.p
+        linear_kernels.rough_gram_into(
+            p.t, p.x, p.k, self.x1, self.x2, p.seg.starts, p.seg.counts, self.rough
+        )
         return _inverse(_solve_gram(self.rough, mass=None)[1])
 
     def solve(self, seg: Segments, *, mass: float | None) -> tuple[float, float]:

@@ -62,6 +62,14 @@ def compiled(fn: _F) -> _F:
     return cast(_F, numba.njit(cache=True, nogil=True)(fn))
 
 
+def reassociated(fn: _F) -> _F:
+    """:func:`compiled`, with sums free to be reassociated (and products fused), so that they
+    run on vector registers: for loops whose results may differ in the last bits (about
+    1e-15 relative) with the order of the additions."""
+    flags = {"reassoc", "contract"}
+    return cast(_F, numba.njit(cache=True, nogil=True, fastmath=flags)(fn))
+
+
 def inlined(fn: _F) -> _F:
     """:func:`compiled`, and inlined into the compiled loops that call it."""
     return cast(_F, numba.njit(cache=True, nogil=True, inline="always")(fn))

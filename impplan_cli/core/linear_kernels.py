@@ -7,7 +7,8 @@ running sums in registers, where numpy would make a pass and a temporary per ter
   trial's start, by the cubic rule of :func:`kernels.interval_weights`, and those weights;
 - :func:`projected_gram_into`: the regressors ``-x1`` and ``-k x2`` and the response ``x``
   with their per-segment least-squares affine fits ``a + b (t - t_start)`` removed, and the
-  Gram matrix of the three projected columns;
+  Gram matrix of the three projected columns; :func:`rough_gram_into` the same on whole
+  trials from one pass of moments (to size the windows);
 - :func:`sandwich_into`: the Gram matrix of ``Mᵀ c`` for the two projected regressors ``c``,
   ``Mᵀ c = c + Lᵀ(β c + α Lᵀ(k c))`` (``L`` the integration operator), which carries white
   position noise into the covariance of the estimate;
@@ -32,6 +33,7 @@ from impplan_cli.core.kernels import (
     compiled,
     inlined,
     interval_weights,
+    reassociated,
     step,
 )
 
@@ -68,7 +70,6 @@ def integrate_into(
     regular: BoolArray,
     x1: FloatArray,
     x2: FloatArray,
-    rough: FloatArray,
 ) -> None:
     """``x1 = ∫x`` and ``x2 = ∫x1`` (N,) from each trial's start, by the cubic rule.
 
@@ -80,16 +81,10 @@ def integrate_into(
     rows hold its first and last intervals' own. Otherwise every interval's row holds its
     weights, where an interval whose spacings agree with the last computed ones to 1e-12
     takes their weights, which then agree to about as much.
-
-    ``rough`` (3, 3): :func:`projected_gram_into`'s Gram matrix on whole trials, from the
-    moments gathered in the same pass (the products less their affine fits' part, in closed
-    form). That loses a few digits to cancellation, so it only serves to size the
-    integration windows; the estimate itself takes the two-pass sums.
     """
     tol = 1e-12
     ra = rb = rc = math.nan  # spacings of the last computed interior interval
     r0 = r1 = r2 = r3 = 0.0
-    g00 = g01 = g02 = g11 = g12 = 0.0
     for g in range(starts.shape[0]):
         s = starts[g]
         e = s + counts[g]
@@ -133,19 +128,42 @@ def integrate_into(
                 x1[i] = acc
         acc = 0.0
         x2[s] = 0.0
-        t0 = t[s]
-        y = x[s]
-        st = stt = s1 = s2 = st1 = st2 = c11 = c12 = c22 = 0.0
-        sy, sty, c1y, c2y = y, 0.0, 0.0, 0.0
         for i in range(s + 1, e):
             f = _first(i, s, e)
             row = s if reg and f == i - 2 else i
             acc += w[row, 0] * x1[f] + w[row, 1] * x1[f + 1]
             acc += w[row, 2] * x1[f + 2] + w[row, 3] * x1[f + 3]
             x2[i] = acc
+
+
+@reassociated
+def rough_gram_into(
+    t: FloatArray,
+    x: FloatArray,
+    k: FloatArray,
+    x1: FloatArray,
+    x2: FloatArray,
+    starts: IntArray,
+    counts: IntArray,
+    rough: FloatArray,
+) -> None:
+    """``rough`` (3, 3): :func:`projected_gram_into`'s Gram matrix on whole trials, from
+    moments in one pass (the products less their affine fits' part, in closed form).
+
+    That loses a few digits to cancellation, so it only serves to size the integration
+    windows (the estimate itself takes the two-pass sums); ``rough[2, 2]`` is NaN.
+    """
+    g00 = g01 = g02 = g11 = g12 = 0.0
+    for g in range(starts.shape[0]):
+        s = starts[g]
+        e = s + counts[g]
+        t0 = t[s]
+        st = stt = s1 = s2 = sy = st1 = st2 = sty = 0.0
+        c11 = c12 = c22 = c1y = c2y = 0.0
+        for i in range(s, e):
             tau = t[i] - t0
             a = -x1[i]
-            b = -k[i] * acc
+            b = -k[i] * x2[i]
             y = x[i]
             st += tau
             stt += tau * tau
@@ -172,7 +190,7 @@ def integrate_into(
     rough[2, 0], rough[2, 1], rough[2, 2] = g02, g12, math.nan
 
 
-@compiled
+@reassociated
 def projected_gram_into(
     t: FloatArray,
     x: FloatArray,
@@ -188,7 +206,8 @@ def projected_gram_into(
 
     Writes ``coef`` (G, 3, 2), per segment the least-squares fits ``(a, b)`` of the three
     columns in ``a + b (t - t_first)``, and ``gram`` (3, 3), the sums over all samples of
-    the products of the columns with their fits removed.
+    the products of the columns with their fits removed. The sums are reassociated (run on
+    vector registers): they agree with the in-order sums to about 1e-14 relative.
     """
     g00 = g01 = g02 = g11 = g12 = g22 = 0.0
     for g in range(starts.shape[0]):

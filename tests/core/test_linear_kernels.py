@@ -193,20 +193,21 @@ def test_free_responses_follow_the_closed_form(zeta: float) -> None:
 @pytest.mark.parametrize("zeta", [0.05, 0.4, 1.8])
 @pytest.mark.parametrize("jitter", [0.0, 0.2])
 def test_the_rough_mass_is_the_whole_trial_estimate(zeta: float, jitter: float) -> None:
-    """The mass that sizes the windows, from moments in the integration pass, is the
-    whole-trial estimate's to a few digits fewer than rounding."""
+    """The mass that sizes the windows, from moments in one pass, is the whole-trial
+    estimate's to a few digits fewer than rounding."""
     from impplan_cli.core.estimators import _Integrated
 
     m, k = 30.0, (800.0, 1000.0, 1200.0)
     d = zeta * 2 * np.sqrt(k[0] * m)
     trials = trials_for(m, d, k, (0.02, 0.05), reps=2, noise=5e-4, jitter=jitter, v0=0.03)
     work = _Integrated(TrialSet(trials))
+    rough_mass = work.rough_mass()
     rough = work.rough.copy()
     exact = fit_linear(trials, window_periods=None).m
     work.solve(work.p.seg, mass=None)
     scale = np.sqrt(np.outer(np.diag(work.gram), np.diag(work.gram)))
     np.testing.assert_allclose(rough[:2] / scale[:2], work.gram[:2] / scale[:2], rtol=0, atol=1e-9)
-    assert work.rough_mass() == pytest.approx(exact, rel=1e-8)
+    assert rough_mass == pytest.approx(exact, rel=1e-8)
 
 
 @settings(max_examples=40, deadline=None)
