@@ -90,50 +90,84 @@ def integrate_into(
         e = s + counts[g]
         reg = e - s >= 5 and _regular(t, s, e, tol)
         regular[g] = reg
+        if reg:
+            _integrate_regular(t, x, s, e, w, x1, x2)
+            continue
         acc = 0.0
         x1[s] = 0.0
-        if reg:  # the interior's weights once, from its first interval
-            _, c0, c1, c2, c3 = interval_weights(t, s + 2, s, e)
-            w[s, 0], w[s, 1], w[s, 2], w[s, 3] = c0, c1, c2, c3
-            for i in (s + 1, e - 1):
-                _, w0, w1, w2, w3 = interval_weights(t, i, s, e)
-                w[i, 0], w[i, 1], w[i, 2], w[i, 3] = w0, w1, w2, w3
-            w0, w1, w2, w3 = w[s + 1, 0], w[s + 1, 1], w[s + 1, 2], w[s + 1, 3]
-            acc += w0 * x[s] + w1 * x[s + 1] + w2 * x[s + 2] + w3 * x[s + 3]
-            x1[s + 1] = acc
-            for i in range(s + 2, e - 1):
-                acc += c0 * x[i - 2] + c1 * x[i - 1] + c2 * x[i] + c3 * x[i + 1]
-                x1[i] = acc
-            f = e - 4
-            w0, w1, w2, w3 = w[e - 1, 0], w[e - 1, 1], w[e - 1, 2], w[e - 1, 3]
-            acc += w0 * x[f] + w1 * x[f + 1] + w2 * x[f + 2] + w3 * x[f + 3]
-            x1[e - 1] = acc
-        else:
-            w[s, 0] = w[s, 1] = w[s, 2] = w[s, 3] = 0.0
-            for i in range(s + 1, e):
-                f = _first(i, s, e)
-                if f == i - 2:
-                    origin = t[i - 1]
-                    a, b, c = t[i - 2] - origin, t[i] - origin, t[i + 1] - origin
-                    near = tol * b
-                    if abs(a - ra) <= near and abs(b - rb) <= near and abs(c - rc) <= near:
-                        w0, w1, w2, w3 = r0, r1, r2, r3
-                    else:
-                        _, w0, w1, w2, w3 = interval_weights(t, i, s, e)
-                        ra, rb, rc, r0, r1, r2, r3 = a, b, c, w0, w1, w2, w3
+        w[s, 0] = w[s, 1] = w[s, 2] = w[s, 3] = 0.0
+        for i in range(s + 1, e):
+            f = _first(i, s, e)
+            if f == i - 2:
+                origin = t[i - 1]
+                a, b, c = t[i - 2] - origin, t[i] - origin, t[i + 1] - origin
+                near = tol * b
+                if abs(a - ra) <= near and abs(b - rb) <= near and abs(c - rc) <= near:
+                    w0, w1, w2, w3 = r0, r1, r2, r3
                 else:
                     _, w0, w1, w2, w3 = interval_weights(t, i, s, e)
-                w[i, 0], w[i, 1], w[i, 2], w[i, 3] = w0, w1, w2, w3
-                acc += w0 * x[f] + w1 * x[f + 1] + w2 * x[f + 2] + w3 * x[f + 3]
-                x1[i] = acc
+                    ra, rb, rc, r0, r1, r2, r3 = a, b, c, w0, w1, w2, w3
+            else:
+                _, w0, w1, w2, w3 = interval_weights(t, i, s, e)
+            w[i, 0], w[i, 1], w[i, 2], w[i, 3] = w0, w1, w2, w3
+            acc += w0 * x[f] + w1 * x[f + 1] + w2 * x[f + 2] + w3 * x[f + 3]
+            x1[i] = acc
         acc = 0.0
         x2[s] = 0.0
         for i in range(s + 1, e):
             f = _first(i, s, e)
-            row = s if reg and f == i - 2 else i
-            acc += w[row, 0] * x1[f] + w[row, 1] * x1[f + 1]
-            acc += w[row, 2] * x1[f + 2] + w[row, 3] * x1[f + 3]
+            acc += w[i, 0] * x1[f] + w[i, 1] * x1[f + 1]
+            acc += w[i, 2] * x1[f + 2] + w[i, 3] * x1[f + 3]
             x2[i] = acc
+
+
+@inlined
+def _integrate_regular(
+    t: FloatArray, x: FloatArray, s: int, e: int, w: FloatArray, x1: FloatArray, x2: FloatArray
+) -> None:
+    """:func:`integrate_into` on the regular trial ``s .. e-1`` (at least 5 samples).
+
+    The interior's weights once (in ``w[s]``), the edges' in their rows, and both integrals
+    in one pass: ``x2`` at interval i needs ``x1`` up to sample i+1, so it runs one
+    interval behind ``x1`` (two at the start, where the first interval reaches sample 3).
+    The two running sums then overlap; each is the sum of the separate passes, in order.
+    """
+    _, c0, c1, c2, c3 = interval_weights(t, s + 2, s, e)
+    w[s, 0], w[s, 1], w[s, 2], w[s, 3] = c0, c1, c2, c3
+    for i in (s + 1, e - 1):
+        _, w0, w1, w2, w3 = interval_weights(t, i, s, e)
+        w[i, 0], w[i, 1], w[i, 2], w[i, 3] = w0, w1, w2, w3
+    a0, a1, a2, a3 = w[s + 1, 0], w[s + 1, 1], w[s + 1, 2], w[s + 1, 3]  # the first interval
+    x1[s] = 0.0
+    acc = a0 * x[s] + a1 * x[s + 1] + a2 * x[s + 2] + a3 * x[s + 3]
+    x1[s + 1] = acc
+    acc += c0 * x[s] + c1 * x[s + 1] + c2 * x[s + 2] + c3 * x[s + 3]
+    x1[s + 2] = acc
+    acc += c0 * x[s + 1] + c1 * x[s + 2] + c2 * x[s + 3] + c3 * x[s + 4]
+    x1[s + 3] = acc
+    x2[s] = 0.0
+    bcc = a0 * x1[s] + a1 * x1[s + 1]
+    bcc += a2 * x1[s + 2] + a3 * x1[s + 3]
+    x2[s + 1] = bcc
+    bcc += c0 * x1[s] + c1 * x1[s + 1]
+    bcc += c2 * x1[s + 2] + c3 * x1[s + 3]
+    x2[s + 2] = bcc
+    for i in range(s + 4, e - 1):
+        acc += c0 * x[i - 2] + c1 * x[i - 1] + c2 * x[i] + c3 * x[i + 1]
+        x1[i] = acc
+        bcc += c0 * x1[i - 3] + c1 * x1[i - 2]
+        bcc += c2 * x1[i - 1] + c3 * x1[i]
+        x2[i - 1] = bcc
+    b0, b1, b2, b3 = w[e - 1, 0], w[e - 1, 1], w[e - 1, 2], w[e - 1, 3]  # the last interval
+    f = e - 4
+    acc += b0 * x[f] + b1 * x[f + 1] + b2 * x[f + 2] + b3 * x[f + 3]
+    x1[e - 1] = acc
+    bcc += c0 * x1[f] + c1 * x1[f + 1]
+    bcc += c2 * x1[f + 2] + c3 * x1[f + 3]
+    x2[e - 2] = bcc
+    bcc += b0 * x1[f] + b1 * x1[f + 1]
+    bcc += b2 * x1[f + 2] + b3 * x1[f + 3]
+    x2[e - 1] = bcc
 
 
 @reassociated

@@ -252,6 +252,7 @@ def test_regular_trials_share_their_weights_exactly(
         np.testing.assert_allclose(full[s + 1 : s + n], own[s + 1 : s + n], rtol=1e-11)
     integ = Integrator(p.t, p.seg)
     np.testing.assert_allclose(work.x1, integ(p.x), rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(work.x2, integ(integ(p.x)), rtol=1e-10, atol=1e-16)
     for seg in (p.seg, p.windows(np.full(p.seg.n, 0.04))[0]):  # whole trials, and windows
         beta, alpha = work.solve(seg, mass=None)
         meat = work.sandwich(beta, alpha)
