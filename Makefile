@@ -17,7 +17,7 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check impplan_cli tests benchmarks
 	$(BIN)/ruff format --check impplan_cli tests benchmarks
-	$(BIN)/mypy impplan_cli
+	$(BIN)/mypy impplan_cli benchmarks
 
 test: lint
 	MPLBACKEND=Agg $(BIN)/pytest --cov --cov-report=term:skip-covered -q

@@ -12,7 +12,8 @@ Figures (best of 3 runs each; the machine may be shared):
   and everything after it (detection, both estimators, cross-validation);
 - ``impplan identify LOG --json`` as a process (interpreter start and imports included);
 - per axis, the linear estimator vs the output-error refinement on the same trials
-  (target: linear at least 20x faster), and both estimates against the truth. This part
+  (target: linear at least 20x faster), each the best of at least 1 s of calls made in
+  turn, and both estimates against the truth. This part
   runs in a child process with BLAS on one thread: scipy's least squares calls BLAS, whose
   idle worker threads spin for a while after each call, which doubles the refinement's
   CPU time (not its wall time) on this 2-core machine without doing any of its work.
@@ -20,13 +21,14 @@ Figures (best of 3 runs each; the machine may be shared):
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 FREE_S = 2.0
@@ -34,7 +36,8 @@ FREE_S = 2.0
 
 def best(func: Callable[[], object], runs: int = 3, *, for_s: float = 0.0) -> tuple[float, float]:
     """Best wall time and best CPU time of ``runs`` calls, or of as many as take ``for_s``, s."""
-    wall, cpu = [], []
+    wall: list[float] = []
+    cpu: list[float] = []
     end = time.perf_counter() + for_s
     while len(wall) < runs or time.perf_counter() < end:
         start, start_cpu = time.perf_counter(), time.process_time()
@@ -42,6 +45,22 @@ def best(func: Callable[[], object], runs: int = 3, *, for_s: float = 0.0) -> tu
         wall.append(time.perf_counter() - start)
         cpu.append(time.process_time() - start_cpu)
     return min(wall), min(cpu)
+
+
+def best_pair(
+    f: Callable[[], object], g: Callable[[], object], *, runs: int = 5, for_s: float = 1.0
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Best (wall, CPU) of ``f`` and of ``g``, called in turn so that both see the machine
+    alike (its speed drifts over seconds): ``runs`` pairs, or as many as take ``for_s``, s."""
+    times: list[list[tuple[float, float]]] = [[], []]
+    end = time.perf_counter() + for_s
+    while len(times[0]) < runs or time.perf_counter() < end:
+        for out, func in zip(times, (f, g), strict=True):
+            start, start_cpu = time.perf_counter(), time.process_time()
+            func()
+            out.append((time.perf_counter() - start, time.process_time() - start_cpu))
+    (fw, fc), (gw, gc) = (tuple(map(min, zip(*t, strict=True))) for t in times)
+    return (fw, fc), (gw, gc)
 
 
 def main() -> None:
@@ -106,13 +125,13 @@ def compare_estimators(log: Path, truth_file: Path) -> None:
     for axis, res in result.axes.items():
         trials = list(res.fit.trials)
         lin = fit_linear(trials)
-        # Best of at least 0.5 s of calls each (as timeit does): a 2 ms call is at the
-        # mercy of this machine's neighbours in any handful of runs.
-        t_lin, c_lin = best(lambda trials=trials: fit_linear(trials), runs=5, for_s=0.5)
-        t_oe, c_oe = best(
-            lambda trials=trials, lin=lin: fit_output_error(trials, start=lin), runs=5, for_s=0.5
+        # Best of at least 1 s of calls (as timeit does: a 1 ms call is at the mercy of this
+        # machine's neighbours in any handful of runs), the two estimators in turn.
+        (t_lin, c_lin), (t_oe, c_oe) = best_pair(
+            functools.partial(fit_linear, trials),
+            functools.partial(fit_output_error, trials, start=lin),
         )
-        t_prob, _ = best(lambda trials=trials: TrialSet(trials), runs=5)
+        t_prob, _ = best(functools.partial(TrialSet, trials), runs=5)
         ratios.append(t_oe / t_lin)
         n = sum(len(tr.t) for tr in trials)
         print(
@@ -145,7 +164,7 @@ def compare_estimators(log: Path, truth_file: Path) -> None:
     )
 
 
-def _plain_output_error(trials: list[object]) -> tuple[float, float, float, float]:
+def _plain_output_error(trials: Sequence[object]) -> tuple[float, float, float, float]:
     """The same fit without variable projection or analytic Jacobian, for comparison."""
     import numpy as np
     from scipy import optimize
