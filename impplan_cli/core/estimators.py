@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol
 
 import numpy as np
@@ -191,15 +192,19 @@ class TrialSet:
         if np.any(t0 != 0.0):
             self.t -= np.repeat(t0, counts)  # from each trial's start
         self.x = np.concatenate([np.asarray(tr.x, dtype=float) for tr in trials])
-        k_trial = np.array([float(tr.k) for tr in trials])
-        self.k = np.repeat(k_trial, counts)
-        self.k_positive = bool(np.all(k_trial > 0))
+        self.k_trial = np.array([float(tr.k) for tr in trials])
+        self.k_positive = bool(np.all(self.k_trial > 0))
         if not (np.isfinite(self.x).all() and np.isfinite(self.t).all()):
             raise InputError("a trial has NaN or infinite samples", hint="reject it first")
 
     @property
     def n(self) -> int:
         return len(self.t)
+
+    @cached_property
+    def k(self) -> FloatArray:
+        """(N,) each sample's stiffness (its trial's), N/m (N m/rad)."""
+        return np.repeat(self.k_trial, self.seg.counts)
 
     def windows(self, lengths_s: FloatArray) -> tuple[Segments, NDArray[np.intp]]:
         """The samples cut into windows of about ``lengths_s[j]`` s within trial j.
@@ -236,7 +241,7 @@ class TrialSet:
         linear_kernels.free_response_into(
             self.t,
             self.x,
-            self.k,
+            self.k_trial,
             seg.starts,
             seg.counts,
             float(m),
@@ -328,7 +333,7 @@ def fit_linear(
         else:
             m_window = work.rough_mass()
         if np.isfinite(m_window) and m_window > 0:
-            k_trial = p.k[p.seg.starts]
+            k_trial = p.k_trial
             lengths = window_periods * 2.0 * np.pi * np.sqrt(m_window / k_trial)
             windows, firsts = p.windows(lengths)
     beta, alpha = work.solve(windows, mass=mass)
@@ -396,7 +401,6 @@ class _Integrated:
         linear_kernels.integrate_into(
             p.t,
             p.x,
-            p.k,
             p.seg.starts,
             p.seg.counts,
             self.w,
@@ -411,7 +415,7 @@ class _Integrated:
         """The mass of the estimate on whole trials, to a few digits (it sizes the windows)."""
         p = self.p
         linear_kernels.rough_gram_into(
-            p.t, p.x, p.k, self.x1, self.x2, p.seg.starts, p.seg.counts, self.rough
+            p.t, p.x, p.k_trial, self.x1, self.x2, p.seg.starts, p.seg.counts, self.rough
         )
         return _inverse(_solve_gram(self.rough, mass=None)[1])
 
@@ -421,8 +425,10 @@ class _Integrated:
         p = self.p
         self.seg = seg
         self.coef = np.empty((seg.n, 3, 2))
+        trial = np.searchsorted(p.seg.starts, seg.starts, side="right") - 1  # of each segment
+        k_seg = p.k_trial[trial]
         linear_kernels.projected_gram_into(
-            p.t, p.x, p.k, self.x1, self.x2, seg.starts, seg.counts, self.coef, self.gram
+            p.t, p.x, k_seg, self.x1, self.x2, seg.starts, seg.counts, self.coef, self.gram
         )
         return _solve_gram(self.gram, mass=mass)
 
@@ -432,7 +438,7 @@ class _Integrated:
         out = np.empty((2, 2))
         linear_kernels.sandwich_into(
             p.t,
-            p.k,
+            p.k_trial,
             self.x1,
             self.x2,
             p.seg.starts,

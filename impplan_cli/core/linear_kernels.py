@@ -63,7 +63,6 @@ def _regular(t: FloatArray, s: int, e: int, tol: float) -> bool:
 def integrate_into(
     t: FloatArray,
     x: FloatArray,
-    k: FloatArray,
     starts: IntArray,
     counts: IntArray,
     w: FloatArray,
@@ -181,8 +180,8 @@ def rough_gram_into(
     counts: IntArray,
     rough: FloatArray,
 ) -> None:
-    """``rough`` (3, 3): :func:`projected_gram_into`'s Gram matrix on whole trials, from
-    moments in one pass (the products less their affine fits' part, in closed form).
+    """``rough`` (3, 3): :func:`projected_gram_into`'s Gram matrix on whole trials (``k`` per
+    trial), from moments in one pass (the products less their affine fits' part, in closed form).
 
     That loses a few digits to cancellation, so it only serves to size the integration
     windows (the estimate itself takes the two-pass sums); ``rough[2, 2]`` is NaN.
@@ -192,12 +191,13 @@ def rough_gram_into(
         s = starts[g]
         e = s + counts[g]
         t0 = t[s]
+        kk = k[g]
         st = stt = s1 = s2 = sy = st1 = st2 = sty = 0.0
         c11 = c12 = c22 = c1y = c2y = 0.0
         for i in range(s, e):
             tau = t[i] - t0
             a = -x1[i]
-            b = -k[i] * x2[i]
+            b = -kk * x2[i]
             y = x[i]
             st += tau
             stt += tau * tau
@@ -236,7 +236,8 @@ def projected_gram_into(
     coef: FloatArray,
     gram: FloatArray,
 ) -> None:
-    """The columns ``-x1``, ``-k x2`` and ``x`` (N,), each segment's affine fit removed.
+    """The columns ``-x1``, ``-k x2`` and ``x`` (N,), each segment's affine fit removed
+    (``k`` (G,) per segment).
 
     Writes ``coef`` (G, 3, 2), per segment the least-squares fits ``(a, b)`` of the three
     columns in ``a + b (t - t_first)``, and ``gram`` (3, 3), the sums over all samples of
@@ -248,12 +249,13 @@ def projected_gram_into(
         s = starts[g]
         e = s + counts[g]
         t0 = t[s]
+        kk = k[g]
         st = stt = 0.0
         s1 = s2 = sy = st1 = st2 = sty = 0.0
         for i in range(s, e):
             tau = t[i] - t0
             c1 = -x1[i]
-            c2 = -k[i] * x2[i]
+            c2 = -kk * x2[i]
             y = x[i]
             st += tau
             stt += tau * tau
@@ -275,7 +277,7 @@ def projected_gram_into(
         for i in range(s, e):
             tau = t[i] - t0
             p1 = -x1[i] - a1 - b1 * tau
-            p2 = -k[i] * x2[i] - a2 - b2 * tau
+            p2 = -kk * x2[i] - a2 - b2 * tau
             py = x[i] - ay - by * tau
             g00 += p1 * p1
             g01 += p1 * p2
@@ -379,7 +381,8 @@ def sandwich_into(
 ) -> None:
     """``out`` (2, 2) = the Gram matrix of ``Mᵀ c`` for the two projected regressors ``c``.
 
-    ``Mᵀ c = c + Lᵀ(β c + α Lᵀ(k c))`` per trial (``starts``, ``counts``), ``Lᵀ`` the transpose
+    ``Mᵀ c = c + Lᵀ(β c + α Lᵀ(k c))`` per trial (``starts``, ``counts``, ``k`` (J,) their
+    stiffness), ``Lᵀ`` the transpose
     of :func:`integrate_into`'s integration with its weights ``w`` and ``regular``; ``c``
     are ``-x1`` and ``-k x2`` with the affine fits ``coef`` of the windows (``win_starts``,
     ``win_counts``, within the trials, in order) removed, as from :func:`projected_gram_into`.
@@ -395,6 +398,7 @@ def sandwich_into(
     for g in range(starts.shape[0]):
         s = starts[g]
         n = counts[g]
+        kk = k[g]
         while win < win_starts.shape[0] and win_starts[win] < s + n:
             ws = win_starts[win]
             t0 = t[ws]
@@ -402,9 +406,9 @@ def sandwich_into(
             for i in range(ws, ws + win_counts[win]):
                 tau = t[i] - t0
                 c0 = -x1[i] - a1 - b1 * tau
-                c1 = -k[i] * x2[i] - a2 - b2 * tau
+                c1 = -kk * x2[i] - a2 - b2 * tau
                 c[i - s, 0], c[i - s, 1] = c0, c1
-                z[i - s, 0], z[i - s, 1] = k[i] * c0, k[i] * c1
+                z[i - s, 0], z[i - s, 1] = kk * c0, kk * c1
             win += 1
         if regular[g]:
             _adjoint_regular(z, n, w, s, u)
@@ -442,8 +446,8 @@ def free_response_into(
 ) -> None:
     """Each trial's free response from ``x0``, ``v0`` (J,), and the sums of its fit to ``x``.
 
-    ``fitted`` (N,) is the response of ``m x'' + d x' + k x = 0`` (m kg, d N s/m, k N/m per
-    sample) at the samples' times ``t`` s. Each interval applies the exact transition matrix
+    ``fitted`` (N,) is the response of ``m x'' + d x' + k x = 0`` (m kg, d N s/m, k (J,) N/m per
+    trial) at the samples' times ``t`` s. Each interval applies the exact transition matrix
     of :func:`kernels.step`; intervals within 1e-10 of the last computed one (relative) share
     its matrix (sample times from nanosecond stamps differ by rounding), so a trial's time
     is kept to 1e-10 of its duration. ``sums`` (J, 3): per
@@ -461,11 +465,12 @@ def free_response_into(
         ssr = r * r
         sx = x[s]
         sxx = x[s] * x[s]
+        kk = k[g]
         for i in range(s + 1, e):
             h = t[i] - t[i - 1]
-            if k[i] != k_last or abs(h - h_last) > 1e-10 * abs(h_last):
-                p11, p12, p21, p22, _, _ = step(m, d, k[i], h)
-                h_last, k_last = h, k[i]
+            if kk != k_last or abs(h - h_last) > 1e-10 * abs(h_last):
+                p11, p12, p21, p22, _, _ = step(m, d, kk, h)
+                h_last, k_last = h, kk
             pos, vel = p11 * pos + p12 * vel, p21 * pos + p22 * vel
             fitted[i] = pos
             r = x[i] - pos

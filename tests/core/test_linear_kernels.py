@@ -259,7 +259,7 @@ def test_regular_trials_share_their_weights_exactly(
         general = np.empty((2, 2))
         lk.sandwich_into(
             p.t,
-            p.k,
+            p.k_trial,
             work.x1,
             work.x2,
             p.seg.starts,
