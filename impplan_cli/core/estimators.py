@@ -20,6 +20,8 @@ estimate), since its equation residual is integrated noise, not white.
 
 from __future__ import annotations
 
+import functools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -188,8 +190,8 @@ class TrialSet:
         counts = [len(t) for t in raw_t]
         self.seg = Segments.from_counts(counts)
         self.t = np.concatenate(raw_t)
-        t0 = np.array([t[0] for t in raw_t])
-        if np.any(t0 != 0.0):
+        t0 = self.t[self.seg.starts]
+        if t0.any():
             self.t -= np.repeat(t0, counts)  # from each trial's start
         self.x = np.concatenate([np.asarray(tr.x, dtype=float) for tr in trials])
         self.k_trial = np.array([float(tr.k) for tr in trials])
@@ -255,8 +257,12 @@ class TrialSet:
 
     def split(self, v: FloatArray) -> tuple[FloatArray, ...]:
         """``v`` (N,) cut into the trials' pieces (views)."""
-        ends = (self.seg.starts + self.seg.counts).tolist()
-        return tuple(v[a:b] for a, b in zip(self.seg.starts.tolist(), ends, strict=True))
+        return tuple(v[a:b] for a, b in self._bounds)
+
+    @cached_property
+    def _bounds(self) -> list[tuple[int, int]]:
+        starts = self.seg.starts.tolist()
+        return list(zip(starts, (self.seg.starts + self.seg.counts).tolist(), strict=True))
 
     def fit_sums(self, fitted: FloatArray) -> FloatArray:
         """Per trial ``Σ (x - fitted)²``, ``Σ x`` and ``Σ x²`` (J, 3)."""
@@ -271,7 +277,9 @@ class TrialSet:
         err = sums[:, 0]
         mean = sums[:, 1] / seg.counts
         spread = sums[:, 2] - seg.counts * mean * mean
-        with np.errstate(divide="ignore", invalid="ignore"):
+        if spread.min() > 0.0:  # (numpy's error-state switch costs more than the rest here)
+            return np.asarray(100.0 * (1.0 - np.sqrt(err / spread)))
+        with np.errstate(divide="ignore", invalid="ignore"):  # a flat trial: -inf or NaN
             return np.asarray(100.0 * (1.0 - np.sqrt(err / spread)))
 
     def initial_conditions(self, m: float, d: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -389,7 +397,7 @@ class _Integrated:
     """
 
     def __init__(self, p: TrialSet) -> None:
-        if np.any(p.seg.counts < 4):
+        if p.seg.counts.min() < 4:
             raise ValueError("every trial needs at least 4 samples to integrate")
         self.p = p
         self.seg = p.seg
@@ -571,6 +579,7 @@ def _gram(a: FloatArray) -> FloatArray:
     return np.asarray(np.einsum("ij,ik->jk", a, a))
 
 
+@functools.lru_cache(maxsize=256)
 def _t_quantile(dof: int) -> float:
     """The 97.5 % quantile of Student's t (what ``scipy.stats.t.ppf`` computes, directly)."""
     return float(special.stdtrit(max(dof, 1), 0.975))
@@ -620,14 +629,12 @@ def _estimate(
 
 def _overall_fit(p: TrialSet, sums: FloatArray) -> float:
     """:func:`fit_percent` of all trials together from per-trial ``Σ r²``, ``Σ x``, ``Σ x²``."""
-    counts = p.seg.counts
-    means = sums[:, 1] / counts
-    mean = float(sums[:, 1].sum()) / p.n
-    # Each trial's spread about its mean, plus its mean's about the overall mean.
-    spread = float(np.sum(sums[:, 2] - counts * means * means + counts * (means - mean) ** 2))
+    total = sums.sum(axis=0)
+    mean = float(total[1]) / p.n
+    spread = float(total[2]) - p.n * mean * mean  # Σ (x - mean)² over all samples
     if not spread > 0.0:
         return float("nan")
-    return 100.0 * (1.0 - float(np.sqrt(float(sums[:, 0].sum()) / spread)))
+    return 100.0 * (1.0 - math.sqrt(float(total[0]) / spread))
 
 
 def _inverse(a: float) -> float:
