@@ -195,6 +195,9 @@ def _plain_output_error(trials: Sequence[object]) -> tuple[float, float, float, 
 
 if __name__ == "__main__":
     if len(sys.argv) == 3:
+        from impplan_cli.memory import prefer_base_pages
+
+        prefer_base_pages()  # as the parent and the command line do (malloc's are per process)
         compare_estimators(Path(sys.argv[1]), Path(sys.argv[2]))
     else:
         main()

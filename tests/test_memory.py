@@ -63,3 +63,30 @@ def test_prefer_base_pages_turns_huge_pages_off_for_the_process(tmp_path: Path) 
     inherited = [s.split()[1] for s in status if s.startswith("THP_enabled")]
     assert _thp_after(tmp_path, {**env, "IMPPLAN_HUGEPAGES": "1"}) == ("False", inherited[0])
     assert _thp_after(tmp_path / "absent", env) == ("False", inherited[0])
+
+
+def _refaults(root: Path) -> tuple[str, int]:
+    """Page faults of touching 8 MB again after freeing it, in a child."""
+    code = (
+        "import resource; from pathlib import Path; import numpy as np;"
+        "from impplan_cli.memory import prefer_base_pages;"
+        f"r = prefer_base_pages(Path({str(root)!r}));"
+        "a = np.ones(1 << 20); del a;"
+        "before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt;"
+        "b = np.ones(1 << 20);"
+        "print(r, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "IMPPLAN_HUGEPAGES"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout.split()
+    return out[0], int(out[1])
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_with_base_pages_freed_memory_is_reused_without_faults(tmp_path: Path) -> None:
+    _device(tmp_path, "virtio0", "0x0005", {5})
+    applied, faults = _refaults(tmp_path)
+    assert applied == "True"
+    assert faults < 50  # 8 MB of fresh base pages are 2048 faults; glibc's own setting
+    # (nothing applied) trims the heap after the free and faults a few hundred times here.
