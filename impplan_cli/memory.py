@@ -14,7 +14,8 @@ large freed blocks back to the kernel (``munmap``, or trimming the heap), so a l
 allocates and frees arrays of a few hundred kB (the estimators on each trial set) faults
 on every call: 20 to 30 % of their time here. :func:`prefer_base_pages` therefore also
 has malloc serve blocks up to 64 MiB from its heap and keep up to 256 MiB of freed heap
-for reuse (``mallopt``; the peak memory is the same, it is returned at exit).
+for reuse (``mallopt``). Peak memory can grow a little (blocks freed inside the heap are
+reused, not returned): about 80 MB on ``impplan errors`` of an hour-long log.
 """
 
 from __future__ import annotations

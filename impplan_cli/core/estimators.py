@@ -20,11 +20,10 @@ estimate), since its equation residual is integrated noise, not white.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import Protocol
 
 import numpy as np
@@ -279,7 +278,7 @@ class TrialSet:
         spread = sums[:, 2] - seg.counts * mean * mean
         if spread.min() > 0.0:  # (numpy's error-state switch costs more than the rest here)
             return np.asarray(100.0 * (1.0 - np.sqrt(err / spread)))
-        with np.errstate(divide="ignore", invalid="ignore"):  # a flat trial: -inf or NaN
+        with np.errstate(divide="ignore", invalid="ignore"):  # a trial without spread
             return np.asarray(100.0 * (1.0 - np.sqrt(err / spread)))
 
     def initial_conditions(self, m: float, d: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -381,7 +380,8 @@ def fit_linear(
         v_d = mm * c00 - 2.0 * beta * mm * m * c01 + beta * beta * mm * mm * c11
         cov_md = np.array([[v_m, c_md], [c_md, v_d]])
     else:
-        cov_md = np.array([[sigma2 * s00 / g00**2 * m * m]])
+        var_d = sigma2 * s00 / g00**2 * m * m if g00 > 0.0 else math.nan
+        cov_md = np.array([[var_d]])
     return _estimate(
         p, "linear", m, d, cov_md, mass is not None, x0, v0, fitted, sigma2, dof, None, sums
     )
@@ -579,7 +579,7 @@ def _gram(a: FloatArray) -> FloatArray:
     return np.asarray(np.einsum("ij,ik->jk", a, a))
 
 
-@functools.lru_cache(maxsize=256)
+@lru_cache(maxsize=256)
 def _t_quantile(dof: int) -> float:
     """The 97.5 % quantile of Student's t (what ``scipy.stats.t.ppf`` computes, directly)."""
     return float(special.stdtrit(max(dof, 1), 0.975))

@@ -75,9 +75,10 @@ def integrate_into(
     Also writes the weights of every sample interval (:func:`kernels.interval_weights`), for
     :func:`sandwich_into`: ``regular[g]`` tells whether trial g's interior intervals (all but
     its first and last) have the spacings of its first interior interval to 1e-12 of their
-    length (regular sampling, up to the rounding of the times). They then share its weights,
-    which are in ``w``'s row of the trial's first sample (otherwise zero); the trial's other
-    rows hold its first and last intervals' own. Otherwise every interval's row holds its
+    length (regular sampling, up to the rounding of the times; trials of 5 samples or more).
+    They then share its weights, which are in ``w``'s row of the trial's first sample; the
+    rows of its first and last intervals hold their own, and the other rows are not written.
+    Otherwise the first sample's row is zero and every interval's row holds its
     weights, where an interval whose spacings agree with the last computed ones to 1e-12
     takes their weights, which then agree to about as much.
     """

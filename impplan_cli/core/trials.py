@@ -414,8 +414,9 @@ def _since(ts: FloatArray, origin: float) -> FloatArray:
     Log stamps are integer nanoseconds. As seconds from the log's first message they carry
     float rounding (up to 2.8e-14 s at 300 s, 2.3e-13 s after an hour) that makes equal
     sample intervals differ in their last digits; rounded to the nanosecond, the times from
-    the release are the exact stamp differences again (while the error stays below 0.5 ns:
-    for logs shorter than 97 days).
+    the release are the exact stamp differences again, while the two times' rounding stays
+    below 0.5 ns together (up to 48 days into a log). The times must be such stamps (every
+    log format stores whole nanoseconds); times off that grid would be moved onto it.
     """
     return np.asarray(np.round((ts - origin) * 1e9) / 1e9)
 

@@ -205,6 +205,7 @@ def gather_fields(
     pos: IntArray,
     fields: Sequence[Field],
     runs: Runs | str = "find",
+    *,
     out: Sequence[Any] = (),
 ) -> list[Any]:
     """For each field, an (n, count) array of its values at ``pos + offset``.
@@ -223,6 +224,11 @@ def gather_fields(
     types = [np.dtype(dtype) for _, dtype, _ in fields]
     sizes = [count * t.itemsize for (_, _, count), t in zip(fields, types, strict=True)]
     dests = [*out, *[None] * (len(fields) - len(out))]
+    for dest, (_, _, count), t in zip(dests, fields, types, strict=True):
+        if dest is not None and (
+            dest.shape != (n, count) or dest.dtype != t or not dest.flags.c_contiguous
+        ):
+            raise ValueError(f"out must be C-contiguous ({n}, {count}) {t}; got {dest.shape}")
     if isinstance(runs, str):
         runs = find_runs(pos)
     if runs is None:
@@ -256,8 +262,6 @@ def gather_fields(
 
 def _opaque(dest: Any) -> Any:
     """A C-contiguous (n, ...) array as n opaque values (one per row), sharing its memory."""
-    if not dest.flags.c_contiguous:
-        raise ValueError("gather_fields writes only into C-contiguous arrays")
     n = len(dest)
     return dest.reshape(n, -1).view(np.uint8).view(f"V{dest[0].nbytes}").reshape(n)
 

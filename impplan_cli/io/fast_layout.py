@@ -97,7 +97,7 @@ the next n messages into (``pose``, ``twist`` or ``vector``), or None for a new 
 
 
 def decode(
-    buf: U8Array, start: IntArray, length: IntArray, layout: Layout, sink: Sink | None = None
+    buf: U8Array, start: IntArray, length: IntArray, layout: Layout, *, sink: Sink | None = None
 ) -> Columns | None:
     """Gather the fields of the messages at ``buf[start[i] : start[i] + length[i]]``.
 
@@ -362,7 +362,7 @@ def _decode_fixed(
     runs = find_runs(start)
 
     def fields(*wanted: tuple[int, str, int], out: Sequence[Any] = ()) -> list[Any]:
-        return gather_fields(buf, start, wanted, runs, out)
+        return gather_fields(buf, start, wanted, runs, out=out)
 
     if cdr:
         (head,) = fields((0, "u1", 2))
@@ -429,5 +429,5 @@ def _decode_fixed_vector(
     if head and (np.any(head[0][:, 0] != 0) or np.any(head[0][:, 1] != 1)):
         return None
     out = [sink("vector", len(start), k) if sink is not None else None]
-    (vector,) = gather_fields(buf, start, [(data_at, "<f8", k)], runs, out)
+    (vector,) = gather_fields(buf, start, [(data_at, "<f8", k)], runs, out=out)
     return Columns(vector=vector)

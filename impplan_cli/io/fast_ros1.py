@@ -95,7 +95,7 @@ def ros1_batches(
     groups = _groups(reader, chunks)
     loaded: Iterator[_Loaded] = (
         map(functools.partial(_load, stream, reader), groups)  # one read per batch
-        if all(len(g) > 1 or _is_plain(reader, g[0]) for g in groups)
+        if all(_is_plain(reader, g[0]) for g in groups)  # (only uncompressed ones are grouped)
         else prefetch(groups, functools.partial(_load, stream, reader))
     )
     pending = _Pending(conns, template)
@@ -179,7 +179,7 @@ def _load(stream: BinaryIO, reader: Any, group: list[Any]) -> _Loaded:
             raise GiveUp
         entries = _index_data(raw, at + chunk.datasize, len(info.connection_counts), stop)
         pieces.append((at, chunk.datasize, entries))
-    if len(group) > 1 or _is_plain(reader, group[0]):
+    if _is_plain(reader, group[0]):  # (a group of several is uncompressed)
         return np.frombuffer(raw, dtype=np.uint8), pieces
     ((_, size, entries),) = pieces
     try:

@@ -211,13 +211,17 @@ class _Column:
             self.data = np.empty((max(self.capacity, m), *values.shape[1:]), values.dtype)
         elif values.shape[1:] != self.data.shape[1:]:
             raise _LengthChanged
+        self._room(m)
+        self.data[self.n : self.n + m] = values
+        self.n += m
+
+    def _room(self, m: int) -> None:
+        """Grow the storage (doubling) to take ``m`` more rows."""
         if self.n + m > len(self.data):
             size = max(2 * len(self.data), self.n + m)
             grown = np.empty((size, *self.data.shape[1:]), dtype=self.data.dtype)
             grown[: self.n] = self.data[: self.n]
             self.data = grown
-        self.data[self.n : self.n + m] = values
-        self.n += m
 
     def reserve(self, m: int, width: int) -> Any:
         """An (m, width) float64 block after the rows so far, for :meth:`commit` to keep;
@@ -226,10 +230,7 @@ class _Column:
             self.data = np.empty((max(self.capacity, m), width), np.dtype("<f8"))
         elif self.data.shape[1:] != (width,) or self.data.dtype != np.dtype("<f8"):
             return None
-        if self.n + m > len(self.data):
-            grown = np.empty((max(2 * len(self.data), self.n + m), width), self.data.dtype)
-            grown[: self.n] = self.data[: self.n]
-            self.data = grown
+        self._room(m)
         self.reserved = self.data[self.n : self.n + m]
         return self.reserved
 
@@ -278,7 +279,7 @@ class _Topic:
         if n == 0:
             return
         sink = None if self.held else self._reserve
-        cols = decode(batch.buf, part.start, part.length, self.layout, sink)
+        cols = decode(batch.buf, part.start, part.length, self.layout, sink=sink)
         if cols is None:
             self.fail()
             return

@@ -33,10 +33,15 @@ def default_typestore(distro: str = "humble", msg_dirs: Sequence[str | Path] = (
     Raises:
         ConfigError: Unknown distribution, or a ``.msg`` file that does not parse.
     """
+    return _build(distro, msg_dir_types(msg_dirs))
+
+
+def _build(distro: str, types: dict[str, Any]) -> Any:
+    """``distro``'s store with ``types`` registered."""
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(getattr(Stores, _store_name(distro)))
-    store.register(msg_dir_types(msg_dirs))
+    store.register(types)
     return store
 
 
@@ -67,10 +72,7 @@ class DeferredTypestore:
     def fielddefs(self) -> Any:
         """The store's type definitions (building it now)."""
         if self._store is None:
-            from rosbags.typesys import Stores, get_typestore
-
-            self._store = get_typestore(getattr(Stores, _store_name(self._distro)))
-            self._store.register(self._extra)
+            self._store = _build(self._distro, self._extra)
         return self._store.fielddefs
 
 

@@ -274,3 +274,43 @@ def test_regular_trials_share_their_weights_exactly(
             general,
         )
         np.testing.assert_array_equal(meat, general)  # bit for bit
+
+
+def test_a_fixed_mass_on_trials_without_motion_gives_nan_not_an_error() -> None:
+    t = np.arange(400) / 400.0
+    trials = [type("T", (), {"t": t, "x": np.zeros(400), "k": k})() for k in (800.0, 1200.0)]
+    est = fit_linear(trials, mass=30.0)
+    assert est.m == 30.0
+    assert np.isnan(est.d_intrinsic)
+    assert np.isnan(est.d_intrinsic_ci95).all()
+
+
+@pytest.mark.parametrize("n", [5, 6, 7, 50, 333])
+def test_regular_integrals_are_the_per_interval_sums_bit_for_bit(n: int) -> None:
+    """The one-pass integrals of a regular trial: each running sum term by term as the
+    two separate passes make it (one set of interior weights, the edges' own)."""
+    from impplan_cli.core.estimators import _Integrated
+    from impplan_cli.core.kernels import interval_weights
+
+    t = np.arange(n) / 400.0
+    x = np.random.default_rng(n).normal(size=n)
+    work = _Integrated(TrialSet([type("T", (), {"t": t, "x": x, "k": 900.0})()]))
+    assert work.regular.tolist() == [True]
+    inner = work.w[0]
+    weights = [None] + [
+        interval_weights(t, i, 0, n)[1:] if i in (1, n - 1) else tuple(inner) for i in range(1, n)
+    ]
+    x1, x2 = np.zeros(n), np.zeros(n)
+    for v, out in ((x, x1), (x1, x2)):
+        acc = 0.0
+        for i in range(1, n):
+            f = min(max(i - 2, 0), n - 4)
+            w0, w1, w2, w3 = weights[i]
+            if out is x1:
+                acc += w0 * v[f] + w1 * v[f + 1] + w2 * v[f + 2] + w3 * v[f + 3]
+            else:
+                acc += w0 * v[f] + w1 * v[f + 1]
+                acc += w2 * v[f + 2] + w3 * v[f + 3]
+            out[i] = acc
+    np.testing.assert_array_equal(work.x1, x1)
+    np.testing.assert_array_equal(work.x2, x2)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -62,11 +63,21 @@ def test_both_ways_of_gathering_are_exercised() -> None:
     assert find_runs(irregular) is None  # byte-wise fancy indexing
 
 
-def test_only_contiguous_arrays_are_written_into() -> None:
+@pytest.mark.parametrize("n", [100, 10])  # strided runs, and byte-wise gathering
+@pytest.mark.parametrize(
+    "dest",
+    [
+        lambda n: np.zeros((n, 6))[:, ::2],  # strided columns
+        lambda n: np.zeros((n, 6))[:, :3],  # strided rows
+        lambda n: np.zeros((n, 2)),  # too narrow
+        lambda n: np.zeros((n, 3), np.float32),  # another type
+    ],
+)
+def test_only_matching_contiguous_arrays_are_written_into(n: int, dest: Any) -> None:
     buf = np.zeros(4096, np.uint8)
-    pos = np.arange(100, dtype=np.int64) * 40
+    pos = np.arange(n, dtype=np.int64) * 40
     with pytest.raises(ValueError, match="C-contiguous"):
-        gather_fields(buf, pos, FIELDS, out=[None, np.zeros((100, 6))[:, ::2]])
+        gather_fields(buf, pos, FIELDS, out=[None, dest(n)])
 
 
 @pytest.mark.parametrize("fmt", [LogFormat.MCAP, LogFormat.ROS1, LogFormat.ROS2_SQLITE3])

@@ -623,7 +623,7 @@ def test_unexpected_fast_path_errors_fall_back_to_the_library(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     path = _logs(tmp_path, LogFormat.MCAP, "ros2", "zstd")
-    monkeypatch.setattr(fastpath, "decode", lambda *a: 1 / 0)
+    monkeypatch.setattr(fastpath, "decode", lambda *a, **k: 1 / 0)
     with open_log(path) as log:
         with pytest.raises(ZeroDivisionError):
             fastpath.extract_fast(log, SPECS, time="header")
