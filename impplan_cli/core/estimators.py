@@ -121,7 +121,8 @@ class Estimate:
         cov: Covariance of (m, d_intrinsic); zero row and column for a fixed mass.
         m_fixed: The mass was given, not fitted.
         x0, xdot0: (J,) each trial's initial position and velocity in this estimate.
-        fitted: Each trial's simulated response from those initial conditions.
+        response: (N,) every trial's simulated response from those initial conditions, the
+            trials end to end (``bounds`` their sample ranges); :attr:`fitted` cuts it.
         trial_fit_percent: (J,) NRMSE fit per trial, %.
         fit_percent: NRMSE fit of all trials together, %.
         sigma: Standard deviation of the position residual, m (rad).
@@ -139,13 +140,19 @@ class Estimate:
     m_fixed: bool
     x0: FloatArray
     xdot0: FloatArray
-    fitted: tuple[FloatArray, ...]
+    response: FloatArray
+    bounds: Sequence[tuple[int, int]]
     trial_fit_percent: FloatArray
     fit_percent: float
     sigma: float
     dof: int
     nfev: int | None = None
     cv: CrossValidation | None = None
+
+    @cached_property
+    def fitted(self) -> tuple[FloatArray, ...]:
+        """Each trial's simulated response (views of :attr:`response`)."""
+        return tuple(self.response[a:b] for a, b in self.bounds)
 
     def residuals(self, trials: Sequence[FreeResponse]) -> tuple[FloatArray, ...]:
         """Measured minus fitted, per trial."""
@@ -194,7 +201,7 @@ class TrialSet:
             self.t -= np.repeat(t0, counts)  # from each trial's start
         self.x = np.concatenate([np.asarray(tr.x, dtype=float) for tr in trials])
         self.k_trial = np.array([float(tr.k) for tr in trials])
-        self.k_positive = bool(np.all(self.k_trial > 0))
+        self.k_positive = bool(self.k_trial.min() > 0)  # (False for a NaN)
         if not (np.isfinite(self.x).all() and np.isfinite(self.t).all()):
             raise InputError("a trial has NaN or infinite samples", hint="reject it first")
 
@@ -256,10 +263,11 @@ class TrialSet:
 
     def split(self, v: FloatArray) -> tuple[FloatArray, ...]:
         """``v`` (N,) cut into the trials' pieces (views)."""
-        return tuple(v[a:b] for a, b in self._bounds)
+        return tuple(v[a:b] for a, b in self.bounds)
 
     @cached_property
-    def _bounds(self) -> list[tuple[int, int]]:
+    def bounds(self) -> list[tuple[int, int]]:
+        """Each trial's first and one-past-last sample."""
         starts = self.seg.starts.tolist()
         return list(zip(starts, (self.seg.starts + self.seg.counts).tolist(), strict=True))
 
@@ -618,7 +626,8 @@ def _estimate(
         m_fixed=fixed,
         x0=np.asarray(x0, dtype=float),
         xdot0=np.asarray(v0, dtype=float),
-        fitted=p.split(fitted),
+        response=np.asarray(fitted, dtype=float),
+        bounds=p.bounds,
         trial_fit_percent=p.trial_fits(fitted, sums),
         fit_percent=fit_percent(p.x, fitted) if sums is None else _overall_fit(p, sums),
         sigma=float(np.sqrt(sigma2)),
