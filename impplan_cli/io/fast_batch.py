@@ -200,6 +200,10 @@ Field = tuple[int, str, int]
 """``(offset, dtype, count)``: ``count`` values of ``dtype`` at ``offset`` from each position."""
 
 
+SPAN_BYTES = 96
+"""Fields whose bytes lie within this span of one another are gathered in one copy."""
+
+
 def gather_fields(
     buf: U8Array,
     pos: IntArray,
@@ -213,10 +217,13 @@ def gather_fields(
     The caller checked that every field lies within ``buf``. Messages of one
     topic usually sit at a constant stride inside a chunk (the topics repeat in
     the same pattern), so the positions are split into runs of constant stride;
-    each field of a run is then copied from one strided view of ``buf`` that
-    holds it as one opaque value per message (any alignment, one copy each).
-    Irregular positions are gathered byte-wise with fancy indexing. ``runs``
-    (from :func:`find_runs`) saves finding them again. ``out[i]``, where given and not
+    each run is then copied from one strided view of ``buf`` that holds the bytes
+    wanted as one opaque value per message (any alignment, one copy each).
+    Irregular positions are gathered byte-wise with fancy indexing. Fields within
+    :data:`SPAN_BYTES` of each other are gathered together, as one span per
+    message, and then cut apart: each message's bytes are then read from the
+    (uncached) buffer once rather than once per field. ``runs`` (from
+    :func:`find_runs`) saves finding them again. ``out[i]``, where given and not
     None, is a C-contiguous (n, count) array of field i's dtype to write the values into
     (it is then what is returned for that field).
     """
@@ -229,35 +236,61 @@ def gather_fields(
             dest.shape != (n, count) or dest.dtype != t or not dest.flags.c_contiguous
         ):
             raise ValueError(f"out must be C-contiguous ({n}, {count}) {t}; got {dest.shape}")
+    if n == 0:
+        return [
+            dest if dest is not None else np.empty((0, count), t)
+            for dest, (_, _, count), t in zip(dests, fields, types, strict=True)
+        ]
     if isinstance(runs, str):
         runs = find_runs(pos)
-    if runs is None:
-        raws = [
-            _fancy(buf, pos + off, size).reshape(-1)
-            for (off, _, _), size in zip(fields, sizes, strict=True)
-        ]
-        for raw, dest in zip(raws, dests, strict=True):
-            if dest is not None:
-                dest.reshape(-1).view(np.uint8)[:] = raw
-    else:  # each field as one opaque value per message: one copy per message and field
-        raws = [
-            np.empty(n, dtype=f"V{max(size, 1)}") if dest is None or not size else _opaque(dest)
-            for size, dest in zip(sizes, dests, strict=True)
-        ]
-        for a, b, stride in runs:
-            for raw, (off, _, _), size in zip(raws, fields, sizes, strict=True):
-                if size:
-                    raw[a:b] = np.ndarray(
-                        (b - a,),
-                        f"V{size}",
-                        buffer=buf,
-                        offset=int(pos[a]) + off,
-                        strides=(stride,),
-                    )
+    raws = [
+        np.empty(n, dtype=f"V{max(size, 1)}") if dest is None or not size else _opaque(dest)
+        for size, dest in zip(sizes, dests, strict=True)
+    ]
+    offsets = [off for off, _, _ in fields]
+    # Clustering pays where the messages lie far apart; side by side, fields are read directly.
+    dense = runs is not None and all(stride < 2 * SPAN_BYTES for _, _, stride in runs)
+    for lo, hi, members in _spans(offsets, sizes, SPAN_BYTES if not dense else 0):
+        whole = len(members) == 1
+        into = raws[members[0]] if whole else np.empty(n, dtype=f"V{hi - lo}")
+        _gather_span(buf, pos, lo, hi - lo, runs, into)
+        if whole:
+            continue
+        for i in members:  # cut the span apart (it is compact, and in cache)
+            raws[i][:] = np.ndarray(
+                (n,), f"V{sizes[i]}", buffer=into, offset=offsets[i] - lo, strides=(hi - lo,)
+            )
     return [
         dest if dest is not None else raw.view(np.uint8)[: n * size].view(t).reshape(n, count)
         for raw, (_, _, count), t, size, dest in zip(raws, fields, types, sizes, dests, strict=True)
     ]
+
+
+def _spans(
+    offsets: Sequence[int], sizes: Sequence[int], limit: int
+) -> list[tuple[int, int, list[int]]]:
+    """Fields (of non-zero size) grouped into spans of at most ``limit`` bytes (a field longer
+    than that alone): ``(first byte, stop, members)``."""
+    spans: list[tuple[int, int, list[int]]] = []
+    for i in sorted((i for i, size in enumerate(sizes) if size), key=lambda i: offsets[i]):
+        lo, hi = offsets[i], offsets[i] + sizes[i]
+        if spans and max(hi, spans[-1][1]) - spans[-1][0] <= limit:
+            first, stop, members = spans[-1]
+            spans[-1] = (first, max(stop, hi), [*members, i])
+        else:
+            spans.append((lo, hi, [i]))
+    return spans
+
+
+def _gather_span(buf: U8Array, pos: IntArray, off: int, size: int, runs: Runs, into: Any) -> None:
+    """``size`` bytes at ``pos + off`` into ``into`` (n opaque values of ``size`` bytes)."""
+    if runs is None:
+        into.view(np.uint8)[:] = _fancy(buf, pos + off, size).reshape(-1)
+        return
+    for a, b, stride in runs:
+        into[a:b] = np.ndarray(
+            (b - a,), f"V{size}", buffer=buf, offset=int(pos[a]) + off, strides=(stride,)
+        )
 
 
 def _opaque(dest: Any) -> Any:

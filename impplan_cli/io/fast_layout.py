@@ -349,6 +349,10 @@ def _decode_strings(
 # -- one layout for the whole batch ----------------------------------------------------------
 
 
+COMPACT_BYTES = 256
+"""Fixed-size messages up to this size are copied out whole before their fields are read."""
+
+
 def _decode_fixed(
     buf: U8Array, start: IntArray, size: int, layout: Layout, sink: Sink | None
 ) -> Columns | None:
@@ -360,6 +364,12 @@ def _decode_fixed(
     cdr = layout.encoding == "cdr"
     origin = 4 if cdr else 0
     runs = find_runs(start)
+    if size <= COMPACT_BYTES and runs is not None:
+        # The messages copied out once, side by side: the checks and fields below then read a
+        # compact copy (in cache) rather than the batch's scattered lines, once each.
+        (packed,) = gather_fields(buf, start, [(0, "u1", size)], runs)
+        buf, start = packed.reshape(-1), np.arange(len(start), dtype=np.int64) * size
+        runs = [(0, len(start), size)]
 
     def fields(*wanted: tuple[int, str, int], out: Sequence[Any] = ()) -> list[Any]:
         return gather_fields(buf, start, wanted, runs, out=out)

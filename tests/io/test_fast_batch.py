@@ -33,7 +33,7 @@ def _expected(buf: np.ndarray, pos: np.ndarray) -> list[np.ndarray]:
 @settings(max_examples=60, deadline=None)
 @given(
     n=st.integers(0, 300),
-    stride=st.integers(32, 40),
+    stride=st.integers(32, 40) | st.integers(200, 208),  # side by side, or far apart
     jitter=st.booleans(),
     seed=st.integers(0, 2**16),
     into=st.booleans(),
@@ -54,6 +54,12 @@ def test_fields_match_a_message_by_message_read(
         assert g.tobytes() == w.tobytes()
     if into:
         assert got[1] is out[1]  # written in place
+
+
+def test_near_fields_are_gathered_as_one_span_when_messages_lie_far_apart() -> None:
+    assert fast_batch._spans([0, 8, 3], [8, 24, 5], 96) == [(0, 32, [0, 2, 1])]
+    assert fast_batch._spans([0, 8, 3], [8, 24, 5], 0) == [(0, 8, [0]), (3, 8, [2]), (8, 32, [1])]
+    assert fast_batch._spans([0, 200, 4], [8, 8, 0], 96) == [(0, 8, [0]), (200, 208, [1])]
 
 
 def test_both_ways_of_gathering_are_exercised() -> None:
