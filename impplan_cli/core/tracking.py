@@ -43,15 +43,17 @@ def tracking_errors(
         frame: Frame the errors are expressed in: ``world``, ``base`` or ``heading``.
 
     Returns:
-        ``(x, xdot)``: columns x, y, z (m, m/s) then roll, pitch, yaw (rad, rad/s).
+        ``(x, xdot)``: columns x, y, z (m, m/s) then roll, pitch, yaw (rad, rad/s), in
+        column-major order (each axis's series is contiguous: the axes are used one by one).
     """
     n = len(p_meas)
-    x = np.empty((n, 6))
-    xdot = np.empty((n, 6))
-    np.subtract(p_meas, p_ref, out=x[:, :3])
+    x = np.empty((6, n)).T
+    xdot = np.empty((6, n)).T
+    # Transposed, the differences run along each axis's series rather than across 3 columns.
+    np.subtract(np.asarray(p_meas).T, np.asarray(p_ref).T, out=x[:, :3].T)
     rotations.orientation_error(q_meas, q_ref, out=x[:, 3:])
-    np.subtract(v_meas, v_ref, out=xdot[:, :3])
-    np.subtract(w_meas, w_ref, out=xdot[:, 3:])
+    np.subtract(np.asarray(v_meas).T, np.asarray(v_ref).T, out=xdot[:, :3].T)
+    np.subtract(np.asarray(w_meas).T, np.asarray(w_ref).T, out=xdot[:, 3:].T)
     if frame != "world":
         q_frame = q_meas if frame == "base" else rotations.heading_only(q_meas)
         for e in (x, xdot):
