@@ -39,6 +39,7 @@ from impplan_cli.io.fast_layout import (
 )
 from impplan_cli.io.formats import LogFormat
 from impplan_cli.io.profile import KIND, SignalSpec, TimeSource
+from impplan_cli.io.standard_types import STANDARD, signature
 
 if TYPE_CHECKING:
     from impplan_cli.io.reader import Log
@@ -119,7 +120,7 @@ def layout_for(log: Log, topic: str) -> Layout | None:
 
 
 def _mcap_layout(log: Log, topic: str, msgtype: str) -> Layout | None:
-    from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+    from rosbags.typesys import get_types_from_idl, get_types_from_msg
 
     channel, schema = log._channels[topic]
     if schema is None:
@@ -128,16 +129,16 @@ def _mcap_layout(log: Log, topic: str, msgtype: str) -> Layout | None:
     if channel.message_encoding == "cdr" and schema.encoding in {"ros2msg", "ros2idl"}:
         from impplan_cli.io.typestores import default_typestore
 
-        store = default_typestore(log._distro, log._msg_dirs)
         types = get_types_from_idl(text) if schema.encoding == "ros2idl" else None
-        store.register(types or get_types_from_msg(text, msgtype))
-        lookup = store.fielddefs
+        # The schema's types first, then the distribution's (built only if it lacks some).
+        lookup = _Chain(
+            types or get_types_from_msg(text, msgtype),
+            _Later(lambda: default_typestore(log._distro, log._msg_dirs).fielddefs),
+        )
         return _checked(lookup, msgtype, "cdr", signed=_signed_sec(lookup))
     if channel.message_encoding == "ros1" and schema.encoding == "ros1msg":
         # mcap's ROS 1 decoder (genpy) reads the schema alone: unsigned seconds, lax sizes.
-        parsed = get_types_from_msg(text, msgtype)
-        base = get_typestore(Stores.ROS1_NOETIC).fielddefs
-        lookup = _Chain(parsed, base)
+        lookup = _Chain(get_types_from_msg(text, msgtype), _Later(_noetic_fielddefs))
         layout = _checked(lookup, msgtype, "ros1", signed=False)
         if layout is None:
             return None
@@ -145,14 +146,33 @@ def _mcap_layout(log: Log, topic: str, msgtype: str) -> Layout | None:
     return None
 
 
+def _noetic_fielddefs() -> Any:
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS1_NOETIC).fielddefs
+
+
 class _Chain:
     """Look a type up in ``first``, then in ``second``."""
 
-    def __init__(self, first: Mapping[str, Any], second: Mapping[str, Any]) -> None:
+    def __init__(self, first: Mapping[str, Any], second: Any) -> None:
         self.first, self.second = first, second
 
     def __getitem__(self, name: str) -> Any:
         return self.first[name] if name in self.first else self.second[name]
+
+
+class _Later:
+    """A type table built when a type is first looked up in it."""
+
+    def __init__(self, build: Callable[[], Any]) -> None:
+        self.build = build
+        self.table: Any = None
+
+    def __getitem__(self, name: str) -> Any:
+        if self.table is None:
+            self.table = self.build()
+        return self.table[name]
 
 
 def _signed_sec(lookup: Any) -> bool:
@@ -161,36 +181,14 @@ def _signed_sec(lookup: Any) -> bool:
 
 
 def _checked(lookup: Any, msgtype: str, encoding: str, *, signed: bool) -> Layout | None:
-    from rosbags.typesys import Stores, get_typestore
-
-    ref = get_typestore(Stores.ROS1_NOETIC if encoding == "ros1" else Stores.ROS2_HUMBLE)
+    """The layout when ``lookup``'s definition of ``msgtype`` is the standard one."""
     try:
-        same = _signature(lookup, msgtype) == _signature(ref.fielddefs, msgtype)
+        same = signature(lookup, msgtype) == STANDARD[encoding][msgtype]
     except (KeyError, TypeError, ValueError, IndexError):
         return None
     if not same:
         return None
     return Layout(msgtype, "ros1" if encoding == "ros1" else "cdr", signed_sec=signed)
-
-
-def _signature(lookup: Any, msgtype: str, depth: int = 0) -> tuple[Any, ...]:
-    """The fields of ``msgtype`` with nested message types expanded (names and base types)."""
-    if depth > 8:
-        raise ValueError("nested too deep")
-    _, fields = lookup[msgtype]
-    out = []
-    for name, (nodetype, detail) in fields:
-        out.append((name, _node(lookup, int(nodetype), detail, depth)))
-    return tuple(out)
-
-
-def _node(lookup: Any, nodetype: int, detail: Any, depth: int) -> Any:
-    if nodetype == 1:  # base: (type, string bound)
-        return ("base", tuple(detail))
-    if nodetype == 2:  # message
-        return ("msg", _signature(lookup, str(detail), depth + 1))
-    inner, count = detail  # array or sequence of an element
-    return (nodetype, _node(lookup, int(inner[0]), inner[1], depth), int(count))
 
 
 # -- reading ----------------------------------------------------------------------------------
