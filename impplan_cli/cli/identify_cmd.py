@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -200,12 +201,14 @@ def _render(result: Any, output: str | None, figures: list[Path]) -> None:
         for est, label in ((res.fit.output_error, axis), (res.fit.linear, "  linear")):
             m_unit, d_unit = unit("m", axis), unit("d", axis)
             fixed = " (fixed)" if est.m_fixed else ""
+            m_text, m_ci = _with_interval(est.m, est.m_ci95)
+            d_text, d_ci = _with_interval(est.d_intrinsic, est.d_intrinsic_ci95)
             table.add_row(
                 label,
-                f"{est.m:.4g} {m_unit}{fixed}",
-                f"{est.m_ci95[0]:.4g} .. {est.m_ci95[1]:.4g}",
-                f"{est.d_intrinsic:.4g} {d_unit}",
-                f"{est.d_intrinsic_ci95[0]:.4g} .. {est.d_intrinsic_ci95[1]:.4g}",
+                f"{m_text} {m_unit}{fixed}",
+                "-" if est.m_fixed else m_ci,
+                f"{d_text} {d_unit}",
+                d_ci,
                 f"{est.fit_percent:.2f}",
                 "-" if est.cv is None else f"{est.cv.fit_percent:.2f}",
                 str(len(res.fit.trials)) if label == axis else "",
@@ -244,3 +247,13 @@ def _render(result: Any, output: str | None, figures: list[Path]) -> None:
         notes.print(f"result written to {output}")
     for fig in figures:
         notes.print(f"figure written to {fig}")
+
+
+def _with_interval(value: float, ci: tuple[float, float]) -> tuple[str, str]:
+    """``value`` and its interval ``lo .. hi`` to the decimals that give the interval's
+    half-width two significant digits (4 significant digits when it has no width)."""
+    half = 0.5 * (ci[1] - ci[0])
+    if not (math.isfinite(half) and half > 0.0 and math.isfinite(value)):
+        return f"{value:.4g}", f"{ci[0]:.4g} .. {ci[1]:.4g}"
+    places = max(0, 1 - math.floor(math.log10(half)))
+    return f"{value:.{places}f}", f"{ci[0]:.{places}f} .. {ci[1]:.{places}f}"

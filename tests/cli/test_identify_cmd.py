@@ -139,3 +139,21 @@ def test_missing_log(capsys: pytest.CaptureFixture[str]) -> None:
     code, _, err = run(["identify", "no/such.mcap"], capsys)
     assert code == 2
     assert err.startswith("Error: ")
+
+
+@pytest.mark.parametrize(
+    ("value", "ci", "want"),
+    [
+        (30.0051, (29.9944, 30.0158), ("30.005", "29.994 .. 30.016")),  # half-width 0.011
+        (50.4628, (50.34, 50.58), ("50.46", "50.34 .. 50.58")),  # 0.12
+        (1234.5, (1000.0, 1469.0), ("1234", "1000 .. 1469")),  # 234.5
+        (30.0, (30.0, 30.0), ("30", "30 .. 30")),  # no width: 4 significant digits
+        (float("nan"), (float("nan"), float("nan")), ("nan", "nan .. nan")),
+    ],
+)
+def test_estimates_are_shown_to_their_intervals_precision(
+    value: float, ci: tuple[float, float], want: tuple[str, str]
+) -> None:
+    from impplan_cli.cli.identify_cmd import _with_interval
+
+    assert _with_interval(value, ci) == want
