@@ -219,10 +219,11 @@ def gather_fields(
     the same pattern), so the positions are split into runs of constant stride;
     each run is then copied from one strided view of ``buf`` that holds the bytes
     wanted as one opaque value per message (any alignment, one copy each).
-    Irregular positions are gathered byte-wise with fancy indexing. Fields within
-    :data:`SPAN_BYTES` of each other are gathered together, as one span per
-    message, and then cut apart: each message's bytes are then read from the
-    (uncached) buffer once rather than once per field. ``runs`` (from
+    Irregular positions are gathered byte-wise with fancy indexing. Where the
+    messages lie far apart (strides of at least twice :data:`SPAN_BYTES`, or
+    irregular), fields within :data:`SPAN_BYTES` of each other are gathered
+    together, as one span per message, and then cut apart: each message's bytes
+    are then read from the (uncached) buffer once rather than once per field. ``runs`` (from
     :func:`find_runs`) saves finding them again. ``out[i]``, where given and not
     None, is a C-contiguous (n, count) array of field i's dtype to write the values into
     (it is then what is returned for that field).
