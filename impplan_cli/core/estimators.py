@@ -192,17 +192,17 @@ class TrialSet:
     def __init__(self, trials: Sequence[FreeResponse]) -> None:
         if not trials:
             raise InputError("no trials to fit")
-        raw_t = [np.asarray(tr.t, dtype=float) for tr in trials]
+        raw_t = [tr.t for tr in trials]
         counts = [len(t) for t in raw_t]
         self.seg = Segments.from_counts(counts)
-        self.t = np.concatenate(raw_t)
+        self.t = np.concatenate(raw_t, dtype=np.float64)
         t0 = self.t[self.seg.starts]
         if t0.any():
             self.t -= np.repeat(t0, counts)  # from each trial's start
-        self.x = np.concatenate([np.asarray(tr.x, dtype=float) for tr in trials])
+        self.x = np.concatenate([tr.x for tr in trials], dtype=np.float64)
         self.k_trial = np.array([float(tr.k) for tr in trials])
         self.k_positive = bool(self.k_trial.min() > 0)  # (False for a NaN)
-        if not (np.isfinite(self.x).all() and np.isfinite(self.t).all()):
+        if not (_all_finite(self.x) and _all_finite(self.t)):
             raise InputError("a trial has NaN or infinite samples", hint="reject it first")
 
     @property
@@ -574,6 +574,14 @@ def predict(
 
 
 # -- helpers -----------------------------------------------------------------------------
+
+
+def _all_finite(v: FloatArray) -> bool:
+    """``np.isfinite(v).all()``: a finite sum has only finite terms (a NaN or an infinity
+    makes it NaN or infinite), and only an overflowing sum needs the element-wise check."""
+    with np.errstate(over="ignore", invalid="ignore"):  # (an overflow or inf - inf is no error)
+        total = float(v.sum())
+    return math.isfinite(total) or bool(np.isfinite(v).all())
 
 
 def _sumsq(v: FloatArray) -> float:

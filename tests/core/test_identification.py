@@ -259,3 +259,12 @@ def test_nan_and_no_trials_are_errors() -> None:
         identify_axis([], axis="z")
     with pytest.raises(InputError, match="mass must be positive"):
         identify_axis(trials_for(30.0, 50.0, (800.0,), (0.02,), reps=1), mass=-1.0)
+
+
+def test_the_finite_check_survives_an_overflowing_sum() -> None:
+    from impplan_cli.core.estimators import _all_finite
+
+    assert _all_finite(np.array([1e308, 1e308, -1e308]))  # the sum overflows; all finite
+    assert not _all_finite(np.array([1.0, np.nan, 2.0]))
+    assert not _all_finite(np.array([np.inf, -np.inf]))
+    assert not _all_finite(np.array([1e308, 1e308, np.inf]))
