@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from impplan_cli.api.signals import TrackingData, load_tracking
-from impplan_cli.core.tracking import ErrorFrame, ErrorMaxima, error_maxima
+from impplan_cli.core.tracking import ErrorFrame, ErrorMaxima
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.profile import Profile, SignalSpec
 from impplan_cli.io.signals import ProgressCallback
@@ -114,6 +114,6 @@ def compute_errors(
             path=data.path,
             hint="choose another window",
         )
-    maxima = error_maxima(data.t, data.x, data.xdot, valid=data.valid, percentile=percentile)
+    maxima = data.errors.maxima(data.t, valid=data.valid, percentile=percentile)
     t_valid = data.t[data.valid]
     return ErrorsResult(data, maxima, (float(t_valid[0]), float(t_valid[-1])), percentile)

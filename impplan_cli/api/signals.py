@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.core.tracking import ErrorFrame, tracking_errors
+from impplan_cli.core.tracking import ErrorFrame, ErrorSeries
 from impplan_cli.errors import SignalError
 from impplan_cli.io.align import Gap, align, same_times_offset, seconds
 from impplan_cli.io.profile import Profile, SignalSpec, detect_profile, load_profile
@@ -79,8 +79,8 @@ class TrackingData:
         path: The log.
         t0_ns: Time origin: the log's first message, integer ns since the epoch.
         t: (N,) s from ``t0_ns``.
-        x: (N, 6) errors x y z (m), roll pitch yaw (rad).
-        xdot: (N, 6) velocity errors (m/s, rad/s).
+        errors: The errors on ``t``, computed when first asked for (:attr:`x`, :attr:`xdot`;
+            their maxima alone need not keep them).
         valid: (N,) False inside gaps of any stream.
         gains: Logged gains (12 columns: k then d) or None.
         inertia: Logged task-space inertia diagonal (6 columns) or None.
@@ -93,8 +93,7 @@ class TrackingData:
     path: Path
     t0_ns: int
     t: FloatArray
-    x: FloatArray
-    xdot: FloatArray
+    errors: ErrorSeries
     valid: NDArray[np.bool_]
     gains: VectorSeries | None = None
     inertia: VectorSeries | None = None
@@ -102,6 +101,16 @@ class TrackingData:
     truth: dict[str, Any] | None = None
     source: dict[str, Any] = field(default_factory=dict)
     gaps: tuple[Gap, ...] = ()
+
+    @property
+    def x(self) -> FloatArray:
+        """(N, 6) errors x y z (m), roll pitch yaw (rad)."""
+        return self.errors.x
+
+    @property
+    def xdot(self) -> FloatArray:
+        """(N, 6) velocity errors (m/s, rad/s)."""
+        return self.errors.xdot
 
 
 def resolve_profile(
@@ -184,15 +193,17 @@ def load_tracking(
             path=path,
             hint="choose a window inside the log (see `impplan inspect`)",
         )
-    x, xdot = tracking_errors(
-        aligned.p_meas,
-        aligned.q_meas,
-        aligned.p_ref,
-        aligned.q_ref,
-        aligned.v_meas,
-        aligned.w_meas,
-        aligned.v_ref,
-        aligned.w_ref,
+    errors = ErrorSeries(
+        (
+            aligned.p_meas,
+            aligned.q_meas,
+            aligned.p_ref,
+            aligned.q_ref,
+            aligned.v_meas,
+            aligned.w_meas,
+            aligned.v_ref,
+            aligned.w_ref,
+        ),
         frame=frame,
     )
     source: dict[str, Any] = {key: specs[key].describe() for key in keys}
@@ -204,8 +215,7 @@ def load_tracking(
         path=path,
         t0_ns=t0_ns,
         t=aligned.t,
-        x=x,
-        xdot=xdot,
+        errors=errors,
         valid=aligned.valid,
         gains=_vectors(series.get("gains"), t0_ns),
         inertia=_vectors(series.get("inertia"), t0_ns),

@@ -118,3 +118,85 @@ def _abs_argmax(column: FloatArray, mask: NDArray[np.bool_]) -> int:
     if not mask.all():
         absolute[~mask] = -1.0  # below any |x|; a NaN still wins, as in argmax
     return int(np.argmax(absolute))
+
+
+BLOCK_ROWS = 1 << 15
+"""Rows per block when the maxima are taken without keeping the error series."""
+
+
+class ErrorSeries:
+    """The errors of aligned samples (:func:`tracking_errors`), computed when first asked for.
+
+    Their maxima alone (:meth:`maxima`) are taken block by block without keeping the
+    series: ``impplan errors`` on an hour-long log then neither allocates nor first-touches
+    (N, 6) arrays of errors. The inputs are released once the series are computed.
+
+    Args:
+        inputs: ``p_meas, q_meas, p_ref, q_ref, v_meas, w_meas, v_ref, w_ref`` as
+            :func:`tracking_errors` takes them.
+        frame: As for :func:`tracking_errors`.
+    """
+
+    def __init__(self, inputs: tuple[FloatArray, ...], *, frame: ErrorFrame = "world") -> None:
+        if len(inputs) != 8:
+            raise ValueError(f"tracking errors take 8 arrays; got {len(inputs)}")
+        self._inputs: tuple[FloatArray, ...] | None = inputs
+        self.frame = frame
+        self._series: tuple[FloatArray, FloatArray] | None = None
+
+    @classmethod
+    def of(cls, x: FloatArray, xdot: FloatArray) -> ErrorSeries:
+        """Series already computed."""
+        out = cls.__new__(cls)
+        out._inputs, out.frame, out._series = None, "world", (x, xdot)
+        return out
+
+    @property
+    def x(self) -> FloatArray:
+        """(N, 6) errors x y z (m), roll pitch yaw (rad)."""
+        return self._computed()[0]
+
+    @property
+    def xdot(self) -> FloatArray:
+        """(N, 6) velocity errors (m/s, rad/s)."""
+        return self._computed()[1]
+
+    def _computed(self) -> tuple[FloatArray, FloatArray]:
+        if self._series is None:
+            assert self._inputs is not None
+            self._series = tracking_errors(*self._inputs, frame=self.frame)
+            self._inputs = None
+        return self._series
+
+    def maxima(
+        self,
+        t: FloatArray,
+        *,
+        valid: NDArray[np.bool_] | None = None,
+        percentile: float | None = None,
+        block: int = BLOCK_ROWS,
+    ) -> ErrorMaxima:
+        """:func:`error_maxima` of the series (the same numbers), block by block unless the
+        series are at hand or a percentile needs every value at once."""
+        if self._series is not None or percentile is not None:
+            return error_maxima(t, self.x, self.xdot, valid=valid, percentile=percentile)
+        assert self._inputs is not None
+        n = len(t)
+        mask = np.ones(n, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+        samples = int(np.count_nonzero(mask))
+        if samples == 0:
+            raise ValueError("no valid samples")
+        peak = np.full(12, -np.inf)  # |x| then |xdot| per axis, and where
+        row = np.zeros(12, dtype=np.intp)
+        for s in range(0, n, block):
+            e = min(s + block, n)
+            x, xdot = tracking_errors(*(a[s:e] for a in self._inputs), frame=self.frame)
+            for j, column in enumerate((*x.T, *xdot.T)):
+                i = _abs_argmax(column, mask[s:e])
+                if not mask[s + i]:
+                    continue  # every sample of the block is masked
+                value = abs(float(column[i]))
+                # The first maximum overall (np.argmax's), and the first NaN before any.
+                if not np.isnan(peak[j]) and (np.isnan(value) or value > peak[j]):
+                    peak[j], row[j] = value, s + i
+        return ErrorMaxima(peak[:6], peak[6:], t[row[:6]], t[row[6:]], samples)

@@ -214,14 +214,34 @@ class _Collector:
                 f"NaN or inf in the {self.key} signal on {self.spec.topic}",
                 value=f"at t = {t_ns[row]} ns",
                 path=log.path,
-                hint="drop or repair those messages, or restrict the window with --start/--end",
+                hint=_REPAIR,
             )
         if self.kind == "pose":
+            zero = zero_orientation(values[:, 3:])
+            if zero is not None:
+                raise SignalError(
+                    f"an orientation of zero norm in the {self.key} signal on {self.spec.topic}",
+                    value=f"at t = {t_ns[zero]} ns",
+                    path=log.path,
+                    hint=_REPAIR,
+                )
             return StampedPoses(t_ns, values[:, :3], values[:, 3:])
         if self.kind == "twist":
             frame = self.spec.frame or "world"
             return StampedTwists(t_ns, values[:, :3], values[:, 3:], frame)
         return StampedVectors(t_ns, values)
+
+
+_REPAIR = "drop or repair those messages (the whole signal is checked, whatever the window)"
+
+
+def zero_orientation(quat: NDArray[np.float64]) -> int | None:
+    """The first row of the (N, 4) quaternions whose squared norm is zero (no rotation can
+    be made of it), or None."""
+    norm2 = np.einsum("ij,ij->i", quat, quat)
+    if norm2.size == 0 or norm2.min() > 0.0:
+        return None
+    return int(np.argmin(norm2 > 0.0))
 
 
 # -- duck typing ---------------------------------------------------------------------------

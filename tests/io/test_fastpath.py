@@ -223,7 +223,8 @@ def test_unrelated_and_unknown_topics_are_left_alone(
 
 
 def _corrupt_values(path: Path, fmt: LogFormat, kind: str) -> Path:
-    """A log whose reference pose has a NaN or whose stamps go backwards."""
+    """A log whose reference pose has a NaN, an infinity or a zero quaternion, or whose
+    stamps go backwards."""
     rng = np.random.default_rng(3)
     with LogWriter(path, fmt) as log:
         pose = log.add_topic("/ref/pose", "geometry_msgs/msg/PoseStamped")
@@ -235,12 +236,13 @@ def _corrupt_values(path: Path, fmt: LogFormat, kind: str) -> Path:
                 p[1] = np.nan
             if kind == "inf" and i == 20:
                 p[2] = -np.inf
-            log.write(pose, t, log.pose_stamped(stamp, "odom", p, rng.normal(size=4)))
+            q = np.zeros(4) if (kind == "zero" and i == 20) else rng.normal(size=4)
+            log.write(pose, t, log.pose_stamped(stamp, "odom", p, q))
     return path
 
 
 @pytest.mark.parametrize("fmt", [LogFormat.MCAP, LogFormat.ROS1, LogFormat.ROS2_SQLITE3])
-@pytest.mark.parametrize("kind", ["nan", "inf", "backwards"])
+@pytest.mark.parametrize("kind", ["nan", "inf", "zero", "backwards"])
 def test_bad_values_raise_the_library_error(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fmt: LogFormat, kind: str
 ) -> None:
@@ -256,7 +258,9 @@ def test_bad_values_raise_the_library_error(
             with pytest.raises(SignalError) as lib_err:
                 extract(log, specs, time="header")
     assert str(fast_err.value) == str(lib_err.value)
-    assert ("backwards" if kind == "backwards" else "NaN or inf") in str(fast_err.value)
+    want = {"backwards": "backwards", "zero": "orientation of zero norm"}.get(kind, "NaN or inf")
+    assert want in str(fast_err.value)
+    assert f"at t = {T0 + STEP * 20} ns" in str(fast_err.value) or kind == "backwards"
     # with log times, backwards header stamps do not matter
     if kind == "backwards":
         with open_log(path) as log:
