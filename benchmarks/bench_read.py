@@ -351,7 +351,7 @@ def _group(file: str) -> str:
 def split_errors(path: Path) -> dict[str, Timing]:
     """``compute_errors``' stages timed in process: open, read signals, align, errors."""
     from impplan_cli.api.signals import TRACKING_KEYS, resolve_profile
-    from impplan_cli.core.tracking import error_maxima, tracking_errors
+    from impplan_cli.core.tracking import ErrorSeries
     from impplan_cli.io.align import align
     from impplan_cli.io.reader import open_log
     from impplan_cli.io.signals import extract
@@ -375,11 +375,9 @@ def split_errors(path: Path) -> dict[str, Timing]:
             series.get("reference.twist"),
         )
     stages["align"] = clock.timing
-    with _Clock() as clock:
-        x, xdot = tracking_errors(
-            a.p_meas, a.q_meas, a.p_ref, a.q_ref, a.v_meas, a.w_meas, a.v_ref, a.w_ref
-        )
-        error_maxima(a.t, x, xdot, valid=a.valid)
+    with _Clock() as clock:  # as the command takes them: block by block
+        inputs = (a.p_meas, a.q_meas, a.p_ref, a.q_ref, a.v_meas, a.w_meas, a.v_ref, a.w_ref)
+        ErrorSeries(inputs).maxima(a.t, valid=a.valid)
     stages["errors"] = clock.timing
     return stages
 
