@@ -415,29 +415,65 @@ def _decode_fixed(
 def _decode_fixed_vector(
     buf: U8Array, start: IntArray, size: int, layout: Layout, sink: Sink | None
 ) -> Columns | None:
-    """Float64MultiArray messages all ``size`` bytes long with no dimensions in their layout.
+    """Float64MultiArray messages all ``size`` bytes long with one and the same layout.
 
-    Then the count and the numbers sit at the same offsets in every message (CDR: after the
-    encapsulation, ``dim`` length, ``data_offset`` and count, 8-aligned; ROS 1: unaligned),
-    and the numbers are copied as one (n, k) column. None when any message has dimensions or
-    its size does not match its count (the general decoder then reads or refuses them).
+    The first message's layout (dimensions, ``data_offset``, count) is read; when every
+    message's bytes up to its numbers are those of the first, the numbers sit at the same
+    offset in each (CDR: 8-aligned; ROS 1: unaligned), and are copied as one (n, k) column.
+    None otherwise, or when the size does not match the count (the general decoder then
+    reads or refuses them).
     """
     cdr = layout.encoding == "cdr"
-    data_at = 20 if cdr else 12
-    k = (size - data_at) // 8
+    s0 = int(start[0])
+    found = _vector_prefix(buf[s0 : s0 + size].tobytes(), layout)
+    if found is None:
+        return None
+    data_at, k = found
     slack = size - data_at - 8 * k
-    if k <= 0 or (layout.exact_size and slack > (3 if cdr else 0)):
+    if k <= 0 or slack < 0 or (layout.exact_size and slack > (3 if cdr else 0)):
         return None
     runs = find_runs(start)
-    n_dims_at, count_at = (4, 12) if cdr else (0, 8)
-    wanted: list[tuple[int, str, int]] = [(n_dims_at, "<u4", 1), (count_at, "<u4", 1)]
-    if cdr:
-        wanted.append((0, "u1", 2))
-    n_dims, count, *head = gather_fields(buf, start, wanted, runs)
-    if np.any(n_dims != 0) or np.any(count != k):
-        return None
-    if head and (np.any(head[0][:, 0] != 0) or np.any(head[0][:, 1] != 1)):
+    (prefix,) = gather_fields(buf, start, [(0, "u1", data_at)], runs)
+    if np.any(prefix != prefix[0]):
         return None
     out = [sink("vector", len(start), k) if sink is not None else None]
     (vector,) = gather_fields(buf, start, [(data_at, "<f8", k)], runs, out=out)
     return Columns(vector=vector)
+
+
+def _vector_prefix(raw: bytes, layout: Layout) -> tuple[int, int] | None:
+    """Where the numbers of one serialised Float64MultiArray start, and how many there are;
+    None for anything the library might read otherwise (not plain little-endian CDR, a
+    label without its NUL or not UTF-8, or not ASCII where the layout wants that)."""
+    cdr = layout.encoding == "cdr"
+    origin = 4 if cdr else 0
+    if cdr and raw[:2] != b"\x00\x01":
+        return None
+
+    def u32(at: int) -> int:
+        if at + 4 > len(raw):
+            raise IndexError
+        return int.from_bytes(raw[at : at + 4], "little")
+
+    def aligned(at: int, width: int) -> int:
+        return origin + ((at - origin + width - 1) & -width) if cdr else at
+
+    try:
+        n_dims, at = u32(origin), origin + 4
+        if n_dims > len(raw) // 12:
+            return None
+        for _ in range(n_dims):
+            at = aligned(at, 4)
+            n_bytes, at = u32(at), at + 4
+            if at + n_bytes > len(raw) or (cdr and (n_bytes == 0 or raw[at + n_bytes - 1] != 0)):
+                return None
+            label = raw[at : at + n_bytes - (1 if cdr else 0)]
+            label.decode("utf-8")
+            if layout.ascii_strings and not label.isascii():
+                return None
+            at = aligned(at + n_bytes, 4) + 8  # size, stride
+        at = aligned(at, 4) + 4  # data_offset
+        count, at = u32(at), at + 4
+    except (IndexError, UnicodeDecodeError):
+        return None
+    return aligned(at, 8), count

@@ -976,3 +976,50 @@ def test_held_signal_with_stamps_going_back_is_the_library_s(
     specs = {"reference.pose": SignalSpec("/ref/pose")}
     with open_log(path) as log, pytest.raises(SignalError, match="backwards"):
         extract(log, specs, time="header", held=("reference.pose",))
+
+
+@pytest.mark.parametrize("enc", ["cdr", "ros1"])
+@pytest.mark.parametrize("labels", [[""], ["joints"], ["k", "axis"], ["é"]])
+def test_float64_arrays_of_one_layout_are_read_as_one_column(enc: str, labels: list[str]) -> None:
+    """Dimensions the same in every message (as our writers and most publishers make them):
+    the numbers sit at one offset; a message whose layout differs is left to the decoder."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from impplan_cli.io import fast_layout
+    from impplan_cli.io.fast_layout import FLOAT64_ARRAY, Layout, decode
+
+    store = get_typestore(Stores.ROS1_NOETIC if enc == "ros1" else Stores.ROS2_HUMBLE)
+    t = store.types
+    values = np.random.default_rng(13).normal(size=(120, 6))
+    serialize = store.serialize_ros1 if enc == "ros1" else store.serialize_cdr
+
+    def message(v: np.ndarray, names: list[str]) -> bytes:
+        dims = [t["std_msgs/msg/MultiArrayDimension"](label=x, size=6, stride=6) for x in names]
+        layout = t["std_msgs/msg/MultiArrayLayout"](dim=dims, data_offset=0)
+        return bytes(serialize(t[FLOAT64_ARRAY](layout=layout, data=v), FLOAT64_ARRAY))
+
+    datas = [message(v, labels) for v in values]
+    length = np.array([len(d) for d in datas])
+    start = np.cumsum(length) - length
+    blob = np.frombuffer(b"".join(datas), np.uint8)
+    layout = Layout(FLOAT64_ARRAY, enc)  # type: ignore[arg-type]
+    one = fast_layout._decode_fixed_vector(blob, start, int(length[0]), layout, None)
+    ascii_only = all(x.isascii() for x in labels)
+    assert (
+        one is not None
+    ) == ascii_only  # (rosbags reads labels as UTF-8; the layout wants ASCII)
+    cols = decode(blob, start, length, layout)
+    if cols is not None:
+        assert cols.vector is not None
+        assert cols.vector.tobytes() == values.tobytes()
+    # Another label of the same length in one message: not one layout, decoded one by one.
+    if labels[0]:
+        other = [*labels]
+        other[0] = "x" * len(other[0].encode())
+        mixed = [*datas[:50], message(values[50], other), *datas[51:]]
+        blob = np.frombuffer(b"".join(mixed), np.uint8)
+        assert fast_layout._decode_fixed_vector(blob, start, int(length[0]), layout, None) is None
+        cols = decode(blob, start, length, layout)
+        if cols is not None:
+            assert cols.vector is not None
+            assert cols.vector.tobytes() == values.tobytes()
