@@ -194,6 +194,8 @@ class _Reader:
             raise _Invalid  # a CDR string holds at least its NUL
         after: IntArray = pos + 4 + n_bytes
         self.need(pos + 4, n_bytes)
+        if cdr and len(pos) and np.any(self.buf[after - 1]):
+            raise _Invalid  # no terminating NUL: rosbags refuses the string
         if self.layout.ascii_strings:
             self._check_ascii(pos + 4, n_bytes - 1 if cdr else n_bytes)
         return after
@@ -386,6 +388,8 @@ def _decode_fixed(
         (lengths,) = fields((at, "<u4", 1))
         n_bytes = int(lengths[0, 0])
         if np.any(lengths != n_bytes) or (cdr and n_bytes == 0) or at + 4 + n_bytes > size:
+            return None
+        if cdr and np.any(fields((at + 3 + n_bytes, "u1", 1))[0]):  # rosbags wants the NUL
             return None
         chars.append((at + 4, "u1", n_bytes - (1 if cdr else 0)))
         at += 4 + n_bytes

@@ -127,15 +127,27 @@ def _mcap_layout(log: Log, topic: str, msgtype: str) -> Layout | None:
         return None
     text = schema.data.decode()
     if channel.message_encoding == "cdr" and schema.encoding in {"ros2msg", "ros2idl"}:
-        from impplan_cli.io.typestores import default_typestore
+        from impplan_cli.io.typestores import default_typestore, is_ros1
 
         types = get_types_from_idl(text) if schema.encoding == "ros2idl" else None
-        # The schema's types first, then the distribution's (built only if it lacks some).
-        lookup = _Chain(
-            types or get_types_from_msg(text, msgtype),
-            _Later(lambda: default_typestore(log._distro, log._msg_dirs).fielddefs),
-        )
-        return _checked(lookup, msgtype, "cdr", signed=_signed_sec(lookup))
+        parsed = types or get_types_from_msg(text, msgtype)
+        # The library registers the schema's types into the distribution's store, which fails
+        # where one of them is defined otherwise there. Standard types under their standard
+        # names cannot be (tested for every ROS 2 distribution): a schema of those alone is
+        # checked on its own; anything else the way the library does it.
+        seen = {msgtype}
+        try:
+            signature(parsed, msgtype, seen=seen)
+            alone = set(parsed) <= seen and not log._msg_dirs and not is_ros1(log._distro)
+        except (KeyError, TypeError, ValueError, IndexError):  # it needs the store's types
+            alone = False
+        if alone:
+            time_type = "builtin_interfaces/msg/Time"
+            signed = _signed_sec(parsed) if time_type in seen else True  # (no stamp: unused)
+            return _checked(parsed, msgtype, "cdr", signed=signed)
+        store = default_typestore(log._distro, log._msg_dirs)
+        store.register(parsed)  # (raises where the library would)
+        return _checked(store.fielddefs, msgtype, "cdr", signed=_signed_sec(store.fielddefs))
     if channel.message_encoding == "ros1" and schema.encoding == "ros1msg":
         # mcap's ROS 1 decoder (genpy) reads the schema alone: unsigned seconds, lax sizes.
         lookup = _Chain(get_types_from_msg(text, msgtype), _Later(_noetic_fielddefs))

@@ -220,7 +220,8 @@ class _Collector:
             zero = zero_orientation(values[:, 3:])
             if zero is not None:
                 raise SignalError(
-                    f"an orientation of zero norm in the {self.key} signal on {self.spec.topic}",
+                    f"an orientation of zero (or overflowing) norm in the {self.key} signal "
+                    f"on {self.spec.topic}",
                     value=f"at t = {t_ns[zero]} ns",
                     path=log.path,
                     hint=_REPAIR,
@@ -236,12 +237,14 @@ _REPAIR = "drop or repair those messages (the whole signal is checked, whatever 
 
 
 def zero_orientation(quat: NDArray[np.float64]) -> int | None:
-    """The first row of the (N, 4) quaternions whose squared norm is zero (no rotation can
-    be made of it), or None."""
-    norm2 = np.einsum("ij,ij->i", quat, quat)
-    if norm2.size == 0 or norm2.min() > 0.0:
+    """The first row of the (N, 4) quaternions whose squared norm is zero or overflows (no
+    rotation can be made of it), or None."""
+    with np.errstate(over="ignore"):
+        norm2 = np.einsum("ij,ij->i", quat, quat)
+    usable = (norm2 > 0.0) & (norm2 < np.inf)
+    if usable.all():
         return None
-    return int(np.argmin(norm2 > 0.0))
+    return int(np.argmin(usable))
 
 
 # -- duck typing ---------------------------------------------------------------------------

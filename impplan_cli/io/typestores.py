@@ -76,6 +76,11 @@ class DeferredTypestore:
         return self._store.fielddefs
 
 
+def is_ros1(distro: str) -> bool:
+    """Whether ``distro`` names a ROS 1 distribution (its store defines ROS 1's types)."""
+    return _store_name(distro).startswith("ROS1")
+
+
 def _store_name(distro: str) -> str:
     name = distro.lower()
     if name not in DISTROS:

@@ -236,13 +236,15 @@ def _corrupt_values(path: Path, fmt: LogFormat, kind: str) -> Path:
                 p[1] = np.nan
             if kind == "inf" and i == 20:
                 p[2] = -np.inf
-            q = np.zeros(4) if (kind == "zero" and i == 20) else rng.normal(size=4)
+            q = rng.normal(size=4)
+            if i == 20 and kind in ("zero", "huge"):
+                q = np.zeros(4) if kind == "zero" else np.array([1e200, 1e200, 0.0, 0.0])
             log.write(pose, t, log.pose_stamped(stamp, "odom", p, q))
     return path
 
 
 @pytest.mark.parametrize("fmt", [LogFormat.MCAP, LogFormat.ROS1, LogFormat.ROS2_SQLITE3])
-@pytest.mark.parametrize("kind", ["nan", "inf", "zero", "backwards"])
+@pytest.mark.parametrize("kind", ["nan", "inf", "zero", "huge", "backwards"])
 def test_bad_values_raise_the_library_error(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fmt: LogFormat, kind: str
 ) -> None:
@@ -258,7 +260,8 @@ def test_bad_values_raise_the_library_error(
             with pytest.raises(SignalError) as lib_err:
                 extract(log, specs, time="header")
     assert str(fast_err.value) == str(lib_err.value)
-    want = {"backwards": "backwards", "zero": "orientation of zero norm"}.get(kind, "NaN or inf")
+    zero = "orientation of zero (or overflowing) norm"
+    want = {"backwards": "backwards", "zero": zero, "huge": zero}.get(kind, "NaN or inf")
     assert want in str(fast_err.value)
     assert f"at t = {T0 + STEP * 20} ns" in str(fast_err.value) or kind == "backwards"
     # with log times, backwards header stamps do not matter
@@ -1023,3 +1026,61 @@ def test_float64_arrays_of_one_layout_are_read_as_one_column(enc: str, labels: l
         if cols is not None:
             assert cols.vector is not None
             assert cols.vector.tobytes() == values.tobytes()
+
+
+@pytest.mark.parametrize("varied", [False, True])  # one size (copied out), or sizes that vary
+def test_a_cdr_string_without_its_nul_is_left_to_the_library(varied: bool) -> None:
+    from rosbags.typesys import Stores, get_typestore
+
+    from impplan_cli.io.fast_layout import POSE_STAMPED, Layout, decode
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    t = store.types
+
+    def message(frame: str) -> bytes:
+        header = t["std_msgs/msg/Header"](t["builtin_interfaces/msg/Time"](1, 2), frame)
+        point, quat = t["geometry_msgs/msg/Point"](1, 2, 3), t["geometry_msgs/msg/Quaternion"]
+        pose = t["geometry_msgs/msg/Pose"](point, quat(0, 0, 0, 1))
+        return bytes(store.serialize_cdr(t[POSE_STAMPED](header, pose), POSE_STAMPED))
+
+    datas = [message("w" * (1 + (i % 5 if varied else 0))) for i in range(80)]
+    length = np.array([len(d) for d in datas])
+    start = np.cumsum(length) - length
+    layout = Layout(POSE_STAMPED, "cdr")
+    assert decode(np.frombuffer(b"".join(datas), np.uint8), start, length, layout) is not None
+    bad = bytearray(datas[30])
+    bad[bad.index(b"w\x00") + 1] = ord("x")  # the length still counts the NUL's place
+    with pytest.raises(Exception, match="terminator"):
+        store.deserialize_cdr(bytes(bad), POSE_STAMPED)
+    datas[30] = bytes(bad)
+    assert decode(np.frombuffer(b"".join(datas), np.uint8), start, length, layout) is None
+
+
+def test_a_schema_the_distributions_store_conflicts_with_is_refused_as_by_the_library(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A ROS 2 MCAP read with --distro noetic: the library cannot register its Header (ROS 1's
+    has a sequence number), and the fast path must not read what the library refuses."""
+    path = write_walk_log(tmp_path / "w.mcap", trajectory(100), LogFormat.MCAP, extra_topics=False)
+    specs = {"measured.pose": SignalSpec("/odom")}
+    with open_log(path, distro="noetic") as log:
+        assert fastpath.layout_for(log, "/odom") is None
+        with pytest.raises(SignalError, match="already present with different definition"):
+            extract(log, specs, time="header")
+    with open_log(path) as log:  # humble: the schema alone is the standard one
+        assert fastpath.layout_for(log, "/odom") is not None
+
+
+def test_a_standard_mcap_is_read_without_a_distributions_store(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    path = write_walk_log(tmp_path / "w.mcap", trajectory(100), LogFormat.MCAP)
+    code = (
+        "import sys\n"
+        "from impplan_cli.api.errors import compute_errors\n"
+        f"compute_errors({str(path)!r})\n"
+        "print(sorted(m for m in sys.modules if m.startswith('rosbags.typesys.stores.')))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
