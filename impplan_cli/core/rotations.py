@@ -28,10 +28,18 @@ def _quats(quat: FloatArray) -> FloatArray:
     q = np.asarray(quat, dtype=np.float64)  # the loops take strided views
     if q.ndim != 2 or q.shape[1] != 4:
         raise ValueError(f"quaternions must be (N, 4); got shape {q.shape}")
-    norm2 = np.einsum("ij,ij->i", q, q)
-    if not np.all((norm2 > 0) & np.isfinite(norm2)):
+    if unusable_row(q) is not None:
         raise ValueError("found a quaternion of zero or non-finite norm")
     return q
+
+
+def unusable_row(quat: FloatArray) -> int | None:
+    """The first row of the (N, 4) quaternions whose squared norm is zero, overflows or is
+    NaN (no rotation can be made of it), or None."""
+    with np.errstate(over="ignore"):
+        norm2 = np.einsum("ij,ij->i", quat, quat)
+    usable = (norm2 > 0.0) & (norm2 < np.inf)
+    return None if usable.all() else int(np.argmin(usable))
 
 
 def _vectors(v: FloatArray, n: int) -> FloatArray:

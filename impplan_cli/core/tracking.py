@@ -144,13 +144,6 @@ class ErrorSeries:
         self.frame = frame
         self._series: tuple[FloatArray, FloatArray] | None = None
 
-    @classmethod
-    def of(cls, x: FloatArray, xdot: FloatArray) -> ErrorSeries:
-        """Series already computed."""
-        out = cls.__new__(cls)
-        out._inputs, out.frame, out._series = None, "world", (x, xdot)
-        return out
-
     @property
     def x(self) -> FloatArray:
         """(N, 6) errors x y z (m), roll pitch yaw (rad)."""

@@ -521,13 +521,8 @@ def _rosbag2_batches(log: Log, topics: list[str]) -> Iterator[Batch]:
 
 def _series(key: str, spec: SignalSpec, read: tuple[Any, Columns]) -> Series | None:
     """The signal as the library path builds it, or None where the library would raise."""
-    from impplan_cli.io.signals import (
-        StampedPoses,
-        StampedTexts,
-        StampedTwists,
-        StampedVectors,
-        zero_orientation,
-    )
+    from impplan_cli.core.rotations import unusable_row
+    from impplan_cli.io.signals import StampedPoses, StampedTexts, StampedTwists, StampedVectors
 
     t_ns, cols = read
     kind = KIND[key]
@@ -539,7 +534,7 @@ def _series(key: str, spec: SignalSpec, read: tuple[Any, Columns]) -> Series | N
     if values is None or not np.all(np.isfinite(values)):
         return None
     if kind == "pose":
-        if zero_orientation(values[:, 3:]) is not None:
+        if unusable_row(values[:, 3:]) is not None:
             return None
         return StampedPoses(t_ns, values[:, :3], values[:, 3:])
     if kind == "twist":

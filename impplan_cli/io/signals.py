@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from impplan_cli.core import rotations
 from impplan_cli.errors import SignalError
 from impplan_cli.io.profile import KIND, TF_TYPES, TYPES_FOR_KIND, SignalSpec, TimeSource
 from impplan_cli.io.reader import Log
@@ -217,7 +218,7 @@ class _Collector:
                 hint=_REPAIR,
             )
         if self.kind == "pose":
-            zero = zero_orientation(values[:, 3:])
+            zero = rotations.unusable_row(values[:, 3:])
             if zero is not None:
                 raise SignalError(
                     f"an orientation of zero (or overflowing) norm in the {self.key} signal "
@@ -234,17 +235,6 @@ class _Collector:
 
 
 _REPAIR = "drop or repair those messages (the whole signal is checked, whatever the window)"
-
-
-def zero_orientation(quat: NDArray[np.float64]) -> int | None:
-    """The first row of the (N, 4) quaternions whose squared norm is zero or overflows (no
-    rotation can be made of it), or None."""
-    with np.errstate(over="ignore"):
-        norm2 = np.einsum("ij,ij->i", quat, quat)
-    usable = (norm2 > 0.0) & (norm2 < np.inf)
-    if usable.all():
-        return None
-    return int(np.argmin(usable))
 
 
 # -- duck typing ---------------------------------------------------------------------------
