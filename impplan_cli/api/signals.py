@@ -6,6 +6,7 @@ This is the common input of ``errors``, ``identify``, ``plan`` and ``replay``.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +20,7 @@ from impplan_cli.errors import SignalError
 from impplan_cli.io.align import Gap, align, same_times_offset, seconds
 from impplan_cli.io.profile import Profile, SignalSpec, detect_profile, load_profile
 from impplan_cli.io.reader import Log, open_log
+from impplan_cli.io.screen import Window
 from impplan_cli.io.signals import (
     ProgressCallback,
     StampedPoses,
@@ -173,8 +175,9 @@ def load_tracking(
         # ones only when their topic has messages.
         keys += [k for k in extras if _wanted(log, prof.get(k))]
         specs = {k: spec for k in keys if (spec := prof.get(k)) is not None}
-        series = extract(log, specs, time=prof.time, progress=progress, held=held)
         t0_ns = log.start_ns
+        window = _window_ns(t0_ns, start_s, end_s)
+        series = extract(log, specs, time=prof.time, progress=progress, held=held, window=window)
         metadata = log.metadata
         path = log.path
     meas_pose = series["measured.pose"]
@@ -207,6 +210,9 @@ def load_tracking(
         frame=frame,
     )
     source: dict[str, Any] = {key: specs[key].describe() for key in keys}
+    for key, got in series.items():
+        if skipped := getattr(got, "skipped", 0):
+            source[key]["skipped_outside_window"] = skipped
     for key in aligned.derived:
         source[key] = {"derived": "differentiated from " + key.split(".")[0] + ".pose"}
     source["time"] = prof.time
@@ -224,6 +230,15 @@ def load_tracking(
         source=source,
         gaps=aligned.gaps,
     )
+
+
+def _window_ns(t0_ns: int, start_s: float | None, end_s: float | None) -> Window | None:
+    """The window in integer ns (rounded outwards), or None for the whole log."""
+    if start_s is None and end_s is None:
+        return None
+    lo = None if start_s is None else t0_ns + math.floor(start_s * 1e9)
+    hi = None if end_s is None else t0_ns + math.ceil(end_s * 1e9)
+    return lo, hi
 
 
 def _wanted(log: Log, spec: SignalSpec | None) -> bool:

@@ -109,6 +109,12 @@ def _render(result: object, plot: str | None) -> None:
         how = f" ({spec['frame']} frame)" if "frame" in spec else ""
         chosen = " [detected]" if spec.get("derived") == "detected" else ""
         notes.print(f"{key:16s} {where}{how}{chosen}")
+    for key, spec in src.items():
+        if isinstance(spec, dict) and spec.get("skipped_outside_window"):
+            notes.print(
+                f"[yellow]skipped[/yellow] in {key}: {spec['skipped_outside_window']} samples "
+                "with NaN, inf or a zero-norm orientation, all outside the window"
+            )
     for gap in result.data.gaps:
         notes.print(
             f"[yellow]gap[/yellow] in {gap.signal}: {gap.duration:.3f} s at t = {gap.t0:.3f} s "

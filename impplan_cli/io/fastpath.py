@@ -39,6 +39,7 @@ from impplan_cli.io.fast_layout import (
 )
 from impplan_cli.io.formats import LogFormat
 from impplan_cli.io.profile import KIND, SignalSpec, TimeSource
+from impplan_cli.io.screen import Window, screen
 from impplan_cli.io.standard_types import STANDARD, signature
 
 if TYPE_CHECKING:
@@ -53,6 +54,7 @@ def extract_fast(
     time: TimeSource = "header",
     progress: Callable[[int, int], None] | None = None,
     held: Collection[str] = (),
+    window: Window | None = None,
 ) -> dict[str, Series]:
     """The signals of ``specs`` that the fast path reads exactly; the others are left out.
 
@@ -63,6 +65,7 @@ def extract_fast(
         progress: ``callback(done, total)`` in messages of the topics read, once per batch.
         held: Keys read only by zero-order hold: their topics keep the first sample of each
             run of equal values (when every key of the topic is held).
+        window: The samples whose values are checked (:func:`impplan_cli.io.screen.screen`).
     """
     keys_of: dict[str, list[str]] = {}
     for key, spec in specs.items():
@@ -87,7 +90,7 @@ def extract_fast(
     out: dict[str, Series] = {}
     for topic, read in columns.items():
         for key in keys_of[topic]:
-            series = _series(key, specs[key], read)
+            series = _series(key, specs[key], read, window)
             if series is not None:
                 out[key] = series
     return out
@@ -519,9 +522,10 @@ def _rosbag2_batches(log: Log, topics: list[str]) -> Iterator[Batch]:
 # -- signals ----------------------------------------------------------------------------------
 
 
-def _series(key: str, spec: SignalSpec, read: tuple[Any, Columns]) -> Series | None:
+def _series(
+    key: str, spec: SignalSpec, read: tuple[Any, Columns], window: Window | None
+) -> Series | None:
     """The signal as the library path builds it, or None where the library would raise."""
-    from impplan_cli.core.rotations import unusable_row
     from impplan_cli.io.signals import StampedPoses, StampedTexts, StampedTwists, StampedVectors
 
     t_ns, cols = read
@@ -530,13 +534,15 @@ def _series(key: str, spec: SignalSpec, read: tuple[Any, Columns]) -> Series | N
         return None
     if kind == "text":
         return None if cols.text is None else StampedTexts(t_ns, tuple(cols.text.tolist()))
-    values = {"pose": cols.pose, "twist": cols.twist, "vector": cols.vector}.get(kind)
-    if values is None or not np.all(np.isfinite(values)):
+    found = {"pose": cols.pose, "twist": cols.twist, "vector": cols.vector}.get(kind)
+    if found is None:
         return None
+    screened = screen(kind, t_ns, found, window)
+    if screened.bad_row is not None:
+        return None
+    values, skipped = screened.values, screened.skipped
     if kind == "pose":
-        if unusable_row(values[:, 3:]) is not None:
-            return None
-        return StampedPoses(t_ns, values[:, :3], values[:, 3:])
+        return StampedPoses(t_ns, values[:, :3], values[:, 3:], skipped)
     if kind == "twist":
-        return StampedTwists(t_ns, values[:, :3], values[:, 3:], spec.frame or "world")
-    return StampedVectors(t_ns, values)
+        return StampedTwists(t_ns, values[:, :3], values[:, 3:], spec.frame or "world", skipped)
+    return StampedVectors(t_ns, values, skipped)

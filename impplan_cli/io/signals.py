@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.core import rotations
 from impplan_cli.errors import SignalError
 from impplan_cli.io.profile import KIND, TF_TYPES, TYPES_FOR_KIND, SignalSpec, TimeSource
 from impplan_cli.io.reader import Log
+from impplan_cli.io.screen import Window, screen
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -29,29 +29,34 @@ IntArray = NDArray[np.int64]
 
 @dataclass(frozen=True)
 class StampedPoses:
-    """Poses: ``t_ns`` (N,) int64; ``position`` (N, 3) m; ``quat`` (N, 4) x, y, z, w."""
+    """Poses: ``t_ns`` (N,) int64; ``position`` (N, 3) m; ``quat`` (N, 4) x, y, z, w;
+    ``skipped``: unusable samples outside the window that were replaced (:mod:`screen`)."""
 
     t_ns: IntArray
     position: FloatArray
     quat: FloatArray
+    skipped: int = 0
 
 
 @dataclass(frozen=True)
 class StampedTwists:
-    """Twists: ``t_ns`` (N,); ``linear`` (N, 3) m/s; ``angular`` (N, 3) rad/s; ``frame``."""
+    """Twists: ``t_ns`` (N,); ``linear`` (N, 3) m/s; ``angular`` (N, 3) rad/s; ``frame``;
+    ``skipped`` as for :class:`StampedPoses`."""
 
     t_ns: IntArray
     linear: FloatArray
     angular: FloatArray
     frame: str
+    skipped: int = 0
 
 
 @dataclass(frozen=True)
 class StampedVectors:
-    """Vectors: ``t`` (N,) s from the log start (or ``t_ns``), ``values`` (N, K)."""
+    """Vectors: ``t_ns`` (N,), ``values`` (N, K); ``skipped`` as for :class:`StampedPoses`."""
 
     t_ns: IntArray
     values: FloatArray
+    skipped: int = 0
 
 
 @dataclass(frozen=True)
@@ -73,6 +78,7 @@ def extract(
     time: TimeSource = "header",
     progress: ProgressCallback | None = None,
     held: Collection[str] = (),
+    window: Window | None = None,
 ) -> dict[str, Series]:
     """Read every signal in ``specs`` (keys as in :data:`impplan_cli.io.profile.SIGNAL_KEYS`).
 
@@ -80,6 +86,8 @@ def extract(
     and twist) is decoded once per message. Signals named in ``held`` are only read by
     zero-order hold afterwards: they may come back as the first sample of each run of
     equal values (the same hold at every time; see :func:`fastpath.read_topics`).
+    With a ``window`` (ns on the signals' clock), NaN, inf and unusable orientations are
+    looked for only in the samples the window uses (:mod:`impplan_cli.io.screen`).
 
     Raises:
         SignalError: Missing topic, wrong type, a field path that does not exist, NaN or
@@ -90,7 +98,7 @@ def extract(
         _check_type(log, key, spec)
     from impplan_cli.io import fastpath
 
-    fast = fastpath.extract_fast(log, specs, time=time, progress=progress, held=held)
+    fast = fastpath.extract_fast(log, specs, time=time, progress=progress, held=held, window=window)
     rest = {key: spec for key, spec in specs.items() if key not in fast}
     if not rest:
         return dict(fast)
@@ -108,7 +116,7 @@ def extract(
             progress(done, total)
     if progress is not None:
         progress(total, total)
-    return {**fast, **{key: c.finish(log) for key, c in collectors.items()}}
+    return {**fast, **{key: c.finish(log, window) for key, c in collectors.items()}}
 
 
 def _check_type(log: Log, key: str, spec: SignalSpec) -> None:
@@ -182,7 +190,7 @@ class _Collector:
             ) from None
         self.t_ns.append(t_ns)
 
-    def finish(self, log: Log) -> Series:
+    def finish(self, log: Log, window: Window | None = None) -> Series:
         t_ns = np.asarray(self.t_ns, dtype=np.int64)
         if len(t_ns) == 0:
             raise SignalError(
@@ -208,33 +216,24 @@ class _Collector:
                 value=sorted(lengths),
                 path=log.path,
             )
-        values = np.asarray(self.values, dtype=np.float64)
-        if not np.all(np.isfinite(values)):
-            row = int(np.argmax(~np.all(np.isfinite(values), axis=1)))
+        screened = screen(self.kind, t_ns, np.asarray(self.values, dtype=np.float64), window)
+        if screened.bad_row is not None:
             raise SignalError(
-                f"NaN or inf in the {self.key} signal on {self.spec.topic}",
-                value=f"at t = {t_ns[row]} ns",
+                f"{screened.bad_what} in the {self.key} signal on {self.spec.topic}",
+                value=f"at t = {t_ns[screened.bad_row]} ns",
                 path=log.path,
                 hint=_REPAIR,
             )
+        values, skipped = screened.values, screened.skipped
         if self.kind == "pose":
-            zero = rotations.unusable_row(values[:, 3:])
-            if zero is not None:
-                raise SignalError(
-                    f"an orientation of zero (or overflowing) norm in the {self.key} signal "
-                    f"on {self.spec.topic}",
-                    value=f"at t = {t_ns[zero]} ns",
-                    path=log.path,
-                    hint=_REPAIR,
-                )
-            return StampedPoses(t_ns, values[:, :3], values[:, 3:])
+            return StampedPoses(t_ns, values[:, :3], values[:, 3:], skipped)
         if self.kind == "twist":
             frame = self.spec.frame or "world"
-            return StampedTwists(t_ns, values[:, :3], values[:, 3:], frame)
-        return StampedVectors(t_ns, values)
+            return StampedTwists(t_ns, values[:, :3], values[:, 3:], frame, skipped)
+        return StampedVectors(t_ns, values, skipped)
 
 
-_REPAIR = "drop or repair those messages (the whole signal is checked, whatever the window)"
+_REPAIR = "drop or repair those messages, or choose a window that avoids them (--start/--end)"
 
 
 # -- duck typing ---------------------------------------------------------------------------
