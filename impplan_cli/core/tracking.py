@@ -9,6 +9,8 @@ measured base frame, ``frame="heading"`` in the measured heading (yaw-only) fram
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Literal
 
@@ -123,6 +125,15 @@ def _abs_argmax(column: FloatArray, mask: NDArray[np.bool_]) -> int:
 BLOCK_ROWS = 1 << 15
 """Rows per block when the maxima are taken without keeping the error series."""
 
+MAX_THREADS = 4
+"""Threads that take the blocks' maxima at most (one per core up to this)."""
+
+
+def _cores() -> int:
+    """Cores this process may run on."""
+    affinity = getattr(os, "sched_getaffinity", None)
+    return len(affinity(0)) if affinity is not None else os.cpu_count() or 1
+
 
 class ErrorSeries:
     """The errors of aligned samples (:func:`tracking_errors`), computed when first asked for.
@@ -179,17 +190,33 @@ class ErrorSeries:
         samples = int(np.count_nonzero(mask))
         if samples == 0:
             raise ValueError("no valid samples")
+        inputs, frame = self._inputs, self.frame
+
+        def block_peaks(s: int) -> list[tuple[float, int] | None]:
+            """Per column, the block's first largest |value| (or first NaN) and its row."""
+            e = min(s + block, n)
+            x, xdot = tracking_errors(*(a[s:e] for a in inputs), frame=frame)
+            out: list[tuple[float, int] | None] = []
+            for column in (*x.T, *xdot.T):
+                i = _abs_argmax(column, mask[s:e])
+                out.append((abs(float(column[i])), s + i) if mask[s + i] else None)
+            return out
+
+        starts = range(0, n, block)
+        workers = min(len(starts), _cores(), MAX_THREADS)
+        if workers > 1:  # numpy releases the GIL in its loops: blocks run side by side
+            with ThreadPoolExecutor(workers) as pool:
+                found = list(pool.map(block_peaks, starts))
+        else:
+            found = [block_peaks(s) for s in starts]
         peak = np.full(12, -np.inf)  # |x| then |xdot| per axis, and where
         row = np.zeros(12, dtype=np.intp)
-        for s in range(0, n, block):
-            e = min(s + block, n)
-            x, xdot = tracking_errors(*(a[s:e] for a in self._inputs), frame=self.frame)
-            for j, column in enumerate((*x.T, *xdot.T)):
-                i = _abs_argmax(column, mask[s:e])
-                if not mask[s + i]:
+        for per_column in found:  # in block order, as one pass would take them
+            for j, got in enumerate(per_column):
+                if got is None:
                     continue  # every sample of the block is masked
-                value = abs(float(column[i]))
+                value, i = got
                 # The first maximum overall (np.argmax's), and the first NaN before any.
                 if not np.isnan(peak[j]) and (np.isnan(value) or value > peak[j]):
-                    peak[j], row[j] = value, s + i
+                    peak[j], row[j] = value, i
         return ErrorMaxima(peak[:6], peak[6:], t[row[:6]], t[row[6:]], samples)
