@@ -123,7 +123,27 @@ def load_check(path: str | Path) -> dict[str, Any]:
             path=path,
             hint=f"steps are {', '.join(CHAIN_KEYS)}",
         )
+    _check_tolerance("tolerance", data.get("tolerance", {}), path)
+    overrides = data.get("tolerances", {})
+    if not isinstance(overrides, Mapping):
+        raise ConfigError("'tolerances' must map figure patterns to tolerances", path=path)
+    for pattern, tol in overrides.items():
+        _check_tolerance(f"tolerances.{pattern}", tol, path)
     return dict(data)
+
+
+def _check_tolerance(where: str, tol: Any, path: Path) -> None:
+    """A tolerance is ``{"abs": A, "rel": R}`` (either may be left out), finite and >= 0."""
+    if not isinstance(tol, Mapping) or set(tol) - {"abs", "rel"}:
+        raise ConfigError(
+            f"'{where}' must be a mapping with abs and/or rel", value=str(tol), path=path
+        )
+    for key, value in tol.items():
+        number = isinstance(value, int | float) and not isinstance(value, bool)
+        if not (number and math.isfinite(value) and value >= 0):
+            raise ConfigError(
+                f"'{where}.{key}' must be a finite number >= 0", value=repr(value), path=path
+            )
 
 
 def _flatten(prefix: str, value: Any, out: dict[str, Figure]) -> None:
@@ -308,4 +328,5 @@ def update(result: CheckResult, *, force: bool = True) -> Path:
         raise ConfigError("--update rewrites JSON check files only", path=result.path)
     spec = load_check(result.path)
     spec["expected"] = dict(sorted(result.actual.items()))
-    return write_text(result.path, json.dumps(spec, indent=2) + "\n", force=force)
+    text = json.dumps(spec, indent=2) + "\n"
+    return write_text(result.path, text, force=force, rewrites_input=True)

@@ -13,6 +13,7 @@ Example:
 
 from __future__ import annotations
 
+import os
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -247,6 +248,17 @@ def identify(
     """
     if not log_paths:
         raise InputError("no logs given", hint="pass one or more logs")
+    seen: dict[str, str | Path] = {}
+    for path in log_paths:
+        real = os.path.realpath(path)
+        if real in seen:
+            raise InputError(
+                "a log is given twice (its trials would count twice)",
+                value=f"{seen[real]} and {path}",
+                path=path,
+                hint="give each log once",
+            )
+        seen[real] = path
     axes = tuple(a for a in AXES if a in axes)
     masses = _masses(mass, axes)
     table = read_trials_table(trials_file) if trials_file is not None else None

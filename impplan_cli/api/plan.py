@@ -171,6 +171,10 @@ def plan(
         raise ConfigError("unknown constraint", value=constraint, hint="use exact or linear")
     if duration is not None and not (math.isfinite(duration) and duration >= 0.0):
         raise ConfigError("--duration must be >= 0", value=duration)
+    if not (math.isfinite(mdot_window_s) and mdot_window_s >= 0.0):
+        raise ConfigError(
+            "--mdot-window must be >= 0 s", value=mdot_window_s, hint="0 takes no average"
+        )
     inputs: dict[str, Any] = {"ts": ts, "constraint": constraint, "zeta": zeta}
 
     x0, xd = _disturbance(errors, walk_log, x0_max, xdot0_max, opts, progress, inputs)

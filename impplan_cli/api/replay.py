@@ -9,6 +9,7 @@ against the schedule's bounds, its stability condition (paper eq. 23/24) and the
 from __future__ import annotations
 
 import hashlib
+import math
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -190,9 +191,9 @@ def parse_gains(text: str) -> tuple[str, FloatArray, FloatArray]:
         values = [float(v) for v in text.split(",")]
     except ValueError:
         values = []
-    if len(values) != 12 or min(values, default=-1.0) < 0:
+    if len(values) != 12 or not all(0.0 <= v < math.inf for v in values):
         raise ConfigError(
-            "gains must be 12 non-negative numbers (k x y z roll pitch yaw, then d) or low/high",
+            "gains must be 12 finite numbers >= 0 (k x y z roll pitch yaw, then d) or low/high",
             value=text,
         )
     return text, np.asarray(values[:6]), np.asarray(values[6:])
@@ -208,8 +209,10 @@ def parse_contact(text: str) -> Contact:
         position, stiffness = float(parts[1]), float(parts[2])
     except (ValueError, ConfigError):
         raise ConfigError("--contact must be AXIS,POSITION,STIFFNESS", value=text) from None
-    if not stiffness > 0 or position == 0:
-        raise ConfigError("--contact needs a non-zero position and stiffness > 0", value=text)
+    if not (0.0 < stiffness < math.inf and math.isfinite(position)) or position == 0:
+        raise ConfigError(
+            "--contact needs a finite non-zero position and a finite stiffness > 0", value=text
+        )
     return Contact(axis, position, stiffness)
 
 

@@ -74,13 +74,16 @@ def cli(ctx: click.Context, debug: bool) -> None:
 def main(argv: list[str] | None = None) -> None:
     """Run the command line and turn errors into one line on stderr and an exit code."""
     from impplan_cli.errors import ImpplanError
+    from impplan_cli.io.output import inputs_guarded
     from impplan_cli.memory import prefer_base_pages
 
     prefer_base_pages()
     args = sys.argv[1:] if argv is None else argv
     debug = "--debug" in args or bool(os.environ.get("IMPPLAN_DEBUG"))
+    previous = _terminate_as_exit()
     try:
-        code: Any = cli.main(args=args, prog_name="impplan", standalone_mode=False)
+        with inputs_guarded():
+            code: Any = cli.main(args=args, prog_name="impplan", standalone_mode=False)
     except ImpplanError as err:
         if debug:
             traceback.print_exc()
@@ -88,8 +91,12 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(err.exit_code)
     except click.exceptions.Exit as err:
         sys.exit(err.exit_code)
+    except click.UsageError as err:
+        where = err.ctx.command_path if err.ctx is not None else "impplan"
+        click.echo(f"Error: {err.format_message()} (see '{where} --help')", err=True)
+        sys.exit(err.exit_code)
     except click.ClickException as err:
-        err.show()
+        click.echo(f"Error: {err.format_message()}", err=True)
         sys.exit(err.exit_code)
     except click.Abort:
         click.echo("Aborted.", err=True)
@@ -108,4 +115,36 @@ def main(argv: list[str] | None = None) -> None:
             err=True,
         )
         sys.exit(3)
+    finally:
+        _restore(previous)
     sys.exit(code if isinstance(code, int) else 0)
+
+
+def _terminate_as_exit() -> Any:
+    """On SIGTERM remove the outputs being written and exit with 128 + 15, as a Ctrl-C
+    leaves nothing behind; returns the previous handler (None where it cannot be set).
+
+    The handler exits at once (``os._exit``) rather than raising: an exception raised in a
+    signal handler can land where it is swallowed (a callback from C code)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def terminate(signum: int, frame: object) -> None:
+        from impplan_cli.io.output import remove_scratch
+
+        remove_scratch()
+        sys.stderr.write("Terminated.\n")
+        sys.stderr.flush()
+        os._exit(128 + signum)
+
+    return signal.signal(signal.SIGTERM, terminate)
+
+
+def _restore(previous: Any) -> None:
+    import signal
+
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)

@@ -29,6 +29,44 @@ def force_option(func: Callable[..., Any]) -> Callable[..., Any]:
     return click.option("--force", is_flag=True, help="Overwrite existing outputs.")(func)
 
 
+class FiniteFloat(click.types.FloatParamType):
+    """A float option that refuses NaN and infinities (what no window, time or figure means)."""
+
+    name = "float"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        import math
+
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return number
+
+
+FINITE = FiniteFloat()
+"""The type of every float option."""
+
+
+FIGURE_SUFFIXES = (".png", ".svg", ".pdf", ".eps", ".ps", ".jpg", ".jpeg", ".tif", ".tiff", ".webp")
+"""File types a figure is written in (matplotlib's, by the name's suffix)."""
+
+
+class FigurePath(click.Path):
+    """A figure file to write, checked before any work: its suffix names a format."""
+
+    name = "figure"
+
+    def __init__(self) -> None:
+        super().__init__(dir_okay=False)
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        path = super().convert(value, param, ctx)
+        if not str(path).lower().endswith(FIGURE_SUFFIXES):
+            kinds = ", ".join(FIGURE_SUFFIXES)
+            self.fail(f"{value!r} names no figure format; end it in one of {kinds}", param, ctx)
+        return path
+
+
 def echo_json(value: Any) -> None:
     """Print ``value`` as JSON on stdout."""
     click.echo(dumps(value))

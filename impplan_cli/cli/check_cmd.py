@@ -24,8 +24,14 @@ def check_command(check_file: str, update: bool, as_json: bool) -> None:
     """
     from impplan_cli.api.check import check
     from impplan_cli.api.check import update as write_update
-    from impplan_cli.errors import CheckFailed
+    from impplan_cli.errors import CheckFailed, ConfigError
 
+    if update and check_file.lower().endswith((".yaml", ".yml")):
+        raise ConfigError(
+            "--update rewrites JSON check files only",
+            path=check_file,
+            hint="keep the expected figures in a JSON check file to update them",
+        )
     result = check(check_file)
     if as_json:
         echo_json(result.to_json())
@@ -41,7 +47,9 @@ def check_command(check_file: str, update: bool, as_json: bool) -> None:
         raise CheckFailed(
             f"{len(failed)} figure(s) outside tolerance",
             value=shown,
-            hint="if the change is intended, accept it with --update",
+            hint="if the change is intended, accept it with --update"
+            if not check_file.lower().endswith((".yaml", ".yml"))
+            else "if the change is intended, edit the expected figures in the file",
         )
 
 

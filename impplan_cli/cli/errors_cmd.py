@@ -5,6 +5,8 @@ from __future__ import annotations
 import click
 
 from impplan_cli.cli._common import (
+    FINITE,
+    FigurePath,
     echo_json,
     force_option,
     json_option,
@@ -24,12 +26,12 @@ from impplan_cli.cli._logopts import log_options
 @click.argument("log", type=click.Path())
 @log_options
 @click.option(
-    "--start", "start_s", type=float, help="Window start, s from the log's first message."
+    "--start", "start_s", type=FINITE, help="Window start, s from the log's first message."
 )
-@click.option("--end", "end_s", type=float, help="Window end, s from the log's first message.")
+@click.option("--end", "end_s", type=FINITE, help="Window end, s from the log's first message.")
 @click.option(
     "--percentile",
-    type=float,
+    type=FINITE,
     help="Use the P-th percentile of |error| instead of the maximum (logs with outliers).",
 )
 @click.option(
@@ -39,9 +41,7 @@ from impplan_cli.cli._logopts import log_options
     show_default=True,
     help="Frame the errors are expressed in (docs/errors.md).",
 )
-@click.option(
-    "--plot", type=click.Path(dir_okay=False), help="Write the error time series (.png/.svg/.pdf)."
-)
+@click.option("--plot", type=FigurePath(), help="Write the error time series (.png/.svg/.pdf).")
 @json_option
 @force_option
 def errors_command(

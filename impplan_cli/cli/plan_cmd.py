@@ -8,6 +8,8 @@ from typing import Any
 import click
 
 from impplan_cli.cli._common import (
+    FINITE,
+    FigurePath,
     echo_json,
     force_option,
     json_option,
@@ -24,7 +26,7 @@ SIX = "V_X,...,V_YAW"
     "plan",
     epilog=(
         "Example: impplan plan --errors errors.json --inertia-log walk.mcap "
-        "--b 0.04,0.04,0.04,0.5236,0.5236,0.5236 -o schedule.mcap --plot plan.png"
+        "--b 0.04,0.04,0.04,0.5236,0.5236,0.5236 -o schedule.json --plot plan.png"
     ),
 )
 @click.option(
@@ -60,10 +62,10 @@ SIX = "V_X,...,V_YAW"
     type=click.Path(dir_okay=False),
     help="Subtract the intrinsic damping of an `impplan identify --json` file.",
 )
-@click.option("--ts", type=float, default=0.0025, show_default=True, help="Sampling time, s.")
+@click.option("--ts", type=FINITE, default=0.0025, show_default=True, help="Sampling time, s.")
 @click.option(
     "--duration",
-    type=float,
+    type=FINITE,
     help="Schedule length, s (needed with a constant inertia and a bounds table).",
 )
 @click.option(
@@ -75,7 +77,7 @@ SIX = "V_X,...,V_YAW"
 )
 @click.option(
     "--zeta",
-    type=float,
+    type=FINITE,
     default=1.0,
     show_default=True,
     help="Damping ratio: k = d^2 / (4 m zeta^2).",
@@ -87,14 +89,14 @@ SIX = "V_X,...,V_YAW"
 )
 @click.option(
     "--mdot-window",
-    type=float,
+    type=FINITE,
     default=0.1,
     show_default=True,
     help="Smoothing window of the mdot estimate, s.",
 )
 @click.option(
     "--margin",
-    type=float,
+    type=FINITE,
     default=1e-3,
     show_default=True,
     help="Relative strict margin of the eq. 24 rate limit.",
@@ -115,7 +117,7 @@ SIX = "V_X,...,V_YAW"
 )
 @click.option(
     "--plot",
-    type=click.Path(dir_okay=False),
+    type=FigurePath(),
     help="Figure of m, d, k and b over time (.png/.svg/.pdf).",
 )
 @log_options

@@ -4,14 +4,21 @@ from __future__ import annotations
 
 import click
 
-from impplan_cli.cli._common import echo_json, force_option, json_option, progress, stdout_console
+from impplan_cli.cli._common import (
+    FINITE,
+    echo_json,
+    force_option,
+    json_option,
+    progress,
+    stdout_console,
+)
 from impplan_cli.cli._logopts import log_options
 
 
 @click.command(
     "replay",
     epilog=(
-        "Example: impplan replay sample_logs/push.mcap --schedule schedule.json "
+        "Example: impplan replay sample_logs/push-ros2-mcap --schedule schedule.json "
         "--compare low --compare high -o replay_report"
     ),
 )
@@ -67,9 +74,9 @@ from impplan_cli.cli._logopts import log_options
     help="Savitzky-Golay window, samples (odd).",
 )
 @click.option(
-    "--start", "start_s", type=float, help="Window start, s from the log's first message."
+    "--start", "start_s", type=FINITE, help="Window start, s from the log's first message."
 )
-@click.option("--end", "end_s", type=float, help="Window end, s.")
+@click.option("--end", "end_s", type=FINITE, help="Window end, s.")
 @click.option(
     "-o",
     "--output",
@@ -235,10 +242,11 @@ def report_command(summary: str, output: str | None, force: bool) -> None:
     from pathlib import Path
 
     from impplan_cli.errors import ConfigError
-    from impplan_cli.io.output import write_text
+    from impplan_cli.io.output import note_input, write_text
     from impplan_cli.report.replay_report import render_html
 
     path = Path(summary)
+    note_input(path)
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -248,5 +256,5 @@ def report_command(summary: str, output: str | None, force: bool) -> None:
     if not isinstance(data, dict) or "axes" not in data or "pass" not in data:
         raise ConfigError("not a replay summary", path=path, hint="give a replay's summary.json")
     target = Path(output) if output else path.with_name("report.html")
-    write_text(target, render_html(data, path.parent), force=force or output is None)
+    write_text(target, render_html(data, path.parent), force=force)
     click.echo(f"report: {target}")

@@ -7,6 +7,7 @@ from typing import Any
 import click
 
 from impplan_cli.cli._common import (
+    FINITE,
     echo_json,
     force_option,
     json_option,
@@ -40,7 +41,7 @@ SCENARIO_HELP = "walk-rough, identify, crawl, bound-change or push"
     help="Container format [default: from the suffix: .mcap MCAP, .bag ROS 1, else ros2-sqlite3].",
 )
 @click.option("--seed", type=click.IntRange(min=0), help="Seed of the terrain, turns and noise.")
-@click.option("--duration", "duration_s", type=float, help="Length of the log, s.")
+@click.option("--duration", "duration_s", type=FINITE, help="Length of the log, s.")
 @click.option(
     "--config",
     type=click.Path(dir_okay=False),

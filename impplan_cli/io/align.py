@@ -1,10 +1,11 @@
 """Put measured and reference signals on one time base.
 
 The time base is the measured pose's own stamps inside the overlap of all
-streams (and the requested window). Reference positions and twists are
-interpolated linearly onto it and orientations by slerp. A gap in any stream
-longer than ``gap_factor`` times its median sample period is reported, and the
-samples that fall inside it are marked invalid rather than bridged.
+streams (and the requested window); where samples share a stamp, the last of
+them. Reference positions and twists are interpolated linearly onto it and
+orientations by slerp. A gap in any stream longer than ``gap_factor`` times its
+median sample period is reported, and the samples that fall inside it are marked
+invalid rather than bridged.
 """
 
 from __future__ import annotations
@@ -189,6 +190,10 @@ def align(
     # The stamps never go backwards: the window is one run of samples (views, no copies).
     keep = slice(int(np.searchsorted(tm, lo, "left")), int(np.searchsorted(tm, hi, "right")))
     t = tm[keep]
+    last: BoolArray | None = None  # samples that share a stamp count once: the last of them
+    if len(t) > 1 and np.any(t[1:] == t[:-1]):
+        last = np.append(t[1:] != t[:-1], True)
+        t = t[last]
     gaps: list[Gap] = []
     invalid = np.zeros(len(t), dtype=bool)
     for name, ts in streams.items():
@@ -198,6 +203,8 @@ def align(
 
     p_meas = meas_pose.position[keep]
     q_meas = meas_pose.quat[keep]
+    if last is not None:
+        p_meas, q_meas = p_meas[last], q_meas[last]
     at_ref = _Resampler(tr, t)
     p_ref = at_ref.rows(ref_pose.position)
     q_ref = at_ref.slerp(ref_pose.quat) if len(t) else np.zeros((0, 4))

@@ -2,6 +2,10 @@
 
 Everything impplan writes goes through :func:`atomic_output`: the content is
 written to a temporary sibling and renamed into place only when complete.
+``force`` replaces a previous output, never anything else: a file is not replaced by a
+directory or the other way round, a directory only when it holds nothing the new
+output does not, and, while :func:`inputs_guarded` is active (a command-line run),
+no output may be or contain a file the command read (:func:`note_input`).
 """
 
 from __future__ import annotations
@@ -11,9 +15,81 @@ import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 
-from impplan_cli.errors import OutputExistsError
+from impplan_cli.errors import ConfigError, OutputExistsError
+
+_INPUTS: ContextVar[set[Path] | None] = ContextVar("impplan_inputs", default=None)
+_SCRATCH: set[Path] = set()  # temporary outputs being written
+
+
+def remove_scratch() -> None:
+    """Remove every temporary output being written (for a signal handler that then exits)."""
+    for scratch in list(_SCRATCH):
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+@contextmanager
+def inputs_guarded() -> Iterator[None]:
+    """Within this context, no output may replace a file noted by :func:`note_input`."""
+    token = _INPUTS.set(set())
+    try:
+        yield
+    finally:
+        _INPUTS.reset(token)
+
+
+def note_input(path: str | Path) -> None:
+    """Record that ``path`` (a file or a bag directory) is an input of the running command."""
+    inputs = _INPUTS.get()
+    if inputs is not None:
+        inputs.add(Path(os.path.realpath(path)))
+
+
+def _check_not_input(path: Path) -> None:
+    target = Path(os.path.realpath(path))
+    for read in _INPUTS.get() or ():
+        if read == target or target in read.parents or _same_file(read, target):
+            raise ConfigError(
+                "the output would replace an input of this command",
+                value=str(read),
+                path=path,
+                hint="choose another output path",
+            )
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _check_replaceable(path: Path, new: Path, *, directory: bool) -> None:
+    """``path`` exists: refuse unless it is a previous output of the same kind."""
+    if path.is_dir() and not path.is_symlink():
+        if not directory:
+            raise ConfigError(
+                "the output is a directory", path=path, hint="give a file name for this output"
+            )
+        old = {p.relative_to(path) for p in path.rglob("*") if not p.is_dir()}
+        ours = {p.relative_to(new) for p in new.rglob("*") if not p.is_dir()}
+        others = sorted(str(p) for p in old - ours)
+        if others:
+            shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
+            raise ConfigError(
+                "the output directory holds files this output would not replace",
+                value=shown,
+                path=path,
+                hint="--force replaces a previous output only; choose a new or empty directory",
+            )
+    elif directory:
+        raise ConfigError(
+            "the output exists and is not a directory",
+            path=path,
+            hint="choose a new directory name for this output",
+        )
 
 
 def check_writable(path: str | Path, *, force: bool) -> Path:
@@ -25,7 +101,9 @@ def check_writable(path: str | Path, *, force: bool) -> Path:
 
 
 @contextmanager
-def atomic_output(path: str | Path, *, force: bool, directory: bool = False) -> Iterator[Path]:
+def atomic_output(
+    path: str | Path, *, force: bool, directory: bool = False, rewrites_input: bool = False
+) -> Iterator[Path]:
     """Yield a temporary path to write ``path``'s content to; rename it into place on success.
 
     Args:
@@ -33,28 +111,35 @@ def atomic_output(path: str | Path, *, force: bool, directory: bool = False) -> 
         force: Replace an existing output.
         directory: The output is a directory (e.g. a ROS 2 bag); the yielded path does not
             exist yet, so that writers that refuse existing paths can create it.
+        rewrites_input: The output is meant to replace an input (``check --update``).
 
     On an exception the temporary output is removed and ``path`` is left untouched.
     """
-    path = check_writable(path, force=force)
-    parent = path.parent if str(path.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    scratch = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
+    given = check_writable(path, force=force)
+    if not rewrites_input:
+        _check_not_input(given)
+    path = Path(os.path.abspath(given))  # "." and "dir/.." have a name and a parent
+    path.parent.mkdir(parents=True, exist_ok=True)
+    scratch = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     tmp = scratch / path.name
+    _SCRATCH.add(scratch)
     try:
         yield tmp
         if not (tmp.exists() or directory):
             tmp.touch()
-        if path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path)
+        if path.exists() or path.is_symlink():
+            _check_replaceable(given, tmp, directory=directory)
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
         os.replace(tmp, path)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
+        _SCRATCH.discard(scratch)
 
 
-def write_text(path: str | Path, text: str, *, force: bool) -> Path:
-    """Write ``text`` to ``path`` atomically."""
-    with atomic_output(path, force=force) as tmp:
+def write_text(path: str | Path, text: str, *, force: bool, rewrites_input: bool = False) -> Path:
+    """Write ``text`` to ``path`` atomically (``rewrites_input``: see :func:`atomic_output`)."""
+    with atomic_output(path, force=force, rewrites_input=rewrites_input) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(path)
 

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from impplan_cli.core.planning import Limits
 from impplan_cli.core.schedule import BoundsTable
 from impplan_cli.errors import ConfigError, InputError
+from impplan_cli.io.output import note_input
 from impplan_cli.naming import AXES
 
 FloatArray = NDArray[np.float64]
@@ -53,6 +54,7 @@ class Identified:
 def read_text(path: str | Path) -> str:
     """The text of an input file; a one-line InputError when it cannot be read."""
     path = Path(path)
+    note_input(path)
     try:
         return path.read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from impplan_cli.errors import ConfigError, SignalError
+from impplan_cli.io.output import note_input
 from impplan_cli.io.reader import Log, TopicInfo
 
 POSE_TYPES = frozenset(
@@ -167,6 +168,7 @@ def load_profile(path: str | Path) -> Profile:
     import yaml
 
     path = Path(path)
+    note_input(path)
     try:
         data = yaml.safe_load(path.read_text())
     except OSError as err:
@@ -192,6 +194,12 @@ def parse_signal_option(text: str) -> tuple[str, SignalSpec]:
     frame = None
     if KIND[key] == "twist" and "@" in topic:
         topic, frame = topic.split("@", 1)
+        if frame not in ("body", "world"):
+            raise ConfigError(
+                f"the frame of --signal {key} must be body or world",
+                value=text,
+                hint=f"e.g. {key}={topic}@body",
+            )
     return key, SignalSpec(topic=topic, field=field_path or None, frame=frame, derived="option")
 
 

@@ -24,6 +24,7 @@ from typing import Any, NamedTuple, cast
 
 from impplan_cli.errors import InputError, LogError, SignalError
 from impplan_cli.io.formats import LogFormat, bag_root, detect_format
+from impplan_cli.io.output import note_input
 from impplan_cli.io.typestores import DeferredTypestore, default_typestore
 from impplan_cli.io.writers import normalize_msgtype
 
@@ -374,6 +375,7 @@ def open_log(
         path = bag_root(path)
         if path.name == "metadata.yaml":
             path = path.parent
+    note_input(path)
     log = Log(path, fmt, distro=distro, msg_dirs=msg_dirs)
     log._open()
     return log

@@ -19,6 +19,7 @@ from typing import Any
 
 from impplan_cli.core.scenarios import SCENARIOS
 from impplan_cli.errors import ConfigError
+from impplan_cli.io.output import note_input
 from impplan_cli.naming import AXES
 
 ITEM_SCHEMAS: dict[str, dict[str, Any]] = {
@@ -58,6 +59,7 @@ def load_override(path: str | Path) -> dict[str, Any]:
     import yaml
 
     path = Path(path)
+    note_input(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as err:

@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from impplan_cli.core.schedule import LIMIT_CODES, LIMIT_NAMES, Schedule
 from impplan_cli.errors import ConfigError, InputError
-from impplan_cli.io.output import atomic_output, write_text
+from impplan_cli.io.output import atomic_output, note_input, write_text
 from impplan_cli.io.plan_inputs import load_json, read_text
 from impplan_cli.naming import AXES
 
@@ -216,6 +216,7 @@ def _npz_arrays(path: Path) -> dict[str, NDArray[Any]]:
 
     from numpy.lib import format as npy
 
+    note_input(path)
     out: dict[str, NDArray[Any]] = {}
     with (
         np.load(path, allow_pickle=False) as whole,

@@ -29,6 +29,7 @@ from typing import Any
 import yaml
 
 from impplan_cli.errors import ConfigError
+from impplan_cli.io.output import note_input
 from impplan_cli.naming import AXES
 
 REQUIRED = ("axis", "start", "end", "k")
@@ -68,6 +69,7 @@ def read_trials_table(path: str | Path) -> list[TableRow]:
         ConfigError: Unreadable file, missing columns, bad values, no rows.
     """
     path = Path(path)
+    note_input(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as err:

@@ -147,7 +147,7 @@ def test_bad_inputs(tmp_path: Path, push_quiet: Path) -> None:
         replay_log(no_gains, constant_schedule())
     result = replay_log(no_gains, constant_schedule(), logged_gains="low")
     assert result.inputs["logged_gains"] == "low"
-    with pytest.raises(ConfigError, match="12 non-negative numbers"):
+    with pytest.raises(ConfigError, match="12 finite numbers >= 0"):
         parse_gains("1,2,3")
     with pytest.raises(ConfigError, match="AXIS,POSITION,STIFFNESS"):
         parse_contact("q,1,2")

@@ -109,7 +109,7 @@ def test_failing_check_exits_1_unless_told_not_to(
     ("extra", "schedule", "message"),
     [
         ([], {"ts": 0.0025, "t": [0.0, 0.0025], "axes": {}}, "axes"),
-        (["--compare", "medium"], SCHEDULE, "12 non-negative numbers"),
+        (["--compare", "medium"], SCHEDULE, "12 finite numbers >= 0"),
         (["--contact", "z,0,100"], SCHEDULE, "non-zero position"),
         (["--window", "4"], SCHEDULE, "--window must be odd"),
     ],

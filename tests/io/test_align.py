@@ -51,6 +51,24 @@ def test_repeated_stamps_take_the_last_sample() -> None:
     assert np.all(out.valid)
 
 
+def test_repeated_measured_stamps_give_one_time_base_sample() -> None:
+    """The time base itself: a repeated stamp counts once (the last sample), so its steps
+    are all positive (a replay's recursion needs that) and the rest is as without it."""
+    t_ns = _stamps(300, 9)
+    twice = np.sort(np.concatenate([t_ns, t_ns[[10, 11, 200]]]))
+    meas = _poses(twice, 10)
+    ref = _poses(t_ns, 11)
+    out = align(T0, meas, ref, None, None)
+    assert np.all(np.diff(out.t) > 0)
+    np.testing.assert_array_equal(out.t, seconds(t_ns, T0))
+    last = np.append(twice[1:] != twice[:-1], True)
+    np.testing.assert_array_equal(out.p_meas, meas.position[last])
+    np.testing.assert_array_equal(out.q_meas, meas.quat[last])
+    once = align(T0, StampedPoses(t_ns, meas.position[last], meas.quat[last]), ref, None, None)
+    for name in ("p_ref", "q_ref", "v_meas", "w_meas", "v_ref", "w_ref", "valid"):
+        np.testing.assert_array_equal(getattr(out, name), getattr(once, name))
+
+
 def test_a_gap_is_reported_and_its_samples_marked_invalid() -> None:
     t_ns = T0 + np.arange(400) * 2_500_000
     ref_t = np.concatenate([t_ns[:100], t_ns[160:]])  # 150 ms without reference

@@ -1,0 +1,130 @@
+"""Bad option values: one line on stderr naming the option, exit code 2, nothing written."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from impplan_cli.cli import main
+from impplan_cli.io.formats import LogFormat
+from tests.logbuilder import trajectory, write_walk_log
+
+B = "0.04,0.04,0.04,0.5,0.5,0.5"
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_walk_log(
+        tmp_path_factory.mktemp("w") / "walk.mcap", trajectory(200), LogFormat.MCAP
+    )
+
+
+def run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    out = capsys.readouterr()
+    code = exc.value.code
+    return (code if isinstance(code, int) else 1), out.out, out.err
+
+
+@pytest.mark.parametrize(
+    ("args", "said"),
+    [
+        (["--start", "nan"], "'--start': 'nan' is not a finite number"),
+        (["--end", "inf"], "'--end': 'inf' is not a finite number"),
+        (["--percentile", "nan"], "'--percentile'"),
+        (["--plot", "{tmp}/e.txt"], "names no figure format"),
+        (["--frame", "foo"], "'--frame'"),
+        (["--signal", "measured.twist=/odom@nonsense"], "must be body or world"),
+    ],
+)
+def test_errors_options(
+    walk: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], said: str
+) -> None:
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    code, out, err = run(["errors", str(walk), *args], capsys)
+    assert code == 2
+    assert out == ""
+    assert err.count("\n") == 1
+    assert said in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_plan_options_are_checked_before_anything_is_written(
+    walk: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    errors = tmp_path / "errors.json"
+    code, out, _ = run(["errors", str(walk), "--json"], capsys)
+    assert code == 0
+    errors.write_text(out)
+    base = ["plan", "--errors", str(errors), "--inertia-log", str(walk), "--b", B]
+    schedule = tmp_path / "s.json"
+    for extra, said in [
+        (["--plot", str(tmp_path / "p.txt")], "names no figure format"),
+        (["--mdot-window", "-1"], "--mdot-window must be >= 0 s"),
+        (["--mdot-window", "nan"], "not a finite number"),
+        (["--ts", "inf"], "not a finite number"),
+    ]:
+        code, _, err = run([*base, "-o", str(schedule), *extra], capsys)
+        assert code == 2, err
+        assert err.count("\n") == 1
+        assert said in err
+        assert not schedule.exists()
+
+
+def test_replay_number_lists_must_be_finite(
+    walk: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from impplan_cli.api.replay import parse_contact
+    from impplan_cli.errors import ConfigError
+
+    schedule = tmp_path / "s.json"
+    schedule.write_text("{}")
+    compare = ",".join(["nan"] + ["1"] * 11)
+    code, _, err = run(
+        ["replay", str(walk), "--schedule", str(schedule), "--compare", compare], capsys
+    )
+    assert code == 2
+    assert err.count("\n") == 1
+    assert "finite" in err
+    for text in ("z,nan,5", "z,-0.02,inf", "z,inf,5"):
+        with pytest.raises(ConfigError, match="finite"):
+            parse_contact(text)
+    assert parse_contact("z,-0.02,20000").stiffness == 20000
+
+
+def test_identify_refuses_a_log_given_twice(walk: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = run(["identify", str(walk), str(walk)], capsys)
+    assert code == 2
+    assert "given twice" in err
+
+
+@pytest.mark.parametrize(
+    ("tolerance", "said"),
+    [
+        ({"tolerance": {"rel": "x"}}, "'tolerance.rel' must be a finite number >= 0"),
+        ({"tolerance": {"abs": -1}}, "'tolerance.abs' must be a finite number >= 0"),
+        ({"tolerances": {"errors.*": {"abs": "q"}}}, "'tolerances.errors.*.abs'"),
+        ({"tolerances": {"errors.*": {"absolute": 1}}}, "must be a mapping with abs and/or rel"),
+    ],
+)
+def test_check_file_tolerances_are_validated(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], tolerance: dict[str, object], said: str
+) -> None:
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps({"chain": {}, **tolerance}))
+    code, _, err = run(["check", str(path)], capsys)
+    assert code == 2
+    assert said in err
+
+
+def test_check_update_on_yaml_is_refused_up_front(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text("chain: {errors: {log: missing.mcap}}\n")  # the chain would fail if run
+    code, _, err = run(["check", str(path), "--update"], capsys)
+    assert code == 2
+    assert "--update rewrites JSON check files only" in err
