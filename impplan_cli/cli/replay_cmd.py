@@ -227,7 +227,7 @@ def _render(summary: dict[str, object], report: object) -> None:
         console.print(f"report: {report}")
 
 
-@click.command("report", epilog="Example: impplan report replay_report/summary.json")
+@click.command("report", epilog="Example: impplan report replay_report/summary.json --force")
 @click.argument("summary", type=click.Path(dir_okay=False))
 @click.option(
     "-o",

@@ -81,7 +81,10 @@ def test_replay_report_and_rerender(
     )
     assert code == 2
     assert "pass --force" in err
-    # `impplan report` re-renders the page from summary.json alone.
+    # `impplan report` re-renders the page from summary.json alone, over it only with --force.
+    code, _, err = run(["report", str(report / "summary.json")], capsys)
+    assert code == 2
+    assert "pass --force" in err
     (report / "report.html").unlink()
     code, out, _ = run(["report", str(report / "summary.json")], capsys)
     assert code == 0
