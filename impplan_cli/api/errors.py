@@ -16,6 +16,9 @@ from impplan_cli.io.profile import Profile, SignalSpec
 from impplan_cli.io.signals import ProgressCallback
 from impplan_cli.naming import AXES
 
+SHORT_WINDOW_S = 1.0
+"""A window shorter than this (s) is warned about: a few steps of walking at least."""
+
 
 @dataclass(frozen=True)
 class ErrorsResult:
@@ -32,6 +35,17 @@ class ErrorsResult:
     maxima: ErrorMaxima
     window: tuple[float, float]
     percentile: float | None
+
+    @property
+    def warnings(self) -> list[str]:
+        """What makes the figures doubtful as the planner's inputs (a window too short)."""
+        span = self.window[1] - self.window[0]
+        if span >= SHORT_WINDOW_S:
+            return []
+        return [
+            f"the window holds {self.maxima.samples} samples over {span:.3f} s: maxima of so "
+            "short a stretch can underestimate the walking errors (and give too soft gains)"
+        ]
 
     @property
     def x0_max(self) -> np.ndarray:
@@ -64,6 +78,7 @@ class ErrorsResult:
                 for g in self.data.gaps
             ],
             "units": {"x0_max": ["m"] * 3 + ["rad"] * 3, "xdot0_max": ["m/s"] * 3 + ["rad/s"] * 3},
+            "warnings": self.warnings,
         }
 
 

@@ -285,7 +285,7 @@ def identify(
     for i, data in enumerate(loaded):
         rows = None if rows_per_log is None else rows_per_log[i]
         logs.append(_detect(data, i, axes, rows, criteria))
-    return _fit_all(logs, axes, masses, loaded)
+    return _fit_all(logs, axes, masses, loaded, trials_file)
 
 
 def _detect(
@@ -329,13 +329,17 @@ def _fit_all(
     axes: tuple[str, ...],
     masses: dict[str, float],
     loaded: list[TrackingData],
+    trials_file: str | Path | None = None,
 ) -> IdentifyResult:
     found = sum(len(log.detection.trials) + len(log.detection.rejected) for log in logs)
     if found == 0:
+        hint = (
+            f"the trials table {trials_file} has no rows for axes {','.join(axes)} in these logs"
+            if trials_file is not None
+            else _looked_for(loaded, axes)
+        )
         raise InputError(
-            "no trials found",
-            value=", ".join(log.path.name for log in logs),
-            hint=_looked_for(loaded, axes),
+            "no trials found", value=", ".join(log.path.name for log in logs), hint=hint
         )
     accepted = [tr for log in logs for tr in log.detection.trials]
     rejected = [r for log in logs for r in log.detection.rejected]

@@ -145,6 +145,19 @@ class ReplayResult:
         """Every check on every axis passed."""
         return bool(self.axis_pass.all())
 
+    @property
+    def warnings(self) -> list[str]:
+        """What limits the trust in the checks: axes the replay reproduces only roughly."""
+        fit = self.reconstruction_fit
+        low = [a for j, a in enumerate(AXES) if np.isfinite(fit[j]) and fit[j] < FIT_WARN_PERCENT]
+        if not low:
+            return []
+        return [
+            f"the replay reproduces the logged error below {FIT_WARN_PERCENT:g} % fit on "
+            f"{', '.join(low)}: there its peaks are the model's, not the robot's (sensor noise "
+            "or forces the model leaves out)"
+        ]
+
     def to_json(self) -> dict[str, Any]:
         """The ``summary.json`` of the report."""
         axes = {}
@@ -177,9 +190,14 @@ class ReplayResult:
                 "contacts": [c.__dict__ for c in self.contacts],
                 "samples": len(self.t),
                 "window": [float(self.t[0]), float(self.t[-1])],
+                "warnings": self.warnings,
             }
         )
         return summary
+
+
+FIT_WARN_PERCENT = 80.0
+"""Below this reconstruction fit (%) an axis is warned about."""
 
 
 def parse_gains(text: str) -> tuple[str, FloatArray, FloatArray]:
@@ -388,6 +406,8 @@ def replay_log(
     Raises:
         SignalError, ConfigError: Missing gains, a schedule that does not cover the log, ...
     """
+    if start_s is not None and end_s is not None and end_s <= start_s:
+        raise ConfigError("--end must be after --start", value=f"{start_s} .. {end_s}")
     # The inputs' hashes (for the report) are computed on the other core while the log is read:
     # hashlib releases the GIL on large blocks.
     hashes = _Background(lambda: [_sha256(Path(p)) for p in (log_path, schedule_path)])

@@ -115,6 +115,8 @@ def _render(result: object, plot: str | None) -> None:
                 f"[yellow]skipped[/yellow] in {key}: {spec['skipped_outside_window']} samples "
                 "with NaN, inf or a zero-norm orientation, all outside the window"
             )
+    for warning in result.warnings:
+        notes.print(f"[yellow]warning[/yellow]: {warning}")
     for gap in result.data.gaps:
         notes.print(
             f"[yellow]gap[/yellow] in {gap.signal}: {gap.duration:.3f} s at t = {gap.t0:.3f} s "

@@ -10,6 +10,7 @@ from impplan_cli.cli._common import (
     force_option,
     json_option,
     progress,
+    stderr_console,
     stdout_console,
 )
 from impplan_cli.cli._logopts import log_options
@@ -120,7 +121,7 @@ def replay_command(
     gains). Exit code 0 when every check passes, 1 when one fails, 2 for bad input.
     """
     from impplan_cli.api.replay import parse_contact, parse_gains, replay_log
-    from impplan_cli.errors import CheckFailed
+    from impplan_cli.errors import CheckFailed, ConfigError
     from impplan_cli.io.output import check_writable
     from impplan_cli.io.plan_inputs import load_identified, load_limits
     from impplan_cli.io.profile import parse_signal_option
@@ -130,6 +131,10 @@ def replay_command(
         check_writable(output, force=force)
     for text in (*compare, *([logged_gains] if logged_gains else [])):
         parse_gains(text)
+    for text in contacts:
+        parse_contact(text)
+    if start_s is not None and end_s is not None and end_s <= start_s:
+        raise ConfigError("--end must be after --start", value=f"{start_s} .. {end_s}")
     schedule = read_schedule(schedule_path)
     d_int = load_identified(identified).d_intrinsic if identified else None
     with progress("Reading") as callback:
@@ -223,6 +228,10 @@ def _render(summary: dict[str, object], report: object) -> None:
             for a in AXES
         )
         console.print(f"compare {name}: peak |x| / peak force: {peaks}")
+    warnings = summary.get("warnings") or []
+    assert isinstance(warnings, list)
+    for warning in warnings:
+        stderr_console().print(f"[yellow]warning[/yellow]: {warning}")
     if report:
         console.print(f"report: {report}")
 

@@ -220,7 +220,7 @@ class _Collector:
         if screened.bad_row is not None:
             raise SignalError(
                 f"{screened.bad_what} in the {self.key} signal on {self.spec.topic}",
-                value=f"at t = {t_ns[screened.bad_row]} ns",
+                value=_when(int(t_ns[screened.bad_row]), log.start_ns),
                 path=log.path,
                 hint=_REPAIR,
             )
@@ -231,6 +231,11 @@ class _Collector:
             frame = self.spec.frame or "world"
             return StampedTwists(t_ns, values[:, :3], values[:, 3:], frame, skipped)
         return StampedVectors(t_ns, values, skipped)
+
+
+def _when(t_ns: int, start_ns: int) -> str:
+    """A sample's time as ``--start/--end`` take it (s from the log's first message), and in ns."""
+    return f"at t = {(t_ns - start_ns) / 1e9:.6f} s ({t_ns} ns)"
 
 
 _REPAIR = "drop or repair those messages, or choose a window that avoids them (--start/--end)"

@@ -46,3 +46,13 @@ def test_same_result_in_every_format(tmp_path: Path) -> None:
         outputs.append(js)
     for other in outputs[1:]:
         assert other == outputs[0]
+
+
+def test_a_short_window_is_warned_about(tmp_path: Path) -> None:
+    path = write_walk_log(tmp_path / "walk.mcap", trajectory(800), LogFormat.MCAP)  # 2 s
+    assert compute_errors(path).warnings == []
+    assert compute_errors(path, start_s=0.5, end_s=1.5).warnings == []
+    short = compute_errors(path, start_s=0.5, end_s=0.6)
+    assert len(short.warnings) == 1
+    assert "41 samples over 0.100 s" in short.warnings[0]
+    assert short.to_json()["warnings"] == short.warnings

@@ -8,11 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from impplan_cli.api.replay import parse_contact, parse_gains, replay_log
+from impplan_cli.api.replay import FIT_WARN_PERCENT, parse_contact, parse_gains, replay_log
 from impplan_cli.api.simulate import simulate
 from impplan_cli.core.schedule import Schedule
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.formats import LogFormat
+from impplan_cli.naming import AXES
 from tests.logbuilder import trajectory, write_walk_log
 
 D_INTRINSIC = [50.4885, 64.4859, 75.6533, 0.0, 0.0, 0.0]
@@ -53,12 +54,19 @@ def test_logged_gains_reproduce_the_noise_free_log(push_quiet: Path) -> None:
     smooth = replay_log(push_quiet, sched, d_intrinsic=D_INTRINSIC)
     assert np.all(smooth.reconstruction_fit[moving] >= 96.0), smooth.reconstruction_fit
     assert exact.to_json()["axes"]["x"]["reconstruction_fit_percent"] is None
+    assert exact.warnings == []  # axes that do not move are not warned about
 
 
 def test_noisy_log_translational_fit(push_noisy: Path) -> None:
     # Sensor noise (0.5 mm, 5 mm/s) bounds what any replay can reproduce; translations stay high.
     result = replay_log(push_noisy, constant_schedule(0.5), d_intrinsic=D_INTRINSIC)
     assert np.all(result.reconstruction_fit[:3] >= 90.0), result.reconstruction_fit
+    # the small rotational errors are dominated by noise: those axes are warned about
+    low = [a for a, f in zip(AXES, result.reconstruction_fit, strict=True) if f < FIT_WARN_PERCENT]
+    assert low
+    assert result.warnings == result.to_json()["warnings"]
+    assert len(result.warnings) == 1
+    assert f"fit on {', '.join(low)}:" in result.warnings[0]
 
 
 def test_replay_low_under_high_matches_the_simulator_for_the_step_force(push_quiet: Path) -> None:

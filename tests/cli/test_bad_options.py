@@ -128,3 +128,24 @@ def test_check_update_on_yaml_is_refused_up_front(
     code, _, err = run(["check", str(path), "--update"], capsys)
     assert code == 2
     assert "--update rewrites JSON check files only" in err
+
+
+def test_replay_end_before_start(
+    walk: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    schedule = tmp_path / "s.json"
+    schedule.write_text("{}")
+    args = ["replay", str(walk), "--schedule", str(schedule), "--start", "3", "--end", "2"]
+    code, _, err = run(args, capsys)
+    assert code == 2
+    assert "--end must be after --start" in err
+
+
+def test_trials_table_without_rows_for_the_axes_says_so(
+    walk: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    table = tmp_path / "t.csv"
+    table.write_text("axis,start,end,k\ny,0.1,0.4,100\n")
+    code, _, err = run(["identify", str(walk), "--axes", "x", "--trials", str(table)], capsys)
+    assert code == 2
+    assert f"the trials table {table} has no rows for axes x" in err

@@ -263,7 +263,8 @@ def test_bad_values_raise_the_library_error(
     zero = "orientation of zero (or overflowing) norm"
     want = {"backwards": "backwards", "zero": zero, "huge": zero}.get(kind, "NaN or inf")
     assert want in str(fast_err.value)
-    assert f"at t = {T0 + STEP * 20} ns" in str(fast_err.value) or kind == "backwards"
+    when = f"at t = {STEP * 20 / 1e9:.6f} s ({T0 + STEP * 20} ns)"
+    assert when in str(fast_err.value) or kind == "backwards"
     # with log times, backwards header stamps do not matter
     if kind == "backwards":
         with open_log(path) as log:
