@@ -303,15 +303,15 @@ def _is_log(path: str | Path) -> bool:
 
 
 def _load(path: str | Path, opts: LogOptions, progress: ProgressCallback | None) -> Any:
-    from impplan_cli.api.signals import load_tracking
+    from impplan_cli.api.signals import load_companions
 
-    return load_tracking(
+    return load_companions(
         path,
+        keys=("inertia", "events"),
         profile=opts.profile,
         overrides=opts.overrides,
         distro=opts.distro,
         msg_dirs=opts.msg_dirs,
-        extras=("inertia", "events"),
         progress=progress,
     )
 

@@ -461,8 +461,15 @@ def replay_log(
     if reconstruction == "zoh":
         u = rp.reconstruct_zoh(data.x, data.xdot, m, c_log, k_log, steps[:, None])
     else:
-        if window < 5 or window % 2 == 0 or window > len(t):
-            raise ConfigError("--window must be odd, >= 5 and shorter than the log", value=window)
+        if window < 5 or window % 2 == 0:
+            raise ConfigError("--window must be odd and >= 5", value=window)
+        if window > len(t):
+            raise SignalError(
+                f"the window holds {len(t)} samples, fewer than the --window of {window}",
+                value=f"{float(t[-1] - t[0]):.4g} s",
+                path=data.path,
+                hint="choose a longer window (--start/--end) or a smaller --window",
+            )
         u = rp.reconstruct_savgol(
             data.x, m, c_log, k_log, float(np.median(steps)), window=window, held=True
         )

@@ -232,6 +232,56 @@ def load_tracking(
     )
 
 
+@dataclass(frozen=True)
+class Companions:
+    """A log's inertia, gains and events alone (what ``plan`` reads of a log; no poses).
+
+    Attributes:
+        path: The log.
+        t0_ns: Time origin: the log's first message, integer ns since the epoch.
+        inertia, gains: As in :class:`TrackingData`, or None.
+        events: Events in time order.
+        source: Which topics served which signal.
+    """
+
+    path: Path
+    t0_ns: int
+    inertia: VectorSeries | None
+    gains: VectorSeries | None
+    events: tuple[Event, ...]
+    source: dict[str, Any]
+
+
+def load_companions(
+    log_path: str | Path,
+    *,
+    keys: Sequence[str] = ("inertia", "gains", "events"),
+    profile: Profile | str | Path | None = None,
+    overrides: Sequence[tuple[str, SignalSpec]] = (),
+    distro: str = "humble",
+    msg_dirs: Sequence[str | Path] = (),
+    progress: ProgressCallback | None = None,
+) -> Companions:
+    """Read only ``keys`` of inertia, gains and events from a log (its poses need not exist).
+
+    Raises:
+        LogError, SignalError, ConfigError: Bad log or bad signals.
+    """
+    with open_log(log_path, distro=distro, msg_dirs=msg_dirs) as log:
+        prof = resolve_profile(log, profile, overrides=overrides)
+        specs = {k: spec for k in keys if _wanted(log, spec := prof.get(k)) and spec is not None}
+        series = extract(log, specs, time=prof.time, progress=progress) if specs else {}
+        t0_ns, path = log.start_ns, log.path
+    return Companions(
+        path=path,
+        t0_ns=t0_ns,
+        inertia=_vectors(series.get("inertia"), t0_ns),
+        gains=_vectors(series.get("gains"), t0_ns),
+        events=_events(series.get("events"), t0_ns),
+        source={key: spec.describe() for key, spec in specs.items()},
+    )
+
+
 def _window_ns(t0_ns: int, start_s: float | None, end_s: float | None) -> Window | None:
     """The window in integer ns (rounded outwards), or None for the whole log."""
     if start_s is None and end_s is None:

@@ -80,6 +80,8 @@ def main(argv: list[str] | None = None) -> None:
     prefer_base_pages()
     args = sys.argv[1:] if argv is None else argv
     debug = "--debug" in args or bool(os.environ.get("IMPPLAN_DEBUG"))
+    if "--debug" in args:  # anywhere on the line, as the group's option
+        args = ["--debug", *(a for a in args if a != "--debug")]
     previous = _terminate_as_exit()
     try:
         with inputs_guarded():

@@ -273,7 +273,8 @@ def _render(result: Any) -> None:
 
 def _range(values: list[float]) -> str:
     lo, hi = values
-    return f"{lo:.4g}" if abs(hi - lo) <= 1e-9 * max(abs(hi), 1.0) else f"{lo:.4g}-{hi:.4g}"
+    same = lo == hi or abs(hi - lo) <= 1e-9 * max(abs(hi), 1.0)  # inf == inf, inf - inf is NaN
+    return f"{lo:.4g}" if same else f"{lo:.4g}-{hi:.4g}"
 
 
 def _names(limits: dict[str, float]) -> str:

@@ -77,6 +77,7 @@ def detect_format(path: str | Path) -> LogFormat:
             return LogFormat.ROS2_MCAP
         if "storage_identifier: sqlite3" in text:
             return LogFormat.ROS2_SQLITE3
+        _check_yaml(text, meta)
         raise LogError(
             "unknown ROS 2 storage in metadata.yaml", path=meta, hint="use sqlite3 or mcap"
         )
@@ -100,3 +101,20 @@ def detect_format(path: str | Path) -> LogFormat:
         path=path,
         hint="give an MCAP file, a ROS 1 bag or a ROS 2 bag directory",
     )
+
+
+def _check_yaml(text: str, meta: Path) -> None:
+    """Raise a LogError naming the first problem of a ``metadata.yaml`` that is not YAML."""
+    import yaml
+
+    try:
+        yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        where = getattr(err, "problem_mark", None)
+        at = f" (line {where.line + 1})" if where is not None else ""
+        raise LogError(
+            f"metadata.yaml is not valid YAML{at}",
+            value=str(getattr(err, "problem", None) or err).splitlines()[0],
+            path=meta,
+            hint="repair it, or rebuild it with `ros2 bag reindex`",
+        ) from None

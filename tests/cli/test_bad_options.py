@@ -149,3 +149,23 @@ def test_trials_table_without_rows_for_the_axes_says_so(
     code, _, err = run(["identify", str(walk), "--axes", "x", "--trials", str(table)], capsys)
     assert code == 2
     assert f"the trials table {table} has no rows for axes x" in err
+
+
+def test_replay_window_shorter_than_the_filter(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from impplan_cli.api.simulate import simulate
+
+    log = tmp_path / "push.mcap"
+    simulate("push", log, duration_s=20.0)
+    plan = ["plan", "--x0-max", "0.02,0.02,0.01,0.02,0.01,0.03", "--xdot0-max"]
+    plan += ["0.2,0.2,0.1,0.4,0.2,0.2", "--inertia-log", str(log), "--b", B]
+    code, _, err = run([*plan, "-o", str(tmp_path / "s.json")], capsys)
+    assert code == 0, err
+    replay = ["replay", str(log), "--schedule", str(tmp_path / "s.json")]
+    code, _, err = run([*replay, "--start", "0.5", "--end", "0.51"], capsys)
+    assert code == 2
+    assert "the window holds 5 samples, fewer than the --window of 21" in err
+    code, _, err = run([*replay, "--window", "4"], capsys)
+    assert code == 2
+    assert "--window must be odd and >= 5" in err

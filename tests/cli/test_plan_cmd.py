@@ -261,3 +261,26 @@ def test_large_text_schedule_suggests_npz(tmp_path: Path, monkeypatch: pytest.Mo
     assert npz.exit_code == 0, npz.output
     assert "of text" not in npz.stderr
     assert read_schedule(tmp_path / "plan.npz").d.shape == (801, 6)
+
+
+def test_inertia_log_needs_no_poses(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """An inertia log is read for its inertia (and events) alone."""
+    path = tmp_path / "inertia.mcap"
+    t0 = 1_700_000_000_000_000_000
+    with LogWriter(path, LogFormat.MCAP) as log:
+        topic = log.add_topic("/impedance/inertia", "std_msgs/msg/Float64MultiArray")
+        for i in range(5):  # 0 .. 1 s
+            m = [30.0 + i, 30.0, 30.0, 1.2, 2.5, 2.8]
+            log.write(topic, t0 + i * 250_000_000, log.float64_array(np.array(m)))
+    doc = run([*PAPER, "--inertia-log", str(path), "--b", B])
+    assert doc["inputs"]["inertia"]["messages"] == 5  # type: ignore[index]
+    assert doc["samples"] == 401  # 1 s at 2.5 ms
+    # without an inertia signal, that is what is said
+    empty = tmp_path / "empty.mcap"
+    with LogWriter(empty, LogFormat.MCAP) as log:
+        other = log.add_topic("/other", "std_msgs/msg/String")
+        log.write(other, t0, log.string("x"))
+    with pytest.raises(SystemExit) as exc:
+        main(["plan", *PAPER, "--inertia-log", str(empty), "--b", B])
+    assert exc.value.code == 2
+    assert "the log has no inertia signal" in capsys.readouterr().err

@@ -134,3 +134,17 @@ def test_sigterm_leaves_no_partial_output(tmp_path: Path) -> None:
     assert proc.returncode == 128 + signal.SIGTERM, err
     assert "Terminated." in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_debug_anywhere_on_the_line_gives_the_traceback(tmp_path: Path) -> None:
+    missing = str(tmp_path / "missing.mcap")
+    for args in (["--debug", "errors", missing], ["errors", missing, "--debug"]):
+        got = subprocess.run(
+            [sys.executable, "-m", "impplan_cli", *args],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        assert got.returncode == 2
+        assert "Traceback" in got.stderr
+        assert got.stderr.rstrip().endswith("no such file or directory; check the path")

@@ -306,3 +306,18 @@ def test_sqlite_bags_open_without_counting_every_message(tmp_path: Path, realwor
         assert {t: i.count for t, i in log.topics.items()} == {c[1]: c[4] for c in plain[0]}
         files = log._reader.readers[0].storage.storages
         assert [type(db).__name__ for db in files] == ["CountlessSqlite3Reader"]
+
+
+@pytest.mark.parametrize(
+    ("text", "said"),
+    [
+        ("rosbag2_bagfile_information:\n  version: [unclosed\n", r"is not valid YAML \(line 3\)"),
+        ("rosbag2_bagfile_information:\n  storage_identifier: leveldb\n", "unknown ROS 2 storage"),
+    ],
+)
+def test_bad_metadata_yaml_says_what_is_wrong(tmp_path: Path, text: str, said: str) -> None:
+    from impplan_cli.io.formats import detect_format
+
+    (tmp_path / "metadata.yaml").write_text(text)
+    with pytest.raises(LogError, match=said):
+        detect_format(tmp_path)
