@@ -66,29 +66,39 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
-def _check_replaceable(path: Path, new: Path, *, directory: bool) -> None:
-    """``path`` exists: refuse unless it is a previous output of the same kind."""
-    if path.is_dir() and not path.is_symlink():
-        if not directory:
-            raise ConfigError(
-                "the output is a directory", path=path, hint="give a file name for this output"
-            )
-        old = {p.relative_to(path) for p in path.rglob("*") if not p.is_dir()}
-        ours = {p.relative_to(new) for p in new.rglob("*") if not p.is_dir()}
-        others = sorted(str(p) for p in old - ours)
-        if others:
-            shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
-            raise ConfigError(
-                "the output directory holds files this output would not replace",
-                value=shown,
-                path=path,
-                hint="--force replaces a previous output only; choose a new or empty directory",
-            )
-    elif directory:
+def _check_kind(path: Path, *, directory: bool) -> None:
+    """An existing ``path`` must be what the output is: a directory or not."""
+    if not (path.exists() or path.is_symlink()):
+        return
+    is_dir = path.is_dir() and not path.is_symlink()
+    if is_dir and not directory:
+        raise ConfigError(
+            "the output is a directory", path=path, hint="give a file name for this output"
+        )
+    if directory and not is_dir:
         raise ConfigError(
             "the output exists and is not a directory",
             path=path,
             hint="choose a new directory name for this output",
+        )
+
+
+def _check_no_strangers(path: Path, new: Path) -> None:
+    """An existing output directory holds nothing the new one (``new``) does not."""
+    ours = {p.relative_to(new) for p in new.rglob("*") if not p.is_dir()}
+    others: list[str] = []
+    for p in path.rglob("*"):  # stops at the fourth stranger (the folder may be large)
+        if not p.is_dir() and p.relative_to(path) not in ours:
+            others.append(str(p.relative_to(path)))
+            if len(others) > 3:
+                break
+    if others:
+        shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
+        raise ConfigError(
+            "the output directory holds files this output would not replace",
+            value=shown,
+            path=path,
+            hint="--force replaces a previous output only; choose a new or empty directory",
         )
 
 
@@ -118,6 +128,7 @@ def atomic_output(
     given = check_writable(path, force=force)
     if not rewrites_input:
         _check_not_input(given)
+    _check_kind(given, directory=directory)
     path = Path(os.path.abspath(given))  # "." and "dir/.." have a name and a parent
     path.parent.mkdir(parents=True, exist_ok=True)
     scratch = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
@@ -127,10 +138,10 @@ def atomic_output(
         yield tmp
         if not (tmp.exists() or directory):
             tmp.touch()
-        if path.exists() or path.is_symlink():
-            _check_replaceable(given, tmp, directory=directory)
-            if path.is_dir() and not path.is_symlink():
-                shutil.rmtree(path)
+        _check_kind(given, directory=directory)  # it may have appeared meanwhile
+        if path.is_dir() and not path.is_symlink():
+            _check_no_strangers(given, tmp)
+            shutil.rmtree(path)
         os.replace(tmp, path)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)

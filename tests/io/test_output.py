@@ -70,6 +70,16 @@ def test_a_file_and_a_directory_do_not_replace_each_other(tmp_path: Path) -> Non
         _write_dir(plain, {"a": "b"}, force=True)
     assert (folder / "log.mcap").read_bytes() == b"x"
     assert plain.read_text() == "keep"
+    # refused before any work is done
+    ran: list[Path] = []
+
+    def enter() -> None:
+        with atomic_output(folder, force=True) as tmp:
+            ran.append(tmp)
+
+    with pytest.raises(ConfigError, match="is a directory"):
+        enter()
+    assert ran == []
 
 
 def test_inputs_are_never_replaced_while_guarded(tmp_path: Path) -> None:
