@@ -43,6 +43,7 @@ from impplan_cli.core.trials import (
 )
 from impplan_cli.errors import ConfigError, InputError
 from impplan_cli.io.profile import Profile, SignalSpec
+from impplan_cli.io.reader import log_root
 from impplan_cli.io.signals import ProgressCallback
 from impplan_cli.io.trials_table import TableRow, read_trials_table, rows_for_logs
 from impplan_cli.naming import AXES, TRANSLATIONAL, unit
@@ -250,11 +251,12 @@ def identify(
         raise InputError("no logs given", hint="pass one or more logs")
     seen: dict[str, str | Path] = {}
     for path in log_paths:
-        real = os.path.realpath(path)
-        if real in seen:
+        real = os.path.realpath(log_root(path)[0])
+        match = next((p for r, p in seen.items() if _same(r, real)), None)
+        if match is not None:
             raise InputError(
                 "a log is given twice (its trials would count twice)",
-                value=f"{seen[real]} and {path}",
+                value=f"{match} and {path}",
                 path=path,
                 hint="give each log once",
             )
@@ -371,6 +373,14 @@ def _fit_all(
         fit = identify_axis(trials, mass=m_fixed, axis=axis)
         results[axis] = AxisResult(axis, fit, bad, m_fixed)
     return IdentifyResult(results, tuple(logs), skipped)
+
+
+def _same(a: str, b: str) -> bool:
+    """One file or directory (also through hard links)."""
+    try:
+        return a == b or os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
 def _masses(mass: float | Mapping[str, float] | None, axes: tuple[str, ...]) -> dict[str, float]:

@@ -302,12 +302,17 @@ def _is_log(path: str | Path) -> bool:
     return p.is_dir() or p.suffix.lower() in LOG_SUFFIXES
 
 
-def _load(path: str | Path, opts: LogOptions, progress: ProgressCallback | None) -> Any:
+def _load(
+    path: str | Path,
+    opts: LogOptions,
+    progress: ProgressCallback | None,
+    keys: tuple[str, ...] = ("inertia", "events"),
+) -> Any:
     from impplan_cli.api.signals import load_companions
 
     return load_companions(
         path,
-        keys=("inertia", "events"),
+        keys=keys,
         profile=opts.profile,
         overrides=opts.overrides,
         distro=opts.distro,
@@ -431,7 +436,7 @@ def _bounds(
             )
         inputs["bounds"] = {"events": str(inertia_log), "table": table.to_json()}
     elif _is_log(bounds):
-        data = _load(bounds, opts, progress)
+        data = _load(bounds, opts, progress, keys=("events",))
         table = bounds_from_events(data.events, path=bounds)
         if table is None:
             raise ConfigError(

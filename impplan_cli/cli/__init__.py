@@ -126,8 +126,10 @@ def _terminate_as_exit() -> Any:
     """On SIGTERM remove the outputs being written and exit with 128 + 15, as a Ctrl-C
     leaves nothing behind; returns the previous handler (None where it cannot be set).
 
-    The handler exits at once (``os._exit``) rather than raising: an exception raised in a
-    signal handler can land where it is swallowed (a callback from C code)."""
+    The outputs are removed in the handler itself; then SystemExit unwinds the command (so
+    that the libraries' own temporary files go too). An exception raised in a signal
+    handler can land where it is swallowed (a callback from C code): a timer then ends the
+    process regardless."""
     import signal
     import threading
 
@@ -140,9 +142,17 @@ def _terminate_as_exit() -> Any:
         remove_scratch()
         sys.stderr.write("Terminated.\n")
         sys.stderr.flush()
-        os._exit(128 + signum)
+        code = 128 + signum
+        deadline = threading.Timer(TERMINATE_GRACE_S, os._exit, (code,))
+        deadline.daemon = True  # an orderly exit does not wait for it
+        deadline.start()
+        raise SystemExit(code)
 
     return signal.signal(signal.SIGTERM, terminate)
+
+
+TERMINATE_GRACE_S = 5.0
+"""After SIGTERM, the process ends this long after at the latest (s)."""
 
 
 def _restore(previous: Any) -> None:

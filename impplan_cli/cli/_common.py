@@ -67,6 +67,18 @@ class FigurePath(click.Path):
         return path
 
 
+def note_skipped(source: Any) -> None:
+    """A note on stderr per signal whose unusable samples outside the window were skipped."""
+    if not isinstance(source, dict):
+        return
+    for key, spec in source.items():
+        if isinstance(spec, dict) and spec.get("skipped_outside_window"):
+            stderr_console().print(
+                f"[yellow]skipped[/yellow] in {key}: {spec['skipped_outside_window']} samples "
+                "with NaN, inf or a zero-norm orientation, all outside the window"
+            )
+
+
 def echo_json(value: Any) -> None:
     """Print ``value`` as JSON on stdout."""
     click.echo(dumps(value))

@@ -10,6 +10,7 @@ from impplan_cli.cli._common import (
     echo_json,
     force_option,
     json_option,
+    note_skipped,
     progress,
     stderr_console,
     stdout_console,
@@ -109,12 +110,7 @@ def _render(result: object, plot: str | None) -> None:
         how = f" ({spec['frame']} frame)" if "frame" in spec else ""
         chosen = " [detected]" if spec.get("derived") == "detected" else ""
         notes.print(f"{key:16s} {where}{how}{chosen}")
-    for key, spec in src.items():
-        if isinstance(spec, dict) and spec.get("skipped_outside_window"):
-            notes.print(
-                f"[yellow]skipped[/yellow] in {key}: {spec['skipped_outside_window']} samples "
-                "with NaN, inf or a zero-norm orientation, all outside the window"
-            )
+    note_skipped(src)
     for warning in result.warnings:
         notes.print(f"[yellow]warning[/yellow]: {warning}")
     for gap in result.data.gaps:

@@ -9,6 +9,7 @@ from impplan_cli.cli._common import (
     echo_json,
     force_option,
     json_option,
+    note_skipped,
     progress,
     stderr_console,
     stdout_console,
@@ -228,6 +229,8 @@ def _render(summary: dict[str, object], report: object) -> None:
             for a in AXES
         )
         console.print(f"compare {name}: peak |x| / peak force: {peaks}")
+    inputs = summary.get("inputs")
+    note_skipped(inputs.get("signals") if isinstance(inputs, dict) else None)
     warnings = summary.get("warnings") or []
     assert isinstance(warnings, list)
     for warning in warnings:

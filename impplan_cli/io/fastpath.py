@@ -90,7 +90,7 @@ def extract_fast(
     out: dict[str, Series] = {}
     for topic, read in columns.items():
         for key in keys_of[topic]:
-            series = _series(key, specs[key], read, window)
+            series = _series(key, specs[key], read, window, held=topic in hold)
             if series is not None:
                 out[key] = series
     return out
@@ -523,9 +523,16 @@ def _rosbag2_batches(log: Log, topics: list[str]) -> Iterator[Batch]:
 
 
 def _series(
-    key: str, spec: SignalSpec, read: tuple[Any, Columns], window: Window | None
+    key: str,
+    spec: SignalSpec,
+    read: tuple[Any, Columns],
+    window: Window | None,
+    *,
+    held: bool = False,
 ) -> Series | None:
-    """The signal as the library path builds it, or None where the library would raise."""
+    """The signal as the library path builds it, or None where the library would raise or,
+    for a ``held`` topic (runs of equal values kept once), where samples were skipped: the
+    library path then counts them one by one."""
     from impplan_cli.io.signals import StampedPoses, StampedTexts, StampedTwists, StampedVectors
 
     t_ns, cols = read
@@ -538,7 +545,7 @@ def _series(
     if found is None:
         return None
     screened = screen(kind, t_ns, found, window)
-    if screened.bad_row is not None:
+    if screened.bad_row is not None or (held and screened.skipped):
         return None
     values, skipped = screened.values, screened.skipped
     if kind == "pose":

@@ -21,12 +21,17 @@ from pathlib import Path
 from impplan_cli.errors import ConfigError, OutputExistsError
 
 _INPUTS: ContextVar[set[Path] | None] = ContextVar("impplan_inputs", default=None)
-_SCRATCH: set[Path] = set()  # temporary outputs being written
+_SCRATCH: dict[Path, Path] = {}  # temporary outputs being written -> their final path
+_OLD = ".previous"  # a replaced output directory is moved into the scratch under this name
 
 
 def remove_scratch() -> None:
-    """Remove every temporary output being written (for a signal handler that then exits)."""
-    for scratch in list(_SCRATCH):
+    """Remove every temporary output being written (for a signal handler that then exits);
+    a previous output already moved aside to be replaced is put back first."""
+    for scratch, path in list(_SCRATCH.items()):
+        old = scratch / _OLD
+        if old.exists() and not (path.exists() or path.is_symlink()):
+            os.replace(old, path)
         shutil.rmtree(scratch, ignore_errors=True)
 
 
@@ -48,15 +53,25 @@ def note_input(path: str | Path) -> None:
 
 
 def _check_not_input(path: Path) -> None:
+    """Refuse an output that is, holds or lies inside an input, or holds the working
+    directory (which replacing would pull from under the shell)."""
     target = Path(os.path.realpath(path))
     for read in _INPUTS.get() or ():
-        if read == target or target in read.parents or _same_file(read, target):
+        inside = target in read.parents or read in target.parents
+        if read == target or inside or _same_file(read, target):
             raise ConfigError(
                 "the output would replace an input of this command",
                 value=str(read),
                 path=path,
                 hint="choose another output path",
             )
+    here = Path(os.path.realpath(os.getcwd()))
+    if target == here or target in here.parents:
+        raise ConfigError(
+            "the output would replace the working directory",
+            path=path,
+            hint="give a new directory name for this output",
+        )
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -85,10 +100,10 @@ def _check_kind(path: Path, *, directory: bool) -> None:
 
 def _check_no_strangers(path: Path, new: Path) -> None:
     """An existing output directory holds nothing the new one (``new``) does not."""
-    ours = {p.relative_to(new) for p in new.rglob("*") if not p.is_dir()}
+    ours = {p.relative_to(new) for p in new.rglob("*")}
     others: list[str] = []
     for p in path.rglob("*"):  # stops at the fourth stranger (the folder may be large)
-        if not p.is_dir() and p.relative_to(path) not in ours:
+        if p.relative_to(path) not in ours:
             others.append(str(p.relative_to(path)))
             if len(others) > 3:
                 break
@@ -133,7 +148,7 @@ def atomic_output(
     path.parent.mkdir(parents=True, exist_ok=True)
     scratch = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     tmp = scratch / path.name
-    _SCRATCH.add(scratch)
+    _SCRATCH[scratch] = path
     try:
         yield tmp
         if not (tmp.exists() or directory):
@@ -141,11 +156,17 @@ def atomic_output(
         _check_kind(given, directory=directory)  # it may have appeared meanwhile
         if path.is_dir() and not path.is_symlink():
             _check_no_strangers(given, tmp)
-            shutil.rmtree(path)
-        os.replace(tmp, path)
+            os.replace(path, scratch / _OLD)  # aside, not deleted, until the new one is in
+            try:
+                os.replace(tmp, path)
+            except OSError:
+                os.replace(scratch / _OLD, path)
+                raise
+        else:
+            os.replace(tmp, path)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
-        _SCRATCH.discard(scratch)
+        _SCRATCH.pop(scratch, None)
 
 
 def write_text(path: str | Path, text: str, *, force: bool, rewrites_input: bool = False) -> Path:

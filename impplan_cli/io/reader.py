@@ -353,6 +353,22 @@ class Log:
         )
 
 
+def log_root(path: str | Path) -> tuple[Path, LogFormat]:
+    """The log ``path`` stands for (a ROS 2 bag's directory for any of its files) and its
+    format.
+
+    Raises:
+        LogError: The path does not exist or is not a log impplan reads.
+    """
+    path = Path(path)
+    fmt = detect_format(path)
+    if fmt.is_rosbag and fmt is not LogFormat.ROS1:
+        path = bag_root(path)
+        if path.name == "metadata.yaml":
+            path = path.parent
+    return path, fmt
+
+
 def open_log(
     path: str | Path,
     *,
@@ -369,12 +385,7 @@ def open_log(
     Raises:
         LogError: Missing, not a log, truncated, corrupt, or empty.
     """
-    path = Path(path)
-    fmt = detect_format(path)
-    if fmt.is_rosbag and fmt is not LogFormat.ROS1:
-        path = bag_root(path)
-        if path.name == "metadata.yaml":
-            path = path.parent
+    path, fmt = log_root(path)
     note_input(path)
     log = Log(path, fmt, distro=distro, msg_dirs=msg_dirs)
     log._open()

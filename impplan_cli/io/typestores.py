@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from impplan_cli.errors import ConfigError
+from impplan_cli.io.output import note_input
 
 DISTROS = (
     "humble",
@@ -106,6 +107,7 @@ def msg_dir_types(msg_dirs: Sequence[str | Path]) -> dict[str, Any]:
         for file in sorted(folder.rglob("*.msg")):
             pkg_dir = file.parent.parent if file.parent.name == "msg" else file.parent
             typename = f"{pkg_dir.name}/msg/{file.stem}"
+            note_input(file)
             try:
                 types.update(get_types_from_msg(file.read_text(), typename))
             except TypesysError as err:

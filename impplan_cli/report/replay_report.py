@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from impplan_cli.io.output import note_input
 from impplan_cli.naming import AXES, unit
 
 if TYPE_CHECKING:
@@ -149,6 +150,7 @@ def render_html(summary: dict[str, Any], folder: Path) -> str:
         png, svg = figure_names(axis)
         path = folder / png
         if path.exists():
+            note_input(path)  # `impplan report -o` may not overwrite what it embeds
             data = base64.b64encode(path.read_bytes()).decode()
             figures.append(
                 f"<figure><img alt='replay of axis {axis}' src='data:image/png;base64,{data}'>"

@@ -158,3 +158,43 @@ def test_command_line_notes_the_skipped_samples(
     signals = json.loads(out)["signals"]
     assert signals["measured.pose"]["skipped_outside_window"] == 1
     assert "skipped_outside_window" not in signals["reference.pose"]
+
+
+@pytest.mark.parametrize("library", [False, True], ids=["fast", "library"])
+def test_held_signals_count_their_skipped_samples_alike(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, library: bool
+) -> None:
+    """Gains read by hold (runs of equal values kept once on the fast path) with a run of NaN
+    far outside the window: the same values in the window and the same count either way."""
+    from impplan_cli.api.signals import load_tracking
+
+    path = _write(tmp_path / "g.mcap", LogFormat.MCAP, {})
+    with LogWriter(tmp_path / "gains.mcap", LogFormat.MCAP) as log:
+        topics = {
+            "/state/pose": log.add_topic("/state/pose", "geometry_msgs/msg/PoseStamped"),
+            "/base_ref/pose": log.add_topic("/base_ref/pose", "geometry_msgs/msg/PoseStamped"),
+            "/impedance/gains": log.add_topic("/impedance/gains", "std_msgs/msg/Float64MultiArray"),
+        }
+        from impplan_cli.io.reader import open_log
+
+        with open_log(path) as src:
+            for msg in src.messages(["/state/pose", "/base_ref/pose"]):
+                log.write_raw(topics[msg.topic], msg.t_ns, msg.data)
+        t0 = int(trajectory(N, seed=5).t_ns[0])
+        for i in range(N):
+            gains = np.full(12, 100.0 + i // 10)
+            if 10 <= i < 30:
+                gains[:] = np.nan
+            log.write(topics["/impedance/gains"], t0 + i * STEP, log.float64_array(gains))
+    with monkeypatch.context() as m:
+        if library:
+            m.setattr(fastpath, "extract_fast", lambda *a, **k: {})
+        start, end = _window()
+        data = load_tracking(
+            tmp_path / "gains.mcap", start_s=start, end_s=end, extras=("gains",), held=("gains",)
+        )
+    assert data.source["gains"]["skipped_outside_window"] == 20
+    assert data.gains is not None
+    np.testing.assert_array_equal(
+        data.gains.hold(data.t)[:, 0], 100.0 + np.arange(START, END + 1) // 10
+    )

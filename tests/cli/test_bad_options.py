@@ -169,3 +169,12 @@ def test_replay_window_shorter_than_the_filter(
     code, _, err = run([*replay, "--window", "4"], capsys)
     assert code == 2
     assert "--window must be odd and >= 5" in err
+
+
+def test_identify_sees_a_bag_given_twice_by_another_name(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    bag = Path(__file__).resolve().parents[2] / "sample_logs" / "walk-rough-ros2-mcap"
+    code, _, err = run(["identify", str(bag), str(bag / "metadata.yaml")], capsys)
+    assert code == 2
+    assert "given twice" in err

@@ -85,6 +85,13 @@ def test_replay_report_and_rerender(
     code, _, err = run(["report", str(report / "summary.json")], capsys)
     assert code == 2
     assert "pass --force" in err
+    # nor over a figure it embeds
+    png = next(report.glob("replay_*.png"))
+    before = png.read_bytes()
+    code, _, err = run(["report", str(report / "summary.json"), "-o", str(png), "--force"], capsys)
+    assert code == 2
+    assert "would replace an input" in err
+    assert png.read_bytes() == before
     (report / "report.html").unlink()
     code, out, _ = run(["report", str(report / "summary.json")], capsys)
     assert code == 0

@@ -93,6 +93,15 @@ def test_inputs_are_never_replaced_while_guarded(tmp_path: Path) -> None:
         for target in (log, link, log.parent, tmp_path, Path(os.path.relpath(log))):
             with pytest.raises(ConfigError, match="would replace an input"):
                 write_text(target, "schedule", force=True)
+        bag = tmp_path / "bag"
+        bag.mkdir()
+        (bag / "metadata.yaml").write_text("m")
+        note_input(bag)  # a ROS 2 bag is noted as its directory: nothing inside it is written
+        with pytest.raises(ConfigError, match="would replace an input"):
+            write_text(bag / "metadata.yaml", "params", force=True)
+        with pytest.raises(ConfigError, match="would replace an input"):
+            write_text(bag / "new.json", "x", force=False)
+        assert (bag / "metadata.yaml").read_text() == "m"
         write_text(tmp_path / "other.json", "ok", force=True)  # anything else is fine
     assert log.read_bytes() == b"log"
     write_text(tmp_path / "run" / "walk.mcap", "now allowed", force=True)  # outside the guard
@@ -158,3 +167,35 @@ def test_debug_anywhere_on_the_line_gives_the_traceback(tmp_path: Path) -> None:
         assert got.returncode == 2
         assert "Traceback" in got.stderr
         assert got.stderr.rstrip().endswith("no such file or directory; check the path")
+
+
+def test_the_working_directory_is_never_an_output(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    here = tmp_path / "out"
+    here.mkdir()
+    monkeypatch.chdir(here)
+    for target in (Path("."), Path(".."), here):
+        with pytest.raises(ConfigError, match="working directory"):
+            _write_dir(target, {"a": "b"}, force=True)
+    assert here.is_dir()
+    assert list(here.iterdir()) == []
+
+
+def test_a_replaced_directory_comes_back_when_the_rename_fails(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "report"
+    _write_dir(out, {"report.html": "old"}, force=False)
+    real = os.replace
+
+    def failing(src: str | Path, dst: str | Path) -> None:
+        if Path(dst) == out and Path(src).name == "report":  # the new output into place
+            raise OSError("disk full")
+        real(src, dst)
+
+    monkeypatch.setattr(os, "replace", failing)
+    with pytest.raises(OSError, match="disk full"):
+        _write_dir(out, {"report.html": "new"}, force=True)
+    assert _tree(out) == {"report.html": b"old"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
