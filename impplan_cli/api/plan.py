@@ -253,10 +253,10 @@ def _disturbance(
             hint="give --errors ERRORS.json, --walk-log LOG or --x0-max and --xdot0-max",
         )
     if errors is not None:
-        from impplan_cli.io.plan_inputs import load_errors
+        from impplan_cli.io.plan_inputs import load_errors_file
 
-        x0, xd = load_errors(errors)
-        inputs["disturbance"] = {"errors": str(errors)}
+        x0, xd, warnings = load_errors_file(errors)
+        inputs["disturbance"] = {"errors": str(errors), "warnings": warnings}
     elif walk_log is not None:
         from impplan_cli.api.errors import compute_errors
 
@@ -269,7 +269,7 @@ def _disturbance(
             progress=progress,
         )
         x0, xd = np.asarray(result.x0_max, float), np.asarray(result.xdot0_max, float)
-        inputs["disturbance"] = {"walk_log": str(walk_log)}
+        inputs["disturbance"] = {"walk_log": str(walk_log), "warnings": result.warnings}
     else:
         if x0_max is None or xdot0_max is None:
             raise ConfigError("give both --x0-max and --xdot0-max")

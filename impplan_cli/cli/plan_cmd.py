@@ -260,6 +260,8 @@ def _render(result: Any) -> None:
             f"{e['peak_over_b_max']:.3f}",
         )
     out.print(table)
+    for warning in s.inputs.get("disturbance", {}).get("warnings", []):
+        notes.print(f"[yellow]warning[/yellow] on x0_max/xdot0_max: {warning}")
     bad = [axis for axis in AXES if summary[axis]["infeasible"]]
     if bad:
         notes.print(

@@ -257,6 +257,17 @@ def load_errors(path: str | Path) -> tuple[FloatArray, FloatArray]:
     Raises:
         ConfigError: Missing keys, not six numbers, negative values.
     """
+    x0, xd, _ = load_errors_file(path)
+    return x0, xd
+
+
+def load_errors_file(path: str | Path) -> tuple[FloatArray, FloatArray, list[str]]:
+    """``(x0_max, xdot0_max, warnings)`` of an ``impplan errors --json`` file (the warnings
+    that command gave, e.g. a window too short; none in files that have no such key).
+
+    Raises:
+        ConfigError: As :func:`load_errors`.
+    """
     data = _mapping(load_json(path), what="an errors file", path=path)
     out = []
     for key in ("x0_max", "xdot0_max"):
@@ -270,7 +281,10 @@ def load_errors(path: str | Path) -> tuple[FloatArray, FloatArray]:
         if (values < 0).any():
             raise ConfigError(f"{key} must be >= 0", value=f"{values.min():g}", path=path)
         out.append(values)
-    return out[0], out[1]
+    warnings = data.get("warnings", [])
+    if not isinstance(warnings, list):
+        raise ConfigError("'warnings' must be a list", path=path)
+    return out[0], out[1], [str(w) for w in warnings]
 
 
 def load_identified(path: str | Path) -> Identified:

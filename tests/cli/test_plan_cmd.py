@@ -15,6 +15,7 @@ from impplan_cli.io.formats import LogFormat
 from impplan_cli.io.reader import open_log
 from impplan_cli.io.schedule import read_schedule
 from impplan_cli.io.writers import LogWriter
+from impplan_cli.naming import AXES
 from tests.logbuilder import trajectory
 
 X0 = "0.0218,0.0160,0.0057,0.0192,0.0097,0.0301"
@@ -166,7 +167,7 @@ def test_logs_as_inputs(tmp_path: Path) -> None:
     inputs = doc["inputs"]
     assert inputs["bounds"]["events"] == str(log)  # type: ignore[index]
     assert len(inputs["bounds"]["table"]) == 2  # type: ignore[index]
-    assert inputs["disturbance"] == {"walk_log": str(log)}  # type: ignore[index]
+    assert inputs["disturbance"] == {"walk_log": str(log), "warnings": []}  # type: ignore[index]
     x = doc["axes"]["x"]  # type: ignore[index]
     assert x["d"][1] > x["d"][0]
     with open_log(out) as sched_log, open_log(log) as src:
@@ -284,3 +285,19 @@ def test_inertia_log_needs_no_poses(tmp_path: Path, capsys: pytest.CaptureFixtur
         main(["plan", *PAPER, "--inertia-log", str(empty), "--b", B])
     assert exc.value.code == 2
     assert "the log has no inertia signal" in capsys.readouterr().err
+
+
+def test_warnings_of_the_errors_file_are_passed_on(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    errors = tmp_path / "errors.json"
+    warning = "the window holds 3 samples over 0.005 s: ..."
+    x0 = dict(zip(AXES, map(float, X0.split(",")), strict=True))
+    xd = dict(zip(AXES, map(float, XDOT0.split(",")), strict=True))
+    errors.write_text(json.dumps({"x0_max": x0, "xdot0_max": xd, "warnings": [warning]}))
+    with pytest.raises(SystemExit) as exc:
+        main(["plan", "--errors", str(errors), "--inertia", M, "--b", B])
+    assert exc.value.code == 0
+    assert "warning on x0_max/xdot0_max: the window holds 3 samples" in capsys.readouterr().err
+    doc = run(["--errors", str(errors), "--inertia", M, "--b", B])
+    assert doc["inputs"]["disturbance"]["warnings"] == [warning]  # type: ignore[index]
