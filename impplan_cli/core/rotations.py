@@ -36,10 +36,16 @@ def _quats(quat: FloatArray) -> FloatArray:
 def unusable_row(quat: FloatArray) -> int | None:
     """The first row of the (N, 4) quaternions whose squared norm is zero, overflows or is
     NaN (no rotation can be made of it), or None."""
-    with np.errstate(over="ignore"):
+    bad = unusable_rows(quat)
+    return int(np.argmax(bad)) if bad.any() else None
+
+
+def unusable_rows(quat: FloatArray) -> NDArray[np.bool_]:
+    """(N,) True where the squared norm of the (N, 4) quaternions is zero, overflows or is NaN."""
+    with np.errstate(over="ignore", invalid="ignore"):
         norm2 = np.einsum("ij,ij->i", quat, quat)
-    usable = (norm2 > 0.0) & (norm2 < np.inf)
-    return None if usable.all() else int(np.argmin(usable))
+    bad: NDArray[np.bool_] = ~((norm2 > 0.0) & (norm2 < np.inf))
+    return bad
 
 
 def _vectors(v: FloatArray, n: int) -> FloatArray:

@@ -4,8 +4,10 @@ Everything impplan writes goes through :func:`atomic_output`: the content is
 written to a temporary sibling and renamed into place only when complete.
 ``force`` replaces a previous output, never anything else: a file is not replaced by a
 directory or the other way round, a directory only when it holds nothing the new
-output does not, and, while :func:`inputs_guarded` is active (a command-line run),
-no output may be or contain a file the command read (:func:`note_input`).
+output does not (and it is moved aside until the new one is in place), no output is the
+working directory or one of its parents, and, while :func:`inputs_guarded` is active (a
+command-line run), no output may be, contain or lie inside a file or bag directory the
+command read (:func:`note_input`).
 """
 
 from __future__ import annotations

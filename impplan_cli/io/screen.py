@@ -68,7 +68,7 @@ def checked_rows(t_ns: IntArray, window: Window | None) -> tuple[int, int]:
 def screen(kind: str, t_ns: IntArray, values: FloatArray, window: Window | None) -> Screened:
     """Check the samples of a ``kind`` signal (``pose``: position then x y z w) that
     ``window`` uses, and replace the unusable ones it does not use."""
-    from impplan_cli.core.rotations import unusable_row
+    from impplan_cli.core.rotations import unusable_row, unusable_rows
 
     finite = bool(np.all(np.isfinite(values)))
     if finite and (kind != "pose" or unusable_row(values[:, 3:]) is None):
@@ -76,10 +76,7 @@ def screen(kind: str, t_ns: IntArray, values: FloatArray, window: Window | None)
     bad = ~np.all(np.isfinite(values), axis=1)
     zero = np.zeros(len(values), dtype=bool)
     if kind == "pose":
-        with np.errstate(over="ignore", invalid="ignore"):
-            q = values[:, 3:]
-            norm2 = np.einsum("ij,ij->i", q, q)
-        zero = ~((norm2 > 0.0) & (norm2 < np.inf)) & ~bad
+        zero = unusable_rows(values[:, 3:]) & ~bad
     first, stop = checked_rows(t_ns, window)
     inside = np.flatnonzero((bad | zero)[first:stop])
     if len(inside):
