@@ -82,6 +82,7 @@ def main(argv: list[str] | None = None) -> None:
     debug = "--debug" in args or bool(os.environ.get("IMPPLAN_DEBUG"))
     if "--debug" in args:  # anywhere on the line, as the group's option
         args = ["--debug", *(a for a in args if a != "--debug")]
+    _TERMINATED.clear()
     previous = _terminate_as_exit()
     try:
         with inputs_guarded():
@@ -89,6 +90,8 @@ def main(argv: list[str] | None = None) -> None:
     except ImpplanError as err:
         if debug:
             traceback.print_exc()
+        if _TERMINATED:  # a writer failed while the command unwound
+            sys.exit(_TERMINATED[0])
         click.echo(f"Error: {err.message}", err=True)
         sys.exit(err.exit_code)
     except click.exceptions.Exit as err:
@@ -111,6 +114,8 @@ def main(argv: list[str] | None = None) -> None:
     except Exception as err:  # the one place unknown errors are caught
         if debug:
             traceback.print_exc()
+        if _TERMINATED:  # a writer failed while the command unwound
+            sys.exit(_TERMINATED[0])
         click.echo(
             f"Error: internal error ({type(err).__name__}: {err}); "
             "rerun with --debug for a traceback and report it",
@@ -122,14 +127,16 @@ def main(argv: list[str] | None = None) -> None:
     sys.exit(code if isinstance(code, int) else 0)
 
 
-def _terminate_as_exit() -> Any:
-    """On SIGTERM remove the outputs being written and exit with 128 + 15, as a Ctrl-C
-    leaves nothing behind; returns the previous handler (None where it cannot be set).
+_TERMINATED: list[int] = []  # the exit code, once SIGTERM arrived
 
-    The outputs are removed in the handler itself; then SystemExit unwinds the command (so
-    that the libraries' own temporary files go too). An exception raised in a signal
-    handler can land where it is swallowed (a callback from C code): a timer then ends the
-    process regardless."""
+
+def _terminate_as_exit() -> Any:
+    """On SIGTERM end the command as a Ctrl-C does: SystemExit unwinds it, so the outputs
+    being written are removed (and the libraries' temporary files) and the exit code is
+    128 + 15; returns the previous handler (None where it cannot be set).
+
+    An exception raised in a signal handler can land where it is swallowed (a callback
+    from C code): a timer then removes the outputs being written and ends the process."""
     import signal
     import threading
 
@@ -137,18 +144,25 @@ def _terminate_as_exit() -> Any:
         return None
 
     def terminate(signum: int, frame: object) -> None:
-        from impplan_cli.io.output import remove_scratch
-
-        remove_scratch()
+        code = 128 + signum
+        if _TERMINATED:
+            return  # unwinding already
+        _TERMINATED.append(code)
         sys.stderr.write("Terminated.\n")
         sys.stderr.flush()
-        code = 128 + signum
-        deadline = threading.Timer(TERMINATE_GRACE_S, os._exit, (code,))
+        deadline = threading.Timer(TERMINATE_GRACE_S, _hard_exit, (code,))
         deadline.daemon = True  # an orderly exit does not wait for it
         deadline.start()
         raise SystemExit(code)
 
     return signal.signal(signal.SIGTERM, terminate)
+
+
+def _hard_exit(code: int) -> None:
+    from impplan_cli.io.output import remove_scratch
+
+    remove_scratch()
+    os._exit(code)
 
 
 TERMINATE_GRACE_S = 5.0

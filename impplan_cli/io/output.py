@@ -23,6 +23,7 @@ from pathlib import Path
 from impplan_cli.errors import ConfigError, OutputExistsError
 
 _INPUTS: ContextVar[set[Path] | None] = ContextVar("impplan_inputs", default=None)
+_OUTPUTS: ContextVar[set[Path] | None] = ContextVar("impplan_outputs", default=None)
 _SCRATCH: dict[Path, Path] = {}  # temporary outputs being written -> their final path
 _OLD = ".previous"  # a replaced output directory is moved into the scratch under this name
 
@@ -40,11 +41,12 @@ def remove_scratch() -> None:
 @contextmanager
 def inputs_guarded() -> Iterator[None]:
     """Within this context, no output may replace a file noted by :func:`note_input`."""
-    token = _INPUTS.set(set())
+    token, written = _INPUTS.set(set()), _OUTPUTS.set(set())
     try:
         yield
     finally:
         _INPUTS.reset(token)
+        _OUTPUTS.reset(written)
 
 
 def note_input(path: str | Path) -> None:
@@ -58,15 +60,16 @@ def _check_not_input(path: Path) -> None:
     """Refuse an output that is, holds or lies inside an input, or holds the working
     directory (which replacing would pull from under the shell)."""
     target = Path(os.path.realpath(path))
-    for read in _INPUTS.get() or ():
-        inside = target in read.parents or read in target.parents
-        if read == target or inside or _same_file(read, target):
-            raise ConfigError(
-                "the output would replace an input of this command",
-                value=str(read),
-                path=path,
-                hint="choose another output path",
-            )
+    for what, paths in (("an input", _INPUTS.get()), ("another output", _OUTPUTS.get())):
+        for other in paths or ():
+            inside = target in other.parents or other in target.parents
+            if other == target or inside or _same_file(other, target):
+                raise ConfigError(
+                    f"the output would replace {what} of this command",
+                    value=str(other),
+                    path=path,
+                    hint="choose another output path",
+                )
     here = Path(os.path.realpath(os.getcwd()))
     if target == here or target in here.parents:
         raise ConfigError(
@@ -147,8 +150,16 @@ def atomic_output(
         _check_not_input(given)
     _check_kind(given, directory=directory)
     path = Path(os.path.abspath(given))  # "." and "dir/.." have a name and a parent
-    path.parent.mkdir(parents=True, exist_ok=True)
-    scratch = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        scratch = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    except OSError as err:
+        raise ConfigError(
+            "cannot write the output there",
+            value=f"{type(err).__name__}: {err.strerror or err}",
+            path=given,
+            hint="check that its folder is a writable directory",
+        ) from None
     tmp = scratch / path.name
     _SCRATCH[scratch] = path
     try:
@@ -166,6 +177,8 @@ def atomic_output(
                 raise
         else:
             os.replace(tmp, path)
+        if (written := _OUTPUTS.get()) is not None:
+            written.add(Path(os.path.realpath(path)))
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
         _SCRATCH.pop(scratch, None)

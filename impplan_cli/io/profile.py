@@ -181,7 +181,8 @@ def load_profile(path: str | Path) -> Profile:
 
 
 def parse_signal_option(text: str) -> tuple[str, SignalSpec]:
-    """Parse ``--signal KEY=TOPIC[:FIELD]``, e.g. ``reference.pose=/ref/pose``."""
+    """Parse ``--signal KEY=TOPIC[:FIELD]``, e.g. ``reference.pose=/ref/pose``; a twist may
+    end in ``@body`` or ``@world`` (after the topic or after the field)."""
     key, sep, rest = text.partition("=")
     key = key.strip()
     if not sep or key not in SIGNAL_KEYS or not rest:
@@ -192,8 +193,11 @@ def parse_signal_option(text: str) -> tuple[str, SignalSpec]:
         )
     topic, _, field_path = rest.partition(":")
     frame = None
-    if KIND[key] == "twist" and "@" in topic:
-        topic, frame = topic.split("@", 1)
+    if KIND[key] == "twist" and "@" in rest:  # TOPIC@FRAME[:FIELD] or TOPIC:FIELD@FRAME
+        if "@" in topic:
+            topic, frame = topic.split("@", 1)
+        else:
+            field_path, frame = field_path.rsplit("@", 1)
         if frame not in ("body", "world"):
             raise ConfigError(
                 f"the frame of --signal {key} must be body or world",
@@ -271,7 +275,12 @@ def detect_profile(
     """
     profile = base or Profile()
     for key in SIGNAL_KEYS:
-        if profile.get(key) is not None:
+        if (given := profile.get(key)) is not None:
+            info = log.topics.get(given.topic)
+            odometry = info is not None and info.msgtype == "nav_msgs/msg/Odometry"
+            if KIND[key] == "twist" and given.frame is None and odometry:
+                # Odometry's twist is in the child (body) frame (REP 105), however chosen
+                profile = profile.with_signal(key, dataclasses.replace(given, frame="body"))
             continue
         found = candidates(log.topics, key)
         if key == "measured.twist" and (pose := profile.get("measured.pose")) is not None:

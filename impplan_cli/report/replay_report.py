@@ -149,8 +149,9 @@ def render_html(summary: dict[str, Any], folder: Path) -> str:
     for axis in AXES:
         png, svg = figure_names(axis)
         path = folder / png
+        note_input(folder / svg)  # `impplan report -o` may not overwrite what it links
         if path.exists():
-            note_input(path)  # `impplan report -o` may not overwrite what it embeds
+            note_input(path)  # nor what it embeds
             data = base64.b64encode(path.read_bytes()).decode()
             figures.append(
                 f"<figure><img alt='replay of axis {axis}' src='data:image/png;base64,{data}'>"

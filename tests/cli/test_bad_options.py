@@ -178,3 +178,26 @@ def test_identify_sees_a_bag_given_twice_by_another_name(
     code, _, err = run(["identify", str(bag), str(bag / "metadata.yaml")], capsys)
     assert code == 2
     assert "given twice" in err
+
+
+@pytest.mark.parametrize(
+    ("signal", "frame"),
+    [
+        ("measured.twist=/odom", "body"),
+        ("measured.twist=/odom:twist.twist", "body"),
+        ("measured.twist=/odom:twist.twist@body", "body"),
+        ("measured.twist=/odom@world", "world"),
+        ("measured.twist=/odom:twist.twist@world", "world"),
+    ],
+)
+def test_odometry_twist_is_body_frame_unless_told(
+    walk: Path, capsys: pytest.CaptureFixture[str], signal: str, frame: str
+) -> None:
+    code, out, _ = run(["errors", str(walk), "--signal", signal, "--json"], capsys)
+    assert code == 0
+    got = json.loads(out)
+    assert got["signals"]["measured.twist"]["frame"] == frame
+    code, out, _ = run(["errors", str(walk), "--json"], capsys)  # detected: body
+    detected = json.loads(out)
+    same = got["xdot0_max"] == detected["xdot0_max"]
+    assert same is (frame == "body")

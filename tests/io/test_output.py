@@ -199,3 +199,18 @@ def test_a_replaced_directory_comes_back_when_the_rename_fails(
         _write_dir(out, {"report.html": "new"}, force=True)
     assert _tree(out) == {"report.html": b"old"}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+def test_two_outputs_of_one_command_never_overlap(tmp_path: Path) -> None:
+    with inputs_guarded():
+        write_text(tmp_path / "r.json", "first", force=False)
+        for target in (tmp_path / "r.json", tmp_path / "r.json" / "x.png", tmp_path):
+            with pytest.raises(ConfigError, match="would replace another output"):
+                write_text(target, "second", force=True)
+    assert (tmp_path / "r.json").read_text() == "first"
+
+
+def test_an_output_where_none_can_be_written_is_one_line(tmp_path: Path) -> None:
+    (tmp_path / "f.txt").write_text("a file")
+    with pytest.raises(ConfigError, match="cannot write the output there"):
+        write_text(tmp_path / "f.txt" / "x.png", "x", force=False)
