@@ -96,6 +96,9 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(err.exit_code)
     except click.exceptions.Exit as err:
         sys.exit(err.exit_code)
+    except click.exceptions.NoArgsIsHelpError as err:  # bare `impplan`: its help, as --help
+        click.echo(err.format_message())
+        sys.exit(0)
     except click.UsageError as err:
         where = err.ctx.command_path if err.ctx is not None else "impplan"
         click.echo(f"Error: {err.format_message()} (see '{where} --help')", err=True)

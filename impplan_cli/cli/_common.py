@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -61,7 +62,8 @@ class FigurePath(click.Path):
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
         path = super().convert(value, param, ctx)
-        if not str(path).lower().endswith(FIGURE_SUFFIXES):
+        name = os.path.basename(str(path)).lower()
+        if not name.endswith(FIGURE_SUFFIXES) or name in FIGURE_SUFFIXES:  # ".png": no name
             kinds = ", ".join(FIGURE_SUFFIXES)
             self.fail(f"{value!r} names no figure format; end it in one of {kinds}", param, ctx)
         return path

@@ -54,7 +54,8 @@ def check_positive(values: ArrayLike, name: str, *, strict: bool = True) -> Floa
     if not ((low > 0.0 if strict else low >= 0.0) and high < math.inf):
         ok = np.isfinite(arr) & ((arr > 0.0) if strict else (arr >= 0.0))
         bad = arr[~ok].ravel()[0]
-        raise ConfigError(f"{name} must be {'> 0' if strict else '>= 0'}", value=f"{bad:g}")
+        what = f"{'> 0' if strict else '>= 0'}" if np.isfinite(bad) else "finite"
+        raise ConfigError(f"{name} must be {what}", value=f"{bad:g}")
     return arr
 
 

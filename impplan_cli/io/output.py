@@ -123,9 +123,11 @@ def _check_no_strangers(path: Path, new: Path) -> None:
 
 
 def check_writable(path: str | Path, *, force: bool) -> Path:
-    """Raise :class:`OutputExistsError` if ``path`` exists and ``force`` is false."""
+    """Raise :class:`OutputExistsError` if ``path`` exists and ``force`` is false (an empty
+    directory is as good as none: a directory output may be written into it)."""
     path = Path(path)
-    if (path.exists() or path.is_symlink()) and not force:
+    empty_dir = path.is_dir() and not path.is_symlink() and not any(path.iterdir())
+    if (path.exists() or path.is_symlink()) and not force and not empty_dir:
         raise OutputExistsError(path)
     return path
 

@@ -36,6 +36,7 @@ def run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, 
         (["--end", "inf"], "'--end': 'inf' is not a finite number"),
         (["--percentile", "nan"], "'--percentile'"),
         (["--plot", "{tmp}/e.txt"], "names no figure format"),
+        (["--plot", "{tmp}/.png"], "names no figure format"),
         (["--frame", "foo"], "'--frame'"),
         (["--signal", "measured.twist=/odom@nonsense"], "must be body or world"),
     ],
@@ -201,3 +202,17 @@ def test_odometry_twist_is_body_frame_unless_told(
     detected = json.loads(out)
     same = got["xdot0_max"] == detected["xdot0_max"]
     assert same is (frame == "body")
+
+
+def test_bare_command_prints_its_help(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run([], capsys)
+    assert code == 0
+    assert out.startswith("Usage: impplan")
+    assert err == ""
+
+
+def test_infinite_disturbance_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["plan", "--x0-max", "1e400,1,1,1,1,1", "--xdot0-max", "1,1,1,1,1,1"]
+    code, _, err = run([*args, "--inertia", "30,30,30,1,1,1", "--b", B], capsys)
+    assert code == 2
+    assert "x0_max must be finite (inf)" in err

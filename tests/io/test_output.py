@@ -214,3 +214,14 @@ def test_an_output_where_none_can_be_written_is_one_line(tmp_path: Path) -> None
     (tmp_path / "f.txt").write_text("a file")
     with pytest.raises(ConfigError, match="cannot write the output there"):
         write_text(tmp_path / "f.txt" / "x.png", "x", force=False)
+
+
+def test_an_empty_directory_takes_a_directory_output_without_force(tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    out.mkdir()
+    _write_dir(out, {"report.html": "1"}, force=False)
+    assert _tree(out) == {"report.html": b"1"}
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(ConfigError, match="is a directory"):  # a file output is refused still
+        write_text(empty, "x", force=False)
