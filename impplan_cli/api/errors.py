@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from impplan_cli.api.signals import TrackingData, load_tracking
+from impplan_cli.api.signals import TrackingData, check_window, load_tracking
 from impplan_cli.core.tracking import ErrorFrame, ErrorMaxima
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.profile import Profile, SignalSpec
@@ -109,8 +109,7 @@ def compute_errors(
     """
     if percentile is not None and not 0.0 < percentile <= 100.0:
         raise ConfigError("--percentile must be in (0, 100]", value=percentile)
-    if start_s is not None and end_s is not None and end_s <= start_s:
-        raise ConfigError("--end must be after --start", value=f"{start_s} .. {end_s}")
+    check_window(start_s, end_s)
     data = load_tracking(
         log_path,
         profile=profile,

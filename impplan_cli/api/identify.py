@@ -42,6 +42,7 @@ from impplan_cli.core.trials import (
     spans_from_gains,
 )
 from impplan_cli.errors import ConfigError, InputError
+from impplan_cli.io.output import same_file
 from impplan_cli.io.profile import Profile, SignalSpec
 from impplan_cli.io.reader import log_root
 from impplan_cli.io.signals import ProgressCallback
@@ -252,7 +253,7 @@ def identify(
     seen: dict[str, str | Path] = {}
     for path in log_paths:
         real = os.path.realpath(log_root(path)[0])
-        match = next((p for r, p in seen.items() if _same(r, real)), None)
+        match = next((p for r, p in seen.items() if same_file(r, real)), None)
         if match is not None:
             raise InputError(
                 "a log is given twice (its trials would count twice)",
@@ -373,14 +374,6 @@ def _fit_all(
         fit = identify_axis(trials, mass=m_fixed, axis=axis)
         results[axis] = AxisResult(axis, fit, bad, m_fixed)
     return IdentifyResult(results, tuple(logs), skipped)
-
-
-def _same(a: str, b: str) -> bool:
-    """One file or directory (also through hard links)."""
-    try:
-        return a == b or os.path.samefile(a, b)
-    except OSError:
-        return False
 
 
 def _masses(mass: float | Mapping[str, float] | None, axes: tuple[str, ...]) -> dict[str, float]:

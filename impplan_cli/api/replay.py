@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.api.signals import TrackingData, load_tracking, take_rows
+from impplan_cli.api.signals import TrackingData, check_window, load_tracking, take_rows
 from impplan_cli.core import replay as rp
 from impplan_cli.core.planning import Limits, estimate_mdot
 from impplan_cli.core.ratelimit import eq24_min_slack
@@ -406,8 +406,7 @@ def replay_log(
     Raises:
         SignalError, ConfigError: Missing gains, a schedule that does not cover the log, ...
     """
-    if start_s is not None and end_s is not None and end_s <= start_s:
-        raise ConfigError("--end must be after --start", value=f"{start_s} .. {end_s}")
+    check_window(start_s, end_s)
     # The inputs' hashes (for the report) are computed on the other core while the log is read:
     # hashlib releases the GIL on large blocks.
     hashes = _Background(lambda: [_sha256(Path(p)) for p in (log_path, schedule_path)])

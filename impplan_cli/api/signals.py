@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from impplan_cli.core.tracking import ErrorFrame, ErrorSeries
-from impplan_cli.errors import SignalError
+from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.align import Gap, align, same_times_offset, seconds
 from impplan_cli.io.profile import Profile, SignalSpec, detect_profile, load_profile
 from impplan_cli.io.reader import Log, open_log
@@ -280,6 +280,12 @@ def load_companions(
         events=_events(series.get("events"), t0_ns),
         source={key: spec.describe() for key, spec in specs.items()},
     )
+
+
+def check_window(start_s: float | None, end_s: float | None) -> None:
+    """Raise ConfigError unless ``--end`` is after ``--start`` (where both are given)."""
+    if start_s is not None and end_s is not None and end_s <= start_s:
+        raise ConfigError("--end must be after --start", value=f"{start_s} .. {end_s}")
 
 
 def _window_ns(t0_ns: int, start_s: float | None, end_s: float | None) -> Window | None:

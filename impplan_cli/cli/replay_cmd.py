@@ -122,7 +122,8 @@ def replay_command(
     gains). Exit code 0 when every check passes, 1 when one fails, 2 for bad input.
     """
     from impplan_cli.api.replay import parse_contact, parse_gains, replay_log
-    from impplan_cli.errors import CheckFailed, ConfigError
+    from impplan_cli.api.signals import check_window
+    from impplan_cli.errors import CheckFailed
     from impplan_cli.io.output import check_writable
     from impplan_cli.io.plan_inputs import load_identified, load_limits
     from impplan_cli.io.profile import parse_signal_option
@@ -134,8 +135,7 @@ def replay_command(
         parse_gains(text)
     for text in contacts:
         parse_contact(text)
-    if start_s is not None and end_s is not None and end_s <= start_s:
-        raise ConfigError("--end must be after --start", value=f"{start_s} .. {end_s}")
+    check_window(start_s, end_s)
     schedule = read_schedule(schedule_path)
     d_int = load_identified(identified).d_intrinsic if identified else None
     with progress("Reading") as callback:

@@ -63,7 +63,7 @@ def _check_not_input(path: Path) -> None:
     for what, paths in (("an input", _INPUTS.get()), ("another output", _OUTPUTS.get())):
         for other in paths or ():
             inside = target in other.parents or other in target.parents
-            if other == target or inside or _same_file(other, target):
+            if other == target or inside or same_file(other, target):
                 raise ConfigError(
                     f"the output would replace {what} of this command",
                     value=str(other),
@@ -79,7 +79,10 @@ def _check_not_input(path: Path) -> None:
         )
 
 
-def _same_file(a: Path, b: Path) -> bool:
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """``a`` and ``b`` are one file or directory (by path, symlink or hard link)."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
     try:
         return os.path.samefile(a, b)
     except OSError:
