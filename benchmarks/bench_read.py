@@ -272,6 +272,21 @@ def deserialise(path: Path, fmt: LogFormat, total: int, share: float = 0.1) -> T
     return Timing(clock.timing.wall * scale, clock.timing.cpu * scale)
 
 
+def compile_package() -> None:
+    """Write the package's bytecode, as an installed copy has it.
+
+    ``pip install`` compiles a package's modules when it installs them, and an editable
+    install writes their bytecode on the first import; with ``PYTHONDONTWRITEBYTECODE`` set,
+    every start would compile them from source again (about 0.05 s), which no installed
+    copy does.
+    """
+    import compileall
+
+    import impplan_cli
+
+    compileall.compile_dir(Path(impplan_cli.__file__).parent, quiet=1)
+
+
 def run_errors(path: Path) -> tuple[Timing, int, dict[str, Any]]:
     """``impplan errors LOG --json`` as a subprocess under ``/usr/bin/time``.
 
@@ -450,6 +465,7 @@ def main() -> None:
     quarter = n // 4
     only = os.environ.get("IMPPLAN_BENCH_FORMATS")
     print(f"   scale {scale}: {n} messages per topic, {4 * n} in all", flush=True)
+    compile_package()
     rows = []
     for name, fmt, file in FORMATS:
         if only and name not in only.split(","):

@@ -14,7 +14,6 @@ in file order, so a stable sort by log time at the end reproduces that order.
 from __future__ import annotations
 
 import struct
-import zlib
 from collections.abc import Iterator, Mapping
 from typing import Any, BinaryIO
 
@@ -30,6 +29,11 @@ from impplan_cli.io.fast_batch import (
     gather_fields,
     prefetch,
 )
+
+try:  # the same CRC-32 as zlib's, about three times as fast
+    from isal.isal_zlib import crc32
+except ImportError:  # pragma: no cover - isal is a dependency; zlib gives the same numbers
+    from zlib import crc32
 
 _CHUNK = 0x06
 _MESSAGE = 0x05
@@ -153,7 +157,7 @@ def _records(raw: bytes, block: U8Array, ci: Any, at: int, check_crc: bool) -> U
     if op != _CHUNK or comp != ci.compression or data_at + rlen > len(raw):
         raise GiveUp
     records = _decompress(raw, block, data_at, rlen, comp, usize)
-    if check_crc and crc and zlib.crc32(records.data) != crc:
+    if check_crc and crc and crc32(records.data) != crc:
         raise GiveUp  # the library reports the checksum mismatch
     return records
 

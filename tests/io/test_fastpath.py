@@ -511,6 +511,7 @@ def test_sqlite_without_timestamp_index_uses_rows_in_query_order(
 @pytest.mark.parametrize(
     ("fmt", "comp"),
     [
+        (LogFormat.MCAP, "none"),  # only the chunk's CRC tells
         (LogFormat.MCAP, "zstd"),
         (LogFormat.MCAP, "lz4"),
         (LogFormat.ROS1, "bz2"),
@@ -538,6 +539,16 @@ def test_corrupt_chunk_gives_the_library_error(
             except Exception as err:  # compare whatever the library does
                 outcomes.append((type(err).__name__, str(err)))
     assert outcomes[0] == outcomes[1]
+
+
+def test_chunk_crc_is_zlibs() -> None:
+    import zlib
+
+    from impplan_cli.io.fast_mcap import crc32
+
+    data = np.random.default_rng(3).integers(0, 256, 3 << 20, dtype=np.uint8).tobytes()
+    for piece in (b"", data[:1], data[:4097], data):
+        assert crc32(piece) == zlib.crc32(piece)
 
 
 def _ros1_bags(tmp_path: Path) -> list[Path]:
