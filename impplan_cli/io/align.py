@@ -72,7 +72,9 @@ class Aligned:
 def seconds(t_ns: NDArray[np.int64], t0_ns: int) -> FloatArray:
     """Integer nanoseconds to float seconds since ``t0_ns`` (difference taken in integers)."""
     delta = np.asarray(t_ns, dtype=np.int64) - np.int64(t0_ns)
-    return np.asarray(delta.astype(np.float64) / 1e9)
+    out: FloatArray = delta.astype(np.float64)
+    out /= 1e9  # in place: the same numbers as ``delta / 1e9``, one array fewer
+    return out
 
 
 def find_gaps(name: str, t: FloatArray, *, gap_factor: float = GAP_FACTOR) -> list[Gap]:
@@ -83,9 +85,18 @@ def find_gaps(name: str, t: FloatArray, *, gap_factor: float = GAP_FACTOR) -> li
     steps = dt[dt > 0]  # samples sharing a stamp are not a sample period
     if len(steps) == 0:
         return []
-    limit = gap_factor * float(np.median(steps))
+    limit = gap_factor * _median(steps)
     idx = np.flatnonzero(dt > limit)
     return [Gap(name, float(t[i]), float(t[i + 1])) for i in idx]
+
+
+def _median(values: FloatArray) -> float:
+    """``numpy.median`` of a non-empty 1-D array without NaN, which it reorders (in place:
+    ``numpy.median`` would partition a copy)."""
+    k = len(values) // 2
+    ranks = [k] if len(values) % 2 else [k - 1, k]
+    values.partition(ranks)
+    return float(np.mean(values[ranks]))  # the middle value, or the mean of the middle two
 
 
 def _inside(t: FloatArray, gaps: list[Gap]) -> BoolArray:

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
 from impplan_cli.core import rotations
-from impplan_cli.io.align import align, seconds
+from impplan_cli.io.align import _median, align, seconds
 from impplan_cli.io.signals import StampedPoses, StampedTwists
 
 T0 = 1_700_000_000_000_000_000
@@ -93,3 +96,19 @@ def test_streams_on_the_same_ticks_are_taken_as_they_are() -> None:
     np.testing.assert_array_equal(
         rotations.normalized(out.q_ref), rotations.slerp(seconds(t_ns, T0), ref.quat, out.t)
     )
+
+
+@given(
+    arrays(
+        np.float64,
+        st.integers(1, 60),
+        elements=st.floats(-1e6, 1e6) | st.sampled_from([0.0025, 0.0025, 0.005]),
+    )
+)
+def test_median_is_numpys(values: np.ndarray) -> None:
+    assert _median(values.copy()) == np.median(values)
+
+
+def test_seconds_are_the_integer_difference_over_1e9() -> None:
+    t_ns = np.array([10**18, 10**18 + 2_500_000, 10**18 + 7_000_000_001], dtype=np.int64)
+    assert seconds(t_ns, 10**18).tolist() == [0.0, 2_500_000 / 1e9, 7_000_000_001 / 1e9]
