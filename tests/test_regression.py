@@ -122,3 +122,28 @@ def test_bad_check_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     code, _, err = run(["check", str(bad)], capsys)
     assert code == 2
     assert "'chain'" in err
+
+
+def test_tolerance_matching_no_figure_is_warned_about(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    spec = json.loads(SHIPPED.read_text())
+    log = str((SHIPPED.parent / spec["chain"]["errors"]["log"]).resolve())
+    path = tmp_path / "check.json"
+    path.write_text(
+        json.dumps(
+            {
+                "chain": {"errors": {"log": log}},
+                "tolerances": {"errors.x0_max.*": {"rel": 1e-6}, "erors.x0_max.*": {"rel": 1}},
+                "expected": {},
+            }
+        )
+    )
+    result = check(path)
+    assert len(result.warnings) == 1
+    assert "'erors.x0_max.*' matches no figure" in result.warnings[0]
+    code, out, err = run(["check", str(path), "--json"], capsys)
+    assert code == 1  # every figure is new
+    assert json.loads(out)["warnings"] == list(result.warnings)
+    assert "warning: the tolerance for 'erors.x0_max.*'" in err
+    assert "errors.x0_max.*'" not in err.replace("'erors.x0_max.*'", "")

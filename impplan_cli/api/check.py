@@ -71,6 +71,7 @@ class CheckResult:
     path: Path
     actual: dict[str, Figure]
     diffs: tuple[Diff, ...]
+    warnings: tuple[str, ...] = ()
 
     @property
     def passed(self) -> bool:
@@ -89,6 +90,7 @@ class CheckResult:
             "pass": self.passed,
             "figures": len(self.actual),
             "failed": [d.name for d in self.diffs if not d.ok],
+            "warnings": list(self.warnings),
             "changed": [
                 {
                     "name": d.name,
@@ -317,7 +319,18 @@ def check(path: str | Path) -> CheckResult:
     expected = spec.get("expected") or {}
     if not isinstance(expected, Mapping):
         raise ConfigError("'expected' must map figure names to values", path=path)
-    return CheckResult(path, actual, compare(expected, actual, spec))
+    names = set(expected) | set(actual)
+    unused = [
+        pattern
+        for pattern in spec.get("tolerances", {})
+        if not any(fnmatch.fnmatchcase(name, pattern) for name in names)
+    ]
+    warnings = tuple(
+        f"the tolerance for '{pattern}' matches no figure, so it changes nothing "
+        "(figures are named like errors.x0_max.x or identify.*.m)"
+        for pattern in unused
+    )
+    return CheckResult(path, actual, compare(expected, actual, spec), warnings)
 
 
 def update(result: CheckResult, *, force: bool = True) -> Path:

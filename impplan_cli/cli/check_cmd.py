@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from impplan_cli.cli._common import echo_json, json_option, stdout_console
+from impplan_cli.cli._common import echo_json, json_option, stderr_console, stdout_console
 
 
 @click.command(
@@ -37,6 +37,8 @@ def check_command(check_file: str, update: bool, as_json: bool) -> None:
         echo_json(result.to_json())
     else:
         _render(result)
+    for warning in result.warnings:
+        stderr_console().print(f"[yellow]warning[/yellow]: {warning}")
     if update:
         write_update(result)
         click.echo(f"updated {check_file}: {len(result.changed)} figure(s) changed", err=True)
