@@ -94,6 +94,12 @@ def _check_kind(path: Path, *, directory: bool) -> None:
     if not (path.exists() or path.is_symlink()):
         return
     is_dir = path.is_dir() and not path.is_symlink()
+    if directory and path.is_symlink() and path.is_dir():
+        raise ConfigError(
+            "the output is a symbolic link to a directory",
+            path=path,
+            hint=f"give the directory itself ({os.path.realpath(path)}) or a new name",
+        )
     if is_dir and not directory:
         raise ConfigError(
             "the output is a directory", path=path, hint="give a file name for this output"
@@ -106,9 +112,24 @@ def _check_kind(path: Path, *, directory: bool) -> None:
         )
 
 
+def _bag_files(path: Path) -> set[Path]:
+    """The storage files a ROS 2 bag directory's ``metadata.yaml`` lists (none if it is not one)."""
+    try:
+        import yaml
+
+        info = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
+        names = info["rosbag2_bagfile_information"]["relative_file_paths"]
+        return {Path(str(name)) for name in names} | {Path("metadata.yaml")}
+    except Exception:  # not a bag's metadata: nothing is known to be the bag's
+        return set()
+
+
 def _check_no_strangers(path: Path, new: Path) -> None:
-    """An existing output directory holds nothing the new one (``new``) does not."""
+    """An existing output directory holds nothing the new one (``new``) does not, or, when both
+    are ROS 2 bags, nothing but the old bag's own files (a bag of another storage format)."""
     ours = {p.relative_to(new) for p in new.rglob("*")}
+    if (new / "metadata.yaml").is_file():
+        ours |= _bag_files(path)
     others: list[str] = []
     for p in path.rglob("*"):  # stops at the fourth stranger (the folder may be large)
         if p.relative_to(path) not in ours:

@@ -134,3 +134,23 @@ def test_existing_output_needs_force(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert code == 0
     with open_log(out) as log:
         assert log.format.value == "ros1"
+
+
+def test_a_bag_replaces_a_bag_of_another_storage_with_force(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from impplan_cli.io.formats import LogFormat
+
+    bag = tmp_path / "bag"
+    base = ["simulate", "walk-rough", "-o", str(bag), "--duration", "1"]
+    assert run_main([*base, "--format", "ros2-sqlite3"], capsys)[0] == 0
+    assert run_main([*base, "--format", "ros2-mcap", "--force"], capsys)[0] == 0
+    assert not list(bag.glob("*.db3"))
+    with open_log(bag) as log:
+        assert log.format is LogFormat.ROS2_MCAP
+    # Anything else in the folder is still not replaced.
+    (bag / "notes.txt").write_text("mine")
+    code, _, err = run_main([*base, "--format", "ros2-sqlite3", "--force"], capsys)
+    assert code == 2
+    assert "notes.txt" in err
+    assert (bag / "notes.txt").read_text() == "mine"

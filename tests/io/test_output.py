@@ -225,3 +225,15 @@ def test_an_empty_directory_takes_a_directory_output_without_force(tmp_path: Pat
     empty.mkdir()
     with pytest.raises(ConfigError, match="is a directory"):  # a file output is refused still
         write_text(empty, "x", force=False)
+
+
+def test_a_symlink_to_a_directory_is_not_taken_for_the_directory(tmp_path: Path) -> None:
+    real = tmp_path / "real"
+    _write_dir(real, {"a": "1"}, force=False)
+    link = tmp_path / "link"
+    link.symlink_to(real, target_is_directory=True)
+    with pytest.raises(ConfigError, match="symbolic link to a directory") as err:
+        _write_dir(link, {"a": "2"}, force=True)
+    assert str(real) in (err.value.hint or "")
+    assert _tree(real) == {"a": b"1"}
+    assert link.is_symlink()
