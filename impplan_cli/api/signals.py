@@ -213,6 +213,8 @@ def load_tracking(
     for key, got in series.items():
         if skipped := getattr(got, "skipped", 0):
             source[key]["skipped_outside_window"] = skipped
+    for key, count in aligned.repeated.items():
+        source[key]["repeated_stamps"] = count
     for key in aligned.derived:
         source[key] = {"derived": "differentiated from " + key.split(".")[0] + ".pose"}
     source["time"] = prof.time

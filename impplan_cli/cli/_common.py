@@ -69,7 +69,8 @@ class FigurePath(click.Path):
 
 
 def note_skipped(source: Any) -> None:
-    """A note on stderr per signal whose unusable samples outside the window were skipped."""
+    """A note on stderr per signal whose unusable samples outside the window were skipped, and
+    per signal with samples that share a stamp and differ (the last of each was used)."""
     if not isinstance(source, dict):
         return
     for key, spec in source.items():
@@ -77,6 +78,11 @@ def note_skipped(source: Any) -> None:
             stderr_console().print(
                 f"[yellow]skipped[/yellow] in {key}: {spec['skipped_outside_window']} samples "
                 "with NaN, inf or a zero-norm orientation, all outside the window"
+            )
+        if isinstance(spec, dict) and spec.get("repeated_stamps"):
+            stderr_console().print(
+                f"[yellow]repeated[/yellow] stamps in {key}: {spec['repeated_stamps']} samples "
+                "share their stamp with the next one and differ from it; the last of each was used"
             )
 
 

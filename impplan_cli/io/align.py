@@ -10,7 +10,7 @@ invalid rather than bridged.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,6 +53,9 @@ class Aligned:
         valid: (N,) False inside a gap of any stream.
         gaps: Gaps found in the streams.
         derived: Signals obtained by differentiating a pose (``measured.twist``, ...).
+        repeated: Per stream, the samples inside the overlap that share their stamp with
+            the next sample and differ from it (the last of each run of a stamp is used);
+            streams with none are left out.
     """
 
     t: FloatArray
@@ -67,6 +70,20 @@ class Aligned:
     valid: BoolArray
     gaps: tuple[Gap, ...]
     derived: tuple[str, ...]
+    repeated: dict[str, int] = field(default_factory=dict)
+
+
+def conflicting_repeats(t: FloatArray, values: tuple[FloatArray, ...], lo: float, hi: float) -> int:
+    """Samples with stamps in ``[lo, hi]`` that share their stamp with the next sample and whose
+    values (rows of each array of ``values``) differ from it: what using the last one hides."""
+    same = np.flatnonzero(t[1:] == t[:-1])
+    if len(same) == 0:
+        return 0
+    same = same[(t[same] >= lo) & (t[same] <= hi)]
+    differ = np.zeros(len(same), dtype=bool)
+    for v in values:
+        differ |= np.any(v[same] != v[same + 1], axis=1)
+    return int(np.count_nonzero(differ))
 
 
 def seconds(t_ns: NDArray[np.int64], t0_ns: int) -> FloatArray:
@@ -245,6 +262,18 @@ def align(
 
     v_meas, w_meas = velocities(meas_twist, "measured.twist", meas_pose, tm, q_meas)
     v_ref, w_ref = velocities(ref_twist, "reference.twist", ref_pose, tr, q_ref)
+    values = {
+        "measured.pose": (meas_pose.position, meas_pose.quat),
+        "reference.pose": (ref_pose.position, ref_pose.quat),
+    }
+    for name, twist in (("measured.twist", meas_twist), ("reference.twist", ref_twist)):
+        if twist is not None:
+            values[name] = (twist.linear, twist.angular)
+    repeated = {
+        name: n
+        for name, ts in streams.items()
+        if (n := conflicting_repeats(ts, values[name], lo, hi))
+    }
     return Aligned(
         t=t,
         p_meas=p_meas,
@@ -258,4 +287,5 @@ def align(
         valid=~invalid,
         gaps=tuple(gaps),
         derived=tuple(derived),
+        repeated=repeated,
     )

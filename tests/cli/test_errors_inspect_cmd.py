@@ -177,3 +177,28 @@ def test_errors_do_not_load_the_compiled_loops(which: str, walk_log: Path) -> No
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stderr.strip().splitlines()[-1] == "False"
+
+
+def test_repeated_stamps_that_differ_are_noted(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from impplan_cli.io.writers import LogWriter
+
+    traj = trajectory(100, seed=4)
+    path = tmp_path / "twice.mcap"
+    with LogWriter(path, LogFormat.MCAP) as log:
+        meas = log.add_topic("/state/pose", "geometry_msgs/msg/PoseStamped")
+        ref = log.add_topic("/base_ref/pose", "geometry_msgs/msg/PoseStamped")
+        for i in range(100):
+            t = int(traj.t_ns[i])
+            log.write(meas, t, log.pose_stamped(t, "odom", traj.p_meas[i], traj.q_meas[i]))
+            if i in (30, 60):  # a second, different measurement for the same instant
+                shifted = traj.p_meas[i] + 0.01
+                log.write(meas, t, log.pose_stamped(t, "odom", shifted, traj.q_meas[i]))
+            log.write(ref, t, log.pose_stamped(t, "odom", traj.p_ref[i], traj.q_ref[i]))
+    code, out, err = run_main(["errors", str(path), "--json"], capsys)
+    assert code == 0, err
+    assert json.loads(out)["signals"]["measured.pose"]["repeated_stamps"] == 2
+    code, _, err = run_main(["errors", str(path)], capsys)
+    assert code == 0
+    assert "repeated stamps in measured.pose: 2 samples" in " ".join(err.split())

@@ -52,6 +52,25 @@ def test_repeated_stamps_take_the_last_sample() -> None:
     np.testing.assert_array_equal(out.p_ref, ref.position[last])
     np.testing.assert_array_equal(out.q_ref, ref.quat[last])
     assert np.all(out.valid)
+    # Every pair differs, inside the overlap (the reference's last pair is past the measured end).
+    inside = np.count_nonzero(seconds(t_ns, T0) <= out.t[-1])
+    assert out.repeated == {"reference.pose": inside}
+
+
+def test_repeated_stamps_are_counted_only_where_the_samples_differ() -> None:
+    t_ns = _stamps(300, 6)
+    ref = _poses(t_ns, 7)
+    rows = np.sort(np.concatenate([np.arange(300), [20, 40, 60]]))
+    twice = StampedPoses(t_ns[rows], ref.position[rows].copy(), ref.quat[rows].copy())
+    meas = _poses(t_ns, 8)
+    assert align(T0, meas, twice, None, None).repeated == {}  # exact duplicates hide nothing
+    twice.position[40 + 1, 2] += 1e-9  # the first copy of stamp 40 now differs from the second
+    twice.quat[60 + 2, 0] *= 1.0001
+    out = align(T0, meas, twice, None, None)
+    assert out.repeated == {"reference.pose": 2}
+    assert align(T0, meas, twice, None, None, end_s=float(out.t[50])).repeated == {
+        "reference.pose": 1
+    }
 
 
 def test_repeated_measured_stamps_give_one_time_base_sample() -> None:
