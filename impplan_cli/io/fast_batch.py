@@ -320,14 +320,3 @@ def find_runs(pos: IntArray) -> Runs:
 def _fancy(buf: U8Array, pos: IntArray, size: int) -> U8Array:
     out: U8Array = buf[pos[:, None] + np.arange(size)]
     return out
-
-
-def gather_u32(buf: U8Array, pos: IntArray) -> IntArray:
-    """Little-endian uint32 at each position, as int64."""
-    return gather_bytes(buf, pos, 4).view("<u4")[:, 0].astype(np.int64)
-
-
-def gather_u64(buf: U8Array, pos: IntArray) -> IntArray:
-    """Little-endian uint64 at each position, as int64 (values must be below 2**63)."""
-    out: IntArray = gather_bytes(buf, pos, 8).view("<i8")[:, 0].copy()
-    return out

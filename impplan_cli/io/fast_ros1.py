@@ -37,7 +37,6 @@ from impplan_cli.io.fast_batch import (
     U8Array,
     concat_parts,
     gather_fields,
-    gather_u32,
     prefetch,
 )
 
@@ -290,17 +289,25 @@ def _messages(
         ok = np.zeros(n, dtype=bool)  # no usable template: walk every record
         start, length = np.zeros(n, np.int64), np.zeros(n, np.int64)
     else:
-        ok = gather_u32(buf, offsets) == hsize
-        safe = np.where(ok & (offsets + 8 + hsize <= hi), offsets, 0)
-        ok &= safe == offsets
+        # Records of the template's header size fit: read each one's header size and the fields
+        # checked (op, conn, time, data length) in one span, then keep those of that size.
+        ok = offsets + 8 + hsize <= hi
         if not ok.any():  # (also when the buffer is shorter than one record's header)
             length = np.zeros(n, np.int64)
-        else:  # only the fields checked: op, conn, time and the data length
-            op, conn, stamp, size = gather_fields(
+        else:
+            safe = np.where(ok, offsets, 0)
+            head, op, conn, stamp, size = gather_fields(
                 buf,
                 safe,
-                [(op_at, "u1", 1), (conn_at, "<u4", 1), (time_at, "<u4", 2), (4 + hsize, "<u4", 1)],
+                [
+                    (0, "<u4", 1),
+                    (op_at, "u1", 1),
+                    (conn_at, "<u4", 1),
+                    (time_at, "<u4", 2),
+                    (4 + hsize, "<u4", 1),
+                ],
             )
+            ok &= head[:, 0] == hsize
             ok &= op[:, 0] == _MSGDATA
             ok &= conn[:, 0] == cid
             ok &= stamp[:, 0].astype(np.int64) * 1_000_000_000 + stamp[:, 1] == times

@@ -1096,3 +1096,30 @@ def test_a_standard_mcap_is_read_without_a_distributions_store(tmp_path: Path) -
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_ros1_record_with_another_header_size_is_walked() -> None:
+    """A record whose header is longer than the template's, with op, conn and time where the
+    template has them, is still found by its own header size (its data starts later)."""
+    import struct as st
+
+    from impplan_cli.io import fast_ros1
+
+    def field(name: bytes, value: bytes) -> bytes:
+        return st.pack("<I", len(name) + 1 + len(value)) + name + b"=" + value
+
+    def record(extra: bytes, data: bytes) -> bytes:
+        head = field(b"op", b"\x02") + field(b"conn", st.pack("<I", 3))
+        head += field(b"time", st.pack("<II", 5, 7)) + extra
+        return st.pack("<I", len(head)) + head + st.pack("<I", len(data)) + data
+
+    plain = record(b"", b"A" * 24)
+    longer = record(field(b"x", b"\x00" * 4), b"B" * 24)
+    buf = np.frombuffer(plain + longer, np.uint8)
+    template = fast_ros1._template(plain, 0)
+    offsets = np.array([0, len(plain)], np.int64)
+    times = np.full(2, 5 * 1_000_000_000 + 7, np.int64)
+    bounds = np.array([[0, len(buf)]], np.int64)
+    part = fast_ros1._messages(buf, times, offsets, bounds, [2], 3, 0, {3: template})
+    got = [bytes(buf[s : s + n]) for s, n in zip(part.start, part.length, strict=True)]
+    assert got == [b"A" * 24, b"B" * 24]
