@@ -147,3 +147,45 @@ def test_tolerance_matching_no_figure_is_warned_about(
     assert json.loads(out)["warnings"] == list(result.warnings)
     assert "warning: the tolerance for 'erors.x0_max.*'" in err
     assert "errors.x0_max.*'" not in err.replace("'erors.x0_max.*'", "")
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (
+            {"chain": {"errors": {"log": "w.mcap", "percentil": 50}}},
+            "unknown option in the check's 'errors' step",
+        ),
+        (
+            {"chain": {"replay": [{"log": "w.mcap", "comapre": ["low"]}]}},
+            "unknown option in the check's 'replay'",
+        ),
+        ({"chain": {"replay": {"log": "w.mcap"}}}, "'replay' must be a list of mappings"),
+        (
+            {"chain": {"errors": {}}, "expected": {"errors.x0_max.x": "abc"}},
+            "must be a finite number or a boolean",
+        ),
+        (
+            {"chain": {"errors": {}}, "expected": {"errors.x0_max.x": None}},
+            "must be a finite number or a boolean",
+        ),
+        ({"chain": {"errors": {}}, "expected": []}, "'expected' must map figure names"),
+    ],
+)
+def test_check_file_mistakes_are_one_line_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], change: dict[str, object], message: str
+) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(change))
+    code, _, err = run(["check", str(bad)], capsys)
+    assert code == 2
+    assert message in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_a_boolean_against_a_number_has_no_delta() -> None:
+    from impplan_cli.api.check import compare
+
+    (diff,) = compare({"plan.feasible": True}, {"plan.feasible": 0.03}, {})
+    assert diff.status == "moved"
+    assert diff.delta is None

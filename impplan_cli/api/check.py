@@ -37,6 +37,23 @@ from impplan_cli.naming import AXES
 
 Figure = float | int | bool
 CHAIN_KEYS = ("profile", "errors", "identify", "plan", "replay")
+STEP_KEYS = {
+    "errors": ("log", "percentile", "start", "end"),
+    "identify": ("logs", "axes"),
+    "plan": (
+        "x0_max",
+        "xdot0_max",
+        "inertia_log",
+        "inertia",
+        "b",
+        "bounds",
+        "limits",
+        "duration",
+        "constraint",
+    ),
+    "replay": ("log", "compare", "name"),
+}
+"""What each step of a check's chain takes (``replay`` is a list of such steps)."""
 DEFAULT_TOLERANCE = {"abs": 1e-10, "rel": 1e-7}
 
 
@@ -53,7 +70,9 @@ class Diff:
 
     @property
     def delta(self) -> float | None:
-        """``actual - expected`` for numbers."""
+        """``actual - expected`` for numbers (not booleans)."""
+        if isinstance(self.expected, bool) or isinstance(self.actual, bool):
+            return None
         if isinstance(self.expected, (int, float)) and isinstance(self.actual, (int, float)):
             return float(self.actual) - float(self.expected)
         return None
@@ -125,6 +144,23 @@ def load_check(path: str | Path) -> dict[str, Any]:
             path=path,
             hint=f"steps are {', '.join(CHAIN_KEYS)}",
         )
+    for name, step in data["chain"].items():
+        _check_step(name, step, path)
+    expected = data.get("expected", {})
+    if expected is None:
+        expected = {}
+    if not isinstance(expected, Mapping):
+        raise ConfigError("'expected' must map figure names to values", path=path)
+    for name, value in expected.items():
+        number = isinstance(value, int | float) and (
+            isinstance(value, bool) or math.isfinite(value)
+        )
+        if not number:
+            raise ConfigError(
+                f"expected figure '{name}' must be a finite number or a boolean",
+                value=repr(value),
+                path=path,
+            )
     _check_tolerance("tolerance", data.get("tolerance", {}), path)
     overrides = data.get("tolerances", {})
     if not isinstance(overrides, Mapping):
@@ -132,6 +168,29 @@ def load_check(path: str | Path) -> dict[str, Any]:
     for pattern, tol in overrides.items():
         _check_tolerance(f"tolerances.{pattern}", tol, path)
     return dict(data)
+
+
+def _check_step(name: str, step: Any, path: Path) -> None:
+    """A step of the chain is a mapping of the options it takes (``replay``: a list of them)."""
+    if name == "profile":
+        if step is not None and not isinstance(step, str):
+            raise ConfigError("the chain's 'profile' must be a path", value=repr(step), path=path)
+        return
+    if name == "replay" and not isinstance(step, list):
+        raise ConfigError(
+            "the chain's 'replay' must be a list of mappings", value=repr(step), path=path
+        )
+    for one in step if name == "replay" else [step]:
+        if not isinstance(one, Mapping):
+            shape = "a list of mappings" if name == "replay" else "a mapping"
+            raise ConfigError(f"the chain's '{name}' must be {shape}", value=repr(one), path=path)
+        if unknown := set(one) - set(STEP_KEYS[name]):
+            raise ConfigError(
+                f"unknown option in the check's '{name}' step",
+                value=", ".join(sorted(map(str, unknown))),
+                path=path,
+                hint=f"its options are {', '.join(STEP_KEYS[name])}",
+            )
 
 
 def _check_tolerance(where: str, tol: Any, path: Path) -> None:

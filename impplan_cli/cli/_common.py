@@ -92,10 +92,13 @@ def echo_json(value: Any) -> None:
 
 
 def stderr_console() -> Any:
-    """A rich console on stderr (notes go there, so that stdout carries only results)."""
+    """A rich console on stderr (notes go there, so that stdout carries only results). When not
+    a terminal, a note stays on one line however long (logs and greps read it whole)."""
     from rich.console import Console
 
-    return Console(stderr=True) if sys.stderr.isatty() else Console(stderr=True, width=120)
+    if sys.stderr.isatty():
+        return Console(stderr=True)
+    return Console(stderr=True, width=120, soft_wrap=True)
 
 
 def stdout_console() -> Any:

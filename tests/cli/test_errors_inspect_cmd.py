@@ -201,4 +201,8 @@ def test_repeated_stamps_that_differ_are_noted(
     assert json.loads(out)["signals"]["measured.pose"]["repeated_stamps"] == 2
     code, _, err = run_main(["errors", str(path)], capsys)
     assert code == 0
-    assert "repeated stamps in measured.pose: 2 samples" in " ".join(err.split())
+    notes = [line for line in err.splitlines() if line.startswith("repeated")]
+    assert notes == [
+        "repeated stamps in measured.pose: 2 samples share their stamp with the next one and "
+        "differ from it; the last of each was used"
+    ]
