@@ -192,7 +192,7 @@ def load_tracking(
     if len(aligned.t) == 0:
         raise SignalError(
             "empty window: no measured pose samples overlap the reference in it",
-            value=f"--start {start_s} --end {end_s}",
+            value=_window_text(start_s, end_s),
             path=path,
             hint="choose a window inside the log (see `impplan inspect`)",
         )
@@ -232,6 +232,14 @@ def load_tracking(
         source=source,
         gaps=aligned.gaps,
     )
+
+
+def _window_text(start_s: float | None, end_s: float | None) -> str:
+    """The window as given on the command line (``--start 5.0``), or ``the whole log``."""
+    given = [
+        f"{flag} {v:g}" for flag, v in (("--start", start_s), ("--end", end_s)) if v is not None
+    ]
+    return " ".join(given) or "the whole log"
 
 
 @dataclass(frozen=True)

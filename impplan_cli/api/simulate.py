@@ -163,7 +163,7 @@ def simulate(
         OutputExistsError: An output exists and ``force`` is false.
     """
     from impplan_cli.core.scenarios import build
-    from impplan_cli.io.output import atomic_output, check_writable, write_text
+    from impplan_cli.io.output import atomic_output, check_outputs, write_text
     from impplan_cli.io.scenario_config import scenario_config
 
     started = time.perf_counter()
@@ -172,8 +172,9 @@ def simulate(
     cfg = scenario_config(
         scenario, config=config, overrides=overrides, seed=seed, duration_s=duration_s
     )
-    output = check_writable(output, force=force)
-    truth_path = None if truth_json is None else check_writable(truth_json, force=force)
+    check_outputs(output, truth_json, force=force)
+    output = Path(output)
+    truth_path = None if truth_json is None else Path(truth_json)
     data = build(scenario, cfg)
     with atomic_output(
         output, force=force, directory=log_format.is_rosbag and log_format is not LogFormat.ROS1

@@ -89,14 +89,13 @@ def identify_command(
     cross-validation (docs/identify.md).
     """
     from impplan_cli.api.identify import identify
-    from impplan_cli.io.output import check_writable, write_text
+    from impplan_cli.io.output import check_outputs, write_text
     from impplan_cli.io.profile import parse_signal_option
     from impplan_cli.naming import parse_axes
 
     axis_list = parse_axes(axes)
     masses = _parse_mass(mass, axis_list)
-    if output:
-        check_writable(output, force=force)
+    check_outputs(output, plot_dir, force=force)
     overrides = [parse_signal_option(s) for s in signals]
     with progress("Reading") as callback:
         result = identify(

@@ -133,7 +133,7 @@ def plan_command(**options: Any) -> None:
     that is guaranteed instead. docs/method.md has the math.
     """
     from impplan_cli.api.plan import LogOptions, plan
-    from impplan_cli.io.output import check_writable
+    from impplan_cli.io.output import check_outputs
     from impplan_cli.io.profile import parse_signal_option
     from impplan_cli.io.schedule import schedule_format, write_ros_params
     from impplan_cli.naming import parse_six
@@ -142,9 +142,7 @@ def plan_command(**options: Any) -> None:
     output, plot, ros_params = options["output"], options["plot"], options["ros_params"]
     if output:
         schedule_format(output)
-    for path in (output, plot, ros_params):
-        if path:
-            check_writable(path, force=force)
+    check_outputs(output, plot, ros_params, force=force)
 
     def six(name: str, key: str) -> tuple[float, ...] | None:
         text = options[key]

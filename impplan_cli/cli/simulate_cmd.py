@@ -127,7 +127,7 @@ def _render(result: Any) -> None:
     stdout_console().print(table)
     notes = stderr_console()
     notes.print(
-        f"{sum(result.messages.values())} messages in {result.elapsed_s:.1f} s; "
+        f"{sum(result.messages.values())} messages written (took {result.elapsed_s:.1f} s); "
         f"noise {'on' if truth['noise'] else 'off'}"
     )
     if result.truth_json is not None:

@@ -4,10 +4,11 @@ Everything impplan writes goes through :func:`atomic_output`: the content is
 written to a temporary sibling and renamed into place only when complete.
 ``force`` replaces a previous output, never anything else: a file is not replaced by a
 directory or the other way round, a directory only when it holds nothing the new
-output does not (and it is moved aside until the new one is in place), no output is the
-working directory or one of its parents, and, while :func:`inputs_guarded` is active (a
-command-line run), no output may be, contain or lie inside a file or bag directory the
-command read (:func:`note_input`).
+output does not (or, bag for bag, only the old bag's own files; it is moved aside until the
+new one is in place), no output is a symbolic link or the working directory or one of its
+parents, no two outputs of one command overlap (:func:`check_outputs`), and, while
+:func:`inputs_guarded` is active (a command-line run), no output may be, contain or lie
+inside a file or bag directory the command read (:func:`note_input`).
 """
 
 from __future__ import annotations
@@ -94,12 +95,6 @@ def _check_kind(path: Path, *, directory: bool) -> None:
     if not (path.exists() or path.is_symlink()):
         return
     is_dir = path.is_dir() and not path.is_symlink()
-    if directory and path.is_symlink() and path.is_dir():
-        raise ConfigError(
-            "the output is a symbolic link to a directory",
-            path=path,
-            hint=f"give the directory itself ({os.path.realpath(path)}) or a new name",
-        )
     if is_dir and not directory:
         raise ConfigError(
             "the output is a directory", path=path, hint="give a file name for this output"
@@ -146,14 +141,45 @@ def _check_no_strangers(path: Path, new: Path) -> None:
         )
 
 
+def _check_link(path: Path) -> None:
+    """Refuse a symbolic link as an output: replacing the link, or writing through it, would
+    both surprise someone."""
+    if path.is_symlink():
+        what = "a directory" if path.is_dir() else "a file" if path.exists() else "nothing"
+        raise ConfigError(
+            f"the output is a symbolic link to {what}",
+            path=path,
+            hint=f"give the path it points to ({os.path.realpath(path)}) or a new name",
+        )
+
+
 def check_writable(path: str | Path, *, force: bool) -> Path:
     """Raise :class:`OutputExistsError` if ``path`` exists and ``force`` is false (an empty
     directory is as good as none: a directory output may be written into it)."""
     path = Path(path)
-    empty_dir = path.is_dir() and not path.is_symlink() and not any(path.iterdir())
+    _check_link(path)
+    empty_dir = path.is_dir() and not any(path.iterdir())
     if (path.exists() or path.is_symlink()) and not force and not empty_dir:
         raise OutputExistsError(path)
     return path
+
+
+def check_outputs(*paths: str | Path | None, force: bool) -> None:
+    """:func:`check_writable` for every output of one command (None: not asked for), and no
+    two of them the same or one inside the other; for commands to call before any work."""
+    given = [Path(p) for p in paths if p]
+    for path in given:
+        check_writable(path, force=force)
+    real = [Path(os.path.realpath(os.path.abspath(p))) for p in given]
+    for i, a in enumerate(real):
+        for j, b in enumerate(real[:i]):
+            if a == b or a in b.parents or b in a.parents:
+                raise ConfigError(
+                    "two outputs of this command would overlap",
+                    value=f"{given[j]} and {given[i]}",
+                    path=given[i],
+                    hint="give each output a path of its own",
+                )
 
 
 @contextmanager
@@ -171,10 +197,12 @@ def atomic_output(
 
     On an exception the temporary output is removed and ``path`` is left untouched.
     """
-    given = check_writable(path, force=force)
+    given = Path(path)  # the most telling refusal first: "exists" is the one --force lifts
     if not rewrites_input:
         _check_not_input(given)
+    _check_link(given)
     _check_kind(given, directory=directory)
+    check_writable(given, force=force)
     path = Path(os.path.abspath(given))  # "." and "dir/.." have a name and a parent
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -237,3 +237,36 @@ def test_a_symlink_to_a_directory_is_not_taken_for_the_directory(tmp_path: Path)
     assert str(real) in (err.value.hint or "")
     assert _tree(real) == {"a": b"1"}
     assert link.is_symlink()
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_symbolic_links_are_refused_as_outputs_with_what_they_point_to(
+    tmp_path: Path, force: bool
+) -> None:
+    real_file = tmp_path / "real.json"
+    real_file.write_text("keep")
+    (tmp_path / "real_dir").mkdir()
+    cases = {
+        "to a file": (tmp_path / "file_link", real_file),
+        "to a directory": (tmp_path / "dir_link", tmp_path / "real_dir"),
+        "to nothing": (tmp_path / "dangling", tmp_path / "missing.json"),
+    }
+    for what, (link, target) in cases.items():
+        link.symlink_to(target)
+        with pytest.raises(ConfigError, match=f"symbolic link {what}") as err:
+            write_text(link, "new", force=force)
+        assert str(target) in (err.value.hint or "")
+        assert link.is_symlink()
+    assert real_file.read_text() == "keep"
+    assert not (tmp_path / "missing.json").exists()
+
+
+def test_overlapping_outputs_of_one_command_are_refused_before_any_work(tmp_path: Path) -> None:
+    from impplan_cli.io.output import check_outputs
+
+    log = tmp_path / "s.mcap"
+    for pair in ((log, log), (tmp_path / "bag", tmp_path / "bag" / "metadata.yaml")):
+        with pytest.raises(ConfigError, match="two outputs of this command would overlap"):
+            check_outputs(*pair, None, force=False)
+    check_outputs(log, None, tmp_path / "truth.json", force=False)
+    assert list(tmp_path.iterdir()) == []
