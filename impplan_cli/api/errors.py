@@ -20,6 +20,14 @@ SHORT_WINDOW_S = 1.0
 """A window shorter than this (s) is warned about: a few steps of walking at least."""
 
 
+def repeated_text(key: str, count: int) -> str:
+    """The note on a signal's samples that share a stamp with the next and differ from it."""
+    return (
+        f"repeated stamps in {key}: {count} samples share their stamp with the next one and "
+        "differ from it; the last of each was used"
+    )
+
+
 @dataclass(frozen=True)
 class ErrorsResult:
     """Per-axis worst-case tracking errors of a log (paper: x̃0,max, ẋ0,max).
@@ -38,14 +46,19 @@ class ErrorsResult:
 
     @property
     def warnings(self) -> list[str]:
-        """What makes the figures doubtful as the planner's inputs (a window too short)."""
+        """What makes the figures doubtful as the planner's inputs: a window too short, and
+        samples that share a stamp and differ (one of each pair was not used)."""
+        out = []
         span = self.window[1] - self.window[0]
-        if span >= SHORT_WINDOW_S:
-            return []
-        return [
-            f"the window holds {self.maxima.samples} samples over {span:.3f} s: maxima of so "
-            "short a stretch can underestimate the walking errors (and give too soft gains)"
-        ]
+        if span < SHORT_WINDOW_S:
+            out.append(
+                f"the window holds {self.maxima.samples} samples over {span:.3f} s: maxima of so "
+                "short a stretch can underestimate the walking errors (and give too soft gains)"
+            )
+        for key, spec in self.data.source.items():
+            if isinstance(spec, dict) and spec.get("repeated_stamps"):
+                out.append(repeated_text(key, spec["repeated_stamps"]))
+        return out
 
     @property
     def x0_max(self) -> np.ndarray:

@@ -68,9 +68,10 @@ class FigurePath(click.Path):
         return path
 
 
-def note_skipped(source: Any) -> None:
+def note_skipped(source: Any, *, repeated: bool = True) -> None:
     """A note on stderr per signal whose unusable samples outside the window were skipped, and
-    per signal with samples that share a stamp and differ (the last of each was used)."""
+    (``repeated``) per signal with samples that share a stamp and differ (the last of each was
+    used; ``impplan errors`` has that among its warnings)."""
     if not isinstance(source, dict):
         return
     for key, spec in source.items():
@@ -79,10 +80,11 @@ def note_skipped(source: Any) -> None:
                 f"[yellow]skipped[/yellow] in {key}: {spec['skipped_outside_window']} samples "
                 "with NaN, inf or a zero-norm orientation, all outside the window"
             )
-        if isinstance(spec, dict) and spec.get("repeated_stamps"):
+        if repeated and isinstance(spec, dict) and spec.get("repeated_stamps"):
+            from impplan_cli.api.errors import repeated_text
+
             stderr_console().print(
-                f"[yellow]repeated[/yellow] stamps in {key}: {spec['repeated_stamps']} samples "
-                "share their stamp with the next one and differ from it; the last of each was used"
+                f"[yellow]note[/yellow]: {repeated_text(key, spec['repeated_stamps'])}"
             )
 
 

@@ -110,7 +110,7 @@ def _render(result: object, plot: str | None) -> None:
         how = f" ({spec['frame']} frame)" if "frame" in spec else ""
         chosen = " [detected]" if spec.get("derived") == "detected" else ""
         notes.print(f"{key:16s} {where}{how}{chosen}")
-    note_skipped(src)
+    note_skipped(src, repeated=False)  # among the warnings below
     for warning in result.warnings:
         notes.print(f"[yellow]warning[/yellow]: {warning}")
     for gap in result.data.gaps:

@@ -198,11 +198,32 @@ def test_repeated_stamps_that_differ_are_noted(
             log.write(ref, t, log.pose_stamped(t, "odom", traj.p_ref[i], traj.q_ref[i]))
     code, out, err = run_main(["errors", str(path), "--json"], capsys)
     assert code == 0, err
-    assert json.loads(out)["signals"]["measured.pose"]["repeated_stamps"] == 2
-    code, _, err = run_main(["errors", str(path)], capsys)
-    assert code == 0
-    notes = [line for line in err.splitlines() if line.startswith("repeated")]
-    assert notes == [
+    js = json.loads(out)
+    assert js["signals"]["measured.pose"]["repeated_stamps"] == 2
+    text = (
         "repeated stamps in measured.pose: 2 samples share their stamp with the next one and "
         "differ from it; the last of each was used"
-    ]
+    )
+    assert js["warnings"][-1] == text  # after the short window's
+    code, _, err = run_main(["errors", str(path)], capsys)
+    assert code == 0
+    assert [line for line in err.splitlines() if "repeated" in line] == [f"warning: {text}"]
+    # plan passes the warning on from the walking log.
+    schedule = tmp_path / "s.json"
+    code, _, err = run_main(
+        [
+            "plan",
+            "--walk-log",
+            str(path),
+            "--inertia",
+            "30,30,30,1,1,1",
+            "--b",
+            "0.1,0.1,0.1,0.5,0.5,0.5",
+            "-o",
+            str(schedule),
+        ],
+        capsys,
+    )
+    assert code == 0, err
+    assert f"warning on x0_max/xdot0_max: {text}" in err
+    assert text in json.loads(schedule.read_text())["inputs"]["disturbance"]["warnings"]
