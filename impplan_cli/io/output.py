@@ -168,10 +168,8 @@ def check_outputs(*paths: str | Path | None, force: bool) -> None:
     """:func:`check_writable` for every output of one command (None: not asked for), and no
     two of them the same or one inside the other; for commands to call before any work."""
     given = [Path(p) for p in paths if p]
-    for path in given:
-        check_writable(path, force=force)
     real = [Path(os.path.realpath(os.path.abspath(p))) for p in given]
-    for i, a in enumerate(real):
+    for i, a in enumerate(real):  # first: --force would not help
         for j, b in enumerate(real[:i]):
             if a == b or a in b.parents or b in a.parents:
                 raise ConfigError(
@@ -180,6 +178,8 @@ def check_outputs(*paths: str | Path | None, force: bool) -> None:
                     path=given[i],
                     hint="give each output a path of its own",
                 )
+    for path in given:
+        check_writable(path, force=force)
 
 
 @contextmanager

@@ -270,3 +270,12 @@ def test_overlapping_outputs_of_one_command_are_refused_before_any_work(tmp_path
             check_outputs(*pair, None, force=False)
     check_outputs(log, None, tmp_path / "truth.json", force=False)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_overlap_is_named_before_an_existing_output(tmp_path: Path) -> None:
+    from impplan_cli.io.output import check_outputs
+
+    log = tmp_path / "s.mcap"
+    log.write_bytes(b"old")
+    with pytest.raises(ConfigError, match="would overlap"):
+        check_outputs(log, log, force=False)
