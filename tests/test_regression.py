@@ -189,3 +189,12 @@ def test_a_boolean_against_a_number_has_no_delta() -> None:
     (diff,) = compare({"plan.feasible": True}, {"plan.feasible": 0.03}, {})
     assert diff.status == "moved"
     assert diff.delta is None
+
+
+def test_the_errors_steps_warnings_are_passed_on(tmp_path: Path) -> None:
+    short = tmp_path / "short.mcap"
+    simulate("walk-rough", short, seed=1, duration_s=0.5)
+    path = tmp_path / "check.json"
+    path.write_text(json.dumps({"chain": {"errors": {"log": str(short)}}, "expected": {}}))
+    (warning,) = check(path).warnings
+    assert warning.startswith("errors step: the window holds")

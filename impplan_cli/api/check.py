@@ -215,8 +215,11 @@ def _flatten(prefix: str, value: Any, out: dict[str, Figure]) -> None:
         out[prefix] = value
 
 
-def run_chain(spec: Mapping[str, Any], base: Path) -> dict[str, Figure]:
-    """Run the chain of a check file; returns its figures by dotted name."""
+def run_chain(
+    spec: Mapping[str, Any], base: Path, warnings: list[str] | None = None
+) -> dict[str, Figure]:
+    """Run the chain of a check file; returns its figures by dotted name. What makes a step's
+    figures doubtful (the errors step's warnings) is appended to ``warnings``."""
     from impplan_cli.api.errors import compute_errors
     from impplan_cli.api.identify import identify
     from impplan_cli.api.plan import LogOptions, plan
@@ -243,6 +246,8 @@ def run_chain(spec: Mapping[str, Any], base: Path) -> dict[str, Figure]:
             end_s=step.get("end"),
         )
         x0, xd0 = res.x0_max, res.xdot0_max
+        if warnings is not None:
+            warnings.extend(f"errors step: {w}" for w in res.warnings)
         js = res.to_json()
         _flatten(
             "errors",
@@ -374,7 +379,8 @@ def check(path: str | Path) -> CheckResult:
     """Run the check file at ``path`` and compare; nothing is written."""
     path = Path(path)
     spec = load_check(path)
-    actual = run_chain(spec, path.parent)
+    chain_warnings: list[str] = []
+    actual = run_chain(spec, path.parent, chain_warnings)
     expected = spec.get("expected") or {}
     if not isinstance(expected, Mapping):
         raise ConfigError("'expected' must map figure names to values", path=path)
@@ -384,7 +390,7 @@ def check(path: str | Path) -> CheckResult:
         for pattern in spec.get("tolerances", {})
         if not any(fnmatch.fnmatchcase(name, pattern) for name in names)
     ]
-    warnings = tuple(
+    warnings = tuple(chain_warnings) + tuple(
         f"the tolerance for '{pattern}' matches no figure, so it changes nothing "
         "(figures are named like errors.x0_max.x or identify.*.m)"
         for pattern in unused
