@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from impplan_cli.core.trials import Trial
-from impplan_cli.io.output import atomic_output, check_writable
+from impplan_cli.io.output import atomic_output
 from impplan_cli.naming import TRANSLATIONAL, unit
 
 if TYPE_CHECKING:
@@ -30,10 +30,13 @@ DPI = 110
 
 
 def plot_identification(result: IdentifyResult, out_dir: str | Path, *, force: bool) -> list[Path]:
-    """Write the figures of every identified axis and the summary into ``out_dir``.
+    """Write the figures of every identified axis and the summary into the folder ``out_dir``,
+    whole: a previous folder of them is replaced (with ``force``), a folder that holds other
+    files is not (see :func:`impplan_cli.io.output.atomic_output`).
 
     Raises:
-        OutputExistsError: A figure exists already and ``force`` is false (nothing written).
+        OutputExistsError: The folder exists (and is not empty) and ``force`` is false.
+        ConfigError: It holds files these figures would not replace, or is not a folder.
     """
     import matplotlib
 
@@ -41,24 +44,20 @@ def plot_identification(result: IdentifyResult, out_dir: str | Path, *, force: b
     import matplotlib.pyplot as plt
 
     out = Path(out_dir)
-    planned: list[Path] = []
-    for axis in result.axes:
-        planned += [out / f"identify_{axis}.png", out / f"identify_{axis}_residuals.png"]
-    planned.append(out / "identify_summary.png")
-    for path in planned:
-        check_writable(path, force=force)
-    out.mkdir(parents=True, exist_ok=True)
-    written: list[Path] = []
-    for axis, res in result.axes.items():
-        for residuals in (False, True):
-            fig = _grid_figure(plt, res, residuals=residuals)
-            suffix = "_residuals" if residuals else ""
-            written.append(_save(fig, out / f"identify_{axis}{suffix}.png", force=force))
-            plt.close(fig)
-    fig = _summary_figure(plt, result)
-    written.append(_save(fig, out / "identify_summary.png", force=force))
-    plt.close(fig)
-    return written
+    names = []
+    with atomic_output(out, force=force, directory=True) as tmp:
+        tmp.mkdir()
+        for axis, res in result.axes.items():
+            for residuals in (False, True):
+                fig = _grid_figure(plt, res, residuals=residuals)
+                names.append(f"identify_{axis}{'_residuals' if residuals else ''}.png")
+                fig.savefig(tmp / names[-1], format="png", dpi=DPI)
+                plt.close(fig)
+        fig = _summary_figure(plt, result)
+        names.append("identify_summary.png")
+        fig.savefig(tmp / names[-1], format="png", dpi=DPI)
+        plt.close(fig)
+    return [out / name for name in names]
 
 
 def displacement_groups(res: AxisResult) -> list[int]:
@@ -181,9 +180,3 @@ def _summary_figure(plt: Any, result: IdentifyResult) -> Any:
             ax.set_title("NRMSE fit per trial", fontsize=9)
     fig.suptitle("Identification summary", fontsize=10)
     return fig
-
-
-def _save(fig: Any, path: Path, *, force: bool) -> Path:
-    with atomic_output(path, force=force) as tmp:
-        fig.savefig(tmp, format="png", dpi=DPI)
-    return path

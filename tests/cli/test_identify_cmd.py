@@ -92,6 +92,20 @@ def test_plots(log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert code == 2
     assert "output exists" in err
     assert sorted(p.name for p in folder.iterdir()) == names
+    before = (folder / "identify_x.png").stat().st_ino
+    code, _, err = run(
+        ["identify", str(log), "--axes", "x", "--plot", str(folder), "--force"], capsys
+    )
+    assert code == 0, err
+    assert (folder / "identify_x.png").stat().st_ino != before  # the folder was replaced whole
+    # A folder holding anything else is not written into, even with --force.
+    (folder / "notes.txt").write_text("mine")
+    code, _, err = run(
+        ["identify", str(log), "--axes", "x", "--plot", str(folder), "--force"], capsys
+    )
+    assert code == 2
+    assert "notes.txt" in err
+    assert sorted(p.name for p in folder.iterdir()) == sorted([*names, "notes.txt"])
 
 
 def test_single_stiffness(one_k_log: Path, capsys: pytest.CaptureFixture[str]) -> None:
