@@ -255,7 +255,7 @@ def report_command(summary: str, output: str | None, force: bool) -> None:
 
     from impplan_cli.errors import ConfigError
     from impplan_cli.io.output import note_input, write_text
-    from impplan_cli.report.replay_report import render_html
+    from impplan_cli.report.replay_report import missing_figures, render_html
 
     path = Path(summary)
     note_input(path)
@@ -268,5 +268,23 @@ def report_command(summary: str, output: str | None, force: bool) -> None:
     if not isinstance(data, dict) or "axes" not in data or "pass" not in data:
         raise ConfigError("not a replay summary", path=path, hint="give a replay's summary.json")
     target = Path(output) if output else path.with_name("report.html")
-    write_text(target, render_html(data, path.parent), force=force)
+    if target.suffix.lower() not in (".html", ".htm"):
+        raise ConfigError(
+            "the report is an HTML page", value=str(target), hint="give -o a name ending in .html"
+        )
+    try:
+        page = render_html(data, path.parent)
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as err:
+        raise ConfigError(
+            "not a complete replay summary",
+            value=f"{type(err).__name__}: {err}",
+            path=path,
+            hint="give the summary.json a replay wrote, unedited",
+        ) from None
+    write_text(target, page, force=force)
+    if missing := missing_figures(path.parent):
+        stderr_console().print(
+            f"[yellow]warning[/yellow]: not found beside {path}, so not in the report: "
+            + ", ".join(missing)
+        )
     click.echo(f"report: {target}")

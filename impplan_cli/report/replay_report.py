@@ -105,6 +105,11 @@ def write_figures(result: ReplayResult, folder: Path) -> list[Path]:
     return written
 
 
+def missing_figures(folder: Path) -> list[str]:
+    """The replay figures (PNG) that are not in ``folder``."""
+    return [png for axis in AXES if not (folder / (png := figure_names(axis)[0])).exists()]
+
+
 def _fmt(value: Any) -> str:
     if isinstance(value, bool):
         return "yes" if value else "no"
@@ -116,18 +121,23 @@ def _fmt(value: Any) -> str:
 
 
 def render_html(summary: dict[str, Any], folder: Path) -> str:
-    """The report page for ``summary`` (a ``summary.json``) with the PNGs found in ``folder``."""
+    """The report page for ``summary`` (a ``summary.json``) with the PNGs found in ``folder``
+    (the ones not found are listed on the page; :func:`missing_figures` names them).
+
+    Raises:
+        KeyError, TypeError, ValueError: ``summary`` lacks what a replay writes.
+    """
     verdict = "PASS" if summary["pass"] else "FAIL"
     rows = []
     cols = [
-        ("max_abs_error", "peak |x|"),
-        ("bound_min", "min b"),
-        ("worst_margin", "worst margin"),
+        ("max_abs_error", "peak |x| (m, rad)"),
+        ("bound_min", "min b (m, rad)"),
+        ("worst_margin", "worst margin (m, rad)"),
         ("violations", "violations"),
         ("stability_ok", "stable (eq. 24)"),
         ("limits_ok", "within limits"),
-        ("peak_force", "peak force"),
-        ("rms_force", "RMS force"),
+        ("peak_force", "peak force (N, N m)"),
+        ("rms_force", "RMS force (N, N m)"),
         ("reconstruction_fit_percent", "fit %"),
         ("pass", "pass"),
     ]
@@ -157,6 +167,12 @@ def render_html(summary: dict[str, Any], folder: Path) -> str:
                 f"<figure><img alt='replay of axis {axis}' src='data:image/png;base64,{data}'>"
                 f"<figcaption>{axis} (also <code>{svg}</code>)</figcaption></figure>"
             )
+    if missing := missing_figures(folder):
+        figures.append(
+            f"<p>Not found in the report's folder: {html.escape(', '.join(missing))}.</p>"
+        )
+    notes = "".join(f"<li>{html.escape(str(w))}</li>" for w in summary.get("warnings") or [])
+    warnings = f"<h2>Warnings</h2><ul>{notes}</ul>" if notes else ""
     inputs = summary.get("inputs", {})
     color = "#1a7f1a" if summary["pass"] else "#b00"
     t0, t1 = (_fmt(v) for v in summary["window"])
@@ -171,6 +187,7 @@ def render_html(summary: dict[str, Any], folder: Path) -> str:
 <p class="verdict">{verdict}</p>
 <p>{summary.get("samples", 0)} samples, t = {t0} .. {t1} s of <code>{log}</code>
 under <code>{schedule}</code>.</p>
+{warnings}
 <h2>Checks per axis (schedule)</h2>
 <table><tr><th>axis</th>{head}</tr>{"".join(rows)}</table>
 <p>Forces are the impedance force k x + d x' (N, N m). "fit %" says how well the logged

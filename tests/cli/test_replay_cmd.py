@@ -90,12 +90,42 @@ def test_replay_report_and_rerender(
     before = png.read_bytes()
     code, _, err = run(["report", str(report / "summary.json"), "-o", str(png), "--force"], capsys)
     assert code == 2
-    assert "would replace an input" in err
+    assert "the report is an HTML page" in err
     assert png.read_bytes() == before
     (report / "report.html").unlink()
     code, out, _ = run(["report", str(report / "summary.json")], capsys)
     assert code == 0
     assert (report / "report.html").read_text() == html
+    # A summary that lacks what a replay writes is one line, exit 2; so is an edited one.
+    bad = tmp_path / "bad" / "summary.json"
+    bad.parent.mkdir()
+    for edit in ("window", "samples_only"):
+        broken = dict(summary)
+        if edit == "window":
+            broken.pop("window")
+        else:
+            broken["axes"] = {"x": summary["axes"]["x"]}
+        bad.write_text(json.dumps(broken))
+        code, _, err = run(["report", str(bad), "--force"], capsys)
+        assert code == 2, err
+        assert "not a complete replay summary" in err
+        assert len(err.strip().splitlines()) == 1
+    # Figures that are not beside the summary are named, on stderr and on the page.
+    bad.write_text(json.dumps(summary))
+    code, _, err = run(["report", str(bad)], capsys)
+    assert code == 0
+    assert "not found beside" in err
+    assert "replay_x.png" in err
+    assert (
+        "Not found in the report's folder: replay_x.png" in (bad.parent / "report.html").read_text()
+    )
+    # The summary's warnings are on the page.
+    warned = {**summary, "warnings": ["axis y: reconstruction fit 40 % < 80 %"]}
+    bad.write_text(json.dumps(warned))
+    code, _, _ = run(["report", str(bad), "--force"], capsys)
+    assert code == 0
+    page = (bad.parent / "report.html").read_text()
+    assert "<h2>Warnings</h2><ul><li>axis y: reconstruction fit 40 % &lt; 80 %</li></ul>" in page
 
 
 def test_failing_check_exits_1_unless_told_not_to(
