@@ -551,6 +551,8 @@ def _axis_series(value: Any, name: str, axis: str, n: int, path: str | Path) -> 
         codes = map(LIMIT_CODES.__getitem__, value)
         arr: NDArray[Any] = np.fromiter(codes, dtype=np.int8, count=len(value))
     elif name == "feasible":
+        if not all(isinstance(v, bool) for v in value):
+            raise ConfigError(f"feasible of axis {axis} must be true or false", path=path)
         arr = np.array(value, dtype=bool)
     else:
         arr = _numbers(value, name, axis, path)
@@ -559,7 +561,16 @@ def _axis_series(value: Any, name: str, axis: str, n: int, path: str | Path) -> 
 
 def _numbers(value: list[Any], name: str, axis: str, path: str | Path) -> NDArray[np.float64]:
     """JSON numbers as float64, ``null`` as inf; anything else (true, strings) is an error."""
-    raw = np.array(value)
+    try:
+        raw = np.array(value)
+    except ValueError:  # lists of different lengths
+        raise ConfigError(f"{name} of axis {axis} must be numbers", path=path) from None
+    if raw.ndim != 1:
+        raise ConfigError(
+            f"{name} of axis {axis} must be a list of numbers",
+            value=f"shape {raw.shape}",
+            path=path,
+        )
     if raw.dtype.kind in "if":  # numbers only: numpy checked every element
         return raw.astype(np.float64, copy=False)
     if any(isinstance(v, bool) or not isinstance(v, (int, float, type(None))) for v in value):

@@ -136,6 +136,12 @@ def _axes(**x: object) -> dict[str, object]:
         (hand(axes=_axes(d=[1.0, 2.0, 3.0])), "has 3 values for 2 times"),
         (hand(axes=_axes(q=[1.0])), "unknown series in axis x"),
         (hand(axes=_axes(limit=["tight"])), "unknown limit"),
+        (
+            hand(axes=_axes(d=[[1.0, 2.0]])),
+            r"d of axis x must be a list of numbers \(shape \(1, 2\)\)",
+        ),
+        (hand(axes=_axes(d=[[1.0], [2.0, 3.0]])), "d of axis x must be numbers"),
+        (hand(axes=_axes(feasible=["yes"])), "feasible of axis x must be true or false"),
         ({"ts": 0.0025, "axes": {}}, "no 't'"),
         (hand(axes={"x": {}}), "axes must be"),
     ],
