@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -227,7 +228,13 @@ def _render(result: Any) -> None:
         f"sample{'s' if len(s) != 1 else ''} at ts = {s.ts:g} s"
         + (" (constant gains)" if s.is_constant() else ""),
         caption="d in N s/m (x y z), N m s/rad (roll pitch yaw); k in N/m, N m/rad; "
-        "d*: the constraint's damping before the limits",
+        "d*: the constraint's damping before the limits"
+        + (
+            "; d is the controller's: the planned total (d*, clipped to the limits) minus "
+            "d_intrinsic " + " ".join(f"{v:.4g}" for v in s.d_intrinsic)
+            if s.d_intrinsic is not None
+            else ""
+        ),
         header_style="bold",
         show_edge=False,
     )
@@ -273,8 +280,9 @@ def _render(result: Any) -> None:
 
 def _range(values: list[float]) -> str:
     lo, hi = values
-    same = lo == hi or abs(hi - lo) <= 1e-9 * max(abs(hi), 1.0)  # inf == inf, inf - inf is NaN
-    return f"{lo:.4g}" if same else f"{lo:.4g}-{hi:.4g}"
+    # inf == inf, inf - inf is NaN, and a finite value and inf are not "the same" to 1e-9
+    close = math.isfinite(hi) and abs(hi - lo) <= 1e-9 * max(abs(hi), 1.0)
+    return f"{lo:.4g}" if lo == hi or close else f"{lo:.4g}-{hi:.4g}"
 
 
 def _names(limits: dict[str, float]) -> str:

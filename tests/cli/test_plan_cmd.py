@@ -301,3 +301,25 @@ def test_warnings_of_the_errors_file_are_passed_on(
     assert "warning on x0_max/xdot0_max: the window holds 3 samples" in capsys.readouterr().err
     doc = run(["--errors", str(errors), "--inertia", M, "--b", B])
     assert doc["inputs"]["disturbance"]["warnings"] == [warning]  # type: ignore[index]
+
+
+def test_ranges_in_the_table_show_infinite_ends() -> None:
+    from impplan_cli.cli.plan_cmd import _range
+
+    inf = float("inf")
+    assert _range([112.3, inf]) == "112.3-inf"
+    assert _range([inf, inf]) == "inf"
+    assert _range([1.0, 1.0 + 1e-12]) == "1"
+    assert _range([1.0, 2.0]) == "1-2"
+
+
+def test_table_says_the_intrinsic_damping_was_subtracted(tmp_path: Path) -> None:
+    ident = tmp_path / "identify.json"
+    ident.write_text(json.dumps({"axes": {"x": {"d_intrinsic": 50.4885, "m": 30.0}}}))
+    args = ["plan", *PAPER, "--inertia", M, "--b", B, "--identified", str(ident)]
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, result.output
+    text = " ".join(result.output.split())
+    assert "minus d_intrinsic 50.49 0 0 0 0 0" in text
+    plain = CliRunner().invoke(cli, ["plan", *PAPER, "--inertia", M, "--b", B])
+    assert "d_intrinsic" not in plain.output
