@@ -22,7 +22,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, NamedTuple, cast
 
-from impplan_cli.errors import InputError, LogError, SignalError
+from impplan_cli.errors import ConfigError, InputError, LogError, SignalError
 from impplan_cli.io.formats import LogFormat, bag_root, detect_format
 from impplan_cli.io.output import note_input
 from impplan_cli.io.typestores import DeferredTypestore, default_typestore
@@ -387,6 +387,10 @@ def open_log(
     """
     path, fmt = log_root(path)
     note_input(path)
+    for folder in msg_dirs:  # checked whether or not this log needs them
+        if not Path(folder).is_dir():
+            hint = "give a folder of .msg files"
+            raise ConfigError("--msg-dir is not a directory", value=str(folder), hint=hint)
     log = Log(path, fmt, distro=distro, msg_dirs=msg_dirs)
     log._open()
     return log

@@ -321,3 +321,12 @@ def test_bad_metadata_yaml_says_what_is_wrong(tmp_path: Path, text: str, said: s
     (tmp_path / "metadata.yaml").write_text(text)
     with pytest.raises(LogError, match=said):
         detect_format(tmp_path)
+
+
+def test_a_missing_msg_dir_is_refused_for_every_format(tmp_path: Path) -> None:
+    from impplan_cli.errors import ConfigError
+
+    root = Path(__file__).resolve().parents[2] / "sample_logs"
+    for log in ("walk-rough.mcap", "walk-rough.bag", "walk-rough-ros2-sqlite3"):
+        with pytest.raises(ConfigError, match="--msg-dir is not a directory"):
+            open_log(root / log, msg_dirs=[tmp_path / "missing"])
