@@ -221,7 +221,8 @@ def eq24_slack(d: FloatArray, m: FloatArray, mdot: FloatArray, ts: float) -> Flo
     d = np.asarray(d, np.float64)
     m = np.broadcast_to(np.asarray(m, np.float64), d.shape)
     mdot = np.broadcast_to(np.asarray(mdot, np.float64), d.shape)
-    bound = d[:-1] - d[:-1] ** 2 * ts / m[:-1] + d[:-1] * mdot[:-1] * ts / m[:-1]
+    with np.errstate(over="ignore"):  # d^2 of a huge d is inf: the bound is -inf, eq. 24 holds
+        bound = d[:-1] - d[:-1] ** 2 * ts / m[:-1] + d[:-1] * mdot[:-1] * ts / m[:-1]
     return np.asarray(d[1:] - bound, np.float64)
 
 

@@ -109,3 +109,14 @@ def test_eq24_min_slack_is_the_minimum_over_all_steps_in_blocks() -> None:
     for block in (1, 7, 999, 5000):
         np.testing.assert_array_equal(eq24_min_slack(d, m, mdot, 0.0025, block=block), want)
     assert np.all(eq24_min_slack(d[:1], m[:1], mdot[:1], 0.0025) == np.inf)
+
+
+def test_eq24_slack_of_a_huge_damping_holds_without_a_warning() -> None:
+    import warnings
+
+    from impplan_cli.core.ratelimit import eq24_slack
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        slack = eq24_slack(np.array([1e308, 1e308]), np.array([30.0, 30.0]), np.zeros(2), 0.0025)
+    assert slack.tolist() == [np.inf]
