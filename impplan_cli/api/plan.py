@@ -330,6 +330,16 @@ def _samples(duration: float, ts: float) -> int:
     return math.floor(duration / ts + 1e-9) + 1
 
 
+def _note_short(duration: float, ts: float, n: int, inputs: dict[str, Any]) -> None:
+    """A warning when --duration is not a whole number of steps (the grid stops short of it)."""
+    end = (n - 1) * ts
+    if duration - end > 1e-9 * max(duration, 1.0):
+        inputs.setdefault("warnings", []).append(
+            f"--duration {duration:g} s is not a multiple of ts = {ts:g} s: the schedule has "
+            f"{n} sample(s) and ends at {end:g} s"
+        )
+
+
 def _inertia(
     inertia_log: str | Path | None,
     inertia: ArrayLike | None,
@@ -359,6 +369,7 @@ def _inertia(
             return np.zeros(1), m[None, :], None, ()
         n = _samples(duration, ts)
         inputs["duration"] = duration
+        _note_short(duration, ts, n, inputs)
         return _grid(n, ts), m[None, :], None, ()  # one row: constant over the grid
 
     data = _load(inertia_log, opts, progress)
@@ -392,6 +403,7 @@ def _inertia(
             )
         n = _samples(duration, ts)
         inputs["duration"] = duration
+        _note_short(duration, ts, n, inputs)
     t = _grid(n, ts, t_first)
     if len(series.t) == 1:
         m = np.broadcast_to(values[0], (n, len(AXES)))
@@ -454,5 +466,10 @@ def _bounds(
         raise ConfigError(
             "nothing sets the schedule's length",
             hint="with a constant --inertia and a bounds table, give --duration S",
+        )
+    if (late := table.t[table.t > t[-1]]).size:
+        inputs.setdefault("warnings", []).append(
+            f"{late.size} row(s) of the bounds table start after the schedule's end "
+            f"(t = {late[0]:g} s > {t[-1]:g} s) and are not used"
         )
     return table.at(t)

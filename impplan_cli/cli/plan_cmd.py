@@ -267,6 +267,8 @@ def _render(result: Any) -> None:
     out.print(table)
     for warning in s.inputs.get("disturbance", {}).get("warnings", []):
         notes.print(f"[yellow]warning[/yellow] on x0_max/xdot0_max: {warning}")
+    for warning in s.inputs.get("warnings", []):
+        notes.print(f"[yellow]warning[/yellow]: {warning}")
     bad = [axis for axis in AXES if summary[axis]["infeasible"]]
     if bad:
         notes.print(

@@ -323,3 +323,19 @@ def test_table_says_the_intrinsic_damping_was_subtracted(tmp_path: Path) -> None
     assert "minus d_intrinsic 50.49 0 0 0 0 0" in text
     plain = CliRunner().invoke(cli, ["plan", *PAPER, "--inertia", M, "--b", B])
     assert "d_intrinsic" not in plain.output
+
+
+def test_what_the_schedule_leaves_out_is_warned_about(tmp_path: Path) -> None:
+    table = tmp_path / "bounds.yaml"
+    table.write_text(f"- {{t: 0.0, b: [{B}]}}\n- {{t: 5.0, b: [{B}]}}\n")
+    doc = run([*PAPER, "--inertia", M, "--bounds", str(table), "--duration", "3"])
+    assert doc["inputs"]["warnings"] == [  # type: ignore[index]
+        "1 row(s) of the bounds table start after the schedule's end (t = 5 s > 3 s) "
+        "and are not used"
+    ]
+    doc = run([*PAPER, "--inertia", M, "--b", B, "--duration", "1", "--ts", "2"])
+    assert doc["samples"] == 1
+    (warning,) = doc["inputs"]["warnings"]  # type: ignore[index]
+    assert warning.startswith("--duration 1 s is not a multiple of ts = 2 s")
+    doc = run([*PAPER, "--inertia", M, "--b", B, "--duration", "1", "--ts", "0.25"])
+    assert "warnings" not in doc["inputs"]  # type: ignore[operator]
