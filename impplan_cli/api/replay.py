@@ -161,6 +161,7 @@ class ReplayResult:
     def to_json(self) -> dict[str, Any]:
         """The ``summary.json`` of the report."""
         axes = {}
+        measured = np.max(np.abs(self.data.x), axis=0) if len(self.t) else np.zeros(len(AXES))
         for j, axis in enumerate(AXES):
             row = self.schedule_run.axis_json(j)
             row.update(
@@ -172,6 +173,7 @@ class ReplayResult:
                     "limit_violations": int(self.limit_violations[j]),
                     "reconstruction_fit_percent": float(self.reconstruction_fit[j]),
                     "logged_max_abs_error": float(self.logged.max_abs_all[j]),
+                    "measured_max_abs_error": float(measured[j]),
                     "pass": bool(self.axis_pass[j]),
                 }
             )

@@ -187,3 +187,18 @@ def test_plan_to_npz_replays_as_its_json(
         summary["inputs"].pop("schedule_sha256")
         summaries.append(summary)
     assert summaries[0] == summaries[1]
+
+
+def test_the_measured_peak_is_the_errors_commands(
+    push_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sched = tmp_path / "schedule.json"
+    sched.write_text(json.dumps(SCHEDULE))
+    code, out, err = run(["replay", str(push_log), "--schedule", str(sched), "--json"], capsys)
+    assert code == 0, err
+    axes = json.loads(out)["axes"]
+    code, out, _ = run(["errors", str(push_log), "--json"], capsys)
+    assert code == 0
+    x0_max = json.loads(out)["x0_max"]
+    for axis, row in axes.items():
+        assert row["measured_max_abs_error"] == x0_max[axis]
