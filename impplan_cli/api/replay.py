@@ -147,16 +147,44 @@ class ReplayResult:
 
     @property
     def warnings(self) -> list[str]:
-        """What limits the trust in the checks: axes the replay reproduces only roughly."""
+        """What limits the trust in the checks: axes the replay reproduces only roughly, samples
+        the plan could not guarantee b for, and a start from errors larger than the schedule's
+        bounds are guaranteed for."""
+        out = []
         fit = self.reconstruction_fit
         low = [a for j, a in enumerate(AXES) if np.isfinite(fit[j]) and fit[j] < FIT_WARN_PERCENT]
-        if not low:
-            return []
-        return [
-            f"the replay reproduces the logged error below {FIT_WARN_PERCENT:g} % fit on "
-            f"{', '.join(low)}: there its peaks are the model's, not the robot's (sensor noise "
-            "or forces the model leaves out)"
-        ]
+        if low:
+            out.append(
+                f"the replay reproduces the logged error below {FIT_WARN_PERCENT:g} % fit on "
+                f"{', '.join(low)}: there its peaks are the model's, not the robot's (sensor noise "
+                "or forces the model leaves out)"
+            )
+        infeasible = self.inputs.get("schedule_infeasible") or {}
+        if bad := {a: n for a, n in infeasible.items() if n}:
+            out.append(
+                "the schedule cannot guarantee b for "
+                + ", ".join(f"{n} samples on {a}" for a, n in bad.items())
+                + " of this window (the plan marked them infeasible: b <= x0_max, or no d within "
+                "the limits)"
+            )
+        x0_max, xdot0_max = (
+            self.inputs.get("schedule_x0_max"),
+            self.inputs.get("schedule_xdot0_max"),
+        )
+        if isinstance(x0_max, dict) and isinstance(xdot0_max, dict) and len(self.t):
+            x0, xd0 = np.abs(self.data.x[0]), np.abs(self.data.xdot[0])
+            above = [
+                a
+                for j, a in enumerate(AXES)
+                if x0[j] > x0_max.get(a, np.inf) or xd0[j] > xdot0_max.get(a, np.inf)
+            ]
+            if above:
+                out.append(
+                    f"the replay starts at t = {self.t[0]:.3f} s from errors above the schedule's "
+                    f"x0_max or xdot0_max on {', '.join(above)}: its bound b is guaranteed only "
+                    "from initial errors within them (start the window elsewhere)"
+                )
+        return out
 
     def to_json(self) -> dict[str, Any]:
         """The ``summary.json`` of the report."""
@@ -516,6 +544,12 @@ def replay_log(
         "signals": data.source,
         "window": [start_s, end_s],
     }
+    for key in ("x0_max", "xdot0_max"):  # what the schedule's bounds are guaranteed from
+        if isinstance(given := schedule.inputs.get(key), dict):
+            inputs[f"schedule_{key}"] = given
+    if schedule.feasible is not None:  # samples the plan itself could not guarantee b for
+        infeasible = np.count_nonzero(~take_rows(schedule.feasible, idx), axis=0)
+        inputs["schedule_infeasible"] = {a: int(n) for a, n in zip(AXES, infeasible, strict=True)}
     return ReplayResult(
         data=data,
         t=t,

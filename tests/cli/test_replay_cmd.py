@@ -202,3 +202,32 @@ def test_the_measured_peak_is_the_errors_commands(
     x0_max = json.loads(out)["x0_max"]
     for axis, row in axes.items():
         assert row["measured_max_abs_error"] == x0_max[axis]
+
+
+def test_what_the_schedule_does_not_guarantee_is_warned_about(
+    push_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    doc = json.loads(json.dumps(SCHEDULE))
+    for axis, row in doc["axes"].items():
+        row["feasible"] = [axis != "y"]
+    doc["inputs"] = {
+        "x0_max": {a: 1e-9 if a == "z" else 1.0 for a in ("x", "y", "z", "roll", "pitch", "yaw")},
+        "xdot0_max": dict.fromkeys(("x", "y", "z", "roll", "pitch", "yaw"), 10.0),
+    }
+    sched = tmp_path / "schedule.json"
+    sched.write_text(json.dumps(doc))
+    code, out, err = run(["replay", str(push_log), "--schedule", str(sched), "--json"], capsys)
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["inputs"]["schedule_infeasible"]["y"] == summary["samples"]
+    warnings = [w for w in summary["warnings"] if "fit" not in w]
+    assert warnings == [
+        f"the schedule cannot guarantee b for {summary['samples']} samples on y of this window "
+        "(the plan marked them infeasible: b <= x0_max, or no d within the limits)",
+        "the replay starts at t = 0.000 s from errors above the schedule's x0_max or xdot0_max "
+        "on z: its bound b is guaranteed only from initial errors within them (start the window "
+        "elsewhere)",
+    ]
+    sched.write_text(json.dumps(SCHEDULE))  # a hand-written schedule says nothing of either
+    code, out, _ = run(["replay", str(push_log), "--schedule", str(sched), "--json"], capsys)
+    assert [w for w in json.loads(out)["warnings"] if "fit" not in w] == []
