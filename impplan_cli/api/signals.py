@@ -27,6 +27,7 @@ from impplan_cli.io.signals import (
     StampedTexts,
     StampedTwists,
     StampedVectors,
+    check_types,
     extract,
     parse_event,
 )
@@ -129,7 +130,13 @@ def resolve_profile(
         base = profile
     else:
         base = load_profile(profile)
+    seen: set[str] = set()
     for key, spec in overrides:
+        if key in seen:
+            raise ConfigError(
+                f"--signal {key} is given twice", hint="give each signal once on the command line"
+            )
+        seen.add(key)
         base = base.with_signal(key, spec)
     return detect_profile(log, base, needed=needed)
 
@@ -175,6 +182,14 @@ def load_tracking(
         # ones only when their topic has messages.
         keys += [k for k in extras if _wanted(log, prof.get(k))]
         specs = {k: spec for k in keys if (spec := prof.get(k)) is not None}
+        # Entries a profile or option names are checked even where this command does not read
+        # them: a mistake in a shared profile shows now, not in the next command.
+        named = {
+            k: spec
+            for k in EXTRA_KEYS
+            if k not in specs and (spec := prof.get(k)) is not None and spec.derived != "detected"
+        }
+        check_types(log, named)
         t0_ns = log.start_ns
         window = _window_ns(t0_ns, start_s, end_s)
         series = extract(log, specs, time=prof.time, progress=progress, held=held, window=window)

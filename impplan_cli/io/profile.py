@@ -191,8 +191,14 @@ def parse_signal_option(text: str) -> tuple[str, SignalSpec]:
             value=text,
             hint=f"KEY is one of {', '.join(SIGNAL_KEYS)}",
         )
-    topic, _, field_path = rest.partition(":")
+    topic, colon, field_path = rest.partition(":")
     frame = None
+    if "@" in rest and KIND[key] != "twist":
+        raise ConfigError(
+            f"a frame (@...) applies to twists only, not to --signal {key}",
+            value=text,
+            hint=f"e.g. {key}={topic.split('@')[0]}",
+        )
     if KIND[key] == "twist" and "@" in rest:  # TOPIC@FRAME[:FIELD] or TOPIC:FIELD@FRAME
         if "@" in topic:
             topic, frame = topic.split("@", 1)
@@ -204,6 +210,12 @@ def parse_signal_option(text: str) -> tuple[str, SignalSpec]:
                 value=text,
                 hint=f"e.g. {key}={topic}@body",
             )
+    if not topic or (colon and not field_path):
+        raise ConfigError(
+            "--signal needs a topic, and a field after ':'" if topic else "--signal needs a topic",
+            value=text,
+            hint=f"e.g. {key}=/topic or {key}=/topic:field.path",
+        )
     return key, SignalSpec(topic=topic, field=field_path or None, frame=frame, derived="option")
 
 

@@ -93,9 +93,7 @@ def extract(
         SignalError: Missing topic, wrong type, a field path that does not exist, NaN or
             inf values, timestamps that go backwards, or a signal with no samples.
     """
-    log.check_topics([s.topic for s in specs.values()])
-    for key, spec in specs.items():
-        _check_type(log, key, spec)
+    check_types(log, specs)
     from impplan_cli.io import fastpath
 
     fast = fastpath.extract_fast(log, specs, time=time, progress=progress, held=held, window=window)
@@ -119,6 +117,17 @@ def extract(
     return {**fast, **{key: c.finish(log, window) for key, c in collectors.items()}}
 
 
+def check_types(log: Log, specs: Mapping[str, SignalSpec]) -> None:
+    """Every topic of ``specs`` is in the log, with a type its signal can be read from.
+
+    Raises:
+        SignalError: A missing topic (the log's topics listed) or a wrong type.
+    """
+    log.check_topics([s.topic for s in specs.values()])
+    for key, spec in specs.items():
+        _check_type(log, key, spec)
+
+
 def _check_type(log: Log, key: str, spec: SignalSpec) -> None:
     msgtype = log.topics[spec.topic].msgtype
     kind = KIND[key]
@@ -133,6 +142,13 @@ def _check_type(log: Log, key: str, spec: SignalSpec) -> None:
             value=msgtype,
             path=log.path,
             hint=f"expected one of {wanted}, or give a field: path in the profile",
+        )
+    if msgtype not in TF_TYPES and (spec.parent is not None or spec.child is not None):
+        raise SignalError(
+            f"parent: and child: apply to tf topics only, and {spec.topic} is not one",
+            value=msgtype,
+            path=log.path,
+            hint=f"leave parent: and child: out of the {key} entry, or give a tf topic",
         )
     if msgtype in TF_TYPES and (spec.parent is None or spec.child is None):
         raise SignalError(

@@ -192,3 +192,45 @@ def test_empty_window_and_gaps(tmp_path: Path) -> None:
         compute_errors(path, start_s=50.0, end_s=60.0)
     with pytest.raises(ConfigError, match="after --start"):
         compute_errors(path, start_s=0.5, end_s=0.2)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("gains: {topic: /nope}\n", r"topic not in log \(/nope\)"),
+        ("events: {topic: /nope}\n", r"topic not in log \(/nope\)"),
+        ("inertia: {topic: /base_ref/pose}\n", "wrong type for the inertia signal"),
+        (
+            "measured:\n  pose: {topic: /odom, parent: world, child: base}\n",
+            "parent: and child: apply to tf topics only, and /odom is not one",
+        ),
+    ],
+)
+def test_entries_errors_does_not_read_are_checked_too(
+    tmp_path: Path, text: str, message: str
+) -> None:
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(50), LogFormat.MCAP)
+    profile = tmp_path / "p.yaml"
+    profile.write_text(text)
+    with pytest.raises(SignalError, match=message):
+        compute_errors(log, profile=profile)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("measured.pose=/odom:", "a field after ':'"),
+        ("measured.pose=:pose", "needs a topic"),
+        ("measured.pose=/odom@body", r"a frame \(@...\) applies to twists only"),
+    ],
+)
+def test_bad_signal_options(text: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        parse_signal_option(text)
+
+
+def test_a_signal_given_twice_is_refused(tmp_path: Path) -> None:
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(50), LogFormat.MCAP)
+    twice = [parse_signal_option("measured.pose=/odom"), parse_signal_option("measured.pose=/x")]
+    with pytest.raises(ConfigError, match=r"--signal measured\.pose is given twice"):
+        compute_errors(log, overrides=twice)
