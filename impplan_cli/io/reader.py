@@ -15,6 +15,7 @@ Example:
 from __future__ import annotations
 
 import json
+import re
 import tempfile
 from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
@@ -121,6 +122,14 @@ class Log:
 
     def _corrupt(self, err: BaseException) -> LogError:
         detail = str(err).strip() or type(err).__name__
+        version = re.search(r"Rosbag2 version (\d+) not supported", detail)
+        if version:  # rosbags' words for a metadata.yaml newer than it reads
+            return LogError(
+                f"ROS 2 bag metadata version {version[1]} is not supported",
+                value=str(self.path / "metadata.yaml" if self.path.is_dir() else self.path),
+                path=self.path,
+                hint="versions 2 to 9 are read (a newer rosbags may read more)",
+            )
         return LogError(
             "truncated or corrupt log",
             value=detail[:200],

@@ -330,3 +330,17 @@ def test_a_missing_msg_dir_is_refused_for_every_format(tmp_path: Path) -> None:
     for log in ("walk-rough.mcap", "walk-rough.bag", "walk-rough-ros2-sqlite3"):
         with pytest.raises(ConfigError, match="--msg-dir is not a directory"):
             open_log(root / log, msg_dirs=[tmp_path / "missing"])
+
+
+def test_a_newer_metadata_version_is_named_as_such(tmp_path: Path) -> None:
+    import re
+    import shutil
+
+    bag = write_walk_log(tmp_path / "bag", trajectory(n=50), LogFormat.ROS2_SQLITE3)
+    newer = tmp_path / "newer"
+    shutil.copytree(bag, newer)
+    meta = newer / "metadata.yaml"
+    meta.write_text(re.sub(r"version: \d+", "version: 12", meta.read_text(), count=1))
+    with pytest.raises(LogError, match="ROS 2 bag metadata version 12 is not supported") as err:
+        open_log(newer)
+    assert "corrupt" not in str(err.value)
