@@ -170,11 +170,12 @@ class _Collector:
         self.t_ns: list[int] = []
         self.values: list[Sequence[float]] = []
         self.texts: list[str] = []
+        self.pairs: set[tuple[str, str]] = set()  # the tf topic's parent -> child pairs seen
 
     def add(self, msg: Any, log_t_ns: int, log: Log) -> None:
         items: Iterable[Any] = [msg]
         if self.spec.parent is not None:
-            items = _matching_transforms(msg, self.spec.parent, self.spec.child)
+            items = _matching_transforms(msg, self.spec.parent, self.spec.child, self.pairs)
         for item in items:
             self._add_one(item, log_t_ns, log)
 
@@ -208,12 +209,23 @@ class _Collector:
 
     def finish(self, log: Log, window: Window | None = None) -> Series:
         t_ns = np.asarray(self.t_ns, dtype=np.int64)
+        if len(t_ns) == 0 and self.spec.parent is not None:
+            pairs = sorted(self.pairs)
+            shown = ", ".join(f"{p} -> {c}" for p, c in pairs[:8]) + (
+                " ..." if len(pairs) > 8 else ""
+            )
+            raise SignalError(
+                f"no transform {self.spec.parent} -> {self.spec.child} for the {self.key} signal "
+                f"on {self.spec.topic}",
+                value=f"it holds {shown}" if pairs else "it holds no transforms",
+                path=log.path,
+                hint="give one of its parent/child pairs in the profile",
+            )
         if len(t_ns) == 0:
             raise SignalError(
                 f"no samples for the {self.key} signal on {self.spec.topic}",
-                value=self.spec.topic,
                 path=log.path,
-                hint="check the parent/child frames or the topic",
+                hint="check the topic",
             )
         if len(t_ns) > 1 and np.any(np.diff(t_ns) < 0):
             i = int(np.argmax(np.diff(t_ns) < 0))
@@ -351,13 +363,18 @@ def text_value(obj: Any) -> str:
     return obj
 
 
-def _matching_transforms(msg: Any, parent: str | None, child: str | None) -> list[Any]:
+def _matching_transforms(
+    msg: Any, parent: str | None, child: str | None, seen: set[tuple[str, str]]
+) -> list[Any]:
+    """The transforms of a tf message from ``parent`` to ``child``; every pair is added to
+    ``seen`` (a few hundred at most are kept, for the message when none matches)."""
     out = []
     for tf in member(msg, "transforms"):
         frame = member(member(tf, "header"), "frame_id").lstrip("/")
-        if frame == (parent or "").lstrip("/") and member(tf, "child_frame_id").lstrip("/") == (
-            child or ""
-        ).lstrip("/"):
+        child_frame = member(tf, "child_frame_id").lstrip("/")
+        if len(seen) < 256:
+            seen.add((frame, child_frame))
+        if frame == (parent or "").lstrip("/") and child_frame == (child or "").lstrip("/"):
             out.append(tf)
     return out
 

@@ -234,3 +234,20 @@ def test_a_signal_given_twice_is_refused(tmp_path: Path) -> None:
     twice = [parse_signal_option("measured.pose=/odom"), parse_signal_option("measured.pose=/x")]
     with pytest.raises(ConfigError, match=r"--signal measured\.pose is given twice"):
         compute_errors(log, overrides=twice)
+
+
+def test_a_tf_pair_that_is_not_there_lists_the_pairs_that_are(
+    tmp_path: Path, realworld: Path
+) -> None:
+    bag = realworld / "cruise-automation_rosbag.js" / "example-bz2.bag"
+    profile = tmp_path / "tf.yaml"
+    profile.write_text(
+        "measured:\n  pose: {topic: /tf, parent: world, child: turtle9}\n"
+        "reference:\n  pose: {topic: /tf, parent: world, child: turtle2}\n"
+    )
+    with pytest.raises(SignalError, match=r"no transform world -> turtle9") as err:
+        compute_errors(bag, profile=profile)
+    assert "it holds world -> turtle1, world -> turtle2" in str(err.value)
+    profile.write_text(profile.read_text().replace("turtle9", "turtle1"))
+    result = compute_errors(bag, profile=profile)
+    assert result.maxima.samples > 0
