@@ -198,12 +198,14 @@ class _Collector:
                 self.values.append(vector_values(target))
             else:
                 self.texts.append(text_value(target))
-        except (AttributeError, KeyError, TypeError, ValueError) as err:
+        except (AttributeError, KeyError, TypeError, ValueError):
+            what = type(target).__name__.replace("__", "/")  # rosbags' class of a message type
+            where = f"field {self.spec.field} is a {what}" if self.spec.field else f"a {what}"
             raise SignalError(
                 f"messages on {self.spec.topic} have no {self.kind} for the {self.key} signal",
-                value=f"{type(target).__name__}: {err}",
+                value=f"{where}, which holds none",
                 path=log.path,
-                hint="give a field: path to it in the profile",
+                hint=f"give a field: path to a {_HOLDERS[self.kind]} in it",
             ) from None
         self.t_ns.append(t_ns)
 
@@ -361,6 +363,15 @@ def text_value(obj: Any) -> str:
     if not isinstance(obj, str):
         raise TypeError(f"expected a string, got {type(obj).__name__}")
     return obj
+
+
+_HOLDERS = {
+    "pose": "Pose, PoseStamped, Transform or Odometry",
+    "twist": "Twist, TwistStamped or Odometry",
+    "vector": "list of numbers",
+    "text": "string",
+}
+"""What a field path must lead to, per kind of signal (for messages)."""
 
 
 def _matching_transforms(

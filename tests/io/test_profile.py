@@ -251,3 +251,14 @@ def test_a_tf_pair_that_is_not_there_lists_the_pairs_that_are(
     profile.write_text(profile.read_text().replace("turtle9", "turtle1"))
     result = compute_errors(bag, profile=profile)
     assert result.maxima.samples > 0
+
+
+def test_a_field_path_to_the_wrong_thing_names_its_type(tmp_path: Path) -> None:
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(50), LogFormat.MCAP)
+    spec = parse_signal_option("measured.pose=/odom:pose.pose.position")
+    with pytest.raises(SignalError, match=r"have no pose for the measured\.pose signal") as err:
+        compute_errors(log, overrides=[spec])
+    assert "field pose.pose.position is a geometry_msgs/msg/Point, which holds none" in str(
+        err.value
+    )
+    assert "__" not in str(err.value)
