@@ -299,6 +299,8 @@ def detect_profile(
             info = log.topics.get(pose.topic)
             if info is not None and info.msgtype == "nav_msgs/msg/Odometry" and pose.field is None:
                 found = [pose.topic]
+            else:  # an Odometry's twist goes with its own pose, not with another topic's
+                found = [t for t in found if log.topics[t].msgtype != "nav_msgs/msg/Odometry"]
         if key == "measured.pose":
             odom = [t for t in found if log.topics[t].msgtype == "nav_msgs/msg/Odometry"]
             found = odom or found

@@ -262,3 +262,11 @@ def test_a_field_path_to_the_wrong_thing_names_its_type(tmp_path: Path) -> None:
         err.value
     )
     assert "__" not in str(err.value)
+
+
+def test_an_odometry_twist_is_not_paired_with_another_topics_pose(tmp_path: Path) -> None:
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(50), LogFormat.MCAP)
+    result = compute_errors(log, overrides=[parse_signal_option("measured.pose=/base_ref/pose")])
+    assert result.data.source["measured.twist"] == {"derived": "differentiated from measured.pose"}
+    detected = compute_errors(log)  # /odom's pose: then its own twist
+    assert detected.data.source["measured.twist"]["topic"] == "/odom"
