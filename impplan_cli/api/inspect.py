@@ -12,7 +12,7 @@ import numpy as np
 
 from impplan_cli.errors import SignalError
 from impplan_cli.io.fastpath import topic_log_times
-from impplan_cli.io.profile import SIGNAL_KEYS, candidates, detect_profile
+from impplan_cli.io.profile import SIGNAL_KEYS, TF_TYPES, candidates, detect_profile
 from impplan_cli.io.reader import open_log
 from impplan_cli.io.signals import ProgressCallback
 
@@ -44,6 +44,8 @@ class InspectResult:
     suggestions: dict[str, list[str]]
     detected: dict[str, Any]
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    ambiguous: dict[str, list[str]] = field(default_factory=dict)
+    tf_frames: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
@@ -82,8 +84,33 @@ class InspectResult:
             ],
             "signals": self.suggestions,
             "detected_profile": self.detected,
+            "ambiguous": self.ambiguous,
+            "tf_frames": self.tf_frames,
             "metadata": sorted(self.metadata),
         }
+
+
+TRACKING_KEYS = ("measured.pose", "reference.pose", "measured.twist", "reference.twist")
+TF_MESSAGES = 200
+"""A tf topic's frame pairs are listed from its first this many messages."""
+
+
+def _tf_pairs(log: Any, topic: str) -> list[str]:
+    """``parent -> child`` of the transforms in a tf topic's first messages (what a profile's
+    ``parent:`` and ``child:`` can name), or none where they cannot be decoded."""
+    from impplan_cli.io.signals import member
+
+    pairs: set[str] = set()
+    try:
+        for i, msg in enumerate(log.messages([topic])):
+            for tf in member(log.decode(topic, msg.data), "transforms"):
+                parent = member(member(tf, "header"), "frame_id").lstrip("/")
+                pairs.add(f"{parent} -> {member(tf, 'child_frame_id').lstrip('/')}")
+            if i + 1 >= TF_MESSAGES:
+                break
+    except Exception:  # an undecodable tf topic: inspect still lists the rest
+        return []
+    return sorted(pairs)
 
 
 def _iso(t_ns: int) -> str:
@@ -124,6 +151,16 @@ def inspect_log(
             }
         except SignalError:
             detected = {}
+        ambiguous = {
+            key: names
+            for key, names in suggestions.items()
+            if key in TRACKING_KEYS and key not in detected and len(names) > 1
+        }
+        tf_frames = {
+            name: _tf_pairs(log, name)
+            for name, info in log.topics.items()
+            if info.msgtype in TF_TYPES
+        }
         topics = []
         for name, info in sorted(log.topics.items()):
             t = np.asarray(stamps[name], dtype=np.int64)
@@ -153,4 +190,6 @@ def inspect_log(
             suggestions={k: v for k, v in suggestions.items() if v},
             detected=detected,
             metadata=dict(log.metadata),
+            ambiguous=ambiguous,
+            tf_frames=tf_frames,
         )

@@ -52,10 +52,21 @@ def inspect_command(log: str, as_json: bool, distro: str, msg_dirs: tuple[str, .
             ", ".join(t.serves),
         )
     console.print(table)
-    if result.detected:
+    if result.detected or result.ambiguous:
         console.print("signals detected without a profile:")
         for key, spec in result.detected.items():
             extra = f" ({spec['frame']} frame)" if "frame" in spec else ""
             console.print(f"  {key:16s} {spec['topic']}{extra}")
+    for key, names in result.ambiguous.items():
+        console.print(
+            f"  {key:16s} not detected: several candidates ({', '.join(names)}); choose one with "
+            f"--signal {key}=TOPIC or a profile",
+            soft_wrap=True,
+        )
+    for topic, pairs in result.tf_frames.items():
+        shown = ", ".join(pairs) if pairs else "none found"
+        console.print(
+            f"tf frames on {topic} (a profile's parent -> child): {shown}", soft_wrap=True
+        )
     if result.metadata:
         console.print(f"metadata    {', '.join(sorted(result.metadata))}")

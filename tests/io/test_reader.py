@@ -344,3 +344,28 @@ def test_a_newer_metadata_version_is_named_as_such(tmp_path: Path) -> None:
     with pytest.raises(LogError, match="ROS 2 bag metadata version 12 is not supported") as err:
         open_log(newer)
     assert "corrupt" not in str(err.value)
+
+
+def test_inspect_names_ambiguous_signals_and_tf_frames(
+    realworld: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from impplan_cli.api.inspect import inspect_log
+    from impplan_cli.cli import main
+
+    bag = realworld / "cruise-automation_rosbag.js" / "example-bz2.bag"
+    result = inspect_log(bag)
+    assert result.ambiguous["measured.pose"] == ["/tf", "/tf_static"]
+    assert result.tf_frames == {
+        "/tf": ["world -> turtle1", "world -> turtle2"],
+        "/tf_static": ["turtle1 -> carrot"],
+    }
+    js = result.to_json()
+    assert js["ambiguous"] == result.ambiguous
+    assert js["tf_frames"] == result.tf_frames
+    with pytest.raises(SystemExit):
+        main(["inspect", str(bag)])
+    out = capsys.readouterr().out
+    assert "measured.pose    not detected: several candidates (/tf, /tf_static)" in out
+    assert (
+        "tf frames on /tf (a profile's parent -> child): world -> turtle1, world -> turtle2" in out
+    )
