@@ -107,6 +107,8 @@ def _render(result: object, plot: str | None) -> None:
     for key in ("measured.pose", "measured.twist", "reference.pose", "reference.twist"):
         spec = src.get(key, {})
         where = spec.get("topic", spec.get("derived", "-"))
+        if "field" in spec:
+            where = f"{where}:{spec['field']}"
         how = f" ({spec['frame']} frame)" if "frame" in spec else ""
         chosen = " [detected]" if spec.get("derived") == "detected" else ""
         notes.print(f"{key:16s} {where}{how}{chosen}")

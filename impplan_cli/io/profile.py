@@ -290,9 +290,11 @@ def detect_profile(
         if (given := profile.get(key)) is not None:
             info = log.topics.get(given.topic)
             odometry = info is not None and info.msgtype == "nav_msgs/msg/Odometry"
-            if KIND[key] == "twist" and given.frame is None and odometry:
-                # Odometry's twist is in the child (body) frame (REP 105), however chosen
-                profile = profile.with_signal(key, dataclasses.replace(given, frame="body"))
+            if KIND[key] == "twist" and given.frame is None:
+                # Odometry's twist is in the child (body) frame (REP 105), however chosen; any
+                # other twist is taken as world frame, and the outputs say so
+                frame = "body" if odometry else "world"
+                profile = profile.with_signal(key, dataclasses.replace(given, frame=frame))
             continue
         found = candidates(log.topics, key)
         if key == "measured.twist" and (pose := profile.get("measured.pose")) is not None:
@@ -300,7 +302,8 @@ def detect_profile(
             if info is not None and info.msgtype == "nav_msgs/msg/Odometry" and pose.field is None:
                 found = [pose.topic]
             else:  # an Odometry's twist goes with its own pose, not with another topic's
-                found = [t for t in found if log.topics[t].msgtype != "nav_msgs/msg/Odometry"]
+                odom_type = "nav_msgs/msg/Odometry"
+                found = [t for t in found if log.topics[t].msgtype != odom_type or t == pose.topic]
         if key == "measured.pose":
             odom = [t for t in found if log.topics[t].msgtype == "nav_msgs/msg/Odometry"]
             found = odom or found

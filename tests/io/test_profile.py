@@ -270,3 +270,12 @@ def test_an_odometry_twist_is_not_paired_with_another_topics_pose(tmp_path: Path
     assert result.data.source["measured.twist"] == {"derived": "differentiated from measured.pose"}
     detected = compute_errors(log)  # /odom's pose: then its own twist
     assert detected.data.source["measured.twist"]["topic"] == "/odom"
+
+
+def test_a_twist_given_without_a_frame_is_world_and_says_so(tmp_path: Path) -> None:
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(50), LogFormat.MCAP)
+    given = parse_signal_option("reference.twist=/base_ref/twist")
+    result = compute_errors(log, overrides=[given])
+    assert result.data.source["reference.twist"]["frame"] == "world"
+    odom = compute_errors(log, overrides=[parse_signal_option("measured.twist=/odom")])
+    assert odom.data.source["measured.twist"]["frame"] == "body"
