@@ -293,8 +293,8 @@ def detect_profile(
             if KIND[key] == "twist" and given.frame is None:
                 # Odometry's twist is in the child (body) frame (REP 105), however chosen; any
                 # other twist is taken as world frame, and the outputs say so
-                frame = "body" if odometry else "world"
-                profile = profile.with_signal(key, dataclasses.replace(given, frame=frame))
+                side = "body" if odometry else "world"
+                profile = profile.with_signal(key, dataclasses.replace(given, frame=side))
             continue
         found = candidates(log.topics, key)
         if key == "measured.twist" and (pose := profile.get("measured.pose")) is not None:
