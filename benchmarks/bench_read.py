@@ -310,8 +310,9 @@ def run_errors(path: Path) -> tuple[Timing, int, dict[str, Any]]:
 
 def fast_working_memory(path: Path) -> tuple[int, int]:
     """Peak traced memory of the fast path's extraction and the bytes of its output arrays."""
-    from impplan_cli.api.signals import TRACKING_KEYS, resolve_profile
+    from impplan_cli.api.signals import resolve_profile
     from impplan_cli.io.fastpath import extract_fast
+    from impplan_cli.io.profile import TRACKING_KEYS
     from impplan_cli.io.reader import open_log
 
     with open_log(path) as log:
@@ -365,9 +366,10 @@ def _group(file: str) -> str:
 
 def split_errors(path: Path) -> dict[str, Timing]:
     """``compute_errors``' stages timed in process: open, read signals, align, errors."""
-    from impplan_cli.api.signals import TRACKING_KEYS, resolve_profile
+    from impplan_cli.api.signals import resolve_profile
     from impplan_cli.core.tracking import ErrorSeries
     from impplan_cli.io.align import align
+    from impplan_cli.io.profile import TRACKING_KEYS
     from impplan_cli.io.reader import open_log
     from impplan_cli.io.signals import extract
 

@@ -12,7 +12,13 @@ import numpy as np
 
 from impplan_cli.errors import SignalError
 from impplan_cli.io.fastpath import topic_log_times
-from impplan_cli.io.profile import SIGNAL_KEYS, TF_TYPES, candidates, detect_profile
+from impplan_cli.io.profile import (
+    SIGNAL_KEYS,
+    TF_TYPES,
+    TRACKING_KEYS,
+    candidates,
+    detect_profile,
+)
 from impplan_cli.io.reader import open_log
 from impplan_cli.io.signals import ProgressCallback
 
@@ -90,7 +96,6 @@ class InspectResult:
         }
 
 
-TRACKING_KEYS = ("measured.pose", "reference.pose", "measured.twist", "reference.twist")
 TF_MESSAGES = 200
 """A tf topic's frame pairs are listed from its first this many messages."""
 
@@ -98,14 +103,12 @@ TF_MESSAGES = 200
 def _tf_pairs(log: Any, topic: str) -> list[str]:
     """``parent -> child`` of the transforms in a tf topic's first messages (what a profile's
     ``parent:`` and ``child:`` can name), or none where they cannot be decoded."""
-    from impplan_cli.io.signals import member
+    from impplan_cli.io.signals import tf_pairs
 
     pairs: set[str] = set()
     try:
         for i, msg in enumerate(log.messages([topic])):
-            for tf in member(log.decode(topic, msg.data), "transforms"):
-                parent = member(member(tf, "header"), "frame_id").lstrip("/")
-                pairs.add(f"{parent} -> {member(tf, 'child_frame_id').lstrip('/')}")
+            pairs.update(f"{p} -> {c}" for p, c in tf_pairs(log.decode(topic, msg.data)))
             if i + 1 >= TF_MESSAGES:
                 break
     except Exception:  # an undecodable tf topic: inspect still lists the rest

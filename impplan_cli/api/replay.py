@@ -108,6 +108,12 @@ class Run:
         }
 
 
+def _limit(value: Any) -> float:
+    """A schedule's x0_max or xdot0_max for one axis; no limit where it gives no number."""
+    number = isinstance(value, int | float) and not isinstance(value, bool)
+    return float(value) if number else math.inf
+
+
 @dataclass(frozen=True)
 class ReplayResult:
     """What a replay found; :meth:`to_json` is ``summary.json``."""
@@ -176,7 +182,7 @@ class ReplayResult:
             above = [
                 a
                 for j, a in enumerate(AXES)
-                if x0[j] > x0_max.get(a, np.inf) or xd0[j] > xdot0_max.get(a, np.inf)
+                if x0[j] > _limit(x0_max.get(a)) or xd0[j] > _limit(xdot0_max.get(a))
             ]
             if above:
                 out.append(

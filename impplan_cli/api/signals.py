@@ -18,7 +18,13 @@ from numpy.typing import NDArray
 from impplan_cli.core.tracking import ErrorFrame, ErrorSeries
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.align import Gap, align, same_times_offset, seconds
-from impplan_cli.io.profile import Profile, SignalSpec, detect_profile, load_profile
+from impplan_cli.io.profile import (
+    TRACKING_KEYS,
+    Profile,
+    SignalSpec,
+    detect_profile,
+    load_profile,
+)
 from impplan_cli.io.reader import Log, open_log
 from impplan_cli.io.screen import Window
 from impplan_cli.io.signals import (
@@ -34,7 +40,6 @@ from impplan_cli.io.signals import (
 
 FloatArray = NDArray[np.float64]
 
-TRACKING_KEYS = ("measured.pose", "reference.pose", "measured.twist", "reference.twist")
 EXTRA_KEYS = ("inertia", "gains", "events", "truth")
 
 

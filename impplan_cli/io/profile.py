@@ -53,6 +53,8 @@ VECTOR_TYPES = frozenset({"std_msgs/msg/Float64MultiArray", "std_msgs/msg/Float3
 EVENT_TYPES = frozenset({"std_msgs/msg/String"})
 TF_TYPES = frozenset({"tf2_msgs/msg/TFMessage", "tf/msg/tfMessage"})
 
+TRACKING_KEYS = ("measured.pose", "reference.pose", "measured.twist", "reference.twist")
+"""The signals the tracking errors are computed from."""
 SIGNAL_KEYS = (
     "measured.pose",
     "measured.twist",

@@ -380,14 +380,23 @@ def _matching_transforms(
     """The transforms of a tf message from ``parent`` to ``child``; every pair is added to
     ``seen`` (a few hundred at most are kept, for the message when none matches)."""
     out = []
-    for tf in member(msg, "transforms"):
-        frame = member(member(tf, "header"), "frame_id").lstrip("/")
-        child_frame = member(tf, "child_frame_id").lstrip("/")
+    for tf, pair in zip(member(msg, "transforms"), tf_pairs(msg), strict=True):
         if len(seen) < 256:
-            seen.add((frame, child_frame))
-        if frame == (parent or "").lstrip("/") and child_frame == (child or "").lstrip("/"):
+            seen.add(pair)
+        if pair == ((parent or "").lstrip("/"), (child or "").lstrip("/")):
             out.append(tf)
     return out
+
+
+def tf_pairs(msg: Any) -> list[tuple[str, str]]:
+    """``(parent, child)`` frames of each transform of a tf message, without leading slashes."""
+    return [
+        (
+            member(member(tf, "header"), "frame_id").lstrip("/"),
+            member(tf, "child_frame_id").lstrip("/"),
+        )
+        for tf in member(msg, "transforms")
+    ]
 
 
 def parse_event(text: str) -> dict[str, Any] | None:

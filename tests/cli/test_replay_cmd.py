@@ -214,6 +214,7 @@ def test_what_the_schedule_does_not_guarantee_is_warned_about(
         "x0_max": {a: 1e-9 if a == "z" else 1.0 for a in ("x", "y", "z", "roll", "pitch", "yaw")},
         "xdot0_max": dict.fromkeys(("x", "y", "z", "roll", "pitch", "yaw"), 10.0),
     }
+    doc["inputs"]["x0_max"]["yaw"] = None  # no number: no limit (a hand-edited file)
     sched = tmp_path / "schedule.json"
     sched.write_text(json.dumps(doc))
     code, out, err = run(["replay", str(push_log), "--schedule", str(sched), "--json"], capsys)
