@@ -195,7 +195,8 @@ class ReplayResult:
     def to_json(self) -> dict[str, Any]:
         """The ``summary.json`` of the report."""
         axes = {}
-        measured = np.max(np.abs(self.data.x), axis=0) if len(self.t) else np.zeros(len(AXES))
+        valid = np.asarray(self.data.valid, bool)  # as impplan errors takes its x0_max
+        measured = np.max(np.abs(self.data.x[valid]), axis=0) if valid.any() else np.zeros(6)
         for j, axis in enumerate(AXES):
             row = self.schedule_run.axis_json(j)
             row.update(
