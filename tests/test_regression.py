@@ -9,7 +9,7 @@ import pytest
 
 from impplan_cli.api.check import check
 from impplan_cli.api.simulate import simulate
-from impplan_cli.cli import main
+from tests.clirun import run_cli as run
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "sample_logs" / "expected" / "sample_logs.json"
@@ -48,14 +48,6 @@ def _local_copy(tmp_path: Path, **chain_changes: object) -> Path:
     path = tmp_path / "check.json"
     path.write_text(json.dumps(spec))
     return path
-
-
-def run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as exc:
-        main(args)
-    out = capsys.readouterr()
-    assert isinstance(exc.value.code, int)
-    return exc.value.code, out.out, out.err
 
 
 def test_perturbed_parameter_fails_with_a_readable_diff(

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from impplan_cli.cli import main
 from impplan_cli.io.formats import LogFormat
+from tests.clirun import run_cli as run
 from tests.logbuilder import trajectory, write_walk_log
 
 B = "0.04,0.04,0.04,0.5,0.5,0.5"
@@ -19,14 +19,6 @@ def walk(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return write_walk_log(
         tmp_path_factory.mktemp("w") / "walk.mcap", trajectory(200), LogFormat.MCAP
     )
-
-
-def run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as exc:
-        main(args)
-    out = capsys.readouterr()
-    code = exc.value.code
-    return (code if isinstance(code, int) else 1), out.out, out.err
 
 
 @pytest.mark.parametrize(

@@ -11,22 +11,15 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from impplan_cli.cli import cli, main
+from impplan_cli.cli import cli
 from impplan_cli.io.formats import LogFormat
+from tests.clirun import run_cli as run_main
 from tests.logbuilder import trajectory, write_walk_log
 
 
 @pytest.fixture
 def walk_log(tmp_path: Path) -> Path:
     return write_walk_log(tmp_path / "walk.mcap", trajectory(400), LogFormat.MCAP)
-
-
-def run_main(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as exc:
-        main(args)
-    out = capsys.readouterr()
-    code = exc.value.code
-    return (code if isinstance(code, int) else 1), out.out, out.err
 
 
 def test_errors_json(walk_log: Path, capsys: pytest.CaptureFixture[str]) -> None:

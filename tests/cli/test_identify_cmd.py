@@ -8,8 +8,9 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from impplan_cli.cli import cli, main
+from impplan_cli.cli import cli
 from impplan_cli.io.plan_inputs import load_identified
+from tests.clirun import run_cli as run
 from tests.identify_synth import PAPER_D, experiment, write_log
 
 K = (800.0, 1000.0)
@@ -28,14 +29,6 @@ def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def one_k_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     exp = experiment([("x", 1000.0, 0.02), ("x", 1000.0, 0.04)], m={"x": 30.0}, d=PAPER_D, fs=200.0)
     return write_log(tmp_path_factory.mktemp("cli1") / "one_k.mcap", exp)
-
-
-def run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as exc:
-        main(args)
-    out = capsys.readouterr()
-    code = exc.value.code
-    return int(code) if isinstance(code, int) else 1, out.out, out.err
 
 
 def test_help_has_an_example() -> None:

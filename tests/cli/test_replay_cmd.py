@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from impplan_cli.api.simulate import simulate
-from impplan_cli.cli import main
+from tests.clirun import run_cli as run
 
 SCHEDULE = {
     "ts": 0.0025,
@@ -32,14 +32,6 @@ def push_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("push") / "push.mcap"
     simulate("push", path, duration_s=16.0)
     return path
-
-
-def run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as exc:
-        main(args)
-    out = capsys.readouterr()
-    assert isinstance(exc.value.code, int)
-    return exc.value.code, out.out, out.err
 
 
 def test_replay_report_and_rerender(

@@ -8,16 +8,9 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from impplan_cli.cli import cli, main
+from impplan_cli.cli import cli
 from impplan_cli.io.reader import open_log
-
-
-def run_main(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as exc:
-        main(args)
-    out = capsys.readouterr()
-    code = exc.value.code
-    return (code if isinstance(code, int) else 1), out.out, out.err
+from tests.clirun import run_cli as run_main
 
 
 def test_help_has_an_example() -> None:
