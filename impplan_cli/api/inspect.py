@@ -20,7 +20,7 @@ from impplan_cli.io.profile import (
     detect_profile,
 )
 from impplan_cli.io.reader import open_log
-from impplan_cli.io.signals import ProgressCallback
+from impplan_cli.io.signals import ProgressCallback, first_tf_pairs
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,7 @@ class InspectResult:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     ambiguous: dict[str, list[str]] = field(default_factory=dict)
     tf_frames: dict[str, list[str]] = field(default_factory=dict)
+    needs_transform: dict[str, str] = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
@@ -92,28 +93,9 @@ class InspectResult:
             "detected_profile": self.detected,
             "ambiguous": self.ambiguous,
             "tf_frames": self.tf_frames,
+            "needs_transform": self.needs_transform,
             "metadata": sorted(self.metadata),
         }
-
-
-TF_MESSAGES = 200
-"""A tf topic's frame pairs are listed from its first this many messages."""
-
-
-def _tf_pairs(log: Any, topic: str) -> list[str]:
-    """``parent -> child`` of the transforms in a tf topic's first messages (what a profile's
-    ``parent:`` and ``child:`` can name), or none where they cannot be decoded."""
-    from impplan_cli.io.signals import tf_pairs
-
-    pairs: set[str] = set()
-    try:
-        for i, msg in enumerate(log.messages([topic])):
-            pairs.update(f"{p} -> {c}" for p, c in tf_pairs(log.decode(topic, msg.data)))
-            if i + 1 >= TF_MESSAGES:
-                break
-    except Exception:  # an undecodable tf topic: inspect still lists the rest
-        return []
-    return sorted(pairs)
 
 
 def _iso(t_ns: int) -> str:
@@ -159,8 +141,16 @@ def inspect_log(
             for key, names in suggestions.items()
             if key in TRACKING_KEYS and key not in detected and len(names) > 1
         }
+        needs_transform = {  # a lone tf candidate: which transform is the robot's is a choice
+            key: names[0]
+            for key, names in suggestions.items()
+            if key in TRACKING_KEYS
+            and key not in detected
+            and len(names) == 1
+            and log.topics[names[0]].msgtype in TF_TYPES
+        }
         tf_frames = {
-            name: _tf_pairs(log, name)
+            name: [f"{p} -> {c}" for p, c in first_tf_pairs(log, name)]
             for name, info in log.topics.items()
             if info.msgtype in TF_TYPES
         }
@@ -195,4 +185,5 @@ def inspect_log(
             metadata=dict(log.metadata),
             ambiguous=ambiguous,
             tf_frames=tf_frames,
+            needs_transform=needs_transform,
         )

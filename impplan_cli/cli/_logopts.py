@@ -55,7 +55,8 @@ def log_options(func: Callable[..., Any]) -> Callable[..., Any]:
                 "signals",
                 multiple=True,
                 metavar="KEY=TOPIC[:FIELD]",
-                help="Override one profile entry, e.g. reference.pose=/ref/pose (repeatable).",
+                help="Override one profile entry, e.g. reference.pose=/ref/pose; a twist's frame "
+                "as TOPIC@body or TOPIC@world, a tf transform as /tf@PARENT,CHILD (repeatable).",
             ),
             type_options,
         ],

@@ -52,7 +52,7 @@ def inspect_command(log: str, as_json: bool, distro: str, msg_dirs: tuple[str, .
             ", ".join(t.serves),
         )
     console.print(table)
-    if result.detected or result.ambiguous:
+    if result.detected or result.ambiguous or result.needs_transform:
         console.print("signals detected without a profile:")
         for key, spec in result.detected.items():
             extra = f" ({spec['frame']} frame)" if "frame" in spec else ""
@@ -61,6 +61,14 @@ def inspect_command(log: str, as_json: bool, distro: str, msg_dirs: tuple[str, .
         console.print(
             f"  {key:16s} not detected: several candidates ({', '.join(names)}); choose one with "
             f"--signal {key}=TOPIC or a profile",
+            soft_wrap=True,
+        )
+    for key, topic in result.needs_transform.items():
+        pairs = result.tf_frames.get(topic) or ["PARENT -> CHILD"]
+        example = pairs[0].replace(" -> ", ",")
+        console.print(
+            f"  {key:16s} not detected: {topic} is a tf topic; name its transform with "
+            f"--signal {key}={topic}@{example} or a profile's parent: and child:",
             soft_wrap=True,
         )
     for topic, pairs in result.tf_frames.items():

@@ -184,7 +184,8 @@ def load_profile(path: str | Path) -> Profile:
 
 def parse_signal_option(text: str) -> tuple[str, SignalSpec]:
     """Parse ``--signal KEY=TOPIC[:FIELD]``, e.g. ``reference.pose=/ref/pose``; a twist may
-    end in ``@body`` or ``@world`` (after the topic or after the field)."""
+    end in ``@body`` or ``@world`` (after the topic or after the field), and a pose on a tf
+    topic names its transform as ``TOPIC@PARENT,CHILD`` (``measured.pose=/tf@odom,base``)."""
     key, sep, rest = text.partition("=")
     key = key.strip()
     if not sep or key not in SIGNAL_KEYS or not rest:
@@ -193,11 +194,13 @@ def parse_signal_option(text: str) -> tuple[str, SignalSpec]:
             value=text,
             hint=f"KEY is one of {', '.join(SIGNAL_KEYS)}",
         )
+    if KIND[key] == "pose" and "@" in rest:
+        return key, _tf_signal(key, rest, text)
     topic, colon, field_path = rest.partition(":")
     frame = None
     if "@" in rest and KIND[key] != "twist":
         raise ConfigError(
-            f"a frame (@...) applies to twists only, not to --signal {key}",
+            f"a frame (@...) applies to twists and tf poses only, not to --signal {key}",
             value=text,
             hint=f"e.g. {key}={topic.split('@')[0]}",
         )
@@ -219,6 +222,19 @@ def parse_signal_option(text: str) -> tuple[str, SignalSpec]:
             hint=f"e.g. {key}=/topic or {key}=/topic:field.path",
         )
     return key, SignalSpec(topic=topic, field=field_path or None, frame=frame, derived="option")
+
+
+def _tf_signal(key: str, rest: str, text: str) -> SignalSpec:
+    """``TOPIC@PARENT,CHILD``: the transform from PARENT to CHILD on a tf topic."""
+    topic, _, frames = rest.partition("@")
+    parent, comma, child = (part.strip() for part in frames.partition(","))
+    if not topic or not comma or not parent or not child or "," in child:
+        raise ConfigError(
+            f"--signal {key} on a tf topic must be TOPIC@PARENT,CHILD",
+            value=text,
+            hint=f"e.g. {key}={topic or '/tf'}@odom,base_link (impplan inspect lists the pairs)",
+        )
+    return SignalSpec(topic=topic, parent=parent, child=child, derived="option")
 
 
 def _unknown_key(key: str, source: str) -> ConfigError:
@@ -265,7 +281,12 @@ def _parse_entry(key: str, entry: Any, source: str) -> SignalSpec:
 def candidates(topics: Mapping[str, TopicInfo], key: str) -> list[str]:
     """Topics whose standard type can serve signal ``key``, in name order."""
     kind = KIND[key]
-    found = sorted(name for name, info in topics.items() if info.msgtype in TYPES_FOR_KIND[kind])
+    found = sorted(
+        name
+        for name, info in topics.items()
+        if info.msgtype in TYPES_FOR_KIND[kind]
+        and not (info.msgtype in TF_TYPES and name.rstrip("/").endswith("tf_static"))
+    )  # static transforms are no trajectory
     if kind in ("pose", "twist"):
         ref = [t for t in found if _REFERENCE_WORDS.search(t)]
         meas = [t for t in found if t not in ref]
@@ -309,7 +330,17 @@ def detect_profile(
         if key == "measured.pose":
             odom = [t for t in found if log.topics[t].msgtype == "nav_msgs/msg/Odometry"]
             found = odom or found
-        if len(found) == 1:
+        if len(found) == 1 and log.topics[found[0]].msgtype in TF_TYPES:
+            if key in needed:  # which of its transforms is the robot's is the user's choice
+                from impplan_cli.io.signals import tf_frames_error
+
+                raise tf_frames_error(
+                    log,
+                    key,
+                    found[0],
+                    f"the {key} signal's one candidate is {found[0]}, a tf topic",
+                )
+        elif len(found) == 1:
             topic = found[0]
             frame = None
             if KIND[key] == "twist":

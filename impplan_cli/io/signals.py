@@ -151,11 +151,8 @@ def _check_type(log: Log, key: str, spec: SignalSpec) -> None:
             hint=f"leave parent: and child: out of the {key} entry, or give a tf topic",
         )
     if msgtype in TF_TYPES and (spec.parent is None or spec.child is None):
-        raise SignalError(
-            f"the {key} signal on {spec.topic} needs parent and child frames",
-            value=spec.topic,
-            path=log.path,
-            hint="add parent: and child: to the profile entry",
+        raise tf_frames_error(
+            log, key, spec.topic, f"the {key} signal on {spec.topic} needs parent and child frames"
         )
 
 
@@ -221,7 +218,8 @@ class _Collector:
                 f"on {self.spec.topic}",
                 value=f"it holds {shown}" if pairs else "it holds no transforms",
                 path=log.path,
-                hint="give one of its parent/child pairs in the profile",
+                hint=f"give one of its pairs in the profile, or as --signal {self.key}="
+                f"{self.spec.topic}@PARENT,CHILD",
             )
         if len(t_ns) == 0:
             raise SignalError(
@@ -386,6 +384,38 @@ def _matching_transforms(
         if pair == ((parent or "").lstrip("/"), (child or "").lstrip("/")):
             out.append(tf)
     return out
+
+
+def tf_frames_error(log: Log, key: str, topic: str, problem: str) -> SignalError:
+    """``problem`` about the transform of signal ``key`` on tf ``topic``, with the pairs the
+    topic holds and how to name one."""
+    pairs = first_tf_pairs(log, topic)
+    listed = ", ".join(f"{p} -> {c}" for p, c in pairs[:12]) or "none could be read"
+    example = f"{pairs[0][0]},{pairs[0][1]}" if pairs else "PARENT,CHILD"
+    return SignalError(
+        problem,
+        value=f"pairs on {topic}: {listed}{', ...' if len(pairs) > 12 else ''}",
+        path=log.path,
+        hint=f"add parent: and child: to the profile entry, or --signal {key}={topic}@{example}",
+    )
+
+
+TF_MESSAGES = 200
+"""How many of a tf topic's first messages are looked at for the frame pairs it holds."""
+
+
+def first_tf_pairs(log: Log, topic: str, limit: int = TF_MESSAGES) -> list[tuple[str, str]]:
+    """``(parent, child)`` of the transforms in a tf topic's first ``limit`` messages (what a
+    profile's ``parent:`` and ``child:`` can name), sorted; none where they cannot be decoded."""
+    pairs: set[tuple[str, str]] = set()
+    try:
+        for i, msg in enumerate(log.messages([topic])):
+            pairs.update(tf_pairs(log.decode(topic, msg.data)))
+            if i + 1 >= limit:
+                break
+    except Exception:  # an undecodable tf topic: callers go on without its pairs
+        return []
+    return sorted(pairs)
 
 
 def tf_pairs(msg: Any) -> list[tuple[str, str]]:

@@ -221,12 +221,27 @@ def test_entries_errors_does_not_read_are_checked_too(
     [
         ("measured.pose=/odom:", "a field after ':'"),
         ("measured.pose=:pose", "needs a topic"),
-        ("measured.pose=/odom@body", r"a frame \(@...\) applies to twists only"),
+        ("inertia=/m@body", r"a frame \(@...\) applies to twists and tf poses only"),
+        ("measured.pose=/tf@world", "must be TOPIC@PARENT,CHILD"),
+        ("measured.pose=/tf@world,", "must be TOPIC@PARENT,CHILD"),
+        ("measured.pose=@world,base", "must be TOPIC@PARENT,CHILD"),
+        ("measured.pose=/tf@a,b,c", "must be TOPIC@PARENT,CHILD"),
     ],
 )
 def test_bad_signal_options(text: str, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         parse_signal_option(text)
+
+
+def test_a_tf_transform_on_the_command_line() -> None:
+    key, spec = parse_signal_option("reference.pose=/tf@ world , turtle2")
+    assert (key, spec.topic, spec.parent, spec.child, spec.field) == (
+        "reference.pose",
+        "/tf",
+        "world",
+        "turtle2",
+        None,
+    )
 
 
 def test_a_signal_given_twice_is_refused(tmp_path: Path) -> None:
@@ -251,6 +266,26 @@ def test_a_tf_pair_that_is_not_there_lists_the_pairs_that_are(
     profile.write_text(profile.read_text().replace("turtle9", "turtle1"))
     result = compute_errors(bag, profile=profile)
     assert result.maxima.samples > 0
+    given = [
+        parse_signal_option("measured.pose=/tf@world,turtle1"),
+        parse_signal_option("reference.pose=/tf@/world,turtle2"),  # ROS 1's leading slash
+    ]
+    same = compute_errors(bag, overrides=given)
+    assert same.to_json()["x0_max"] == result.to_json()["x0_max"]
+
+
+def test_a_tf_topic_without_its_transform_lists_its_pairs(realworld: Path) -> None:
+    bag = realworld / "cruise-automation_rosbag.js" / "example-bz2.bag"
+    ref = parse_signal_option("reference.pose=/tf@world,turtle2")
+    with pytest.raises(SignalError, match=r"one candidate is /tf, a tf topic") as err:
+        compute_errors(bag, overrides=[ref])  # detection: /tf_static is not a candidate
+    text = str(err.value)
+    assert "pairs on /tf: world -> turtle1, world -> turtle2" in text
+    assert "--signal measured.pose=/tf@world,turtle1" in text
+    named = parse_signal_option("measured.pose=/tf")
+    with pytest.raises(SignalError, match=r"on /tf needs parent and child frames") as err:
+        compute_errors(bag, overrides=[named, ref])
+    assert "pairs on /tf: world -> turtle1, world -> turtle2" in str(err.value)
 
 
 def test_a_field_path_to_the_wrong_thing_names_its_type(tmp_path: Path) -> None:

@@ -354,7 +354,9 @@ def test_inspect_names_ambiguous_signals_and_tf_frames(
 
     bag = realworld / "cruise-automation_rosbag.js" / "example-bz2.bag"
     result = inspect_log(bag)
-    assert result.ambiguous["measured.pose"] == ["/tf", "/tf_static"]
+    assert "measured.pose" not in result.ambiguous  # /tf_static is no trajectory
+    assert result.needs_transform == {"measured.pose": "/tf"}
+    assert result.suggestions["measured.pose"] == ["/tf"]
     assert result.tf_frames == {
         "/tf": ["world -> turtle1", "world -> turtle2"],
         "/tf_static": ["turtle1 -> carrot"],
@@ -362,10 +364,14 @@ def test_inspect_names_ambiguous_signals_and_tf_frames(
     js = result.to_json()
     assert js["ambiguous"] == result.ambiguous
     assert js["tf_frames"] == result.tf_frames
+    assert js["needs_transform"] == {"measured.pose": "/tf"}
     with pytest.raises(SystemExit):
         main(["inspect", str(bag)])
     out = capsys.readouterr().out
-    assert "measured.pose    not detected: several candidates (/tf, /tf_static)" in out
+    assert (
+        "measured.pose    not detected: /tf is a tf topic; name its transform with "
+        "--signal measured.pose=/tf@world,turtle1" in out
+    )
     assert (
         "tf frames on /tf (a profile's parent -> child): world -> turtle1, world -> turtle2" in out
     )
