@@ -9,6 +9,7 @@ import numpy as np
 
 from impplan_cli.io.output import atomic_output
 from impplan_cli.naming import AXES, unit
+from impplan_cli.report.figure import new_figure
 
 if TYPE_CHECKING:
     from impplan_cli.api.errors import ErrorsResult
@@ -16,13 +17,9 @@ if TYPE_CHECKING:
 
 def plot_errors(result: ErrorsResult, path: str | Path, *, force: bool) -> Path:
     """Write a figure of x and xdot per axis over time, maxima marked; format from the suffix."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     data, m = result.data, result.maxima
-    fig, axes = plt.subplots(6, 2, figsize=(11, 12), sharex=True, constrained_layout=True)
+    fig = new_figure(figsize=(11, 12), layout="constrained")
+    axes = fig.subplots(6, 2, sharex=True)
     valid = data.valid
     for i, axis in enumerate(AXES):
         for j, (series, peak, t_peak, name, sym) in enumerate(
@@ -49,5 +46,4 @@ def plot_errors(result: ErrorsResult, path: str | Path, *, force: bool) -> Path:
     path = Path(path)
     with atomic_output(path, force=force) as tmp:
         fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=110)
-    plt.close(fig)
     return path

@@ -22,6 +22,7 @@ import numpy as np
 from impplan_cli.core.trials import Trial
 from impplan_cli.io.output import atomic_output
 from impplan_cli.naming import TRANSLATIONAL, unit
+from impplan_cli.report.figure import new_figure, rc_params
 
 if TYPE_CHECKING:
     from impplan_cli.api.identify import AxisResult, IdentifyResult
@@ -38,25 +39,18 @@ def plot_identification(result: IdentifyResult, out_dir: str | Path, *, force: b
         OutputExistsError: The folder exists (and is not empty) and ``force`` is false.
         ConfigError: It holds files these figures would not replace, or is not a folder.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out = Path(out_dir)
     names = []
     with atomic_output(out, force=force, directory=True) as tmp:
         tmp.mkdir()
         for axis, res in result.axes.items():
             for residuals in (False, True):
-                fig = _grid_figure(plt, res, residuals=residuals)
+                fig = _grid_figure(res, residuals=residuals)
                 names.append(f"identify_{axis}{'_residuals' if residuals else ''}.png")
                 fig.savefig(tmp / names[-1], format="png", dpi=DPI)
-                plt.close(fig)
-        fig = _summary_figure(plt, result)
+        fig = _summary_figure(result)
         names.append("identify_summary.png")
         fig.savefig(tmp / names[-1], format="png", dpi=DPI)
-        plt.close(fig)
     return [out / name for name in names]
 
 
@@ -82,23 +76,17 @@ def displacement_groups(res: AxisResult) -> list[int]:
     return [int(g) for g in groups]
 
 
-def _grid_figure(plt: Any, res: AxisResult, *, residuals: bool) -> Any:
+def _grid_figure(res: AxisResult, *, residuals: bool) -> Any:
     axis = res.axis
     best, lin = res.best, res.fit.linear
     ks = list(res.fit.k_values)
     cols = displacement_groups(res)
     n_cols = max(cols) + 1 if cols else 1
-    fig, grid = plt.subplots(
-        len(ks),
-        n_cols,
-        figsize=(2.9 * n_cols + 1, 2.2 * len(ks) + 1),
-        sharex=True,
-        squeeze=False,
-        constrained_layout=True,
-    )
+    fig = new_figure(figsize=(2.9 * n_cols + 1, 2.2 * len(ks) + 1), layout="constrained")
+    grid = fig.subplots(len(ks), n_cols, sharex=True, squeeze=False)
     x_unit = "m" if axis in TRANSLATIONAL else "rad"
     labels: dict[tuple[int, int], list[float]] = {}
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colors = rc_params()["axes.prop_cycle"].by_key()["color"]
     for i, tr in enumerate(res.fit.trials):
         row = next(j for j, k in enumerate(ks) if np.isclose(k, tr.k, rtol=1e-6))
         cell = grid[row, cols[i]]
@@ -134,20 +122,21 @@ def _grid_figure(plt: Any, res: AxisResult, *, residuals: bool) -> Any:
         grid[-1, col].set_xlabel("t since release [s]", fontsize=8)
     what = "Residuals (measured - output-error fit)" if residuals else "Free responses"
     fixed = " (fixed)" if best.m_fixed else ""
-    fig.suptitle(
-        f"{what}, axis {axis}: m = {best.m:.4g} {unit('m', axis)}{fixed}, d_intrinsic = "
-        f"{best.d_intrinsic:.4g} {unit('d', axis)}, fit {best.fit_percent:.2f} %"
-        + ("" if residuals else "  (dashed: output error, dotted: linear)"),
-        fontsize=9,
-    )
+    parts = [
+        f"{what}, axis {axis}:",
+        f"m = {best.m:.4g} {unit('m', axis)}{fixed}, d_intrinsic = "
+        f"{best.d_intrinsic:.4g} {unit('d', axis)}, fit {best.fit_percent:.2f} %",
+        *([] if residuals else ["(dashed: output error, dotted: linear)"]),
+    ]
+    # one line where the grid is wide enough, else one line per part
+    fig.suptitle((" " if n_cols > 2 else "\n").join(parts), fontsize=9)
     return fig
 
 
-def _summary_figure(plt: Any, result: IdentifyResult) -> Any:
+def _summary_figure(result: IdentifyResult) -> Any:
     axes = list(result.axes)
-    fig, grid = plt.subplots(
-        len(axes), 3, figsize=(12, 2.8 * len(axes) + 0.6), squeeze=False, constrained_layout=True
-    )
+    fig = new_figure(figsize=(12, 2.8 * len(axes) + 0.6), layout="constrained")
+    grid = fig.subplots(len(axes), 3, squeeze=False)
     for row, axis in enumerate(axes):
         res = result.axes[axis]
         estimates = (res.fit.linear, res.fit.output_error)

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 from impplan_cli.core.schedule import LIMIT_CODES
 from impplan_cli.io.output import atomic_output
 from impplan_cli.naming import AXES, ROTATIONAL, TRANSLATIONAL, unit
+from impplan_cli.report.figure import new_figure
 
 if TYPE_CHECKING:
     from impplan_cli.api.plan import PlanResult
@@ -53,11 +54,6 @@ def _spans(t: NDArray[Any], mask: NDArray[np.bool_], ts: float) -> list[tuple[fl
 
 def plot_plan(result: PlanResult, path: str | Path, *, force: bool) -> Path:
     """Write the plan figure; the format follows the suffix (png, svg, pdf)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     s = result.schedule
     limits = s.inputs.get("limits", {})
     t = s.t if len(s) > 1 else np.array([s.t[0], s.t[0] + s.ts])
@@ -67,7 +63,8 @@ def plot_plan(result: PlanResult, path: str | Path, *, force: bool) -> Path:
         col = arr[:, j]
         return col if rows else np.repeat(col, 2)
 
-    fig, axes = plt.subplots(4, 2, figsize=(12, 10), sharex=True, constrained_layout=True)
+    fig = new_figure(figsize=(12, 10), layout="constrained")
+    axes = fig.subplots(4, 2, sharex=True)
     for c, group in enumerate((TRANSLATIONAL, ROTATIONAL)):
         for i, axis in enumerate(group):
             j = AXES.index(axis)
@@ -123,5 +120,4 @@ def plot_plan(result: PlanResult, path: str | Path, *, force: bool) -> Path:
     path = Path(path)
     with atomic_output(path, force=force) as tmp:
         fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=110)
-    plt.close(fig)
     return path

@@ -17,6 +17,7 @@ import numpy as np
 
 from impplan_cli.io.output import note_input
 from impplan_cli.naming import AXES, unit
+from impplan_cli.report.figure import new_figure
 
 if TYPE_CHECKING:
     from impplan_cli.api.replay import ReplayResult
@@ -44,25 +45,14 @@ def figure_names(axis: str) -> tuple[str, str]:
 
 def write_figures(result: ReplayResult, folder: Path) -> list[Path]:
     """One figure per axis: error against ±b, gains, inertia. Returns the files written."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     t = result.t
     step = max(1, len(t) // MAX_POINTS)
     sl = slice(None, None, step)
     written = []
     runs = [result.schedule_run, *result.compare]
     for j, axis in enumerate(AXES):
-        fig, (ax_e, ax_g, ax_m) = plt.subplots(
-            3,
-            1,
-            figsize=(10, 7.5),
-            sharex=True,
-            height_ratios=[2.2, 1.2, 0.8],
-            constrained_layout=True,
-        )
+        fig = new_figure(figsize=(10, 7.5), layout="constrained")
+        ax_e, ax_g, ax_m = fig.subplots(3, 1, sharex=True, height_ratios=[2.2, 1.2, 0.8])
         b = result.b[:, j]
         ax_e.fill_between(t[sl], -b[sl], b[sl], color="tab:blue", alpha=0.08, label="±b")
         ax_e.plot(t[sl], b[sl], color="tab:blue", lw=0.6, alpha=0.5)
@@ -100,7 +90,6 @@ def write_figures(result: ReplayResult, folder: Path) -> list[Path]:
         png, svg = figure_names(axis)
         fig.savefig(folder / png, dpi=100)
         fig.savefig(folder / svg)
-        plt.close(fig)
         written += [folder / png, folder / svg]
     return written
 
