@@ -6,9 +6,12 @@ STAMP  := $(VENV)/.installed-stamp
 
 .PHONY: demo test lint bench docs clean
 
-$(STAMP): pyproject.toml
+# compat: the editable install is a path entry, so that type checkers (mypy on a user's own
+# scripts) find the package as Python does.
+$(STAMP): pyproject.toml Makefile
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test]' \
+		--config-settings editable_mode=compat
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -34,6 +34,7 @@ from typing import Any
 
 from impplan_cli.errors import ConfigError
 from impplan_cli.naming import AXES
+from impplan_cli.report.jsonout import json_object
 
 Figure = float | int | bool
 CHAIN_KEYS = ("profile", "errors", "identify", "plan", "replay")
@@ -104,25 +105,27 @@ class CheckResult:
 
     def to_json(self) -> dict[str, Any]:
         """The JSON of ``impplan check --json``."""
-        return {
-            "check": str(self.path),
-            "pass": self.passed,
-            "figures": len(self.actual),
-            "failed": [d.name for d in self.diffs if not d.ok],
-            "warnings": list(self.warnings),
-            "changed": [
-                {
-                    "name": d.name,
-                    "expected": d.expected,
-                    "actual": d.actual,
-                    "delta": d.delta,
-                    "abs_tol": d.abs_tol,
-                    "rel_tol": d.rel_tol,
-                    "status": d.status,
-                }
-                for d in self.changed
-            ],
-        }
+        return json_object(
+            {
+                "check": str(self.path),
+                "pass": self.passed,
+                "figures": len(self.actual),
+                "failed": [d.name for d in self.diffs if not d.ok],
+                "warnings": list(self.warnings),
+                "changed": [
+                    {
+                        "name": d.name,
+                        "expected": d.expected,
+                        "actual": d.actual,
+                        "delta": d.delta,
+                        "abs_tol": d.abs_tol,
+                        "rel_tol": d.rel_tol,
+                        "status": d.status,
+                    }
+                    for d in self.changed
+                ],
+            }
+        )
 
 
 def load_check(path: str | Path) -> dict[str, Any]:

@@ -15,6 +15,7 @@ from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.profile import Profile, SignalSpec
 from impplan_cli.io.signals import ProgressCallback
 from impplan_cli.naming import AXES
+from impplan_cli.report.jsonout import json_object
 
 SHORT_WINDOW_S = 1.0
 """A window shorter than this (s) is warned about: a few steps of walking at least."""
@@ -73,26 +74,31 @@ class ErrorsResult:
     def to_json(self) -> dict[str, Any]:
         """The JSON of ``impplan errors --json`` (SI units)."""
         m = self.maxima
-        return {
-            "log": str(self.data.path),
-            "axes": list(AXES),
-            "x0_max": dict(zip(AXES, m.x0_max.tolist(), strict=True)),
-            "xdot0_max": dict(zip(AXES, m.xdot0_max.tolist(), strict=True)),
-            "t_peak": {
-                "x0_max": dict(zip(AXES, m.t_x0.tolist(), strict=True)),
-                "xdot0_max": dict(zip(AXES, m.t_xdot0.tolist(), strict=True)),
-            },
-            "window": list(self.window),
-            "samples": m.samples,
-            "percentile": self.percentile,
-            "signals": self.data.source,
-            "gaps": [
-                {"signal": g.signal, "t0": g.t0, "t1": g.t1, "duration": g.duration}
-                for g in self.data.gaps
-            ],
-            "units": {"x0_max": ["m"] * 3 + ["rad"] * 3, "xdot0_max": ["m/s"] * 3 + ["rad/s"] * 3},
-            "warnings": self.warnings,
-        }
+        return json_object(
+            {
+                "log": str(self.data.path),
+                "axes": list(AXES),
+                "x0_max": dict(zip(AXES, m.x0_max.tolist(), strict=True)),
+                "xdot0_max": dict(zip(AXES, m.xdot0_max.tolist(), strict=True)),
+                "t_peak": {
+                    "x0_max": dict(zip(AXES, m.t_x0.tolist(), strict=True)),
+                    "xdot0_max": dict(zip(AXES, m.t_xdot0.tolist(), strict=True)),
+                },
+                "window": list(self.window),
+                "samples": m.samples,
+                "percentile": self.percentile,
+                "signals": self.data.source,
+                "gaps": [
+                    {"signal": g.signal, "t0": g.t0, "t1": g.t1, "duration": g.duration}
+                    for g in self.data.gaps
+                ],
+                "units": {
+                    "x0_max": ["m"] * 3 + ["rad"] * 3,
+                    "xdot0_max": ["m/s"] * 3 + ["rad/s"] * 3,
+                },
+                "warnings": self.warnings,
+            }
+        )
 
 
 def compute_errors(

@@ -47,7 +47,8 @@ from impplan_cli.io.profile import Profile, SignalSpec
 from impplan_cli.io.reader import log_root
 from impplan_cli.io.signals import ProgressCallback
 from impplan_cli.io.trials_table import TableRow, read_trials_table, rows_for_logs
-from impplan_cli.naming import AXES, TRANSLATIONAL, unit
+from impplan_cli.naming import AXES, TRANSLATIONAL, parse_axes, unit
+from impplan_cli.report.jsonout import json_object
 
 METHOD = (
     "joint least squares over all trials of an axis (one m and one d_intrinsic, per-trial "
@@ -200,30 +201,45 @@ class IdentifyResult:
     def to_json(self) -> dict[str, Any]:
         """The JSON of ``impplan identify --json`` and ``-o RESULT.json`` (SI units)."""
         paths = [log.path for log in self.logs]
-        return {
-            "axes": {axis: res.to_json(paths) for axis, res in self.axes.items()},
-            "method": self.method,
-            "source": [
-                {
-                    "log": str(log.path),
-                    "trials_from": log.origin,
-                    "trials_found": len(log.detection.trials) + len(log.detection.rejected),
-                    "trials_accepted": len(log.detection.trials),
-                    "duration": log.duration_s,
-                    "signals": log.signals,
-                    "notes": list(log.notes),
-                }
-                for log in self.logs
-            ],
-            "skipped": dict(self.skipped),
-        }
+        return json_object(
+            {
+                "axes": {axis: res.to_json(paths) for axis, res in self.axes.items()},
+                "method": self.method,
+                "source": [
+                    {
+                        "log": str(log.path),
+                        "trials_from": log.origin,
+                        "trials_found": len(log.detection.trials) + len(log.detection.rejected),
+                        "trials_accepted": len(log.detection.trials),
+                        "duration": log.duration_s,
+                        "signals": log.signals,
+                        "notes": list(log.notes),
+                    }
+                    for log in self.logs
+                ],
+                "skipped": dict(self.skipped),
+            }
+        )
+
+
+def _axes(axes: str | Sequence[str]) -> tuple[str, ...]:
+    """The axes named, in axis order; an unknown or missing name is an error."""
+    names = parse_axes(axes) if isinstance(axes, str) else tuple(axes)
+    unknown = [str(a) for a in names if a not in AXES]
+    if unknown or not names:
+        raise ConfigError(
+            "unknown axis" if unknown else "no axes given",
+            value=",".join(unknown) or "-",
+            hint=f"name a subset of {','.join(AXES)}",
+        )
+    return tuple(a for a in AXES if a in names)
 
 
 def identify(
-    log_paths: Sequence[str | Path],
+    log_paths: str | Path | Sequence[str | Path],
     *,
     profile: Profile | str | Path | None = None,
-    axes: Sequence[str] = TRANSLATIONAL,
+    axes: str | Sequence[str] = TRANSLATIONAL,
     trials_file: str | Path | None = None,
     mass: float | Mapping[str, float] | None = None,
     overrides: Sequence[tuple[str, SignalSpec]] = (),
@@ -235,9 +251,10 @@ def identify(
     """Identify ``m`` and ``d_intrinsic`` per axis from the trials in ``log_paths``.
 
     Args:
-        log_paths: One or more logs (any format); trials of one axis may be spread over them.
+        log_paths: A log, or several (any format); trials of one axis may be spread over them.
         profile: Profile, profile file, or None to detect standard types.
-        axes: The axes to identify.
+        axes: The axes to identify (names of :data:`impplan_cli.naming.AXES`, or a
+            comma-separated string such as ``"x,y,z"`` or ``"all"``).
         trials_file: A trials table (CSV/YAML: axis, start, end, k) instead of detection.
         mass: Fix the mass (one value for every axis, or per axis) and fit d_intrinsic only.
         overrides, distro, msg_dirs: How to read the logs (see :func:`load_tracking`).
@@ -246,8 +263,12 @@ def identify(
 
     Raises:
         InputError: No logs, no trials found, all trials rejected, a single stiffness value
-            on an axis without a fixed mass, NaN in the data; ConfigError: a bad table or mass.
+            on an axis without a fixed mass, NaN in the data; ConfigError: a bad table or mass,
+            an unknown axis.
     """
+    if isinstance(log_paths, (str, Path)):
+        log_paths = [log_paths]
+    axes = _axes(axes)
     if not log_paths:
         raise InputError("no logs given", hint="pass one or more logs")
     seen: dict[str, str | Path] = {}
@@ -262,7 +283,6 @@ def identify(
                 hint="give each log once",
             )
         seen[real] = path
-    axes = tuple(a for a in AXES if a in axes)
     masses = _masses(mass, axes)
     table = read_trials_table(trials_file) if trials_file is not None else None
     loaded: list[TrackingData] = []

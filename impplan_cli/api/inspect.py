@@ -21,6 +21,7 @@ from impplan_cli.io.profile import (
 )
 from impplan_cli.io.reader import open_log
 from impplan_cli.io.signals import ProgressCallback, first_tf_pairs
+from impplan_cli.report.jsonout import json_object
 
 
 @dataclass(frozen=True)
@@ -66,36 +67,38 @@ class InspectResult:
 
     def to_json(self) -> dict[str, Any]:
         """The JSON of ``impplan inspect --json``."""
-        return {
-            "log": str(self.path),
-            "format": self.format,
-            "profile": self.profile,
-            "size_bytes": self.size_bytes,
-            "start_ns": self.start_ns,
-            "end_ns": self.end_ns,
-            "start": _iso(self.start_ns),
-            "end": _iso(self.end_ns),
-            "duration_s": self.duration_s,
-            "message_count": self.message_count,
-            "topics": [
-                {
-                    "name": t.name,
-                    "type": t.msgtype,
-                    "encoding": t.encoding,
-                    "count": t.count,
-                    "rate_hz": t.rate_hz,
-                    "largest_gap_s": t.largest_gap_s,
-                    "serves": list(t.serves),
-                }
-                for t in self.topics
-            ],
-            "signals": self.suggestions,
-            "detected_profile": self.detected,
-            "ambiguous": self.ambiguous,
-            "tf_frames": self.tf_frames,
-            "needs_transform": self.needs_transform,
-            "metadata": sorted(self.metadata),
-        }
+        return json_object(
+            {
+                "log": str(self.path),
+                "format": self.format,
+                "profile": self.profile,
+                "size_bytes": self.size_bytes,
+                "start_ns": self.start_ns,
+                "end_ns": self.end_ns,
+                "start": _iso(self.start_ns),
+                "end": _iso(self.end_ns),
+                "duration_s": self.duration_s,
+                "message_count": self.message_count,
+                "topics": [
+                    {
+                        "name": t.name,
+                        "type": t.msgtype,
+                        "encoding": t.encoding,
+                        "count": t.count,
+                        "rate_hz": t.rate_hz,
+                        "largest_gap_s": t.largest_gap_s,
+                        "serves": list(t.serves),
+                    }
+                    for t in self.topics
+                ],
+                "signals": self.suggestions,
+                "detected_profile": self.detected,
+                "ambiguous": self.ambiguous,
+                "tf_frames": self.tf_frames,
+                "needs_transform": self.needs_transform,
+                "metadata": sorted(self.metadata),
+            }
+        )
 
 
 def _iso(t_ns: int) -> str:

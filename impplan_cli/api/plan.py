@@ -26,6 +26,7 @@ from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.profile import Profile, SignalSpec
 from impplan_cli.io.signals import ProgressCallback
 from impplan_cli.naming import AXES
+from impplan_cli.report.jsonout import json_object
 
 FloatArray = NDArray[np.float64]
 LOG_SUFFIXES = (".mcap", ".bag", ".db3")
@@ -93,18 +94,20 @@ class PlanResult:
     def to_json(self) -> dict[str, Any]:
         """The JSON of ``impplan plan --json``: the summary, inputs and outputs (no series)."""
         s = self.schedule
-        return {
-            "constraint": s.constraint,
-            "zeta": s.zeta,
-            "ts": s.ts,
-            "samples": len(s),
-            "t": [float(s.t[0]), float(s.t[-1])],
-            "constant": s.is_constant(),
-            "feasible": self.feasible,
-            "axes": self.axis_summary(),
-            "inputs": s.inputs,
-            "outputs": dict(self.outputs),
-        }
+        return json_object(
+            {
+                "constraint": s.constraint,
+                "zeta": s.zeta,
+                "ts": s.ts,
+                "samples": len(s),
+                "t": [float(s.t[0]), float(s.t[-1])],
+                "constant": s.is_constant(),
+                "feasible": self.feasible,
+                "axes": self.axis_summary(),
+                "inputs": s.inputs,
+                "outputs": dict(self.outputs),
+            }
+        )
 
     def write(self, path: str | Path, *, force: bool = False) -> Path:
         """Write the schedule as JSON, CSV or MCAP (from the suffix)."""

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from impplan_cli.api.signals import TrackingData, check_window, load_tracking, take_rows
 from impplan_cli.core import replay as rp
@@ -50,6 +50,16 @@ class Contact:
     axis: str
     position: float
     stiffness: float
+
+    def __post_init__(self) -> None:
+        if self.axis not in AXES:
+            raise ConfigError("a contact's axis must be one of " + ", ".join(AXES), value=self.axis)
+        position, stiffness = float(self.position), float(self.stiffness)
+        if not (0.0 < stiffness < math.inf and math.isfinite(position)) or position == 0:
+            raise ConfigError(
+                "a contact needs a finite non-zero position and a finite stiffness > 0",
+                value=f"{self.axis},{self.position},{self.stiffness}",
+            )
 
 
 @dataclass(frozen=True)
@@ -264,10 +274,6 @@ def parse_contact(text: str) -> Contact:
         position, stiffness = float(parts[1]), float(parts[2])
     except (ValueError, ConfigError):
         raise ConfigError("--contact must be AXIS,POSITION,STIFFNESS", value=text) from None
-    if not (0.0 < stiffness < math.inf and math.isfinite(position)) or position == 0:
-        raise ConfigError(
-            "--contact needs a finite non-zero position and a finite stiffness > 0", value=text
-        )
     return Contact(axis, position, stiffness)
 
 
@@ -294,7 +300,58 @@ class _Background:
         return self._value
 
 
-def _sha256(path: Path) -> str | None:
+def _check_options(
+    reconstruction: str,
+    window: int,
+    logged_gains: str | None,
+    compare: Sequence[str],
+    contacts: Sequence[Contact],
+) -> None:
+    """Refuse a bad option before the log is read."""
+    if reconstruction not in ("savgol", "zoh"):
+        raise ConfigError("the reconstruction must be savgol or zoh", value=reconstruction)
+    if reconstruction == "savgol" and (
+        not isinstance(window, int) or window < 5 or window % 2 == 0
+    ):
+        raise ConfigError("--window must be odd and >= 5", value=window)
+    for text in ([logged_gains] if logged_gains is not None else []) + list(compare):
+        if not isinstance(text, str):
+            raise ConfigError(
+                "gains are given as low, high or 12 comma-separated numbers", value=text
+            )
+        parse_gains(text)
+    for contact in contacts:
+        if not isinstance(contact, Contact):
+            raise ConfigError("contacts must be Contact objects", value=contact)
+
+
+def _six(values: ArrayLike, name: str) -> FloatArray:
+    """Six finite numbers in axis order."""
+    try:
+        out = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError(
+            f"{name} must be six numbers (x y z roll pitch yaw)", value=values
+        ) from None
+    if out.shape != (6,) or not np.all(np.isfinite(out)):
+        raise ConfigError(
+            f"{name} must be six finite numbers (x y z roll pitch yaw)", value=out.tolist()
+        )
+    return out
+
+
+def _sha256(path: Path | None) -> str | None:
+    """SHA-256 of a file; of a folder (a ROS 2 bag), over its files' names and bytes in name
+    order (sqlite's ``-shm`` index, rewritten by readers, left out); None for no file."""
+    if path is None:
+        return None
+    if path.is_dir():
+        files = sorted(p for p in path.rglob("*") if p.is_file() and not p.name.endswith("-shm"))
+        digest = hashlib.sha256()
+        for file in files:
+            digest.update(file.relative_to(path).as_posix().encode() + b"\0")
+            digest.update(bytes.fromhex(_sha256(file) or ""))
+        return digest.hexdigest()
     if not path.is_file():
         return None
     digest = hashlib.sha256()
@@ -401,14 +458,14 @@ def _run(
 
 def replay_log(
     log_path: str | Path,
-    schedule: Schedule,
+    schedule: Schedule | str | Path,
     *,
-    schedule_path: str | Path = "<schedule>",
+    schedule_path: str | Path | None = None,
     profile: Profile | str | Path | None = None,
     overrides: Sequence[tuple[str, SignalSpec]] = (),
-    d_intrinsic: Sequence[float] | None = None,
+    d_intrinsic: ArrayLike | None = None,
     logged_gains: str | None = None,
-    compare: Sequence[str] = (),
+    compare: str | Sequence[str] = (),
     contacts: Sequence[Contact] = (),
     limits: Limits | None = None,
     reconstruction: str = "savgol",
@@ -424,12 +481,15 @@ def replay_log(
     Args:
         log_path: The log; it needs tracking signals and, unless ``logged_gains`` is given,
             a gains signal (12 values: k then d).
-        schedule: The schedule to verify (:func:`impplan_cli.io.schedule.read_schedule`).
-        schedule_path: Where it came from (for messages and the report's inputs).
+        schedule: The schedule to verify, or its file
+            (:func:`impplan_cli.io.schedule.read_schedule`).
+        schedule_path: Where it came from (for messages and the report's inputs); a file given
+            as ``schedule`` is its own.
         profile, overrides, distro, msg_dirs: How to read the log.
         d_intrinsic: (6,) identified intrinsic damping, N s/m; else the schedule's, else 0.
         logged_gains: ``low``, ``high`` or 12 numbers: the gains the log was recorded with.
-        compare: Other gains to replay beside the schedule (same syntax as ``logged_gains``).
+        compare: Other gains to replay beside the schedule (same syntax as ``logged_gains``;
+            one string or several).
         contacts: State-dependent contact springs (:func:`impplan_cli.core.replay.replay_contact`).
         limits: Gain limits to check (default: the paper's).
         reconstruction: ``savgol``: ``u = m x'' + c x' + k x`` with Savitzky–Golay derivatives
@@ -441,12 +501,27 @@ def replay_log(
         progress: Progress callback while reading.
 
     Raises:
-        SignalError, ConfigError: Missing gains, a schedule that does not cover the log, ...
+        SignalError, ConfigError: Missing gains, a schedule that does not cover the log, a bad
+            option (reconstruction, window, gains, contact, d_intrinsic), ...
     """
+    if isinstance(schedule, (str, Path)):
+        from impplan_cli.io.schedule import read_schedule
+
+        schedule_path = schedule if schedule_path is None else schedule_path
+        schedule = read_schedule(schedule)
+    elif not isinstance(schedule, Schedule):
+        raise ConfigError(
+            "schedule must be a Schedule or a schedule file", value=type(schedule).__name__
+        )
+    compare = [compare] if isinstance(compare, str) else list(compare)
+    _check_options(reconstruction, window, logged_gains, compare, contacts)
+    d_given = None if d_intrinsic is None else _six(d_intrinsic, "d_intrinsic")
     check_window(start_s, end_s)
     # The inputs' hashes (for the report) are computed on the other core while the log is read:
     # hashlib releases the GIL on large blocks.
-    hashes = _Background(lambda: [_sha256(Path(p)) for p in (log_path, schedule_path)])
+    files = (Path(log_path), None if schedule_path is None else Path(schedule_path))
+    hashes = _Background(lambda: [_sha256(p) for p in files])
+    schedule_path = "<schedule>" if schedule_path is None else schedule_path
     data = load_tracking(
         log_path,
         profile=profile,
@@ -483,8 +558,8 @@ def replay_log(
             hint="give the gains it was recorded with: --logged-gains low|high|k1,...,k6,d1,...,d6",
         )
     m = data.inertia.hold(t) if data.inertia is not None else take_rows(schedule.m, idx)
-    if d_intrinsic is not None:
-        d_int = np.asarray(d_intrinsic, np.float64)
+    if d_given is not None:
+        d_int = d_given
     elif schedule.d_intrinsic is not None:
         d_int = np.asarray(schedule.d_intrinsic, np.float64)
     else:
@@ -497,8 +572,6 @@ def replay_log(
     if reconstruction == "zoh":
         u = rp.reconstruct_zoh(data.x, data.xdot, m, c_log, k_log, steps[:, None])
     else:
-        if window < 5 or window % 2 == 0:
-            raise ConfigError("--window must be odd and >= 5", value=window)
         if window > len(t):
             raise SignalError(
                 f"the window holds {len(t)} samples, fewer than the --window of {window}",

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.core.tracking import ErrorFrame, ErrorSeries
+from impplan_cli.core.tracking import ERROR_FRAMES, ErrorFrame, ErrorSeries
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.align import Gap, align, same_times_offset, seconds
 from impplan_cli.io.profile import (
@@ -178,6 +178,8 @@ def load_tracking(
     Raises:
         LogError, SignalError, ConfigError: Bad log, missing or bad signals, empty window.
     """
+    if frame not in ERROR_FRAMES:
+        raise ConfigError("the errors' frame must be world, base or heading", value=frame)
     with open_log(log_path, distro=distro, msg_dirs=msg_dirs) as log:
         prof = resolve_profile(
             log, profile, overrides=overrides, needed=("measured.pose", "reference.pose")

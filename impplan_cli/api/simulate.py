@@ -25,6 +25,7 @@ from typing import Any
 from impplan_cli.errors import ConfigError
 from impplan_cli.io.formats import LogFormat
 from impplan_cli.io.writers import Compression
+from impplan_cli.report.jsonout import json_object
 
 ProgressCallback = Callable[[int, int], None]
 
@@ -76,18 +77,20 @@ class SimulateResult:
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-able summary (the truth without its config)."""
-        return {
-            "path": str(self.path),
-            "format": self.format.value,
-            "scenario": self.scenario,
-            "seed": self.seed,
-            "samples": self.samples,
-            "duration_s": self.duration_s,
-            "messages": self.messages,
-            "truth_json": None if self.truth_json is None else str(self.truth_json),
-            "elapsed_s": self.elapsed_s,
-            "truth": {k: v for k, v in self.truth.items() if k != "config"},
-        }
+        return json_object(
+            {
+                "path": str(self.path),
+                "format": self.format.value,
+                "scenario": self.scenario,
+                "seed": self.seed,
+                "samples": self.samples,
+                "duration_s": self.duration_s,
+                "messages": self.messages,
+                "truth_json": None if self.truth_json is None else str(self.truth_json),
+                "elapsed_s": self.elapsed_s,
+                "truth": {k: v for k, v in self.truth.items() if k != "config"},
+            }
+        )
 
 
 def infer_format(path: str | Path, fmt: LogFormat | str | None = None) -> LogFormat:

@@ -28,8 +28,6 @@ Example:
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -41,7 +39,9 @@ DEFAULT_BLOCK = 8192
 """Samples per block of callers that build per-step maps in pieces (working memory)."""
 
 
-def discretize(m: ArrayLike, c: ArrayLike, k: ArrayLike, ts: ArrayLike) -> tuple[Any, Any]:
+def discretize(
+    m: ArrayLike, c: ArrayLike, k: ArrayLike, ts: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
     """Exact zero-order-hold discretisation of ``m x'' + c x' + k x = u``.
 
     All arguments broadcast together to a shape ``S`` (e.g. samples by axes).
@@ -150,17 +150,31 @@ def simulate_affine(Phi: ArrayLike, Gamma: ArrayLike, u: ArrayLike, x0: ArrayLik
     """States of the sampled system ``s[n+1] = Phi[n] @ s[n] + Gamma[n] * u[n]``.
 
     Args:
-        Phi: Per-step transitions from :func:`discretize`, shape ``(N, ..., 2, 2)``.
-        Gamma: Per-step input vectors from :func:`discretize`, shape ``(N, ..., 2)``.
+        Phi: Per-step transitions from :func:`discretize`, shape ``(N, ..., 2, 2)``, or
+            ``(..., 2, 2)`` for the same system at every step.
+        Gamma: Per-step input vectors from :func:`discretize`, shape ``(N, ..., 2)``, or
+            ``(..., 2)`` for every step.
         u: Force held over each step, N (N m), shape ``(N, ...)``.
         x0: Initial ``(x, xdot)``, shape ``(..., 2)``.
 
     Returns:
         States ``(x, xdot)`` at the step boundaries, shape ``(N + 1, ..., 2)``; row 0 is ``x0``.
+
+    Raises:
+        ValueError: Shapes that do not broadcast to ``u``'s.
     """
+    forces = np.asarray(u, dtype=np.float64)
+    phi = np.asarray(Phi, dtype=np.float64)
     gamma = np.asarray(Gamma, dtype=np.float64)
-    forcing = gamma * np.asarray(u, dtype=np.float64)[..., None]
-    return scan_affine(Phi, forcing, x0)
+    try:  # one system for every step: the same transition N times
+        phi = np.broadcast_to(phi, (*forces.shape, 2, 2))
+        gamma = np.broadcast_to(gamma, (*forces.shape, 2))
+    except ValueError:
+        raise ValueError(
+            f"Phi {phi.shape} and Gamma {gamma.shape} do not fit u {forces.shape}: "
+            "expected (N, ..., 2, 2) and (N, ..., 2) for u (N, ...), or no leading N"
+        ) from None
+    return scan_affine(np.ascontiguousarray(phi), gamma * forces[..., None], x0)
 
 
 def simulate(

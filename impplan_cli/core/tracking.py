@@ -21,6 +21,7 @@ from impplan_cli.core import rotations
 
 FloatArray = NDArray[np.float64]
 ErrorFrame = Literal["world", "base", "heading"]
+ERROR_FRAMES: tuple[ErrorFrame, ...] = ("world", "base", "heading")
 
 
 def tracking_errors(
@@ -48,6 +49,8 @@ def tracking_errors(
         ``(x, xdot)``: columns x, y, z (m, m/s) then roll, pitch, yaw (rad, rad/s), in
         column-major order (each axis's series is contiguous: the axes are used one by one).
     """
+    if frame not in ERROR_FRAMES:
+        raise ValueError(f"frame must be one of {', '.join(ERROR_FRAMES)}, not {frame!r}")
     n = len(p_meas)
     x = np.empty((6, n)).T
     xdot = np.empty((6, n)).T
@@ -151,6 +154,8 @@ class ErrorSeries:
     def __init__(self, inputs: tuple[FloatArray, ...], *, frame: ErrorFrame = "world") -> None:
         if len(inputs) != 8:
             raise ValueError(f"tracking errors take 8 arrays; got {len(inputs)}")
+        if frame not in ERROR_FRAMES:
+            raise ValueError(f"frame must be one of {', '.join(ERROR_FRAMES)}, not {frame!r}")
         self._inputs: tuple[FloatArray, ...] | None = inputs
         self.frame = frame
         self._series: tuple[FloatArray, FloatArray] | None = None

@@ -30,3 +30,10 @@ def to_jsonable(value: Any) -> Any:
 def dumps(value: Any) -> str:
     """Strict JSON text of ``value``, indented."""
     return json.dumps(to_jsonable(value), indent=2, allow_nan=False)
+
+
+def json_object(value: dict[str, Any]) -> dict[str, Any]:
+    """:func:`to_jsonable` of a JSON object: what ``json.dumps(..., allow_nan=False)`` takes
+    (non-finite numbers become null)."""
+    out: dict[str, Any] = to_jsonable(value)
+    return out

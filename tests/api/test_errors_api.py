@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from impplan_cli.api.errors import compute_errors
+from impplan_cli.errors import ConfigError
 from impplan_cli.io.formats import LogFormat
 from tests.logbuilder import ALL_FORMATS, FORMAT_IDS, trajectory, write_walk_log
 
@@ -56,3 +57,26 @@ def test_a_short_window_is_warned_about(tmp_path: Path) -> None:
     assert len(short.warnings) == 1
     assert "41 samples over 0.100 s" in short.warnings[0]
     assert short.to_json()["warnings"] == short.warnings
+
+
+def test_an_unknown_frame_is_refused_before_reading(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="frame must be world, base or heading"):
+        compute_errors(tmp_path / "not-read.mcap", frame="Base")  # type: ignore[arg-type]
+
+
+def test_every_result_is_strict_json(tmp_path: Path) -> None:
+    """Each result's to_json() is what json.dumps(allow_nan=False) takes: an infeasible plan's
+    infinite d* included."""
+    import json
+
+    from impplan_cli.api.inspect import inspect_log
+    from impplan_cli.api.plan import plan
+
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(200), LogFormat.MCAP)
+    errors = compute_errors(log)
+    infeasible = plan(
+        x0_max=[0.05] * 6, xdot0_max=[0.2] * 6, inertia=[30, 30, 30, 1, 2, 2], b=[0.04] * 6
+    )
+    assert not infeasible.feasible
+    for result in (errors, inspect_log(log), infeasible):
+        json.dumps(result.to_json(), allow_nan=False)

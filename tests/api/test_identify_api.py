@@ -248,6 +248,16 @@ def test_no_logs() -> None:
         identify([])
 
 
+def test_one_path_and_axis_names(synthetic: tuple[Experiment, Path]) -> None:
+    _, path = synthetic
+    one = identify(str(path), axes="x")  # a path, not a list of its characters
+    assert list(one.axes) == ["x"]
+    assert one.to_json()["axes"] == identify([path], axes=["x"]).to_json()["axes"]
+    for bad in (("X", "q"), "x,q", ()):
+        with pytest.raises(ConfigError, match=r"unknown axis|no axes"):
+            identify(path, axes=bad)
+
+
 # -- logs of `impplan simulate identify` ---------------------------------------------------
 
 

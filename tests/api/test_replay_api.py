@@ -4,15 +4,23 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
-from impplan_cli.api.replay import FIT_WARN_PERCENT, parse_contact, parse_gains, replay_log
+from impplan_cli.api.replay import (
+    FIT_WARN_PERCENT,
+    Contact,
+    parse_contact,
+    parse_gains,
+    replay_log,
+)
 from impplan_cli.api.simulate import simulate
 from impplan_cli.core.schedule import Schedule
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.formats import LogFormat
+from impplan_cli.io.schedule import write_schedule
 from impplan_cli.naming import AXES
 from tests.logbuilder import trajectory, write_walk_log
 
@@ -160,6 +168,65 @@ def test_bad_inputs(tmp_path: Path, push_quiet: Path) -> None:
     with pytest.raises(ConfigError, match="AXIS,POSITION,STIFFNESS"):
         parse_contact("q,1,2")
     assert parse_contact("z,-0.02,20000").position == -0.02
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"reconstruction": "bogus"}, "reconstruction must be savgol or zoh"),
+        ({"window": 4}, "odd and >= 5"),
+        ({"compare": "lo"}, "12 finite numbers"),
+        ({"logged_gains": "1,2"}, "12 finite numbers"),
+        ({"d_intrinsic": [1.0, 2.0]}, "d_intrinsic must be six finite numbers"),
+        ({"d_intrinsic": [1.0] * 5 + [float("nan")]}, "d_intrinsic must be six finite"),
+        ({"contacts": ["z,-0.02,20000"]}, "contacts must be Contact objects"),
+    ],
+)
+def test_bad_options_are_refused_before_the_log_is_read(
+    tmp_path: Path, options: dict[str, Any], message: str
+) -> None:
+    missing = tmp_path / "not-read.mcap"  # reading it would be a LogError
+    with pytest.raises(ConfigError, match=message):
+        replay_log(missing, constant_schedule(), **options)
+
+
+def test_contacts_are_checked() -> None:
+    with pytest.raises(ConfigError, match="axis must be one of"):
+        Contact("Z", -0.02, 2e4)
+    with pytest.raises(ConfigError, match="finite non-zero position"):
+        Contact("z", 0.0, 2e4)
+    with pytest.raises(ConfigError, match="stiffness > 0"):
+        Contact("z", -0.02, -1.0)
+
+
+def test_a_schedule_file_one_compare_string_and_array_damping(tmp_path: Path) -> None:
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(100), LogFormat.MCAP)
+    path = write_schedule(constant_schedule(), tmp_path / "s.json")
+    d = np.array(D_INTRINSIC)
+    from_file = replay_log(log, path, logged_gains="low", compare="high", d_intrinsic=d)
+    in_memory = replay_log(
+        log, constant_schedule(), logged_gains="low", compare=["high"], d_intrinsic=D_INTRINSIC
+    )
+    assert from_file.inputs["schedule"] == str(path)
+    assert from_file.inputs["schedule_sha256"] is not None
+    assert in_memory.inputs["schedule"] == "<schedule>"
+    assert in_memory.inputs["schedule_sha256"] is None
+    assert [r.name for r in from_file.compare] == ["high"]
+    assert json.dumps(from_file.to_json()["axes"]) == json.dumps(in_memory.to_json()["axes"])
+    with pytest.raises(ConfigError, match="must be a Schedule or a schedule file"):
+        replay_log(log, {"d": 1})  # type: ignore[arg-type]
+
+
+def test_a_bag_folder_is_hashed(tmp_path: Path) -> None:
+    bag = write_walk_log(tmp_path / "bag", trajectory(100), LogFormat.ROS2_SQLITE3)
+    first = replay_log(bag, constant_schedule(), logged_gains="low").inputs["log_sha256"]
+    assert isinstance(first, str)
+    assert len(first) == 64
+    again = replay_log(bag, constant_schedule(), logged_gains="low").inputs["log_sha256"]
+    assert again == first
+    db = next(bag.glob("*.db3"))
+    db.write_bytes(db.read_bytes() + b"\0")  # any change to a file of the bag shows
+    assert replay_log(bag, constant_schedule(), logged_gains="low").inputs["log_sha256"] != first
 
 
 @pytest.mark.parametrize("scenario", ["crawl", "bound-change"])

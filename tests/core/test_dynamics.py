@@ -326,3 +326,20 @@ def test_damping_offset_is_added_at_every_step() -> None:
         simulate(m, c - np.array([0.0, 10.5, 0.0]), k, u, x0, 0.0025, c_offset=offset)
     with pytest.raises(ValueError, match="ts out of range"):
         simulate(m, c, k, u, x0, np.broadcast_to(-1.0, (n, 1)))
+
+
+def test_one_system_for_every_step_is_the_closed_form() -> None:
+    """``simulate_affine`` with a single ``(Phi, Gamma)`` (no leading N): the free response of
+    an underdamped axis, against its closed form."""
+    m, c, k, ts, n = 30.0, 90.0, 500.0, 0.0025, 400
+    phi, gamma = discretize(m, c, k, ts)
+    states = simulate_affine(phi, gamma, np.zeros(n), [0.01, 0.0])
+    t = np.arange(n + 1) * ts
+    zeta, wn = c / (2 * np.sqrt(k * m)), np.sqrt(k / m)
+    wd = wn * np.sqrt(1 - zeta**2)
+    x = 0.01 * np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t))
+    np.testing.assert_allclose(states[:, 0], x, rtol=0, atol=1e-14)
+    per_step = discretize(np.full(n, m), c, k, ts)
+    assert np.array_equal(simulate_affine(*per_step, np.zeros(n), [0.01, 0.0]), states)
+    with pytest.raises(ValueError, match="do not fit u"):
+        simulate_affine(*discretize(np.full(6, m), c, k, ts), np.zeros((10, 5)), np.zeros((5, 2)))

@@ -70,3 +70,13 @@ def test_series_are_computed_once_and_release_their_inputs() -> None:
 def test_no_valid_samples() -> None:
     with pytest.raises(ValueError, match="no valid samples"):
         ErrorSeries(_inputs(5, 0)).maxima(np.arange(5.0), valid=np.zeros(5, bool))
+
+
+def test_an_unknown_frame_is_refused() -> None:
+    rows = np.zeros((3, 3))
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (3, 1))
+    inputs = (rows, q, rows, q, rows, rows, rows, rows)
+    with pytest.raises(ValueError, match="frame must be one of world, base, heading"):
+        tracking_errors(*inputs, frame="Base")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="frame must be one of"):
+        ErrorSeries(inputs, frame="body")  # type: ignore[arg-type]
