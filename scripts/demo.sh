@@ -21,9 +21,7 @@ echo "== impplan inspect $walk"
 impplan inspect "$walk"
 
 echo "== impplan errors $walk"
-impplan errors "$walk" --plot "$out/errors.png" --force
-impplan errors "$walk" --json > "$out/errors.json.part"
-mv "$out/errors.json.part" "$out/errors.json"
+impplan errors "$walk" -o "$out/errors.json" --plot "$out/errors.png" --force
 
 echo "== impplan identify $ident"
 impplan identify "$ident" -o "$out/identified.json" --plot "$out/identify" --force

@@ -21,7 +21,8 @@ from impplan_cli.cli._logopts import log_options
 @click.command(
     "errors",
     epilog=(
-        "Example: impplan errors sample_logs/walk-rough.mcap --start 2 --percentile 99.5 --json"
+        "Example: impplan errors sample_logs/walk-rough.mcap --start 2 --percentile 99.5 "
+        "-o errors.json"
     ),
 )
 @click.argument("log", type=click.Path())
@@ -42,6 +43,12 @@ from impplan_cli.cli._logopts import log_options
     show_default=True,
     help="Frame the errors are expressed in (docs/errors.md).",
 )
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False),
+    help="Write the JSON (what --json prints) to this file: the input of `impplan plan --errors`.",
+)
 @click.option("--plot", type=FigurePath(), help="Write the error time series (.png/.svg/.pdf).")
 @json_option
 @force_option
@@ -55,6 +62,7 @@ def errors_command(
     end_s: float | None,
     percentile: float | None,
     frame: str,
+    output: str | None,
     plot: str | None,
     as_json: bool,
     force: bool,
@@ -66,11 +74,10 @@ def errors_command(
     and rad/s.
     """
     from impplan_cli.api.errors import compute_errors
-    from impplan_cli.io.output import check_writable
+    from impplan_cli.io.output import check_outputs
     from impplan_cli.io.profile import parse_signal_option
 
-    if plot:
-        check_writable(plot, force=force)
+    check_outputs(output, plot, force=force)
     overrides = [parse_signal_option(s) for s in signals]
     with progress("Reading") as callback:
         result = compute_errors(
@@ -89,13 +96,18 @@ def errors_command(
         from impplan_cli.report.errors_plot import plot_errors
 
         plot_errors(result, plot, force=force)
+    if output:
+        from impplan_cli.io.output import write_text
+        from impplan_cli.report.jsonout import dumps
+
+        write_text(output, dumps(result.to_json()) + "\n", force=force)
     if as_json:
         echo_json(result.to_json())
         return
-    _render(result, plot)
+    _render(result, plot, output)
 
 
-def _render(result: object, plot: str | None) -> None:
+def _render(result: object, plot: str | None, output: str | None) -> None:
     from rich.table import Table
 
     from impplan_cli.api.errors import ErrorsResult
@@ -141,3 +153,5 @@ def _render(result: object, plot: str | None) -> None:
     out.print(table)
     if plot:
         notes.print(f"plot written to {plot}")
+    if output:
+        notes.print(f"result written to {output}")

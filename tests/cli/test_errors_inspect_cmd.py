@@ -36,6 +36,32 @@ def test_errors_json(walk_log: Path, capsys: pytest.CaptureFixture[str]) -> None
     assert js["signals"]["measured.pose"]["topic"] == "/odom"
 
 
+def test_errors_output_file(
+    walk_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out_file = tmp_path / "errors.json"
+    code, printed, _ = run_main(["errors", str(walk_log), "--json"], capsys)
+    assert code == 0
+    code, table, err = run_main(["errors", str(walk_log), "-o", str(out_file)], capsys)
+    assert code == 0
+    assert "x0_max" in table
+    assert f"result written to {out_file}" in err
+    assert json.loads(out_file.read_text()) == json.loads(printed)
+    before = out_file.read_bytes()
+    code, _, err = run_main(["errors", str(walk_log), "-o", str(out_file)], capsys)
+    assert code == 2
+    assert "exists" in err
+    assert out_file.read_bytes() == before
+    code, _, err = run_main(["errors", str(walk_log), "-o", str(walk_log), "--force"], capsys)
+    assert code == 2
+    assert walk_log.stat().st_size > 0
+    code, _, err = run_main(
+        ["errors", str(walk_log), "-o", str(out_file), "--plot", str(out_file) + "/x.png"], capsys
+    )
+    assert code == 2
+    assert "overlap" in err
+
+
 def test_errors_table_and_plot(walk_log: Path, tmp_path: Path) -> None:
     plot = tmp_path / "errors.png"
     result = CliRunner().invoke(cli, ["errors", str(walk_log), "--plot", str(plot)])
