@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from impplan_cli.api.signals import TrackingData, check_window, load_tracking
+from impplan_cli.api.signals import TrackingData, absent_entries, check_window, load_tracking
 from impplan_cli.core.tracking import ErrorFrame, ErrorMaxima
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.profile import Profile, SignalSpec
@@ -59,7 +59,7 @@ class ErrorsResult:
         for key, spec in self.data.source.items():
             if isinstance(spec, dict) and spec.get("repeated_stamps"):
                 out.append(repeated_text(key, spec["repeated_stamps"]))
-        return out
+        return out + absent_entries(self.data.source)
 
     @property
     def x0_max(self) -> np.ndarray:

@@ -20,7 +20,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from impplan_cli.api.signals import TrackingData, check_window, load_tracking, take_rows
+from impplan_cli.api.signals import (
+    TrackingData,
+    absent_entries,
+    check_window,
+    load_tracking,
+    take_rows,
+)
 from impplan_cli.core import replay as rp
 from impplan_cli.core.planning import Limits, estimate_mdot
 from impplan_cli.core.ratelimit import eq24_min_slack
@@ -200,7 +206,7 @@ class ReplayResult:
                     f"x0_max or xdot0_max on {', '.join(above)}: its bound b is guaranteed only "
                     "from initial errors within them (start the window elsewhere)"
                 )
-        return out
+        return out + absent_entries(self.data.source)
 
     def to_json(self) -> dict[str, Any]:
         """The ``summary.json`` of the report."""

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -190,13 +190,16 @@ def load_tracking(
         keys += [k for k in extras if _wanted(log, prof.get(k))]
         specs = {k: spec for k in keys if (spec := prof.get(k)) is not None}
         # Entries a profile or option names are checked even where this command does not read
-        # them: a mistake in a shared profile shows now, not in the next command.
+        # them: a wrong type in a shared profile shows now, not in the next command. A topic this
+        # log lacks is only noted (one robot profile serves its walking and its identification
+        # logs, which record different topics).
         named = {
             k: spec
             for k in EXTRA_KEYS
             if k not in specs and (spec := prof.get(k)) is not None and spec.derived != "detected"
         }
-        check_types(log, named)
+        absent = {k: spec for k, spec in named.items() if spec.topic not in log.topics}
+        check_types(log, {k: spec for k, spec in named.items() if k not in absent})
         t0_ns = log.start_ns
         window = _window_ns(t0_ns, start_s, end_s)
         series = extract(log, specs, time=prof.time, progress=progress, held=held, window=window)
@@ -239,6 +242,8 @@ def load_tracking(
         source[key]["repeated_stamps"] = count
     for key in aligned.derived:
         source[key] = {"derived": "differentiated from " + key.split(".")[0] + ".pose"}
+    for key, spec in absent.items():
+        source[key] = {**spec.describe(), "not_in_log": True}
     source["time"] = prof.time
     source["frame"] = frame
     return TrackingData(
@@ -254,6 +259,17 @@ def load_tracking(
         source=source,
         gaps=aligned.gaps,
     )
+
+
+def absent_entries(source: Mapping[str, Any]) -> list[str]:
+    """Notes on the profile entries whose topics the log lacks (entries the command did not
+    need: a needed one is an error)."""
+    return [
+        f"the profile's {key} entry names {spec.get('topic')}, which this log does not have "
+        "(not needed here)"
+        for key, spec in source.items()
+        if isinstance(spec, dict) and spec.get("not_in_log")
+    ]
 
 
 def _window_text(start_s: float | None, end_s: float | None) -> str:

@@ -197,8 +197,6 @@ def test_empty_window_and_gaps(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("gains: {topic: /nope}\n", r"topic not in log \(/nope\)"),
-        ("events: {topic: /nope}\n", r"topic not in log \(/nope\)"),
         ("inertia: {topic: /base_ref/pose}\n", "wrong type for the inertia signal"),
         (
             "measured:\n  pose: {topic: /odom, parent: world, child: base}\n",
@@ -214,6 +212,36 @@ def test_entries_errors_does_not_read_are_checked_too(
     profile.write_text(text)
     with pytest.raises(SignalError, match=message):
         compute_errors(log, profile=profile)
+
+
+def test_entries_a_command_does_not_need_may_name_absent_topics(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """One robot profile serves walking and identification logs: errors warns about the events
+    topic a walking log lacks; identify, which needs it, refuses the log."""
+    from impplan_cli.api.identify import identify
+    from impplan_cli.cli import main
+
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(50), LogFormat.MCAP)
+    profile = tmp_path / "p.yaml"
+    profile.write_text("gains: {topic: /nope}\nevents: {topic: /experiment/event}\n")
+    result = compute_errors(log, profile=profile)
+    assert result.data.source["events"] == {
+        "topic": "/experiment/event",
+        "derived": "profile",
+        "not_in_log": True,
+    }
+    assert [w for w in result.warnings if "not needed here" in w] == [
+        "the profile's gains entry names /nope, which this log does not have (not needed here)",
+        "the profile's events entry names /experiment/event, which this log does not have "
+        "(not needed here)",
+    ]
+    with pytest.raises(SystemExit) as exit_:
+        main(["errors", str(log), "--profile", str(profile)])
+    assert exit_.value.code == 0
+    assert "names /experiment/event, which this log does not have" in capsys.readouterr().err
+    with pytest.raises(SignalError, match=r"topic not in log \(/nope\)"):
+        identify(log, profile=profile)
 
 
 @pytest.mark.parametrize(
