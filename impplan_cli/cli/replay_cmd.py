@@ -163,7 +163,8 @@ def replay_command(
     if output:
         from impplan_cli.report.replay_report import write_report
 
-        report = write_report(result, output, force=force)
+        with progress("Drawing figures") as callback:
+            report = write_report(result, output, force=force, progress=callback)
     if as_json:
         echo_json(summary)
     else:

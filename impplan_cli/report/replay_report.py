@@ -21,6 +21,7 @@ from impplan_cli.report.figure import new_figure
 
 if TYPE_CHECKING:
     from impplan_cli.api.replay import ReplayResult
+    from impplan_cli.io.signals import ProgressCallback
 
 MAX_POINTS = 20_000
 """Samples drawn per line at most (longer series are decimated for the figures only)."""
@@ -43,15 +44,21 @@ def figure_names(axis: str) -> tuple[str, str]:
     return f"replay_{axis}.png", f"replay_{axis}.svg"
 
 
-def write_figures(result: ReplayResult, folder: Path) -> list[Path]:
-    """One figure per axis: error against ±b, gains, inertia. Returns the files written."""
+def write_figures(
+    result: ReplayResult, folder: Path, progress: ProgressCallback | None = None
+) -> list[Path]:
+    """One figure per axis: error against ±b, gains, inertia. Returns the files written;
+    ``progress(done, total)`` after each axis's figure."""
     t = result.t
     step = max(1, len(t) // MAX_POINTS)
     sl = slice(None, None, step)
     written = []
     runs = [result.schedule_run, *result.compare]
     for j, axis in enumerate(AXES):
-        fig = new_figure(figsize=(10, 7.5), layout="constrained")
+        # Fixed margins (the figure's size and contents do not change): constrained layout
+        # would measure every tick label again for each file, most of the figure's time.
+        fig = new_figure(figsize=(10, 7.5))
+        fig.subplots_adjust(left=0.085, right=0.9, top=0.955, bottom=0.07, hspace=0.12)
         ax_e, ax_g, ax_m = fig.subplots(3, 1, sharex=True, height_ratios=[2.2, 1.2, 0.8])
         b = result.b[:, j]
         ax_e.fill_between(t[sl], -b[sl], b[sl], color="tab:blue", alpha=0.08, label="±b")
@@ -91,6 +98,8 @@ def write_figures(result: ReplayResult, folder: Path) -> list[Path]:
         fig.savefig(folder / png, dpi=100)
         fig.savefig(folder / svg)
         written += [folder / png, folder / svg]
+        if progress is not None:
+            progress(j + 1, len(AXES))
     return written
 
 
@@ -192,8 +201,15 @@ replay's own validity.</p>
 """
 
 
-def write_report(result: ReplayResult, folder: str | Path, *, force: bool) -> Path:
-    """Write ``summary.json``, the figures and ``report.html`` into ``folder``, atomically."""
+def write_report(
+    result: ReplayResult,
+    folder: str | Path,
+    *,
+    force: bool,
+    progress: ProgressCallback | None = None,
+) -> Path:
+    """Write ``summary.json``, the figures and ``report.html`` into ``folder``, atomically;
+    ``progress(done, total)`` while the figures are drawn (a second or two)."""
     from impplan_cli.io.output import atomic_output
     from impplan_cli.report.jsonout import dumps
 
@@ -202,6 +218,6 @@ def write_report(result: ReplayResult, folder: str | Path, *, force: bool) -> Pa
         tmp.mkdir()
         summary = result.to_json()
         (tmp / "summary.json").write_text(dumps(summary) + "\n", encoding="utf-8")
-        write_figures(result, tmp)
+        write_figures(result, tmp, progress)
         (tmp / "report.html").write_text(render_html(summary, tmp), encoding="utf-8")
     return folder / "report.html"

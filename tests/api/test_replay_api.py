@@ -274,3 +274,16 @@ def test_contact_model_limits_the_replayed_penetration(push_quiet: Path) -> None
     assert with_contact.to_json()["contacts"] == [
         {"axis": "z", "position": surface, "stiffness": 20000.0}
     ]
+
+
+def test_the_report_says_how_far_its_figures_are(tmp_path: Path, push_quiet: Path) -> None:
+    from impplan_cli.report.replay_report import write_report
+
+    calls: list[tuple[int, int]] = []
+    result = replay_log(push_quiet, constant_schedule(), end_s=2.0)
+    page = write_report(
+        result, tmp_path / "r", force=False, progress=lambda d, t: calls.append((d, t))
+    )
+    assert calls == [(i, 6) for i in range(1, 7)]
+    assert page.exists()
+    assert len(list((tmp_path / "r").glob("replay_*.png"))) == 6
