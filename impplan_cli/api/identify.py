@@ -13,6 +13,7 @@ Example:
 
 from __future__ import annotations
 
+import math
 import os
 from collections import Counter
 from collections.abc import Mapping, Sequence
@@ -49,6 +50,10 @@ from impplan_cli.io.signals import ProgressCallback
 from impplan_cli.io.trials_table import TableRow, read_trials_table, rows_for_logs
 from impplan_cli.naming import AXES, TRANSLATIONAL, parse_axes, unit
 from impplan_cli.report.jsonout import json_object
+
+CORRELATED_RESIDUALS = 0.5
+"""Lag-1 autocorrelation of the residuals above which their intervals are warned about (white
+noise gives about 0; an AR(1) noise of this correlation makes a mean's interval 1.7x too narrow)."""
 
 METHOD = (
     "joint least squares over all trials of an axis (one m and one d_intrinsic, per-trial "
@@ -106,6 +111,19 @@ class AxisResult:
         """The accepted trials, in fit order."""
         return tuple(t for t in self.fit.trials if isinstance(t, Trial))
 
+    @property
+    def residual_lag1(self) -> float:
+        """Lag-1 autocorrelation of the output-error residuals, pooled over the trials (each
+        trial's own neighbours only): about 0 for white sensor noise, which the intervals
+        assume; NaN without residuals."""
+        best = self.best
+        num = den = 0.0
+        for i, tr in enumerate(self.fit.trials):
+            r = np.asarray(tr.x, np.float64) - best.fitted[i]
+            num += float(np.dot(r[1:], r[:-1]))
+            den += float(np.dot(r, r))
+        return num / den if den > 0 else math.nan
+
     def to_json(self, sources: Sequence[Path]) -> dict[str, Any]:
         """The axis entry of the result JSON."""
         best = self.best
@@ -121,6 +139,7 @@ class AxisResult:
             "trials_rejected": [_rejection_json(r, sources) for r in self.rejected],
             "m_fixed": best.m_fixed,
             "residual_rms": best.sigma,
+            "residual_lag1": self.residual_lag1,
             "k_values": list(self.fit.k_values),
             "linear": _estimate_json(self.fit.linear),
             "output_error": _estimate_json(best),
@@ -198,6 +217,24 @@ class IdentifyResult:
     skipped: dict[str, str] = field(default_factory=dict)
     method: str = METHOD
 
+    @property
+    def warnings(self) -> list[str]:
+        """What limits the trust in the estimates: residuals correlated from sample to sample
+        (filtered odometry, or forces the model leaves out), under which the intervals, made
+        for white noise, are too narrow."""
+        out = []
+        for axis, res in self.axes.items():
+            rho = res.residual_lag1
+            if rho > CORRELATED_RESIDUALS:
+                widen = math.sqrt((1 + rho) / (1 - rho)) if rho < 1 else math.inf
+                out.append(
+                    f"the residuals on {axis} are correlated (lag-1 autocorrelation {rho:.2f}): "
+                    "its 95 % intervals assume white position noise and may be too narrow, by "
+                    f"up to about {widen:.1f}x for noise of that correlation (filtered odometry, "
+                    "or forces the model leaves out)"
+                )
+        return out
+
     def to_json(self) -> dict[str, Any]:
         """The JSON of ``impplan identify --json`` and ``-o RESULT.json`` (SI units)."""
         paths = [log.path for log in self.logs]
@@ -218,6 +255,7 @@ class IdentifyResult:
                     for log in self.logs
                 ],
                 "skipped": dict(self.skipped),
+                "warnings": self.warnings,
             }
         )
 

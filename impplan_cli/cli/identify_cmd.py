@@ -242,6 +242,8 @@ def _render(result: Any, output: str | None, figures: list[Path]) -> None:
         notes.print(f"... and {len(rejected) - MAX_REJECTED_SHOWN} more rejected (see --json)")
     for axis, why in result.skipped.items():
         notes.print(f"[yellow]axis {axis} not identified[/yellow]: {why}")
+    for warning in result.warnings:
+        notes.print(f"[yellow]warning[/yellow]: {warning}")
     if output:
         notes.print(f"result written to {output}")
     for fig in figures:

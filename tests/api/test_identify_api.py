@@ -320,3 +320,28 @@ def test_simulated_in_several_formats(simulated: dict[str, Path]) -> None:
         assert two.m == pytest.approx(one.m, rel=1e-9)  # the same data twice: the same fit
         assert two.d_intrinsic == pytest.approx(one.d_intrinsic, rel=1e-9)
         assert len(both.axes[axis].fit.trials) == 2 * len(mcap.axes[axis].fit.trials)
+
+
+def test_correlated_residuals_are_warned_about(tmp_path: Path) -> None:
+    """AR(1) position noise (rho 0.9): the residuals' lag-1 autocorrelation shows it and the
+    intervals are warned about; white noise of the same size gives no warning."""
+    rng = np.random.default_rng(3)
+    white = experiment(design(("x",)), m=M, d=D, noise=0.0, fs=200.0, free_s=1.5)
+    correlated = experiment(design(("x",)), m=M, d=D, noise=0.0, fs=200.0, free_s=1.5)
+    e = rng.normal(scale=3e-4, size=len(white.t))
+    ar = np.empty_like(e)
+    ar[0] = e[0]
+    for i in range(1, len(e)):
+        ar[i] = 0.9 * ar[i - 1] + np.sqrt(1 - 0.81) * e[i]
+    white.x[:, 0] += e
+    correlated.x[:, 0] += ar
+    plain = identify(write_log(tmp_path / "white.mcap", white), axes="x")
+    assert abs(plain.axes["x"].residual_lag1) < 0.2
+    assert plain.warnings == []
+    result = identify(write_log(tmp_path / "ar.mcap", correlated), axes="x")
+    rho = result.axes["x"].residual_lag1
+    assert rho > 0.75
+    assert len(result.warnings) == 1
+    assert "residuals on x are correlated" in result.warnings[0]
+    assert result.to_json()["warnings"] == result.warnings
+    assert result.to_json()["axes"]["x"]["residual_lag1"] == rho
