@@ -189,6 +189,13 @@ class ReplayResult:
                 + " of this window (the plan marked them infeasible: b <= x0_max, or no d within "
                 "the limits)"
             )
+        if (planned := self.inputs.get("schedule_d_intrinsic")) is not None:
+            given = self.inputs.get("d_intrinsic")
+            out.append(
+                f"the intrinsic damping given ({_six_text(given)}) differs from the one the "
+                f"schedule was planned with ({_six_text(planned)}): the replayed closed loop is "
+                "not the one the plan assumed"
+            )
         x0_max, xdot0_max = (
             self.inputs.get("schedule_x0_max"),
             self.inputs.get("schedule_xdot0_max"),
@@ -304,6 +311,13 @@ class _Background:
         if self._error is not None:
             raise self._error
         return self._value
+
+
+def _six_text(values: Any) -> str:
+    """Six values as ``x 50.6, y 64.3, ...`` (what a warning shows)."""
+    if not isinstance(values, (list, tuple)):
+        return str(values)
+    return ", ".join(f"{a} {v:.4g}" for a, v in zip(AXES, values, strict=False))
 
 
 def _check_options(
@@ -630,6 +644,11 @@ def replay_log(
         "signals": data.source,
         "window": [start_s, end_s],
     }
+    planned = schedule.d_intrinsic
+    if d_given is not None and planned is not None:
+        planned_six = np.broadcast_to(np.asarray(planned, np.float64), (6,))
+        if not np.allclose(d_given, planned_six, rtol=1e-6, atol=1e-9):
+            inputs["schedule_d_intrinsic"] = planned_six.tolist()
     for key in ("x0_max", "xdot0_max"):  # what the schedule's bounds are guaranteed from
         if isinstance(given := schedule.inputs.get(key), dict):
             inputs[f"schedule_{key}"] = given

@@ -287,3 +287,17 @@ def test_the_report_says_how_far_its_figures_are(tmp_path: Path, push_quiet: Pat
     assert calls == [(i, 6) for i in range(1, 7)]
     assert page.exists()
     assert len(list((tmp_path / "r").glob("replay_*.png"))) == 6
+
+
+def test_a_d_intrinsic_other_than_the_schedules_is_warned_about(tmp_path: Path) -> None:
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(100), LogFormat.MCAP)
+    planned = constant_schedule()
+    planned = Schedule(**{**vars(planned), "d_intrinsic": np.array(D_INTRINSIC)})
+    same = replay_log(log, planned, logged_gains="low", d_intrinsic=D_INTRINSIC)
+    assert not [w for w in same.warnings if "intrinsic damping" in w]
+    other = replay_log(log, planned, logged_gains="low", d_intrinsic=np.array(D_INTRINSIC) * 2)
+    notes = [w for w in other.warnings if "intrinsic damping" in w]
+    assert len(notes) == 1
+    assert "(x 101, y 129" in notes[0]
+    assert "planned with (x 50.49, y 64.49" in notes[0]
+    assert other.inputs["schedule_d_intrinsic"] == D_INTRINSIC
