@@ -25,8 +25,8 @@ MAX_REJECTED_SHOWN = 20
 @click.command(
     "identify",
     epilog=(
-        "Example: impplan identify identify.mcap -o identified.json --plot identify_plots "
-        "(then: impplan plan ... --identified identified.json)"
+        "Example: impplan identify sample_logs/identify.mcap -o identified.json "
+        "--plot identify_plots (then: impplan plan ... --identified identified.json)"
     ),
 )
 @click.argument("logs", nargs=-1, required=True, type=click.Path())

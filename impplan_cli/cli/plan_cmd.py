@@ -26,8 +26,9 @@ SIX = "V_X,...,V_YAW"
 @click.command(
     "plan",
     epilog=(
-        "Example: impplan plan --errors errors.json --inertia-log walk.mcap "
-        "--b 0.04,0.04,0.04,0.5236,0.5236,0.5236 -o schedule.json --plot plan.png"
+        "Example: impplan plan --errors errors.json --inertia-log sample_logs/push-ros2-mcap "
+        "--b 0.04,0.04,0.04,0.5236,0.5236,0.5236 -o schedule.json --plot plan.png "
+        "(errors.json from impplan errors ... -o errors.json)"
     ),
 )
 @click.option(

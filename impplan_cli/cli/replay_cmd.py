@@ -21,7 +21,7 @@ from impplan_cli.cli._logopts import log_options
     "replay",
     epilog=(
         "Example: impplan replay sample_logs/push-ros2-mcap --schedule schedule.json "
-        "--compare low --compare high -o replay_report"
+        "--compare low --compare high -o replay_report (exit 1 when a check fails)"
     ),
 )
 @click.argument("log", type=click.Path())
