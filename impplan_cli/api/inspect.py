@@ -54,6 +54,7 @@ class InspectResult:
     ambiguous: dict[str, list[str]] = field(default_factory=dict)
     tf_frames: dict[str, list[str]] = field(default_factory=dict)
     needs_transform: dict[str, str] = field(default_factory=dict)
+    definitions: str = "stored"
 
     @property
     def duration_s(self) -> float:
@@ -96,6 +97,7 @@ class InspectResult:
                 "ambiguous": self.ambiguous,
                 "tf_frames": self.tf_frames,
                 "needs_transform": self.needs_transform,
+                "definitions": self.definitions,
                 "metadata": sorted(self.metadata),
             }
         )
@@ -189,4 +191,5 @@ def inspect_log(
             ambiguous=ambiguous,
             tf_frames=tf_frames,
             needs_transform=needs_transform,
+            definitions=log.definitions,
         )

@@ -184,6 +184,7 @@ def load_tracking(
         prof = resolve_profile(
             log, profile, overrides=overrides, needed=("measured.pose", "reference.pose")
         )
+        _check_distinct(log, prof)
         keys = [k for k in TRACKING_KEYS if prof.get(k) is not None]
         # Extras named by a profile or option are read (and their problems reported); detected
         # ones only when their topic has messages.
@@ -259,6 +260,26 @@ def load_tracking(
         source=source,
         gaps=aligned.gaps,
     )
+
+
+def _check_distinct(log: Log, prof: Profile) -> None:
+    """The measured and the reference pose are not one signal (the errors would be zero)."""
+    meas, ref = prof.get("measured.pose"), prof.get("reference.pose")
+    if meas is None or ref is None:
+        return
+    if (meas.topic, meas.field, meas.parent, meas.child) == (
+        ref.topic,
+        ref.field,
+        ref.parent,
+        ref.child,
+    ):
+        where = meas.topic + (f":{meas.field}" if meas.field else "")
+        raise ConfigError(
+            "the measured and the reference pose are the same signal, so every error is zero",
+            value=where,
+            path=log.path,
+            hint="give the reference with --signal reference.pose=TOPIC or a profile",
+        )
 
 
 def absent_entries(source: Mapping[str, Any]) -> list[str]:

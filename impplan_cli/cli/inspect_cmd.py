@@ -37,6 +37,12 @@ def inspect_command(log: str, as_json: bool, distro: str, msg_dirs: tuple[str, .
     console.print(f"format      {result.format}{profile}, {result.size_bytes / 1e6:.1f} MB")
     console.print(f"duration    {result.duration_s:.3f} s, {js['start']} .. {js['end']}")
     console.print(f"messages    {result.message_count}")
+    if result.definitions != "stored":
+        console.print(
+            f"definitions none stored: read with {result.definitions}'s standard types "
+            "(--distro; --msg-dir for custom types)",
+            soft_wrap=True,
+        )
     table = Table(show_edge=False, header_style="bold")
     for col in ("topic", "type", "count", "rate Hz", "largest gap s", "can serve"):
         table.add_column(
@@ -54,6 +60,12 @@ def inspect_command(log: str, as_json: bool, distro: str, msg_dirs: tuple[str, .
     console.print(table)
     if result.detected or result.ambiguous or result.needs_transform:
         console.print("signals detected without a profile:")
+    else:
+        console.print(
+            "signals detected without a profile: none (no topic of a standard pose, twist or "
+            "vector type; map custom messages with a profile's field: paths, docs/profiles.md)",
+            soft_wrap=True,
+        )
         for key, spec in result.detected.items():
             extra = f" ({spec['frame']} frame)" if "frame" in spec else ""
             console.print(f"  {key:16s} {spec['topic']}{extra}")

@@ -26,7 +26,7 @@ from typing import Any, NamedTuple, cast
 from impplan_cli.errors import ConfigError, InputError, LogError, SignalError
 from impplan_cli.io.formats import LogFormat, bag_root, detect_format
 from impplan_cli.io.output import note_input
-from impplan_cli.io.typestores import DeferredTypestore, default_typestore
+from impplan_cli.io.typestores import DeferredTypestore, default_typestore, is_ros1
 from impplan_cli.io.writers import normalize_msgtype
 
 Decoder = Callable[[bytes], Any]
@@ -75,6 +75,9 @@ class Log:
         self.start_ns = 0
         self.end_ns = 0
         self.metadata: dict[str, dict[str, str]] = {}
+        self.definitions = "stored"
+        """Where the message definitions come from: ``stored`` (in the log), or the name of
+        the distribution whose standard types a bag without them is read with."""
         self._distro = distro
         self._msg_dirs = tuple(msg_dirs)
         self._decoders: dict[str, Decoder] = {}
@@ -183,6 +186,19 @@ class Log:
         reader.open()
         self._reader = reader
         self.profile = "ros1" if self.format is LogFormat.ROS1 else "ros2"
+        from rosbags.interfaces import MessageDefinitionFormat
+
+        if reader.connections and all(
+            c.msgdef.format == MessageDefinitionFormat.NONE for c in reader.connections
+        ):
+            self.definitions = self._distro.lower()
+            if self.format is not LogFormat.ROS1 and is_ros1(self._distro):
+                raise ConfigError(
+                    "this ROS 2 bag stores no message definitions, and --distro names ROS 1's",
+                    value=self._distro,
+                    path=self.path,
+                    hint="pass the ROS 2 distribution it was recorded with, e.g. --distro humble",
+                )
         for conn in reader.connections:
             self._connections.setdefault(conn.topic, []).append(conn)
         for name, info in reader.topics.items():

@@ -342,3 +342,15 @@ def test_a_twist_given_without_a_frame_is_world_and_says_so(tmp_path: Path) -> N
     assert result.data.source["reference.twist"]["frame"] == "world"
     odom = compute_errors(log, overrides=[parse_signal_option("measured.twist=/odom")])
     assert odom.data.source["measured.twist"]["frame"] == "body"
+
+
+def test_the_same_signal_as_measured_and_reference_is_refused(tmp_path: Path) -> None:
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(50), LogFormat.MCAP)
+    same = [parse_signal_option("reference.pose=/odom")]
+    with pytest.raises(ConfigError, match="the same signal, so every error is zero"):
+        compute_errors(log, overrides=same)
+    other_field = [  # one topic, two fields of it: fine
+        parse_signal_option("measured.pose=/odom:pose.pose"),
+        parse_signal_option("reference.pose=/odom"),
+    ]
+    assert compute_errors(log, overrides=other_field).maxima.samples == 50

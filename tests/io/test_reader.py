@@ -375,3 +375,27 @@ def test_inspect_names_ambiguous_signals_and_tf_frames(
     assert (
         "tf frames on /tf (a profile's parent -> child): world -> turtle1, world -> turtle2" in out
     )
+
+
+def test_inspect_says_when_nothing_can_serve_a_signal(
+    realworld: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from impplan_cli.cli import main
+
+    imu_only = realworld / "leggedrobotics_kleinkram" / "test_small.mcap"
+    with pytest.raises(SystemExit) as exit_:
+        main(["inspect", str(imu_only)])
+    assert exit_.value.code == 0
+    assert "signals detected without a profile: none" in capsys.readouterr().out
+
+
+def test_where_the_definitions_come_from(realworld: Path) -> None:
+    from impplan_cli.api.inspect import inspect_log
+
+    bare = realworld / "facontidavide_PlotJuggler" / "rosbag2_test"  # stores none
+    assert inspect_log(bare).definitions == "humble"
+    assert inspect_log(bare, distro="foxy").to_json()["definitions"] == "foxy"
+    with pytest.raises(ConfigError, match="stores no message definitions, and --distro names"):
+        open_log(bare, distro="noetic")
+    stored = realworld / "cruise-automation_rosbag.js" / "example-bz2.bag"
+    assert inspect_log(stored).definitions == "stored"
