@@ -22,6 +22,7 @@ from impplan_cli.errors import SignalError
 from impplan_cli.io.profile import KIND, TF_TYPES, TYPES_FOR_KIND, SignalSpec, TimeSource
 from impplan_cli.io.reader import Log
 from impplan_cli.io.screen import Window, screen
+from impplan_cli.io.writers import normalize_msgtype
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -196,7 +197,7 @@ class _Collector:
             else:
                 self.texts.append(text_value(target))
         except (AttributeError, KeyError, TypeError, ValueError):
-            what = type(target).__name__.replace("__", "/")  # rosbags' class of a message type
+            what = message_type_name(target)
             where = f"field {self.spec.field} is a {what}" if self.spec.field else f"a {what}"
             raise SignalError(
                 f"messages on {self.spec.topic} have no {self.kind} for the {self.key} signal",
@@ -384,6 +385,15 @@ def _matching_transforms(
         if pair == ((parent or "").lstrip("/"), (child or "").lstrip("/")):
             out.append(tf)
     return out
+
+
+def message_type_name(obj: Any) -> str:
+    """The ROS type of a decoded message (``geometry_msgs/msg/Quaternion``), from rosbags'
+    ``__msgtype__`` or genpy's ``_type`` (mcap's ROS 1 decoder), else its class's name."""
+    name = getattr(obj, "__msgtype__", None) or getattr(obj, "_type", None)
+    if isinstance(name, str) and "/" in name:
+        return normalize_msgtype(name)
+    return type(obj).__name__
 
 
 def tf_frames_error(log: Log, key: str, topic: str, problem: str) -> SignalError:

@@ -354,3 +354,15 @@ def test_the_same_signal_as_measured_and_reference_is_refused(tmp_path: Path) ->
         parse_signal_option("reference.pose=/odom"),
     ]
     assert compute_errors(log, overrides=other_field).maxima.samples == 50
+
+
+def test_a_ros1_message_type_is_named_as_ros_names_it(realworld: Path) -> None:
+    """mcap's ROS 1 decoder builds classes called ``_geometry_msgs__Quaternion``."""
+    log = realworld / "leggedrobotics_kleinkram" / "test_small.mcap"
+    specs = [
+        parse_signal_option("measured.pose=/sensors/imu:orientation"),
+        parse_signal_option("reference.pose=/sensors/imu:angular_velocity"),
+    ]
+    with pytest.raises(SignalError, match="have no pose") as err:
+        compute_errors(log, overrides=specs)
+    assert "is a geometry_msgs/msg/Quaternion, which holds none" in str(err.value)
