@@ -13,7 +13,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -27,6 +27,10 @@ from impplan_cli.io.profile import Profile, SignalSpec
 from impplan_cli.io.signals import ProgressCallback
 from impplan_cli.naming import AXES
 from impplan_cli.report.jsonout import json_object
+
+if TYPE_CHECKING:
+    from impplan_cli.api.errors import ErrorsResult
+    from impplan_cli.api.identify import IdentifyResult
 
 FloatArray = NDArray[np.float64]
 LOG_SUFFIXES = (".mcap", ".bag", ".db3")
@@ -56,6 +60,17 @@ class PlanResult:
     schedule: Schedule
     d_star: dict[str, tuple[FloatArray, FloatArray]]
     outputs: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def warnings(self) -> list[str]:
+        """What to know before using the schedule: the warnings of the errors it was planned
+        from (a short window, repeated stamps), then the plan's own (bounds rows after its
+        end, a duration that is not a whole number of steps)."""
+        inputs = self.schedule.inputs
+        disturbance = inputs.get("disturbance", {})
+        return [str(w) for w in disturbance.get("warnings", [])] + [
+            str(w) for w in inputs.get("warnings", [])
+        ]
 
     def axis_summary(self) -> dict[str, dict[str, Any]]:
         """Per axis: ranges of d and k, share of samples at each limit, infeasible samples."""
@@ -105,6 +120,7 @@ class PlanResult:
                 "feasible": self.feasible,
                 "axes": self.axis_summary(),
                 "inputs": s.inputs,
+                "warnings": self.warnings,
                 "outputs": dict(self.outputs),
             }
         )
@@ -120,7 +136,7 @@ class PlanResult:
 
 def plan(
     *,
-    errors: str | Path | None = None,
+    errors: str | Path | ErrorsResult | None = None,
     walk_log: str | Path | None = None,
     x0_max: ArrayLike | None = None,
     xdot0_max: ArrayLike | None = None,
@@ -129,7 +145,8 @@ def plan(
     bounds: str | Path | None = None,
     b: ArrayLike | None = None,
     limits: Limits | str | Path | None = None,
-    identified: str | Path | None = None,
+    identified: str | Path | IdentifyResult | None = None,
+    d_intrinsic: ArrayLike | None = None,
     ts: float = 0.0025,
     duration: float | None = None,
     constraint: Constraint = "exact",
@@ -143,7 +160,8 @@ def plan(
     """Plan a gain schedule.
 
     Args:
-        errors: An ``impplan errors --json`` file giving ``x0_max`` and ``xdot0_max``.
+        errors: An ``impplan errors --json`` file giving ``x0_max`` and ``xdot0_max``, or
+            the :class:`~impplan_cli.api.errors.ErrorsResult` itself.
         walk_log: A walking log to compute them from instead.
         x0_max, xdot0_max: Or the six values directly, m (rad) and m/s (rad/s).
         inertia_log: A log with an inertia signal: the schedule spans it, resampled at ``ts``.
@@ -151,7 +169,10 @@ def plan(
         bounds: A bounds YAML table, or a log whose ``{"event": "bounds"}`` events set them.
         b: Or six constant bounds, m / rad. Without either, the inertia log's bounds events.
         limits: Limits or a limits YAML (default the paper's).
-        identified: An ``impplan identify --json`` file: its intrinsic damping is subtracted.
+        identified: An ``impplan identify --json`` file (or the
+            :class:`~impplan_cli.api.identify.IdentifyResult`): its intrinsic damping is
+            subtracted.
+        d_intrinsic: Or the six intrinsic dampings directly, N s/m (N m s/rad).
         ts: Sampling time, s.
         duration: Length of the schedule, s: required when nothing else sets it (constant
             inertia with a bounds table); with an inertia log it may shorten it.
@@ -183,15 +204,24 @@ def plan(
     x0, xd = _disturbance(errors, walk_log, x0_max, xdot0_max, opts, progress, inputs)
     limits_obj = _limits(limits, inputs)
     d_int = None
+    if identified is not None and d_intrinsic is not None:
+        raise ConfigError("give the identification or d_intrinsic, not both")
     if identified is not None:
         from impplan_cli.io.plan_inputs import load_identified
 
-        ident = load_identified(identified)
+        in_memory = not isinstance(identified, (str, Path))
+        ident = load_identified(
+            identified.to_json() if not isinstance(identified, (str, Path)) else identified
+        )
         d_int = ident.d_intrinsic
         inputs["identified"] = {
-            "file": str(identified),
+            "file": "<identify result>" if in_memory else str(identified),
             "d_intrinsic": dict(zip(AXES, d_int.tolist(), strict=True)),
         }
+    elif d_intrinsic is not None:
+        d_int = _six(d_intrinsic, "d_intrinsic")
+        check_positive(d_int, "d_intrinsic", strict=False)
+        inputs["identified"] = {"d_intrinsic": dict(zip(AXES, d_int.tolist(), strict=True))}
 
     t, m, t0_ns, log_events = _inertia(
         inertia_log, inertia, ts, duration, bounds, opts, progress, inputs
@@ -235,7 +265,7 @@ def _six(value: ArrayLike, name: str) -> FloatArray:
 
 
 def _disturbance(
-    errors: str | Path | None,
+    errors: str | Path | ErrorsResult | None,
     walk_log: str | Path | None,
     x0_max: ArrayLike | None,
     xdot0_max: ArrayLike | None,
@@ -258,8 +288,14 @@ def _disturbance(
     if errors is not None:
         from impplan_cli.io.plan_inputs import load_errors_file
 
-        x0, xd, warnings = load_errors_file(errors)
-        inputs["disturbance"] = {"errors": str(errors), "warnings": warnings}
+        in_memory = not isinstance(errors, (str, Path))
+        x0, xd, warnings = load_errors_file(
+            errors.to_json() if not isinstance(errors, (str, Path)) else errors
+        )
+        inputs["disturbance"] = {
+            "errors": "<errors result>" if in_memory else str(errors),
+            "warnings": warnings,
+        }
     elif walk_log is not None:
         from impplan_cli.api.errors import compute_errors
 

@@ -261,14 +261,19 @@ def load_errors(path: str | Path) -> tuple[FloatArray, FloatArray]:
     return x0, xd
 
 
-def load_errors_file(path: str | Path) -> tuple[FloatArray, FloatArray, list[str]]:
-    """``(x0_max, xdot0_max, warnings)`` of an ``impplan errors --json`` file (the warnings
-    that command gave, e.g. a window too short; none in files that have no such key).
+def load_errors_file(
+    source: str | Path | Mapping[str, Any],
+) -> tuple[FloatArray, FloatArray, list[str]]:
+    """``(x0_max, xdot0_max, warnings)`` of an ``impplan errors --json`` file, or of that JSON
+    in memory (``ErrorsResult.to_json()``), with the warnings that command gave (e.g. a window
+    too short; none in files that have no such key).
 
     Raises:
         ConfigError: As :func:`load_errors`.
     """
-    data = _mapping(load_json(path), what="an errors file", path=path)
+    path: str | Path = "<errors result>" if isinstance(source, Mapping) else source
+    loaded = source if isinstance(source, Mapping) else load_json(source)
+    data = _mapping(loaded, what="an errors file", path=path)
     out = []
     for key in ("x0_max", "xdot0_max"):
         if key not in data:
@@ -287,14 +292,17 @@ def load_errors_file(path: str | Path) -> tuple[FloatArray, FloatArray, list[str
     return out[0], out[1], [str(w) for w in warnings]
 
 
-def load_identified(path: str | Path) -> Identified:
-    """Intrinsic damping and mass from an ``impplan identify --json`` file.
+def load_identified(source: str | Path | Mapping[str, Any]) -> Identified:
+    """Intrinsic damping and mass from an ``impplan identify --json`` file, or from that JSON
+    in memory (``IdentifyResult.to_json()``).
 
     Raises:
         ConfigError: No ``axes`` mapping, an unknown axis, an axis without ``d_intrinsic``,
             non-numbers, ``d_intrinsic < 0`` or ``m <= 0``.
     """
-    data = _mapping(load_json(path), what="an identification file", path=path)
+    path: str | Path = "<identify result>" if isinstance(source, Mapping) else source
+    loaded = source if isinstance(source, Mapping) else load_json(source)
+    data = _mapping(loaded, what="an identification file", path=path)
     if "axes" not in data:
         raise ConfigError(
             "no 'axes' in the identification file",

@@ -1,0 +1,45 @@
+"""``plan`` from a notebook: results passed in memory give the schedule their files give."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from impplan_cli.api.errors import compute_errors
+from impplan_cli.api.identify import identify
+from impplan_cli.api.plan import plan
+from impplan_cli.errors import ConfigError
+from impplan_cli.report.jsonout import dumps
+
+SAMPLES = Path(__file__).parents[2] / "sample_logs"
+ARGS = {"inertia": [30, 30, 30, 0.6, 1.6, 1.8], "b": [0.04] * 3 + [0.5236] * 3}
+
+
+def test_results_in_memory_plan_as_their_files(tmp_path: Path) -> None:
+    errors = compute_errors(SAMPLES / "walk-rough.mcap")
+    ident = identify(SAMPLES / "identify.mcap")
+    (tmp_path / "e.json").write_text(dumps(errors.to_json()))
+    (tmp_path / "i.json").write_text(dumps(ident.to_json()))
+    from_files = plan(errors=tmp_path / "e.json", identified=tmp_path / "i.json", **ARGS)
+    in_memory = plan(errors=errors, identified=ident, **ARGS)
+    d_int = [ident.axes[a].best.d_intrinsic if a in ident.axes else 0.0 for a in "xyz"] + [0.0] * 3
+    direct = plan(x0_max=errors.x0_max, xdot0_max=errors.xdot0_max, d_intrinsic=d_int, **ARGS)
+    for other in (in_memory, direct):
+        assert np.array_equal(other.schedule.d, from_files.schedule.d)
+        assert np.array_equal(other.schedule.k, from_files.schedule.k)
+    assert in_memory.schedule.inputs["identified"]["file"] == "<identify result>"
+    assert in_memory.schedule.inputs["disturbance"]["errors"] == "<errors result>"
+    json.dumps(in_memory.to_json(), allow_nan=False)
+    with pytest.raises(ConfigError, match="not both"):
+        plan(errors=errors, identified=ident, d_intrinsic=d_int, **ARGS)
+    with pytest.raises(ConfigError, match="d_intrinsic"):
+        plan(errors=errors, d_intrinsic=[1.0, 2.0], **ARGS)
+
+
+def test_warnings_are_on_the_result(tmp_path: Path) -> None:
+    result = plan(x0_max=[0.01] * 6, xdot0_max=[0.1] * 6, duration=1.0001, **ARGS)
+    assert any("is not a multiple of ts" in w for w in result.warnings), result.warnings
+    assert result.to_json()["warnings"] == result.warnings
