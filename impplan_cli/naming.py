@@ -7,8 +7,8 @@ N m s/rad, kg m^2).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Final
+from collections.abc import Iterable, Sequence
+from typing import Any, Final
 
 from impplan_cli.errors import ConfigError
 
@@ -33,6 +33,13 @@ def unit(symbol: str, axis: str) -> str:
     """The unit of ``symbol`` on ``axis``, e.g. ``unit("d", "roll") == "N m s/rad"``."""
     trans, rot = UNITS[symbol]
     return trans if axis in TRANSLATIONAL else rot
+
+
+def per_axis_text(values: Iterable[Any], symbol: str, axes: Sequence[str] = AXES) -> str:
+    """``x 0.0275 m, y 0.0131 m, ...``: one value per axis with its unit (for reprs)."""
+    return ", ".join(
+        f"{axis} {float(v):.4g} {unit(symbol, axis)}" for axis, v in zip(axes, values, strict=True)
+    )
 
 
 def parse_axes(text: str) -> tuple[str, ...]:

@@ -14,7 +14,7 @@ from impplan_cli.core.tracking import ErrorFrame, ErrorMaxima
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.profile import Profile, SignalSpec
 from impplan_cli.io.signals import ProgressCallback
-from impplan_cli.naming import AXES
+from impplan_cli.naming import AXES, per_axis_text
 from impplan_cli.report.jsonout import json_object
 
 SHORT_WINDOW_S = 1.0
@@ -44,6 +44,15 @@ class ErrorsResult:
     maxima: ErrorMaxima
     window: tuple[float, float]
     percentile: float | None
+
+    def __repr__(self) -> str:
+        m = self.maxima
+        return (
+            f"ErrorsResult({self.data.path.name}: t = {self.window[0]:.3f} .. "
+            f"{self.window[1]:.3f} s, {m.samples} samples; x0_max: "
+            f"{per_axis_text(m.x0_max, 'x0_max')}; xdot0_max: "
+            f"{per_axis_text(m.xdot0_max, 'xdot0_max')}; {len(self.warnings)} warning(s))"
+        )
 
     @property
     def warnings(self) -> list[str]:

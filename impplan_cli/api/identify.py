@@ -217,6 +217,16 @@ class IdentifyResult:
     skipped: dict[str, str] = field(default_factory=dict)
     method: str = METHOD
 
+    def __repr__(self) -> str:
+        axes = "; ".join(
+            f"{axis}: m {res.best.m:.4g} {unit('m', axis)}, d_intrinsic "
+            f"{res.best.d_intrinsic:.4g} {unit('d', axis)}, fit {res.best.fit_percent:.1f} %, "
+            f"{len(res.fit.trials)} trials"
+            for axis, res in self.axes.items()
+        )
+        skipped = f"; skipped {', '.join(self.skipped)}" if self.skipped else ""
+        return f"IdentifyResult({axes or 'no axis'}{skipped})"
+
     @property
     def warnings(self) -> list[str]:
         """What limits the trust in the estimates: residuals correlated from sample to sample

@@ -25,7 +25,7 @@ from impplan_cli.core.schedule import LIMIT_CODES, LIMIT_NAMES, BoundsTable, Sch
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.profile import Profile, SignalSpec
 from impplan_cli.io.signals import ProgressCallback
-from impplan_cli.naming import AXES
+from impplan_cli.naming import AXES, per_axis_text
 from impplan_cli.report.jsonout import json_object
 
 if TYPE_CHECKING:
@@ -60,6 +60,14 @@ class PlanResult:
     schedule: Schedule
     d_star: dict[str, tuple[FloatArray, FloatArray]]
     outputs: dict[str, str] = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        s = self.schedule
+        span = f"{float(s.t[0]):.3f} .. {float(s.t[-1]):.3f} s" if len(s) > 1 else "constant"
+        return (
+            f"PlanResult({len(s)} sample(s), {span}, ts = {s.ts:g} s, {s.constraint}; "
+            f"d {per_axis_text(s.d.max(axis=0), 'd')} (max); feasible: {self.feasible})"
+        )
 
     @property
     def warnings(self) -> list[str]:

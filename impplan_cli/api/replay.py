@@ -132,7 +132,25 @@ def _limit(value: Any) -> float:
 
 @dataclass(frozen=True)
 class ReplayResult:
-    """What a replay found; :meth:`to_json` is ``summary.json``."""
+    """What a replay found; :meth:`to_json` is ``summary.json``.
+
+    Attributes:
+        data: The log's tracking data (the logged error ``data.x``, (N, 6), m / rad).
+        t: (N,) sample times, s from the log's first message.
+        m: (N, 6) inertia at each sample, kg / kg m^2.
+        b: (N, 6) the schedule's bounds at each sample, m / rad.
+        u: (N - 1, 6) reconstructed input ``-F_ext`` held over each step, N / N m.
+        logged: The model under the logged gains (its fit to the log is the validity figure).
+        schedule_run: The model under the schedule's gains.
+        compare: The model under each ``compare`` gain set.
+        reconstruction_fit: (6,) NRMSE fit of ``logged`` to the log, %, NaN where the logged
+            error does not move.
+        stability_min_slack: (6,) least slack of the schedule's eq. 24 over its steps (> 0:
+            stable), N s/m / N m s/rad.
+        limit_violations: (6,) samples whose closed-loop gains leave the limits.
+        contacts: The contact springs modelled.
+        inputs: What was replayed with what (files, hashes, options), as in ``summary.json``.
+    """
 
     data: TrackingData
     t: FloatArray
@@ -147,6 +165,17 @@ class ReplayResult:
     limit_violations: NDArray[np.int64]
     contacts: tuple[Contact, ...] = ()
     inputs: dict[str, Any] = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        failed = [a for a, ok in zip(AXES, self.axis_pass, strict=True) if not ok]
+        fit = ", ".join(
+            f"{a} {f:.0f} %" for a, f in zip(AXES, self.reconstruction_fit, strict=True)
+        )
+        return (
+            f"ReplayResult({self.data.path.name}: {len(self.t)} samples; "
+            f"{'passed' if self.passed else 'failed on ' + ', '.join(failed)}; fit {fit}; "
+            f"{len(self.warnings)} warning(s))"
+        )
 
     @property
     def stability_ok(self) -> NDArray[np.bool_]:

@@ -33,6 +33,12 @@ def test_results_in_memory_plan_as_their_files(tmp_path: Path) -> None:
     assert in_memory.schedule.inputs["identified"]["file"] == "<identify result>"
     assert in_memory.schedule.inputs["disturbance"]["errors"] == "<errors result>"
     json.dumps(in_memory.to_json(), allow_nan=False)
+    # A notebook cell ending in a result shows a line, not every array.
+    for result in (errors, ident, in_memory):
+        assert len(repr(result)) < 600, repr(result)
+    assert f"x {errors.x0_max[0]:.4g} m" in repr(errors)
+    assert f"d_intrinsic {ident.axes['z'].best.d_intrinsic:.4g} N s/m" in repr(ident)
+    assert "feasible: True" in repr(in_memory)
     with pytest.raises(ConfigError, match="not both"):
         plan(errors=errors, identified=ident, d_intrinsic=d_int, **ARGS)
     with pytest.raises(ConfigError, match="d_intrinsic"):

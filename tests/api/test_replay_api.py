@@ -301,3 +301,10 @@ def test_a_d_intrinsic_other_than_the_schedules_is_warned_about(tmp_path: Path) 
     assert "(x 101, y 129" in notes[0]
     assert "planned with (x 50.49, y 64.49" in notes[0]
     assert other.inputs["schedule_d_intrinsic"] == D_INTRINSIC
+
+
+def test_a_replay_shows_as_a_line(push_quiet: Path) -> None:
+    result = replay_log(push_quiet, constant_schedule(), end_s=2.0)
+    text = repr(result)
+    assert len(text) < 400, text
+    assert text.startswith(f"ReplayResult({push_quiet.name}: {len(result.t)} samples; ")
