@@ -110,7 +110,19 @@ def infer_format(path: str | Path, fmt: LogFormat | str | None = None) -> LogFor
         return LogFormat.MCAP
     if suffix == ".bag":
         return LogFormat.ROS1
+    if suffix in _FILE_SUFFIXES:
+        raise ConfigError(
+            "a ROS 2 bag is a folder, and this names a file",
+            value=str(path),
+            hint="name the bag's folder (e.g. -o walk), or use .mcap or .bag for a file",
+        )
     return LogFormat.ROS2_SQLITE3
+
+
+_FILE_SUFFIXES = frozenset(
+    {".db3", ".sqlite", ".sqlite3", ".db", ".json", ".yaml", ".yml", ".csv", ".txt", ".zip"}
+)
+"""Suffixes of files, refused as a ROS 2 bag's folder name (``-o walk.db3``)."""
 
 
 COMPRESSIONS: dict[LogFormat, tuple[str, ...]] = {
