@@ -58,6 +58,7 @@ def test_perturbed_parameter_fails_with_a_readable_diff(
     assert code == 1
     assert "figures that moved" in out
     assert "plan.x.d_min" in out
+    assert "outside tolerance" in err
     assert "moved" in out
     assert err.startswith("Error: ")
     assert "--update" in err
@@ -90,14 +91,21 @@ def test_zero_tolerance_on_unchanged_figures_passes_and_update(
     # A new figure fails until it is recorded with --update.
     spec["expected"].pop("errors.samples")
     spec["expected"]["errors.obsolete"] = 1.0
+    spec["expected"]["plan.feasible"] = not spec["expected"]["plan.feasible"]
     path.write_text(json.dumps(spec))
-    code, out, _ = run(["check", str(path)], capsys)
+    code, out, err = run(["check", str(path)], capsys)
     assert code == 1
-    assert "new" in out
-    assert "missing" in out
+    total = len(spec["expected"]) + 1  # the figures computed, and the one no longer computed
+    assert (
+        f"{total - 3} of {total} figures within tolerance; 1 outside tolerance, "
+        "1 new (no expected value), 1 missing (expected, not computed)" in out
+    )
+    assert f"3 of {total} figures fail the check: 1 outside tolerance, 1 new" in err
+    row = next(line for line in out.splitlines() if line.lstrip().startswith("plan.feasible "))
+    assert "exact" in row  # a boolean has no tolerance
     code, _, err = run(["check", str(path), "--update"], capsys)
     assert code == 0
-    assert "2 figure(s) changed" in err
+    assert "3 figure(s) changed" in err
     updated = json.loads(path.read_text())["expected"]
     assert "errors.samples" in updated
     assert "errors.obsolete" not in updated

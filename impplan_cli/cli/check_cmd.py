@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import click
 
 from impplan_cli.cli._common import echo_json, json_option, stderr_console, stdout_console
@@ -47,7 +49,7 @@ def check_command(check_file: str, update: bool, as_json: bool) -> None:
         failed = [d.name for d in result.diffs if not d.ok]
         shown = ", ".join(failed[:3]) + (f" and {len(failed) - 3} more" if len(failed) > 3 else "")
         raise CheckFailed(
-            f"{len(failed)} figure(s) outside tolerance",
+            f"{len(failed)} of {len(result.diffs)} figures fail the check: {_counts(result)}",
             value=shown,
             hint="if the change is intended, accept it with --update"
             if not check_file.lower().endswith((".yaml", ".yml"))
@@ -80,9 +82,23 @@ def _render(result: object) -> None:
             fmt(d.expected),
             fmt(d.actual),
             fmt(d.delta),
-            f"{d.abs_tol:g} + {d.rel_tol:g} rel",
+            "exact" if isinstance(d.actual, bool) else f"{d.abs_tol:g} + {d.rel_tol:g} rel",
             f"[{style}]{d.status}[/{style}]",
         )
     console.print(table)
     ok = sum(1 for d in result.diffs if d.ok)
-    console.print(f"{ok} of {len(result.diffs)} figures within tolerance")
+    rest = _counts(result)
+    console.print(
+        f"{ok} of {len(result.diffs)} figures within tolerance" + (f"; {rest}" if rest else "")
+    )
+
+
+def _counts(result: Any) -> str:
+    """``1 outside tolerance, 210 new (no expected value)``: the figures that fail, by why."""
+    names = {
+        "moved": "outside tolerance",
+        "new": "new (no expected value)",
+        "missing": "missing (expected, not computed)",
+    }
+    counts = {s: sum(1 for d in result.diffs if d.status == s) for s in names}
+    return ", ".join(f"{n} {names[s]}" for s, n in counts.items() if n)
