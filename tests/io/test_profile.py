@@ -329,7 +329,11 @@ def test_a_field_path_to_the_wrong_thing_names_its_type(tmp_path: Path) -> None:
 
 def test_an_odometry_twist_is_not_paired_with_another_topics_pose(tmp_path: Path) -> None:
     log = write_walk_log(tmp_path / "w.mcap", trajectory(50), LogFormat.MCAP)
-    result = compute_errors(log, overrides=[parse_signal_option("measured.pose=/base_ref/pose")])
+    swapped = [  # the measured pose from a PoseStamped topic, not from /odom
+        parse_signal_option("measured.pose=/base_ref/pose"),
+        parse_signal_option("reference.pose=/odom"),
+    ]
+    result = compute_errors(log, overrides=swapped)
     assert result.data.source["measured.twist"] == {"derived": "differentiated from measured.pose"}
     detected = compute_errors(log)  # /odom's pose: then its own twist
     assert detected.data.source["measured.twist"]["topic"] == "/odom"
