@@ -198,3 +198,18 @@ def test_the_errors_steps_warnings_are_passed_on(tmp_path: Path) -> None:
     path.write_text(json.dumps({"chain": {"errors": {"log": str(short)}}, "expected": {}}))
     (warning,) = check(path).warnings
     assert warning.startswith("errors step: the window holds")
+
+
+def test_a_plan_step_takes_zeta_and_margin(tmp_path: Path) -> None:
+    """A plan made with --zeta can be regression-checked: the check's figures are the command's."""
+    from impplan_cli.api.plan import plan
+
+    x0, xd = [0.01] * 6, [0.3] * 6
+    step = {"x0_max": x0, "xdot0_max": xd, "inertia": [30, 30, 30, 0.6, 1.6, 1.8], "b": [0.03] * 6}
+    path = tmp_path / "check.json"
+    path.write_text(json.dumps({"chain": {"plan": {**step, "zeta": 0.7}}, "expected": {}}))
+    figures = check(path).actual
+    direct = plan(**{**step, "zeta": 0.7}).axis_summary()  # type: ignore[arg-type]
+    assert figures["plan.x.d_max"] == direct["x"]["d"][1]
+    assert figures["plan.x.k_max"] == direct["x"]["k"][1]
+    assert figures["plan.x.d_max"] != plan(**step).axis_summary()["x"]["d"][1]  # type: ignore[arg-type]

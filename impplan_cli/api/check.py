@@ -51,6 +51,10 @@ STEP_KEYS = {
         "limits",
         "duration",
         "constraint",
+        "zeta",
+        "ts",
+        "mdot",
+        "margin",
     ),
     "replay": ("log", "compare", "name"),
 }
@@ -293,6 +297,7 @@ def run_chain(
                 duration=step.get("duration"),
                 constraint=step.get("constraint", "exact"),
                 log_options=LogOptions(profile=profile) if profile else None,
+                **{k: step[k] for k in ("zeta", "ts", "mdot", "margin") if k in step},
             )
             schedule = result.schedule
             for axis, row in result.axis_summary().items():
