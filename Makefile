@@ -9,6 +9,7 @@ STAMP  := $(VENV)/.installed-stamp
 # compat: the editable install is a path entry, so that type checkers (mypy on a user's own
 # scripts) find the package as Python does.
 $(STAMP): pyproject.toml Makefile
+	@echo "Installing impplan and its dependencies into $(VENV) (a minute or two the first time)"
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test]' \
 		--config-settings editable_mode=compat
