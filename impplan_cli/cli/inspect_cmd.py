@@ -66,9 +66,9 @@ def inspect_command(log: str, as_json: bool, distro: str, msg_dirs: tuple[str, .
             "vector type; map custom messages with a profile's field: paths, docs/profiles.md)",
             soft_wrap=True,
         )
-        for key, spec in result.detected.items():
-            extra = f" ({spec['frame']} frame)" if "frame" in spec else ""
-            console.print(f"  {key:16s} {spec['topic']}{extra}")
+    for key, spec in result.detected.items():
+        extra = f" ({spec['frame']} frame)" if "frame" in spec else ""
+        console.print(f"  {key:16s} {spec['topic']}{extra}")
     for key, names in result.ambiguous.items():
         console.print(
             f"  {key:16s} not detected: several candidates ({', '.join(names)}); choose one with "

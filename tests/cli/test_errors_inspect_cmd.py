@@ -158,6 +158,10 @@ def test_inspect_table_and_json(walk_log: Path, capsys: pytest.CaptureFixture[st
     assert result.exit_code == 0
     for word in ("/odom", "nav_msgs/Odometry", "400.0", "measured.pose", "reference.twist"):
         assert word in result.output
+    detected = result.output.split("signals detected without a profile:")[1].splitlines()
+    assert "  measured.pose    /odom" in detected
+    assert "  measured.twist   /odom (body frame)" in detected
+    assert "  reference.pose   /base_ref/pose" in detected
     code, out, _ = run_main(["inspect", str(walk_log), "--json"], capsys)
     assert code == 0
     js = json.loads(out)
