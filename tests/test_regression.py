@@ -170,6 +170,11 @@ def test_tolerance_matching_no_figure_is_warned_about(
             "must be a finite number or a boolean",
         ),
         ({"chain": {"errors": {}}, "expected": []}, "'expected' must map figure names"),
+        ({"chain": {"plan": {"margin": "abc"}}}, "needs a number >= 0 for 'margin'"),
+        ({"chain": {"plan": {"ts": "0.01"}}}, "needs a number > 0 for 'ts'"),
+        ({"chain": {"plan": {"ts": -1}}}, "needs a number > 0 for 'ts'"),
+        ({"chain": {"plan": {"zeta": True}}}, "needs a number > 0 for 'zeta'"),
+        ({"chain": {"plan": {"mdot": [1, 2]}}}, "one or six numbers for 'mdot'"),
     ],
 )
 def test_check_file_mistakes_are_one_line_exit_2(

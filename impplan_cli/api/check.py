@@ -198,6 +198,36 @@ def _check_step(name: str, step: Any, path: Path) -> None:
                 path=path,
                 hint=f"its options are {', '.join(STEP_KEYS[name])}",
             )
+        if name == "plan":
+            _check_plan_numbers(one, path)
+
+
+def _check_plan_numbers(step: Mapping[str, Any], path: Path) -> None:
+    """The plan step's scalar options are numbers in range (mdot: one or six of them)."""
+
+    def number(value: Any) -> bool:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+    for key, low, strict in (("zeta", 0.0, True), ("ts", 0.0, True), ("margin", 0.0, False)):
+        if key not in step:
+            continue
+        value = step[key]
+        ok = number(value) and math.isfinite(value) and (value > low if strict else value >= low)
+        if not ok:
+            raise ConfigError(
+                f"the check's plan step needs a number {'>' if strict else '>='} {low:g} for "
+                f"'{key}'",
+                value=repr(value),
+                path=path,
+            )
+    if "mdot" in step:
+        values = step["mdot"] if isinstance(step["mdot"], list) else [step["mdot"]]
+        if len(values) not in (1, 6) or not all(number(v) and math.isfinite(v) for v in values):
+            raise ConfigError(
+                "the check's plan step needs one or six numbers for 'mdot' (kg/s)",
+                value=repr(step["mdot"]),
+                path=path,
+            )
 
 
 def _check_tolerance(where: str, tol: Any, path: Path) -> None:

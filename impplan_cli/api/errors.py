@@ -68,6 +68,12 @@ class ErrorsResult:
         for key, spec in self.data.source.items():
             if isinstance(spec, dict) and spec.get("repeated_stamps"):
                 out.append(repeated_text(key, spec["repeated_stamps"]))
+        m = self.maxima
+        if not np.any(m.x0_max):
+            out.append(
+                "every position error is zero: the measured and the reference pose are the same "
+                "motion (one signal read twice?), and a plan from them has no disturbance to bound"
+            )
         return out + absent_entries(self.data.source)
 
     @property

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from impplan_cli.api.signals import TrackingData, load_tracking
+from impplan_cli.api.signals import TrackingData, absent_entries, load_tracking
 from impplan_cli.core.identification import (
     AxisIdentification,
     Estimate,
@@ -233,6 +233,8 @@ class IdentifyResult:
         (filtered odometry, or forces the model leaves out), under which the intervals, made
         for white noise, are too narrow."""
         out = []
+        for log in self.logs:
+            out += [f"{log.path.name}: {note}" for note in absent_entries(log.signals)]
         for axis, res in self.axes.items():
             rho = res.residual_lag1
             if rho > CORRELATED_RESIDUALS:

@@ -10,7 +10,7 @@ damping from an ``impplan identify`` JSON.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -144,7 +144,7 @@ class PlanResult:
 
 def plan(
     *,
-    errors: str | Path | ErrorsResult | None = None,
+    errors: str | Path | Mapping[str, Any] | ErrorsResult | None = None,
     walk_log: str | Path | None = None,
     x0_max: ArrayLike | None = None,
     xdot0_max: ArrayLike | None = None,
@@ -153,7 +153,7 @@ def plan(
     bounds: str | Path | None = None,
     b: ArrayLike | None = None,
     limits: Limits | str | Path | None = None,
-    identified: str | Path | IdentifyResult | None = None,
+    identified: str | Path | Mapping[str, Any] | IdentifyResult | None = None,
     d_intrinsic: ArrayLike | None = None,
     ts: float = 0.0025,
     duration: float | None = None,
@@ -218,9 +218,7 @@ def plan(
         from impplan_cli.io.plan_inputs import load_identified
 
         in_memory = not isinstance(identified, (str, Path))
-        ident = load_identified(
-            identified.to_json() if not isinstance(identified, (str, Path)) else identified
-        )
+        ident = load_identified(_json_of(identified, "identified"))
         d_int = ident.d_intrinsic
         inputs["identified"] = {
             "file": "<identify result>" if in_memory else str(identified),
@@ -272,8 +270,22 @@ def _six(value: ArrayLike, name: str) -> FloatArray:
     return np.array(check_six(arr.tolist(), name=name))
 
 
+def _json_of(source: Any, name: str) -> str | Path | Mapping[str, Any]:
+    """A file, a JSON mapping, or a result's JSON (``to_json()``), as the loaders take them."""
+    if isinstance(source, (str, Path, Mapping)):
+        return source
+    to_json = getattr(source, "to_json", None)
+    if not callable(to_json):
+        raise ConfigError(
+            f"{name} must be a file, its JSON as a mapping, or a result",
+            value=type(source).__name__,
+        )
+    out: Mapping[str, Any] = to_json()
+    return out
+
+
 def _disturbance(
-    errors: str | Path | ErrorsResult | None,
+    errors: str | Path | Mapping[str, Any] | ErrorsResult | None,
     walk_log: str | Path | None,
     x0_max: ArrayLike | None,
     xdot0_max: ArrayLike | None,
@@ -297,9 +309,7 @@ def _disturbance(
         from impplan_cli.io.plan_inputs import load_errors_file
 
         in_memory = not isinstance(errors, (str, Path))
-        x0, xd, warnings = load_errors_file(
-            errors.to_json() if not isinstance(errors, (str, Path)) else errors
-        )
+        x0, xd, warnings = load_errors_file(_json_of(errors, "errors"))
         inputs["disturbance"] = {
             "errors": "<errors result>" if in_memory else str(errors),
             "warnings": warnings,

@@ -60,7 +60,13 @@ class Contact:
     def __post_init__(self) -> None:
         if self.axis not in AXES:
             raise ConfigError("a contact's axis must be one of " + ", ".join(AXES), value=self.axis)
-        position, stiffness = float(self.position), float(self.stiffness)
+        try:
+            position, stiffness = float(self.position), float(self.stiffness)
+        except (TypeError, ValueError):
+            raise ConfigError(
+                "a contact's position and stiffness must be numbers",
+                value=f"{self.position!r}, {self.stiffness!r}",
+            ) from None
         if not (0.0 < stiffness < math.inf and math.isfinite(position)) or position == 0:
             raise ConfigError(
                 "a contact needs a finite non-zero position and a finite stiffness > 0",
@@ -565,6 +571,8 @@ def replay_log(
     compare = [compare] if isinstance(compare, str) else list(compare)
     _check_options(reconstruction, window, logged_gains, compare, contacts)
     d_given = None if d_intrinsic is None else _six(d_intrinsic, "d_intrinsic")
+    if d_given is not None and (d_given < 0).any():
+        raise ConfigError("d_intrinsic must be >= 0", value=d_given.tolist())
     check_window(start_s, end_s)
     # The inputs' hashes (for the report) are computed on the other core while the log is read:
     # hashlib releases the GIL on large blocks.
@@ -676,7 +684,8 @@ def replay_log(
     planned = schedule.d_intrinsic
     if d_given is not None and planned is not None:
         planned_six = np.broadcast_to(np.asarray(planned, np.float64), (6,))
-        if not np.allclose(d_given, planned_six, rtol=1e-6, atol=1e-9):
+        # what the warning shows (4 significant digits) must differ: a file's rounding does not
+        if not np.allclose(d_given, planned_six, rtol=1e-3, atol=1e-6):
             inputs["schedule_d_intrinsic"] = planned_six.tolist()
     for key in ("x0_max", "xdot0_max"):  # what the schedule's bounds are guaranteed from
         if isinstance(given := schedule.inputs.get(key), dict):

@@ -199,7 +199,11 @@ def load_tracking(
             for k in EXTRA_KEYS
             if k not in specs and (spec := prof.get(k)) is not None and spec.derived != "detected"
         }
-        absent = {k: spec for k, spec in named.items() if spec.topic not in log.topics}
+        absent = {  # a --signal names its topic on purpose: only a profile's may be absent
+            k: spec
+            for k, spec in named.items()
+            if spec.topic not in log.topics and spec.derived == "profile"
+        }
         check_types(log, {k: spec for k, spec in named.items() if k not in absent})
         t0_ns = log.start_ns
         window = _window_ns(t0_ns, start_s, end_s)
@@ -267,12 +271,14 @@ def _check_distinct(log: Log, prof: Profile) -> None:
     meas, ref = prof.get("measured.pose"), prof.get("reference.pose")
     if meas is None or ref is None:
         return
-    if (meas.topic, meas.field, meas.parent, meas.child) == (
-        ref.topic,
-        ref.field,
-        ref.parent,
-        ref.child,
-    ):
+
+    def key(spec: SignalSpec) -> tuple[str, str | None, str | None, str | None]:
+        def bare(frame: str | None) -> str | None:  # tf frames match without a leading slash
+            return None if frame is None else frame.strip().lstrip("/")
+
+        return (spec.topic, spec.field, bare(spec.parent), bare(spec.child))
+
+    if key(meas) == key(ref):
         where = meas.topic + (f":{meas.field}" if meas.field else "")
         raise ConfigError(
             "the measured and the reference pose are the same signal, so every error is zero",

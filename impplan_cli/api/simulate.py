@@ -96,27 +96,30 @@ class SimulateResult:
 def infer_format(path: str | Path, fmt: LogFormat | str | None = None) -> LogFormat:
     """The format to write: ``fmt`` if given, else from the suffix (``.mcap`` MCAP, ``.bag``
     ROS 1, anything else a ROS 2 sqlite3 bag directory)."""
+    suffix = Path(path).suffix.lower()
     if fmt is not None:
         try:
-            return LogFormat(fmt)
+            chosen = LogFormat(fmt)
         except ValueError:
             raise ConfigError(
                 "unknown log format",
                 value=str(fmt),
                 hint=f"use one of {', '.join(f.value for f in LogFormat)}",
             ) from None
-    suffix = Path(path).suffix.lower()
-    if suffix == ".mcap":
-        return LogFormat.MCAP
-    if suffix == ".bag":
-        return LogFormat.ROS1
-    if suffix in _FILE_SUFFIXES:
+    elif suffix == ".mcap":
+        chosen = LogFormat.MCAP
+    elif suffix == ".bag":
+        chosen = LogFormat.ROS1
+    else:
+        chosen = LogFormat.ROS2_SQLITE3
+    folder = chosen in (LogFormat.ROS2_SQLITE3, LogFormat.ROS2_MCAP)
+    if folder and suffix in _FILE_SUFFIXES | {".mcap", ".bag"}:
         raise ConfigError(
             "a ROS 2 bag is a folder, and this names a file",
             value=str(path),
             hint="name the bag's folder (e.g. -o walk), or use .mcap or .bag for a file",
         )
-    return LogFormat.ROS2_SQLITE3
+    return chosen
 
 
 _FILE_SUFFIXES = frozenset(

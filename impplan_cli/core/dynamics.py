@@ -151,7 +151,8 @@ def simulate_affine(Phi: ArrayLike, Gamma: ArrayLike, u: ArrayLike, x0: ArrayLik
 
     Args:
         Phi: Per-step transitions from :func:`discretize`, shape ``(N, ..., 2, 2)``, or
-            ``(..., 2, 2)`` for the same system at every step.
+            ``(..., 2, 2)`` for the same system at every step (told apart by the number of
+            dimensions: one fewer before ``(2, 2)`` than ``u`` has).
         Gamma: Per-step input vectors from :func:`discretize`, shape ``(N, ..., 2)``, or
             ``(..., 2)`` for every step.
         u: Force held over each step, N (N m), shape ``(N, ...)``.
@@ -166,9 +167,12 @@ def simulate_affine(Phi: ArrayLike, Gamma: ArrayLike, u: ArrayLike, x0: ArrayLik
     forces = np.asarray(u, dtype=np.float64)
     phi = np.asarray(Phi, dtype=np.float64)
     gamma = np.asarray(Gamma, dtype=np.float64)
-    try:  # one system for every step: the same transition N times
-        phi = np.broadcast_to(phi, (*forces.shape, 2, 2))
-        gamma = np.broadcast_to(gamma, (*forces.shape, 2))
+    try:
+        if phi.ndim - 2 == forces.ndim - 1:  # no leading N: the same system at every step
+            phi = np.broadcast_to(phi, (*forces.shape, 2, 2))
+            gamma = np.broadcast_to(gamma, (*forces.shape, 2))
+        elif phi.shape[:-2] != forces.shape or gamma.shape[:-1] != forces.shape:
+            raise ValueError
     except ValueError:
         raise ValueError(
             f"Phi {phi.shape} and Gamma {gamma.shape} do not fit u {forces.shape}: "

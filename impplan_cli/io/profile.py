@@ -227,6 +227,19 @@ def parse_signal_option(text: str) -> tuple[str, SignalSpec]:
 def _tf_signal(key: str, rest: str, text: str) -> SignalSpec:
     """``TOPIC@PARENT,CHILD``: the transform from PARENT to CHILD on a tf topic."""
     topic, _, frames = rest.partition("@")
+    if frames.strip() in ("body", "world"):
+        raise ConfigError(
+            f"--signal {key} on a tf topic must be TOPIC@PARENT,CHILD; a frame (@body, @world) "
+            "applies to twists only",
+            value=text,
+            hint=f"e.g. {key}={topic} for a pose topic, or {key}=/tf@{frames.strip()},CHILD",
+        )
+    if ":" in topic:
+        raise ConfigError(
+            f"--signal {key} names a tf transform, which takes no field",
+            value=text,
+            hint=f"e.g. {key}={topic.split(':')[0]}@{frames}",
+        )
     parent, comma, child = (part.strip() for part in frames.partition(","))
     if not topic or not comma or not parent or not child or "," in child:
         raise ConfigError(

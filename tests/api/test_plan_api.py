@@ -39,6 +39,10 @@ def test_results_in_memory_plan_as_their_files(tmp_path: Path) -> None:
     assert f"x {errors.x0_max[0]:.4g} m" in repr(errors)
     assert f"d_intrinsic {ident.axes['z'].best.d_intrinsic:.4g} N s/m" in repr(ident)
     assert "feasible: True" in repr(in_memory)
+    as_dicts = plan(errors=errors.to_json(), identified=json.loads(dumps(ident.to_json())), **ARGS)
+    assert np.array_equal(as_dicts.schedule.d, from_files.schedule.d)
+    with pytest.raises(ConfigError, match="identified must be a file, its JSON as a mapping"):
+        plan(errors=errors, identified=42, **ARGS)  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="not both"):
         plan(errors=errors, identified=ident, d_intrinsic=d_int, **ARGS)
     with pytest.raises(ConfigError, match="d_intrinsic"):

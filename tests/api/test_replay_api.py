@@ -179,6 +179,7 @@ def test_bad_inputs(tmp_path: Path, push_quiet: Path) -> None:
         ({"logged_gains": "1,2"}, "12 finite numbers"),
         ({"d_intrinsic": [1.0, 2.0]}, "d_intrinsic must be six finite numbers"),
         ({"d_intrinsic": [1.0] * 5 + [float("nan")]}, "d_intrinsic must be six finite"),
+        ({"d_intrinsic": [-1.0] * 6}, "d_intrinsic must be >= 0"),
         ({"contacts": ["z,-0.02,20000"]}, "contacts must be Contact objects"),
     ],
 )
@@ -197,6 +198,8 @@ def test_contacts_are_checked() -> None:
         Contact("z", 0.0, 2e4)
     with pytest.raises(ConfigError, match="stiffness > 0"):
         Contact("z", -0.02, -1.0)
+    with pytest.raises(ConfigError, match="must be numbers"):
+        Contact("x", "a", 1)  # type: ignore[arg-type]
 
 
 def test_a_schedule_file_one_compare_string_and_array_damping(tmp_path: Path) -> None:
@@ -295,6 +298,9 @@ def test_a_d_intrinsic_other_than_the_schedules_is_warned_about(tmp_path: Path) 
     planned = Schedule(**{**vars(planned), "d_intrinsic": np.array(D_INTRINSIC)})
     same = replay_log(log, planned, logged_gains="low", d_intrinsic=D_INTRINSIC)
     assert not [w for w in same.warnings if "intrinsic damping" in w]
+    rounded = [float(f"{v:.4g}") for v in D_INTRINSIC]  # as a file might hold them
+    close = replay_log(log, planned, logged_gains="low", d_intrinsic=rounded)
+    assert not [w for w in close.warnings if "intrinsic damping" in w]
     other = replay_log(log, planned, logged_gains="low", d_intrinsic=np.array(D_INTRINSIC) * 2)
     notes = [w for w in other.warnings if "intrinsic damping" in w]
     assert len(notes) == 1

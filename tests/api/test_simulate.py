@@ -212,8 +212,10 @@ def test_format_and_compression_checks() -> None:
     assert infer_format("walk_2024.01.05") is LogFormat.ROS2_SQLITE3  # a dated folder
     with pytest.raises(ConfigError, match="a ROS 2 bag is a folder, and this names a file"):
         infer_format("c6.db3")
-    assert infer_format("c6.db3", "ros2-sqlite3") is LogFormat.ROS2_SQLITE3  # as asked
-    assert infer_format("a.mcap", "ros2-mcap") is LogFormat.ROS2_MCAP
+    for path, fmt in (("c6.db3", "ros2-sqlite3"), ("w.mcap", "ros2-mcap"), ("w.bag", "ros2-mcap")):
+        with pytest.raises(ConfigError, match="a ROS 2 bag is a folder"):
+            infer_format(path, fmt)
+    assert infer_format("bagdir", "ros2-mcap") is LogFormat.ROS2_MCAP
     with pytest.raises(ConfigError, match="unknown log format"):
         infer_format("a", "hdf5")
     with pytest.raises(ConfigError, match="ros1 logs cannot be compressed with zstd"):

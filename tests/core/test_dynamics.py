@@ -343,3 +343,5 @@ def test_one_system_for_every_step_is_the_closed_form() -> None:
     assert np.array_equal(simulate_affine(*per_step, np.zeros(n), [0.01, 0.0]), states)
     with pytest.raises(ValueError, match="do not fit u"):
         simulate_affine(*discretize(np.full(6, m), c, k, ts), np.zeros((10, 5)), np.zeros((5, 2)))
+    with pytest.raises(ValueError, match="do not fit u"):  # per step, not per axis: refused
+        simulate_affine(*discretize(np.full(10, m), c, k, ts), np.zeros((10, 6)), np.zeros((6, 2)))

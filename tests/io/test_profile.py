@@ -242,6 +242,9 @@ def test_entries_a_command_does_not_need_may_name_absent_topics(
     assert "names /experiment/event, which this log does not have" in capsys.readouterr().err
     with pytest.raises(SignalError, match=r"topic not in log \(/nope\)"):
         identify(log, profile=profile)
+    # A --signal names its topic on purpose: a missing one stays an error.
+    with pytest.raises(SignalError, match=r"topic not in log \(/impedance/gainz\)"):
+        compute_errors(log, overrides=[parse_signal_option("gains=/impedance/gainz")])
 
 
 @pytest.mark.parametrize(
@@ -254,6 +257,9 @@ def test_entries_a_command_does_not_need_may_name_absent_topics(
         ("measured.pose=/tf@world,", "must be TOPIC@PARENT,CHILD"),
         ("measured.pose=@world,base", "must be TOPIC@PARENT,CHILD"),
         ("measured.pose=/tf@a,b,c", "must be TOPIC@PARENT,CHILD"),
+        ("measured.pose=/odom@body", r"a frame \(@body, @world\) applies to twists only"),
+        ("measured.pose=/tf@world", "must be TOPIC@PARENT,CHILD; a frame"),
+        ("measured.pose=/tf:transforms@odom,base", "names a tf transform, which takes no field"),
     ],
 )
 def test_bad_signal_options(text: str, message: str) -> None:
@@ -370,3 +376,18 @@ def test_a_ros1_message_type_is_named_as_ros_names_it(realworld: Path) -> None:
     with pytest.raises(SignalError, match="have no pose") as err:
         compute_errors(log, overrides=specs)
     assert "is a geometry_msgs/msg/Quaternion, which holds none" in str(err.value)
+
+
+def test_same_signal_spelt_two_ways(tmp_path: Path, realworld: Path) -> None:
+    bag = realworld / "cruise-automation_rosbag.js" / "example-bz2.bag"
+    slashes = [
+        parse_signal_option("measured.pose=/tf@/world,/turtle1"),
+        parse_signal_option("reference.pose=/tf@world,turtle1"),
+    ]
+    with pytest.raises(ConfigError, match="the same signal"):
+        compute_errors(bag, overrides=slashes)
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(50), LogFormat.MCAP)
+    # /odom's pose by a field path: not caught by name, but by the numbers
+    result = compute_errors(log, overrides=[parse_signal_option("reference.pose=/odom:pose.pose")])
+    assert result.warnings[-1].startswith("every position error is zero")
+    assert not any("is zero" in w for w in compute_errors(log).warnings)
