@@ -42,3 +42,20 @@ def test_unknown_command_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
         main(["no-such-command"])
     assert exc.value.code == 2
     assert "No such command" in capsys.readouterr().err
+
+
+def test_shell_completion_is_served() -> None:
+    """click's completion works through impplan's own entry point (documented in
+    getting-started.md)."""
+    import os
+
+    env = {**os.environ, "COMP_WORDS": "impplan errors --perc", "COMP_CWORD": "2"}
+    env["_IMPPLAN_COMPLETE"] = "bash_complete"
+    out = subprocess.run(
+        [sys.executable, "-c", "from impplan_cli.cli import main; main()"],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert out.stdout.split() == ["plain,--percentile"], out
