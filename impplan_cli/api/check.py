@@ -56,7 +56,7 @@ STEP_KEYS = {
         "mdot",
         "margin",
     ),
-    "replay": ("log", "compare", "name"),
+    "replay": ("log", "compare", "name", "min_fit"),
 }
 """What each step of a check's chain takes (``replay`` is a list of such steps)."""
 DEFAULT_TOLERANCE = {"abs": 1e-10, "rel": 1e-7}
@@ -355,7 +355,12 @@ def run_chain(
 
                 d_int = load_identified(identified).d_intrinsic.tolist()
             replayed = replay_log(
-                log, schedule, profile=profile, d_intrinsic=d_int, compare=step.get("compare", ())
+                log,
+                schedule,
+                profile=profile,
+                d_intrinsic=d_int,
+                compare=step.get("compare", ()),
+                min_fit=step.get("min_fit"),
             )
             js = replayed.to_json()
             name = step.get("name", log.name.split(".")[0])

@@ -189,12 +189,24 @@ class ReplayResult:
         return np.asarray(self.stability_min_slack > 0)
 
     @property
+    def fit_ok(self) -> NDArray[np.bool_]:
+        """(6,) the replay reproduces the log at least as well as ``min_fit`` asks (where the
+        logged error moves; every axis when no ``min_fit`` was given)."""
+        least = self.inputs.get("min_fit_percent")
+        fit = self.reconstruction_fit
+        if least is None:
+            return np.ones(len(fit), dtype=bool)
+        return np.asarray(np.isnan(fit) | (fit >= float(least)))
+
+    @property
     def axis_pass(self) -> NDArray[np.bool_]:
-        """(6,) no bound violation, stable, within limits."""
+        """(6,) no bound violation, stable, within limits (and, with ``min_fit``, a replay
+        that reproduces the log well enough to vouch for the rest)."""
         return np.asarray(
             (self.schedule_run.bounds.violations == 0)
             & self.stability_ok
             & (self.limit_violations == 0)
+            & self.fit_ok
         )
 
     @property
@@ -265,6 +277,7 @@ class ReplayResult:
                     "limits_ok": bool(self.limit_violations[j] == 0),
                     "limit_violations": int(self.limit_violations[j]),
                     "reconstruction_fit_percent": float(self.reconstruction_fit[j]),
+                    "fit_ok": bool(self.fit_ok[j]),
                     "logged_max_abs_error": float(self.logged.max_abs_all[j]),
                     "measured_max_abs_error": float(measured[j]),
                     "pass": bool(self.axis_pass[j]),
@@ -525,6 +538,7 @@ def replay_log(
     limits: Limits | None = None,
     reconstruction: str = "savgol",
     window: int = 21,
+    min_fit: float | None = None,
     start_s: float | None = None,
     end_s: float | None = None,
     distro: str = "humble",
@@ -552,6 +566,9 @@ def replay_log(
             sensor noise. ``zoh``: the exact inverse of the sampled model from the logged
             ``x`` and ``xdot``; exact for noise-free logs, noise-sensitive otherwise.
         window: Samples of the Savitzky–Golay window (odd); 21 is 52.5 ms at 400 Hz.
+        min_fit: Fail an axis whose replay under the logged gains fits the log below this, %
+            (its verdict would be the model's, not the robot's); None: only warn below
+            :data:`FIT_WARN_PERCENT`.
         start_s, end_s: Window, s from the log's first message.
         progress: Progress callback while reading.
 
@@ -570,6 +587,8 @@ def replay_log(
         )
     compare = [compare] if isinstance(compare, str) else list(compare)
     _check_options(reconstruction, window, logged_gains, compare, contacts)
+    if min_fit is not None and not (isinstance(min_fit, (int, float)) and 0 <= min_fit <= 100):
+        raise ConfigError("min_fit must be a percentage in [0, 100]", value=min_fit)
     d_given = None if d_intrinsic is None else _six(d_intrinsic, "d_intrinsic")
     if d_given is not None and (d_given < 0).any():
         raise ConfigError("d_intrinsic must be >= 0", value=d_given.tolist())
@@ -678,6 +697,7 @@ def replay_log(
         "limits": limits.to_json(),
         "reconstruction": reconstruction,
         "savgol_window": window if reconstruction == "savgol" else None,
+        "min_fit_percent": min_fit,
         "signals": data.source,
         "window": [start_s, end_s],
     }

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import click
 
 from impplan_cli.cli._common import (
@@ -76,6 +78,12 @@ from impplan_cli.cli._logopts import log_options
     help="Savitzky-Golay window, samples (odd).",
 )
 @click.option(
+    "--min-fit",
+    type=click.FloatRange(0, 100),
+    help="Fail an axis whose replay under the logged gains fits the log below this, % "
+    "(there the verdict is the model's, not the robot's); without it, below 80 % is a warning.",
+)
+@click.option(
     "--start", "start_s", type=FINITE, help="Window start, s from the log's first message."
 )
 @click.option("--end", "end_s", type=FINITE, help="Window end, s.")
@@ -108,6 +116,7 @@ def replay_command(
     limits: str | None,
     reconstruction: str,
     window: int,
+    min_fit: float | None,
     start_s: float | None,
     end_s: float | None,
     output: str | None,
@@ -152,6 +161,7 @@ def replay_command(
             limits=load_limits(limits) if limits else None,
             reconstruction=reconstruction,
             window=window,
+            min_fit=min_fit,
             start_s=start_s,
             end_s=end_s,
             distro=distro,
@@ -170,12 +180,26 @@ def replay_command(
     else:
         _render(summary, report)
     if not result.passed and fail_on == "violation":
-        failed = [a for a, row in summary["axes"].items() if not row["pass"]]
+        failed = [f"{a}: {_why(row)}" for a, row in summary["axes"].items() if not row["pass"]]
         raise CheckFailed(
             "replay check failed",
-            value=f"axes {', '.join(failed)}",
+            value="; ".join(failed),
             hint=f"see {report}" if report else "rerun with -o DIR for the report",
         )
+
+
+def _why(row: dict[str, Any]) -> str:
+    """Which checks an axis failed, in a few words."""
+    reasons = []
+    if row.get("violations"):
+        reasons.append(f"{row['violations']} samples beyond b")
+    if not row.get("stability_ok", True):
+        reasons.append("eq. 24 violated")
+    if not row.get("limits_ok", True):
+        reasons.append(f"{row.get('limit_violations')} samples outside the limits")
+    if not row.get("fit_ok", True):
+        reasons.append(f"fit {row['reconstruction_fit_percent']:.0f} % below --min-fit")
+    return ", ".join(reasons) or "failed"
 
 
 def _render(summary: dict[str, object], report: object) -> None:
@@ -218,7 +242,8 @@ def _render(summary: dict[str, object], report: object) -> None:
             "yes" if r["limits_ok"] else "[red]no[/red]",
             num(r["peak_force"]),
             num(r["rms_force"]),
-            num(r["reconstruction_fit_percent"]),
+            num(r["reconstruction_fit_percent"])
+            + ("" if r.get("fit_ok", True) else " [red]<[/red]"),
             "[green]pass[/green]" if r["pass"] else "[red]FAIL[/red]",
         )
     console.print(table)

@@ -129,12 +129,39 @@ def test_failing_check_exits_1_unless_told_not_to(
     sched.write_text(json.dumps(tight))
     code, out, err = run(["replay", str(push_log), "--schedule", str(sched), "--json"], capsys)
     assert code == 1
-    assert json.loads(out)["axes"]["y"]["violations"] > 0
-    assert err.strip() == "Error: replay check failed (axes y); rerun with -o DIR for the report"
+    violations = json.loads(out)["axes"]["y"]["violations"]
+    assert violations > 0
+    assert err.strip() == (
+        f"Error: replay check failed (y: {violations} samples beyond b); "
+        "rerun with -o DIR for the report"
+    )
     code, _, _ = run(
         ["replay", str(push_log), "--schedule", str(sched), "--fail-on", "none", "--json"], capsys
     )
     assert code == 0
+
+
+def test_min_fit_fails_the_axes_the_replay_cannot_vouch_for(
+    push_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sched = tmp_path / "s.json"
+    sched.write_text(json.dumps(SCHEDULE))
+    code, out, _ = run(["replay", str(push_log), "--schedule", str(sched), "--json"], capsys)
+    assert code == 0
+    fits = {a: row["reconstruction_fit_percent"] for a, row in json.loads(out)["axes"].items()}
+    worst = min(fits, key=lambda a: fits[a])
+    least = fits[worst] + 0.5  # just above the worst axis's fit, below the others'
+    assert sorted(fits.values())[1] > least
+    args = ["replay", str(push_log), "--schedule", str(sched), "--min-fit", str(least)]
+    code, out, err = run([*args, "--json"], capsys)
+    assert code == 1
+    js = json.loads(out)
+    assert [a for a, row in js["axes"].items() if not row["fit_ok"]] == [worst]
+    assert [a for a, row in js["axes"].items() if not row["pass"]] == [worst]
+    assert js["inputs"]["min_fit_percent"] == least
+    assert f"{worst}: fit {fits[worst]:.0f} % below --min-fit" in err
+    code, _, err = run([*args[:-1], "101"], capsys)
+    assert code == 2
 
 
 @pytest.mark.parametrize(
