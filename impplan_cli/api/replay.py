@@ -8,9 +8,7 @@ against the schedule's bounds, its stability condition (paper eq. 23/24) and the
 
 from __future__ import annotations
 
-import hashlib
 import math
-import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -20,6 +18,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from impplan_cli.api.replay_inputs import (
+    PRESETS,
+    Background,
+    Contact,
+    check_options,
+    parse_contact,
+    parse_gains,
+    sha256_of,
+    six_text,
+    six_values,
+)
 from impplan_cli.api.signals import (
     TrackingData,
     absent_entries,
@@ -34,44 +43,24 @@ from impplan_cli.core.schedule import Schedule
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.profile import Profile, SignalSpec
 from impplan_cli.io.signals import ProgressCallback
-from impplan_cli.naming import AXES, parse_axes
+from impplan_cli.naming import AXES
 from impplan_cli.report.jsonout import to_jsonable
 
 FloatArray = NDArray[np.float64]
 
-PRESETS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
-    "low": ((500.0,) * 3 + (200.0,) * 3, (90.0,) * 3 + (10.0,) * 3),
-    "high": ((1500.0,) * 3 + (300.0,) * 3, (200.0,) * 3 + (80.0,) * 3),
-}
-"""The paper's fixed gains (Sec. V-B), as (k, d): ``low`` is also the reference controller's."""
+__all__ = [
+    "FIT_WARN_PERCENT",
+    "PRESETS",
+    "Contact",
+    "ReplayResult",
+    "Run",
+    "parse_contact",
+    "parse_gains",
+    "replay_log",
+]
 
 LIMIT_TOLERANCE = 1e-9
 """Relative slack allowed when checking gains against limits (rounding in files)."""
-
-
-@dataclass(frozen=True)
-class Contact:
-    """A one-sided contact spring on one axis, at an error position (m or rad)."""
-
-    axis: str
-    position: float
-    stiffness: float
-
-    def __post_init__(self) -> None:
-        if self.axis not in AXES:
-            raise ConfigError("a contact's axis must be one of " + ", ".join(AXES), value=self.axis)
-        try:
-            position, stiffness = float(self.position), float(self.stiffness)
-        except (TypeError, ValueError):
-            raise ConfigError(
-                "a contact's position and stiffness must be numbers",
-                value=f"{self.position!r}, {self.stiffness!r}",
-            ) from None
-        if not (0.0 < stiffness < math.inf and math.isfinite(position)) or position == 0:
-            raise ConfigError(
-                "a contact needs a finite non-zero position and a finite stiffness > 0",
-                value=f"{self.axis},{self.position},{self.stiffness}",
-            )
 
 
 @dataclass(frozen=True)
@@ -239,8 +228,8 @@ class ReplayResult:
         if (planned := self.inputs.get("schedule_d_intrinsic")) is not None:
             given = self.inputs.get("d_intrinsic")
             out.append(
-                f"the intrinsic damping given ({_six_text(given)}) differs from the one the "
-                f"schedule was planned with ({_six_text(planned)}): the replayed closed loop is "
+                f"the intrinsic damping given ({six_text(given)}) differs from the one the "
+                f"schedule was planned with ({six_text(planned)}): the replayed closed loop is "
                 "not the one the plan assumed"
             )
         x0_max, xdot0_max = (
@@ -306,127 +295,6 @@ class ReplayResult:
 
 FIT_WARN_PERCENT = 80.0
 """Below this reconstruction fit (%) an axis is warned about."""
-
-
-def parse_gains(text: str) -> tuple[str, FloatArray, FloatArray]:
-    """``low``, ``high`` or 12 numbers (k for the six axes, then d) as ``(name, k, d)``."""
-    if text in PRESETS:
-        k, d = PRESETS[text]
-        return text, np.asarray(k), np.asarray(d)
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        values = []
-    if len(values) != 12 or not all(0.0 <= v < math.inf for v in values):
-        raise ConfigError(
-            "gains must be 12 finite numbers >= 0 (k x y z roll pitch yaw, then d) or low/high",
-            value=text,
-        )
-    return text, np.asarray(values[:6]), np.asarray(values[6:])
-
-
-def parse_contact(text: str) -> Contact:
-    """``axis,position,stiffness``, e.g. ``z,-0.02,20000``."""
-    parts = text.split(",")
-    try:
-        if len(parts) != 3:
-            raise ValueError
-        axis = parse_axes(parts[0])[0]
-        position, stiffness = float(parts[1]), float(parts[2])
-    except (ValueError, ConfigError):
-        raise ConfigError("--contact must be AXIS,POSITION,STIFFNESS", value=text) from None
-    return Contact(axis, position, stiffness)
-
-
-class _Background:
-    """``func()`` in a daemon thread (an error exit does not wait for it); :meth:`result` joins."""
-
-    def __init__(self, func: Callable[[], list[str | None]]) -> None:
-        self._value: list[str | None] = []
-        self._error: BaseException | None = None
-
-        def run() -> None:
-            try:
-                self._value = func()
-            except BaseException as err:  # re-raised by result(), in the caller's thread
-                self._error = err
-
-        self._thread = threading.Thread(target=run, name="impplan-hash", daemon=True)
-        self._thread.start()
-
-    def result(self) -> list[str | None]:
-        self._thread.join()
-        if self._error is not None:
-            raise self._error
-        return self._value
-
-
-def _six_text(values: Any) -> str:
-    """Six values as ``x 50.6, y 64.3, ...`` (what a warning shows)."""
-    if not isinstance(values, (list, tuple)):
-        return str(values)
-    return ", ".join(f"{a} {v:.4g}" for a, v in zip(AXES, values, strict=False))
-
-
-def _check_options(
-    reconstruction: str,
-    window: int,
-    logged_gains: str | None,
-    compare: Sequence[str],
-    contacts: Sequence[Contact],
-) -> None:
-    """Refuse a bad option before the log is read."""
-    if reconstruction not in ("savgol", "zoh"):
-        raise ConfigError("the reconstruction must be savgol or zoh", value=reconstruction)
-    if reconstruction == "savgol" and (
-        not isinstance(window, int) or window < 5 or window % 2 == 0
-    ):
-        raise ConfigError("--window must be odd and >= 5", value=window)
-    for text in ([logged_gains] if logged_gains is not None else []) + list(compare):
-        if not isinstance(text, str):
-            raise ConfigError(
-                "gains are given as low, high or 12 comma-separated numbers", value=text
-            )
-        parse_gains(text)
-    for contact in contacts:
-        if not isinstance(contact, Contact):
-            raise ConfigError("contacts must be Contact objects", value=contact)
-
-
-def _six(values: ArrayLike, name: str) -> FloatArray:
-    """Six finite numbers in axis order."""
-    try:
-        out = np.asarray(values, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ConfigError(
-            f"{name} must be six numbers (x y z roll pitch yaw)", value=values
-        ) from None
-    if out.shape != (6,) or not np.all(np.isfinite(out)):
-        raise ConfigError(
-            f"{name} must be six finite numbers (x y z roll pitch yaw)", value=out.tolist()
-        )
-    return out
-
-
-def _sha256(path: Path | None) -> str | None:
-    """SHA-256 of a file; of a folder (a ROS 2 bag), over its files' names and bytes in name
-    order (sqlite's ``-shm`` index, rewritten by readers, left out); None for no file."""
-    if path is None:
-        return None
-    if path.is_dir():
-        files = sorted(p for p in path.rglob("*") if p.is_file() and not p.name.endswith("-shm"))
-        digest = hashlib.sha256()
-        for file in files:
-            digest.update(file.relative_to(path).as_posix().encode() + b"\0")
-            digest.update(bytes.fromhex(_sha256(file) or ""))
-        return digest.hexdigest()
-    if not path.is_file():
-        return None
-    digest = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _schedule_on(schedule: Schedule, t: FloatArray, path: str | Path) -> NDArray[np.intp]:
@@ -586,17 +454,17 @@ def replay_log(
             "schedule must be a Schedule or a schedule file", value=type(schedule).__name__
         )
     compare = [compare] if isinstance(compare, str) else list(compare)
-    _check_options(reconstruction, window, logged_gains, compare, contacts)
+    check_options(reconstruction, window, logged_gains, compare, contacts)
     if min_fit is not None and not (isinstance(min_fit, (int, float)) and 0 <= min_fit <= 100):
         raise ConfigError("min_fit must be a percentage in [0, 100]", value=min_fit)
-    d_given = None if d_intrinsic is None else _six(d_intrinsic, "d_intrinsic")
+    d_given = None if d_intrinsic is None else six_values(d_intrinsic, "d_intrinsic")
     if d_given is not None and (d_given < 0).any():
         raise ConfigError("d_intrinsic must be >= 0", value=d_given.tolist())
     check_window(start_s, end_s)
     # The inputs' hashes (for the report) are computed on the other core while the log is read:
     # hashlib releases the GIL on large blocks.
     files = (Path(log_path), None if schedule_path is None else Path(schedule_path))
-    hashes = _Background(lambda: [_sha256(p) for p in files])
+    hashes = Background(lambda: [sha256_of(p) for p in files])
     schedule_path = "<schedule>" if schedule_path is None else schedule_path
     data = load_tracking(
         log_path,
