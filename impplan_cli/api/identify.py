@@ -343,6 +343,7 @@ def identify(
                 profile=profile,
                 overrides=overrides,
                 extras=("gains", "events"),
+                optional=("gains", "events") if table is not None else (),
                 distro=distro,
                 msg_dirs=msg_dirs,
                 progress=progress,

@@ -477,6 +477,7 @@ def replay_log(
         msg_dirs=msg_dirs,
         progress=progress,
         held=("inertia", "gains"),
+        optional=("inertia", "gains") if logged_gains is not None else ("inertia",),
     )
     t = data.t
     if len(t) < 3:

@@ -159,6 +159,7 @@ def load_tracking(
     msg_dirs: Sequence[str | Path] = (),
     progress: ProgressCallback | None = None,
     held: Sequence[str] = (),
+    optional: Sequence[str] = (),
 ) -> TrackingData:
     """Read a log once and compute its tracking errors on the measured pose's time base.
 
@@ -174,6 +175,9 @@ def load_tracking(
         held: Extras the caller only reads by :meth:`Series.hold` (gains, inertia): they may
             hold just the first sample of each run of equal values, which is much less to
             keep for a signal that rarely changes.
+        optional: Extras the caller can do without (a replay given the logged gains): a
+            profile's entry for one whose topic the log lacks is noted, as for an entry the
+            command does not read, instead of being an error.
 
     Raises:
         LogError, SignalError, ConfigError: Bad log, missing or bad signals, empty window.
@@ -188,7 +192,11 @@ def load_tracking(
         keys = [k for k in TRACKING_KEYS if prof.get(k) is not None]
         # Extras named by a profile or option are read (and their problems reported); detected
         # ones only when their topic has messages.
-        keys += [k for k in extras if _wanted(log, prof.get(k))]
+        keys += [
+            k
+            for k in extras
+            if _wanted(log, prof.get(k)) and not (k in optional and _absent(log, prof.get(k)))
+        ]
         specs = {k: spec for k in keys if (spec := prof.get(k)) is not None}
         # Entries a profile or option names are checked even where this command does not read
         # them: a wrong type in a shared profile shows now, not in the next command. A topic this
@@ -199,11 +207,7 @@ def load_tracking(
             for k in EXTRA_KEYS
             if k not in specs and (spec := prof.get(k)) is not None and spec.derived != "detected"
         }
-        absent = {  # a --signal names its topic on purpose: only a profile's may be absent
-            k: spec
-            for k, spec in named.items()
-            if spec.topic not in log.topics and spec.derived == "profile"
-        }
+        absent = {k: spec for k, spec in named.items() if _absent(log, spec)}
         check_types(log, {k: spec for k, spec in named.items() if k not in absent})
         t0_ns = log.start_ns
         window = _window_ns(t0_ns, start_s, end_s)
@@ -370,6 +374,11 @@ def _window_ns(t0_ns: int, start_s: float | None, end_s: float | None) -> Window
     lo = None if start_s is None else t0_ns + math.floor(start_s * 1e9)
     hi = None if end_s is None else t0_ns + math.ceil(end_s * 1e9)
     return lo, hi
+
+
+def _absent(log: Log, spec: SignalSpec | None) -> bool:
+    """A profile's entry whose topic the log lacks (a --signal's never is: it is an error)."""
+    return spec is not None and spec.derived == "profile" and spec.topic not in log.topics
 
 
 def _wanted(log: Log, spec: SignalSpec | None) -> bool:

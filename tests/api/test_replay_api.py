@@ -314,3 +314,16 @@ def test_a_replay_shows_as_a_line(push_quiet: Path) -> None:
     text = repr(result)
     assert len(text) < 400, text
     assert text.startswith(f"ReplayResult({push_quiet.name}: {len(result.t)} samples; ")
+
+
+def test_a_profiles_absent_gains_topic_is_noted_when_the_logged_gains_are_given(
+    tmp_path: Path,
+) -> None:
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(100), LogFormat.MCAP)
+    profile = tmp_path / "robot.yaml"
+    profile.write_text("gains: {topic: /impedance/gains}\n")  # recorded in other logs only
+    result = replay_log(log, constant_schedule(), profile=profile, logged_gains="low")
+    assert result.inputs["logged_gains"] == "low"
+    assert any("names /impedance/gains, which this log does not have" in w for w in result.warnings)
+    with pytest.raises(SignalError, match=r"topic not in log \(/impedance/gains\)"):
+        replay_log(log, constant_schedule(), profile=profile)  # needed: an error
