@@ -139,6 +139,9 @@ def render_html(summary: dict[str, Any], folder: Path) -> str:
         ("reconstruction_fit_percent", "fit %"),
         ("pass", "pass"),
     ]
+    least = summary.get("inputs", {}).get("min_fit_percent")
+    if least is not None:  # --min-fit: the fit is one of the checks
+        cols.insert(-1, ("fit_ok", f"fit &ge; {_fmt(float(least))} %"))
     for axis in AXES:
         row = summary["axes"][axis]
         cells = "".join(f"<td>{_fmt(row.get(key))}</td>" for key, _ in cols)

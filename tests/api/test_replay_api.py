@@ -327,3 +327,17 @@ def test_a_profiles_absent_gains_topic_is_noted_when_the_logged_gains_are_given(
     assert any("names /impedance/gains, which this log does not have" in w for w in result.warnings)
     with pytest.raises(SignalError, match=r"topic not in log \(/impedance/gains\)"):
         replay_log(log, constant_schedule(), profile=profile)  # needed: an error
+
+
+def test_the_report_shows_the_fit_check_when_asked_for(tmp_path: Path, push_quiet: Path) -> None:
+    from impplan_cli.report.replay_report import render_html
+
+    result = replay_log(push_quiet, constant_schedule(), min_fit=100.0)
+    summary = result.to_json()
+    page = render_html(summary, tmp_path)
+    assert "<th>fit &ge; 100 %</th>" in page
+    failing = [a for a in AXES if not summary["axes"][a]["fit_ok"]]
+    assert failing  # savgol's smoothing keeps a noise-free replay just short of 100 %
+    assert summary["pass"] is False
+    plain = render_html(replay_log(push_quiet, constant_schedule()).to_json(), tmp_path)
+    assert "fit &ge;" not in plain
