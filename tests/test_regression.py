@@ -170,11 +170,20 @@ def test_tolerance_matching_no_figure_is_warned_about(
             "must be a finite number or a boolean",
         ),
         ({"chain": {"errors": {}}, "expected": []}, "'expected' must map figure names"),
-        ({"chain": {"plan": {"margin": "abc"}}}, "needs a number >= 0 for 'margin'"),
+        ({"chain": {"plan": {"margin": "abc"}}}, "needs a number in [0, 1) for 'margin'"),
         ({"chain": {"plan": {"ts": "0.01"}}}, "needs a number > 0 for 'ts'"),
         ({"chain": {"plan": {"ts": -1}}}, "needs a number > 0 for 'ts'"),
         ({"chain": {"plan": {"zeta": True}}}, "needs a number > 0 for 'zeta'"),
         ({"chain": {"plan": {"mdot": [1, 2]}}}, "one or six numbers for 'mdot'"),
+        ({"chain": {"plan": {"margin": 1.0}}}, "needs a number in [0, 1) for 'margin'"),
+        (
+            {"chain": {"replay": [{"log": "w.mcap", "min_fit": True}]}},
+            "needs a percentage in [0, 100] for 'min_fit'",
+        ),
+        (
+            {"chain": {"replay": [{"log": "w.mcap", "min_fit": "80"}]}},
+            "needs a percentage in [0, 100] for 'min_fit'",
+        ),
     ],
 )
 def test_check_file_mistakes_are_one_line_exit_2(
@@ -218,3 +227,16 @@ def test_a_plan_step_takes_zeta_and_margin(tmp_path: Path) -> None:
     assert figures["plan.x.d_max"] == direct["x"]["d"][1]
     assert figures["plan.x.k_max"] == direct["x"]["k"][1]
     assert figures["plan.x.d_max"] != plan(**step).axis_summary()["x"]["d"][1]  # type: ignore[arg-type]
+
+
+def test_a_replay_step_takes_min_fit(tmp_path: Path) -> None:
+    """The walking replay's noisy axes fit poorly: with min_fit its pass figure turns."""
+    path = _local_copy(tmp_path)
+    spec = json.loads(path.read_text())
+    spec["chain"]["replay"][0]["min_fit"] = 90.0
+    path.write_text(json.dumps(spec))
+    result = check(path)
+    moved = {d.name for d in result.diffs if not d.ok}
+    assert "replay.walk-rough.pass" in moved
+    assert "replay.walk-rough.y.pass" in moved
+    assert "replay.walk-rough.x.pass" not in moved  # x fits at 95 %

@@ -200,6 +200,15 @@ def _check_step(name: str, step: Any, path: Path) -> None:
             )
         if name == "plan":
             _check_plan_numbers(one, path)
+        if name == "replay" and "min_fit" in one:
+            from impplan_cli.api.replay_inputs import percentage
+
+            if not percentage(one["min_fit"]):
+                raise ConfigError(
+                    "the check's replay step needs a percentage in [0, 100] for 'min_fit'",
+                    value=repr(one["min_fit"]),
+                    path=path,
+                )
 
 
 def _check_plan_numbers(step: Mapping[str, Any], path: Path) -> None:
@@ -208,15 +217,16 @@ def _check_plan_numbers(step: Mapping[str, Any], path: Path) -> None:
     def number(value: Any) -> bool:
         return isinstance(value, (int, float)) and not isinstance(value, bool)
 
-    for key, low, strict in (("zeta", 0.0, True), ("ts", 0.0, True), ("margin", 0.0, False)):
+    ranges = {"zeta": "> 0", "ts": "> 0", "margin": "in [0, 1)"}
+    for key, wanted in ranges.items():
         if key not in step:
             continue
         value = step[key]
-        ok = number(value) and math.isfinite(value) and (value > low if strict else value >= low)
+        ok = number(value) and math.isfinite(value) and value >= 0
+        ok = ok and (value < 1 if key == "margin" else value > 0)
         if not ok:
             raise ConfigError(
-                f"the check's plan step needs a number {'>' if strict else '>='} {low:g} for "
-                f"'{key}'",
+                f"the check's plan step needs a number {wanted} for '{key}'",
                 value=repr(value),
                 path=path,
             )

@@ -71,8 +71,9 @@ class ErrorsResult:
         m = self.maxima
         if not np.any(m.x0_max):
             out.append(
-                "every position error is zero: the measured and the reference pose are the same "
-                "motion (one signal read twice?), and a plan from them has no disturbance to bound"
+                "every position and orientation error is zero: the measured and the reference pose "
+                "are the same motion (one signal read twice?), and a plan from them has no "
+                "disturbance to bound"
             )
         return out + absent_entries(self.data.source)
 

@@ -25,6 +25,7 @@ from impplan_cli.api.replay_inputs import (
     check_options,
     parse_contact,
     parse_gains,
+    percentage,
     sha256_of,
     six_text,
     six_values,
@@ -224,6 +225,11 @@ class ReplayResult:
                 + ", ".join(f"{n} samples on {a}" for a, n in bad.items())
                 + " of this window (the plan marked them infeasible: b <= x0_max, or no d within "
                 "the limits)"
+            )
+        if (ignored := self.inputs.get("logged_gains_ignored")) is not None:
+            out.append(
+                f"the log has its own gains signal, which was used: --logged-gains {ignored} "
+                "was not (it is for logs without one)"
             )
         if (planned := self.inputs.get("schedule_d_intrinsic")) is not None:
             given = self.inputs.get("d_intrinsic")
@@ -455,8 +461,8 @@ def replay_log(
         )
     compare = [compare] if isinstance(compare, str) else list(compare)
     check_options(reconstruction, window, logged_gains, compare, contacts)
-    if min_fit is not None and not (isinstance(min_fit, (int, float)) and 0 <= min_fit <= 100):
-        raise ConfigError("min_fit must be a percentage in [0, 100]", value=min_fit)
+    if min_fit is not None and not percentage(min_fit):
+        raise ConfigError("min_fit must be a percentage in [0, 100]", value=repr(min_fit))
     d_given = None if d_intrinsic is None else six_values(d_intrinsic, "d_intrinsic")
     if d_given is not None and (d_given < 0).any():
         raise ConfigError("d_intrinsic must be >= 0", value=d_given.tolist())
@@ -477,7 +483,7 @@ def replay_log(
         msg_dirs=msg_dirs,
         progress=progress,
         held=("inertia", "gains"),
-        optional=("inertia", "gains") if logged_gains is not None else ("inertia",),
+        optional=("gains",) if logged_gains is not None else (),
     )
     t = data.t
     if len(t) < 3:
@@ -562,6 +568,7 @@ def replay_log(
         "schedule_ts": schedule.ts,
         "d_intrinsic": d_int.tolist(),
         "logged_gains": gains_source,
+        "logged_gains_ignored": logged_gains if gains_source == "log" else None,
         "compare": list(compare),
         "limits": limits.to_json(),
         "reconstruction": reconstruction,

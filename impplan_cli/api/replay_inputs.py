@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import numbers
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -40,13 +41,14 @@ class Contact:
     def __post_init__(self) -> None:
         if self.axis not in AXES:
             raise ConfigError("a contact's axis must be one of " + ", ".join(AXES), value=self.axis)
-        try:
-            position, stiffness = float(self.position), float(self.stiffness)
-        except (TypeError, ValueError):
+        if not (_is_number(self.position) and _is_number(self.stiffness)):
             raise ConfigError(
                 "a contact's position and stiffness must be numbers",
                 value=f"{self.position!r}, {self.stiffness!r}",
-            ) from None
+            )
+        position, stiffness = float(self.position), float(self.stiffness)
+        object.__setattr__(self, "position", position)  # numpy numbers become floats
+        object.__setattr__(self, "stiffness", stiffness)
         if not (0.0 < stiffness < math.inf and math.isfinite(position)) or position == 0:
             raise ConfigError(
                 "a contact needs a finite non-zero position and a finite stiffness > 0",
@@ -112,6 +114,16 @@ def six_text(values: Any) -> str:
     if not isinstance(values, (list, tuple)):
         return str(values)
     return ", ".join(f"{a} {v:.4g}" for a, v in zip(AXES, values, strict=False))
+
+
+def _is_number(value: Any) -> bool:
+    """A real number (numpy's too), not a boolean."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def percentage(value: Any) -> bool:
+    """A number in [0, 100] (a boolean is not one)."""
+    return _is_number(value) and 0.0 <= float(value) <= 100.0
 
 
 def check_options(

@@ -180,7 +180,10 @@ def replay_command(
     else:
         _render(summary, report)
     if not result.passed and fail_on == "violation":
-        failed = [f"{a}: {_why(row)}" for a, row in summary["axes"].items() if not row["pass"]]
+        least = result.inputs.get("min_fit_percent")
+        failed = [
+            f"{a}: {_why(row, least)}" for a, row in summary["axes"].items() if not row["pass"]
+        ]
         raise CheckFailed(
             "replay check failed",
             value="; ".join(failed),
@@ -188,7 +191,7 @@ def replay_command(
         )
 
 
-def _why(row: dict[str, Any]) -> str:
+def _why(row: dict[str, Any], least: float | None) -> str:
     """Which checks an axis failed, in a few words."""
     reasons = []
     if row.get("violations"):
@@ -198,7 +201,7 @@ def _why(row: dict[str, Any]) -> str:
     if not row.get("limits_ok", True):
         reasons.append(f"{row.get('limit_violations')} samples outside the limits")
     if not row.get("fit_ok", True):
-        reasons.append(f"fit {row['reconstruction_fit_percent']:.0f} % below --min-fit")
+        reasons.append(f"fit {row['reconstruction_fit_percent']:.1f} % < --min-fit {least:g}")
     return ", ".join(reasons) or "failed"
 
 

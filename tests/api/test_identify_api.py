@@ -132,10 +132,13 @@ def test_trials_from_gains_and_from_a_table(
     assert_close(numbers(by_table), numbers(ref), rel=1e-9)
     # With a table, a robot profile's events topic that this log lacks is only noted.
     profile = tmp_path / "robot.yaml"
-    profile.write_text("events: {topic: /experiment/event}\n")
+    profile.write_text("events: {topic: /experiment/event}\ngains: {topic: /other/gains}\n")
     noted = identify([no_events], trials_file=table, profile=profile)
     assert_close(numbers(noted), numbers(ref), rel=1e-9)
-    assert any("names /experiment/event, which this log does not have" in w for w in noted.warnings)
+    for topic in ("/experiment/event", "/other/gains"):
+        assert any(f"names {topic}, which this log does not have" in w for w in noted.warnings)
+    with pytest.raises(SignalError, match=r"topic not in log \(/other/gains\)"):
+        identify([no_events], profile=profile)  # without the table they are needed
 
 
 def test_several_logs_in_different_formats_give_the_same_result(

@@ -200,6 +200,13 @@ def test_contacts_are_checked() -> None:
         Contact("z", -0.02, -1.0)
     with pytest.raises(ConfigError, match="must be numbers"):
         Contact("x", "a", 1)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="must be numbers"):
+        Contact("z", "-0.02", "2e4")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="must be numbers"):
+        Contact("x", True, 1e4)
+    numpy_numbers = Contact("z", np.float32(-0.02), np.int64(20000))  # type: ignore[arg-type]
+    assert type(numpy_numbers.position) is float
+    assert type(numpy_numbers.stiffness) is float
 
 
 def test_a_schedule_file_one_compare_string_and_array_damping(tmp_path: Path) -> None:
@@ -341,3 +348,24 @@ def test_the_report_shows_the_fit_check_when_asked_for(tmp_path: Path, push_quie
     assert summary["pass"] is False
     plain = render_html(replay_log(push_quiet, constant_schedule()).to_json(), tmp_path)
     assert "fit &ge;" not in plain
+    still = replay_log(push_quiet, constant_schedule(), end_s=2.0, min_fit=100.0)
+    assert np.isnan(still.reconstruction_fit).all()  # nothing moves before the push
+    assert still.fit_ok.all()  # no fit: nothing to fail
+    for bad in (True, float("nan"), "80", 101):
+        with pytest.raises(ConfigError, match="min_fit must be a percentage"):
+            replay_log(push_quiet, constant_schedule(), min_fit=bad)  # type: ignore[arg-type]
+    assert replay_log(push_quiet, constant_schedule(), end_s=2.0, min_fit=np.int64(80)).passed
+
+
+def test_an_absent_inertia_topic_stays_an_error(tmp_path: Path) -> None:
+    log = write_walk_log(tmp_path / "w.mcap", trajectory(100), LogFormat.MCAP)
+    profile = tmp_path / "typo.yaml"
+    profile.write_text("inertia: {topic: /impedance/inertai}\n")
+    with pytest.raises(SignalError, match=r"topic not in log \(/impedance/inertai\)"):
+        replay_log(log, constant_schedule(), profile=profile, logged_gains="low")
+
+
+def test_logged_gains_beside_a_gains_signal_are_warned_about(push_quiet: Path) -> None:
+    result = replay_log(push_quiet, constant_schedule(), end_s=2.0, logged_gains="high")
+    assert result.inputs["logged_gains"] == "log"
+    assert any("--logged-gains high was not" in w for w in result.warnings)
