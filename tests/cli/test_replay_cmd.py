@@ -159,7 +159,7 @@ def test_min_fit_fails_the_axes_the_replay_cannot_vouch_for(
     assert [a for a, row in js["axes"].items() if not row["fit_ok"]] == [worst]
     assert [a for a, row in js["axes"].items() if not row["pass"]] == [worst]
     assert js["inputs"]["min_fit_percent"] == least
-    assert f"{worst}: fit {fits[worst]:.0f} % below --min-fit" in err
+    assert f"{worst}: fit {fits[worst]:.1f} % < --min-fit {least:g}" in err
     code, _, err = run([*args[:-1], "101"], capsys)
     assert code == 2
 

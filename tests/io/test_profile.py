@@ -389,5 +389,5 @@ def test_same_signal_spelt_two_ways(tmp_path: Path, realworld: Path) -> None:
     log = write_walk_log(tmp_path / "w.mcap", trajectory(50), LogFormat.MCAP)
     # /odom's pose by a field path: not caught by name, but by the numbers
     result = compute_errors(log, overrides=[parse_signal_option("reference.pose=/odom:pose.pose")])
-    assert result.warnings[-1].startswith("every position error is zero")
+    assert result.warnings[-1].startswith("every position and orientation error is zero")
     assert not any("is zero" in w for w in compute_errors(log).warnings)
