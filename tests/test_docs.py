@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from impplan_cli.cli.reference import command_reference
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -20,3 +22,18 @@ def test_readme_links_resolve() -> None:
     for doc in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
         for target in re.findall(r"\]\(([^)#:]+)(?:#[^)]*)?\)", doc.read_text()):
             assert (doc.parent / target).exists(), f"{doc.name} links to missing {target}"
+
+
+def test_python_examples_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every ```python block of the docs that reads the sample logs runs as written, from the
+    repository's root (those that name the reader's own files are left out)."""
+    import re
+
+    monkeypatch.chdir(ROOT)
+    ran = 0
+    for doc in sorted((ROOT / "docs").glob("*.md")):
+        for block in re.findall(r"```python\n(.*?)```", doc.read_text(), flags=re.S):
+            if "sample_logs/" in block or "discretize(30.0" in block:
+                exec(compile(block, f"{doc.name} example", "exec"), {})
+                ran += 1
+    assert ran >= 2  # getting-started's notebook example and simulate's dynamics example

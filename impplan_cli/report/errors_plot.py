@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -15,8 +15,22 @@ if TYPE_CHECKING:
     from impplan_cli.api.errors import ErrorsResult
 
 
-def plot_errors(result: ErrorsResult, path: str | Path, *, force: bool) -> Path:
-    """Write a figure of x and xdot per axis over time, maxima marked; format from the suffix."""
+def plot_errors(result: ErrorsResult, path: str | Path, *, force: bool = False) -> Path:
+    """Write :func:`errors_figure` to ``path``; the format follows the suffix (png, svg, pdf).
+
+    Raises:
+        OutputExistsError: ``path`` exists and ``force`` is false.
+    """
+    fig = errors_figure(result)
+    path = Path(path)
+    with atomic_output(path, force=force) as tmp:
+        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=110)
+    return path
+
+
+def errors_figure(result: ErrorsResult) -> Any:
+    """x and xdot per axis over time with the maxima marked, as a ``matplotlib.figure.Figure``
+    (a notebook shows it inline; nothing is written)."""
     data, m = result.data, result.maxima
     fig = new_figure(figsize=(11, 12), layout="constrained")
     axes = fig.subplots(6, 2, sharex=True)
@@ -43,7 +57,4 @@ def plot_errors(result: ErrorsResult, path: str | Path, *, force: bool) -> Path:
         ax.set_xlabel("t [s]")
     label = "maximum" if result.percentile is None else f"{result.percentile:g}th percentile"
     fig.suptitle(f"Tracking errors of {data.path.name} ({label} marked)")
-    path = Path(path)
-    with atomic_output(path, force=force) as tmp:
-        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=110)
-    return path
+    return fig

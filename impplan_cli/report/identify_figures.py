@@ -30,7 +30,9 @@ if TYPE_CHECKING:
 DPI = 110
 
 
-def plot_identification(result: IdentifyResult, out_dir: str | Path, *, force: bool) -> list[Path]:
+def plot_identification(
+    result: IdentifyResult, out_dir: str | Path, *, force: bool = False
+) -> list[Path]:
     """Write the figures of every identified axis and the summary into the folder ``out_dir``,
     whole: a previous folder of them is replaced (with ``force``), a folder that holds other
     files is not (see :func:`impplan_cli.io.output.atomic_output`).
@@ -52,6 +54,21 @@ def plot_identification(result: IdentifyResult, out_dir: str | Path, *, force: b
         names.append("identify_summary.png")
         fig.savefig(tmp / names[-1], format="png", dpi=DPI)
     return [out / name for name in names]
+
+
+def identify_figure(result: IdentifyResult, axis: str, *, residuals: bool = False) -> Any:
+    """One axis's free responses (or their residuals) against the fits, as a
+    ``matplotlib.figure.Figure`` (a notebook shows it inline; nothing is written).
+
+    Raises:
+        KeyError: ``axis`` was not identified.
+    """
+    return _grid_figure(result.axes[axis], residuals=residuals)
+
+
+def identify_summary_figure(result: IdentifyResult) -> Any:
+    """m and d_intrinsic with their intervals per axis, and the fit per trial, as a Figure."""
+    return _summary_figure(result)
 
 
 def displacement_groups(res: AxisResult) -> list[int]:

@@ -52,8 +52,21 @@ def _spans(t: NDArray[Any], mask: NDArray[np.bool_], ts: float) -> list[tuple[fl
     return [(float(t[a]), float(t[b - 1] + ts)) for a, b in zip(starts, stops, strict=True)]
 
 
-def plot_plan(result: PlanResult, path: str | Path, *, force: bool) -> Path:
-    """Write the plan figure; the format follows the suffix (png, svg, pdf)."""
+def plot_plan(result: PlanResult, path: str | Path, *, force: bool = False) -> Path:
+    """Write :func:`plan_figure` to ``path``; the format follows the suffix (png, svg, pdf).
+
+    Raises:
+        OutputExistsError: ``path`` exists and ``force`` is false.
+    """
+    fig = plan_figure(result)
+    path = Path(path)
+    with atomic_output(path, force=force) as tmp:
+        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=110)
+    return path
+
+
+def plan_figure(result: PlanResult) -> Any:
+    """The plan's ``matplotlib.figure.Figure`` (a notebook shows it inline; nothing is written)."""
     s = result.schedule
     limits = s.inputs.get("limits", {})
     t = s.t if len(s) > 1 else np.array([s.t[0], s.t[0] + s.ts])
@@ -117,7 +130,4 @@ def plot_plan(result: PlanResult, path: str | Path, *, force: bool) -> Path:
         f"Gain schedule ({s.constraint} constraint, zeta = {s.zeta:g}, ts = {s.ts:g} s)\n{note}",
         fontsize=10,
     )
-    path = Path(path)
-    with atomic_output(path, force=force) as tmp:
-        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=110)
-    return path
+    return fig

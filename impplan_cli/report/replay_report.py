@@ -47,53 +47,11 @@ def figure_names(axis: str) -> tuple[str, str]:
 def write_figures(
     result: ReplayResult, folder: Path, progress: ProgressCallback | None = None
 ) -> list[Path]:
-    """One figure per axis: error against ±b, gains, inertia. Returns the files written;
-    ``progress(done, total)`` after each axis's figure."""
-    t = result.t
-    step = max(1, len(t) // MAX_POINTS)
-    sl = slice(None, None, step)
+    """:func:`replay_figure` of every axis as PNG and SVG in ``folder``. Returns the files
+    written; ``progress(done, total)`` after each axis's figure."""
     written = []
-    runs = [result.schedule_run, *result.compare]
     for j, axis in enumerate(AXES):
-        # Fixed margins (the figure's size and contents do not change): constrained layout
-        # would measure every tick label again for each file, most of the figure's time.
-        fig = new_figure(figsize=(10, 7.5))
-        fig.subplots_adjust(left=0.085, right=0.9, top=0.955, bottom=0.07, hspace=0.12)
-        ax_e, ax_g, ax_m = fig.subplots(3, 1, sharex=True, height_ratios=[2.2, 1.2, 0.8])
-        b = result.b[:, j]
-        ax_e.fill_between(t[sl], -b[sl], b[sl], color="tab:blue", alpha=0.08, label="±b")
-        ax_e.plot(t[sl], b[sl], color="tab:blue", lw=0.6, alpha=0.5)
-        ax_e.plot(t[sl], -b[sl], color="tab:blue", lw=0.6, alpha=0.5)
-        ax_e.plot(t[sl], result.data.x[sl, j], color=COLORS["logged"], lw=0.7, label="logged")
-        for i, run in enumerate(runs):
-            color = COLORS.get(run.name, f"C{i + 3}")
-            ax_e.plot(t[sl], run.x[sl, j], color=color, lw=0.8, label=f"replay: {run.name}")
-        over = np.abs(result.schedule_run.x[:, j]) > b
-        if over.any():
-            ax_e.plot(
-                t[over],
-                result.schedule_run.x[over, j],
-                "x",
-                color="crimson",
-                ms=3,
-                label="violation",
-            )
-        ax_e.set_ylabel(f"{axis} error [{unit('b', axis)}]")
-        ax_e.legend(loc="upper right", fontsize=7, ncol=3)
-        ax_e.set_title(f"{axis}: replayed error under the schedule and the comparisons")
-        for i, run in enumerate(runs):
-            color = COLORS.get(run.name, f"C{i + 3}")
-            ax_g.plot(t[sl], run.d[sl, j], color=color, lw=0.9, label=f"d {run.name}")
-        ax_g.set_ylabel(f"d [{unit('d', axis)}]")
-        ax_k = ax_g.twinx()
-        for i, run in enumerate(runs):
-            color = COLORS.get(run.name, f"C{i + 3}")
-            ax_k.plot(t[sl], run.k[sl, j], color=color, lw=0.9, ls="--")
-        ax_k.set_ylabel(f"k [{unit('k', axis)}] (dashed)")
-        ax_g.legend(loc="upper right", fontsize=7, ncol=3)
-        ax_m.plot(t[sl], result.m[sl, j], color="tab:purple", lw=0.9)
-        ax_m.set_ylabel(f"m [{unit('m', axis)}]")
-        ax_m.set_xlabel("t [s]")
+        fig = replay_figure(result, axis)
         png, svg = figure_names(axis)
         fig.savefig(folder / png, dpi=100)
         fig.savefig(folder / svg)
@@ -101,6 +59,56 @@ def write_figures(
         if progress is not None:
             progress(j + 1, len(AXES))
     return written
+
+
+def replay_figure(result: ReplayResult, axis: str) -> Any:
+    """One axis: its error against ±b (logged, and replayed under the schedule and the
+    comparisons), the gains, and the inertia, as a ``matplotlib.figure.Figure`` (a notebook
+    shows it inline; nothing is written).
+
+    Raises:
+        ValueError: ``axis`` is not one of :data:`impplan_cli.naming.AXES`.
+    """
+    j = AXES.index(axis)
+    t = result.t
+    step = max(1, len(t) // MAX_POINTS)
+    sl = slice(None, None, step)
+    runs = [result.schedule_run, *result.compare]
+    # Fixed margins (the figure's size and contents do not change): constrained layout
+    # would measure every tick label again for each file, most of the figure's time.
+    fig = new_figure(figsize=(10, 7.5))
+    fig.subplots_adjust(left=0.085, right=0.9, top=0.955, bottom=0.07, hspace=0.12)
+    ax_e, ax_g, ax_m = fig.subplots(3, 1, sharex=True, height_ratios=[2.2, 1.2, 0.8])
+    b = result.b[:, j]
+    ax_e.fill_between(t[sl], -b[sl], b[sl], color="tab:blue", alpha=0.08, label="±b")
+    ax_e.plot(t[sl], b[sl], color="tab:blue", lw=0.6, alpha=0.5)
+    ax_e.plot(t[sl], -b[sl], color="tab:blue", lw=0.6, alpha=0.5)
+    ax_e.plot(t[sl], result.data.x[sl, j], color=COLORS["logged"], lw=0.7, label="logged")
+    for i, run in enumerate(runs):
+        color = COLORS.get(run.name, f"C{i + 3}")
+        ax_e.plot(t[sl], run.x[sl, j], color=color, lw=0.8, label=f"replay: {run.name}")
+    over = np.abs(result.schedule_run.x[:, j]) > b
+    if over.any():
+        ax_e.plot(
+            t[over], result.schedule_run.x[over, j], "x", color="crimson", ms=3, label="violation"
+        )
+    ax_e.set_ylabel(f"{axis} error [{unit('b', axis)}]")
+    ax_e.legend(loc="upper right", fontsize=7, ncol=3)
+    ax_e.set_title(f"{axis}: replayed error under the schedule and the comparisons")
+    for i, run in enumerate(runs):
+        color = COLORS.get(run.name, f"C{i + 3}")
+        ax_g.plot(t[sl], run.d[sl, j], color=color, lw=0.9, label=f"d {run.name}")
+    ax_g.set_ylabel(f"d [{unit('d', axis)}]")
+    ax_k = ax_g.twinx()
+    for i, run in enumerate(runs):
+        color = COLORS.get(run.name, f"C{i + 3}")
+        ax_k.plot(t[sl], run.k[sl, j], color=color, lw=0.9, ls="--")
+    ax_k.set_ylabel(f"k [{unit('k', axis)}] (dashed)")
+    ax_g.legend(loc="upper right", fontsize=7, ncol=3)
+    ax_m.plot(t[sl], result.m[sl, j], color="tab:purple", lw=0.9)
+    ax_m.set_ylabel(f"m [{unit('m', axis)}]")
+    ax_m.set_xlabel("t [s]")
+    return fig
 
 
 def missing_figures(folder: Path) -> list[str]:

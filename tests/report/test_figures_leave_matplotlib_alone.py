@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 import impplan_cli
 
 SAMPLES = Path(__file__).parents[2] / "sample_logs"
@@ -46,3 +48,39 @@ print(matplotlib.get_backend(), "matplotlib.pyplot" in sys.modules)
     assert out == ["svg", "False"]
     for name in ("e.png", "p.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_figures_for_a_notebook_are_returned_not_written(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from matplotlib.figure import Figure
+
+    from impplan_cli.api.errors import compute_errors
+    from impplan_cli.api.identify import identify
+    from impplan_cli.api.plan import plan
+    from impplan_cli.api.replay import replay_log
+    from impplan_cli.report.errors_plot import errors_figure
+    from impplan_cli.report.identify_figures import identify_figure, identify_summary_figure
+    from impplan_cli.report.plan_figure import plan_figure
+    from impplan_cli.report.replay_report import replay_figure
+
+    monkeypatch.chdir(tmp_path)
+    errors = compute_errors(SAMPLES / "walk-rough.mcap")
+    ident = identify(SAMPLES / "identify.mcap", axes="z")
+    planned = plan(errors=errors, identified=ident, inertia=[30, 30, 30, 1, 2, 2], b=[0.1] * 6)
+    replayed = replay_log(SAMPLES / "walk-rough.mcap", planned.schedule, end_s=2.0)
+    figures = {
+        "errors": (errors_figure(errors), 12),
+        "plan": (plan_figure(planned), 8),
+        "identify": (identify_figure(ident, "z"), len(ident.axes["z"].fit.trials)),
+        "summary": (identify_summary_figure(ident), 3),
+        "replay": (replay_figure(replayed, "yaw"), 4),  # error, gains (and k's twin), inertia
+    }
+    for name, (fig, panels) in figures.items():
+        assert isinstance(fig, Figure), name
+        assert len(fig.axes) == panels, name
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(KeyError):
+        identify_figure(ident, "x")  # not identified
+    with pytest.raises(ValueError, match="not in tuple"):
+        replay_figure(replayed, "Yaw")
