@@ -9,7 +9,7 @@ import numpy as np
 
 from impplan_cli.io.output import atomic_output
 from impplan_cli.naming import AXES, unit
-from impplan_cli.report.figure import new_figure
+from impplan_cli.report.figure import envelope, new_figure
 
 if TYPE_CHECKING:
     from impplan_cli.api.errors import ErrorsResult
@@ -43,8 +43,8 @@ def errors_figure(result: ErrorsResult) -> Any:
             )
         ):
             ax = axes[i, j]
-            shown = np.where(valid, series, np.nan)
-            ax.plot(data.t, shown, lw=0.7, color="tab:blue")
+            # min and max per bucket: an hour at 400 Hz draws fast, and every peak shows
+            ax.plot(*envelope(data.t, series, valid=valid), lw=0.7, color="tab:blue")
             ax.axhline(peak, color="tab:red", lw=0.8, ls="--")
             ax.axhline(-peak, color="tab:red", lw=0.8, ls="--")
             k = int(np.argmin(np.abs(data.t - t_peak)))

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 
 def new_figure(**kwargs: Any) -> Any:
     """A ``matplotlib.figure.Figure`` that pyplot does not manage (``Figure(**kwargs)``).
@@ -21,3 +24,38 @@ def rc_params() -> Any:
     import matplotlib
 
     return matplotlib.rcParams
+
+
+def envelope(
+    t: NDArray[Any],
+    y: NDArray[Any],
+    max_points: int = 4000,
+    valid: NDArray[np.bool_] | None = None,
+) -> tuple[Any, Any]:
+    """Decimate ``(t, y)`` to about ``max_points``, keeping each bucket's min and max (so every
+    peak stays visible).
+
+    With ``valid``, samples outside it (inside a gap) are NaN in the output and are not taken
+    as a bucket's extremes; a bucket with no valid sample shows as NaN, a break in the line.
+    """
+    n = len(t)
+    if n <= max_points:
+        return t, y if valid is None else np.where(valid, y, np.nan)
+    size = int(np.ceil(n / (max_points // 2)))
+    cut = (n // size) * size
+    ty = y[:cut].reshape(-1, size)
+    tt = t[:cut].reshape(-1, size)
+    if valid is None:
+        lo, hi = ty.argmin(axis=1), ty.argmax(axis=1)
+        shown = ty
+    else:
+        ok = valid[:cut].reshape(-1, size)
+        lo = np.where(ok, ty, np.inf).argmin(axis=1)
+        hi = np.where(ok, ty, -np.inf).argmax(axis=1)
+        shown = np.where(ok, ty, np.nan)
+    rows = np.arange(len(ty))
+    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
+    t_out = np.column_stack([tt[rows, first], tt[rows, second]]).ravel()
+    y_out = np.column_stack([shown[rows, first], shown[rows, second]]).ravel()
+    tail = y[cut:] if valid is None else np.where(valid[cut:], y[cut:], np.nan)
+    return np.append(t_out, t[cut:]), np.append(y_out, tail)

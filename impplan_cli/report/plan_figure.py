@@ -17,30 +17,13 @@ from numpy.typing import NDArray
 from impplan_cli.core.schedule import LIMIT_CODES
 from impplan_cli.io.output import atomic_output
 from impplan_cli.naming import AXES, ROTATIONAL, TRANSLATIONAL, unit
-from impplan_cli.report.figure import new_figure
+from impplan_cli.report.figure import envelope, new_figure
 
 if TYPE_CHECKING:
     from impplan_cli.api.plan import PlanResult
 
 COLORS = ("tab:blue", "tab:orange", "tab:green")
 MAX_POINTS = 4000
-
-
-def envelope(t: NDArray[Any], y: NDArray[Any], max_points: int = MAX_POINTS) -> tuple[Any, Any]:
-    """Decimate ``(t, y)`` to about ``max_points`` keeping each bucket's min and max."""
-    n = len(t)
-    if n <= max_points:
-        return t, y
-    size = int(np.ceil(n / (max_points // 2)))
-    cut = (n // size) * size
-    ty = y[:cut].reshape(-1, size)
-    tt = t[:cut].reshape(-1, size)
-    lo, hi = ty.argmin(axis=1), ty.argmax(axis=1)
-    rows = np.arange(len(ty))
-    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
-    t_out = np.column_stack([tt[rows, first], tt[rows, second]]).ravel()
-    y_out = np.column_stack([ty[rows, first], ty[rows, second]]).ravel()
-    return np.append(t_out, t[cut:]), np.append(y_out, y[cut:])
 
 
 def _spans(t: NDArray[Any], mask: NDArray[np.bool_], ts: float) -> list[tuple[float, float]]:

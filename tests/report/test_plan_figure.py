@@ -46,3 +46,26 @@ def test_plot_is_written(tmp_path: Path) -> None:
     path = plot_plan(result, tmp_path / "plan.svg", force=False)
     text = path.read_text()
     assert "<svg" in text
+
+
+def test_envelope_leaves_gaps_out() -> None:
+    """Samples inside a gap are never a bucket's extreme, and a bucket wholly in a gap is a
+    break (NaN); the valid extremes survive."""
+    from impplan_cli.report.figure import envelope as shared
+
+    rng = np.random.default_rng(1)
+    t = np.arange(100_000) * 0.0025
+    y = rng.normal(size=t.size)
+    valid = np.ones(t.size, dtype=bool)
+    valid[40_000:60_000] = False
+    y[50_000] = 99.0  # inside the gap: must not show
+    y[70_123] = 12.0  # a valid spike: must show
+    td, yd = shared(t, y, 2000, valid=valid)
+    assert np.nanmax(yd) == 12.0
+    assert np.nanmin(yd) == y[valid].min()
+    inside = (td > t[40_100]) & (td < t[59_900])
+    assert np.isnan(yd[inside]).all()
+    assert len(td) <= 2100
+    _, short_y = shared(t[:10], y[:10], valid=np.array([True] * 9 + [False]))
+    assert np.isnan(short_y[-1])
+    assert np.array_equal(short_y[:9], y[:9])
