@@ -17,7 +17,7 @@ import numpy as np
 
 from impplan_cli.io.output import note_input
 from impplan_cli.naming import AXES, unit
-from impplan_cli.report.figure import new_figure
+from impplan_cli.report.figure import envelope, new_figure
 
 if TYPE_CHECKING:
     from impplan_cli.api.replay import ReplayResult
@@ -71,8 +71,10 @@ def replay_figure(result: ReplayResult, axis: str) -> Any:
     """
     j = AXES.index(axis)
     t = result.t
-    step = max(1, len(t) // MAX_POINTS)
-    sl = slice(None, None, step)
+
+    def line(y: Any) -> tuple[Any, Any]:  # min and max per bucket: every peak shows
+        return envelope(t, np.asarray(y), MAX_POINTS)
+
     runs = [result.schedule_run, *result.compare]
     # Fixed margins (the figure's size and contents do not change): constrained layout
     # would measure every tick label again for each file, most of the figure's time.
@@ -80,13 +82,14 @@ def replay_figure(result: ReplayResult, axis: str) -> Any:
     fig.subplots_adjust(left=0.085, right=0.9, top=0.955, bottom=0.07, hspace=0.12)
     ax_e, ax_g, ax_m = fig.subplots(3, 1, sharex=True, height_ratios=[2.2, 1.2, 0.8])
     b = result.b[:, j]
-    ax_e.fill_between(t[sl], -b[sl], b[sl], color="tab:blue", alpha=0.08, label="±b")
-    ax_e.plot(t[sl], b[sl], color="tab:blue", lw=0.6, alpha=0.5)
-    ax_e.plot(t[sl], -b[sl], color="tab:blue", lw=0.6, alpha=0.5)
-    ax_e.plot(t[sl], result.data.x[sl, j], color=COLORS["logged"], lw=0.7, label="logged")
+    t_b, b_line = envelope(t, -b, MAX_POINTS)  # -b, both levels kept where b changes
+    ax_e.fill_between(t_b, b_line, -b_line, color="tab:blue", alpha=0.08, label="±b")
+    ax_e.plot(t_b, -b_line, color="tab:blue", lw=0.6, alpha=0.5)
+    ax_e.plot(t_b, b_line, color="tab:blue", lw=0.6, alpha=0.5)
+    ax_e.plot(*line(result.data.x[:, j]), color=COLORS["logged"], lw=0.7, label="logged")
     for i, run in enumerate(runs):
         color = COLORS.get(run.name, f"C{i + 3}")
-        ax_e.plot(t[sl], run.x[sl, j], color=color, lw=0.8, label=f"replay: {run.name}")
+        ax_e.plot(*line(run.x[:, j]), color=color, lw=0.8, label=f"replay: {run.name}")
     over = np.abs(result.schedule_run.x[:, j]) > b
     if over.any():
         ax_e.plot(
@@ -97,15 +100,15 @@ def replay_figure(result: ReplayResult, axis: str) -> Any:
     ax_e.set_title(f"{axis}: replayed error under the schedule and the comparisons")
     for i, run in enumerate(runs):
         color = COLORS.get(run.name, f"C{i + 3}")
-        ax_g.plot(t[sl], run.d[sl, j], color=color, lw=0.9, label=f"d {run.name}")
+        ax_g.plot(*line(run.d[:, j]), color=color, lw=0.9, label=f"d {run.name}")
     ax_g.set_ylabel(f"d [{unit('d', axis)}]")
     ax_k = ax_g.twinx()
     for i, run in enumerate(runs):
         color = COLORS.get(run.name, f"C{i + 3}")
-        ax_k.plot(t[sl], run.k[sl, j], color=color, lw=0.9, ls="--")
+        ax_k.plot(*line(run.k[:, j]), color=color, lw=0.9, ls="--")
     ax_k.set_ylabel(f"k [{unit('k', axis)}] (dashed)")
     ax_g.legend(loc="upper right", fontsize=7, ncol=3)
-    ax_m.plot(t[sl], result.m[sl, j], color="tab:purple", lw=0.9)
+    ax_m.plot(*line(result.m[:, j]), color="tab:purple", lw=0.9)
     ax_m.set_ylabel(f"m [{unit('m', axis)}]")
     ax_m.set_xlabel("t [s]")
     return fig
