@@ -7,9 +7,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from impplan_cli.io.output import atomic_output
 from impplan_cli.naming import AXES, unit
-from impplan_cli.report.figure import envelope, new_figure
+from impplan_cli.report.figure import envelope, new_figure, save_figure
 
 if TYPE_CHECKING:
     from impplan_cli.api.errors import ErrorsResult
@@ -21,11 +20,7 @@ def plot_errors(result: ErrorsResult, path: str | Path, *, force: bool = False) 
     Raises:
         OutputExistsError: ``path`` exists and ``force`` is false.
     """
-    fig = errors_figure(result)
-    path = Path(path)
-    with atomic_output(path, force=force) as tmp:
-        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=110)
-    return path
+    return save_figure(errors_figure(result), path, force=force)
 
 
 def errors_figure(result: ErrorsResult) -> Any:

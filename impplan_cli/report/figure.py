@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -59,3 +60,18 @@ def envelope(
     y_out = np.column_stack([shown[rows, first], shown[rows, second]]).ravel()
     tail = y[cut:] if valid is None else np.where(valid[cut:], y[cut:], np.nan)
     return np.append(t_out, t[cut:]), np.append(y_out, tail)
+
+
+def save_figure(fig: Any, path: str | Path, *, force: bool = False, dpi: int = 110) -> Path:
+    """Write ``fig`` to ``path`` whole (a temporary file, then renamed); the format follows
+    the suffix (png, svg, pdf).
+
+    Raises:
+        OutputExistsError: ``path`` exists and ``force`` is false.
+    """
+    from impplan_cli.io.output import atomic_output
+
+    path = Path(path)
+    with atomic_output(path, force=force) as tmp:
+        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=dpi)
+    return path

@@ -15,9 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from impplan_cli.core.schedule import LIMIT_CODES
-from impplan_cli.io.output import atomic_output
 from impplan_cli.naming import AXES, ROTATIONAL, TRANSLATIONAL, unit
-from impplan_cli.report.figure import envelope, new_figure
+from impplan_cli.report.figure import envelope, new_figure, save_figure
 
 if TYPE_CHECKING:
     from impplan_cli.api.plan import PlanResult
@@ -41,11 +40,7 @@ def plot_plan(result: PlanResult, path: str | Path, *, force: bool = False) -> P
     Raises:
         OutputExistsError: ``path`` exists and ``force`` is false.
     """
-    fig = plan_figure(result)
-    path = Path(path)
-    with atomic_output(path, force=force) as tmp:
-        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=110)
-    return path
+    return save_figure(plan_figure(result), path, force=force)
 
 
 def plan_figure(result: PlanResult) -> Any:
