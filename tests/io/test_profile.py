@@ -6,12 +6,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from impplan_cli.api.errors import compute_errors
 from impplan_cli.api.signals import load_tracking
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.formats import LogFormat
-from impplan_cli.io.profile import load_profile, parse_profile, parse_signal_option
+from impplan_cli.io.profile import SIGNAL_KEYS, load_profile, parse_profile, parse_signal_option
 from impplan_cli.io.writers import LogWriter
 from tests.logbuilder import trajectory, write_walk_log
 
@@ -391,3 +393,18 @@ def test_same_signal_spelt_two_ways(tmp_path: Path, realworld: Path) -> None:
     result = compute_errors(log, overrides=[parse_signal_option("reference.pose=/odom:pose.pose")])
     assert result.warnings[-1].startswith("every position and orientation error is zero")
     assert not any("is zero" in w for w in compute_errors(log).warnings)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    key=st.sampled_from(SIGNAL_KEYS),
+    rest=st.text(st.sampled_from(list("/@:,=. abtfodmx_0")), max_size=20),
+)
+def test_any_signal_option_parses_or_is_one_config_error(key: str, rest: str) -> None:
+    """Whatever is typed after KEY=, the parser gives a spec or a ConfigError, never a crash."""
+    try:
+        got, spec = parse_signal_option(f"{key}={rest}")
+    except ConfigError:
+        return
+    assert got == key
+    assert spec.topic
