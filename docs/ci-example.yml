@@ -17,9 +17,10 @@ jobs:
       - name: Regression on the stored logs
         run: impplan check impedance/check.json
       - name: Verify the current schedule on the latest run
+        # --min-fit: an axis the replay reproduces below 80 % fails rather than passing on the model's word
         run: |
-          impplan replay logs/latest_walk.mcap --schedule impedance/schedule.json \
-              --compare low --compare high -o replay_report
+          impplan replay logs/latest_push.mcap --schedule impedance/schedule.json \
+              --compare low --compare high --min-fit 80 -o replay_report
       - uses: actions/upload-artifact@v4
         if: always()
         with:
