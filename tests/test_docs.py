@@ -37,3 +37,28 @@ def test_python_examples_run(monkeypatch: pytest.MonkeyPatch) -> None:
                 exec(compile(block, f"{doc.name} example", "exec"), {})
                 ran += 1
     assert ran >= 2  # getting-started's notebook example and simulate's dynamics example
+
+
+def test_the_ci_example_uses_options_that_exist() -> None:
+    """Every ``impplan`` line of docs/ci-example.yml names a command and options it has."""
+    import shlex
+
+    import click
+    import yaml
+
+    from impplan_cli.cli import cli
+
+    steps = yaml.safe_load((ROOT / "docs" / "ci-example.yml").read_text())["jobs"]["check"]["steps"]
+    lines = [
+        line
+        for step in steps
+        for line in str(step.get("run", "")).replace("\\\n", " ").splitlines()
+        if line.strip().startswith("impplan ")
+    ]
+    assert len(lines) >= 2
+    for line in lines:
+        words = shlex.split(line)
+        command = cli.get_command(click.Context(cli), words[1])
+        assert command is not None, line
+        known = {opt for param in command.params for opt in param.opts}
+        assert {w for w in words[2:] if w.startswith("--")} <= known, line
