@@ -18,6 +18,7 @@ import os
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -111,7 +112,7 @@ class AxisResult:
         """The accepted trials, in fit order."""
         return tuple(t for t in self.fit.trials if isinstance(t, Trial))
 
-    @property
+    @cached_property
     def residual_lag1(self) -> float:
         """Lag-1 autocorrelation of the output-error residuals, pooled over the trials (each
         trial's own neighbours only): about 0 for white sensor noise, which the intervals
