@@ -27,10 +27,14 @@ def rc_params() -> Any:
     return matplotlib.rcParams
 
 
+ENVELOPE_POINTS = 4000
+"""Points a decimated series keeps by default (two per bucket: its min and max)."""
+
+
 def envelope(
     t: NDArray[Any],
     y: NDArray[Any],
-    max_points: int = 4000,
+    max_points: int = ENVELOPE_POINTS,
     valid: NDArray[np.bool_] | None = None,
 ) -> tuple[Any, Any]:
     """Decimate ``(t, y)`` to about ``max_points``, keeping each bucket's min and max (so every

@@ -22,7 +22,6 @@ if TYPE_CHECKING:
     from impplan_cli.api.plan import PlanResult
 
 COLORS = ("tab:blue", "tab:orange", "tab:green")
-MAX_POINTS = 4000
 
 
 def _spans(t: NDArray[Any], mask: NDArray[np.bool_], ts: float) -> list[tuple[float, float]]:

@@ -27,6 +27,14 @@ SCHEDULE = {
 }
 
 
+@pytest.fixture
+def schedule_file(tmp_path: Path) -> Path:
+    """The hand-written SCHEDULE as a file."""
+    path = tmp_path / "schedule.json"
+    path.write_text(json.dumps(SCHEDULE))
+    return path
+
+
 @pytest.fixture(scope="module")
 def push_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("push") / "push.mcap"
@@ -35,10 +43,9 @@ def push_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_replay_report_and_rerender(
-    push_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    push_log: Path, schedule_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    sched = tmp_path / "schedule.json"
-    sched.write_text(json.dumps(SCHEDULE))
+    sched = schedule_file
     report = tmp_path / "report"
     code, out, err = run(
         [
@@ -142,10 +149,9 @@ def test_failing_check_exits_1_unless_told_not_to(
 
 
 def test_min_fit_fails_the_axes_the_replay_cannot_vouch_for(
-    push_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    push_log: Path, schedule_file: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    sched = tmp_path / "s.json"
-    sched.write_text(json.dumps(SCHEDULE))
+    sched = schedule_file
     code, out, _ = run(["replay", str(push_log), "--schedule", str(sched), "--json"], capsys)
     assert code == 0
     fits = {a: row["reconstruction_fit_percent"] for a, row in json.loads(out)["axes"].items()}
@@ -209,10 +215,9 @@ def test_plan_to_npz_replays_as_its_json(
 
 
 def test_the_measured_peak_is_the_errors_commands(
-    push_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    push_log: Path, schedule_file: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    sched = tmp_path / "schedule.json"
-    sched.write_text(json.dumps(SCHEDULE))
+    sched = schedule_file
     code, out, err = run(["replay", str(push_log), "--schedule", str(sched), "--json"], capsys)
     assert code == 0, err
     axes = json.loads(out)["axes"]
