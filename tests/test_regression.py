@@ -112,6 +112,23 @@ def test_zero_tolerance_on_unchanged_figures_passes_and_update(
     assert check(path).passed
 
 
+def test_replay_fit_check_is_recorded(tmp_path: Path) -> None:
+    """A replay step's min_fit shows as each axis's fit_ok figure (and its pass)."""
+    path = _local_copy(tmp_path)
+    spec = json.loads(path.read_text())
+    step = spec["chain"]["replay"][0]
+    step["min_fit"] = 100.0  # no replay of a noisy log fits it exactly
+    spec["chain"]["replay"] = [step]
+    path.write_text(json.dumps(spec))
+    result = check(path)
+    assert not result.passed
+    moved = {d.name: (d.expected, d.actual) for d in result.diffs if not d.ok}
+    for axis in ("x", "y", "yaw"):
+        assert moved[f"replay.walk-rough.{axis}.fit_ok"] == (True, False)
+        assert moved[f"replay.walk-rough.{axis}.pass"] == (True, False)
+    assert result.actual["replay.walk-rough.x.limits_ok"] is True
+
+
 def test_bad_check_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"chain": {"errrors": {}}}))

@@ -387,6 +387,8 @@ def run_chain(
                         "rms_force",
                         "reconstruction_fit_percent",
                         "stability_ok",
+                        "limits_ok",
+                        "fit_ok",
                         "pass",
                     )
                 }
