@@ -86,7 +86,7 @@ def _command(scenario: str, duration: float) -> dict[str, float]:
             check=True,
             capture_output=True,
         )
-    from impplan_cli.io.schedule import read_schedule
+    from impplan_cli.io.schedule_read import read_schedule
 
     reads: dict[str, tuple[float, float]] = {}
     for suffix in ("json", "npz"):

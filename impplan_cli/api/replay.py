@@ -425,7 +425,7 @@ def replay_log(
         log_path: The log; it needs tracking signals and, unless ``logged_gains`` is given,
             a gains signal (12 values: k then d).
         schedule: The schedule to verify, or its file
-            (:func:`impplan_cli.io.schedule.read_schedule`).
+            (:func:`impplan_cli.io.schedule_read.read_schedule`).
         schedule_path: Where it came from (for messages and the report's inputs); a file given
             as ``schedule`` is its own.
         profile, overrides, distro, msg_dirs: How to read the log.
@@ -451,7 +451,7 @@ def replay_log(
             option (reconstruction, window, gains, contact, d_intrinsic), ...
     """
     if isinstance(schedule, (str, Path)):
-        from impplan_cli.io.schedule import read_schedule
+        from impplan_cli.io.schedule_read import read_schedule
 
         schedule_path = schedule if schedule_path is None else schedule_path
         schedule = read_schedule(schedule)

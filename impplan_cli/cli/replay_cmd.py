@@ -136,7 +136,7 @@ def replay_command(
     from impplan_cli.io.output import check_writable
     from impplan_cli.io.plan_inputs import load_identified, load_limits
     from impplan_cli.io.profile import parse_signal_option
-    from impplan_cli.io.schedule import read_schedule
+    from impplan_cli.io.schedule_read import read_schedule
 
     if output:
         check_writable(output, force=force)

@@ -14,7 +14,8 @@ from impplan_cli.core.planning import plan_schedule
 from impplan_cli.core.schedule import Schedule
 from impplan_cli.errors import ConfigError, InputError, OutputExistsError
 from impplan_cli.io.reader import open_log
-from impplan_cli.io.schedule import read_schedule, write_ros_params, write_schedule
+from impplan_cli.io.schedule import write_ros_params, write_schedule
+from impplan_cli.io.schedule_read import read_schedule
 
 X0 = np.array([0.0218, 0.0160, 0.0057, 0.0192, 0.0097, 0.0301])
 XDOT0 = np.array([0.1729, 0.1240, 0.0635, 0.4331, 0.2396, 0.1633])
