@@ -201,17 +201,51 @@ def evict(path: Path) -> None:
 COLD_RUNS = 3
 
 
-def cold_pair(path: Path) -> tuple[Timing, Timing]:
-    """(a) and ``impplan errors`` from the storage: the best of ``COLD_RUNS`` of each, taken
-    in turn (the storage's speed drifts), each after the log's pages were dropped."""
+def cold_pair(path: Path, samples: int) -> tuple[Timing, Timing, Timing]:
+    """(a), :func:`floor` and ``impplan errors`` from the storage: the best of ``COLD_RUNS``
+    of each, taken in turn (the storage's speed drifts), each after the log's pages were
+    dropped."""
     a: list[Timing] = []
+    low: list[Timing] = []
     err: list[Timing] = []
     for _ in range(COLD_RUNS):
         evict(path)
         a.append(read_bytes(path))
         evict(path)
+        low.append(floor(path, samples))
+        evict(path)
         err.append(run_errors(path)[0])
-    return min(a, key=lambda t: t.wall), min(err, key=lambda t: t.wall)
+    return tuple(min(runs, key=lambda t: t.wall) for runs in (a, low, err))  # type: ignore[return-value]
+
+
+OUTPUT_BYTES_PER_SAMPLE = 2 * (8 + 7 * 8) + 2 * (8 + 6 * 8)
+"""What the signals of one sample of the benchmark log take as arrays: two poses (stamp,
+position, quaternion) and two twists (stamp, linear, angular), int64 and float64."""
+
+_FLOOR = """
+import sys
+import numpy as np
+from impplan_cli.memory import prefer_base_pages
+prefer_base_pages()
+block = bytearray(16 << 20)
+for name in sys.argv[2:]:
+    with open(name, "rb", buffering=0) as f:
+        while f.readinto(block):
+            pass
+np.ones(int(sys.argv[1]), np.uint8)
+"""
+
+
+def floor(path: Path, samples: int) -> Timing:
+    """A fresh process that imports numpy, reads the log's bytes once and first touches as
+    much new memory as ``impplan errors``'s signal arrays take (with the command line's
+    page settings), and decodes nothing: what any reader that builds those arrays pays
+    before its first message."""
+    files = [str(f) for f in files_of(path)]
+    size = str(samples * OUTPUT_BYTES_PER_SAMPLE)
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-c", _FLOOR, size, *files], check=True)
+    return Timing(time.perf_counter() - start, float("nan"))
 
 
 def read_bytes(path: Path) -> Timing:
@@ -413,6 +447,7 @@ class Row:
     peak_small: int
     stages: dict[str, Timing]
     a_cold: Timing
+    floor_cold: Timing
     err_cold: Timing
 
 
@@ -451,6 +486,14 @@ def report(rows: list[Row]) -> None:
             f" {r.err_cold.wall / r.a_cold.wall:5.1f}x (a) cold (4x: "
             f"{'met' if r.err_cold.wall <= 4 * r.a_cold.wall else 'NOT met'})"
         )
+    print("   The floor: a process that imports numpy, reads the log once and first touches")
+    print("   the memory of the signal arrays, decoding nothing (cold, against 4x (a) cold):")
+    for r in rows:
+        low, a = r.floor_cold.wall, r.a_cold.wall
+        print(
+            f"   {r.name:<14}floor {low:6.2f} s = {low / a:4.1f}x (a) cold,"
+            f" leaving {4 * a - low:6.2f} s of the 4x for decoding"
+        )
     print("   peak < 1.5 GB. (c) timed on the first 10 % and extrapolated.")
     print(f"   Cold: best of {COLD_RUNS} of (a) and of errors, in turn, pages dropped each time.")
     print()
@@ -475,7 +518,7 @@ def main() -> None:
         path = log_path(file, fmt, n)
         small = log_path(file, fmt, quarter)
         size = sum(f.stat().st_size for f in files_of(path))
-        t_a_cold, t_err_cold = cold_pair(path)
+        t_a_cold, t_floor_cold, t_err_cold = cold_pair(path, n)
         t_a = read_bytes(path)  # warm now
         t_b, count = raw_iteration(path, fmt)
         t_c = deserialise(path, fmt, count)
@@ -484,7 +527,7 @@ def main() -> None:
             raise RuntimeError(f"impplan errors used only {result['samples']} samples")
         _, peak_small, _ = run_errors(small)
         stages = split_errors(path)
-        cold = {"a_cold": t_a_cold, "err_cold": t_err_cold}
+        cold = {"a_cold": t_a_cold, "floor_cold": t_floor_cold, "err_cold": t_err_cold}
         rows.append(Row(name, size, t_a, t_b, t_c, t_err, peak, peak_small, stages, **cold))
         print(
             f"   {name}: {size / 1e6:.0f} MB, (a) {t_a.wall:.2f} s, (b) {t_b.wall:.1f} s"
