@@ -8,7 +8,9 @@ from pathlib import Path
 import pytest
 
 from impplan_cli.api.check import check
+from impplan_cli.api.errors import compute_errors
 from impplan_cli.api.simulate import simulate
+from impplan_cli.report.jsonout import dumps
 from tests.clirun import run_cli as run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -127,6 +129,45 @@ def test_replay_fit_check_is_recorded(tmp_path: Path) -> None:
         assert moved[f"replay.walk-rough.{axis}.fit_ok"] == (True, False)
         assert moved[f"replay.walk-rough.{axis}.pass"] == (True, False)
     assert result.actual["replay.walk-rough.x.limits_ok"] is True
+
+
+def test_replay_steps_need_distinct_names(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Two logs of one stem (walk.mcap, walk.bag) would give one set of figures."""
+    path = tmp_path / "check.json"
+    steps = [{"log": "a/walk.mcap"}, {"log": "b/walk.bag"}]
+    path.write_text(json.dumps({"chain": {"replay": steps}}))
+    code, _, err = run(["check", str(path)], capsys)
+    assert code == 2
+    assert "two replay steps are named 'walk'" in err
+    assert "a/walk.mcap and b/walk.bag" in err
+    assert "distinct 'name'" in err
+    for bad in ("", "x.y", 3):
+        path.write_text(json.dumps({"chain": {"replay": [{"log": "w.mcap", "name": bad}]}}))
+        code, _, err = run(["check", str(path)], capsys)
+        assert code == 2
+        assert "'name' without dots" in err
+
+
+def test_plan_step_takes_values_keyed_by_axis(tmp_path: Path) -> None:
+    """A plan step's x0_max and xdot0_max may be keyed by axis, as `impplan errors` writes them."""
+    spec = json.loads(SHIPPED.read_text())
+    log = str((SHIPPED.parent / spec["chain"]["errors"]["log"]).resolve())
+    errors = json.loads(dumps(compute_errors(log).to_json()))
+    plan_step = {
+        "x0_max": errors["x0_max"],
+        "xdot0_max": list(errors["xdot0_max"].values()),
+        "inertia": [30, 30, 30, 0.6, 1.6, 1.8],
+        "b": [0.04, 0.04, 0.04, 0.5236, 0.5236, 0.5236],
+    }
+    path = tmp_path / "check.json"
+    path.write_text(json.dumps({"chain": {"plan": plan_step}}))
+    keyed = check(path).actual
+    plan_step["x0_max"] = list(errors["x0_max"].values())
+    path.write_text(json.dumps({"chain": {"plan": plan_step}}))
+    assert check(path).actual == keyed
+    assert keyed["plan.feasible"] is True
 
 
 def test_bad_check_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

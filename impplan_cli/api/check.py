@@ -187,6 +187,7 @@ def _check_step(name: str, step: Any, path: Path) -> None:
         raise ConfigError(
             "the chain's 'replay' must be a list of mappings", value=repr(step), path=path
         )
+    names: dict[str, str] = {}
     for one in step if name == "replay" else [step]:
         if not isinstance(one, Mapping):
             shape = "a list of mappings" if name == "replay" else "a mapping"
@@ -200,6 +201,8 @@ def _check_step(name: str, step: Any, path: Path) -> None:
             )
         if name == "plan":
             _check_plan_numbers(one, path)
+        if name == "replay":
+            _check_replay_name(one, names, path)
         if name == "replay" and "min_fit" in one:
             from impplan_cli.api.replay_inputs import percentage
 
@@ -209,6 +212,33 @@ def _check_step(name: str, step: Any, path: Path) -> None:
                     value=repr(one["min_fit"]),
                     path=path,
                 )
+
+
+def replay_name(step: Mapping[str, Any]) -> str:
+    """The name of a replay step's figures: its ``name``, or its log's name up to the first dot."""
+    return str(step.get("name") or Path(str(step.get("log", ""))).name.split(".")[0])
+
+
+def _check_replay_name(step: Mapping[str, Any], names: dict[str, str], path: Path) -> None:
+    """A replay step's name is a plain word, and no two steps share one (the later's figures
+    would replace the earlier's)."""
+    if "name" in step and (
+        not isinstance(step["name"], str) or not step["name"] or "." in step["name"]
+    ):
+        raise ConfigError(
+            "the check's replay step needs a 'name' without dots",
+            value=repr(step["name"]),
+            path=path,
+        )
+    name = replay_name(step)
+    if name in names:
+        raise ConfigError(
+            f"two replay steps are named {name!r}, so one's figures would hide the other's",
+            value=f"{names[name]} and {step.get('log')}",
+            path=path,
+            hint="give each a distinct 'name'",
+        )
+    names[name] = str(step.get("log"))
 
 
 def _check_plan_numbers(step: Mapping[str, Any], path: Path) -> None:
@@ -373,7 +403,7 @@ def run_chain(
                 min_fit=step.get("min_fit"),
             )
             js = replayed.to_json()
-            name = step.get("name", log.name.split(".")[0])
+            name = replay_name(step)
             figures[f"replay.{name}.pass"] = js["pass"]
             for axis in AXES:
                 row = js["axes"][axis]

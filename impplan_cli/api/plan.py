@@ -33,6 +33,8 @@ if TYPE_CHECKING:
     from impplan_cli.api.identify import IdentifyResult
 
 FloatArray = NDArray[np.float64]
+PerAxis = ArrayLike | Mapping[str, float]
+"""Six values in axis order, or a mapping axis -> value (as the JSON outputs key them)."""
 LOG_SUFFIXES = (".mcap", ".bag", ".db3")
 
 
@@ -76,9 +78,24 @@ class PlanResult:
         end, a duration that is not a whole number of steps)."""
         inputs = self.schedule.inputs
         disturbance = inputs.get("disturbance", {})
-        return [str(w) for w in disturbance.get("warnings", [])] + [
-            str(w) for w in inputs.get("warnings", [])
-        ]
+        infeasible = [] if (text := self.infeasible_warning()) is None else [text]
+        return (
+            [str(w) for w in disturbance.get("warnings", [])]
+            + [str(w) for w in inputs.get("warnings", [])]
+            + infeasible
+        )
+
+    def infeasible_warning(self) -> str | None:
+        """Which axes cannot guarantee b for some samples, or None."""
+        assert self.schedule.feasible is not None
+        bad = [a for j, a in enumerate(AXES) if not self.schedule.feasible[:, j].all()]
+        if not bad:
+            return None
+        return (
+            f"b cannot be guaranteed on {', '.join(bad)} for some samples (b <= x0_max, d* "
+            "above the upper limit, or no d within all limits; the paper's Remark 2): see "
+            "peak/b for the guaranteed worst case"
+        )
 
     def axis_summary(self) -> dict[str, dict[str, Any]]:
         """Per axis: ranges of d and k, share of samples at each limit, infeasible samples."""
@@ -146,20 +163,20 @@ def plan(
     *,
     errors: str | Path | Mapping[str, Any] | ErrorsResult | None = None,
     walk_log: str | Path | None = None,
-    x0_max: ArrayLike | None = None,
-    xdot0_max: ArrayLike | None = None,
+    x0_max: PerAxis | None = None,
+    xdot0_max: PerAxis | None = None,
     inertia_log: str | Path | None = None,
-    inertia: ArrayLike | None = None,
+    inertia: PerAxis | None = None,
     bounds: str | Path | None = None,
-    b: ArrayLike | None = None,
+    b: PerAxis | None = None,
     limits: Limits | str | Path | None = None,
     identified: str | Path | Mapping[str, Any] | IdentifyResult | None = None,
-    d_intrinsic: ArrayLike | None = None,
+    d_intrinsic: PerAxis | None = None,
     ts: float = 0.0025,
     duration: float | None = None,
     constraint: Constraint = "exact",
     zeta: float = 1.0,
-    mdot: ArrayLike | None = None,
+    mdot: PerAxis | None = None,
     mdot_window_s: float = 0.1,
     margin: float = DEFAULT_MARGIN,
     log_options: LogOptions | None = None,
@@ -171,7 +188,9 @@ def plan(
         errors: An ``impplan errors --json`` file giving ``x0_max`` and ``xdot0_max``, or
             the :class:`~impplan_cli.api.errors.ErrorsResult` itself.
         walk_log: A walking log to compute them from instead.
-        x0_max, xdot0_max: Or the six values directly, m (rad) and m/s (rad/s).
+        x0_max, xdot0_max: Or the six values directly, m (rad) and m/s (rad/s). Per-axis
+            values here (also ``inertia``, ``b``, ``d_intrinsic``, ``mdot``) are six numbers in
+            axis order or a mapping axis -> number, as the JSON outputs key them.
         inertia_log: A log with an inertia signal: the schedule spans it, resampled at ``ts``.
         inertia: Or six constant inertias, kg / kg m^2.
         bounds: A bounds YAML table, or a log whose ``{"event": "bounds"}`` events set them.
@@ -217,11 +236,16 @@ def plan(
     if identified is not None:
         from impplan_cli.io.plan_inputs import load_identified
 
-        in_memory = not isinstance(identified, (str, Path))
-        ident = load_identified(_json_of(identified, "identified"))
+        source = _json_of(identified, "identified")
+        ident = load_identified(source)
         d_int = ident.d_intrinsic
+        if isinstance(source, Mapping):  # in memory: the identification's own logs
+            logs = [s.get("log") for s in source.get("source", []) if isinstance(s, Mapping)]
+            where: dict[str, Any] = {"logs": [str(log) for log in logs if log is not None]}
+        else:
+            where = {"file": str(identified)}
         inputs["identified"] = {
-            "file": "<identify result>" if in_memory else str(identified),
+            **where,
             "d_intrinsic": dict(zip(AXES, d_int.tolist(), strict=True)),
         }
     elif d_intrinsic is not None:
@@ -234,7 +258,13 @@ def plan(
     )
     b_rows = _bounds(bounds, b, t, t0_ns, log_events, inertia_log, opts, progress, inputs)
     if mdot is not None:
-        inputs["mdot"] = {"constant": np.broadcast_to(np.asarray(mdot, float), (6,)).tolist()}
+        if not isinstance(mdot, Mapping) and np.size(mdot) == 1:  # one value for every axis
+            try:
+                mdot = [float(np.ravel(mdot)[0])] * len(AXES)
+            except (TypeError, ValueError):
+                raise ConfigError("mdot must be one or six numbers", value=repr(mdot)) from None
+        mdot = _six(mdot, "mdot")
+        inputs["mdot"] = {"constant": mdot.tolist()}
     elif len(t) > 1 and inertia_log is not None:
         inputs["mdot"] = {"estimated": {"window_s": mdot_window_s}}
     inputs["margin"] = margin
@@ -263,10 +293,20 @@ def plan(
     return PlanResult(schedule, d_star)
 
 
-def _six(value: ArrayLike, name: str) -> FloatArray:
+def _six(value: PerAxis, name: str) -> FloatArray:
+    """Six values in axis order, from an array-like or a mapping axis -> value (as the JSON
+    outputs key them)."""
+    from impplan_cli.io.plan_inputs import six_numbers
     from impplan_cli.naming import check_six
 
-    arr = np.atleast_1d(np.asarray(value, dtype=np.float64)).ravel()
+    if isinstance(value, Mapping):
+        return np.array(six_numbers(value, name=name, allow_inf=True))
+    try:
+        arr = np.atleast_1d(np.asarray(value, dtype=np.float64)).ravel()
+    except (TypeError, ValueError):
+        raise ConfigError(
+            f"{name} must be six numbers (or a mapping axis -> number)", value=repr(value)
+        ) from None
     return np.array(check_six(arr.tolist(), name=name))
 
 
@@ -287,8 +327,8 @@ def _json_of(source: Any, name: str) -> str | Path | Mapping[str, Any]:
 def _disturbance(
     errors: str | Path | Mapping[str, Any] | ErrorsResult | None,
     walk_log: str | Path | None,
-    x0_max: ArrayLike | None,
-    xdot0_max: ArrayLike | None,
+    x0_max: PerAxis | None,
+    xdot0_max: PerAxis | None,
     opts: LogOptions,
     progress: ProgressCallback | None,
     inputs: dict[str, Any],
@@ -308,12 +348,10 @@ def _disturbance(
     if errors is not None:
         from impplan_cli.io.plan_inputs import load_errors_file
 
-        in_memory = not isinstance(errors, (str, Path))
-        x0, xd, warnings = load_errors_file(_json_of(errors, "errors"))
-        inputs["disturbance"] = {
-            "errors": "<errors result>" if in_memory else str(errors),
-            "warnings": warnings,
-        }
+        x0, xd, about = load_errors_file(_json_of(errors, "errors"))
+        # In memory, the result's own log names where the errors come from.
+        from_file = {"errors": str(errors)} if isinstance(errors, (str, Path)) else {}
+        inputs["disturbance"] = {**from_file, **about}
     elif walk_log is not None:
         from impplan_cli.api.errors import compute_errors
 
@@ -326,7 +364,12 @@ def _disturbance(
             progress=progress,
         )
         x0, xd = np.asarray(result.x0_max, float), np.asarray(result.xdot0_max, float)
-        inputs["disturbance"] = {"walk_log": str(walk_log), "warnings": result.warnings}
+        inputs["disturbance"] = {
+            "walk_log": str(walk_log),
+            "frame": "world",
+            "window": list(result.window),
+            "warnings": result.warnings,
+        }
     else:
         if x0_max is None or xdot0_max is None:
             raise ConfigError("give both --x0-max and --xdot0-max")
@@ -399,7 +442,7 @@ def _note_short(duration: float, ts: float, n: int, inputs: dict[str, Any]) -> N
 
 def _inertia(
     inertia_log: str | Path | None,
-    inertia: ArrayLike | None,
+    inertia: PerAxis | None,
     ts: float,
     duration: float | None,
     bounds: str | Path | None,
@@ -476,7 +519,7 @@ def _inertia(
 
 def _bounds(
     bounds: str | Path | None,
-    b: ArrayLike | None,
+    b: PerAxis | None,
     t: FloatArray,
     t0_ns: int | None,
     log_events: tuple[Any, ...],

@@ -270,13 +270,9 @@ def _render(result: Any) -> None:
         notes.print(f"[yellow]warning[/yellow] on x0_max/xdot0_max: {warning}")
     for warning in s.inputs.get("warnings", []):
         notes.print(f"[yellow]warning[/yellow]: {warning}")
-    bad = [axis for axis in AXES if summary[axis]["infeasible"]]
-    if bad:
-        notes.print(
-            f"[yellow]b cannot be guaranteed[/yellow] on {', '.join(bad)} for some samples "
-            "(b <= x0_max, d* above the upper limit, or no d within all limits; the paper's "
-            "Remark 2): see peak/b for the guaranteed worst case."
-        )
+    if (infeasible := result.infeasible_warning()) is not None:
+        head = "b cannot be guaranteed"
+        notes.print(f"[yellow]{head}[/yellow]{infeasible.removeprefix(head)}.")
     for what, path in result.outputs.items():
         notes.print(f"{what} written to {path}")
 

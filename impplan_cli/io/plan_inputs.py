@@ -263,10 +263,11 @@ def load_errors(path: str | Path) -> tuple[FloatArray, FloatArray]:
 
 def load_errors_file(
     source: str | Path | Mapping[str, Any],
-) -> tuple[FloatArray, FloatArray, list[str]]:
-    """``(x0_max, xdot0_max, warnings)`` of an ``impplan errors --json`` file, or of that JSON
-    in memory (``ErrorsResult.to_json()``), with the warnings that command gave (e.g. a window
-    too short; none in files that have no such key).
+) -> tuple[FloatArray, FloatArray, dict[str, Any]]:
+    """``(x0_max, xdot0_max, about)`` of an ``impplan errors --json`` file, or of that JSON
+    in memory (``ErrorsResult.to_json()``). ``about`` says how they were taken, from the keys
+    the file has: ``log``, ``frame``, ``percentile``, ``window``, and ``warnings`` (those
+    that command gave, e.g. a window too short; empty in files without the key).
 
     Raises:
         ConfigError: As :func:`load_errors`.
@@ -289,7 +290,16 @@ def load_errors_file(
     warnings = data.get("warnings", [])
     if not isinstance(warnings, list):
         raise ConfigError("'warnings' must be a list", path=path)
-    return out[0], out[1], [str(w) for w in warnings]
+    signals = data.get("signals")
+    about = {
+        "log": data.get("log"),
+        "frame": signals.get("frame") if isinstance(signals, Mapping) else None,
+        "percentile": data.get("percentile"),
+        "window": data.get("window"),
+    }
+    about = {k: v for k, v in about.items() if v is not None}
+    about["warnings"] = [str(w) for w in warnings]
+    return out[0], out[1], about
 
 
 def load_identified(source: str | Path | Mapping[str, Any]) -> Identified:

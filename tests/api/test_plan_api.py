@@ -12,6 +12,7 @@ from impplan_cli.api.errors import compute_errors
 from impplan_cli.api.identify import identify
 from impplan_cli.api.plan import plan
 from impplan_cli.errors import ConfigError
+from impplan_cli.naming import AXES
 from impplan_cli.report.jsonout import dumps
 
 SAMPLES = Path(__file__).parents[2] / "sample_logs"
@@ -30,8 +31,19 @@ def test_results_in_memory_plan_as_their_files(tmp_path: Path) -> None:
     for other in (in_memory, direct):
         assert np.array_equal(other.schedule.d, from_files.schedule.d)
         assert np.array_equal(other.schedule.k, from_files.schedule.k)
-    assert in_memory.schedule.inputs["identified"]["file"] == "<identify result>"
-    assert in_memory.schedule.inputs["disturbance"]["errors"] == "<errors result>"
+    # In memory there is no file: the results' own logs name the sources.
+    disturbance = in_memory.schedule.inputs["disturbance"]
+    assert from_files.schedule.inputs["disturbance"] == {
+        **disturbance,
+        "errors": str(tmp_path / "e.json"),
+    }
+    identified = in_memory.schedule.inputs["identified"]
+    assert identified["logs"] == [str(SAMPLES / "identify.mcap")]
+    assert "file" not in identified
+    assert from_files.schedule.inputs["identified"]["file"] == str(tmp_path / "i.json")
+    assert disturbance["log"] == str(SAMPLES / "walk-rough.mcap")
+    assert disturbance["frame"] == "world"
+    assert disturbance["window"] == list(errors.window)
     json.dumps(in_memory.to_json(), allow_nan=False)
     # A notebook cell ending in a result shows a line, not every array.
     for result in (errors, ident, in_memory):
@@ -53,3 +65,36 @@ def test_warnings_are_on_the_result(tmp_path: Path) -> None:
     result = plan(x0_max=[0.01] * 6, xdot0_max=[0.1] * 6, duration=1.0001, **ARGS)
     assert any("is not a multiple of ts" in w for w in result.warnings), result.warnings
     assert result.to_json()["warnings"] == result.warnings
+
+
+def test_per_axis_values_may_be_keyed_by_axis() -> None:
+    """Six values in axis order or a mapping axis -> value (as the JSON outputs key them)."""
+    x0, xd = [0.02, 0.02, 0.01, 0.1, 0.1, 0.05], [0.2] * 3 + [1.0] * 3
+    listed = plan(x0_max=x0, xdot0_max=xd, mdot=0.5, **ARGS)
+    keyed = plan(
+        x0_max=dict(zip(AXES, x0, strict=True)),
+        xdot0_max=dict(zip(AXES, xd, strict=True)),
+        inertia=dict(zip(AXES, ARGS["inertia"], strict=True)),
+        b=dict(zip(AXES, ARGS["b"], strict=True)),
+        mdot=dict.fromkeys(AXES, 0.5),
+    )
+    assert np.array_equal(listed.schedule.d, keyed.schedule.d)
+    assert listed.schedule.inputs["mdot"] == {"constant": [0.5] * 6}
+    for bad, match in (
+        ({"x": 0.1}, "x0_max: missing axis"),
+        ({**dict(zip(AXES, x0, strict=True)), "w": 1.0}, "x0_max: unknown axis"),
+        ("abc", "x0_max must be six numbers"),
+        ([0.1, 0.2], "x0_max needs 6 values"),
+    ):
+        with pytest.raises(ConfigError, match=match):
+            plan(x0_max=bad, xdot0_max=xd, **ARGS)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="mdot must be one or six numbers"):
+        plan(x0_max=x0, xdot0_max=xd, mdot="fast", **ARGS)  # type: ignore[arg-type]
+
+
+def test_an_infeasible_plan_says_so_in_its_warnings() -> None:
+    result = plan(x0_max=[0.02] * 6, xdot0_max=[0.2] * 6, **{**ARGS, "b": [0.01] + [0.5] * 5})
+    assert not result.feasible
+    (text,) = [w for w in result.warnings if w.startswith("b cannot be guaranteed on x ")]
+    assert result.to_json()["warnings"][-1] == text
+    assert plan(x0_max=[0.02] * 6, xdot0_max=[0.2] * 6, **ARGS).infeasible_warning() is None

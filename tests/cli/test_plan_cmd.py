@@ -167,7 +167,12 @@ def test_logs_as_inputs(tmp_path: Path) -> None:
     inputs = doc["inputs"]
     assert inputs["bounds"]["events"] == str(log)  # type: ignore[index]
     assert len(inputs["bounds"]["table"]) == 2  # type: ignore[index]
-    assert inputs["disturbance"] == {"walk_log": str(log), "warnings": []}  # type: ignore[index]
+    assert inputs["disturbance"] == {  # type: ignore[index]
+        "walk_log": str(log),
+        "frame": "world",
+        "window": [0.0, 3.99],
+        "warnings": [],
+    }
     x = doc["axes"]["x"]  # type: ignore[index]
     assert x["d"][1] > x["d"][0]
     with open_log(out) as sched_log, open_log(log) as src:
