@@ -255,6 +255,21 @@ class ReplayResult:
                     f"x0_max or xdot0_max on {', '.join(above)}: its bound b is guaranteed only "
                     "from initial errors within them (start the window elsewhere)"
                 )
+        if held := self.inputs.get("schedule_held"):
+            where = " and ".join(
+                f"{held[k]:.3g} s {side} it"
+                for k, side in (("before_s", "before"), ("after_s", "after"))
+                if k in held
+            )
+            out.append(
+                f"the log runs {where} (its stamps and the schedule's are on clocks a latency "
+                "apart, say): the schedule's first or last gains are held there"
+            )
+        if (frame := self.inputs.get("schedule_frame")) is not None:
+            out.append(
+                f"the schedule was planned from x0_max and xdot0_max in the {frame} frame, but "
+                "the replay checks the errors in the world frame"
+            )
         return out + absent_entries(self.data.source)
 
     def to_json(self) -> dict[str, Any]:
@@ -303,18 +318,32 @@ FIT_WARN_PERCENT = 80.0
 """Below this reconstruction fit (%) an axis is warned about."""
 
 
-def _schedule_on(schedule: Schedule, t: FloatArray, path: str | Path) -> NDArray[np.intp]:
-    """Indices of the schedule sample in force at each ``t``; the schedule must cover ``t``."""
+HOLD_S = 0.5
+"""A log may run this long (s) before or after a time-varying schedule: the schedule's first
+or last sample is held there. Header stamps ahead of the receive times that an inertia
+signal without a header (and so the schedule planned on it) is stamped with make the usual
+case: the poses' time base then starts a latency before the schedule."""
+
+
+def _schedule_on(
+    schedule: Schedule, t: FloatArray, path: str | Path
+) -> tuple[NDArray[np.intp], dict[str, float]]:
+    """Indices of the schedule sample in force at each ``t``, and how long (s) the log runs
+    before and after the schedule where that is held (at most :data:`HOLD_S`; more is an
+    error)."""
+    held: dict[str, float] = {}
     if len(schedule) > 1:
         end = schedule.t[-1] + schedule.ts
-        if t[0] < schedule.t[0] - 1e-9 or t[-1] > end + 1e-9:
+        before, after = float(schedule.t[0] - t[0]), float(t[-1] - end)
+        if before > HOLD_S or after > HOLD_S:
             raise ConfigError(
                 "the schedule does not cover the log",
                 value=f"schedule {schedule.t[0]:g}..{end:g} s, log {t[0]:g}..{t[-1]:g} s",
                 path=path,
                 hint="plan over the log (--inertia-log, --duration) or replay a window (--start)",
             )
-    return schedule.index_at(t)
+        held = {k: v for k, v in (("before_s", before), ("after_s", after)) if v > 1e-9}
+    return schedule.index_at(t), held
 
 
 def _check_limits(schedule: Schedule, d_total: FloatArray, limits: Limits) -> NDArray[np.int64]:
@@ -488,7 +517,7 @@ def replay_log(
     t = data.t
     if len(t) < 3:
         raise SignalError("too few samples to replay", value=len(t), path=data.path)
-    idx = _schedule_on(schedule, t, schedule_path)
+    idx, held_s = _schedule_on(schedule, t, schedule_path)
     if data.gains is not None:
         held = data.gains.hold(t)
         if held.shape[1] != 12:
@@ -586,6 +615,11 @@ def replay_log(
     for key in ("x0_max", "xdot0_max"):  # what the schedule's bounds are guaranteed from
         if isinstance(given := schedule.inputs.get(key), dict):
             inputs[f"schedule_{key}"] = given
+    if held_s:
+        inputs["schedule_held"] = held_s
+    frame = (schedule.inputs.get("disturbance") or {}).get("frame")
+    if frame not in (None, "world"):  # replay checks the world-frame errors
+        inputs["schedule_frame"] = frame
     if schedule.feasible is not None:  # samples the plan itself could not guarantee b for
         infeasible = np.count_nonzero(~take_rows(schedule.feasible, idx), axis=0)
         inputs["schedule_infeasible"] = {a: int(n) for a, n in zip(AXES, infeasible, strict=True)}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -168,6 +169,39 @@ def test_bad_inputs(tmp_path: Path, push_quiet: Path) -> None:
     with pytest.raises(ConfigError, match="AXIS,POSITION,STIFFNESS"):
         parse_contact("q,1,2")
     assert parse_contact("z,-0.02,20000").position == -0.02
+
+
+def test_a_schedule_a_latency_short_is_held(push_quiet: Path) -> None:
+    """Header stamps a latency ahead of the receive times the schedule was planned on: the
+    schedule's first and last gains are held there, and said so; beyond HOLD_S it is an error."""
+    from impplan_cli.api.replay import HOLD_S
+
+    whole = replay_log(push_quiet, constant_schedule())
+    t0, t1 = float(whole.t[0]), float(whole.t[-1])
+
+    def covering(start: float, end: float) -> Schedule:
+        n = round((end - start) / 0.0025)
+        one = constant_schedule()
+        return Schedule(
+            ts=0.0025,
+            t=start + np.arange(n) * 0.0025,
+            m=np.repeat(one.m, n, axis=0),
+            b=np.repeat(one.b, n, axis=0),
+            d=np.repeat(one.d, n, axis=0),
+            k=np.repeat(one.k, n, axis=0),
+        )
+
+    short = replay_log(push_quiet, covering(t0 + 0.05, t1 - 0.1))
+    held = short.inputs["schedule_held"]
+    assert held["before_s"] == pytest.approx(0.05, abs=1e-9)
+    assert held["after_s"] == pytest.approx(0.1, abs=1e-9)
+    (text,) = [w for w in short.warnings if w.startswith("the log runs 0.05 s before it and ")]
+    assert "first or last gains are held" in text
+    # the same constant gains: the same replay
+    assert np.array_equal(short.schedule_run.max_abs_all, whole.schedule_run.max_abs_all)
+    assert "schedule_held" not in whole.inputs
+    with pytest.raises(ConfigError, match="does not cover the log"):
+        replay_log(push_quiet, covering(t0 + HOLD_S + 0.01, t1))
 
 
 @pytest.mark.parametrize(
@@ -369,3 +403,11 @@ def test_logged_gains_beside_a_gains_signal_are_warned_about(push_quiet: Path) -
     result = replay_log(push_quiet, constant_schedule(), end_s=2.0, logged_gains="high")
     assert result.inputs["logged_gains"] == "log"
     assert any("--logged-gains high was not" in w for w in result.warnings)
+
+
+def test_a_schedule_planned_in_another_frame_is_warned_about(push_quiet: Path) -> None:
+    sched = dataclasses.replace(constant_schedule(), inputs={"disturbance": {"frame": "base"}})
+    result = replay_log(push_quiet, sched)
+    assert result.inputs["schedule_frame"] == "base"
+    assert any("in the base frame, but the replay checks" in w for w in result.warnings)
+    assert "schedule_frame" not in replay_log(push_quiet, constant_schedule()).inputs
