@@ -212,6 +212,7 @@ def load_tracking(
         t0_ns = log.start_ns
         window = _window_ns(t0_ns, start_s, end_s)
         series = extract(log, specs, time=prof.time, progress=progress, held=held, window=window)
+        clocks = clock_notes(log, specs, series)
         metadata = log.metadata
         path = log.path
     meas_pose = series["measured.pose"]
@@ -255,6 +256,8 @@ def load_tracking(
         source[key] = {**spec.describe(), "not_in_log": True}
     source["time"] = prof.time
     source["frame"] = frame
+    if clocks:
+        source["clock"] = clocks
     return TrackingData(
         path=path,
         t0_ns=t0_ns,
@@ -293,14 +296,82 @@ def _check_distinct(log: Log, prof: Profile) -> None:
 
 
 def absent_entries(source: Mapping[str, Any]) -> list[str]:
-    """Notes on the profile entries whose topics the log lacks (entries the command did not
-    need: a needed one is an error)."""
-    return [
+    """Notes on the signals: clocks that do not agree (:func:`clock_notes`), and the profile
+    entries whose topics the log lacks (entries the command did not need: a needed one is an
+    error)."""
+    clocks = source.get("clock")
+    return [str(note) for note in (clocks if isinstance(clocks, list) else [])] + [
         f"the profile's {key} entry names {spec.get('topic')}, which this log does not have "
         "(not needed here)"
         for key, spec in source.items()
         if isinstance(spec, dict) and spec.get("not_in_log")
     ]
+
+
+LATENCY_NS = 1_000_000
+"""Header stamps this far (ns) from the receive times are a latency worth a note when other
+signals of the comparison are on receive times."""
+
+FAR_NS = 60_000_000_000
+"""Header stamps this far (ns) from the receive times are on another clock (a simulation's)."""
+
+
+def clock_notes(log: Log, specs: Mapping[str, SignalSpec], series: Mapping[str, Any]) -> list[str]:
+    """Notes on the clocks of the tracking signals: some on header stamps and some on receive
+    times, a latency apart (the latency then shows as tracking error); or header stamps on
+    another clock than the log's (a simulation's), which puts every time far off.
+
+    Raises:
+        SignalError: Signals on receive times beside header stamps on another clock: the
+            errors would compare samples seconds or years apart.
+    """
+    clocks = {
+        key: clock
+        for key in TRACKING_KEYS
+        if (clock := getattr(series.get(key), "clock", None)) is not None and clock.samples
+    }
+    stamped = {k: c for k, c in clocks.items() if c.offset_ns is not None}
+    receive = {k: c for k, c in clocks.items() if c.on_receive}
+    if not stamped:
+        return []
+    key, worst = max(stamped.items(), key=lambda kc: abs(kc[1].offset_ns or 0))
+    offset = worst.offset_ns or 0
+    span = abs(offset) / 1e9
+    lead = f"{span:.0f} s" if span >= 1000 else f"{span:.3g} s"
+    lead += " before" if offset < 0 else " after"
+    topic = specs[key].topic
+    if receive:
+        r_key, r_clock = next(iter(receive.items()))
+        r_topic = specs[r_key].topic
+        share = (
+            "all of its samples"
+            if r_clock.on_receive == r_clock.samples
+            else f"{r_clock.on_receive} of its {r_clock.samples} samples"
+        )
+        mixed = (
+            f"{r_key} on {r_topic} takes the receive times ({share} have no header stamp), "
+            f"while {key} on {topic} takes header stamps {lead} them"
+        )
+        if abs(offset) > FAR_NS:
+            raise SignalError(
+                f"the tracking signals are on two clocks: {mixed}",
+                path=log.path,
+                hint="use --time log (receive times for every signal), or `time: log` in the "
+                "profile",
+            )
+        if abs(offset) > LATENCY_NS:
+            return [
+                f"{mixed}: that latency shows as tracking error (use --time log, or stamp every "
+                "message)"
+            ]
+        return []
+    if abs(offset) > FAR_NS:
+        return [
+            f"the header stamps of {key} on {topic} are {lead} the log's receive times (a "
+            "simulation clock?): times count from the log's first message, so t, the peaks' "
+            "times and --start/--end are that far off (use --time log to count on receive times)"
+        ]
+    return []
 
 
 def _window_text(start_s: float | None, end_s: float | None) -> str:

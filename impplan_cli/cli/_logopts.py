@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -42,13 +44,38 @@ def type_options(func: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def log_options(func: Callable[..., Any]) -> Callable[..., Any]:
-    """``--profile``, ``--signal``, ``--distro`` and ``--msg-dir``."""
+    """``--profile``, ``--time``, ``--signal``, ``--distro`` and ``--msg-dir``.
+
+    The command gets ``profile`` as the file's path, or, with ``--time``, as the
+    :class:`~impplan_cli.io.profile.Profile` read from it (or an empty one) with that time
+    source.
+    """
+
+    @functools.wraps(func)
+    def with_time(*args: Any, **kwargs: Any) -> Any:
+        time_source = kwargs.pop("time_source", None)
+        if time_source is not None:
+            from impplan_cli.io.profile import Profile, load_profile
+
+            given = kwargs.get("profile")
+            base = load_profile(given) if given else Profile()
+            kwargs["profile"] = dataclasses.replace(base, time=time_source)
+        return func(*args, **kwargs)
+
     return _apply(
         [
             click.option(
                 "--profile",
                 type=click.Path(dir_okay=False),
                 help="Log profile YAML mapping topics to signals (docs/profiles.md).",
+            ),
+            click.option(
+                "--time",
+                "time_source",
+                type=click.Choice(["header", "log"]),
+                help="Time every signal by its header stamps (the receive time where a message "
+                "has none) or by the log's receive times  [default: the profile's time, else "
+                "header].",
             ),
             click.option(
                 "--signal",
@@ -60,5 +87,5 @@ def log_options(func: Callable[..., Any]) -> Callable[..., Any]:
             ),
             type_options,
         ],
-        func,
+        with_time,
     )

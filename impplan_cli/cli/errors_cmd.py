@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import click
 
 from impplan_cli.cli._common import (
@@ -16,6 +18,9 @@ from impplan_cli.cli._common import (
     stdout_console,
 )
 from impplan_cli.cli._logopts import log_options
+
+if TYPE_CHECKING:
+    from impplan_cli.io.profile import Profile
 
 
 @click.command(
@@ -54,7 +59,7 @@ from impplan_cli.cli._logopts import log_options
 @force_option
 def errors_command(
     log: str,
-    profile: str | None,
+    profile: Profile | str | None,  # a Profile with --time (see log_options)
     signals: tuple[str, ...],
     distro: str,
     msg_dirs: tuple[str, ...],

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -18,6 +18,9 @@ from impplan_cli.cli._common import (
     stdout_console,
 )
 from impplan_cli.cli._logopts import log_options
+
+if TYPE_CHECKING:
+    from impplan_cli.io.profile import Profile
 
 MAX_REJECTED_SHOWN = 20
 
@@ -66,7 +69,7 @@ MAX_REJECTED_SHOWN = 20
 @force_option
 def identify_command(
     logs: tuple[str, ...],
-    profile: str | None,
+    profile: Profile | str | None,  # a Profile with --time (see log_options)
     signals: tuple[str, ...],
     distro: str,
     msg_dirs: tuple[str, ...],

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -17,6 +17,9 @@ from impplan_cli.cli._common import (
     stdout_console,
 )
 from impplan_cli.cli._logopts import log_options
+
+if TYPE_CHECKING:
+    from impplan_cli.io.profile import Profile
 
 
 @click.command(
@@ -105,7 +108,7 @@ from impplan_cli.cli._logopts import log_options
 def replay_command(
     log: str,
     schedule_path: str,
-    profile: str | None,
+    profile: Profile | str | None,  # a Profile with --time (see log_options)
     signals: tuple[str, ...],
     distro: str,
     msg_dirs: tuple[str, ...],

@@ -21,6 +21,7 @@ arrays nothing grows with the log's length.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 from collections.abc import Callable, Collection, Iterator, Mapping
@@ -28,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from impplan_cli.io.clock import Clock, ClockCounter
 from impplan_cli.io.fast_batch import Batch, GiveUp, run_ahead
 from impplan_cli.io.fast_layout import (
     FLOAT64_ARRAY,
@@ -80,7 +82,8 @@ def extract_fast(
         return {}
     try:
         hold = {t for t, keys in keys_of.items() if t in layouts and set(keys) <= set(held)}
-        columns = read_topics(log, layouts, time=time, progress=progress, held=hold)
+        clocks: dict[str, Clock] = {}
+        columns = read_topics(log, layouts, time=time, progress=progress, held=hold, clocks=clocks)
     except GiveUp:
         return {}
     except Exception:  # a fast-path bug must not cost a result: the library path reads it
@@ -92,7 +95,7 @@ def extract_fast(
         for key in keys_of[topic]:
             series = _series(key, specs[key], read, window, held=topic in hold)
             if series is not None:
-                out[key] = series
+                out[key] = dataclasses.replace(series, clock=clocks[topic])
     return out
 
 
@@ -285,6 +288,7 @@ class _Topic:
         self.held = held and len(self.values) == 1
         self.last_t: int | None = None
         self.last_row: Any = None
+        self.clock = ClockCounter()
 
     def add(self, batch: Batch, topic: str) -> None:
         part = batch.topics[topic]
@@ -299,8 +303,10 @@ class _Topic:
         if self.header_time:
             assert cols.stamp_ns is not None
             t = np.where(cols.stamp_ns != 0, cols.stamp_ns, part.log_ns)
+            self.clock.add(part.log_ns, cols.stamp_ns)
         else:
             t = part.log_ns
+            self.clock.add(part.log_ns, None)
         self._check_order(batch.major, part.log_ns, part.minor)
         if self.held:
             self._add_held(t, cols)
@@ -400,6 +406,7 @@ def read_topics(
     time: TimeSource = "header",
     progress: Callable[[int, int], None] | None = None,
     held: Collection[str] = (),
+    clocks: dict[str, Clock] | None = None,
 ) -> dict[str, tuple[Any, Columns]]:
     """Read the topics of ``layouts`` from the log in one pass.
 
@@ -410,7 +417,8 @@ def read_topics(
 
     Returns:
         Per topic that could be read: its times (header stamps or log times, as
-        ``time`` says) and values, in the library's order.
+        ``time`` says) and values, in the library's order. ``clocks``, where given, gets
+        each such topic's :class:`~impplan_cli.io.clock.Clock`.
 
     Raises:
         GiveUp: The container is not one the fast path reads exactly.
@@ -431,11 +439,14 @@ def read_topics(
             break
         if progress is not None:
             progress(min(done, total), total)
-    return {
+    out = {
         name: topic.finish(functools.partial(_order_keys, log, name))
         for name, topic in topics.items()
         if not topic.failed
     }
+    if clocks is not None:
+        clocks.update({name: topics[name].clock.clock() for name in out})
+    return out
 
 
 def topic_log_times(log: Log) -> dict[str, Any] | None:

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from impplan_cli.errors import SignalError
+from impplan_cli.io.clock import CLOCK_SAMPLES, Clock
 from impplan_cli.io.profile import KIND, TF_TYPES, TYPES_FOR_KIND, SignalSpec, TimeSource
 from impplan_cli.io.reader import Log
 from impplan_cli.io.screen import Window, screen
@@ -31,41 +32,47 @@ IntArray = NDArray[np.int64]
 @dataclass(frozen=True)
 class StampedPoses:
     """Poses: ``t_ns`` (N,) int64; ``position`` (N, 3) m; ``quat`` (N, 4) x, y, z, w;
-    ``skipped``: unusable samples outside the window that were replaced (:mod:`screen`)."""
+    ``skipped``: unusable samples outside the window that were replaced (:mod:`screen`);
+    ``clock``: which clock the times come from."""
 
     t_ns: IntArray
     position: FloatArray
     quat: FloatArray
     skipped: int = 0
+    clock: Clock | None = None
 
 
 @dataclass(frozen=True)
 class StampedTwists:
     """Twists: ``t_ns`` (N,); ``linear`` (N, 3) m/s; ``angular`` (N, 3) rad/s; ``frame``;
-    ``skipped`` as for :class:`StampedPoses`."""
+    ``skipped`` and ``clock`` as for :class:`StampedPoses`."""
 
     t_ns: IntArray
     linear: FloatArray
     angular: FloatArray
     frame: str
     skipped: int = 0
+    clock: Clock | None = None
 
 
 @dataclass(frozen=True)
 class StampedVectors:
-    """Vectors: ``t_ns`` (N,), ``values`` (N, K); ``skipped`` as for :class:`StampedPoses`."""
+    """Vectors: ``t_ns`` (N,), ``values`` (N, K); ``skipped`` and ``clock`` as for
+    :class:`StampedPoses`."""
 
     t_ns: IntArray
     values: FloatArray
     skipped: int = 0
+    clock: Clock | None = None
 
 
 @dataclass(frozen=True)
 class StampedTexts:
-    """Strings: ``t_ns`` (N,), ``texts`` (N,)."""
+    """Strings: ``t_ns`` (N,), ``texts`` (N,); ``clock`` as for :class:`StampedPoses`."""
 
     t_ns: IntArray
     texts: tuple[str, ...]
+    clock: Clock | None = None
 
 
 Series = StampedPoses | StampedTwists | StampedVectors | StampedTexts
@@ -169,6 +176,8 @@ class _Collector:
         self.values: list[Sequence[float]] = []
         self.texts: list[str] = []
         self.pairs: set[tuple[str, str]] = set()  # the tf topic's parent -> child pairs seen
+        self.on_receive = 0  # samples stamped with the receive time
+        self.offsets: list[int] = []  # header stamp - receive time, the first CLOCK_SAMPLES
 
     def add(self, msg: Any, log_t_ns: int, log: Log) -> None:
         items: Iterable[Any] = [msg]
@@ -182,11 +191,16 @@ class _Collector:
         if self.spec.field:
             target = _resolve(msg, self.spec.field, self, log)
         t_ns = log_t_ns
+        stamp = None
         if self.time == "header":
             stamp = header_stamp_ns(target) if self.spec.field else None
             stamp = stamp if stamp is not None else header_stamp_ns(msg)
-            if stamp:
-                t_ns = stamp
+        if stamp:
+            t_ns = stamp
+            if len(self.offsets) < CLOCK_SAMPLES:
+                self.offsets.append(stamp - log_t_ns)
+        else:
+            self.on_receive += 1
         try:
             if self.kind == "pose":
                 self.values.append(pose_values(target))
@@ -230,14 +244,24 @@ class _Collector:
             )
         if len(t_ns) > 1 and np.any(np.diff(t_ns) < 0):
             i = int(np.argmax(np.diff(t_ns) < 0))
+            mixed = ""
+            if self.on_receive and self.offsets:
+                mixed = (
+                    f" ({self.on_receive} of its messages have no header stamp and take their "
+                    "receive time, another clock than the stamps')"
+                )
+            a, b = ((int(t_ns[j]) - log.start_ns) / 1e9 for j in (i, i + 1))
             raise SignalError(
-                f"timestamps go backwards on {self.spec.topic}",
-                value=f"{t_ns[i]} ns then {t_ns[i + 1]} ns",
+                f"timestamps go backwards on {self.spec.topic}{mixed}",
+                value=f"t = {a:.6f} s then {b:.6f} s",
                 path=log.path,
-                hint="use `time: log` in the profile to use the log's receive times",
+                hint="use --time log (or `time: log` in the profile) to time messages by their "
+                "receive times",
             )
+        offset = int(np.median(self.offsets)) if self.offsets else None
+        clock = Clock(len(t_ns), self.on_receive, offset)
         if self.kind == "text":
-            return StampedTexts(t_ns, tuple(self.texts))
+            return StampedTexts(t_ns, tuple(self.texts), clock)
         lengths = {len(v) for v in self.values}
         if len(lengths) != 1:
             raise SignalError(
@@ -255,11 +279,11 @@ class _Collector:
             )
         values, skipped = screened.values, screened.skipped
         if self.kind == "pose":
-            return StampedPoses(t_ns, values[:, :3], values[:, 3:], skipped)
+            return StampedPoses(t_ns, values[:, :3], values[:, 3:], skipped, clock)
         if self.kind == "twist":
             frame = self.spec.frame or "world"
-            return StampedTwists(t_ns, values[:, :3], values[:, 3:], frame, skipped)
-        return StampedVectors(t_ns, values, skipped)
+            return StampedTwists(t_ns, values[:, :3], values[:, 3:], frame, skipped, clock)
+        return StampedVectors(t_ns, values, skipped, clock)
 
 
 def _when(t_ns: int, start_ns: int) -> str:
