@@ -134,7 +134,7 @@ class CheckResult:
 
 def load_check(path: str | Path) -> dict[str, Any]:
     """Read and validate a check file (JSON, or YAML by suffix)."""
-    from impplan_cli.io.plan_inputs import load_json, load_yaml
+    from impplan_cli.io.textfile import load_json, load_yaml
 
     path = Path(path)
     data = load_yaml(path) if path.suffix in {".yaml", ".yml"} else load_json(path)

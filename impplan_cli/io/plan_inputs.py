@@ -15,7 +15,6 @@ and what to do, so that the command line prints it as one line.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -27,8 +26,8 @@ from numpy.typing import NDArray
 
 from impplan_cli.core.planning import Limits
 from impplan_cli.core.schedule import BoundsTable
-from impplan_cli.errors import ConfigError, InputError
-from impplan_cli.io.output import note_input
+from impplan_cli.errors import ConfigError
+from impplan_cli.io.textfile import load_json, load_yaml
 from impplan_cli.naming import AXES
 
 FloatArray = NDArray[np.float64]
@@ -49,41 +48,6 @@ class Identified:
     d_intrinsic: FloatArray
     m: FloatArray
     axes: tuple[str, ...]
-
-
-def read_text(path: str | Path) -> str:
-    """The text of an input file; a one-line InputError when it cannot be read."""
-    path = Path(path)
-    note_input(path)
-    try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("no such file", path=path, hint="check the path") from None
-    except (OSError, UnicodeDecodeError) as err:
-        reason = err.strerror if isinstance(err, OSError) else "not UTF-8 text"
-        raise InputError("cannot read the file", value=reason, path=path) from None
-
-
-def load_yaml(path: str | Path) -> Any:
-    """Parse a YAML file (ConfigError with the line on a syntax error)."""
-    import yaml
-
-    text = read_text(path)
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark is not None else "syntax"
-        raise ConfigError("not valid YAML", value=where, path=path) from None
-
-
-def load_json(path: str | Path) -> Any:
-    """Parse a JSON file (ConfigError with the line on a syntax error)."""
-    text = read_text(path)
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as err:
-        raise ConfigError("not valid JSON", value=f"line {err.lineno}", path=path) from None
 
 
 def six_numbers(

@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 from impplan_cli.errors import ConfigError, SignalError
-from impplan_cli.io.output import note_input
 from impplan_cli.io.reader import Log, TopicInfo
 
 POSE_TYPES = frozenset(
@@ -167,18 +166,16 @@ def parse_profile(data: Any, *, source: str = "<profile>") -> Profile:
 
 def load_profile(path: str | Path) -> Profile:
     """Read a profile YAML file."""
-    import yaml
+    from impplan_cli.io.textfile import parse_yaml, read_text
 
     path = Path(path)
-    note_input(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise ConfigError("cannot read profile", value=err.strerror, path=path) from None
-    except yaml.YAMLError as err:
+    data = parse_yaml(read_text(path), path=path, what="profile is not valid YAML")
+    if data is None:
         raise ConfigError(
-            "profile is not valid YAML", value=str(err).splitlines()[0], path=path
-        ) from None
+            "the profile is empty",
+            path=path,
+            hint="map signals to topics (docs/profiles.md), or leave --profile out to detect them",
+        )
     return parse_profile(data, source=str(path))
 
 
@@ -279,6 +276,18 @@ def _parse_entry(key: str, entry: Any, source: str) -> SignalSpec:
     frame = entry.get("frame")
     if frame is not None and frame not in ("body", "world"):
         raise ConfigError(f"{key}.frame must be body or world", value=frame, path=source)
+    if not entry["topic"].strip():
+        raise ConfigError(f"profile entry {key} has an empty topic", path=source)
+    for name in ("field", "parent", "child"):
+        value = entry.get(name)
+        if value is not None and (not isinstance(value, str) or not value.strip()):
+            raise ConfigError(
+                f"profile entry {key}'s {name} must be a non-empty text",
+                value=repr(value),
+                path=source,
+                hint=f"leave {name} out"
+                + (" to read the whole message" if name == "field" else ""),
+            )
     return SignalSpec(
         topic=entry["topic"],
         field=entry.get("field"),

@@ -56,20 +56,16 @@ def load_override(path: str | Path) -> dict[str, Any]:
     Raises:
         ConfigError: Missing, unreadable, not YAML, or not a mapping at the top.
     """
-    import yaml
+    from impplan_cli.io.textfile import parse_yaml
 
     path = Path(path)
     note_input(path)
     try:
         text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ConfigError("cannot read the config file", value=err.strerror, path=path) from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark is not None else str(err).splitlines()[0]
-        raise ConfigError("not valid YAML", value=where, path=path) from None
+    except (OSError, UnicodeDecodeError) as err:
+        reason = err.strerror if isinstance(err, OSError) else "not UTF-8 text"
+        raise ConfigError("cannot read the config file", value=reason, path=path) from None
+    doc = parse_yaml(text, path=path)
     if doc is None:
         return {}
     if not isinstance(doc, dict):

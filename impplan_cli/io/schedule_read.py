@@ -16,12 +16,12 @@ from numpy.typing import NDArray
 from impplan_cli.core.schedule import LIMIT_CODES, LIMIT_NAMES, Schedule
 from impplan_cli.errors import ConfigError, InputError
 from impplan_cli.io.output import note_input
-from impplan_cli.io.plan_inputs import load_json, read_text
 from impplan_cli.io.schedule import (
     OPTIONAL,
     REQUIRED,
     FloatArray,
 )
+from impplan_cli.io.textfile import load_json, read_text
 from impplan_cli.naming import AXES
 
 READABLE = ("json", "csv", "npz")

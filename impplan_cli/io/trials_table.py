@@ -26,8 +26,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from impplan_cli.errors import ConfigError
 from impplan_cli.io.output import note_input
 from impplan_cli.naming import AXES
@@ -154,12 +152,9 @@ def _csv_records(text: str, path: Path) -> list[dict[str, Any]]:
 
 
 def _yaml_records(text: str, path: Path) -> list[dict[str, Any]]:
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(
-            "the trials table is not valid YAML", value=str(err)[:120], path=path
-        ) from None
+    from impplan_cli.io.textfile import parse_yaml
+
+    data = parse_yaml(text, path=path, what="the trials table is not valid YAML")
     if isinstance(data, Mapping) and "trials" in data:
         data = data["trials"]
     if not isinstance(data, list) or not all(isinstance(r, Mapping) for r in data):

@@ -113,7 +113,7 @@ def test_errors_window_and_percentile(walk_log: Path, capsys: pytest.CaptureFixt
         (["errors", "{log}", "--start", "100", "--end", "200"], "empty window"),
         (["errors", "{log}", "--percentile", "0"], "--percentile must be in"),
         (["errors", "{log}", "--signal", "measured.pose=/absent"], "topic not in log (/absent)"),
-        (["errors", "{log}", "--profile", "{missing}"], "cannot read profile"),
+        (["errors", "{log}", "--profile", "{missing}"], "no such file"),
         (["inspect", "{empty}"], "log has no messages"),
     ],
 )

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from impplan_cli.api.errors import compute_errors
 from impplan_cli.api.signals import load_tracking
-from impplan_cli.errors import ConfigError, SignalError
+from impplan_cli.errors import ConfigError, InputError, SignalError
 from impplan_cli.io.formats import LogFormat
 from impplan_cli.io.profile import SIGNAL_KEYS, load_profile, parse_profile, parse_signal_option
 from impplan_cli.io.writers import LogWriter
@@ -408,3 +408,30 @@ def test_any_signal_option_parses_or_is_one_config_error(key: str, rest: str) ->
         return
     assert got == key
     assert spec.topic
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (b"", "the profile is empty"),
+        (b"# only a comment\n", "the profile is empty"),
+        (b"\x00\xff\xfe", "cannot read the file (not UTF-8 text)"),
+        (
+            b"measured:\n  pose: /odom\nmeasured:\n  pose: /other\n",
+            "line 3: the key 'measured' is given twice",
+        ),
+        (b"measured: {pose: /odom, pose: /x}\n", "line 1: the key 'pose' is given twice"),
+        (b"measured:\n  pose: {topic: /odom, field: ''}\n", "field must be a non-empty text"),
+        (b"measured:\n  pose: {topic: /odom, field: 3}\n", "field must be a non-empty text"),
+        (b"measured:\n  pose: {topic: ' '}\n", "has an empty topic"),
+        (b"measured:\n  pose: {topic: /tf, parent: '', child: b}\n", "parent must be a non-empty"),
+        (b"measured: {pose: [\n", "profile is not valid YAML (line 2:"),
+    ],
+)
+def test_bad_profile_files(tmp_path: Path, text: bytes, message: str) -> None:
+    path = tmp_path / "p.yaml"
+    path.write_bytes(text)
+    with pytest.raises((ConfigError, InputError)) as err:
+        load_profile(path)
+    assert message in str(err.value)
+    assert str(path) in str(err.value)
