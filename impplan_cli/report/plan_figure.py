@@ -59,9 +59,13 @@ def plan_figure(result: PlanResult) -> Any:
         for i, axis in enumerate(group):
             j = AXES.index(axis)
             color = COLORS[i]
+            # The damping limits bound d_total (the controller's d plus the intrinsic damping):
+            # with intrinsic damping the solid line is d_total, inside the limits' band, and the
+            # controller's d is dashed.
+            d_main = s.d if s.d_total is None else s.d_total
             panels: list[tuple[int, str, NDArray[Any], str | None, str | None]] = [
                 (0, "m", s.m, None, None),
-                (1, "d", s.d, "l_d", "u_d"),
+                (1, "d", d_main, "l_d", "u_d"),
                 (2, "k", s.k, "l_k", "u_k"),
             ]
             for row, sym, arr, lo_key, hi_key in panels:
@@ -74,10 +78,11 @@ def plan_figure(result: PlanResult) -> Any:
                         ax.axhspan(lo, hi, color=color, alpha=0.07, lw=0)
                         ax.axhline(hi, color=color, lw=0.6, ls=":")
                     ax.axhline(lo, color=color, lw=0.6, ls=":")
-                ax.set_ylabel(f"{sym} [{unit(sym, group[0])}]")
+                name = "d_total, d" if sym == "d" and s.d_total is not None else sym
+                ax.set_ylabel(f"{name} [{unit(sym, group[0])}]")
             if s.d_total is not None:
                 axes[1, c].plot(
-                    *envelope(t, series(s.d_total, j)),
+                    *envelope(t, series(s.d, j)),
                     color=color,
                     lw=0.7,
                     ls="--",
@@ -102,7 +107,12 @@ def plan_figure(result: PlanResult) -> Any:
         axes[0, c].legend(loc="upper right", fontsize=8, ncols=3)
         axes[0, c].set_title("translational" if c == 0 else "rotational")
         axes[3, c].set_xlabel("t [s]")
-    note = "dashed: d_total (damping d) and guaranteed peak (bounds); red: b not guaranteed"
+    damping = (
+        "damping: solid d_total (what the limits bound), dashed the controller's d; "
+        if s.d_total is not None
+        else ""
+    )
+    note = f"{damping}bounds: dashed the guaranteed peak; red: b not guaranteed"
     fig.suptitle(
         f"Gain schedule ({s.constraint} constraint, zeta = {s.zeta:g}, ts = {s.ts:g} s)\n{note}",
         fontsize=10,

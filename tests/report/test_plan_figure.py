@@ -69,3 +69,28 @@ def test_envelope_leaves_gaps_out() -> None:
     _, short_y = shared(t[:10], y[:10], valid=np.array([True] * 9 + [False]))
     assert np.isnan(short_y[-1])
     assert np.array_equal(short_y[:9], y[:9])
+
+
+def test_the_damping_panel_draws_what_the_limits_bound() -> None:
+    """With intrinsic damping the solid line is d_total (inside the l_d..u_d band) and the
+    controller's d is dashed; without, the solid line is d."""
+    from impplan_cli.report.plan_figure import plan_figure
+
+    args = {"x0_max": X0, "xdot0_max": XDOT0, "inertia": [30, 30, 30, 1.2, 2.5, 2.8]}
+    args["b"] = [0.04, 0.04, 0.04, 0.5236, 0.5236, 0.5236]
+    with_int = plan(**args, d_intrinsic=[60.0, 60.0, 60.0, 0.0, 0.0, 0.0])
+    s = with_int.schedule
+    assert s.d_total is not None
+    fig = plan_figure(with_int)
+    ax = fig.axes[2]  # row 1 (damping), translational: the axes are row-major, two columns
+    assert ax.get_ylabel().startswith("d_total, d ")
+    solid = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-"]
+    dashed = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]
+    assert np.allclose(solid[0].get_ydata(), s.d_total[0, 0])  # x first
+    assert np.allclose(dashed[0].get_ydata(), s.d[0, 0])
+    assert s.d_total[0, 0] == s.d[0, 0] + 60.0
+    assert "solid d_total (what the limits bound)" in fig.texts[0].get_text()
+    without = plan_figure(plan(**args))
+    solid = [ln for ln in without.axes[2].get_lines() if ln.get_linestyle() == "-"]
+    assert np.allclose(solid[0].get_ydata(), plan(**args).schedule.d[0, 0])
+    assert "d_total" not in without.texts[0].get_text()
