@@ -8,8 +8,8 @@ equal is written as a one-element list; with intrinsic damping an axis also carr
 ``d_total`` and the file ``d_intrinsic``. A reader needs only ``ts``, ``t`` and per axis
 ``m``, ``b``, ``d``, ``k``, so a schedule can be written by hand.
 
-CSV: comment lines ``# key: value`` (``ts``, ``constraint``, ``zeta``), a header ``t,
-m_x, ..., k_yaw, ...`` and one row per sample.
+CSV: comment lines ``# key: value`` (``ts``, ``constraint``, ``zeta``, ``d_intrinsic``, and
+``inputs`` as one line of JSON), a header ``t, m_x, ..., k_yaw, ...`` and one row per sample.
 
 NPZ (numpy's ``savez``, uncompressed, no pickled objects): for long schedules, which JSON
 and CSV hold as text (an hour at 400 Hz is ~0.6 GB of JSON). ``t`` (N,) and per series an
@@ -169,6 +169,8 @@ def schedule_csv_text(schedule: Schedule) -> str:
     ]
     if schedule.d_intrinsic is not None:
         head.append("# d_intrinsic: " + " ".join(repr(v) for v in schedule.d_intrinsic.tolist()))
+    if schedule.inputs:  # what it was planned from, as one line of JSON (as the JSON file has it)
+        head.append("# inputs: " + json.dumps(_jsonable(schedule.inputs), allow_nan=False))
     rows = [",".join(cells) for cells in zip(*columns, strict=True)]
     return "\n".join([*head, ",".join(names), *rows]) + "\n"
 

@@ -366,6 +366,18 @@ def _from_csv(text: str, path: str | Path) -> Schedule:
         if d_int.shape != (len(AXES),):
             raise ConfigError("d_intrinsic needs 6 values", value=meta["d_intrinsic"], path=path)
     constraint = meta.get("constraint")
+    inputs: Any = {}
+    if meta.get("inputs"):
+        try:
+            inputs = json.loads(meta["inputs"])
+        except json.JSONDecodeError:
+            inputs = None
+        if not isinstance(inputs, dict):
+            raise ConfigError(
+                "the CSV schedule's '# inputs:' line must be a JSON object",
+                value=meta["inputs"][:60],
+                path=path,
+            )
     return _build(
         ts=ts,
         t=t,
@@ -373,7 +385,7 @@ def _from_csv(text: str, path: str | Path) -> Schedule:
         constraint=None if constraint in (None, "None") else constraint,
         zeta=_scalar(_cell(meta.get("zeta", "1.0"), "zeta", path), "zeta", path),
         d_intrinsic=d_int,
-        inputs={},
+        inputs=inputs,
         path=path,
     )
 

@@ -54,6 +54,9 @@ def test_round_trip(tmp_path: Path, suffix: str) -> None:
     assert back.constraint == "exact"
     np.testing.assert_array_equal(back.d_intrinsic, sched.d_intrinsic)  # type: ignore[arg-type]
     assert not back.feasible.all()  # type: ignore[union-attr]
+    # What it was planned from survives every format (inf as null, as JSON has it).
+    assert back.inputs["t0_ns"] == 1_700_000_000_000_000_000
+    assert back.inputs["limits"] == {"u_k": [None] * 6}
     with pytest.raises(OutputExistsError):
         write_schedule(sched, path)
     write_schedule(sched, path, force=True)
@@ -151,6 +154,16 @@ def test_bad_schedules(tmp_path: Path, doc: dict[str, object], message: str) -> 
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(doc))
     with pytest.raises(ConfigError, match=message):
+        read_schedule(path)
+
+
+def test_a_csv_inputs_line_that_is_not_an_object(tmp_path: Path) -> None:
+    path = write_schedule(planned(), tmp_path / "plan.csv")
+    text = path.read_text()
+    start = text.index("# inputs: ")
+    end = text.index("\n", start)
+    path.write_text(text[:start] + "# inputs: [1, 2" + text[end:])
+    with pytest.raises(ConfigError, match="'# inputs:' line must be a JSON object"):
         read_schedule(path)
 
 
