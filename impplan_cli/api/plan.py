@@ -236,7 +236,7 @@ def plan(
     if identified is not None:
         from impplan_cli.io.plan_inputs import load_identified
 
-        source = _json_of(identified, "identified")
+        source = json_of(identified, "identified")
         ident = load_identified(source)
         d_int = ident.d_intrinsic
         if isinstance(source, Mapping):  # in memory: the identification's own logs
@@ -310,7 +310,7 @@ def _six(value: PerAxis, name: str) -> FloatArray:
     return np.array(check_six(arr.tolist(), name=name))
 
 
-def _json_of(source: Any, name: str) -> str | Path | Mapping[str, Any]:
+def json_of(source: Any, name: str) -> str | Path | Mapping[str, Any]:
     """A file, a JSON mapping, or a result's JSON (``to_json()``), as the loaders take them."""
     if isinstance(source, (str, Path, Mapping)):
         return source
@@ -348,7 +348,7 @@ def _disturbance(
     if errors is not None:
         from impplan_cli.io.plan_inputs import load_errors_file
 
-        x0, xd, about = load_errors_file(_json_of(errors, "errors"))
+        x0, xd, about = load_errors_file(json_of(errors, "errors"))
         # In memory, the result's own log names where the errors come from.
         from_file = {"errors": str(errors)} if isinstance(errors, (str, Path)) else {}
         inputs["disturbance"] = {**from_file, **about}

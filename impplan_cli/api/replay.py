@@ -9,11 +9,11 @@ against the schedule's bounds, its stability condition (paper eq. 23/24) and the
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -46,6 +46,9 @@ from impplan_cli.io.profile import Profile, SignalSpec
 from impplan_cli.io.signals import ProgressCallback
 from impplan_cli.naming import AXES
 from impplan_cli.report.jsonout import to_jsonable
+
+if TYPE_CHECKING:
+    from impplan_cli.api.identify import IdentifyResult
 
 FloatArray = NDArray[np.float64]
 
@@ -434,11 +437,12 @@ def replay_log(
     schedule_path: str | Path | None = None,
     profile: Profile | str | Path | None = None,
     overrides: Sequence[tuple[str, SignalSpec]] = (),
-    d_intrinsic: ArrayLike | None = None,
+    d_intrinsic: ArrayLike | Mapping[str, float] | None = None,
+    identified: str | Path | Mapping[str, Any] | IdentifyResult | None = None,
     logged_gains: str | None = None,
     compare: str | Sequence[str] = (),
     contacts: Sequence[Contact] = (),
-    limits: Limits | None = None,
+    limits: Limits | str | Path | None = None,
     reconstruction: str = "savgol",
     window: int = 21,
     min_fit: float | None = None,
@@ -458,12 +462,15 @@ def replay_log(
         schedule_path: Where it came from (for messages and the report's inputs); a file given
             as ``schedule`` is its own.
         profile, overrides, distro, msg_dirs: How to read the log.
-        d_intrinsic: (6,) identified intrinsic damping, N s/m; else the schedule's, else 0.
+        d_intrinsic: (6,) identified intrinsic damping, N s/m (or a mapping axis -> value);
+            else the schedule's, else 0.
+        identified: Or an ``impplan identify --json`` file, its JSON, or the
+            :class:`~impplan_cli.api.identify.IdentifyResult`, for the intrinsic damping.
         logged_gains: ``low``, ``high`` or 12 numbers: the gains the log was recorded with.
         compare: Other gains to replay beside the schedule (same syntax as ``logged_gains``;
             one string or several).
         contacts: State-dependent contact springs (:func:`impplan_cli.core.replay.replay_contact`).
-        limits: Gain limits to check (default: the paper's).
+        limits: Gain limits to check, or a limits YAML (default: the paper's).
         reconstruction: ``savgol``: ``u = m x'' + c x' + k x`` with Savitzky–Golay derivatives
             of ``x`` (order 3 over ``window`` samples), averaged over each step; robust to
             sensor noise. ``zoh``: the exact inverse of the sampled model from the logged
@@ -492,6 +499,19 @@ def replay_log(
     check_options(reconstruction, window, logged_gains, compare, contacts)
     if min_fit is not None and not percentage(min_fit):
         raise ConfigError("min_fit must be a percentage in [0, 100]", value=repr(min_fit))
+    if identified is not None:
+        if d_intrinsic is not None:
+            raise ConfigError("give the identification or d_intrinsic, not both")
+        from impplan_cli.api.plan import json_of
+        from impplan_cli.io.plan_inputs import load_identified
+
+        d_intrinsic = load_identified(json_of(identified, "identified")).d_intrinsic
+    if isinstance(limits, (str, Path)):
+        from impplan_cli.io.plan_inputs import load_limits
+
+        limits = load_limits(limits)
+    elif limits is not None and not isinstance(limits, Limits):
+        raise ConfigError("limits must be Limits or a limits file", value=type(limits).__name__)
     d_given = None if d_intrinsic is None else six_values(d_intrinsic, "d_intrinsic")
     if d_given is not None and (d_given < 0).any():
         raise ConfigError("d_intrinsic must be >= 0", value=d_given.tolist())

@@ -10,7 +10,7 @@ import hashlib
 import math
 import numbers
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -151,8 +151,12 @@ def check_options(
             raise ConfigError("contacts must be Contact objects", value=contact)
 
 
-def six_values(values: ArrayLike, name: str) -> FloatArray:
-    """Six finite numbers in axis order."""
+def six_values(values: ArrayLike | Mapping[str, float], name: str) -> FloatArray:
+    """Six finite numbers in axis order (or a mapping axis -> number)."""
+    if isinstance(values, Mapping):
+        from impplan_cli.io.plan_inputs import six_numbers
+
+        return np.array(six_numbers(values, name=name))
     try:
         out = np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError):

@@ -411,3 +411,32 @@ def test_a_schedule_planned_in_another_frame_is_warned_about(push_quiet: Path) -
     assert result.inputs["schedule_frame"] == "base"
     assert any("in the base frame, but the replay checks" in w for w in result.warnings)
     assert "schedule_frame" not in replay_log(push_quiet, constant_schedule()).inputs
+
+
+def test_identification_and_limits_as_plan_takes_them(tmp_path: Path, push_quiet: Path) -> None:
+    """replay_log takes an identification (file, JSON or result) and a limits file, as plan
+    and the command line do; d_intrinsic may be keyed by axis."""
+    from impplan_cli.report.jsonout import dumps
+
+    ident = {"axes": {a: {"d_intrinsic": d} for a, d in zip(AXES, D_INTRINSIC, strict=True)}}
+    (tmp_path / "i.json").write_text(dumps(ident))
+    (tmp_path / "lim.yaml").write_text("u_d: [500, 500, 500, 60, 60, 60]\n")
+    direct = replay_log(push_quiet, constant_schedule(), d_intrinsic=D_INTRINSIC)
+    keyed = replay_log(
+        push_quiet, constant_schedule(), d_intrinsic=dict(zip(AXES, D_INTRINSIC, strict=True))
+    )
+    from_file = replay_log(
+        push_quiet,
+        constant_schedule(),
+        identified=tmp_path / "i.json",
+        limits=tmp_path / "lim.yaml",
+    )
+    from_json = replay_log(push_quiet, constant_schedule(), identified=ident)
+    for other in (keyed, from_file, from_json):
+        assert other.inputs["d_intrinsic"] == direct.inputs["d_intrinsic"]
+        assert np.array_equal(other.schedule_run.max_abs_all, direct.schedule_run.max_abs_all)
+    assert from_file.inputs["limits"]["u_d"] == [500.0] * 3 + [60.0] * 3
+    with pytest.raises(ConfigError, match="not both"):
+        replay_log(push_quiet, constant_schedule(), identified=ident, d_intrinsic=D_INTRINSIC)
+    with pytest.raises(ConfigError, match="limits must be Limits or a limits file"):
+        replay_log(push_quiet, constant_schedule(), limits=42)  # type: ignore[arg-type]
