@@ -163,13 +163,17 @@ def bounds_table(
 
 
 def load_bounds(path: str | Path) -> BoundsTable:
-    """A bounds table from YAML: ``[{t: 0.0, b: [six]}, {t: 38.0, b: [six]}, ...]``.
+    """A bounds table from YAML: ``[{t: 0.0, b: [six]}, {t: 38.0, b: [six]}, ...]``, or a
+    mapping whose ``bounds`` holds that list (``t`` may be ``t_s``: the ``--truth-json`` of
+    ``impplan simulate bound-change`` is one).
 
     Raises:
         ConfigError: Not a list, unknown key in a row, missing ``t`` or ``b``, not six
             numbers, ``b <= 0``, rows out of time order.
     """
     data = load_yaml(path)
+    if isinstance(data, Mapping) and isinstance(data.get("bounds"), list):
+        data = data["bounds"]  # a mapping with a bounds list, as the simulator's truth has it
     if not isinstance(data, list):
         raise ConfigError(
             "a bounds file must be a list of {t: seconds, b: [six bounds]} rows",
@@ -179,6 +183,8 @@ def load_bounds(path: str | Path) -> BoundsTable:
     rows: list[tuple[float, tuple[float, ...]]] = []
     for i, row in enumerate(data, start=1):
         row = _mapping(row, what=f"bounds row {i}", path=path)
+        if "t" not in row and "t_s" in row:
+            row = {("t" if k == "t_s" else k): v for k, v in row.items()}
         _no_unknown(row, ("t", "b"), what=f"bounds row {i}", path=path)
         for key in ("t", "b"):
             if key not in row:

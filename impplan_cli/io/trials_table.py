@@ -1,11 +1,11 @@
 """A user's table of identification trials (``impplan identify --trials FILE``).
 
-CSV with a header row, or YAML (a list of mappings, or a mapping with a ``trials`` list).
-Columns / keys:
+CSV with a header row, or YAML or JSON (a list of mappings, or a mapping with a ``trials``
+list: the ``--truth-json`` of ``impplan simulate identify`` is one). Columns / keys:
 
 - ``axis``: ``x`` ... ``yaw``;
-- ``start``, ``end``: the trial's span, s from the log's first message (the release is
-  found inside it);
+- ``start``, ``end`` (or ``start_s``, ``end_s``): the trial's span, s from the log's first
+  message (the release is found inside it);
 - ``k``: the stiffness during the trial, N/m (N m/rad);
 - optional ``x0`` (nominal displacement, m or rad), ``trial`` (a name), and ``log`` (which
   log the times refer to: its path as given, file name, stem, or 0-based position; needed
@@ -61,7 +61,8 @@ class TableRow:
 
 
 def read_trials_table(path: str | Path) -> list[TableRow]:
-    """Read and check a trials table (CSV, or YAML by the ``.yaml``/``.yml`` suffix).
+    """Read and check a trials table (CSV, or YAML or JSON by the ``.yaml``/``.yml``/``.json``
+    suffix).
 
     Raises:
         ConfigError: Unreadable file, missing columns, bad values, no rows.
@@ -70,9 +71,10 @@ def read_trials_table(path: str | Path) -> list[TableRow]:
     note_input(path)
     try:
         text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ConfigError("cannot read the trials table", value=err.strerror, path=path) from None
-    if path.suffix.lower() in (".yaml", ".yml"):
+    except (OSError, UnicodeDecodeError) as err:
+        reason = err.strerror if isinstance(err, OSError) else "not UTF-8 text"
+        raise ConfigError("cannot read the trials table", value=reason, path=path) from None
+    if path.suffix.lower() in (".yaml", ".yml", ".json"):  # JSON is YAML
         records = _yaml_records(text, path)
     else:
         records = _csv_records(text, path)
@@ -165,6 +167,9 @@ def _yaml_records(text: str, path: Path) -> list[dict[str, Any]]:
         )
     records = [{str(k).strip().lower(): v for k, v in r.items()} for r in data]
     for record in records:
+        for key in ("start", "end"):  # the simulator's ground truth names them start_s, end_s
+            if key not in record and f"{key}_s" in record:
+                record[key] = record.pop(f"{key}_s")
         _check_columns(list(record), path)
     return records
 

@@ -164,3 +164,16 @@ def test_identified_file(tmp_path: Path) -> None:
     ]:
         with pytest.raises(ConfigError, match=message):
             load_identified(write(tmp_path, "bad.json", json.dumps(bad)))
+
+
+def test_the_simulators_truth_is_a_bounds_table(tmp_path: Path) -> None:
+    """`impplan simulate bound-change --truth-json` writes its bounds as {t_s, b} rows."""
+    from impplan_cli.api.simulate import simulate
+
+    truth = tmp_path / "truth.json"
+    simulate("bound-change", tmp_path / "bc.mcap", duration_s=50.0, truth_json=truth)
+    rows = json.loads(truth.read_text())["bounds"]
+    table = load_bounds(truth)
+    assert table.t.tolist() == [r["t_s"] for r in rows]
+    assert table.b.tolist() == [r["b"] for r in rows]
+    assert len(rows) > 1

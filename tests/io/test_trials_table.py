@@ -89,3 +89,18 @@ def test_rows_need_a_log_with_several_logs() -> None:
         rows_for_logs(rows((0.0, 1.0, None)), logs=["a", "b"], durations=[5, 5], path="t")
     with pytest.raises(ConfigError, match="names a log that was not given"):
         rows_for_logs(rows((0.0, 1.0, "c")), logs=["a", "b"], durations=[5, 5], path="t")
+
+
+def test_the_simulators_truth_is_a_trials_table(tmp_path: Path) -> None:
+    """`impplan simulate identify --truth-json` writes its trials as start_s/end_s in JSON."""
+    from impplan_cli.api.simulate import simulate
+
+    truth = tmp_path / "truth.json"
+    simulate("identify", tmp_path / "id.mcap", duration_s=10.0, truth_json=truth)
+    rows = read_trials_table(truth)
+    import json
+
+    expected = json.loads(truth.read_text())["trials"]
+    assert [(r.axis, r.start_s, r.end_s, r.k) for r in rows] == [
+        (t["axis"], t["start_s"], t["end_s"], t["k"]) for t in expected
+    ]
