@@ -348,6 +348,14 @@ def _disturbance(
     if errors is not None:
         from impplan_cli.io.plan_inputs import load_errors_file
 
+        if isinstance(errors, (str, Path)) and _is_log(errors):
+            raise ConfigError(
+                "--errors takes the JSON that `impplan errors` writes, not a log",
+                path=errors,
+                hint="give the walking log with --walk-log, or write its errors with "
+                "`impplan errors LOG -o errors.json`",
+            )
+
         x0, xd, about = load_errors_file(json_of(errors, "errors"))
         # In memory, the result's own log names where the errors come from.
         from_file = {"errors": str(errors)} if isinstance(errors, (str, Path)) else {}

@@ -53,9 +53,12 @@ def check_positive(values: ArrayLike, name: str, *, strict: bool = True) -> Floa
     low, high = arr.min(), arr.max()
     if not ((low > 0.0 if strict else low >= 0.0) and high < math.inf):
         ok = np.isfinite(arr) & ((arr > 0.0) if strict else (arr >= 0.0))
-        bad = arr[~ok].ravel()[0]
+        where = tuple(int(i) for i in np.argwhere(~ok)[0])
+        bad = arr[where]
         what = f"{'> 0' if strict else '>= 0'}" if np.isfinite(bad) else "finite"
-        raise ConfigError(f"{name} must be {what}", value=f"{bad:g}")
+        # per-axis values: name the axis (the last index runs over x y z roll pitch yaw)
+        axis = f" on {AXES[where[-1]]}" if arr.shape[-1:] == (len(AXES),) else ""
+        raise ConfigError(f"{name} must be {what}{axis}", value=f"{bad:g}")
     return arr
 
 

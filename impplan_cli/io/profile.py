@@ -206,6 +206,14 @@ def parse_signal_option(text: str) -> tuple[str, SignalSpec]:
             topic, frame = topic.split("@", 1)
         else:
             field_path, frame = field_path.rsplit("@", 1)
+        if "," in frame:  # a tf pair
+            pose_key = key.replace("twist", "pose")
+            raise ConfigError(
+                f"a twist is not read from a tf transform, so --signal {key} cannot name one",
+                value=text,
+                hint=f"give the transform as {pose_key}={rest}, and a twist topic or nothing "
+                f"for {key} (the twist is then differentiated from the pose)",
+            )
         if frame not in ("body", "world"):
             raise ConfigError(
                 f"the frame of --signal {key} must be body or world",
@@ -226,10 +234,10 @@ def _tf_signal(key: str, rest: str, text: str) -> SignalSpec:
     topic, _, frames = rest.partition("@")
     if frames.strip() in ("body", "world"):
         raise ConfigError(
-            f"--signal {key} on a tf topic must be TOPIC@PARENT,CHILD; a frame (@body, @world) "
-            "applies to twists only",
+            f"a frame (@{frames.strip()}) applies to twists only, not to --signal {key}",
             value=text,
-            hint=f"e.g. {key}={topic} for a pose topic, or {key}=/tf@{frames.strip()},CHILD",
+            hint=f"e.g. {key}={topic} (a pose on a tf topic names its transform instead: "
+            f"{key}=/tf@PARENT,CHILD)",
         )
     if ":" in topic:
         raise ConfigError(

@@ -67,6 +67,21 @@ def test_plan_options_are_checked_before_anything_is_written(
         assert not schedule.exists()
 
 
+def test_plan_errors_given_a_log_points_to_walk_log(
+    walk: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, _, err = run(
+        ["plan", "--errors", str(walk), "--inertia-log", str(walk), "--b", B], capsys
+    )
+    assert code == 2
+    assert "--errors takes the JSON that `impplan errors` writes, not a log" in err
+    assert "--walk-log" in err
+    values = ["--x0-max", B, "--xdot0-max", B, "--inertia", "30,30,30,1,1,1"]
+    code, _, err = run(["plan", *values, "--b", "0.04,-1,0.04,0.5,0.5,0.5"], capsys)
+    assert code == 2
+    assert "b must be > 0 on y (-1)" in err
+
+
 def test_replay_number_lists_must_be_finite(
     walk: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -207,4 +222,4 @@ def test_infinite_disturbance_is_refused(capsys: pytest.CaptureFixture[str]) -> 
     args = ["plan", "--x0-max", "1e400,1,1,1,1,1", "--xdot0-max", "1,1,1,1,1,1"]
     code, _, err = run([*args, "--inertia", "30,30,30,1,1,1", "--b", B], capsys)
     assert code == 2
-    assert "x0_max must be finite (inf)" in err
+    assert "x0_max must be finite on x (inf)" in err
