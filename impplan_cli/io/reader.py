@@ -137,7 +137,7 @@ class Log:
             "truncated or corrupt log",
             value=detail[:200],
             path=self.path,
-            hint="re-record or repair it (e.g. `mcap recover`, `rosbag reindex`)",
+            hint=_REPAIR_HINTS[self.format],
         )
 
     # -- opening ---------------------------------------------------------------------------
@@ -419,3 +419,15 @@ def open_log(
     log = Log(path, fmt, distro=distro, msg_dirs=msg_dirs)
     log._open()
     return log
+
+
+_REPAIR_HINTS = {
+    LogFormat.MCAP: "`mcap recover LOG -o FIXED.mcap` writes the readable records to a new file",
+    LogFormat.ROS1: "`rosbag reindex` rebuilds a bag cut short while recording (on a copy: it "
+    "rewrites the bag)",
+    LogFormat.ROS2_SQLITE3: "check that the .db3 files metadata.yaml lists are there and whole "
+    "(`sqlite3 FILE.db3 'PRAGMA integrity_check'`); `ros2 bag reindex` rebuilds metadata.yaml",
+    LogFormat.ROS2_MCAP: "`mcap recover` on the bag's .mcap files writes their readable records; "
+    "`ros2 bag reindex` rebuilds metadata.yaml",
+}
+"""What to do with a truncated or corrupt log, per format."""

@@ -140,8 +140,10 @@ def test_truncated_files_are_one_clear_error(tmp_path: Path, fmt: LogFormat) -> 
         bad.write_bytes(data[:cut])
         with pytest.raises(
             LogError, match=r"truncated or corrupt|no summary|not a log|no messages"
-        ):
+        ) as err:
             inspect_log(bad)
+        if "truncated or corrupt" in str(err.value):
+            assert ("mcap recover" if fmt is LogFormat.MCAP else "rosbag reindex") in str(err.value)
 
 
 def test_truncated_sqlite_bag_is_an_error(tmp_path: Path) -> None:
@@ -152,8 +154,9 @@ def test_truncated_sqlite_bag_is_an_error(tmp_path: Path) -> None:
         bag = tmp_path / f"cut{cut}"
         shutil.copytree(good, bag)
         (bag / db.name).write_bytes(data[:cut])
-        with pytest.raises(LogError, match="truncated or corrupt"):
+        with pytest.raises(LogError, match="truncated or corrupt") as err:
             inspect_log(bag)
+        assert "PRAGMA integrity_check" in str(err.value)  # what to do, for this format
 
 
 def test_corrupt_mcap_chunk(tmp_path: Path) -> None:
@@ -163,8 +166,9 @@ def test_corrupt_mcap_chunk(tmp_path: Path) -> None:
     data[inside_first_chunk : inside_first_chunk + 64] = b"\xff" * 64
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
-    with pytest.raises(LogError, match="truncated or corrupt"):
+    with pytest.raises(LogError, match="truncated or corrupt") as err:
         inspect_log(bad)
+    assert "`mcap recover LOG -o FIXED.mcap`" in str(err.value)
 
 
 @pytest.mark.parametrize("fmt", [LogFormat.MCAP, LogFormat.ROS1, LogFormat.ROS2_SQLITE3])
