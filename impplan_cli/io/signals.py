@@ -317,18 +317,36 @@ def _resolve(msg: Any, path: str, collector: _Collector, log: Log) -> Any:
     obj = msg
     for part in path.split("."):
         name, _, index = part.partition("[")
+        where = obj
         try:
             obj = member(obj, name) if name else obj
             if index:
                 obj = obj[int(index.rstrip("]"))]
         except (AttributeError, KeyError, IndexError, ValueError, TypeError):
+            names = members(where) if not (index and has(where, name)) else []
+            there = f"; the fields there are {', '.join(names)}" if names else ""
             raise SignalError(
                 f"field {path} not found in messages on {collector.spec.topic}",
                 value=part,
                 path=log.path,
-                hint="check the field: path in the profile (dotted names, [i] for arrays)",
+                hint="check the field: path in the profile (dotted names, [i] for arrays)" + there,
             ) from None
     return obj
+
+
+def members(obj: Any) -> list[str]:
+    """The member names of a decoded message (rosbags' dataclasses, mcap's ROS 1 classes,
+    JSON objects), in definition order; empty for anything else."""
+    import dataclasses
+
+    if isinstance(obj, Mapping):
+        return [str(k) for k in obj]
+    if dataclasses.is_dataclass(obj):
+        return [f.name for f in dataclasses.fields(obj) if not f.name.startswith("_")]
+    slots = getattr(type(obj), "__slots__", None)
+    if isinstance(slots, (list, tuple)):
+        return [str(n) for n in slots if not str(n).startswith("_")]
+    return []
 
 
 def header_stamp_ns(msg: Any) -> int | None:

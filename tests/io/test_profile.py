@@ -140,7 +140,14 @@ def test_custom_message_field_path(tmp_path: Path) -> None:
         "measured:\n  pose: {topic: /robot_state, field: base.pose}\n"
         "reference:\n  pose: {topic: /base_ref/pose}\n"
     )
-    with pytest.raises(SignalError, match=r"field base.pose not found"):
+    with pytest.raises(SignalError, match=r"field base.pose not found") as err:
+        load_tracking(path, profile=profile)
+    assert "the fields there are header, base_pose, joints" in str(err.value)
+    profile.write_text(
+        "measured:\n  pose: {topic: /robot_state, field: base_pose.posn}\n"
+        "reference:\n  pose: {topic: /base_ref/pose}\n"
+    )
+    with pytest.raises(SignalError, match=r"the fields there are position, orientation"):
         load_tracking(path, profile=profile)
 
 
