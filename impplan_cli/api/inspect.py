@@ -16,11 +16,12 @@ from impplan_cli.io.profile import (
     SIGNAL_KEYS,
     TF_TYPES,
     TRACKING_KEYS,
+    TYPES_FOR_KIND,
     candidates,
     detect_profile,
 )
 from impplan_cli.io.reader import open_log
-from impplan_cli.io.signals import ProgressCallback, first_tf_pairs
+from impplan_cli.io.signals import ProgressCallback, field_paths, first_tf_pairs
 from impplan_cli.report.jsonout import json_object
 
 
@@ -39,7 +40,12 @@ class TopicSummary:
 
 @dataclass(frozen=True)
 class InspectResult:
-    """What is in a log."""
+    """What is in a log.
+
+    ``fields``: per topic of a custom type, the ``field:`` paths of the poses and twists its
+    first message holds (by kind); ``undecodable``: custom topics whose messages cannot be
+    decoded (no definition: ``--msg-dir``).
+    """
 
     path: Path
     format: str
@@ -55,6 +61,8 @@ class InspectResult:
     tf_frames: dict[str, list[str]] = field(default_factory=dict)
     needs_transform: dict[str, str] = field(default_factory=dict)
     definitions: str = "stored"
+    fields: dict[str, dict[str, list[str]]] = field(default_factory=dict)
+    undecodable: tuple[str, ...] = ()
 
     @property
     def duration_s(self) -> float:
@@ -98,6 +106,8 @@ class InspectResult:
                 "tf_frames": self.tf_frames,
                 "needs_transform": self.needs_transform,
                 "definitions": self.definitions,
+                "fields": self.fields,
+                "undecodable": list(self.undecodable),
                 "metadata": sorted(self.metadata),
             }
         )
@@ -159,6 +169,17 @@ def inspect_log(
             for name, info in log.topics.items()
             if info.msgtype in TF_TYPES
         }
+        standard = set().union(*TYPES_FOR_KIND.values(), TF_TYPES)
+        fields: dict[str, dict[str, list[str]]] = {}
+        undecodable = []
+        for name, info in sorted(log.topics.items()):
+            if info.msgtype in standard or not info.count:
+                continue
+            paths = field_paths(log, name)
+            if paths is None:
+                undecodable.append(name)
+            elif paths:
+                fields[name] = paths
         topics = []
         for name, info in sorted(log.topics.items()):
             t = np.asarray(stamps[name], dtype=np.int64)
@@ -192,4 +213,6 @@ def inspect_log(
             tf_frames=tf_frames,
             needs_transform=needs_transform,
             definitions=log.definitions,
+            fields=fields,
+            undecodable=tuple(undecodable),
         )

@@ -49,13 +49,22 @@ def inspect_command(log: str, as_json: bool, distro: str, msg_dirs: tuple[str, .
             col, justify="right" if col in {"count", "rate Hz", "largest gap s"} else "left"
         )
     for t in result.topics:
+        serves = ", ".join(t.serves)
+        if t.name in result.fields:  # a custom type: its poses and twists, by field path
+            serves = ", ".join(
+                f"{kind} at :{path}"
+                for kind, paths in result.fields[t.name].items()
+                for path in paths
+            )
+        elif t.name in result.undecodable:
+            serves = "? (cannot be decoded)"
         table.add_row(
             t.name,
             t.msgtype.replace("/msg/", "/"),
             str(t.count),
             "-" if t.rate_hz is None else f"{t.rate_hz:.1f}",
             "-" if t.largest_gap_s is None else f"{t.largest_gap_s:.4f}",
-            ", ".join(t.serves),
+            serves,
         )
     console.print(table)
     if result.detected or result.ambiguous or result.needs_transform:
@@ -87,6 +96,19 @@ def inspect_command(log: str, as_json: bool, distro: str, msg_dirs: tuple[str, .
         shown = ", ".join(pairs) if pairs else "none found"
         console.print(
             f"tf frames on {topic} (a profile's parent -> child): {shown}", soft_wrap=True
+        )
+    for topic, found in result.fields.items():
+        kind, paths = next(iter(found.items()))
+        console.print(
+            f"custom type on {topic}: give a field path, e.g. --signal measured.{kind}="
+            f"{topic}:{paths[0]} (or a profile's field:)",
+            soft_wrap=True,
+        )
+    if result.undecodable:
+        console.print(
+            f"cannot decode {', '.join(result.undecodable)}: no definition of their types "
+            "(give --msg-dir DIR with their .msg files)",
+            soft_wrap=True,
         )
     if result.metadata:
         console.print(f"metadata    {', '.join(sorted(result.metadata))}")

@@ -145,11 +145,17 @@ def _check_type(log: Log, key: str, spec: SignalSpec) -> None:
         and log.topics[spec.topic].encoding != "json"
     ):
         wanted = ", ".join(sorted(TYPES_FOR_KIND[kind]))
+        hint = f"expected one of {wanted}, or give a field: path in the profile"
+        if kind in ("pose", "twist") and (paths := (field_paths(log, spec.topic) or {}).get(kind)):
+            hint = (
+                f"its messages hold a {kind} at field {', '.join(paths[:3])}: give "
+                f"--signal {key}={spec.topic}:{paths[0]}, or field: {paths[0]} in the profile"
+            )
         raise SignalError(
             f"topic {spec.topic} has the wrong type for the {key} signal",
             value=msgtype,
             path=log.path,
-            hint=f"expected one of {wanted}, or give a field: path in the profile",
+            hint=hint,
         )
     if msgtype not in TF_TYPES and (spec.parent is not None or spec.child is not None):
         raise SignalError(
@@ -468,6 +474,43 @@ def first_tf_pairs(log: Log, topic: str, limit: int = TF_MESSAGES) -> list[tuple
     except Exception:  # an undecodable tf topic: callers go on without its pairs
         return []
     return sorted(pairs)
+
+
+FIELD_DEPTH = 4
+"""How deep :func:`field_paths` looks into a message for poses and twists."""
+
+
+def field_paths(log: Log, topic: str) -> dict[str, list[str]] | None:
+    """The ``field:`` paths at which the first message of a topic of a custom type holds a
+    pose or a twist (what a profile's ``field:`` or ``--signal KEY=TOPIC:FIELD`` can name),
+    by kind; None when it cannot be decoded (its definition is missing, say)."""
+    try:
+        first = next(iter(log.messages([topic])), None)
+        if first is None:
+            return {}
+        msg = log.decode(topic, first.data)
+    except Exception:  # an undecodable topic: callers say so
+        return None
+    found: dict[str, list[str]] = {}
+
+    def walk(obj: Any, path: str, depth: int) -> None:
+        if path and (
+            (has(obj, "position") and has(obj, "orientation"))
+            or (has(obj, "translation") and has(obj, "rotation"))
+        ):
+            found.setdefault("pose", []).append(path)
+            return
+        if path and has(obj, "linear") and has(obj, "angular"):
+            found.setdefault("twist", []).append(path)
+            return
+        if depth >= FIELD_DEPTH:
+            return
+        for name in members(obj):
+            if name != "header":
+                walk(member(obj, name), f"{path}.{name}" if path else name, depth + 1)
+
+    walk(msg, "", 0)
+    return found
 
 
 def tf_pairs(msg: Any) -> list[tuple[str, str]]:

@@ -444,3 +444,43 @@ def test_bad_profile_files(tmp_path: Path, text: bytes, message: str) -> None:
         load_profile(path)
     assert message in str(err.value)
     assert str(path) in str(err.value)
+
+
+def test_inspect_finds_the_poses_in_a_custom_type(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A custom type's poses and twists are listed by field path, and a --signal that names
+    the topic without one says which field to give."""
+    from impplan_cli.api.inspect import inspect_log
+    from impplan_cli.io.reader import Log
+    from tests.clirun import run_cli as run
+
+    path = tmp_path / "bag"
+    _write_custom(path, 30)
+    result = inspect_log(path)
+    assert result.fields == {"/robot_state": {"pose": ["base_pose"]}}
+    assert result.to_json()["fields"] == result.fields
+    code, out, _ = run(["inspect", str(path)], capsys)
+    assert code == 0
+    assert "pose at :base_pose" in out
+    assert "--signal measured.pose=/robot_state:base_pose" in out
+    with pytest.raises(SignalError) as err:
+        load_tracking(path, overrides=[parse_signal_option("measured.pose=/robot_state")])
+    text = str(err.value)
+    assert "its messages hold a pose at field base_pose" in text
+    assert "--signal measured.pose=/robot_state:base_pose, or field: base_pose" in text
+    # Without its definition a custom topic is said to be undecodable.
+    real = Log.decode
+
+    def no_definition(self: Log, topic: str, data: bytes) -> object:
+        if topic == "/robot_state":
+            raise KeyError("my_robot_msgs/msg/RobotState")
+        return real(self, topic, data)
+
+    monkeypatch.setattr(Log, "decode", no_definition)
+    result = inspect_log(path)
+    assert result.undecodable == ("/robot_state",)
+    assert result.fields == {}
+    code, out, _ = run(["inspect", str(path)], capsys)
+    assert "cannot decode /robot_state: no definition" in out
+    assert "--msg-dir" in out
