@@ -28,11 +28,13 @@ from impplan_cli.io.profile import (
 from impplan_cli.io.reader import Log, open_log
 from impplan_cli.io.screen import Window
 from impplan_cli.io.signals import (
+    WIDTHS,
     ProgressCallback,
     StampedPoses,
     StampedTexts,
     StampedTwists,
     StampedVectors,
+    check_first_messages,
     check_types,
     extract,
     parse_event,
@@ -208,11 +210,24 @@ def load_tracking(
             if k not in specs and (spec := prof.get(k)) is not None and spec.derived != "detected"
         }
         absent = {k: spec for k, spec in named.items() if _absent(log, spec)}
-        check_types(log, {k: spec for k, spec in named.items() if k not in absent})
+        present = {k: spec for k, spec in named.items() if k not in absent}
+        check_types(log, present)
+        check_first_messages(log, present)
         t0_ns = log.start_ns
         window = _window_ns(t0_ns, start_s, end_s)
         series = extract(log, specs, time=prof.time, progress=progress, held=held, window=window)
         clocks = clock_notes(log, specs, series)
+        for key, width in WIDTHS.items():
+            got = series.get(key)
+            if isinstance(got, StampedVectors) and got.values.shape[1] != width:
+                raise SignalError(
+                    f"the {key} signal on {specs[key].topic} has {got.values.shape[1]} values per "
+                    f"message, not {width}",
+                    path=log.path,
+                    hint="check the entry's field: path"
+                    if specs[key].field
+                    else "give a field: path to its values in the profile",
+                )
         metadata = log.metadata
         path = log.path
     meas_pose = series["measured.pose"]

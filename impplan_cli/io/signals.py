@@ -125,6 +125,38 @@ def extract(
     return {**fast, **{key: c.finish(log, window) for key, c in collectors.items()}}
 
 
+WIDTHS = {"inertia": 6, "gains": 12}
+"""Values per message of the vector signals: the inertia diagonal; k then d for six axes."""
+
+
+def check_first_messages(log: Log, specs: Mapping[str, SignalSpec]) -> None:
+    """Each signal can be read from its topic's first message: its ``field:`` path is there
+    and leads to what the signal needs (and a vector has :data:`WIDTHS` values). For entries
+    a command does not read, so that a mistake in a shared profile shows at once.
+
+    Raises:
+        SignalError: As reading the signal would.
+    """
+    for key, spec in specs.items():
+        if spec.parent is not None or not log.topics[spec.topic].count:
+            continue
+        first = next(iter(log.messages([spec.topic])), None)
+        if first is None:
+            continue
+        collector = _Collector(key, spec, "log")
+        collector.add(log.decode(spec.topic, first.data), first.t_ns, log)
+        width = WIDTHS.get(key)
+        if width is not None and collector.values and len(collector.values[0]) != width:
+            raise SignalError(
+                f"the {key} signal on {spec.topic} has {len(collector.values[0])} values per "
+                f"message, not {width}",
+                path=log.path,
+                hint="give a field: path to its values in the profile"
+                if spec.field is None
+                else "check the entry's field: path",
+            )
+
+
 def check_types(log: Log, specs: Mapping[str, SignalSpec]) -> None:
     """Every topic of ``specs`` is in the log, with a type its signal can be read from.
 

@@ -484,3 +484,36 @@ def test_inspect_finds_the_poses_in_a_custom_type(
     code, out, _ = run(["inspect", str(path)], capsys)
     assert "cannot decode /robot_state: no definition" in out
     assert "--msg-dir" in out
+
+
+def test_entries_a_command_does_not_read_are_checked_on_their_first_message(
+    tmp_path: Path,
+) -> None:
+    """A wrong field path, or a vector of the wrong width, in an entry `errors` does not read
+    shows in `errors`, not later in `replay` or `plan`."""
+    path = tmp_path / "bag"
+    _write_custom(path, 30)
+    base = "measured:\n  pose: {topic: /robot_state, field: base_pose}\nreference:\n  pose: /base_ref/pose\n"
+    profile = tmp_path / "p.yaml"
+    for extra, message in (
+        ("gains: {topic: /robot_state, field: joint}\n", "field joint not found"),
+        ("gains: {topic: /robot_state, field: base_pose}\n", "have no vector for the gains"),
+        ("inertia: {topic: /robot_state, field: joints}\n", "has 12 values per message, not 6"),
+    ):
+        profile.write_text(base + extra)
+        with pytest.raises(SignalError, match=message):
+            compute_errors(path, profile=profile)
+    profile.write_text(base + "gains: {topic: /robot_state, field: joints}\n")
+    assert compute_errors(path, profile=profile).x0_max.shape == (6,)  # a right entry passes
+
+
+def test_a_vector_read_with_the_wrong_width_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "bag"
+    _write_custom(path, 30)
+    profile = tmp_path / "p.yaml"
+    profile.write_text(
+        "measured:\n  pose: {topic: /robot_state, field: base_pose}\nreference:\n  pose: /base_ref/pose\n"
+        "inertia: {topic: /robot_state, field: joints}\n"
+    )
+    with pytest.raises(SignalError, match="the inertia signal on /robot_state has 12 values"):
+        load_tracking(path, profile=profile)  # reads the inertia (replay does)
