@@ -315,11 +315,22 @@ class Log:
             return decoder(data)
         except Exception as err:
             info = self.topics[topic]
+            missing = str(err).strip("'\"") if isinstance(err, KeyError) else ""
+            if "/" in missing and self._msg_dirs:  # a type the definitions name but none define
+                hint = (
+                    f"no --msg-dir folder ({', '.join(map(str, self._msg_dirs))}) defines "
+                    f"{missing}, which {info.msgtype} uses: add its .msg file "
+                    f"(<package>/msg/<Name>.msg), or fix the field's type"
+                )
+            elif self._msg_dirs:
+                hint = "check the .msg files of --msg-dir against the recording's, or --distro"
+            else:
+                hint = "pass --msg-dir with its .msg files or --distro matching the recording"
             raise SignalError(
                 f"cannot decode a message on {topic}",
                 value=f"{info.msgtype}: {err}",
                 path=self.path,
-                hint="pass --msg-dir with its .msg files or --distro matching the recording",
+                hint=hint,
             ) from err
 
     def _make_decoder(self, topic: str) -> Decoder:
@@ -370,11 +381,18 @@ class Log:
         return lambda data: store.deserialize_cdr(data, msgtype)
 
     def _undecodable(self, info: TopicInfo) -> SignalError:
+        hint = "pass --msg-dir with its .msg files, or map another topic in the profile"
+        if self._msg_dirs and "/msg/" in info.msgtype:
+            package, _, name = info.msgtype.partition("/msg/")
+            hint = (
+                f"no --msg-dir folder ({', '.join(map(str, self._msg_dirs))}) defines "
+                f"{info.msgtype}: add {package}/msg/{name}.msg to one"
+            )
         return SignalError(
             f"no decoder for the messages on {info.name}",
             value=f"{info.msgtype}, encoding {info.encoding}",
             path=self.path,
-            hint="pass --msg-dir with its .msg files, or map another topic in the profile",
+            hint=hint,
         )
 
 

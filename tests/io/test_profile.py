@@ -493,7 +493,10 @@ def test_entries_a_command_does_not_read_are_checked_on_their_first_message(
     shows in `errors`, not later in `replay` or `plan`."""
     path = tmp_path / "bag"
     _write_custom(path, 30)
-    base = "measured:\n  pose: {topic: /robot_state, field: base_pose}\nreference:\n  pose: /base_ref/pose\n"
+    base = (
+        "measured:\n  pose: {topic: /robot_state, field: base_pose}\n"
+        "reference:\n  pose: /base_ref/pose\n"
+    )
     profile = tmp_path / "p.yaml"
     for extra, message in (
         ("gains: {topic: /robot_state, field: joint}\n", "field joint not found"),
@@ -512,8 +515,42 @@ def test_a_vector_read_with_the_wrong_width_is_refused(tmp_path: Path) -> None:
     _write_custom(path, 30)
     profile = tmp_path / "p.yaml"
     profile.write_text(
-        "measured:\n  pose: {topic: /robot_state, field: base_pose}\nreference:\n  pose: /base_ref/pose\n"
+        "measured:\n  pose: {topic: /robot_state, field: base_pose}\n"
+        "reference:\n  pose: /base_ref/pose\n"
         "inertia: {topic: /robot_state, field: joints}\n"
     )
     with pytest.raises(SignalError, match="the inertia signal on /robot_state has 12 values"):
         load_tracking(path, profile=profile)  # reads the inertia (replay does)
+
+
+def test_msg_dir_messages_name_the_missing_definition(tmp_path: Path) -> None:
+    """A bag without stored definitions: a --msg-dir without the type, or whose .msg file uses a
+    type none defines, says which definition is missing."""
+    import sqlite3
+
+    path = tmp_path / "bag"
+    _write_custom(path, 30)
+    db = next(path.glob("*.db3"))
+    with sqlite3.connect(db) as conn:
+        conn.execute("delete from message_definitions")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    spec = [parse_signal_option("measured.pose=/robot_state:base_pose")]
+    with pytest.raises(SignalError) as err:
+        load_tracking(path, overrides=spec, msg_dirs=[empty])
+    assert f"no --msg-dir folder ({empty}) defines my_robot_msgs/msg/RobotState" in str(err.value)
+    assert "add my_robot_msgs/msg/RobotState.msg to one" in str(err.value)
+    msgs = tmp_path / "msgs" / "my_robot_msgs" / "msg"
+    msgs.mkdir(parents=True)
+    (msgs / "RobotState.msg").write_text(
+        "std_msgs/Header header\ngeometry_msgs/Pose base_pose\nmy_robot_msgs/Joints joints\n"
+    )
+    with pytest.raises(SignalError) as err:
+        load_tracking(path, overrides=spec, msg_dirs=[tmp_path / "msgs"])
+    assert "defines my_robot_msgs/msg/Joints, which my_robot_msgs/msg/RobotState uses" in str(
+        err.value
+    )
+    (msgs / "RobotState.msg").write_text(
+        "std_msgs/Header header\ngeometry_msgs/Pose base_pose\nfloat64[] joints\n"
+    )
+    assert len(load_tracking(path, overrides=spec, msg_dirs=[tmp_path / "msgs"]).t) == 30
