@@ -171,8 +171,9 @@ def six_values(values: ArrayLike | Mapping[str, float], name: str) -> FloatArray
 
 
 def sha256_of(path: Path | None) -> str | None:
-    """SHA-256 of a file; of a folder (a ROS 2 bag), over its files' names and bytes in name
-    order (sqlite's ``-shm`` index, rewritten by readers, left out); None for no file."""
+    """SHA-256 of a file; of a folder (a ROS 2 bag), over each file's relative name and its
+    own SHA-256 digest, in name order (sqlite's ``-shm`` index, rewritten by readers, left
+    out); None for no file."""
     if path is None:
         return None
     if path.is_dir():
