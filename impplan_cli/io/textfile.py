@@ -59,6 +59,7 @@ def load_json(path: str | Path) -> Any:
 
 
 _LOADER: Any = None
+MERGE_TAG = "tag:yaml.org,2002:merge"
 
 
 def _loader() -> Any:
@@ -73,11 +74,11 @@ def _loader() -> Any:
         def mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> Any:
             seen: set[Any] = set()
             for key_node, _ in node.value:
+                # A merge key (<<) brings keys that the mapping's own may override; any key
+                # that is not a plain scalar is left to the loader.
+                if not isinstance(key_node, yaml.ScalarNode) or key_node.tag == MERGE_TAG:
+                    continue
                 key = loader.construct_object(key_node)
-                try:
-                    hash(key)
-                except TypeError:
-                    continue  # the loader itself refuses an unhashable key
                 if key in seen:
                     raise yaml.constructor.ConstructorError(
                         None, None, f"the key {key!r} is given twice", key_node.start_mark
