@@ -21,7 +21,7 @@ from impplan_cli.io.profile import (
     detect_profile,
 )
 from impplan_cli.io.reader import open_log
-from impplan_cli.io.signals import ProgressCallback, field_paths, first_tf_pairs
+from impplan_cli.io.signals import ProgressCallback, field_paths_of, first_tf_pairs
 from impplan_cli.report.jsonout import json_object
 
 
@@ -170,12 +170,10 @@ def inspect_log(
             if info.msgtype in TF_TYPES
         }
         standard = set().union(*TYPES_FOR_KIND.values(), TF_TYPES)
+        custom = [n for n, i in sorted(log.topics.items()) if i.msgtype not in standard and i.count]
         fields: dict[str, dict[str, list[str]]] = {}
         undecodable = []
-        for name, info in sorted(log.topics.items()):
-            if info.msgtype in standard or not info.count:
-                continue
-            paths = field_paths(log, name)
+        for name, paths in field_paths_of(log, custom).items():
             if paths is None:
                 undecodable.append(name)
             elif paths:

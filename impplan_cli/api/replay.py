@@ -637,8 +637,9 @@ def replay_log(
             inputs[f"schedule_{key}"] = given
     if held_s:
         inputs["schedule_held"] = held_s
-    frame = (schedule.inputs.get("disturbance") or {}).get("frame")
-    if frame not in (None, "world"):  # replay checks the world-frame errors
+    disturbance = schedule.inputs.get("disturbance")  # a hand-written file may hold anything
+    frame = disturbance.get("frame") if isinstance(disturbance, dict) else None
+    if isinstance(frame, str) and frame != "world":  # replay checks the world-frame errors
         inputs["schedule_frame"] = frame
     if schedule.feasible is not None:  # samples the plan itself could not guarantee b for
         infeasible = np.count_nonzero(~take_rows(schedule.feasible, idx), axis=0)

@@ -219,6 +219,8 @@ def load_tracking(
         clocks = clock_notes(log, specs, series)
         for key, width in WIDTHS.items():
             got = series.get(key)
+            if key in optional:  # read if it is there, and not needed: its width is not checked
+                continue
             if isinstance(got, StampedVectors) and got.values.shape[1] != width:
                 raise SignalError(
                     f"the {key} signal on {specs[key].topic} has {got.values.shape[1]} values per "
@@ -226,7 +228,8 @@ def load_tracking(
                     path=log.path,
                     hint="check the entry's field: path"
                     if specs[key].field
-                    else "give a field: path to its values in the profile",
+                    else f"give the topic and a field: path to its values (--signal {key}="
+                    "TOPIC:FIELD or a profile)",
                 )
         metadata = log.metadata
         path = log.path
@@ -345,8 +348,10 @@ def clock_notes(log: Log, specs: Mapping[str, SignalSpec], series: Mapping[str, 
         for key in TRACKING_KEYS
         if (clock := getattr(series.get(key), "clock", None)) is not None and clock.samples
     }
-    stamped = {k: c for k, c in clocks.items() if c.offset_ns is not None}
-    receive = {k: c for k, c in clocks.items() if c.on_receive}
+    # A signal is on the clock most of its samples take: a few messages without a stamp do not
+    # move a signal to receive times (stamps going backwards would show those).
+    receive = {k: c for k, c in clocks.items() if 2 * c.on_receive > c.samples}
+    stamped = {k: c for k, c in clocks.items() if c.offset_ns is not None and k not in receive}
     if not stamped:
         return []
     key, worst = max(stamped.items(), key=lambda kc: abs(kc[1].offset_ns or 0))

@@ -143,8 +143,12 @@ def check_first_messages(log: Log, specs: Mapping[str, SignalSpec]) -> None:
         first = next(iter(log.messages([spec.topic])), None)
         if first is None:
             continue
+        try:
+            msg = log.decode(spec.topic, first.data)
+        except SignalError:  # no definition: it cannot be checked, and this command needs none
+            continue
         collector = _Collector(key, spec, "log")
-        collector.add(log.decode(spec.topic, first.data), first.t_ns, log)
+        collector.add(msg, first.t_ns, log)
         width = WIDTHS.get(key)
         if width is not None and collector.values and len(collector.values[0]) != width:
             raise SignalError(
@@ -516,13 +520,36 @@ def field_paths(log: Log, topic: str) -> dict[str, list[str]] | None:
     """The ``field:`` paths at which the first message of a topic of a custom type holds a
     pose or a twist (what a profile's ``field:`` or ``--signal KEY=TOPIC:FIELD`` can name),
     by kind; None when it cannot be decoded (its definition is missing, say)."""
+    return field_paths_of(log, [topic])[topic]
+
+
+def field_paths_of(log: Log, topics: Sequence[str]) -> dict[str, dict[str, list[str]] | None]:
+    """:func:`field_paths` of each topic, from one pass over the log that stops once every
+    type has been seen (topics of one type share their paths)."""
+    by_type: dict[str, list[str]] = {}
+    for topic in topics:
+        by_type.setdefault(log.topics[topic].msgtype, []).append(topic)
+    read = {names[0]: msgtype for msgtype, names in by_type.items()}
+    paths: dict[str, dict[str, list[str]] | None] = {}
     try:
-        first = next(iter(log.messages([topic])), None)
-        if first is None:
-            return {}
-        msg = log.decode(topic, first.data)
-    except Exception:  # an undecodable topic: callers say so
-        return None
+        for msg in log.messages(list(read)):
+            if read.get(msg.topic) in paths or msg.topic not in read:
+                continue
+            try:
+                decoded = log.decode(msg.topic, msg.data)
+            except Exception:  # an undecodable topic: callers say so
+                paths[read[msg.topic]] = None
+            else:
+                paths[read[msg.topic]] = _paths_in(decoded)
+            if len(paths) == len(read):
+                break
+    except Exception:  # a log that cannot be read further: what was found stands
+        pass
+    return {topic: paths.get(msgtype, {}) for msgtype, names in by_type.items() for topic in names}
+
+
+def _paths_in(msg: Any) -> dict[str, list[str]]:
+    """The field paths of the poses and twists in a decoded message, by kind."""
     found: dict[str, list[str]] = {}
 
     def walk(obj: Any, path: str, depth: int) -> None:
@@ -533,7 +560,8 @@ def field_paths(log: Log, topic: str) -> dict[str, list[str]] | None:
             found.setdefault("pose", []).append(path)
             return
         if path and has(obj, "linear") and has(obj, "angular"):
-            found.setdefault("twist", []).append(path)
+            if "Accel" not in message_type_name(obj):  # an acceleration has them too
+                found.setdefault("twist", []).append(path)
             return
         if depth >= FIELD_DEPTH:
             return

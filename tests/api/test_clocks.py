@@ -112,3 +112,10 @@ def test_one_message_without_a_stamp_is_named_as_the_cause(tmp_path: Path, path_
     assert "timestamps go backwards on /state/pose (1 of its messages have no header stamp" in text
     assert "t = 0.250000 s then 0.202500 s" in text  # s from the log's first message
     assert "--time log" in text
+
+
+def test_a_few_messages_without_a_stamp_do_not_change_a_signals_clock(
+    tmp_path: Path, path_kind: str
+) -> None:
+    log = write(tmp_path / "one.mcap", meas_offset=-2_000_000, ref_offset=-2_000_000, zero_at=7)
+    assert not [w for w in compute_errors(log).warnings if "receive times" in w]

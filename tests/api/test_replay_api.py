@@ -440,3 +440,10 @@ def test_identification_and_limits_as_plan_takes_them(tmp_path: Path, push_quiet
         replay_log(push_quiet, constant_schedule(), identified=ident, d_intrinsic=D_INTRINSIC)
     with pytest.raises(ConfigError, match="limits must be Limits or a limits file"):
         replay_log(push_quiet, constant_schedule(), limits=42)  # type: ignore[arg-type]
+
+
+def test_hand_written_schedule_inputs_of_any_shape_replay(push_quiet: Path) -> None:
+    for disturbance in ("walk.mcap", {"frame": ["base"]}, None):
+        sched = dataclasses.replace(constant_schedule(), inputs={"disturbance": disturbance})
+        result = replay_log(push_quiet, sched)
+        assert "schedule_frame" not in result.inputs

@@ -554,3 +554,41 @@ def test_msg_dir_messages_name_the_missing_definition(tmp_path: Path) -> None:
         "std_msgs/Header header\ngeometry_msgs/Pose base_pose\nfloat64[] joints\n"
     )
     assert len(load_tracking(path, overrides=spec, msg_dirs=[tmp_path / "msgs"]).t) == 30
+
+
+def test_an_acceleration_is_not_offered_as_a_twist(tmp_path: Path) -> None:
+    from impplan_cli.api.inspect import inspect_log
+
+    path = tmp_path / "accel.mcap"
+    with LogWriter(path, LogFormat.MCAP) as log:
+        topic = log.add_topic("/accel", "geometry_msgs/msg/AccelStamped")
+        v = log.msg("geometry_msgs/msg/Vector3", x=0.0, y=0.0, z=9.8)
+        accel = log.msg("geometry_msgs/msg/Accel", linear=v, angular=v)
+        for i in range(3):
+            t = 1_700_000_000_000_000_000 + i * 2_500_000
+            log.write(
+                topic,
+                t,
+                log.msg("geometry_msgs/msg/AccelStamped", header=log.header(t, "b"), accel=accel),
+            )
+    assert inspect_log(path).fields == {}
+
+
+def test_an_optional_vector_of_the_wrong_width_is_not_checked(tmp_path: Path) -> None:
+    """identify given --trials needs no gains: a detected gains topic of another width is
+    no error there."""
+    traj = trajectory(40)
+    with LogWriter(tmp_path / "g.mcap", LogFormat.MCAP) as log:
+        odom = log.add_topic("/odom", "nav_msgs/msg/Odometry")
+        ref = log.add_topic("/base_ref/pose", "geometry_msgs/msg/PoseStamped")
+        gains = log.add_topic("/impedance/gains", "std_msgs/msg/Float64MultiArray")
+        zero = [0.0, 0.0, 0.0]
+        for i, t in enumerate(traj.t_ns.tolist()):
+            log.write(
+                odom, t, log.odometry(t, "o", "b", traj.p_meas[i], traj.q_meas[i], zero, zero)
+            )
+            log.write(ref, t, log.pose_stamped(t, "o", traj.p_ref[i], traj.q_ref[i]))
+            log.write(gains, t, log.float64_array([1.0] * 24))
+    load_tracking(tmp_path / "g.mcap", extras=("gains",), optional=("gains",))
+    with pytest.raises(SignalError, match="has 24 values per message, not 12"):
+        load_tracking(tmp_path / "g.mcap", extras=("gains",))
