@@ -294,3 +294,12 @@ def write_ros_params(
     return write_text(
         path, comment + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None), force=force
     )
+
+
+def __getattr__(name: str) -> Any:
+    """``read_schedule`` lives in :mod:`impplan_cli.io.schedule_read`; it is found here too."""
+    if name == "read_schedule":
+        from impplan_cli.io.schedule_read import read_schedule
+
+        return read_schedule
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

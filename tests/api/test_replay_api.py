@@ -193,6 +193,34 @@ def test_a_schedule_a_latency_short_is_held(push_quiet: Path) -> None:
 
     short = replay_log(push_quiet, covering(t0 + 0.05, t1 - 0.1))
     held = short.inputs["schedule_held"]
+    # Time-varying: holding the first and last rows is the replay of the schedule with those
+    # rows written out over the held stretches.
+    n_in = round((t1 - 0.1 - t0 - 0.05) / 0.0025)
+    ramp = np.linspace(200.0, 300.0, n_in)
+    varying = covering(t0 + 0.05, t1 - 0.1)
+    varying = dataclasses.replace(
+        varying, d=np.column_stack([ramp] * 3 + [varying.d[:, 3:][:, j] for j in range(3)])
+    )
+    varying = dataclasses.replace(varying, k=varying.d**2 / (4 * varying.m))
+    n_before, n_after = 20, round(0.1 / 0.0025) + 1
+    spread = np.r_[np.zeros(n_before, int), np.arange(n_in), np.full(n_after, n_in - 1)]
+    written = dataclasses.replace(
+        varying,
+        t=np.r_[
+            varying.t[0] - np.arange(n_before, 0, -1) * 0.0025,
+            varying.t,
+            varying.t[-1] + np.arange(1, n_after + 1) * 0.0025,
+        ],
+        m=varying.m[spread],
+        b=varying.b[spread],
+        d=varying.d[spread],
+        k=varying.k[spread],
+    )
+    a, b = replay_log(push_quiet, varying), replay_log(push_quiet, written)
+    assert "schedule_held" in a.inputs
+    assert "schedule_held" not in b.inputs
+    assert np.array_equal(a.schedule_run.max_abs_all, b.schedule_run.max_abs_all)
+    assert not np.array_equal(a.schedule_run.max_abs_all, short.schedule_run.max_abs_all)
     assert held["before_s"] == pytest.approx(0.05, abs=1e-9)
     assert held["after_s"] == pytest.approx(0.1, abs=1e-9)
     (text,) = [w for w in short.warnings if w.startswith("the log runs 0.05 s before it and ")]
