@@ -266,6 +266,8 @@ def load_tracking(
     for key, got in series.items():
         if skipped := getattr(got, "skipped", 0):
             source[key]["skipped_outside_window"] = skipped
+        if via := getattr(got, "via", None):
+            source[key]["via"] = via
     for key, count in aligned.repeated.items():
         source[key]["repeated_stamps"] = count
     for key in aligned.derived:

@@ -33,13 +33,15 @@ IntArray = NDArray[np.int64]
 class StampedPoses:
     """Poses: ``t_ns`` (N,) int64; ``position`` (N, 3) m; ``quat`` (N, 4) x, y, z, w;
     ``skipped``: unusable samples outside the window that were replaced (:mod:`screen`);
-    ``clock``: which clock the times come from."""
+    ``clock``: which clock the times come from; ``via``: the tf path a transform that is
+    not one stored pair was composed along (:mod:`impplan_cli.io.tf_chain`)."""
 
     t_ns: IntArray
     position: FloatArray
     quat: FloatArray
     skipped: int = 0
     clock: Clock | None = None
+    via: str | None = None
 
 
 @dataclass(frozen=True)
@@ -108,8 +110,15 @@ def extract(
     rest = {key: spec for key, spec in specs.items() if key not in fast}
     if not rest:
         return dict(fast)
-    collectors = {key: _Collector(key, spec, time) for key, spec in rest.items()}
-    by_topic: dict[str, list[_Collector]] = {}
+    from impplan_cli.io.tf_chain import ChainCollector, plan_chain
+
+    collectors: dict[str, _Collector | ChainCollector] = {}
+    for key, spec in rest.items():
+        chain = plan_chain(log, spec) if spec.parent is not None else None
+        collectors[key] = (
+            _Collector(key, spec, time) if chain is None else ChainCollector(key, spec, time, chain)
+        )
+    by_topic: dict[str, list[_Collector | ChainCollector]] = {}
     for c in collectors.values():
         by_topic.setdefault(c.spec.topic, []).append(c)
     total = sum(log.topics[t].count for t in by_topic)

@@ -1,0 +1,139 @@
+"""Transforms that are not one stored pair: inverted, chained, and through static links,
+against scipy's rotations as the oracle."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from impplan_cli.api.errors import compute_errors
+from impplan_cli.errors import SignalError
+from impplan_cli.io.formats import LogFormat
+from impplan_cli.io.profile import parse_signal_option
+from impplan_cli.io.reader import open_log
+from impplan_cli.io.signals import extract
+from impplan_cli.io.writers import LogWriter
+
+T0 = 1_700_000_000_000_000_000
+N = 60
+
+
+def _motion(seed: int) -> tuple[np.ndarray, Rotation]:
+    rng = np.random.default_rng(seed)
+    p = np.cumsum(rng.normal(scale=0.01, size=(N, 3)), axis=0) + rng.normal(size=3)
+    r = Rotation.from_rotvec(np.cumsum(rng.normal(scale=0.05, size=(N, 3)), axis=0))
+    return p, r
+
+
+P_OB, R_OB = _motion(1)  # odom -> base_link, moving
+P_MO, R_MO = _motion(2)  # map -> odom, moving (the same messages)
+P_BI, R_BI = np.array([0.1, 0.0, 0.3]), Rotation.from_euler("xyz", [0.0, 0.2, 1.0])  # static
+
+
+def _tf(log: LogWriter, t: int, parent: str, child: str, p: np.ndarray, r: Rotation) -> object:
+    x, y, z, w = r.as_quat()
+    return log.msg(
+        "geometry_msgs/msg/TransformStamped",
+        header=log.header(t, parent),
+        child_frame_id=child,
+        transform=log.msg(
+            "geometry_msgs/msg/Transform",
+            translation=log.msg("geometry_msgs/msg/Vector3", x=p[0], y=p[1], z=p[2]),
+            rotation=log.msg("geometry_msgs/msg/Quaternion", x=x, y=y, z=z, w=w),
+        ),
+    )
+
+
+@pytest.fixture(scope="module")
+def tf_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("tf") / "tf.mcap"
+    with LogWriter(path, LogFormat.MCAP) as log:
+        tf = log.add_topic("/tf", "tf2_msgs/msg/TFMessage")
+        static = log.add_topic("/tf_static", "tf2_msgs/msg/TFMessage")
+        ref = log.add_topic("/base_ref/pose", "geometry_msgs/msg/PoseStamped")
+        log.write(
+            static,
+            T0,
+            log.msg(
+                "tf2_msgs/msg/TFMessage",
+                transforms=[_tf(log, T0, "base_link", "imu", P_BI, R_BI)],
+            ),
+        )
+        for i in range(N):
+            t = T0 + i * 2_500_000
+            both = [
+                _tf(log, t, "odom", "base_link", P_OB[i], R_OB[i]),
+                _tf(log, t, "map", "odom", P_MO[i], R_MO[i]),
+            ]
+            log.write(tf, t, log.msg("tf2_msgs/msg/TFMessage", transforms=both))
+            log.write(ref, t, log.pose_stamped(t, "odom", [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]))
+    return path
+
+
+def _read(path: Path, text: str) -> tuple[np.ndarray, Rotation, str | None]:
+    key, spec = parse_signal_option(text)
+    with open_log(path) as log:
+        poses = extract(log, {key: spec})[key]
+    return poses.position, Rotation.from_quat(poses.quat), poses.via  # type: ignore[union-attr]
+
+
+def _close(r: Rotation, s: Rotation) -> bool:
+    return bool(np.all((r * s.inv()).magnitude() < 1e-12))
+
+
+def test_an_inverted_pair(tf_log: Path) -> None:
+    p, r, via = _read(tf_log, "measured.pose=/tf@base_link,odom")
+    inv = R_OB.inv()
+    np.testing.assert_allclose(p, -inv.apply(P_OB), atol=1e-12)
+    assert _close(r, inv)
+    assert via == "base_link -> odom"
+
+
+def test_a_chain_of_moving_links(tf_log: Path) -> None:
+    p, r, via = _read(tf_log, "measured.pose=/tf@map,base_link")
+    np.testing.assert_allclose(p, P_MO + R_MO.apply(P_OB), atol=1e-12)
+    assert _close(r, R_MO * R_OB)
+    assert via == "map -> odom -> base_link"
+
+
+def test_a_chain_through_a_static_link_and_an_inversion(tf_log: Path) -> None:
+    p, r, via = _read(tf_log, "measured.pose=/tf@imu,map")
+    # map -> imu is map -> odom -> base_link -> imu; the signal is its inverse.
+    r_mi = R_MO * R_OB * R_BI
+    p_mi = P_MO + R_MO.apply(P_OB + R_OB.apply(P_BI))
+    np.testing.assert_allclose(p, -r_mi.inv().apply(p_mi), atol=1e-12)
+    assert _close(r, r_mi.inv())
+    assert via == "imu -> base_link -> odom -> map"
+
+
+def test_a_direct_pair_is_read_as_it_is_and_the_path_is_in_the_output(tf_log: Path) -> None:
+    _, _, via = _read(tf_log, "measured.pose=/tf@odom,base_link")
+    assert via is None
+    ref = parse_signal_option("reference.pose=/base_ref/pose")
+    result = compute_errors(
+        tf_log, overrides=[parse_signal_option("measured.pose=/tf@map,base_link"), ref]
+    )
+    assert result.to_json()["signals"]["measured.pose"]["via"] == "map -> odom -> base_link"
+
+
+def test_frames_no_path_joins_list_the_pairs(tf_log: Path) -> None:
+    with pytest.raises(SignalError, match="no transform map -> lidar") as err:
+        _read(tf_log, "measured.pose=/tf@map,lidar")
+    assert "map -> odom" in str(err.value)
+
+
+def test_a_real_bag_chained_through_the_world_frame(realworld: Path) -> None:
+    """turtlesim's /tf holds world -> turtle1 and world -> turtle2 in separate messages: the
+    pose of turtle2 seen from turtle1 goes through world, the other link held."""
+    bag = realworld / "cruise-automation_rosbag.js" / "example-bz2.bag"
+    p, r, via = _read(bag, "measured.pose=/tf@turtle1,turtle2")
+    assert via == "turtle1 -> world -> turtle2"
+    p1, r1, _ = _read(bag, "measured.pose=/tf@world,turtle1")
+    p2, r2, _ = _read(bag, "measured.pose=/tf@world,turtle2")
+    # The last sample composes the latest of each link: the last of each direct series.
+    expect_p = r1[-1].inv().apply(p2[-1] - p1[-1])
+    np.testing.assert_allclose(p[-1], expect_p, atol=1e-9)
+    assert _close(r[-1:], Rotation.concatenate([r1[-1].inv() * r2[-1]]))
