@@ -488,15 +488,14 @@ def _span_json(span: TrialSpan, sources: Sequence[Path]) -> dict[str, Any]:
         "log": str(sources[span.source]) if span.source < len(sources) else None,
         "origin": span.origin,
         "start": span.start_s,
-        "k_logged": span.k,
+        "k": span.k,
         "x0_nominal": span.x0,
     }
 
 
 def _rejection_json(rej: Rejection, sources: Sequence[Path]) -> dict[str, Any]:
     out = _span_json(rej.span, sources)
-    out.update({"k": rej.span.k, "end": rej.span.end_s, "reason": rej.reason, "detail": rej.detail})
-    del out["k_logged"]
+    out.update({"end": rej.span.end_s, "reason": rej.reason, "detail": rej.detail})
     return out
 
 
