@@ -322,12 +322,7 @@ class _Collector:
             )
         screened = screen(self.kind, t_ns, np.asarray(self.values, dtype=np.float64), window)
         if screened.bad_row is not None:
-            raise SignalError(
-                f"{screened.bad_what} in the {self.key} signal on {self.spec.topic}",
-                value=_when(int(t_ns[screened.bad_row]), log.start_ns),
-                path=log.path,
-                hint=_REPAIR,
-            )
+            raise bad_sample_error(self.key, self.spec.topic, screened, t_ns, log)
         values, skipped = screened.values, screened.skipped
         if self.kind == "pose":
             return StampedPoses(t_ns, values[:, :3], values[:, 3:], skipped, clock)
@@ -335,6 +330,16 @@ class _Collector:
             frame = self.spec.frame or "world"
             return StampedTwists(t_ns, values[:, :3], values[:, 3:], frame, skipped, clock)
         return StampedVectors(t_ns, values, skipped, clock)
+
+
+def bad_sample_error(key: str, topic: str, screened: Any, t_ns: IntArray, log: Log) -> SignalError:
+    """A signal's first unusable sample (NaN, inf, a zero-norm orientation), with its time."""
+    return SignalError(
+        f"{screened.bad_what} in the {key} signal on {topic}",
+        value=_when(int(t_ns[screened.bad_row]), log.start_ns),
+        path=log.path,
+        hint=_REPAIR,
+    )
 
 
 def _when(t_ns: int, start_ns: int) -> str:

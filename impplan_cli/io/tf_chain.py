@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from impplan_cli.core.walking import quat_multiply
 from impplan_cli.errors import SignalError
 from impplan_cli.io.clock import CLOCK_SAMPLES, Clock
 from impplan_cli.io.profile import TF_TYPES, SignalSpec, TimeSource
@@ -177,7 +178,7 @@ class ChainCollector:
 
     def finish(self, log: Log, window: Window | None = None) -> Any:
         """The composed poses, as :class:`~impplan_cli.io.signals.StampedPoses`."""
-        from impplan_cli.io.signals import _REPAIR, StampedPoses, _when
+        from impplan_cli.io.signals import StampedPoses, bad_sample_error
 
         if not self.t_ns:
             raise SignalError(
@@ -186,26 +187,11 @@ class ChainCollector:
                 path=log.path,
                 hint="its links never appeared together (check the frames with `impplan inspect`)",
             )
-        t_ns = np.asarray(self.t_ns, dtype=np.int64)
-        if len(t_ns) > 1 and np.any(np.diff(t_ns) < 0):
-            i = int(np.argmax(np.diff(t_ns) < 0))
-            a, b = ((int(t_ns[j]) - log.start_ns) / 1e9 for j in (i, i + 1))
-            raise SignalError(
-                f"timestamps go backwards on {self.spec.topic} ({self.chain.describe()})",
-                value=f"t = {a:.6f} s then {b:.6f} s",
-                path=log.path,
-                hint="use --time log (or `time: log` in the profile) to time messages by their "
-                "receive times",
-            )
+        t_ns = np.asarray(self.t_ns, dtype=np.int64)  # never decreasing (see add)
         values = compose(np.asarray(self.rows, dtype=np.float64), self.chain.links)
         screened = screen("pose", t_ns, values, window)
         if screened.bad_row is not None:
-            raise SignalError(
-                f"{screened.bad_what} in the {self.key} signal on {self.spec.topic}",
-                value=_when(int(t_ns[screened.bad_row]), log.start_ns),
-                path=log.path,
-                hint=_REPAIR,
-            )
+            raise bad_sample_error(self.key, self.spec.topic, screened, t_ns, log)
         offset = int(np.median(self.offsets)) if self.offsets else None
         clock = Clock(len(t_ns), self.on_receive, offset)
         out = screened.values
@@ -226,7 +212,7 @@ def compose(rows: FloatArray, links: tuple[Link, ...]) -> FloatArray:
             qi = qi * np.array([-1.0, -1.0, -1.0, 1.0])  # the conjugate
             pi = -_rotate(qi, pi)
         p = p + _rotate(q, pi)
-        q = _multiply(q, qi)
+        q = quat_multiply(q, qi)
     return np.column_stack([p, q])
 
 
@@ -236,22 +222,9 @@ def _unit(q: FloatArray) -> FloatArray:
     return out
 
 
-def _multiply(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Hamilton products ``a b`` of (N, 4) quaternions x, y, z, w."""
-    ax, ay, az, aw = a.T
-    bx, by, bz, bw = b.T
-    return np.column_stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
-
-
 def _rotate(q: FloatArray, v: FloatArray) -> FloatArray:
-    """(N, 3) vectors ``v`` rotated by unit quaternions ``q``."""
+    """(N, 3) vectors ``v`` rotated by unit quaternions ``q`` (NaN where ``q`` is; the
+    composed pose's check then names the sample)."""
     u, w = q[:, :3], q[:, 3:]
     t = 2.0 * np.cross(u, v)
     return v + w * t + np.cross(u, t)
