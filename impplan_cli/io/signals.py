@@ -285,7 +285,8 @@ class _Collector:
                 value=f"it holds {shown}" if pairs else "it holds no transforms",
                 path=log.path,
                 hint=f"give one of its pairs in the profile, or as --signal {self.key}="
-                f"{self.spec.topic}@PARENT,CHILD",
+                f"{self.spec.topic}@PARENT,CHILD (or two frames a path of its pairs joins, "
+                "within its first 2000 messages and its tf_static)",
             )
         if len(t_ns) == 0:
             raise SignalError(

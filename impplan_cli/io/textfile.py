@@ -76,9 +76,9 @@ def _loader() -> Any:
             for key_node, _ in node.value:
                 # A merge key (<<) brings keys that the mapping's own may override; any key
                 # that is not a plain scalar is left to the loader.
-                if not isinstance(key_node, yaml.ScalarNode) or key_node.tag == MERGE_TAG:
+                if not isinstance(key_node, yaml.ScalarNode):
                     continue
-                key = loader.construct_object(key_node)
+                key = "<<" if key_node.tag == MERGE_TAG else loader.construct_object(key_node)
                 if key in seen:
                     raise yaml.constructor.ConstructorError(
                         None, None, f"the key {key!r} is given twice", key_node.start_mark

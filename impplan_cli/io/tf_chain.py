@@ -4,16 +4,17 @@ A profile (or ``--signal KEY=/tf@PARENT,CHILD``) names the transform from PARENT
 Where a tf topic holds that pair, :class:`impplan_cli.io.signals` reads it directly. Where
 it holds the pair the other way round, or a path of pairs between the two frames (with
 static links from the log's ``tf_static`` topics), this module composes it: the path is
-found on the pairs of the topic's first messages and the static topics, and a sample is
-taken whenever one of the path's links on the tf topic changes, with the others held at
-their latest values (tf2 interpolates them instead; at the rate of a state estimator's
-transforms the two differ by less than one link's step).
+found on the pairs of the topic's first messages and its static sibling (``/tf_static`` for
+``/tf``). As tf2 looks a chain up, the samples are those of the path's most frequent
+moving link, inside the span where every other moving link has samples on both sides;
+the other links are interpolated there (positions linearly, orientations by slerp).
 
 Every frame name is compared without a leading slash.
 """
 
 from __future__ import annotations
 
+import array
 import collections
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -74,27 +75,39 @@ def plan_chain(log: Log, spec: SignalSpec) -> Chain | None:
     """The path from ``spec.parent`` to ``spec.child`` when the tf topic does not hold that
     pair itself (None where it does, or where no path joins them: reading then says which
     pairs there are)."""
-    from impplan_cli.io.signals import first_tf_pairs
+    from impplan_cli.io.signals import TF_MESSAGES, first_tf_pairs
 
     parent, child = (spec.parent or "").lstrip("/"), (spec.child or "").lstrip("/")
-    moving = set(first_tf_pairs(log, spec.topic, limit=PLAN_MESSAGES))
+    if (parent, child) in set(first_tf_pairs(log, spec.topic)):  # the usual case, at once
+        return None
+    moving = set(first_tf_pairs(log, spec.topic, limit=max(PLAN_MESSAGES, TF_MESSAGES)))
     if (parent, child) in moving:
         return None
-    static = _static_pairs(log, exclude=spec.topic)
+    static = _static_pairs(log, spec.topic)
     path = _path(parent, child, moving | set(static))
     if path is None:
         return None
-    return Chain(tuple(path), {pair: static[pair] for pair in static if pair not in moving})
+    chain = Chain(tuple(path), {pair: static[pair] for pair in static if pair not in moving})
+    if all((link.parent, link.child) in chain.static for link in chain.links):
+        raise SignalError(
+            f"the path {chain.describe()} for the {spec.topic}@{parent},{child} signal holds "
+            "static transforms only: it does not move",
+            path=log.path,
+            hint="name a transform that moves (impplan inspect lists the tf pairs)",
+        )
+    return chain
 
 
-def _static_pairs(log: Log, *, exclude: str) -> dict[tuple[str, str], tuple[float, ...]]:
-    """The latest value of each pair on the log's tf_static topics."""
+def _static_pairs(log: Log, topic: str) -> dict[tuple[str, str], tuple[float, ...]]:
+    """The latest value of each pair on the tf topic's static sibling (``/robot1/tf`` ->
+    ``/robot1/tf_static``; another robot's static transforms are not this one's)."""
     from impplan_cli.io.signals import member, pose_values, tf_pairs
 
+    sibling = topic.rstrip("/") + "_static"
     topics = [
         name
         for name, info in log.topics.items()
-        if info.msgtype in TF_TYPES and name != exclude and name.rstrip("/").endswith("tf_static")
+        if info.msgtype in TF_TYPES and name.rstrip("/") == sibling
     ]
     out: dict[tuple[str, str], tuple[float, ...]] = {}
     if not topics:
@@ -133,70 +146,135 @@ def _path(start: str, goal: str, pairs: Iterable[tuple[str, str]]) -> list[Link]
 
 
 class ChainCollector:
-    """Collects a chained (or inverted) transform's samples while the tf topic is read."""
+    """Collects the path's moving links while the tf topic is read; composes them at the end.
+
+    Each moving link is kept as compact arrays (its stamps and seven values per sample), so
+    an hour's /tf at 400 Hz takes some 60 MB per link.
+    """
 
     def __init__(self, key: str, spec: SignalSpec, time: TimeSource, chain: Chain) -> None:
         self.key, self.spec, self.time, self.chain = key, spec, time, chain
-        self.latest: dict[tuple[str, str], tuple[int, tuple[float, ...]]] = {
-            pair: (0, values) for pair, values in chain.static.items()
-        }
-        self.wanted = {(link.parent, link.child) for link in chain.links}
-        self.t_ns: list[int] = []
-        self.rows: list[list[float]] = []
-        self.on_receive = 0
-        self.offsets: list[int] = []
+        pairs = [(link.parent, link.child) for link in chain.links]
+        self.moving = [pair for pair in pairs if pair not in chain.static]
+        self.t = {pair: array.array("q") for pair in self.moving}
+        self.values = {pair: array.array("d") for pair in self.moving}
+        self.on_receive = dict.fromkeys(self.moving, 0)
+        self.offsets: dict[tuple[str, str], list[int]] = {pair: [] for pair in self.moving}
+        self.parent_of = {c: p for p, c in pairs}  # a tf tree gives each frame one parent
+        self.reparented: tuple[str, str, str, int] | None = None
 
     def add(self, msg: Any, log_t_ns: int, log: Log) -> None:
-        """Take one tf message: update the path's links it holds; a sample when one changed."""
+        """Take one tf message: append the samples of the path's moving links it holds."""
         from impplan_cli.io.signals import header_stamp_ns, member, pose_values, tf_pairs
 
-        changed = False
         for tf, pair in zip(member(msg, "transforms"), tf_pairs(msg), strict=True):
-            if pair in self.wanted:
+            if pair not in self.t:
+                old = self.parent_of.get(pair[1])
+                if old is not None and old != pair[0] and self.reparented is None:
+                    self.reparented = (pair[1], old, pair[0], log_t_ns)
+                continue
+            try:
+                values = pose_values(tf)
                 stamp = header_stamp_ns(tf) if self.time == "header" else None
-                self.latest[pair] = (stamp or 0, pose_values(tf))
-                changed = True
-        if not changed or not self.wanted <= self.latest.keys():
-            return
-        # The composed transform holds as of its newest link: a sample when that advances
-        # (links stamped apart would otherwise take turns, and their stamps go back and forth).
-        stamp = max(t for t, _ in self.latest.values())
-        if stamp and self.t_ns and stamp <= self.t_ns[-1]:
-            self.rows[-1] = self._row()  # the same instant, with the newer link values
-            return
-        if stamp:
-            if len(self.offsets) < CLOCK_SAMPLES:
-                self.offsets.append(stamp - log_t_ns)
-        else:
-            self.on_receive += 1
-        self.t_ns.append(stamp or log_t_ns)
-        self.rows.append(self._row())
-
-    def _row(self) -> list[float]:
-        """The latest values of the path's links, in order."""
-        return [v for link in self.chain.links for v in self.latest[(link.parent, link.child)][1]]
+            except (AttributeError, KeyError, TypeError, ValueError):
+                raise SignalError(
+                    f"a transform {pair[0]} -> {pair[1]} on {self.spec.topic} has no usable "
+                    f"translation and rotation (for the {self.key} signal)",
+                    value=f"t = {(log_t_ns - log.start_ns) / 1e9:.6f} s",
+                    path=log.path,
+                    hint="repair those messages, or name another transform",
+                ) from None
+            if stamp:
+                if len(self.offsets[pair]) < CLOCK_SAMPLES:
+                    self.offsets[pair].append(stamp - log_t_ns)
+            else:
+                self.on_receive[pair] += 1
+            self.t[pair].append(stamp or log_t_ns)
+            self.values[pair].extend(values)
 
     def finish(self, log: Log, window: Window | None = None) -> Any:
-        """The composed poses, as :class:`~impplan_cli.io.signals.StampedPoses`."""
+        """The composed poses on the most frequent moving link's samples, as
+        :class:`~impplan_cli.io.signals.StampedPoses`."""
         from impplan_cli.io.signals import StampedPoses, bad_sample_error
 
-        if not self.t_ns:
+        where = f"{self.spec.topic} ({self.chain.describe()})"
+        if self.reparented is not None:
+            frame, old, new, at_ns = self.reparented
             raise SignalError(
-                f"no samples of {self.chain.describe()} for the {self.key} signal on "
-                f"{self.spec.topic}",
+                f"frame {frame} changes its parent from {old} to {new} on {self.spec.topic}, so "
+                f"the path {self.chain.describe()} does not hold over the whole log",
+                value=f"at t = {(at_ns - log.start_ns) / 1e9:.6f} s",
                 path=log.path,
-                hint="its links never appeared together (check the frames with `impplan inspect`)",
+                hint="name a transform that does not pass through it",
             )
-        t_ns = np.asarray(self.t_ns, dtype=np.int64)  # never decreasing (see add)
-        values = compose(np.asarray(self.rows, dtype=np.float64), self.chain.links)
-        screened = screen("pose", t_ns, values, window)
+        driver = max(self.moving, key=lambda pair: len(self.t[pair]))
+        series = {}
+        for pair in self.moving:
+            t = np.frombuffer(self.t[pair], dtype=np.int64)
+            if len(t) == 0:
+                raise SignalError(
+                    f"no samples of {pair[0]} -> {pair[1]} for the {self.key} signal on {where}",
+                    path=log.path,
+                    hint="check the frames with `impplan inspect`",
+                )
+            if np.any(np.diff(t) < 0):
+                i = int(np.argmax(np.diff(t) < 0))
+                a, b = ((int(t[j]) - log.start_ns) / 1e9 for j in (i, i + 1))
+                raise SignalError(
+                    f"timestamps go backwards on {where}, in {pair[0]} -> {pair[1]}",
+                    value=f"t = {a:.6f} s then {b:.6f} s",
+                    path=log.path,
+                    hint="use --time log (or `time: log` in the profile) to time messages by "
+                    "their receive times",
+                )
+            values = np.frombuffer(self.values[pair], dtype=np.float64).reshape(-1, 7)
+            screened = screen("pose", t, values, None)
+            if screened.bad_row is not None:
+                raise bad_sample_error(self.key, self.spec.topic, screened, t, log)
+            series[pair] = (t, screened.values)
+        t_d = series[driver][0]
+        lo = max(int(series[p][0][0]) for p in self.moving)
+        hi = min(int(series[p][0][-1]) for p in self.moving)
+        keep = (t_d >= lo) & (t_d <= hi)
+        if not keep.any():
+            raise SignalError(
+                f"the links of {where} never have samples at the same time, for the {self.key} "
+                "signal",
+                path=log.path,
+                hint="check the frames with `impplan inspect`",
+            )
+        t_ns = t_d[keep]
+        rows = [
+            _at(series[pair], t_ns)
+            if pair in series
+            else np.tile(np.asarray(self.chain.static[pair], np.float64), (len(t_ns), 1))
+            for pair in ((link.parent, link.child) for link in self.chain.links)
+        ]
+        composed = compose(np.hstack(rows), self.chain.links)
+        screened = screen("pose", t_ns, composed, window)
         if screened.bad_row is not None:
             raise bad_sample_error(self.key, self.spec.topic, screened, t_ns, log)
-        offset = int(np.median(self.offsets)) if self.offsets else None
-        clock = Clock(len(t_ns), self.on_receive, offset)
+        offsets = self.offsets[driver]
+        clock = Clock(
+            len(t_ns), self.on_receive[driver], int(np.median(offsets)) if offsets else None
+        )
         out = screened.values
         via = self.chain.describe()
         return StampedPoses(t_ns, out[:, :3], out[:, 3:], screened.skipped, clock, via)
+
+
+def _at(link: tuple[NDArray[np.int64], FloatArray], t_ns: NDArray[np.int64]) -> FloatArray:
+    """A link's (N, 7) values at times ``t_ns`` inside its span: positions interpolated
+    linearly, orientations by slerp (of a stamp given twice, the last sample)."""
+    from impplan_cli.core.rotations import slerp
+
+    t, values = link
+    last = np.r_[t[1:] != t[:-1], True]
+    t, values = t[last], values[last]
+    ts, td = (t - t[0]).astype(np.float64), (t_ns - t[0]).astype(np.float64)
+    p = np.column_stack([np.interp(td, ts, values[:, j]) for j in range(3)])
+    q = slerp(ts, values[:, 3:], td)
+    return np.column_stack([p, q])
 
 
 def compose(rows: FloatArray, links: tuple[Link, ...]) -> FloatArray:

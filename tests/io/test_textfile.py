@@ -41,3 +41,8 @@ def test_repeated_keys_and_syntax_errors_name_the_line(
         load_yaml(path)
     assert line in str(err.value)
     assert str(path) in str(err.value)
+
+
+def test_a_merge_key_given_twice_is_refused() -> None:
+    with pytest.raises(ConfigError, match="line 4: the key '<<' is given twice"):
+        parse_yaml("base: &b {x: 1}\nd:\n  <<: *b\n  <<: {y: 1}\n", path="p.yaml")

@@ -77,7 +77,7 @@ def _read(path: Path, text: str) -> tuple[np.ndarray, Rotation, str | None]:
     key, spec = parse_signal_option(text)
     with open_log(path) as log:
         poses = extract(log, {key: spec})[key]
-    return poses.position, Rotation.from_quat(poses.quat), poses.via  # type: ignore[union-attr]
+    return poses.position, Rotation.from_quat(poses.quat), poses.via
 
 
 def _close(r: Rotation, s: Rotation) -> bool:
@@ -127,13 +127,94 @@ def test_frames_no_path_joins_list_the_pairs(tf_log: Path) -> None:
 
 def test_a_real_bag_chained_through_the_world_frame(realworld: Path) -> None:
     """turtlesim's /tf holds world -> turtle1 and world -> turtle2 in separate messages: the
-    pose of turtle2 seen from turtle1 goes through world, the other link held."""
+    pose of turtle2 seen from turtle1 is sampled on the more frequent link, the other
+    interpolated (scipy's Slerp as the oracle), as tf2 looks a chain up."""
+    from scipy.spatial.transform import Slerp
+
     bag = realworld / "cruise-automation_rosbag.js" / "example-bz2.bag"
-    p, r, via = _read(bag, "measured.pose=/tf@turtle1,turtle2")
-    assert via == "turtle1 -> world -> turtle2"
-    p1, r1, _ = _read(bag, "measured.pose=/tf@world,turtle1")
-    p2, r2, _ = _read(bag, "measured.pose=/tf@world,turtle2")
-    # The last sample composes the latest of each link: the last of each direct series.
-    expect_p = r1[-1].inv().apply(p2[-1] - p1[-1])
-    np.testing.assert_allclose(p[-1], expect_p, atol=1e-9)
-    assert _close(r[-1:], Rotation.concatenate([r1[-1].inv() * r2[-1]]))
+    key, spec = parse_signal_option("measured.pose=/tf@turtle1,turtle2")
+    with open_log(bag) as log:
+        chained = extract(log, {key: spec})[key]
+        k1, s1 = parse_signal_option("measured.pose=/tf@world,turtle1")
+        k2, s2 = parse_signal_option("reference.pose=/tf@world,turtle2")
+        both = extract(log, {k1: s1, k2: s2})
+    assert chained.via == "turtle1 -> world -> turtle2"
+    one, two = both[k1], both[k2]
+    driver = one if len(one.t_ns) >= len(two.t_ns) else two
+    t = chained.t_ns
+    assert set(t.tolist()) <= set(driver.t_ns.tolist())
+    assert len(t) > 0.9 * len(driver.t_ns)
+    assert np.all(np.diff(t) >= 0)
+
+    def at(series: object, times: np.ndarray) -> tuple[np.ndarray, Rotation]:
+        ts = (series.t_ns - t[0]).astype(float)
+        keep = np.r_[np.diff(ts) > 0, True]
+        ts = ts[keep]
+        pos = series.position[keep]
+        rot = Rotation.from_quat(series.quat[keep])
+        td = (times - t[0]).astype(float)
+        p = np.column_stack([np.interp(td, ts, pos[:, j]) for j in range(3)])
+        return p, Slerp(ts, rot)(td)
+
+    p1, r1 = at(one, t)
+    p2, r2 = at(two, t)
+    np.testing.assert_allclose(chained.position, r1.inv().apply(p2 - p1), atol=1e-9)
+    assert _close(Rotation.from_quat(chained.quat), r1.inv() * r2)
+
+
+def _two_rate_log(path: Path, *, reparent: bool = False) -> Path:
+    """odom -> base at 400 Hz and map -> odom at 10 Hz stamped 0.1 s ahead (amcl's
+    transform_tolerance), in separate messages; /robot2/tf_static holds another base -> imu."""
+    with LogWriter(path, LogFormat.MCAP) as log:
+        tf = log.add_topic("/tf", "tf2_msgs/msg/TFMessage")
+        other = log.add_topic("/robot2/tf_static", "tf2_msgs/msg/TFMessage")
+        static = log.add_topic("/tf_static", "tf2_msgs/msg/TFMessage")
+        lone = Rotation.identity()
+        log.write(
+            static,
+            T0,
+            log.msg(
+                "tf2_msgs/msg/TFMessage",
+                transforms=[_tf(log, T0, "base", "imu", np.array([0, 0, 1.0]), lone)],
+            ),
+        )
+        log.write(
+            other,
+            T0,
+            log.msg(
+                "tf2_msgs/msg/TFMessage",
+                transforms=[_tf(log, T0, "base", "imu", np.array([0, 0, 5.0]), lone)],
+            ),
+        )
+        for i in range(800):
+            t = T0 + i * 2_500_000
+            odom = _tf(log, t, "odom", "base", np.array([0.001 * i, 0, 0]), lone)
+            log.write(tf, t, log.msg("tf2_msgs/msg/TFMessage", transforms=[odom]))
+            if i % 40 == 0:
+                parent = "map2" if reparent and i >= 400 else "map"
+                ahead = t + 100_000_000
+                shift = _tf(log, ahead, parent, "odom", np.array([0, 0.01 * i, 0]), lone)
+                log.write(tf, t, log.msg("tf2_msgs/msg/TFMessage", transforms=[shift]))
+    return path
+
+
+def test_links_at_two_rates_are_sampled_on_the_faster(tmp_path: Path) -> None:
+    path = _two_rate_log(tmp_path / "two.mcap")
+    p, _, via = _read(path, "measured.pose=/tf@map,imu")
+    assert via == "map -> odom -> base -> imu"
+    assert len(p) > 700  # the 400 Hz link's samples inside the 10 Hz link's span
+    np.testing.assert_allclose(p[:, 2], 1.0)  # /tf_static, not /robot2/tf_static
+    # map -> odom is interpolated: y = 0.01 i at t_i + 0.1 s, so 0.01 (i_t - 40) at base sample i_t
+    x = p[:, 0] / 0.001
+    np.testing.assert_allclose(p[:, 1], 0.01 * (x - 40), atol=1e-9)
+
+
+def test_a_frame_that_changes_its_parent_is_refused(tmp_path: Path) -> None:
+    path = _two_rate_log(tmp_path / "reparent.mcap", reparent=True)
+    with pytest.raises(SignalError, match="frame odom changes its parent from map to map2"):
+        _read(path, "measured.pose=/tf@map,base")
+
+
+def test_a_path_of_static_links_only_is_refused(tf_log: Path) -> None:
+    with pytest.raises(SignalError, match="holds static transforms only"):
+        _read(tf_log, "measured.pose=/tf@imu,base_link")
