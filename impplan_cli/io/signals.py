@@ -295,21 +295,13 @@ class _Collector:
                 hint="check the topic",
             )
         if len(t_ns) > 1 and np.any(np.diff(t_ns) < 0):
-            i = int(np.argmax(np.diff(t_ns) < 0))
             mixed = ""
             if self.on_receive and self.offsets:
                 mixed = (
                     f" ({self.on_receive} of its messages have no header stamp and take their "
                     "receive time, another clock than the stamps')"
                 )
-            a, b = ((int(t_ns[j]) - log.start_ns) / 1e9 for j in (i, i + 1))
-            raise SignalError(
-                f"timestamps go backwards on {self.spec.topic}{mixed}",
-                value=f"t = {a:.6f} s then {b:.6f} s",
-                path=log.path,
-                hint="use --time log (or `time: log` in the profile) to time messages by their "
-                "receive times",
-            )
+            raise backwards_error(f"{self.spec.topic}{mixed}", t_ns, log)
         offset = int(np.median(self.offsets)) if self.offsets else None
         clock = Clock(len(t_ns), self.on_receive, offset)
         if self.kind == "text":
@@ -331,6 +323,19 @@ class _Collector:
             frame = self.spec.frame or "world"
             return StampedTwists(t_ns, values[:, :3], values[:, 3:], frame, skipped, clock)
         return StampedVectors(t_ns, values, skipped, clock)
+
+
+def backwards_error(where: str, t_ns: IntArray, log: Log) -> SignalError:
+    """Stamps that go backwards in ``where``: the first pair, in s from the log's start."""
+    i = int(np.argmax(np.diff(t_ns) < 0))
+    a, b = ((int(t_ns[j]) - log.start_ns) / 1e9 for j in (i, i + 1))
+    return SignalError(
+        f"timestamps go backwards on {where}",
+        value=f"t = {a:.6f} s then {b:.6f} s",
+        path=log.path,
+        hint="use --time log (or `time: log` in the profile) to time messages by their "
+        "receive times",
+    )
 
 
 def bad_sample_error(key: str, topic: str, screened: Any, t_ns: IntArray, log: Log) -> SignalError:

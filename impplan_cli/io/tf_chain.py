@@ -195,7 +195,7 @@ class ChainCollector:
     def finish(self, log: Log, window: Window | None = None) -> Any:
         """The composed poses on the most frequent moving link's samples, as
         :class:`~impplan_cli.io.signals.StampedPoses`."""
-        from impplan_cli.io.signals import StampedPoses, bad_sample_error
+        from impplan_cli.io.signals import StampedPoses, backwards_error, bad_sample_error
 
         where = f"{self.spec.topic} ({self.chain.describe()})"
         if self.reparented is not None:
@@ -218,15 +218,7 @@ class ChainCollector:
                     hint="check the frames with `impplan inspect`",
                 )
             if np.any(np.diff(t) < 0):
-                i = int(np.argmax(np.diff(t) < 0))
-                a, b = ((int(t[j]) - log.start_ns) / 1e9 for j in (i, i + 1))
-                raise SignalError(
-                    f"timestamps go backwards on {where}, in {pair[0]} -> {pair[1]}",
-                    value=f"t = {a:.6f} s then {b:.6f} s",
-                    path=log.path,
-                    hint="use --time log (or `time: log` in the profile) to time messages by "
-                    "their receive times",
-                )
+                raise backwards_error(f"{where}, in {pair[0]} -> {pair[1]}", t, log)
             values = np.frombuffer(self.values[pair], dtype=np.float64).reshape(-1, 7)
             screened = screen("pose", t, values, None)
             if screened.bad_row is not None:

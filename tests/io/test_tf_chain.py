@@ -218,3 +218,19 @@ def test_a_frame_that_changes_its_parent_is_refused(tmp_path: Path) -> None:
 def test_a_path_of_static_links_only_is_refused(tf_log: Path) -> None:
     with pytest.raises(SignalError, match="holds static transforms only"):
         _read(tf_log, "measured.pose=/tf@imu,base_link")
+
+
+def test_a_link_whose_stamps_go_backwards_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "back.mcap"
+    with LogWriter(path, LogFormat.MCAP) as log:
+        tf = log.add_topic("/tf", "tf2_msgs/msg/TFMessage")
+        for i in range(20):
+            t = T0 + i * 2_500_000
+            stamp = t - 10_000_000 if i == 10 else t  # an estimator's restart
+            link = _tf(log, stamp, "odom", "base", np.array([0.0, 0, 0]), Rotation.identity())
+            log.write(tf, t, log.msg("tf2_msgs/msg/TFMessage", transforms=[link]))
+    with pytest.raises(SignalError) as err:
+        _read(path, "measured.pose=/tf@base,odom")
+    text = str(err.value)
+    assert "timestamps go backwards on /tf (base -> odom), in odom -> base" in text
+    assert "t = 0.022500 s then 0.015000 s" in text
