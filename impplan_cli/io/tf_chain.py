@@ -2,10 +2,9 @@
 
 A profile (or ``--signal KEY=/tf@PARENT,CHILD``) names the transform from PARENT to CHILD.
 Where a tf topic holds that pair, :class:`impplan_cli.io.signals` reads it directly. Where
-it holds the pair the other way round, or a path of pairs between the two frames (with
-static links from the log's ``tf_static`` topics), this module composes it: the path is
-found on the pairs of the topic's first messages and its static sibling (``/tf_static`` for
-``/tf``). As tf2 looks a chain up, the samples are those of the path's most frequent
+it holds the pair the other way round, or a path of pairs between the two frames, this
+module composes it: the path is found on the pairs of the topic's first messages and of its
+static sibling (``/tf_static`` for ``/tf``). As tf2 looks a chain up, the samples are those of the path's most frequent
 moving link, inside the span where every other moving link has samples on both sides;
 the other links are interpolated there (positions linearly, orientations by slerp).
 
@@ -149,7 +148,7 @@ class ChainCollector:
     """Collects the path's moving links while the tf topic is read; composes them at the end.
 
     Each moving link is kept as compact arrays (its stamps and seven values per sample), so
-    an hour's /tf at 400 Hz takes some 60 MB per link.
+    an hour's /tf at 400 Hz takes about 90 MB per link.
     """
 
     def __init__(self, key: str, spec: SignalSpec, time: TimeSource, chain: Chain) -> None:
