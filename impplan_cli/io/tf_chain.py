@@ -4,9 +4,10 @@ A profile (or ``--signal KEY=/tf@PARENT,CHILD``) names the transform from PARENT
 Where a tf topic holds that pair, :class:`impplan_cli.io.signals` reads it directly. Where
 it holds the pair the other way round, or a path of pairs between the two frames, this
 module composes it: the path is found on the pairs of the topic's first messages and of its
-static sibling (``/tf_static`` for ``/tf``). As tf2 looks a chain up, the samples are those of the path's most frequent
-moving link, inside the span where every other moving link has samples on both sides;
-the other links are interpolated there (positions linearly, orientations by slerp).
+static sibling (``/tf_static`` for ``/tf``). As tf2 looks a chain up, the samples are those
+of the path's most frequent moving link, inside the span where every other moving link has
+samples on both sides; the other links are interpolated there (positions linearly,
+orientations by slerp).
 
 Every frame name is compared without a leading slash.
 """
