@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from impplan_cli.api.signals import TrackingData, absent_entries, check_window, load_tracking
+from impplan_cli.api.signals import TrackingData, check_window, load_tracking, source_notes
 from impplan_cli.core.tracking import ErrorFrame, ErrorMaxima
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.io.profile import Profile, SignalSpec
@@ -75,7 +75,7 @@ class ErrorsResult:
                 "are the same motion (one signal read twice?), and a plan from them has no "
                 "disturbance to bound"
             )
-        return out + absent_entries(self.data.source)
+        return out + source_notes(self.data.source)
 
     @property
     def x0_max(self) -> np.ndarray:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from impplan_cli.api.signals import TrackingData, absent_entries, load_tracking
+from impplan_cli.api.signals import TrackingData, load_tracking, source_notes
 from impplan_cli.core.identification import (
     AxisIdentification,
     Estimate,
@@ -235,7 +235,7 @@ class IdentifyResult:
         for white noise, are too narrow."""
         out = []
         for log in self.logs:
-            out += [f"{log.path.name}: {note}" for note in absent_entries(log.signals)]
+            out += [f"{log.path.name}: {note}" for note in source_notes(log.signals)]
         for axis, res in self.axes.items():
             rho = res.residual_lag1
             if rho > CORRELATED_RESIDUALS:

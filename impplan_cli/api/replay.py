@@ -32,9 +32,9 @@ from impplan_cli.api.replay_inputs import (
 )
 from impplan_cli.api.signals import (
     TrackingData,
-    absent_entries,
     check_window,
     load_tracking,
+    source_notes,
     take_rows,
 )
 from impplan_cli.core import replay as rp
@@ -273,7 +273,7 @@ class ReplayResult:
                 f"the schedule was planned from x0_max and xdot0_max in the {frame} frame, but "
                 "the replay checks the errors in the world frame"
             )
-        return out + absent_entries(self.data.source)
+        return out + source_notes(self.data.source)
 
     def to_json(self) -> dict[str, Any]:
         """The ``summary.json`` of the report."""

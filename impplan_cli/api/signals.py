@@ -218,10 +218,12 @@ def load_tracking(
         series = extract(log, specs, time=prof.time, progress=progress, held=held, window=window)
         clocks = clock_notes(log, specs, series)
         for key, width in WIDTHS.items():
-            got = series.get(key)
-            if key in optional:  # read if it is there, and not needed: its width is not checked
-                continue
-            if isinstance(got, StampedVectors) and got.values.shape[1] != width:
+            got = series.get(key)  # one the command can do without is not checked
+            if (
+                key not in optional
+                and isinstance(got, StampedVectors)
+                and got.values.shape[1] != width
+            ):
                 raise SignalError(
                     f"the {key} signal on {specs[key].topic} has {got.values.shape[1]} values per "
                     f"message, not {width}",
@@ -315,7 +317,7 @@ def _check_distinct(log: Log, prof: Profile) -> None:
         )
 
 
-def absent_entries(source: Mapping[str, Any]) -> list[str]:
+def source_notes(source: Mapping[str, Any]) -> list[str]:
     """Notes on the signals: clocks that do not agree (:func:`clock_notes`), and the profile
     entries whose topics the log lacks (entries the command did not need: a needed one is an
     error)."""

@@ -42,7 +42,17 @@ class ClockCounter:
         self.samples = 0
         self.on_receive = 0
         self.offsets: list[IntArray] = []
+        self.first: list[int] = []  # offsets of samples added one by one
         self.seen = 0
+
+    def add_one(self, log_ns: int, stamp_ns: int | None) -> None:
+        """One sample: its receive time and header stamp (0 or None: none)."""
+        self.samples += 1
+        if not stamp_ns:
+            self.on_receive += 1
+        elif self.seen < CLOCK_SAMPLES:
+            self.first.append(stamp_ns - log_ns)
+            self.seen += 1
 
     def add(self, log_ns: IntArray, stamp_ns: IntArray | None) -> None:
         """A run of samples: receive times, and header stamps (0: none) or None for all none."""
@@ -58,7 +68,8 @@ class ClockCounter:
             self.seen += len(take)
 
     def clock(self) -> Clock:
-        offset = None
-        if self.offsets:
-            offset = int(np.median(np.concatenate(self.offsets)))
+        """What was counted."""
+        offsets = [*self.offsets, np.asarray(self.first, dtype=np.int64)]
+        seen = np.concatenate(offsets)
+        offset = int(np.median(seen)) if len(seen) else None
         return Clock(self.samples, self.on_receive, offset)

@@ -155,7 +155,7 @@ def _from_npz(path: str | Path) -> Schedule:
         constraint=meta.get("constraint"),
         zeta=_scalar(meta.get("zeta", 1.0), "zeta", path),
         d_intrinsic=d_int_arr,
-        inputs=dict(meta.get("inputs") or {}),
+        inputs=_inputs(meta.get("inputs"), path),
         path=path,
     )
 
@@ -231,7 +231,7 @@ def _from_json(data: Any, path: str | Path) -> Schedule:
         constraint=data.get("constraint"),
         zeta=_scalar(data.get("zeta", 1.0), "zeta", path),
         d_intrinsic=d_int_arr,
-        inputs=dict(data.get("inputs") or {}),
+        inputs=_inputs(data.get("inputs"), path),
         path=path,
     )
 
@@ -369,15 +369,13 @@ def _from_csv(text: str, path: str | Path) -> Schedule:
     inputs: Any = {}
     if meta.get("inputs"):
         try:
-            inputs = json.loads(meta["inputs"])
+            inputs = _inputs(json.loads(meta["inputs"]), path)
         except json.JSONDecodeError:
-            inputs = None
-        if not isinstance(inputs, dict):
             raise ConfigError(
-                "the CSV schedule's '# inputs:' line must be a JSON object",
+                "the CSV schedule's '# inputs:' line is not valid JSON",
                 value=meta["inputs"][:60],
                 path=path,
-            )
+            ) from None
     return _build(
         ts=ts,
         t=t,
@@ -388,6 +386,17 @@ def _from_csv(text: str, path: str | Path) -> Schedule:
         inputs=inputs,
         path=path,
     )
+
+
+def _inputs(value: Any, path: str | Path) -> dict[str, Any]:
+    """A schedule's ``inputs`` (what it was planned from): a JSON object, or none."""
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ConfigError(
+            "the schedule's inputs must be a JSON object", value=repr(value)[:60], path=path
+        )
+    return dict(value)
 
 
 def _cell(text: str, name: str, path: str | Path) -> float:

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from impplan_cli.errors import SignalError
-from impplan_cli.io.clock import CLOCK_SAMPLES, Clock
+from impplan_cli.io.clock import Clock, ClockCounter
 from impplan_cli.io.profile import KIND, TF_TYPES, TYPES_FOR_KIND, SignalSpec, TimeSource
 from impplan_cli.io.reader import Log
 from impplan_cli.io.screen import Window, screen
@@ -227,8 +227,7 @@ class _Collector:
         self.values: list[Sequence[float]] = []
         self.texts: list[str] = []
         self.pairs: set[tuple[str, str]] = set()  # the tf topic's parent -> child pairs seen
-        self.on_receive = 0  # samples stamped with the receive time
-        self.offsets: list[int] = []  # header stamp - receive time, the first CLOCK_SAMPLES
+        self.clock = ClockCounter()
 
     def add(self, msg: Any, log_t_ns: int, log: Log) -> None:
         items: Iterable[Any] = [msg]
@@ -248,10 +247,7 @@ class _Collector:
             stamp = stamp if stamp is not None else header_stamp_ns(msg)
         if stamp:
             t_ns = stamp
-            if len(self.offsets) < CLOCK_SAMPLES:
-                self.offsets.append(stamp - log_t_ns)
-        else:
-            self.on_receive += 1
+        self.clock.add_one(log_t_ns, stamp)
         try:
             if self.kind == "pose":
                 self.values.append(pose_values(target))
@@ -296,14 +292,14 @@ class _Collector:
             )
         if len(t_ns) > 1 and np.any(np.diff(t_ns) < 0):
             mixed = ""
-            if self.on_receive and self.offsets:
+            counted = self.clock.clock()
+            if counted.on_receive and counted.offset_ns is not None:
                 mixed = (
-                    f" ({self.on_receive} of its messages have no header stamp and take their "
+                    f" ({counted.on_receive} of its messages have no header stamp and take their "
                     "receive time, another clock than the stamps')"
                 )
             raise backwards_error(f"{self.spec.topic}{mixed}", t_ns, log)
-        offset = int(np.median(self.offsets)) if self.offsets else None
-        clock = Clock(len(t_ns), self.on_receive, offset)
+        clock = self.clock.clock()
         if self.kind == "text":
             return StampedTexts(t_ns, tuple(self.texts), clock)
         lengths = {len(v) for v in self.values}

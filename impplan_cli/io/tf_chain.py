@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from impplan_cli.core.walking import quat_multiply
 from impplan_cli.errors import SignalError
-from impplan_cli.io.clock import CLOCK_SAMPLES, Clock
+from impplan_cli.io.clock import ClockCounter
 from impplan_cli.io.profile import TF_TYPES, SignalSpec, TimeSource
 from impplan_cli.io.reader import Log
 from impplan_cli.io.screen import Window, screen
@@ -158,8 +158,7 @@ class ChainCollector:
         self.moving = [pair for pair in pairs if pair not in chain.static]
         self.t = {pair: array.array("q") for pair in self.moving}
         self.values = {pair: array.array("d") for pair in self.moving}
-        self.on_receive = dict.fromkeys(self.moving, 0)
-        self.offsets: dict[tuple[str, str], list[int]] = {pair: [] for pair in self.moving}
+        self.clocks = {pair: ClockCounter() for pair in self.moving}
         self.parent_of = {c: p for p, c in pairs}  # a tf tree gives each frame one parent
         self.reparented: tuple[str, str, str, int] | None = None
 
@@ -184,11 +183,7 @@ class ChainCollector:
                     path=log.path,
                     hint="repair those messages, or name another transform",
                 ) from None
-            if stamp:
-                if len(self.offsets[pair]) < CLOCK_SAMPLES:
-                    self.offsets[pair].append(stamp - log_t_ns)
-            else:
-                self.on_receive[pair] += 1
+            self.clocks[pair].add_one(log_t_ns, stamp)
             self.t[pair].append(stamp or log_t_ns)
             self.values[pair].extend(values)
 
@@ -246,10 +241,7 @@ class ChainCollector:
         screened = screen("pose", t_ns, composed, window)
         if screened.bad_row is not None:
             raise bad_sample_error(self.key, self.spec.topic, screened, t_ns, log)
-        offsets = self.offsets[driver]
-        clock = Clock(
-            len(t_ns), self.on_receive[driver], int(np.median(offsets)) if offsets else None
-        )
+        clock = self.clocks[driver].clock()
         out = screened.values
         via = self.chain.describe()
         return StampedPoses(t_ns, out[:, :3], out[:, 3:], screened.skipped, clock, via)

@@ -148,6 +148,7 @@ def _axes(**x: object) -> dict[str, object]:
         (hand(axes=_axes(feasible=["yes"])), "feasible of axis x must be true or false"),
         ({"ts": 0.0025, "axes": {}}, "no 't'"),
         (hand(axes={"x": {}}), "axes must be"),
+        (hand(inputs=[1, 2]), "the schedule's inputs must be a JSON object"),
     ],
 )
 def test_bad_schedules(tmp_path: Path, doc: dict[str, object], message: str) -> None:
@@ -163,7 +164,10 @@ def test_a_csv_inputs_line_that_is_not_an_object(tmp_path: Path) -> None:
     start = text.index("# inputs: ")
     end = text.index("\n", start)
     path.write_text(text[:start] + "# inputs: [1, 2" + text[end:])
-    with pytest.raises(ConfigError, match="'# inputs:' line must be a JSON object"):
+    with pytest.raises(ConfigError, match="'# inputs:' line is not valid JSON"):
+        read_schedule(path)
+    path.write_text(text[:start] + "# inputs: [1, 2]" + text[end:])
+    with pytest.raises(ConfigError, match="the schedule's inputs must be a JSON object"):
         read_schedule(path)
 
 
