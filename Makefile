@@ -1,19 +1,36 @@
-# The few targets people type. Each creates .venv when missing and installs the project into it.
+# The few targets people type. Each creates .venv when missing and installs the project into it
+# from the committed lock, requirements.lock: the same versions on every machine and every day.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
+LOCK   := requirements.lock
+UV     := uv==0.13.15
 
-.PHONY: demo test lint bench docs clean
+.PHONY: demo test lint bench docs lock clean
 
-# compat: the editable install is a path entry, so that type checkers (mypy on a user's own
-# scripts) find the package as Python does.
-$(STAMP): pyproject.toml Makefile
-	@echo "Installing impplan and its dependencies into $(VENV) (a minute or two the first time)"
+# The lock's exact versions first (setuptools among them, for the build), then the project itself
+# without resolving anything again (--no-deps, --no-build-isolation). compat: the editable install
+# is a path entry, so that type checkers (mypy on a user's own scripts) find the package as Python does.
+$(STAMP): $(LOCK) pyproject.toml Makefile
+	@echo "Installing impplan and its locked dependencies into $(VENV) (a minute or two the first time)"
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test]' \
-		--config-settings editable_mode=compat
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r $(LOCK)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation \
+		-e . --config-settings editable_mode=compat
 	touch $(STAMP)
+
+# Refresh the lock on purpose (the newest versions pyproject.toml allows, for every platform and
+# Python >= 3.10), then review and commit it; make test never changes it.
+lock:
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check $(UV)
+	printf 'setuptools>=64\n' | $(BIN)/uv pip compile pyproject.toml - --all-extras --universal \
+		--python-version 3.10 --no-header --annotation-style line --quiet -o $(LOCK).new
+	{ echo "# impplan's lock: what make test and make demo install. Made by make lock from pyproject.toml"; \
+	  echo "# (every extra) and the build's setuptools; edit pyproject.toml, never this file."; \
+	  cat $(LOCK).new; } > $(LOCK) && rm -f $(LOCK).new
+	@echo "$(LOCK) refreshed: run make test, then review and commit it"
 
 demo: $(STAMP)
 	PATH="$(CURDIR)/$(BIN):$$PATH" bash scripts/demo.sh

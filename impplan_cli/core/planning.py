@@ -130,11 +130,7 @@ def axis_kappa(
     change = np.empty(n, dtype=bool)
     change[0] = True
     np.not_equal(b[1:], b[:-1], out=change[1:])
-    starts = np.flatnonzero(change)
-    kappa = damping_kappa(b[starts], x0, xd, constraint=constraint, zeta=zeta)
-    if len(starts) == n:
-        return kappa
-    return np.repeat(kappa, np.diff(np.append(starts, n)))
+    return _kappa_on_rows(b, np.flatnonzero(change), x0, xd, constraint, zeta)
 
 
 def _transpose(arr: FloatArray) -> FloatArray:
@@ -165,7 +161,15 @@ def _kappa_on_rows(
     kappa = damping_kappa(b[starts], x0, xd, constraint=constraint, zeta=zeta)
     if len(starts) == n:
         return kappa
-    return np.repeat(kappa, np.diff(np.append(starts, n)))
+    return np.repeat(kappa, _run_lengths(starts, n))
+
+
+def _run_lengths(starts: NDArray[np.intp], n: int) -> NDArray[np.intp]:
+    """Lengths of the runs beginning at ``starts`` (increasing, from 0) in ``n`` samples."""
+    lengths = np.empty(len(starts), dtype=np.intp)
+    np.subtract(starts[1:], starts[:-1], out=lengths[:-1])
+    lengths[-1] = n - starts[-1]
+    return lengths
 
 
 def d_star_range(
