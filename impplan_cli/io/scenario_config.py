@@ -42,10 +42,10 @@ ITEM_DEFAULTS: dict[str, dict[str, Any]] = {"step_forces": {}, "obstacles": {"ra
 
 def default_document() -> dict[str, Any]:
     """The packaged defaults file, parsed."""
-    import yaml
+    from impplan_cli.io.textfile import parse_yaml
 
     text = resources.files("impplan_cli").joinpath("data/scenarios.yaml").read_text("utf-8")
-    doc = yaml.safe_load(text)
+    doc = parse_yaml(text, path="impplan_cli/data/scenarios.yaml")
     assert isinstance(doc, dict)
     return doc
 

@@ -1,12 +1,15 @@
 """Input text files (YAML, JSON): read as UTF-8, parsed strictly, bad input as one line.
 
 YAML mappings may not repeat a key: PyYAML keeps the last silently, which turns a profile
-with ``measured:`` twice into one that reads the wrong topic without a word.
+with ``measured:`` twice into one that reads the wrong topic without a word. Numbers are read
+as YAML 1.2 and JSON read them: PyYAML (YAML 1.1) takes ``1e6`` and ``1.0e6`` for strings, since
+its floats need a dot and a signed exponent; here they are floats in every YAML input.
 """
 
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +63,10 @@ def load_json(path: str | Path) -> Any:
 
 _LOADER: Any = None
 MERGE_TAG = "tag:yaml.org,2002:merge"
+FLOAT_TAG = "tag:yaml.org,2002:float"
+YAML12_FLOAT = re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?$")
+"""YAML 1.2 core schema floats (``1e6``, ``2E-3``, ``-1.5e+2``); integers match PyYAML's own
+int resolver first, which stays in force."""
 
 
 def _loader() -> Any:
@@ -87,5 +94,6 @@ def _loader() -> Any:
             return loader.construct_mapping(node)
 
         UniqueKeys.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
+        UniqueKeys.add_implicit_resolver(FLOAT_TAG, YAML12_FLOAT, list("-+.0123456789"))
         _LOADER = UniqueKeys
     return _LOADER
