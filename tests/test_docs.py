@@ -62,3 +62,32 @@ def test_the_ci_example_uses_options_that_exist() -> None:
         assert command is not None, line
         known = {opt for param in command.params for opt in param.opts}
         assert {w for w in words[2:] if w.startswith("--")} <= known, line
+
+
+def test_dotted_names_in_the_docs_exist() -> None:
+    """Every ``impplan_cli.a.b.Name`` the README and docs give is importable as written: one
+    name for each thing, the one users type."""
+    import importlib
+    import re
+
+    names = set()
+    for doc in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        names |= set(re.findall(r"impplan_cli(?:\.[A-Za-z_]\w*)+", doc.read_text()))
+    assert "impplan_cli.core.planning.Planner" in names
+    missing = []
+    for name in sorted(names):
+        parts = name.split(".")
+        for cut in range(len(parts), 0, -1):  # the longest importable module, then attributes
+            try:
+                obj: object = importlib.import_module(".".join(parts[:cut]))
+            except ImportError:
+                continue
+            try:
+                for attr in parts[cut:]:
+                    obj = getattr(obj, attr)
+            except AttributeError:
+                missing.append(name)
+            break
+        else:
+            missing.append(name)
+    assert not missing, f"the docs name what the package does not have: {missing}"

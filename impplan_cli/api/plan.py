@@ -270,6 +270,7 @@ def plan(
     inputs["margin"] = margin
     if t0_ns is not None:
         inputs["t0_ns"] = t0_ns
+    _warn_implausible(m, b_rows, x0, inputs)
 
     schedule = plan_schedule(
         m,
@@ -291,6 +292,15 @@ def plan(
         c: d_star_range(schedule.b, schedule.m, x0, xd, c, zeta) for c in CONSTRAINTS
     }
     return PlanResult(schedule, d_star)
+
+
+def _warn_implausible(m: FloatArray, b: FloatArray, x0: FloatArray, inputs: dict[str, Any]) -> None:
+    """Warn (in ``inputs["warnings"]``) about values whose unit looks mistaken."""
+    from impplan_cli.core.plausible import errors_beyond_bounds, implausible
+
+    found = implausible("b", b) + implausible("m", m) + errors_beyond_bounds(x0, b)
+    if found:
+        inputs.setdefault("warnings", []).extend(found)
 
 
 def _six(value: PerAxis, name: str) -> FloatArray:

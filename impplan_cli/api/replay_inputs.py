@@ -6,6 +6,7 @@ inputs' hashes for the report. :mod:`impplan_cli.api.replay` re-exports the publ
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import math
 import numbers
@@ -56,8 +57,9 @@ class Contact:
             )
 
 
-def parse_gains(text: str) -> tuple[str, FloatArray, FloatArray]:
-    """``low``, ``high`` or 12 numbers (k for the six axes, then d) as ``(name, k, d)``."""
+def parse_gains(text: str, *, option: str = "gains") -> tuple[str, FloatArray, FloatArray]:
+    """``low``, ``high`` or 12 numbers (k for the six axes, then d) as ``(name, k, d)``;
+    ``option`` names the input in the message (e.g. ``--compare``)."""
     if text in PRESETS:
         k, d = PRESETS[text]
         return text, np.asarray(k), np.asarray(d)
@@ -66,9 +68,12 @@ def parse_gains(text: str) -> tuple[str, FloatArray, FloatArray]:
     except ValueError:
         values = []
     if len(values) != 12 or not all(0.0 <= v < math.inf for v in values):
+        close = difflib.get_close_matches(text.strip().lower(), list(PRESETS), n=1, cutoff=0.5)
         raise ConfigError(
-            "gains must be 12 finite numbers >= 0 (k x y z roll pitch yaw, then d) or low/high",
+            f"{option} must be {' or '.join(PRESETS)}, or 12 finite numbers >= 0 "
+            "(k x y z roll pitch yaw, then d)",
             value=text,
+            hint=f"did you mean {close[0]!r}?" if close else None,
         )
     return text, np.asarray(values[:6]), np.asarray(values[6:])
 
@@ -145,7 +150,7 @@ def check_options(
             raise ConfigError(
                 "gains are given as low, high or 12 comma-separated numbers", value=text
             )
-        parse_gains(text)
+        parse_gains(text, option="logged_gains" if text is logged_gains else "compare")
     for contact in contacts:
         if not isinstance(contact, Contact):
             raise ConfigError("contacts must be Contact objects", value=contact)

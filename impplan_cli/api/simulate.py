@@ -112,6 +112,14 @@ def infer_format(path: str | Path, fmt: LogFormat | str | None = None) -> LogFor
         chosen = LogFormat.ROS1
     else:
         chosen = LogFormat.ROS2_SQLITE3
+    named = {".mcap": LogFormat.MCAP, ".bag": LogFormat.ROS1}.get(suffix)
+    if named is not None and chosen in _SUFFIX and named is not chosen:
+        raise ConfigError(
+            f"--format {chosen.value} contradicts the suffix of the output",
+            value=str(path),
+            hint=f"name it {Path(path).with_suffix(_SUFFIX[chosen]).name}, or leave --format "
+            "out to write the format its suffix names",
+        )
     folder = chosen in (LogFormat.ROS2_SQLITE3, LogFormat.ROS2_MCAP)
     if folder and suffix in _FILE_SUFFIXES | {".mcap", ".bag"}:
         raise ConfigError(
@@ -121,6 +129,9 @@ def infer_format(path: str | Path, fmt: LogFormat | str | None = None) -> LogFor
         )
     return chosen
 
+
+_SUFFIX = {LogFormat.MCAP: ".mcap", LogFormat.ROS1: ".bag"}
+"""The suffix of each single-file format."""
 
 _FILE_SUFFIXES = frozenset(
     {".db3", ".sqlite", ".sqlite3", ".db", ".json", ".yaml", ".yml", ".csv", ".txt", ".zip"}

@@ -16,6 +16,7 @@ from typing import Any
 import click
 
 from impplan_cli import __version__
+from impplan_cli.cli._choice import did_you_mean
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "inspect": ("impplan_cli.cli.inspect_cmd", "Show what is in a log: topics, rates, signals."),
@@ -45,6 +46,14 @@ class LazyGroup(click.Group):
         command = getattr(module, f"{cmd_name}_command")
         assert isinstance(command, click.Command)
         return command
+
+    def resolve_command(
+        self, ctx: click.Context, args: list[str]
+    ) -> tuple[str | None, click.Command | None, list[str]]:
+        name = args[0]
+        if name not in self.list_commands(ctx) and not name.startswith("-"):
+            raise click.UsageError(f"No such command {name!r}.{did_you_mean(name, COMMANDS)}", ctx)
+        return super().resolve_command(ctx, args)
 
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         rows = [(name, COMMANDS[name][1]) for name in self.list_commands(ctx)]

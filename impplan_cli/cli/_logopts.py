@@ -9,6 +9,7 @@ from typing import Any
 
 import click
 
+from impplan_cli.cli._choice import Choice
 from impplan_cli.io.typestores import DISTROS
 
 Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
@@ -26,7 +27,7 @@ def type_options(func: Callable[..., Any]) -> Callable[..., Any]:
         [
             click.option(
                 "--distro",
-                type=click.Choice(DISTROS),
+                type=Choice(DISTROS),
                 default="humble",
                 show_default=True,
                 help="Standard message definitions for bags that store none.",
@@ -72,7 +73,7 @@ def log_options(func: Callable[..., Any]) -> Callable[..., Any]:
             click.option(
                 "--time",
                 "time_source",
-                type=click.Choice(["header", "log"]),
+                type=Choice(["header", "log"]),
                 help="Time every signal by its header stamps (the receive time where a message "
                 "has none) or by the log's receive times  [default: the profile's time, else "
                 "header].",

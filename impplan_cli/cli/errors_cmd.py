@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING
 
 import click
 
+from impplan_cli.cli._choice import Choice
 from impplan_cli.cli._common import (
     FINITE,
     FigurePath,
@@ -43,7 +44,7 @@ if TYPE_CHECKING:
 )
 @click.option(
     "--frame",
-    type=click.Choice(["world", "base", "heading"]),
+    type=Choice(["world", "base", "heading"]),
     default="world",
     show_default=True,
     help="Frame the errors are expressed in (docs/errors.md).",

@@ -8,6 +8,7 @@ from typing import Any
 
 import click
 
+from impplan_cli.cli._choice import Choice
 from impplan_cli.cli._common import (
     FINITE,
     FigurePath,
@@ -72,7 +73,7 @@ SIX = "V_X,...,V_YAW"
 )
 @click.option(
     "--constraint",
-    type=click.Choice(["exact", "linear"]),
+    type=Choice(["exact", "linear"]),
     default="exact",
     show_default=True,
     help="Exact worst-case peak (Lambert W) or the paper's linear bound (eq. 20).",

@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
+from impplan_cli.cli._choice import Choice
 from impplan_cli.cli._common import (
     FINITE,
     echo_json,
@@ -68,7 +69,7 @@ if TYPE_CHECKING:
 )
 @click.option(
     "--reconstruction",
-    type=click.Choice(["savgol", "zoh"]),
+    type=Choice(["savgol", "zoh"]),
     default="savgol",
     show_default=True,
     help="How the disturbance is recovered from the log (docs/replay.md).",
@@ -98,7 +99,7 @@ if TYPE_CHECKING:
 )
 @click.option(
     "--fail-on",
-    type=click.Choice(["violation", "none"]),
+    type=Choice(["violation", "none"]),
     default="violation",
     show_default=True,
     help="Exit 1 when a check fails (violation) or never (none).",
@@ -143,8 +144,10 @@ def replay_command(
 
     if output:
         check_writable(output, force=force)
-    for text in (*compare, *([logged_gains] if logged_gains else [])):
-        parse_gains(text)
+    for text in compare:
+        parse_gains(text, option="--compare")
+    if logged_gains:
+        parse_gains(logged_gains, option="--logged-gains")
     for text in contacts:
         parse_contact(text)
     check_window(start_s, end_s)

@@ -6,6 +6,7 @@ from typing import Any
 
 import click
 
+from impplan_cli.cli._choice import Choice
 from impplan_cli.cli._common import (
     FINITE,
     echo_json,
@@ -37,7 +38,7 @@ SCENARIO_HELP = "walk-rough, identify, crawl, bound-change or push"
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["mcap", "ros2-sqlite3", "ros2-mcap", "ros1"]),
+    type=Choice(["mcap", "ros2-sqlite3", "ros2-mcap", "ros1"]),
     help="Container format [default: from the suffix: .mcap MCAP, .bag ROS 1, else ros2-sqlite3].",
 )
 @click.option("--seed", type=click.IntRange(min=0), help="Seed of the terrain, turns and noise.")
@@ -52,7 +53,7 @@ SCENARIO_HELP = "walk-rough, identify, crawl, bound-change or push"
 )
 @click.option(
     "--compression",
-    type=click.Choice(["none", "zstd", "lz4", "bz2"]),
+    type=Choice(["none", "zstd", "lz4", "bz2"]),
     help="Container compression [default: zstd for MCAP, none for bags].",
 )
 @json_option
