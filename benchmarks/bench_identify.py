@@ -66,8 +66,8 @@ def best_pair(
 def main() -> None:
     """Simulate the design, then time and check the identification."""
     from impplan_cli.api.identify import _detect, _fit_all, identify
-    from impplan_cli.api.signals import load_tracking
     from impplan_cli.api.simulate import simulate
+    from impplan_cli.signals.load import load_tracking
 
     scale = float(os.environ.get("IMPPLAN_BENCH_SCALE", "1.0"))
     reps = max(1, round(3 * scale))
@@ -114,8 +114,8 @@ def main() -> None:
 def compare_estimators(log: Path, truth_file: Path) -> None:
     """Per axis: the two estimators on the same trials, timed, and against the truth."""
     from impplan_cli.api.identify import identify
-    from impplan_cli.core.estimators import TrialSet
-    from impplan_cli.core.identification import fit_linear, fit_output_error
+    from impplan_cli.core.identification.estimators import TrialSet
+    from impplan_cli.core.identification.fit import fit_linear, fit_output_error
 
     result = identify([log])
     truth = json.loads(truth_file.read_text())
@@ -169,8 +169,8 @@ def _plain_output_error(trials: Sequence[object]) -> tuple[float, float, float, 
     import numpy as np
     from scipy import optimize
 
-    from impplan_cli.core.free_response import basis
-    from impplan_cli.core.identification import fit_linear
+    from impplan_cli.core.dynamics.free_response import basis
+    from impplan_cli.core.identification.fit import fit_linear
 
     lin = fit_linear(trials)  # type: ignore[arg-type]
     ts = [np.asarray(tr.t) for tr in trials]  # type: ignore[attr-defined]

@@ -24,7 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from impplan_cli.core.planning import (
+from impplan_cli.core.planning.planner import (
     Limits,
     Planner,
     clip_to_limits,
@@ -32,8 +32,8 @@ from impplan_cli.core.planning import (
     plan_schedule,
     row_kappa,
 )
-from impplan_cli.core.ratelimit import rate_limit_mask
-from impplan_cli.core.schedule import LIMIT_CODES
+from impplan_cli.core.planning.ratelimit import rate_limit_mask
+from impplan_cli.core.planning.schedule import LIMIT_CODES
 
 TS = 0.0025
 X0 = np.array([0.0218, 0.0160, 0.0057, 0.0192, 0.0097, 0.0301])

@@ -46,8 +46,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from impplan_cli.io.formats import LogFormat
-from impplan_cli.io.writers import Compression, LogWriter
+from impplan_cli.logs.formats import LogFormat
+from impplan_cli.logs.writers import Compression, LogWriter
 
 OUT = Path("bench_output/read")
 RATE_HZ = 400
@@ -344,10 +344,10 @@ def run_errors(path: Path) -> tuple[Timing, int, dict[str, Any]]:
 
 def fast_working_memory(path: Path) -> tuple[int, int]:
     """Peak traced memory of the fast path's extraction and the bytes of its output arrays."""
-    from impplan_cli.api.signals import resolve_profile
-    from impplan_cli.io.fastpath import extract_fast
-    from impplan_cli.io.profile import TRACKING_KEYS
-    from impplan_cli.io.reader import open_log
+    from impplan_cli.logs.reader import open_log
+    from impplan_cli.signals.fastpath import extract_fast
+    from impplan_cli.signals.load import resolve_profile
+    from impplan_cli.signals.profile import TRACKING_KEYS
 
     with open_log(path) as log:
         prof = resolve_profile(log, None, needed=("measured.pose", "reference.pose"))
@@ -400,12 +400,12 @@ def _group(file: str) -> str:
 
 def split_errors(path: Path) -> dict[str, Timing]:
     """``compute_errors``' stages timed in process: open, read signals, align, errors."""
-    from impplan_cli.api.signals import resolve_profile
-    from impplan_cli.core.tracking import ErrorSeries
-    from impplan_cli.io.align import align
-    from impplan_cli.io.profile import TRACKING_KEYS
-    from impplan_cli.io.reader import open_log
-    from impplan_cli.io.signals import extract
+    from impplan_cli.core.tracking.errors import ErrorSeries
+    from impplan_cli.logs.reader import open_log
+    from impplan_cli.signals.align import align
+    from impplan_cli.signals.extract import extract
+    from impplan_cli.signals.load import resolve_profile
+    from impplan_cli.signals.profile import TRACKING_KEYS
 
     stages: dict[str, Timing] = {}
     with _Clock() as clock:

@@ -27,7 +27,7 @@ PLAN_ARGS = [
 
 def _core(n: int) -> tuple[float, float]:
     """Seconds of the disturbance reconstruction and of the closed-loop simulation."""
-    from impplan_cli.core.replay import reconstruct_savgol, replay
+    from impplan_cli.core.replay.model import reconstruct_savgol, replay
 
     rng = np.random.default_rng(0)
     ts = 0.0025
@@ -86,7 +86,7 @@ def _command(scenario: str, duration: float) -> dict[str, float]:
             check=True,
             capture_output=True,
         )
-    from impplan_cli.io.schedule_read import read_schedule
+    from impplan_cli.files.schedule_read import read_schedule
 
     reads: dict[str, tuple[float, float]] = {}
     for suffix in ("json", "npz"):

@@ -27,7 +27,7 @@ def rosbags_alone(path: Path, sample_log: Path, samples: int) -> tuple[float, fl
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
-    from impplan_cli.io.reader import open_log
+    from impplan_cli.logs.reader import open_log
 
     store = get_typestore(Stores.ROS2_HUMBLE)
     payloads: dict[str, tuple[str, bytes]] = {}

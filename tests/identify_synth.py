@@ -17,9 +17,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from impplan_cli.core.free_response import response
-from impplan_cli.io.formats import LogFormat
-from impplan_cli.io.writers import Compression, LogWriter, McapProfile
+from impplan_cli.core.dynamics.free_response import response
+from impplan_cli.logs.formats import LogFormat
+from impplan_cli.logs.writers import Compression, LogWriter, McapProfile
 from impplan_cli.naming import AXES
 
 FloatArray = NDArray[np.float64]

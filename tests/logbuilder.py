@@ -9,8 +9,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from impplan_cli.io.formats import LogFormat
-from impplan_cli.io.writers import Compression, LogWriter, McapProfile
+from impplan_cli.logs.formats import LogFormat
+from impplan_cli.logs.writers import Compression, LogWriter, McapProfile
 
 FloatArray = NDArray[np.float64]
 

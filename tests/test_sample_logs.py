@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from impplan_cli.api.sample_logs import SAMPLES, compare_logs, verify_samples
-from impplan_cli.api.signals import load_tracking
 from impplan_cli.api.simulate import simulate
-from impplan_cli.io.formats import LogFormat, detect_format
+from impplan_cli.logs.formats import LogFormat, detect_format
+from impplan_cli.signals.load import load_tracking
 
 SAMPLE_DIR = Path(__file__).resolve().parent.parent / "sample_logs"
 

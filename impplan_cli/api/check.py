@@ -134,7 +134,7 @@ class CheckResult:
 
 def load_check(path: str | Path) -> dict[str, Any]:
     """Read and validate a check file (JSON, or YAML by suffix)."""
-    from impplan_cli.io.textfile import load_json, load_yaml
+    from impplan_cli.files.textfile import load_json, load_yaml
 
     path = Path(path)
     data = load_yaml(path) if path.suffix in {".yaml", ".yml"} else load_json(path)
@@ -391,7 +391,7 @@ def run_chain(
             log = need(step["log"])
             d_int = None
             if identified is not None:
-                from impplan_cli.io.plan_inputs import load_identified
+                from impplan_cli.files.plan_inputs import load_identified
 
                 d_int = load_identified(identified).d_intrinsic.tolist()
             replayed = replay_log(
@@ -485,7 +485,7 @@ def check(path: str | Path) -> CheckResult:
 
 def update(result: CheckResult, *, force: bool = True) -> Path:
     """Rewrite the check file's expected values with the figures of ``result`` (JSON files)."""
-    from impplan_cli.io.output import write_text
+    from impplan_cli.outputs import write_text
 
     if result.path.suffix in {".yaml", ".yml"}:
         raise ConfigError("--update rewrites JSON check files only", path=result.path)

@@ -9,13 +9,13 @@ from typing import Any
 
 import numpy as np
 
-from impplan_cli.api.signals import TrackingData, check_window, load_tracking, source_notes
-from impplan_cli.core.tracking import ErrorFrame, ErrorMaxima
+from impplan_cli.core.tracking.errors import ErrorFrame, ErrorMaxima
 from impplan_cli.errors import ConfigError, SignalError
-from impplan_cli.io.profile import Profile, SignalSpec
-from impplan_cli.io.signals import ProgressCallback
 from impplan_cli.naming import AXES, per_axis_text
 from impplan_cli.report.jsonout import json_object
+from impplan_cli.signals.load import TrackingData, check_window, load_tracking, source_notes
+from impplan_cli.signals.profile import Profile, SignalSpec
+from impplan_cli.signals.series import ProgressCallback
 
 SHORT_WINDOW_S = 1.0
 """A window shorter than this (s) is warned about: a few steps of walking at least."""
@@ -139,7 +139,7 @@ def compute_errors(
         start_s, end_s: Window in s from the log's first message.
         percentile: Use the P-th percentile of the absolute values instead of the maximum.
         frame: Frame of the errors: ``world``, ``base`` or ``heading``.
-        distro, msg_dirs: Type definitions (see :func:`impplan_cli.io.reader.open_log`).
+        distro, msg_dirs: Type definitions (see :func:`impplan_cli.logs.reader.open_log`).
         progress: Progress callback.
     """
     if percentile is not None and not 0.0 < percentile <= 100.0:

@@ -24,8 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from impplan_cli.api.signals import TrackingData, load_tracking, source_notes
-from impplan_cli.core.identification import (
+from impplan_cli.core.identification.fit import (
     AxisIdentification,
     Estimate,
     distinct_k,
@@ -33,7 +32,7 @@ from impplan_cli.core.identification import (
     identify_axis,
     same_k,
 )
-from impplan_cli.core.trials import (
+from impplan_cli.core.identification.trials import (
     Detection,
     Rejection,
     Trial,
@@ -44,13 +43,14 @@ from impplan_cli.core.trials import (
     spans_from_gains,
 )
 from impplan_cli.errors import ConfigError, InputError
-from impplan_cli.io.output import same_file
-from impplan_cli.io.profile import Profile, SignalSpec
-from impplan_cli.io.reader import log_root
-from impplan_cli.io.signals import ProgressCallback
-from impplan_cli.io.trials_table import TableRow, read_trials_table, rows_for_logs
+from impplan_cli.files.trials_table import TableRow, read_trials_table, rows_for_logs
+from impplan_cli.logs.reader import log_root
 from impplan_cli.naming import AXES, TRANSLATIONAL, parse_axes, unit
+from impplan_cli.outputs import same_file
 from impplan_cli.report.jsonout import json_object
+from impplan_cli.signals.load import TrackingData, load_tracking, source_notes
+from impplan_cli.signals.profile import Profile, SignalSpec
+from impplan_cli.signals.series import ProgressCallback
 
 CORRELATED_RESIDUALS = 0.5
 """Lag-1 autocorrelation of the residuals above which their intervals are warned about (white

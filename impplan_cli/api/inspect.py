@@ -11,8 +11,11 @@ from typing import Any
 import numpy as np
 
 from impplan_cli.errors import SignalError
-from impplan_cli.io.fastpath import topic_log_times
-from impplan_cli.io.profile import (
+from impplan_cli.logs.reader import open_log
+from impplan_cli.report.jsonout import json_object
+from impplan_cli.signals.fastpath import topic_log_times
+from impplan_cli.signals.messages import field_paths_of, first_tf_pairs
+from impplan_cli.signals.profile import (
     SIGNAL_KEYS,
     TF_TYPES,
     TRACKING_KEYS,
@@ -20,9 +23,7 @@ from impplan_cli.io.profile import (
     candidates,
     detect_profile,
 )
-from impplan_cli.io.reader import open_log
-from impplan_cli.io.signals import ProgressCallback, field_paths_of, first_tf_pairs
-from impplan_cli.report.jsonout import json_object
+from impplan_cli.signals.series import ProgressCallback
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@
 Inputs come from files or values: the disturbance box from an ``impplan errors`` JSON, a
 walking log or values; the inertia from a log's inertia signal (resampled at ``ts``) or
 constant; the bounds from a bounds YAML, a log's ``bounds`` events or constant; the
-limits from a YAML file or :class:`~impplan_cli.core.planning.Limits`; the intrinsic
+limits from a YAML file or :class:`~impplan_cli.core.planning.planner.Limits`; the intrinsic
 damping from an ``impplan identify`` JSON.
 """
 
@@ -18,15 +18,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from impplan_cli.core.peaks import CONSTRAINTS, Constraint
-from impplan_cli.core.planning import Limits, check_positive, d_star_range, plan_schedule
-from impplan_cli.core.ratelimit import DEFAULT_MARGIN
-from impplan_cli.core.schedule import LIMIT_CODES, LIMIT_NAMES, BoundsTable, Schedule
+from impplan_cli.core.planning.peaks import CONSTRAINTS, Constraint
+from impplan_cli.core.planning.planner import Limits, check_positive, d_star_range, plan_schedule
+from impplan_cli.core.planning.ratelimit import DEFAULT_MARGIN
+from impplan_cli.core.planning.schedule import LIMIT_CODES, LIMIT_NAMES, BoundsTable, Schedule
 from impplan_cli.errors import ConfigError, SignalError
-from impplan_cli.io.profile import Profile, SignalSpec
-from impplan_cli.io.signals import ProgressCallback
 from impplan_cli.naming import AXES, per_axis_text
 from impplan_cli.report.jsonout import json_object
+from impplan_cli.signals.profile import Profile, SignalSpec
+from impplan_cli.signals.series import ProgressCallback
 
 if TYPE_CHECKING:
     from impplan_cli.api.errors import ErrorsResult
@@ -152,7 +152,7 @@ class PlanResult:
 
     def write(self, path: str | Path, *, force: bool = False) -> Path:
         """Write the schedule as JSON, CSV or MCAP (from the suffix)."""
-        from impplan_cli.io.schedule import write_schedule
+        from impplan_cli.files.schedule_write import write_schedule
 
         written = write_schedule(self.schedule, path, force=force)
         self.outputs["schedule"] = str(written)
@@ -234,7 +234,7 @@ def plan(
     if identified is not None and d_intrinsic is not None:
         raise ConfigError("give the identification or d_intrinsic, not both")
     if identified is not None:
-        from impplan_cli.io.plan_inputs import load_identified
+        from impplan_cli.files.plan_inputs import load_identified
 
         source = json_of(identified, "identified")
         ident = load_identified(source)
@@ -296,7 +296,7 @@ def plan(
 
 def _warn_implausible(m: FloatArray, b: FloatArray, x0: FloatArray, inputs: dict[str, Any]) -> None:
     """Warn (in ``inputs["warnings"]``) about values whose unit looks mistaken."""
-    from impplan_cli.core.plausible import errors_beyond_bounds, implausible
+    from impplan_cli.core.planning.plausible import errors_beyond_bounds, implausible
 
     found = implausible("b", b) + implausible("m", m) + errors_beyond_bounds(x0, b)
     if found:
@@ -306,7 +306,7 @@ def _warn_implausible(m: FloatArray, b: FloatArray, x0: FloatArray, inputs: dict
 def _six(value: PerAxis, name: str) -> FloatArray:
     """Six values in axis order, from an array-like or a mapping axis -> value (as the JSON
     outputs key them)."""
-    from impplan_cli.io.plan_inputs import six_numbers
+    from impplan_cli.files.plan_inputs import six_numbers
     from impplan_cli.naming import check_six
 
     if isinstance(value, Mapping):
@@ -356,7 +356,7 @@ def _disturbance(
             hint="give --errors ERRORS.json, --walk-log LOG or --x0-max and --xdot0-max",
         )
     if errors is not None:
-        from impplan_cli.io.plan_inputs import load_errors_file
+        from impplan_cli.files.plan_inputs import load_errors_file
 
         if isinstance(errors, (str, Path)) and _is_log(errors):
             raise ConfigError(
@@ -408,7 +408,7 @@ def _limits(limits: Limits | str | Path | None, inputs: dict[str, Any]) -> Limit
         out = limits
         inputs["limits"] = {"source": "given", **out.to_json()}
     else:
-        from impplan_cli.io.plan_inputs import load_limits
+        from impplan_cli.files.plan_inputs import load_limits
 
         out = load_limits(limits)
         inputs["limits"] = {"source": str(limits), **out.to_json()}
@@ -426,7 +426,7 @@ def _load(
     progress: ProgressCallback | None,
     keys: tuple[str, ...] = ("inertia", "events"),
 ) -> Any:
-    from impplan_cli.api.signals import load_companions
+    from impplan_cli.signals.load import load_companions
 
     return load_companions(
         path,
@@ -547,7 +547,7 @@ def _bounds(
     inputs: dict[str, Any],
 ) -> FloatArray:
     """(N, 6) or (6,) bounds on the grid ``t``."""
-    from impplan_cli.io.plan_inputs import bounds_from_events, load_bounds
+    from impplan_cli.files.plan_inputs import bounds_from_events, load_bounds
 
     if bounds is not None and b is not None:
         raise ConfigError("give the bounds once", value="--bounds and --b")

@@ -1,7 +1,7 @@
 """``impplan replay`` as a library function: :func:`replay_log`.
 
 The logged error and the gains active while it was recorded give the input of the
-closed loop (:func:`impplan_cli.core.replay.reconstruct_zoh`); that input drives the model
+closed loop (:func:`impplan_cli.core.replay.model.reconstruct_zoh`); that input drives the model
 under the new schedule and under any comparison gains, and the results are checked
 against the schedule's bounds, its stability condition (paper eq. 23/24) and the limits.
 """
@@ -30,22 +30,22 @@ from impplan_cli.api.replay_inputs import (
     six_text,
     six_values,
 )
-from impplan_cli.api.signals import (
+from impplan_cli.core.planning.planner import Limits, estimate_mdot
+from impplan_cli.core.planning.ratelimit import eq24_min_slack
+from impplan_cli.core.planning.schedule import Schedule
+from impplan_cli.core.replay import model as rp
+from impplan_cli.errors import ConfigError, SignalError
+from impplan_cli.naming import AXES
+from impplan_cli.report.jsonout import to_jsonable
+from impplan_cli.signals.load import (
     TrackingData,
     check_window,
     load_tracking,
     source_notes,
     take_rows,
 )
-from impplan_cli.core import replay as rp
-from impplan_cli.core.planning import Limits, estimate_mdot
-from impplan_cli.core.ratelimit import eq24_min_slack
-from impplan_cli.core.schedule import Schedule
-from impplan_cli.errors import ConfigError, SignalError
-from impplan_cli.io.profile import Profile, SignalSpec
-from impplan_cli.io.signals import ProgressCallback
-from impplan_cli.naming import AXES
-from impplan_cli.report.jsonout import to_jsonable
+from impplan_cli.signals.profile import Profile, SignalSpec
+from impplan_cli.signals.series import ProgressCallback
 
 if TYPE_CHECKING:
     from impplan_cli.api.identify import IdentifyResult
@@ -458,7 +458,7 @@ def replay_log(
         log_path: The log; it needs tracking signals and, unless ``logged_gains`` is given,
             a gains signal (12 values: k then d).
         schedule: The schedule to verify, or its file
-            (:func:`impplan_cli.io.schedule_read.read_schedule`).
+            (:func:`impplan_cli.files.schedule_read.read_schedule`).
         schedule_path: Where it came from (for messages and the report's inputs); a file given
             as ``schedule`` is its own.
         profile, overrides, distro, msg_dirs: How to read the log.
@@ -469,7 +469,8 @@ def replay_log(
         logged_gains: ``low``, ``high`` or 12 numbers: the gains the log was recorded with.
         compare: Other gains to replay beside the schedule (same syntax as ``logged_gains``;
             one string or several).
-        contacts: State-dependent contact springs (:func:`impplan_cli.core.replay.replay_contact`).
+        contacts: State-dependent contact springs
+            (:func:`impplan_cli.core.replay.model.replay_contact`).
         limits: Gain limits to check, or a limits YAML (default: the paper's).
         reconstruction: ``savgol``: ``u = m x'' + c x' + k x`` with Savitzky–Golay derivatives
             of ``x`` (order 3 over ``window`` samples), averaged over each step; robust to
@@ -487,7 +488,7 @@ def replay_log(
             option (reconstruction, window, gains, contact, d_intrinsic), ...
     """
     if isinstance(schedule, (str, Path)):
-        from impplan_cli.io.schedule_read import read_schedule
+        from impplan_cli.files.schedule_read import read_schedule
 
         schedule_path = schedule if schedule_path is None else schedule_path
         schedule = read_schedule(schedule)
@@ -503,11 +504,11 @@ def replay_log(
         if d_intrinsic is not None:
             raise ConfigError("give the identification or d_intrinsic, not both")
         from impplan_cli.api.plan import json_of
-        from impplan_cli.io.plan_inputs import load_identified
+        from impplan_cli.files.plan_inputs import load_identified
 
         d_intrinsic = load_identified(json_of(identified, "identified")).d_intrinsic
     if isinstance(limits, (str, Path)):
-        from impplan_cli.io.plan_inputs import load_limits
+        from impplan_cli.files.plan_inputs import load_limits
 
         limits = load_limits(limits)
     elif limits is not None and not isinstance(limits, Limits):

@@ -159,7 +159,7 @@ def check_options(
 def six_values(values: ArrayLike | Mapping[str, float], name: str) -> FloatArray:
     """Six finite numbers in axis order (or a mapping axis -> number)."""
     if isinstance(values, Mapping):
-        from impplan_cli.io.plan_inputs import six_numbers
+        from impplan_cli.files.plan_inputs import six_numbers
 
         return np.array(six_numbers(values, name=name))
     try:

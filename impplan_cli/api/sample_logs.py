@@ -26,9 +26,9 @@ from pathlib import Path
 from typing import Any
 
 from impplan_cli.api.simulate import SimulateResult, simulate
-from impplan_cli.io.formats import LogFormat
-from impplan_cli.io.output import write_text
-from impplan_cli.io.writers import Compression
+from impplan_cli.logs.formats import LogFormat
+from impplan_cli.logs.writers import Compression
+from impplan_cli.outputs import write_text
 
 FIG7_B0 = [0.06, 0.055, 0.05, math.pi / 6, math.pi / 6, math.pi / 6]
 FIG7_TIGHT = [0.02, 0.02, 0.02, math.pi / 6, math.pi / 6, math.pi / 6]
@@ -353,10 +353,10 @@ def compare_logs(
     """
     import numpy as np
 
-    from impplan_cli.io.profile import SignalSpec
-    from impplan_cli.io.reader import open_log
-    from impplan_cli.io.signals import extract
-    from impplan_cli.io.writers import to_plain
+    from impplan_cli.logs.reader import open_log
+    from impplan_cli.logs.writers import to_plain
+    from impplan_cli.signals.extract import extract
+    from impplan_cli.signals.profile import SignalSpec
 
     problems: list[str] = []
     with open_log(path) as got, open_log(expected) as want:

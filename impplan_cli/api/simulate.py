@@ -23,8 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from impplan_cli.errors import ConfigError
-from impplan_cli.io.formats import LogFormat
-from impplan_cli.io.writers import Compression
+from impplan_cli.logs.formats import LogFormat
+from impplan_cli.logs.writers import Compression
 from impplan_cli.report.jsonout import json_object
 
 ProgressCallback = Callable[[int, int], None]
@@ -174,7 +174,7 @@ def simulate(
     """Simulate ``scenario`` and write it as a log at ``output``.
 
     Args:
-        scenario: One of :data:`impplan_cli.core.scenarios.SCENARIOS`.
+        scenario: One of :data:`impplan_cli.core.simulation.scenarios.SCENARIOS`.
         output: The log to write (a directory for ROS 2 bags).
         fmt: The container format; inferred from ``output`` when None.
         seed: Overrides the configured seed.
@@ -191,9 +191,9 @@ def simulate(
         ConfigError: Unknown scenario or format, or a bad parameter.
         OutputExistsError: An output exists and ``force`` is false.
     """
-    from impplan_cli.core.scenarios import build
-    from impplan_cli.io.output import atomic_output, check_outputs, write_text
-    from impplan_cli.io.scenario_config import scenario_config
+    from impplan_cli.core.simulation.registry import build
+    from impplan_cli.files.scenario_config import scenario_config
+    from impplan_cli.outputs import atomic_output, check_outputs, write_text
 
     started = time.perf_counter()
     log_format = infer_format(output, fmt)
@@ -241,8 +241,8 @@ def write_log(
     progress: ProgressCallback | None = None,
     fast: bool = True,
 ) -> dict[str, int]:
-    """Write the scenario ``data`` (a :class:`~impplan_cli.core.scenarios.ScenarioData`) as a
-    log; returns the number of messages per topic.
+    """Write the scenario ``data`` (a :class:`~impplan_cli.core.simulation.scenarios.ScenarioData`)
+    as a log; returns the number of messages per topic.
 
     Args:
         data: The simulated scenario.
@@ -255,7 +255,7 @@ def write_log(
     """
     import numpy as np
 
-    from impplan_cli.io.fastwrite import CompressingLogWriter, probe, split
+    from impplan_cli.logs.fastwrite import CompressingLogWriter, probe, split
 
     world = str(data.truth["config"]["frames"]["world"])
     body = str(data.truth["config"]["frames"]["body"])

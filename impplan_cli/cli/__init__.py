@@ -83,8 +83,8 @@ def cli(ctx: click.Context, debug: bool) -> None:
 def main(argv: list[str] | None = None) -> None:
     """Run the command line and turn errors into one line on stderr and an exit code."""
     from impplan_cli.errors import ImpplanError
-    from impplan_cli.io.output import inputs_guarded
     from impplan_cli.memory import prefer_base_pages
+    from impplan_cli.outputs import inputs_guarded
 
     prefer_base_pages()
     args = sys.argv[1:] if argv is None else argv
@@ -171,7 +171,7 @@ def _terminate_as_exit() -> Any:
 
 
 def _hard_exit(code: int) -> None:
-    from impplan_cli.io.output import remove_scratch
+    from impplan_cli.outputs import remove_scratch
 
     remove_scratch()
     os._exit(code)

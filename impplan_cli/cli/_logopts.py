@@ -10,7 +10,7 @@ from typing import Any
 import click
 
 from impplan_cli.cli._choice import Choice
-from impplan_cli.io.typestores import DISTROS
+from impplan_cli.logs.typestores import DISTROS
 
 Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
 
@@ -48,7 +48,7 @@ def log_options(func: Callable[..., Any]) -> Callable[..., Any]:
     """``--profile``, ``--time``, ``--signal``, ``--distro`` and ``--msg-dir``.
 
     The command gets ``profile`` as the file's path, or, with ``--time``, as the
-    :class:`~impplan_cli.io.profile.Profile` read from it (or an empty one) with that time
+    :class:`~impplan_cli.signals.profile.Profile` read from it (or an empty one) with that time
     source.
     """
 
@@ -56,7 +56,7 @@ def log_options(func: Callable[..., Any]) -> Callable[..., Any]:
     def with_time(*args: Any, **kwargs: Any) -> Any:
         time_source = kwargs.pop("time_source", None)
         if time_source is not None:
-            from impplan_cli.io.profile import Profile, load_profile
+            from impplan_cli.signals.profile import Profile, load_profile
 
             given = kwargs.get("profile")
             base = load_profile(given) if given else Profile()

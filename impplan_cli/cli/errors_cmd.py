@@ -21,7 +21,7 @@ from impplan_cli.cli._common import (
 from impplan_cli.cli._logopts import log_options
 
 if TYPE_CHECKING:
-    from impplan_cli.io.profile import Profile
+    from impplan_cli.signals.profile import Profile
 
 
 @click.command(
@@ -80,8 +80,8 @@ def errors_command(
     and rad/s.
     """
     from impplan_cli.api.errors import compute_errors
-    from impplan_cli.io.output import check_outputs
-    from impplan_cli.io.profile import parse_signal_option
+    from impplan_cli.outputs import check_outputs
+    from impplan_cli.signals.profile import parse_signal_option
 
     check_outputs(output, plot, force=force)
     overrides = [parse_signal_option(s) for s in signals]
@@ -103,7 +103,7 @@ def errors_command(
 
         plot_errors(result, plot, force=force)
     if output:
-        from impplan_cli.io.output import write_text
+        from impplan_cli.outputs import write_text
         from impplan_cli.report.jsonout import dumps
 
         write_text(output, dumps(result.to_json()) + "\n", force=force)

@@ -20,7 +20,7 @@ from impplan_cli.cli._common import (
 from impplan_cli.cli._logopts import log_options
 
 if TYPE_CHECKING:
-    from impplan_cli.io.profile import Profile
+    from impplan_cli.signals.profile import Profile
 
 MAX_REJECTED_SHOWN = 20
 
@@ -92,9 +92,9 @@ def identify_command(
     cross-validation (docs/identify.md).
     """
     from impplan_cli.api.identify import identify
-    from impplan_cli.io.output import check_outputs, write_text
-    from impplan_cli.io.profile import parse_signal_option
     from impplan_cli.naming import parse_axes
+    from impplan_cli.outputs import check_outputs, write_text
+    from impplan_cli.signals.profile import parse_signal_option
 
     axis_list = parse_axes(axes)
     masses = _parse_mass(mass, axis_list)

@@ -136,10 +136,10 @@ def plan_command(**options: Any) -> None:
     that is guaranteed instead. docs/method.md has the math.
     """
     from impplan_cli.api.plan import LogOptions, plan
-    from impplan_cli.io.output import check_outputs
-    from impplan_cli.io.profile import parse_signal_option
-    from impplan_cli.io.schedule import schedule_format, write_ros_params
+    from impplan_cli.files.schedule_write import schedule_format, write_ros_params
     from impplan_cli.naming import parse_six
+    from impplan_cli.outputs import check_outputs
+    from impplan_cli.signals.profile import parse_signal_option
 
     force: bool = options["force"]
     output, plot, ros_params = options["output"], options["plot"], options["ros_params"]

@@ -20,7 +20,7 @@ from impplan_cli.cli._common import (
 from impplan_cli.cli._logopts import log_options
 
 if TYPE_CHECKING:
-    from impplan_cli.io.profile import Profile
+    from impplan_cli.signals.profile import Profile
 
 
 @click.command(
@@ -135,12 +135,12 @@ def replay_command(
     gains). Exit code 0 when every check passes, 1 when one fails, 2 for bad input.
     """
     from impplan_cli.api.replay import parse_contact, parse_gains, replay_log
-    from impplan_cli.api.signals import check_window
     from impplan_cli.errors import CheckFailed
-    from impplan_cli.io.output import check_writable
-    from impplan_cli.io.plan_inputs import load_identified, load_limits
-    from impplan_cli.io.profile import parse_signal_option
-    from impplan_cli.io.schedule_read import read_schedule
+    from impplan_cli.files.plan_inputs import load_identified, load_limits
+    from impplan_cli.files.schedule_read import read_schedule
+    from impplan_cli.outputs import check_writable
+    from impplan_cli.signals.load import check_window
+    from impplan_cli.signals.profile import parse_signal_option
 
     if output:
         check_writable(output, force=force)
@@ -289,7 +289,7 @@ def report_command(summary: str, output: str | None, force: bool) -> None:
     from pathlib import Path
 
     from impplan_cli.errors import ConfigError
-    from impplan_cli.io.output import note_input, write_text
+    from impplan_cli.outputs import note_input, write_text
     from impplan_cli.report.replay_report import missing_figures, render_html
 
     path = Path(summary)

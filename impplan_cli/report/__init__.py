@@ -1,1 +1,8 @@
-"""Results to tables, figures, HTML and files."""
+"""Results to tables, figures and HTML: the figures of ``errors``, ``identify``, ``plan`` and
+``replay``, the self-contained replay report, and strict JSON.
+
+Figures are drawn on :class:`matplotlib.figure.Figure`, never through pyplot (:mod:`.figure`).
+May import: :mod:`impplan_cli.signals`, :mod:`impplan_cli.logs`, :mod:`impplan_cli.files`,
+:mod:`impplan_cli.core` and the shared modules; the commands' result types of
+:mod:`impplan_cli.api` in annotations only; nothing of cli.
+"""

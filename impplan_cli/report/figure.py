@@ -73,7 +73,7 @@ def save_figure(fig: Any, path: str | Path, *, force: bool = False, dpi: int = 1
     Raises:
         OutputExistsError: ``path`` exists and ``force`` is false.
     """
-    from impplan_cli.io.output import atomic_output
+    from impplan_cli.outputs import atomic_output
 
     path = Path(path)
     with atomic_output(path, force=force) as tmp:

@@ -19,9 +19,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from impplan_cli.core.trials import Trial
-from impplan_cli.io.output import atomic_output
+from impplan_cli.core.identification.trials import Trial
 from impplan_cli.naming import TRANSLATIONAL, unit
+from impplan_cli.outputs import atomic_output
 from impplan_cli.report.figure import new_figure, rc_params
 
 if TYPE_CHECKING:
@@ -35,7 +35,7 @@ def plot_identification(
 ) -> list[Path]:
     """Write the figures of every identified axis and the summary into the folder ``out_dir``,
     whole: a previous folder of them is replaced (with ``force``), a folder that holds other
-    files is not (see :func:`impplan_cli.io.output.atomic_output`).
+    files is not (see :func:`impplan_cli.outputs.atomic_output`).
 
     Raises:
         OutputExistsError: The folder exists (and is not empty) and ``force`` is false.

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.core.schedule import LIMIT_CODES
+from impplan_cli.core.planning.schedule import LIMIT_CODES
 from impplan_cli.naming import AXES, ROTATIONAL, TRANSLATIONAL, unit
 from impplan_cli.report.figure import envelope, new_figure, save_figure
 

@@ -15,13 +15,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from impplan_cli.io.output import note_input
 from impplan_cli.naming import AXES, unit
+from impplan_cli.outputs import note_input
 from impplan_cli.report.figure import envelope, new_figure
 
 if TYPE_CHECKING:
     from impplan_cli.api.replay import ReplayResult
-    from impplan_cli.io.signals import ProgressCallback
+    from impplan_cli.signals.series import ProgressCallback
 
 MAX_POINTS = 20_000
 """Samples drawn per line at most (longer series are decimated for the figures only)."""
@@ -224,7 +224,7 @@ def write_report(
 ) -> Path:
     """Write ``summary.json``, the figures and ``report.html`` into ``folder``, atomically;
     ``progress(done, total)`` while the figures are drawn (a second or two)."""
-    from impplan_cli.io.output import atomic_output
+    from impplan_cli.outputs import atomic_output
     from impplan_cli.report.jsonout import dumps
 
     folder = Path(folder)

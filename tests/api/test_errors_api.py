@@ -9,7 +9,7 @@ import pytest
 
 from impplan_cli.api.errors import compute_errors
 from impplan_cli.errors import ConfigError
-from impplan_cli.io.formats import LogFormat
+from impplan_cli.logs.formats import LogFormat
 from tests.logbuilder import ALL_FORMATS, FORMAT_IDS, trajectory, write_walk_log
 
 

@@ -15,10 +15,10 @@ import pytest
 
 from impplan_cli.api.errors import compute_errors
 from impplan_cli.errors import SignalError
-from impplan_cli.io import fastpath
-from impplan_cli.io.formats import LogFormat
-from impplan_cli.io.screen import MARGIN_STAMPS
-from impplan_cli.io.writers import LogWriter
+from impplan_cli.logs.formats import LogFormat
+from impplan_cli.logs.writers import LogWriter
+from impplan_cli.signals import fastpath
+from impplan_cli.signals.screen import MARGIN_STAMPS
 from tests.logbuilder import trajectory
 
 STEP = 2_500_000  # ns, 400 Hz
@@ -166,7 +166,7 @@ def test_held_signals_count_their_skipped_samples_alike(
 ) -> None:
     """Gains read by hold (runs of equal values kept once on the fast path) with a run of NaN
     far outside the window: the same values in the window and the same count either way."""
-    from impplan_cli.api.signals import load_tracking
+    from impplan_cli.signals.load import load_tracking
 
     path = _write(tmp_path / "g.mcap", LogFormat.MCAP, {})
     with LogWriter(tmp_path / "gains.mcap", LogFormat.MCAP) as log:
@@ -175,7 +175,7 @@ def test_held_signals_count_their_skipped_samples_alike(
             "/base_ref/pose": log.add_topic("/base_ref/pose", "geometry_msgs/msg/PoseStamped"),
             "/impedance/gains": log.add_topic("/impedance/gains", "std_msgs/msg/Float64MultiArray"),
         }
-        from impplan_cli.io.reader import open_log
+        from impplan_cli.logs.reader import open_log
 
         with open_log(path) as src:
             for msg in src.messages(["/state/pose", "/base_ref/pose"]):

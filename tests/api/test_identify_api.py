@@ -13,7 +13,7 @@ import pytest
 from impplan_cli.api.identify import IdentifyResult, identify
 from impplan_cli.api.simulate import simulate
 from impplan_cli.errors import ConfigError, InputError, SignalError
-from impplan_cli.io.formats import LogFormat
+from impplan_cli.logs.formats import LogFormat
 from impplan_cli.naming import AXES
 from tests.identify_synth import PAPER_D, Experiment, experiment, write_log
 from tests.logbuilder import trajectory, write_walk_log
@@ -285,7 +285,7 @@ def simulated(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 def truth_of(path: Path) -> tuple[dict[str, float], dict[str, float]]:
-    from impplan_cli.api.signals import load_tracking
+    from impplan_cli.signals.load import load_tracking
 
     truth = load_tracking(path).truth
     assert truth is not None

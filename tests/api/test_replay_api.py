@@ -18,10 +18,10 @@ from impplan_cli.api.replay import (
     replay_log,
 )
 from impplan_cli.api.simulate import simulate
-from impplan_cli.core.schedule import Schedule
+from impplan_cli.core.planning.schedule import Schedule
 from impplan_cli.errors import ConfigError, SignalError
-from impplan_cli.io.formats import LogFormat
-from impplan_cli.io.schedule import write_schedule
+from impplan_cli.files.schedule_write import write_schedule
+from impplan_cli.logs.formats import LogFormat
 from impplan_cli.naming import AXES
 from tests.logbuilder import trajectory, write_walk_log
 

@@ -12,14 +12,15 @@ import pytest
 import yaml
 
 from impplan_cli.api.errors import compute_errors
-from impplan_cli.api.signals import load_tracking
 from impplan_cli.api.simulate import TOPICS, infer_format, simulate, write_log
-from impplan_cli.core.scenarios import SCENARIOS, build
+from impplan_cli.core.simulation.registry import build
+from impplan_cli.core.simulation.scenarios import SCENARIOS
 from impplan_cli.errors import ConfigError, OutputExistsError
-from impplan_cli.io.formats import LogFormat
-from impplan_cli.io.reader import open_log
-from impplan_cli.io.scenario_config import scenario_config
+from impplan_cli.files.scenario_config import scenario_config
+from impplan_cli.logs.formats import LogFormat
+from impplan_cli.logs.reader import open_log
 from impplan_cli.naming import AXES
+from impplan_cli.signals.load import load_tracking
 
 QUIET = {"defaults": {"noise": {"enabled": False}}}
 NAMES = {

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from impplan_cli.io.formats import LogFormat
+from impplan_cli.logs.formats import LogFormat
 from tests.clirun import run_cli as run
 from tests.logbuilder import trajectory, write_walk_log
 

@@ -12,7 +12,7 @@ import pytest
 from click.testing import CliRunner
 
 from impplan_cli.cli import cli
-from impplan_cli.io.formats import LogFormat
+from impplan_cli.logs.formats import LogFormat
 from tests.clirun import run_cli as run_main
 from tests.logbuilder import trajectory, write_walk_log
 
@@ -124,7 +124,7 @@ def test_bad_input_is_one_line_exit_2(
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    from impplan_cli.io.writers import LogWriter
+    from impplan_cli.logs.writers import LogWriter
 
     readme = tmp_path / "README.md"
     readme.write_text("# not a log\n")
@@ -205,7 +205,7 @@ def test_errors_do_not_load_the_compiled_loops(which: str, walk_log: Path) -> No
 def test_repeated_stamps_that_differ_are_noted(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from impplan_cli.io.writers import LogWriter
+    from impplan_cli.logs.writers import LogWriter
 
     traj = trajectory(100, seed=4)
     path = tmp_path / "twice.mcap"

@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from impplan_cli.cli import cli
-from impplan_cli.io.plan_inputs import load_identified
+from impplan_cli.files.plan_inputs import load_identified
 from tests.clirun import run_cli as run
 from tests.identify_synth import PAPER_D, experiment, write_log
 
@@ -132,7 +132,7 @@ def test_bad_options(
 
 
 def test_no_trials(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from impplan_cli.io.formats import LogFormat
+    from impplan_cli.logs.formats import LogFormat
     from tests.logbuilder import trajectory, write_walk_log
 
     walk = write_walk_log(tmp_path / "walk.mcap", trajectory(100), LogFormat.MCAP)

@@ -11,10 +11,10 @@ import pytest
 from click.testing import CliRunner
 
 from impplan_cli.cli import cli, main
-from impplan_cli.io.formats import LogFormat
-from impplan_cli.io.reader import open_log
-from impplan_cli.io.schedule_read import read_schedule
-from impplan_cli.io.writers import LogWriter
+from impplan_cli.files.schedule_read import read_schedule
+from impplan_cli.logs.formats import LogFormat
+from impplan_cli.logs.reader import open_log
+from impplan_cli.logs.writers import LogWriter
 from impplan_cli.naming import AXES
 from tests.logbuilder import trajectory
 

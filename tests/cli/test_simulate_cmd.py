@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from impplan_cli.cli import cli
-from impplan_cli.io.reader import open_log
+from impplan_cli.logs.reader import open_log
 from tests.clirun import run_cli as run_main
 
 
@@ -132,7 +132,7 @@ def test_existing_output_needs_force(tmp_path: Path, capsys: pytest.CaptureFixtu
 def test_a_bag_replaces_a_bag_of_another_storage_with_force(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from impplan_cli.io.formats import LogFormat
+    from impplan_cli.logs.formats import LogFormat
 
     bag = tmp_path / "bag"
     base = ["simulate", "walk-rough", "-o", str(bag), "--duration", "1"]

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from impplan_cli.core.plausible import errors_beyond_bounds, implausible
+from impplan_cli.core.planning.plausible import errors_beyond_bounds, implausible
 from tests.clirun import run_cli as run
 
 X0 = "0.01,0.01,0.01,0.05,0.05,0.05"

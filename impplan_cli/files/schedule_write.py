@@ -1,0 +1,296 @@
+"""Write gain schedules (JSON, CSV, NPZ, MCAP, ROS 2 parameters);
+:mod:`impplan_cli.files.schedule_read` reads them back (JSON, CSV, NPZ).
+
+JSON: ``{"ts": ..., "t": [...], "axes": {"x": {"m": [...], "b": [...], "d": [...],
+"k": [...], "limit": [...], "feasible": [...], "peak": [...], "mdot": [...]}, ...},
+"constraint": ..., "zeta": ..., "inputs": {...}}``. A per-axis series whose samples are all
+equal is written as a one-element list; with intrinsic damping an axis also carries
+``d_total`` and the file ``d_intrinsic``. A reader needs only ``ts``, ``t`` and per axis
+``m``, ``b``, ``d``, ``k``, so a schedule can be written by hand.
+
+CSV: comment lines ``# key: value`` (``ts``, ``constraint``, ``zeta``, ``d_intrinsic``, and
+``inputs`` as one line of JSON), a header ``t, m_x, ..., k_yaw, ...`` and one row per sample.
+
+NPZ (numpy's ``savez``, uncompressed, no pickled objects): for long schedules, which JSON
+and CSV hold as text (an hour at 400 Hz is ~0.6 GB of JSON). ``t`` (N,) and per series an
+(N, 6) array in the axis order x y z roll pitch yaw, or (1, 6) when every sample is equal;
+``limit`` as int8 codes into ``meta["limit_names"]``; ``meta`` a JSON string with
+``format``, ``ts``, ``constraint``, ``zeta``, ``d_intrinsic``, ``inputs``, ``axes``.
+
+MCAP: the gains as ``std_msgs/Float64MultiArray`` on ``/impedance/gains`` (k for the six
+axes, then d) and the bounds on ``/impedance/bounds``, stamped on the source log's clock,
+so the schedule opens beside the log in Foxglove or PlotJuggler.
+
+ROS 2 parameters: a parameter YAML with the (constant) gains.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from impplan_cli.core.planning.schedule import LIMIT_NAMES, Schedule
+from impplan_cli.errors import ConfigError
+from impplan_cli.naming import AXES
+from impplan_cli.outputs import atomic_output, write_text
+
+FloatArray = NDArray[np.float64]
+
+FORMATS = ("json", "csv", "npz", "mcap")
+REQUIRED = ("m", "b", "d", "k")
+OPTIONAL = ("d_total", "mdot", "limit", "feasible", "peak")
+GAINS_TOPIC = "/impedance/gains"
+BOUNDS_TOPIC = "/impedance/bounds"
+FORMAT_TAG = "impplan-schedule/1"
+_QUOTED = np.array([json.dumps(name) for name in LIMIT_NAMES], dtype=object)
+_NAMES = np.array(LIMIT_NAMES, dtype=object)
+
+
+def schedule_format(path: str | Path) -> str:
+    """``json``, ``csv`` or ``mcap`` from the suffix of ``path``."""
+    suffix = Path(path).suffix.lower().lstrip(".")
+    if suffix not in FORMATS:
+        raise ConfigError(
+            "unknown schedule format",
+            value=Path(path).suffix or Path(path).name,
+            hint="name the output .json, .csv, .npz or .mcap",
+        )
+    return suffix
+
+
+def write_schedule(schedule: Schedule, path: str | Path, *, force: bool = False) -> Path:
+    """Write ``schedule`` in the format its suffix names (atomically; ``force`` to replace)."""
+    fmt = schedule_format(path)
+    if fmt == "json":
+        return write_text(path, schedule_json_text(schedule), force=force)
+    if fmt == "csv":
+        return write_text(path, schedule_csv_text(schedule), force=force)
+    if fmt == "npz":
+        return write_schedule_npz(schedule, path, force=force)
+    return write_schedule_mcap(schedule, path, force=force)
+
+
+# -- JSON -------------------------------------------------------------------------------------
+
+
+def _series(values: NDArray[Any]) -> str:
+    """A JSON list of ``values``; one element when they are all equal; ``null`` for inf/NaN."""
+    if values.size and np.all(values == values[0]):
+        values = values[:1]
+    if values.dtype == np.bool_:
+        return "[" + ", ".join("true" if v else "false" for v in values.tolist()) + "]"
+    if np.issubdtype(values.dtype, np.integer):
+        return "[" + ", ".join(_QUOTED[values].tolist()) + "]"
+    items = values.tolist()
+    if not np.isfinite(values).all():
+        return "[" + ", ".join(repr(v) if math.isfinite(v) else "null" for v in items) + "]"
+    return "[" + ", ".join(map(repr, items)) + "]"
+
+
+def schedule_json_text(schedule: Schedule) -> str:
+    """The JSON text of a schedule (see the module docstring)."""
+    out = io.StringIO()
+    out.write("{\n")
+    out.write(f'  "format": "{FORMAT_TAG}",\n')
+    out.write(f'  "ts": {schedule.ts!r},\n')
+    out.write(f'  "constraint": {json.dumps(schedule.constraint)},\n')
+    out.write(f'  "zeta": {schedule.zeta!r},\n')
+    if schedule.d_intrinsic is not None:
+        d_int = dict(zip(AXES, schedule.d_intrinsic.tolist(), strict=True))
+        out.write(f'  "d_intrinsic": {json.dumps(d_int)},\n')
+    out.write(f'  "t": {_series_full(schedule.t)},\n')
+    out.write('  "axes": {\n')
+    for j, axis in enumerate(AXES):
+        fields = [(name, getattr(schedule, name)) for name in (*REQUIRED, *OPTIONAL)]
+        parts = [f'      "{name}": {_series(arr[:, j])}' for name, arr in fields if arr is not None]
+        comma = "," if j < len(AXES) - 1 else ""
+        out.write(f'    "{axis}": {{\n' + ",\n".join(parts) + f"\n    }}{comma}\n")
+    out.write("  },\n")
+    inputs = json.dumps(_jsonable(schedule.inputs), indent=2, allow_nan=False)
+    inputs = inputs.replace("\n", "\n  ")
+    out.write(f'  "inputs": {inputs}\n')
+    out.write("}\n")
+    return out.getvalue()
+
+
+def _jsonable(value: Any) -> Any:
+    """Plain JSON values: numpy scalars and arrays converted, non-finite floats to null."""
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_jsonable(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def _series_full(values: FloatArray) -> str:
+    return "[" + ", ".join(map(repr, values.tolist())) + "]"
+
+
+# -- CSV --------------------------------------------------------------------------------------
+
+
+def schedule_csv_text(schedule: Schedule) -> str:
+    """The CSV text of a schedule: ``# key: value`` comments, a header, one row per sample."""
+    names = ["t"]
+    columns: list[list[str]] = [[repr(v) for v in schedule.t.tolist()]]
+    for field in (*REQUIRED, *OPTIONAL):
+        arr = getattr(schedule, field)
+        if arr is None:
+            continue
+        for j, axis in enumerate(AXES):
+            names.append(f"{field}_{axis}")
+            col = arr[:, j]
+            if field == "limit":
+                columns.append(_NAMES[col].tolist())
+            elif field == "feasible":
+                columns.append(["1" if v else "0" for v in col.tolist()])
+            else:
+                columns.append([repr(v) if math.isfinite(v) else "inf" for v in col.tolist()])
+    head = [
+        f"# format: {FORMAT_TAG}",
+        f"# ts: {schedule.ts!r}",
+        f"# constraint: {schedule.constraint}",
+        f"# zeta: {schedule.zeta!r}",
+    ]
+    if schedule.d_intrinsic is not None:
+        head.append("# d_intrinsic: " + " ".join(repr(v) for v in schedule.d_intrinsic.tolist()))
+    if schedule.inputs:  # what it was planned from, as one line of JSON (as the JSON file has it)
+        head.append("# inputs: " + json.dumps(_jsonable(schedule.inputs), allow_nan=False))
+    rows = [",".join(cells) for cells in zip(*columns, strict=True)]
+    return "\n".join([*head, ",".join(names), *rows]) + "\n"
+
+
+# -- NPZ --------------------------------------------------------------------------------------
+
+
+def write_schedule_npz(schedule: Schedule, path: str | Path, *, force: bool = False) -> Path:
+    """Write ``schedule`` as an uncompressed ``.npz`` (see the module docstring), atomically."""
+    arrays: dict[str, NDArray[Any]] = {"t": np.ascontiguousarray(schedule.t, dtype=np.float64)}
+    for name in (*REQUIRED, *OPTIONAL):
+        arr = getattr(schedule, name)
+        if arr is None:
+            continue
+        arr = np.asarray(arr)
+        one = len(arr) > 0 and bool(np.all(arr == arr[0]))
+        arrays[name] = np.ascontiguousarray(arr[:1] if one else arr)
+    meta = {
+        "format": FORMAT_TAG,
+        "ts": schedule.ts,
+        "constraint": schedule.constraint,
+        "zeta": schedule.zeta,
+        "d_intrinsic": None if schedule.d_intrinsic is None else schedule.d_intrinsic.tolist(),
+        "inputs": _jsonable(schedule.inputs),
+        "axes": list(AXES),
+        "limit_names": list(LIMIT_NAMES),
+    }
+    arrays["meta"] = np.array(json.dumps(meta, allow_nan=False))
+    with atomic_output(path, force=force) as tmp, open(tmp, "wb") as f:
+        np.savez(f, **arrays)  # type: ignore[arg-type]
+    return Path(path)
+
+
+# -- MCAP and ROS 2 parameters ------------------------------------------------------------------
+
+
+def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = False) -> Path:
+    """Write the gains and bounds of ``schedule`` as an MCAP log (ros2 profile, CDR).
+
+    Stamps are ``inputs["t0_ns"]`` (the source log's first message, when known) plus ``t``.
+    """
+    from impplan_cli.logs.formats import LogFormat
+    from impplan_cli.logs.writers import LogWriter
+
+    t0_ns = int(schedule.inputs.get("t0_ns") or 0)
+    stamps = t0_ns + np.round(schedule.t * 1e9).astype(np.int64)
+    gains = np.ascontiguousarray(np.hstack([schedule.k, schedule.d]), dtype="<f8")
+    bounds = np.ascontiguousarray(schedule.b, dtype="<f8")
+    changes = np.flatnonzero(np.any(bounds[1:] != bounds[:-1], axis=1)) + 1
+    # Bounds at the first and last sample and on both sides of every change (steps plot right).
+    keep = np.unique(np.concatenate([[0, len(bounds) - 1], changes, changes - 1]))
+    with atomic_output(path, force=force) as tmp, LogWriter(tmp, LogFormat.MCAP) as log:
+        gains_topic = log.add_topic(GAINS_TOPIC, "std_msgs/msg/Float64MultiArray")
+        bounds_topic = log.add_topic(BOUNDS_TOPIC, "std_msgs/msg/Float64MultiArray")
+        log.add_metadata(
+            "impplan_schedule",
+            {
+                "ts": repr(schedule.ts),
+                "constraint": str(schedule.constraint),
+                "zeta": repr(schedule.zeta),
+                "gains_layout": "k_x k_y k_z k_roll k_pitch k_yaw d_x d_y d_z d_roll d_pitch d_yaw",
+            },
+        )
+        prefix_g = _cdr_prefix(log, gains_topic, 12)
+        prefix_b = _cdr_prefix(log, bounds_topic, 6)
+        rows_b = set(keep.tolist())
+        for i, t_ns in enumerate(stamps.tolist()):
+            log.write_raw(gains_topic, t_ns, prefix_g + gains[i].tobytes())
+            if i in rows_b:
+                log.write_raw(bounds_topic, t_ns, prefix_b + bounds[i].tobytes())
+    return Path(path)
+
+
+def _cdr_prefix(log: Any, handle: int, size: int) -> bytes:
+    """The CDR bytes of a Float64MultiArray of ``size`` values, without the values.
+
+    The values are the message's last ``8 * size`` bytes, so a message is this prefix
+    followed by the little-endian doubles.
+    """
+    data = log.serialize(handle, log.float64_array(np.zeros(size)))
+    if data[:2] != b"\x00\x01":
+        raise AssertionError("expected little-endian CDR")
+    return bytes(data[: len(data) - 8 * size])
+
+
+def write_ros_params(
+    schedule: Schedule, path: str | Path, *, node: str = "/**", force: bool = False
+) -> Path:
+    """A ROS 2 parameter file with the schedule's gains, which must be constant.
+
+    Raises:
+        ConfigError: The gains change over the schedule.
+    """
+    if not schedule.is_constant():
+        raise ConfigError(
+            "--ros-params needs constant gains, but the planned gains change over time",
+            value=f"{len(schedule)} samples",
+            hint="plan with a constant --inertia and --b, or write a schedule with -o",
+        )
+    import yaml
+
+    d, k = schedule.d[0], schedule.k[0]
+    doc = {
+        node: {
+            "ros__parameters": {
+                "impedance": {
+                    "axes": list(AXES),
+                    "stiffness": [float(v) for v in k],
+                    "damping": [float(v) for v in d],
+                }
+            }
+        }
+    }
+    comment = (
+        "# Impedance gains planned by impplan "
+        f"(constraint {schedule.constraint}, zeta {schedule.zeta:g}).\n"
+        "# stiffness: N/m x y z, N m/rad roll pitch yaw; damping: N s/m, N m s/rad.\n"
+        f"# b: {', '.join(f'{v:g}' for v in schedule.b[0])}; "
+        f"m: {', '.join(f'{v:g}' for v in schedule.m[0])}\n"
+    )
+    return write_text(
+        path, comment + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None), force=force
+    )

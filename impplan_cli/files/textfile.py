@@ -1,0 +1,99 @@
+"""Input text files (YAML, JSON): read as UTF-8, parsed strictly, bad input as one line.
+
+YAML mappings may not repeat a key: PyYAML keeps the last silently, which turns a profile
+with ``measured:`` twice into one that reads the wrong topic without a word. Numbers are read
+as YAML 1.2 and JSON read them: PyYAML (YAML 1.1) takes ``1e6`` and ``1.0e6`` for strings, since
+its floats need a dot and a signed exponent; here they are floats in every YAML input.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+from impplan_cli.errors import ConfigError, InputError
+from impplan_cli.outputs import note_input
+
+
+def read_text(path: str | Path) -> str:
+    """The text of an input file; a one-line InputError when it cannot be read."""
+    path = Path(path)
+    note_input(path)
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError("no such file", path=path, hint="check the path") from None
+    except (OSError, UnicodeDecodeError) as err:
+        reason = err.strerror if isinstance(err, OSError) else "not UTF-8 text"
+        raise InputError("cannot read the file", value=reason, path=path) from None
+
+
+def parse_yaml(text: str, *, path: str | Path, what: str = "not valid YAML") -> Any:
+    """YAML text parsed with PyYAML's safe loader, refusing repeated keys.
+
+    Raises:
+        ConfigError: ``what``, with the line and the problem.
+    """
+    import yaml
+
+    try:
+        return yaml.load(text, Loader=_loader())  # a SafeLoader subclass
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        where = f"line {mark.line + 1}: {problem}" if mark is not None else problem
+        raise ConfigError(what, value=where, path=path) from None
+
+
+def load_yaml(path: str | Path) -> Any:
+    """Parse a YAML file (:func:`parse_yaml`)."""
+    return parse_yaml(read_text(path), path=path)
+
+
+def load_json(path: str | Path) -> Any:
+    """Parse a JSON file (ConfigError with the line on a syntax error)."""
+    text = read_text(path)
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ConfigError("not valid JSON", value=f"line {err.lineno}", path=path) from None
+
+
+_LOADER: Any = None
+MERGE_TAG = "tag:yaml.org,2002:merge"
+FLOAT_TAG = "tag:yaml.org,2002:float"
+YAML12_FLOAT = re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?$")
+"""YAML 1.2 core schema floats (``1e6``, ``2E-3``, ``-1.5e+2``); integers match PyYAML's own
+int resolver first, which stays in force."""
+
+
+def _loader() -> Any:
+    """A SafeLoader whose mappings refuse a repeated key (built once, on first use)."""
+    global _LOADER
+    if _LOADER is None:
+        import yaml
+
+        class UniqueKeys(yaml.SafeLoader):
+            pass
+
+        def mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> Any:
+            seen: set[Any] = set()
+            for key_node, _ in node.value:
+                # A merge key (<<) brings keys that the mapping's own may override; any key
+                # that is not a plain scalar is left to the loader.
+                if not isinstance(key_node, yaml.ScalarNode):
+                    continue
+                key = "<<" if key_node.tag == MERGE_TAG else loader.construct_object(key_node)
+                if key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"the key {key!r} is given twice", key_node.start_mark
+                    )
+                seen.add(key)
+            return loader.construct_mapping(node)
+
+        UniqueKeys.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
+        UniqueKeys.add_implicit_resolver(FLOAT_TAG, YAML12_FLOAT, list("-+.0123456789"))
+        _LOADER = UniqueKeys
+    return _LOADER

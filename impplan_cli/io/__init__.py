@@ -1,1 +1,0 @@
-"""Files to arrays: log formats, profiles, signal extraction, alignment, writers."""

@@ -1,0 +1,451 @@
+"""One entry point for every log format: :func:`open_log`.
+
+The container is read by rosbags (ROS 1 bags, ROS 2 bags with sqlite3 or mcap
+storage) or by the mcap library (bare MCAP files of any profile). Messages come
+out as raw bytes with integer-nanosecond log times; decoding is a separate,
+explicit step (:meth:`Log.decode`), so topics that are not needed are never
+decoded and an unknown type on such a topic does no harm.
+
+Example:
+    >>> with open_log("walk.mcap") as log:                     # doctest: +SKIP
+    ...     for msg in log.messages(["/odom"]):
+    ...         odom = log.decode(msg.topic, msg.data)
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import tempfile
+from collections.abc import Callable, Collection, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any, NamedTuple, cast
+
+from impplan_cli.errors import ConfigError, InputError, LogError, SignalError
+from impplan_cli.logs.formats import LogFormat, bag_root, detect_format
+from impplan_cli.logs.typestores import DeferredTypestore, default_typestore, is_ros1
+from impplan_cli.logs.writers import normalize_msgtype
+from impplan_cli.outputs import note_input
+
+Decoder = Callable[[bytes], Any]
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """What a log holds on one topic.
+
+    Attributes:
+        name: The topic name.
+        msgtype: The message type as ``pkg/msg/Type``.
+        count: Number of messages.
+        encoding: Message encoding: ``cdr``, ``ros1`` or ``json``.
+    """
+
+    name: str
+    msgtype: str
+    count: int
+    encoding: str
+
+
+class RawMessage(NamedTuple):
+    """One message as stored: topic, log time in integer nanoseconds, serialised bytes."""
+
+    topic: str
+    t_ns: int
+    data: bytes
+
+
+class Log:
+    """An open log. Use :func:`open_log` to make one, as a context manager."""
+
+    def __init__(
+        self,
+        path: Path,
+        fmt: LogFormat,
+        *,
+        distro: str = "humble",
+        msg_dirs: Sequence[str | Path] = (),
+    ) -> None:
+        self.path = path
+        self.format = fmt
+        self.profile = ""
+        self.topics: dict[str, TopicInfo] = {}
+        self.start_ns = 0
+        self.end_ns = 0
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.definitions = "stored"
+        """Where the message definitions come from: ``stored`` (in the log), or the name of
+        the distribution whose standard types a bag without them is read with."""
+        self._distro = distro
+        self._msg_dirs = tuple(msg_dirs)
+        self._decoders: dict[str, Decoder] = {}
+        self._reader: Any = None
+        self._stream: Any = None
+        self._connections: dict[str, list[Any]] = {}
+        self._channels: dict[str, Any] = {}
+        self._scratch: tempfile.TemporaryDirectory[str] | None = None
+
+    # -- lifetime --------------------------------------------------------------------------
+
+    def __enter__(self) -> Log:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Release the files."""
+        if self._reader is not None and self.format.is_rosbag:
+            self._reader.close()
+        if self._stream is not None:
+            self._stream.close()
+        self._reader = self._stream = None
+        if self._scratch is not None:
+            self._scratch.cleanup()
+            self._scratch = None
+
+    @property
+    def message_count(self) -> int:
+        """Messages in the log, all topics."""
+        return sum(info.count for info in self.topics.values())
+
+    @property
+    def size_bytes(self) -> int:
+        """Bytes on disk (all files of a ROS 2 bag)."""
+        if self.path.is_dir():
+            return sum(f.stat().st_size for f in self.path.iterdir() if f.is_file())
+        return self.path.stat().st_size
+
+    def _corrupt(self, err: BaseException) -> LogError:
+        detail = str(err).strip() or type(err).__name__
+        version = re.search(r"Rosbag2 version (\d+) not supported", detail)
+        if version:  # rosbags' words for a metadata.yaml newer than it reads
+            return LogError(
+                f"ROS 2 bag metadata version {version[1]} is not supported",
+                value=str(self.path / "metadata.yaml" if self.path.is_dir() else self.path),
+                path=self.path,
+                hint="versions 2 to 9 are read (a newer rosbags may read more)",
+            )
+        return LogError(
+            "truncated or corrupt log",
+            value=detail[:200],
+            path=self.path,
+            hint=_REPAIR_HINTS[self.format],
+        )
+
+    # -- opening ---------------------------------------------------------------------------
+
+    def _open(self) -> None:
+        try:
+            if self.format is LogFormat.MCAP:
+                self._open_mcap()
+            else:
+                self._open_rosbag()
+        except InputError:  # already says what is wrong (a log, a --distro, a --msg-dir)
+            self.close()
+            raise
+        except Exception as err:  # a backend's failure is wrapped once, here
+            self.close()
+            raise self._corrupt(err) from err
+        if not self.topics or self.message_count == 0:
+            self.close()
+            raise LogError("log has no messages", path=self.path, hint="record some data first")
+
+    def _open_rosbag(self) -> None:
+        from rosbags.highlevel import AnyReader
+
+        store = DeferredTypestore(self._distro, self._msg_dirs)
+        source = self.path
+        if self.format is LogFormat.ROS1 and source.suffix != ".bag":
+            # rosbags tells ROS 1 from ROS 2 by the suffix; the format was detected by content.
+            self._scratch = tempfile.TemporaryDirectory(prefix="impplan-")
+            source = Path(self._scratch.name) / f"{source.name}.bag"
+            source.symlink_to(self.path.resolve())
+        # AnyReader reads only the default store's ``fielddefs``, for bags without definitions.
+        reader = AnyReader([source], default_typestore=cast(Any, store))
+        if self.format is LogFormat.ROS1:
+            # rosbags' ROS 1 reader builds an object per message at open; this subclass
+            # reads the per-message index only when messages are iterated.
+            from impplan_cli.logs.fast.ros1 import lazy_index_reader_class
+
+            reader.readers = [lazy_index_reader_class()(source)]
+        elif self.format is LogFormat.ROS2_SQLITE3:
+            # rosbags' sqlite3 storage counts every message at open; a bag directory's counts
+            # come from its metadata.yaml, so this subclass leaves that scan out there.
+            from impplan_cli.logs.fast.sqlite import use_countless_storage
+
+            for sub in reader.readers:
+                use_countless_storage(sub)
+        reader.open()
+        self._reader = reader
+        self.profile = "ros1" if self.format is LogFormat.ROS1 else "ros2"
+        from rosbags.interfaces import MessageDefinitionFormat
+
+        if reader.connections and all(
+            c.msgdef.format == MessageDefinitionFormat.NONE for c in reader.connections
+        ):
+            self.definitions = self._distro.lower()
+            if self.format is not LogFormat.ROS1 and is_ros1(self._distro):
+                raise ConfigError(
+                    "this ROS 2 bag stores no message definitions, and --distro names ROS 1's",
+                    value=self._distro,
+                    path=self.path,
+                    hint="pass the ROS 2 distribution it was recorded with, e.g. --distro humble",
+                )
+        for conn in reader.connections:
+            self._connections.setdefault(conn.topic, []).append(conn)
+        for name, info in reader.topics.items():
+            self.topics[name] = TopicInfo(
+                name=name,
+                msgtype=normalize_msgtype(info.msgtype or "unknown/msg/Unknown"),
+                count=int(info.msgcount),
+                encoding="ros1" if self.format is LogFormat.ROS1 else "cdr",
+            )
+        if reader.message_count:
+            self.start_ns = int(reader.start_time)
+            self.end_ns = int(reader.end_time) - 1  # rosbags reports one past the last
+        if self.format is not LogFormat.ROS1:
+            custom: dict[str, str] = {}
+            for sub in reader.readers:
+                # rosbags keeps metadata.yaml's custom_data on the bag's directory reader.
+                meta = getattr(getattr(sub, "storage", None), "metadata", None)
+                custom.update(getattr(meta, "custom", None) or {})
+            for key, value in custom.items():
+                group, _, field = key.partition(".")
+                self.metadata.setdefault(group, {})[field or group] = value
+
+    def _open_mcap(self) -> None:
+        from mcap.reader import make_reader
+
+        self._stream = self.path.open("rb")
+        self._reader = make_reader(self._stream, validate_crcs=True)
+        header = self._reader.get_header()
+        self.profile = header.profile
+        summary = self._reader.get_summary()
+        if summary is None or summary.statistics is None:
+            raise LogError(
+                "MCAP file has no summary section",
+                path=self.path,
+                hint="rewrite it with `mcap recover` to add indexes",
+            )
+        counts = summary.statistics.channel_message_counts
+        by_topic: dict[str, list[Any]] = {}
+        for channel in summary.channels.values():
+            by_topic.setdefault(channel.topic, []).append(channel)
+        for topic, channels in by_topic.items():
+            channel = channels[0]
+            schema = summary.schemas.get(channel.schema_id)
+            self._channels[topic] = (channel, schema)
+            self.topics[topic] = TopicInfo(
+                name=topic,
+                msgtype=normalize_msgtype(schema.name) if schema else "unknown/msg/Unknown",
+                count=sum(int(counts.get(c.id, 0)) for c in channels),
+                encoding=channel.message_encoding,
+            )
+        self.start_ns = int(summary.statistics.message_start_time)
+        self.end_ns = int(summary.statistics.message_end_time)
+        for record in self._reader.iter_metadata():
+            self.metadata[record.name] = dict(record.metadata)
+
+    # -- messages --------------------------------------------------------------------------
+
+    def check_topics(self, topics: Collection[str]) -> None:
+        """Raise :class:`SignalError` naming the first topic not in the log, with those that are."""
+        for topic in topics:
+            if topic not in self.topics:
+                raise SignalError(
+                    "topic not in log",
+                    value=topic,
+                    path=self.path,
+                    hint=f"topics are: {', '.join(sorted(self.topics))}",
+                )
+
+    def messages(
+        self,
+        topics: Collection[str] | None = None,
+        *,
+        start_ns: int | None = None,
+        stop_ns: int | None = None,
+    ) -> Iterator[RawMessage]:
+        """Messages of ``topics`` (all when None) in log-time order, within [start_ns, stop_ns)."""
+        if topics is not None:
+            self.check_topics(topics)
+        try:
+            if self.format is LogFormat.MCAP:
+                selected = None if topics is None else list(topics)
+                for _, channel, message in self._reader.iter_messages(
+                    topics=selected, starting_at=start_ns, ending_before=stop_ns
+                ):
+                    yield RawMessage(channel.topic, message.log_time, message.data)
+            else:
+                conns = [] if topics is None else [c for t in topics for c in self._connections[t]]
+                for conn, t_ns, data in self._reader.messages(
+                    connections=conns, start=start_ns, stop=stop_ns
+                ):
+                    yield RawMessage(conn.topic, t_ns, data)
+        except LogError:
+            raise
+        except Exception as err:
+            raise self._corrupt(err) from err
+
+    # -- decoding --------------------------------------------------------------------------
+
+    def decoder(self, topic: str) -> Decoder:
+        """A function that turns the raw bytes of ``topic``'s messages into message objects.
+
+        ROS messages decode to rosbags dataclasses (or, for ROS 1 MCAP, mcap_ros1's
+        classes); JSON channels to dicts.
+        """
+        if topic not in self._decoders:
+            self.check_topics([topic])
+            self._decoders[topic] = self._make_decoder(topic)
+        return self._decoders[topic]
+
+    def decode(self, topic: str, data: bytes) -> Any:
+        """Decode one message of ``topic``."""
+        decoder = self.decoder(topic)
+        try:
+            return decoder(data)
+        except Exception as err:
+            info = self.topics[topic]
+            missing = str(err).strip("'\"") if isinstance(err, KeyError) else ""
+            if "/" in missing and self._msg_dirs:  # a type the definitions name but none define
+                hint = (
+                    f"no --msg-dir folder ({', '.join(map(str, self._msg_dirs))}) defines "
+                    f"{missing}, which {info.msgtype} uses: add its .msg file "
+                    f"(<package>/msg/<Name>.msg), or fix the field's type"
+                )
+            elif self._msg_dirs:
+                hint = "check the .msg files of --msg-dir against the recording's, or --distro"
+            else:
+                hint = "pass --msg-dir with its .msg files or --distro matching the recording"
+            raise SignalError(
+                f"cannot decode a message on {topic}",
+                value=f"{info.msgtype}: {err}",
+                path=self.path,
+                hint=hint,
+            ) from err
+
+    def _make_decoder(self, topic: str) -> Decoder:
+        info = self.topics[topic]
+        if self.format.is_rosbag:
+            reader = self._reader
+            msgtype = self._connections[topic][0].msgtype
+            if msgtype not in reader.typestore.types:
+                raise self._undecodable(info)
+            if self.format is LogFormat.ROS1:
+                return lambda data: reader.typestore.deserialize_ros1(data, msgtype)
+            return lambda data: reader.typestore.deserialize_cdr(data, msgtype)
+        channel, schema = self._channels[topic]
+        if channel.message_encoding == "json":
+            return json.loads
+        if schema is None:
+            raise self._undecodable(info)
+        if channel.message_encoding == "ros1" and schema.encoding == "ros1msg":
+            from mcap_ros1.decoder import DecoderFactory as Ros1Factory
+
+            decoder = Ros1Factory().decoder_for(channel.message_encoding, schema)
+            if decoder is None:
+                raise self._undecodable(info)
+            return decoder
+        if channel.message_encoding == "cdr" and schema.encoding in {"ros2msg", "ros2idl"}:
+            return self._cdr_decoder(info, schema)
+        raise self._undecodable(info)
+
+    def _cdr_decoder(self, info: TopicInfo, schema: Any) -> Decoder:
+        from rosbags.typesys import TypesysError, get_types_from_idl, get_types_from_msg
+
+        store = default_typestore(self._distro, self._msg_dirs)
+        text = schema.data.decode()
+        try:
+            if schema.encoding == "ros2idl":
+                types = get_types_from_idl(text)
+            else:
+                types = get_types_from_msg(text, info.msgtype)
+            store.register(types)
+        except TypesysError as err:
+            raise SignalError(
+                f"cannot use the message definition on {info.name}",
+                value=" ".join(str(err).split())[:200],
+                path=self.path,
+                hint="pass --distro matching the recording, or --msg-dir with its .msg files",
+            ) from None
+        msgtype = info.msgtype
+        return lambda data: store.deserialize_cdr(data, msgtype)
+
+    def _undecodable(self, info: TopicInfo) -> SignalError:
+        hint = "pass --msg-dir with its .msg files, or map another topic in the profile"
+        if self._msg_dirs and "/msg/" in info.msgtype:
+            package, _, name = info.msgtype.partition("/msg/")
+            hint = (
+                f"no --msg-dir folder ({', '.join(map(str, self._msg_dirs))}) defines "
+                f"{info.msgtype}: add {package}/msg/{name}.msg to one"
+            )
+        return SignalError(
+            f"no decoder for the messages on {info.name}",
+            value=f"{info.msgtype}, encoding {info.encoding}",
+            path=self.path,
+            hint=hint,
+        )
+
+
+def log_root(path: str | Path) -> tuple[Path, LogFormat]:
+    """The log ``path`` stands for (a ROS 2 bag's directory for any of its files) and its
+    format.
+
+    Raises:
+        LogError: The path does not exist or is not a log impplan reads.
+    """
+    path = Path(path)
+    fmt = detect_format(path)
+    if fmt.is_rosbag and fmt is not LogFormat.ROS1:
+        path = bag_root(path)
+        if path.name == "metadata.yaml":
+            path = path.parent
+    return path, fmt
+
+
+def open_log(
+    path: str | Path,
+    *,
+    distro: str = "humble",
+    msg_dirs: Sequence[str | Path] = (),
+) -> Log:
+    """Open the log at ``path`` in whatever format it is; never modifies it.
+
+    Args:
+        path: An MCAP file, a ROS 1 bag, or a ROS 2 bag directory (or one of its files).
+        distro: Standard definitions for bags that store none (early ROS 2 bags).
+        msg_dirs: Folders of ``.msg`` files for custom types.
+
+    Raises:
+        LogError: Missing, not a log, truncated, corrupt, or empty.
+    """
+    path, fmt = log_root(path)
+    note_input(path)
+    for folder in msg_dirs:  # checked whether or not this log needs them
+        if not Path(folder).is_dir():
+            hint = "give a folder of .msg files"
+            raise ConfigError("--msg-dir is not a directory", value=str(folder), hint=hint)
+    log = Log(path, fmt, distro=distro, msg_dirs=msg_dirs)
+    log._open()
+    return log
+
+
+_REPAIR_HINTS = {
+    LogFormat.MCAP: "`mcap recover LOG -o FIXED.mcap` writes the readable records to a new file",
+    LogFormat.ROS1: "`rosbag reindex` rebuilds a bag cut short while recording (on a copy: it "
+    "rewrites the bag)",
+    LogFormat.ROS2_SQLITE3: "check that the .db3 files metadata.yaml lists are there and whole "
+    "(`sqlite3 FILE.db3 'PRAGMA integrity_check'`); `ros2 bag reindex` rebuilds metadata.yaml",
+    LogFormat.ROS2_MCAP: "`mcap recover` on the bag's .mcap files writes their readable records; "
+    "`ros2 bag reindex` rebuilds metadata.yaml",
+}
+"""What to do with a truncated or corrupt log, per format."""
