@@ -15,14 +15,12 @@ from numpy.typing import NDArray
 
 from impplan_cli.core.planning.schedule import LIMIT_CODES, LIMIT_NAMES, Schedule
 from impplan_cli.errors import ConfigError, InputError
-from impplan_cli.files.schedule_write import (
-    OPTIONAL,
-    REQUIRED,
-    FloatArray,
-)
+from impplan_cli.files.schedule_format import OPTIONAL, REQUIRED
 from impplan_cli.files.textfile import load_json, read_text
 from impplan_cli.naming import AXES
 from impplan_cli.outputs import note_input
+
+FloatArray = NDArray[np.float64]
 
 READABLE = ("json", "csv", "npz")
 TOP_KEYS = ("ts", "t", "axes", "constraint", "zeta", "d_intrinsic", "inputs", "units", "format")

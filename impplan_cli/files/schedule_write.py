@@ -38,19 +38,18 @@ from numpy.typing import NDArray
 
 from impplan_cli.core.planning.schedule import LIMIT_NAMES, Schedule
 from impplan_cli.errors import ConfigError
+from impplan_cli.files.schedule_format import (
+    BOUNDS_TOPIC,
+    FORMAT_TAG,
+    FORMATS,
+    GAINS_TOPIC,
+    OPTIONAL,
+    REQUIRED,
+)
 from impplan_cli.naming import AXES
 from impplan_cli.outputs import atomic_output, write_text
 
 FloatArray = NDArray[np.float64]
-
-FORMATS = ("json", "csv", "npz", "mcap")
-REQUIRED = ("m", "b", "d", "k")
-OPTIONAL = ("d_total", "mdot", "limit", "feasible", "peak")
-GAINS_TOPIC = "/impedance/gains"
-BOUNDS_TOPIC = "/impedance/bounds"
-FORMAT_TAG = "impplan-schedule/1"
-_QUOTED = np.array([json.dumps(name) for name in LIMIT_NAMES], dtype=object)
-_NAMES = np.array(LIMIT_NAMES, dtype=object)
 
 
 def schedule_format(path: str | Path) -> str:
@@ -69,54 +68,32 @@ def write_schedule(schedule: Schedule, path: str | Path, *, force: bool = False)
     """Write ``schedule`` in the format its suffix names (atomically; ``force`` to replace)."""
     fmt = schedule_format(path)
     if fmt == "json":
-        return write_text(path, schedule_json_text(schedule), force=force)
+        return write_schedule_json(schedule, path, force=force)
     if fmt == "csv":
-        return write_text(path, schedule_csv_text(schedule), force=force)
+        return write_schedule_csv(schedule, path, force=force)
     if fmt == "npz":
         return write_schedule_npz(schedule, path, force=force)
     return write_schedule_mcap(schedule, path, force=force)
 
 
-# -- JSON -------------------------------------------------------------------------------------
+# -- JSON and CSV -------------------------------------------------------------------------------
 
 
-def _series(values: NDArray[Any]) -> str:
-    """A JSON list of ``values``; one element when they are all equal; ``null`` for inf/NaN."""
-    if values.size and np.all(values == values[0]):
-        values = values[:1]
-    if values.dtype == np.bool_:
-        return "[" + ", ".join("true" if v else "false" for v in values.tolist()) + "]"
-    if np.issubdtype(values.dtype, np.integer):
-        return "[" + ", ".join(_QUOTED[values].tolist()) + "]"
-    items = values.tolist()
-    if not np.isfinite(values).all():
-        return "[" + ", ".join(repr(v) if math.isfinite(v) else "null" for v in items) + "]"
-    return "[" + ", ".join(map(repr, items)) + "]"
+def write_schedule_json(schedule: Schedule, path: str | Path, *, force: bool = False) -> Path:
+    """Write ``schedule`` as JSON (see the module docstring), streamed, atomically."""
+    from impplan_cli.files.schedule_text import write_json
+
+    with atomic_output(path, force=force) as tmp, open(tmp, "w", encoding="utf-8") as out:
+        write_json(schedule, out, _jsonable(schedule.inputs))
+    return Path(path)
 
 
 def schedule_json_text(schedule: Schedule) -> str:
     """The JSON text of a schedule (see the module docstring)."""
+    from impplan_cli.files.schedule_text import write_json
+
     out = io.StringIO()
-    out.write("{\n")
-    out.write(f'  "format": "{FORMAT_TAG}",\n')
-    out.write(f'  "ts": {schedule.ts!r},\n')
-    out.write(f'  "constraint": {json.dumps(schedule.constraint)},\n')
-    out.write(f'  "zeta": {schedule.zeta!r},\n')
-    if schedule.d_intrinsic is not None:
-        d_int = dict(zip(AXES, schedule.d_intrinsic.tolist(), strict=True))
-        out.write(f'  "d_intrinsic": {json.dumps(d_int)},\n')
-    out.write(f'  "t": {_series_full(schedule.t)},\n')
-    out.write('  "axes": {\n')
-    for j, axis in enumerate(AXES):
-        fields = [(name, getattr(schedule, name)) for name in (*REQUIRED, *OPTIONAL)]
-        parts = [f'      "{name}": {_series(arr[:, j])}' for name, arr in fields if arr is not None]
-        comma = "," if j < len(AXES) - 1 else ""
-        out.write(f'    "{axis}": {{\n' + ",\n".join(parts) + f"\n    }}{comma}\n")
-    out.write("  },\n")
-    inputs = json.dumps(_jsonable(schedule.inputs), indent=2, allow_nan=False)
-    inputs = inputs.replace("\n", "\n  ")
-    out.write(f'  "inputs": {inputs}\n')
-    out.write("}\n")
+    write_json(schedule, out, _jsonable(schedule.inputs))
     return out.getvalue()
 
 
@@ -137,30 +114,10 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def _series_full(values: FloatArray) -> str:
-    return "[" + ", ".join(map(repr, values.tolist())) + "]"
+def _csv_head(schedule: Schedule) -> str:
+    """The comment lines and the header line of a CSV schedule."""
+    from impplan_cli.files.schedule_text import csv_header
 
-
-# -- CSV --------------------------------------------------------------------------------------
-
-
-def schedule_csv_text(schedule: Schedule) -> str:
-    """The CSV text of a schedule: ``# key: value`` comments, a header, one row per sample."""
-    names = ["t"]
-    columns: list[list[str]] = [[repr(v) for v in schedule.t.tolist()]]
-    for field in (*REQUIRED, *OPTIONAL):
-        arr = getattr(schedule, field)
-        if arr is None:
-            continue
-        for j, axis in enumerate(AXES):
-            names.append(f"{field}_{axis}")
-            col = arr[:, j]
-            if field == "limit":
-                columns.append(_NAMES[col].tolist())
-            elif field == "feasible":
-                columns.append(["1" if v else "0" for v in col.tolist()])
-            else:
-                columns.append([repr(v) if math.isfinite(v) else "inf" for v in col.tolist()])
     head = [
         f"# format: {FORMAT_TAG}",
         f"# ts: {schedule.ts!r}",
@@ -171,8 +128,27 @@ def schedule_csv_text(schedule: Schedule) -> str:
         head.append("# d_intrinsic: " + " ".join(repr(v) for v in schedule.d_intrinsic.tolist()))
     if schedule.inputs:  # what it was planned from, as one line of JSON (as the JSON file has it)
         head.append("# inputs: " + json.dumps(_jsonable(schedule.inputs), allow_nan=False))
-    rows = [",".join(cells) for cells in zip(*columns, strict=True)]
-    return "\n".join([*head, ",".join(names), *rows]) + "\n"
+    return "\n".join([*head, ",".join(csv_header(schedule))]) + "\n"
+
+
+def write_schedule_csv(schedule: Schedule, path: str | Path, *, force: bool = False) -> Path:
+    """Write ``schedule`` as CSV (see the module docstring), streamed, atomically."""
+    from impplan_cli.files.schedule_text import write_csv_rows
+
+    with atomic_output(path, force=force) as tmp, open(tmp, "w", encoding="utf-8") as out:
+        out.write(_csv_head(schedule))
+        write_csv_rows(schedule, out)
+    return Path(path)
+
+
+def schedule_csv_text(schedule: Schedule) -> str:
+    """The CSV text of a schedule: ``# key: value`` comments, a header, one row per sample."""
+    from impplan_cli.files.schedule_text import write_csv_rows
+
+    out = io.StringIO()
+    out.write(_csv_head(schedule))
+    write_csv_rows(schedule, out)
+    return out.getvalue()
 
 
 # -- NPZ --------------------------------------------------------------------------------------
@@ -234,14 +210,25 @@ def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = F
                 "gains_layout": "k_x k_y k_z k_roll k_pitch k_yaw d_x d_y d_z d_roll d_pitch d_yaw",
             },
         )
-        prefix_g = _cdr_prefix(log, gains_topic, 12)
-        prefix_b = _cdr_prefix(log, bounds_topic, 6)
-        rows_b = set(keep.tolist())
-        for i, t_ns in enumerate(stamps.tolist()):
-            log.write_raw(gains_topic, t_ns, prefix_g + gains[i].tobytes())
-            if i in rows_b:
-                log.write_raw(bounds_topic, t_ns, prefix_b + bounds[i].tobytes())
+        payload_g = _float64_arrays(_cdr_prefix(log, gains_topic, 12), gains)
+        payload_b = _float64_arrays(_cdr_prefix(log, bounds_topic, 6), bounds[keep])
+        # Gains at every sample; at a kept bounds row the bounds follow that row's gains.
+        start = 0
+        for j, row in enumerate(keep.tolist()):
+            log.write_fixed(gains_topic, stamps[start : row + 1], payload_g[start : row + 1])
+            log.write_raw(bounds_topic, int(stamps[row]), payload_b[j].tobytes())
+            start = row + 1
+        log.write_fixed(gains_topic, stamps[start:], payload_g[start:])
     return Path(path)
+
+
+def _float64_arrays(prefix: bytes, values: FloatArray) -> NDArray[np.uint8]:
+    """(N, len(prefix) + 8 K) bytes: each row of the (N, K) ``values`` as a serialised
+    Float64MultiArray (``prefix``, then the little-endian doubles)."""
+    out = np.empty((len(values), len(prefix) + 8 * values.shape[1]), dtype=np.uint8)
+    out[:, : len(prefix)] = np.frombuffer(prefix, dtype=np.uint8)
+    out[:, len(prefix) :] = np.ascontiguousarray(values, dtype="<f8").view(np.uint8)
+    return out
 
 
 def _cdr_prefix(log: Any, handle: int, size: int) -> bytes:

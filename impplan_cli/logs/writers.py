@@ -21,6 +21,7 @@ from types import TracebackType
 from typing import Any, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
 from impplan_cli.errors import ConfigError
 from impplan_cli.logs.formats import LogFormat
@@ -81,7 +82,9 @@ class LogWriter:
         """Create the output."""
         fmt = self.format
         if fmt is LogFormat.MCAP:
-            from mcap.writer import CompressionType, Writer
+            from mcap.writer import CompressionType
+
+            from impplan_cli.logs.mcap_bulk import BulkWriter as Writer
 
             mode = {"none": CompressionType.NONE, "lz4": CompressionType.LZ4}.get(
                 self.compression or "zstd", CompressionType.ZSTD
@@ -163,6 +166,18 @@ class LogWriter:
             self._writer.add_message(target, log_time=t_ns, data=data, publish_time=t_ns)
         else:
             self._writer.write(target, t_ns, data)
+
+    def write_fixed(self, handle: int, t_ns: NDArray[np.int64], data: NDArray[np.uint8]) -> None:
+        """Write ``len(t_ns)`` pre-serialised messages of one size (``data``: (N, size)
+        bytes) at log times ``t_ns``; MCAP lays out a whole chunk at once, the bags take
+        them one by one. A topic written this way is not also written with :meth:`write_raw`.
+        """
+        target, _ = self._handles[handle]
+        if self.format is LogFormat.MCAP:
+            self._writer.add_fixed(target, t_ns, data)
+            return
+        for t, row in zip(t_ns.tolist(), data, strict=True):
+            self._writer.write(target, t, row.tobytes())
 
     def add_metadata(self, name: str, data: dict[str, str]) -> bool:
         """Store key-value metadata: an MCAP metadata record, or ROS 2 bag ``custom_data``.
