@@ -12,12 +12,14 @@ UV     := uv==0.13.15
 # The lock's exact versions first (setuptools among them, for the build), then the project itself
 # without resolving anything again (--no-deps, --no-build-isolation). compat: the editable install
 # is a path entry, so that type checkers (mypy on a user's own scripts) find the package as Python does.
+# Last, the numba loops are compiled and cached, so that the first run is as fast as the next.
 $(STAMP): $(LOCK) pyproject.toml Makefile
 	@echo "Installing impplan and its locked dependencies into $(VENV) (a minute or two the first time)"
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r $(LOCK)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation \
 		-e . --config-settings editable_mode=compat
+	$(BIN)/python -m impplan_cli.cli.precompile
 	touch $(STAMP)
 
 # Refresh the lock on purpose (the newest versions pyproject.toml allows, for every platform and
