@@ -87,9 +87,12 @@ def write_walk_log(
     compression: Compression | None = None,
     measured: str = "odometry",
     extra_topics: bool = True,
+    chunk_bytes: int | None = None,
 ) -> Path:
     """Write ``traj`` as measured ``/odom`` (or PoseStamped+TwistStamped) and reference topics."""
-    with LogWriter(path, fmt, mcap_profile=mcap_profile, compression=compression) as log:
+    with LogWriter(
+        path, fmt, mcap_profile=mcap_profile, compression=compression, chunk_bytes=chunk_bytes
+    ) as log:
         if measured == "odometry":
             odom = log.add_topic("/odom", "nav_msgs/msg/Odometry")
         else:

@@ -39,14 +39,24 @@ def _head(path: Path, size: int = 16) -> bytes:
 
 
 def bag_root(path: Path) -> Path:
-    """The directory of a ROS 2 bag when ``path`` is one of its storage files, else ``path``."""
-    if (
-        path.is_file()
-        and path.suffix in {".db3", ".mcap"}
-        and (path.parent / "metadata.yaml").exists()
-    ):
-        return path.parent
+    """The directory of a ROS 2 bag when ``path`` is one of its storage files, else ``path``
+    (a ``.db3`` file stands for its folder also where the folder has no metadata.yaml)."""
+    if path.is_file() and path.suffix in {".db3", ".mcap"}:
+        if (path.parent / "metadata.yaml").exists() or path.suffix == ".db3":
+            return path.parent
     return path
+
+
+def _storage_format(folder: Path) -> LogFormat | None:
+    """The storage of a folder's ROS 2 storage files (a bag without metadata.yaml)."""
+    from impplan_cli.logs.recover.ros2 import storage_files, storage_kind
+
+    kinds = {storage_kind(p) for p in storage_files(folder)}
+    if kinds == {"sqlite3"}:
+        return LogFormat.ROS2_SQLITE3
+    if kinds == {"mcap"}:
+        return LogFormat.ROS2_MCAP
+    return None
 
 
 def detect_format(path: str | Path) -> LogFormat:
@@ -66,9 +76,12 @@ def detect_format(path: str | Path) -> LogFormat:
         path = path.parent
     if path.is_dir():
         meta = path / "metadata.yaml"
+        found = _storage_format(path)
         if not meta.exists():
+            if found is not None:  # a bag whose recorder never wrote its metadata.yaml
+                return found
             raise LogError(
-                "directory is not a ROS 2 bag (no metadata.yaml)",
+                "directory is not a ROS 2 bag (no metadata.yaml, no .db3 or .mcap files)",
                 path=path,
                 hint="give a ROS 2 bag directory, a ROS 1 .bag or an .mcap file",
             )
@@ -77,6 +90,8 @@ def detect_format(path: str | Path) -> LogFormat:
             return LogFormat.ROS2_MCAP
         if "storage_identifier: sqlite3" in text:
             return LogFormat.ROS2_SQLITE3
+        if found is not None and "storage_identifier" not in text:
+            return found  # a metadata.yaml cut short: read from the storage files
         _check_yaml(text, meta)
         raise LogError(
             "unknown ROS 2 storage in metadata.yaml", path=meta, hint="use sqlite3 or mcap"
@@ -86,7 +101,9 @@ def detect_format(path: str | Path) -> LogFormat:
         return LogFormat.MCAP
     if head.startswith(ROS1_MAGIC):
         return LogFormat.ROS1
-    if head.startswith(SQLITE_MAGIC) and bag_root(path) != path:
+    if (head.startswith(SQLITE_MAGIC) or path.name.endswith(".db3.zstd")) and bag_root(
+        path
+    ) != path:
         return LogFormat.ROS2_SQLITE3
     if head.startswith(b"#ROSBAG"):
         raise LogError(

@@ -25,6 +25,7 @@ from typing import Any, NamedTuple, cast
 
 from impplan_cli.errors import ConfigError, InputError, LogError, SignalError
 from impplan_cli.logs.formats import LogFormat, bag_root, detect_format
+from impplan_cli.logs.recover import Recovery
 from impplan_cli.logs.typestores import DeferredTypestore, default_typestore, is_ros1
 from impplan_cli.logs.writers import normalize_msgtype
 from impplan_cli.outputs import note_input
@@ -67,6 +68,7 @@ class Log:
         *,
         distro: str = "humble",
         msg_dirs: Sequence[str | Path] = (),
+        strict: bool = False,
     ) -> None:
         self.path = path
         self.format = fmt
@@ -78,6 +80,10 @@ class Log:
         self.definitions = "stored"
         """Where the message definitions come from: ``stored`` (in the log), or the name of
         the distribution whose standard types a bag without them is read with."""
+        self.recovered: list[Recovery] = []
+        """What was read of a log that is not whole (grows while messages are read, as a
+        chunk that cannot be read is skipped)."""
+        self.strict = strict
         self._distro = distro
         self._msg_dirs = tuple(msg_dirs)
         self._decoders: dict[str, Decoder] = {}
@@ -156,34 +162,54 @@ class Log:
             raise self._corrupt(err) from err
         if not self.topics or self.message_count == 0:
             self.close()
-            raise LogError("log has no messages", path=self.path, hint="record some data first")
+            found = "; ".join(r.note for r in self.recovered) or None
+            raise LogError(
+                "log has no messages", value=found, path=self.path, hint="record some data first"
+            )
 
     def _open_rosbag(self) -> None:
-        from rosbags.highlevel import AnyReader
+        from impplan_cli.logs.recover import ros1, ros2
 
-        store = DeferredTypestore(self._distro, self._msg_dirs)
         source = self.path
         if self.format is LogFormat.ROS1 and source.suffix != ".bag":
             # rosbags tells ROS 1 from ROS 2 by the suffix; the format was detected by content.
             self._scratch = tempfile.TemporaryDirectory(prefix="impplan-")
             source = Path(self._scratch.name) / f"{source.name}.bag"
             source.symlink_to(self.path.resolve())
-        # AnyReader reads only the default store's ``fielddefs``, for bags without definitions.
-        reader = AnyReader([source], default_typestore=cast(Any, store))
-        if self.format is LogFormat.ROS1:
-            # rosbags' ROS 1 reader builds an object per message at open; this subclass
-            # reads the per-message index only when messages are iterated.
-            from impplan_cli.logs.fast.ros1 import lazy_index_reader_class
-
-            reader.readers = [lazy_index_reader_class()(source)]
-        elif self.format is LogFormat.ROS2_SQLITE3:
-            # rosbags' sqlite3 storage counts every message at open; a bag directory's counts
-            # come from its metadata.yaml, so this subclass leaves that scan out there.
-            from impplan_cli.logs.fast.sqlite import use_countless_storage
-
-            for sub in reader.readers:
-                use_countless_storage(sub)
-        reader.open()
+        if self.format is not LogFormat.ROS1:
+            problem = ros2.folder_problem(self.path)
+            if problem is not None:
+                self._refuse_strict(problem, "drop --strict to read its storage files directly")
+                self._scratch = tempfile.TemporaryDirectory(prefix="impplan-")
+                try:
+                    source, note = ros2.rebuild_folder(self.path, Path(self._scratch.name), problem)
+                except ValueError as err:
+                    raise LogError(
+                        f"{problem}, and its storage files cannot be read",
+                        value=str(err),
+                        path=self.path,
+                        hint=_REPAIR_HINTS[self.format],
+                    ) from None
+                if "has no summary" not in problem:  # (the storage file's own note says it)
+                    self.recovered.append(note)
+        if self.format is LogFormat.ROS1 and ros1.needs_scan(source):
+            self._refuse_strict(
+                "ROS 1 bag not indexed (never closed) or cut short",
+                "drop --strict to read its whole chunks by scanning",
+            )
+            reader = self._any_reader(source, ros1.scanning_reader_class())
+        else:
+            try:
+                reader = self._any_reader(source, None)
+            except Exception as err:
+                if self.format is not LogFormat.ROS1 or self.strict or "index" not in str(err):
+                    raise
+                # An index section cut short: the chunks before it are read by scanning.
+                reader = self._any_reader(source, ros1.scanning_reader_class())
+        for sub in reader.readers:
+            self.recovered.extend(getattr(sub, "recovery", None) or [])
+            for storage in getattr(getattr(sub, "storage", None), "storages", None) or []:
+                self.recovered.extend(getattr(storage, "recovery", None) or [])
         self._reader = reader
         self.profile = "ros1" if self.format is LogFormat.ROS1 else "ros2"
         from rosbags.interfaces import MessageDefinitionFormat
@@ -221,20 +247,69 @@ class Log:
                 group, _, field = key.partition(".")
                 self.metadata.setdefault(group, {})[field or group] = value
 
+    def _any_reader(self, source: Path, ros1_class: type[Any] | None) -> Any:
+        """rosbags' AnyReader of ``source``, opened; ROS 1 bags with ``ros1_class``."""
+        from rosbags.highlevel import AnyReader
+
+        store = DeferredTypestore(self._distro, self._msg_dirs)
+        # AnyReader reads only the default store's ``fielddefs``, for bags without definitions.
+        reader = AnyReader([source], default_typestore=cast(Any, store))
+        if self.format is LogFormat.ROS1:
+            # rosbags' ROS 1 reader builds an object per message at open; this subclass
+            # reads the per-message index only when messages are iterated.
+            from impplan_cli.logs.fast.ros1 import lazy_index_reader_class
+
+            reader.readers = [(ros1_class or lazy_index_reader_class())(source)]
+        else:
+            from impplan_cli.logs.fast.sqlite import use_countless_storage
+            from impplan_cli.logs.recover.ros2 import use_scanning_mcap_storage
+
+            for sub in reader.readers:
+                if self.format is LogFormat.ROS2_SQLITE3:
+                    # rosbags' sqlite3 storage counts every message at open; a bag directory's
+                    # counts come from its metadata.yaml, so this subclass leaves that scan out.
+                    use_countless_storage(sub)
+                elif not self.strict:  # mcap storage files cut short are read by a scan
+                    use_scanning_mcap_storage(sub)
+        reader.open()
+        return reader
+
+    def _refuse_strict(self, what: str, hint: str) -> None:
+        """Raise a LogError with ``--strict``, where the log is not whole."""
+        if self.strict:
+            raise LogError(what, value="--strict", path=self.path, hint=hint)
+
+    def _bad_chunk(self, index: Any, err: Exception) -> None:
+        """A chunk of an MCAP file that cannot be read: skipped and noted, or with
+        ``--strict`` an error."""
+        if self.strict:
+            raise self._corrupt(err)
+        from impplan_cli.logs.recover.mcap import bad_chunk_note
+
+        note = bad_chunk_note(
+            index.chunk_start_offset, index.message_start_time, index.message_end_time, self.start_ns
+        )
+        if note not in self.recovered:
+            self.recovered.append(note)
+
     def _open_mcap(self) -> None:
-        from mcap.reader import make_reader
+        from impplan_cli.logs.recover.mcap import TolerantReader, notes, scan_mcap, summary_or_none
 
         self._stream = self.path.open("rb")
-        self._reader = make_reader(self._stream, validate_crcs=True)
+        self._reader = TolerantReader(self._stream, on_bad_chunk=self._bad_chunk)
         header = self._reader.get_header()
         self.profile = header.profile
-        summary = self._reader.get_summary()
-        if summary is None or summary.statistics is None:
-            raise LogError(
-                "MCAP file has no summary section",
-                path=self.path,
-                hint="rewrite it with `mcap recover` to add indexes",
+        summary = summary_or_none(self._reader)
+        if summary is None:
+            self._refuse_strict(
+                "MCAP file has no summary section (cut short, or never closed)",
+                "drop --strict to read its whole records by scanning; `mcap recover` writes "
+                "them to a new file",
             )
+            scan = scan_mcap(self._stream)
+            self._reader = TolerantReader(self._stream, on_bad_chunk=self._bad_chunk, scan=scan)
+            summary = scan.summary
+            self.recovered.extend(notes(scan))
         counts = summary.statistics.channel_message_counts
         by_topic: dict[str, list[Any]] = {}
         for channel in summary.channels.values():
@@ -417,13 +492,20 @@ def open_log(
     *,
     distro: str = "humble",
     msg_dirs: Sequence[str | Path] = (),
+    strict: bool = False,
 ) -> Log:
     """Open the log at ``path`` in whatever format it is; never modifies it.
+
+    A log that is not whole (a ROS 1 bag never closed or cut short, an MCAP file without
+    summary or cut mid-record, a ROS 2 bag folder without or with a wrong metadata.yaml) is
+    read as far as its records are whole, and :attr:`Log.recovered` says what was read;
+    a chunk that cannot be read is skipped and noted.
 
     Args:
         path: An MCAP file, a ROS 1 bag, or a ROS 2 bag directory (or one of its files).
         distro: Standard definitions for bags that store none (early ROS 2 bags).
         msg_dirs: Folders of ``.msg`` files for custom types.
+        strict: Refuse a log that is not whole (LogError) instead of reading what is there.
 
     Raises:
         LogError: Missing, not a log, truncated, corrupt, or empty.
@@ -434,7 +516,7 @@ def open_log(
         if not Path(folder).is_dir():
             hint = "give a folder of .msg files"
             raise ConfigError("--msg-dir is not a directory", value=str(folder), hint=hint)
-    log = Log(path, fmt, distro=distro, msg_dirs=msg_dirs)
+    log = Log(path, fmt, distro=distro, msg_dirs=msg_dirs, strict=strict)
     log._open()
     return log
 

@@ -38,6 +38,8 @@ class LogWriter:
         mcap_profile: For bare MCAP: ``ros2`` (CDR), ``ros1`` (ros1msg) or ``json``.
         compression: Chunk compression: ROS 1 ``none|bz2|lz4``; MCAP ``none|lz4|zstd``;
             ROS 2 bags are written uncompressed.
+        chunk_bytes: Uncompressed bytes per chunk of ROS 1 bags and MCAP files (the writers'
+            default, 1 MiB, when None): small chunks lose less of a log cut short.
     """
 
     def __init__(
@@ -47,6 +49,7 @@ class LogWriter:
         *,
         mcap_profile: McapProfile = "ros2",
         compression: Compression | None = None,
+        chunk_bytes: int | None = None,
     ) -> None:
         from rosbags.typesys import Stores, get_typestore
 
@@ -59,6 +62,7 @@ class LogWriter:
         store = Stores.ROS1_NOETIC if self.ros_version == 1 else Stores.ROS2_HUMBLE
         self.typestore: Any = get_typestore(store)
         self.compression = compression
+        self.chunk_bytes = chunk_bytes
         self._writer: Any = None
         self._handles: list[tuple[Any, str]] = []
         self._stream: Any = None
@@ -87,7 +91,8 @@ class LogWriter:
                 self.compression or "zstd", CompressionType.ZSTD
             )
             self._stream = self.path.open("xb")
-            self._writer = Writer(self._stream, compression=mode)
+            size = {} if self.chunk_bytes is None else {"chunk_size": self.chunk_bytes}
+            self._writer = Writer(self._stream, compression=mode, **size)
             self._writer.start(
                 profile="" if self.mcap_profile == "json" else self.mcap_profile, library="impplan"
             )
@@ -97,6 +102,8 @@ class LogWriter:
             self._writer = Writer1(self.path)
             if self.compression in {"bz2", "lz4"}:
                 self._writer.set_compression(Writer1.CompressionFormat[self.compression.upper()])
+            if self.chunk_bytes is not None:
+                self._writer.chunk_threshold = self.chunk_bytes
             self._writer.open()
         else:
             from rosbags.rosbag2 import StoragePlugin

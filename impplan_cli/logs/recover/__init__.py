@@ -1,0 +1,58 @@
+"""Reading logs that are not whole: a recorder killed, a battery gone, a file cut short.
+
+Each container is scanned record by record, in memory, the way its own repair tool would
+rebuild it, and nothing is ever written: ROS 1 bags without an index or cut anywhere
+(:mod:`.ros1`, as ``rosbag reindex``), MCAP files without a summary or cut mid-record, and
+chunks whose CRC fails (:mod:`.mcap`, as ``mcap recover``), ROS 2 bag folders without a
+``metadata.yaml`` or whose metadata disagrees with their storage files (:mod:`.ros2`). What
+was recovered is told by a :class:`Recovery`.
+
+May import: :mod:`impplan_cli.errors`, :mod:`impplan_cli.logs.formats`; the libraries
+(rosbags, mcap).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """What was read of a log that was not whole.
+
+    Attributes:
+        kind: ``not-indexed`` (a ROS 1 bag never closed), ``truncated`` (cut mid-record),
+            ``no-summary`` (an MCAP file never closed), ``corrupt-chunk`` (a chunk skipped),
+            ``no-metadata`` or ``metadata-mismatch`` (a ROS 2 bag folder read from its files).
+        note: The one-line warning, e.g. ``not indexed: read 2 278 messages by scanning``.
+        messages: Messages the log holds as read (all topics), None where not counted.
+        lost_s: For a skipped chunk, the span of log time it held (s from the log's first
+            message), where known.
+    """
+
+    kind: str
+    note: str
+    messages: int | None = None
+    lost_s: tuple[float, float] | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The entry of the JSON outputs' ``recovered`` lists (without the log's path)."""
+        return {
+            "kind": self.kind,
+            "note": self.note,
+            "messages": self.messages,
+            "lost": None if self.lost_s is None else list(self.lost_s),
+        }
+
+
+def count_text(n: int) -> str:
+    """``2278`` as ``2 278``: counts in notes grouped by thousands."""
+    return f"{n:,}".replace(",", " ")
+
+
+def seconds(t_ns: int, t0_ns: int) -> str:
+    """A log time as ``28.1 s`` from the log's first message."""
+    return f"{(t_ns - t0_ns) / NS:.1f} s"
