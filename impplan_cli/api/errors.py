@@ -13,7 +13,13 @@ from impplan_cli.core.tracking.errors import ErrorFrame, ErrorMaxima
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.naming import AXES, per_axis_text
 from impplan_cli.report.jsonout import json_object
-from impplan_cli.signals.load import TrackingData, check_window, load_tracking, source_notes
+from impplan_cli.signals.load import (
+    TrackingData,
+    check_window,
+    load_tracking,
+    recovered_json,
+    source_notes,
+)
 from impplan_cli.signals.profile import Profile, SignalSpec
 from impplan_cli.signals.series import ProgressCallback
 
@@ -75,7 +81,7 @@ class ErrorsResult:
                 "are the same motion (one signal read twice?), and a plan from them has no "
                 "disturbance to bound"
             )
-        return out + source_notes(self.data.source)
+        return [r.note for r in self.data.recovered] + out + source_notes(self.data.source)
 
     @property
     def x0_max(self) -> np.ndarray:
@@ -113,6 +119,7 @@ class ErrorsResult:
                     "xdot0_max": ["m/s"] * 3 + ["rad/s"] * 3,
                 },
                 "warnings": self.warnings,
+                "recovered": recovered_json(self.data.path, self.data.recovered),
             }
         )
 
@@ -129,6 +136,7 @@ def compute_errors(
     distro: str = "humble",
     msg_dirs: Sequence[str | Path] = (),
     progress: ProgressCallback | None = None,
+    strict: bool = False,
 ) -> ErrorsResult:
     """Per-axis maxima of |position error| and |velocity error| of a walking log.
 
@@ -141,6 +149,7 @@ def compute_errors(
         frame: Frame of the errors: ``world``, ``base`` or ``heading``.
         distro, msg_dirs: Type definitions (see :func:`impplan_cli.logs.reader.open_log`).
         progress: Progress callback.
+        strict: Refuse a log that is not whole instead of reading what is there.
     """
     if percentile is not None and not 0.0 < percentile <= 100.0:
         raise ConfigError("--percentile must be in (0, 100]", value=percentile)
@@ -156,6 +165,7 @@ def compute_errors(
         distro=distro,
         msg_dirs=msg_dirs,
         progress=progress,
+        strict=strict,
     )
     if not data.valid.any():
         raise SignalError(

@@ -45,10 +45,11 @@ from impplan_cli.core.identification.trials import (
 from impplan_cli.errors import ConfigError, InputError
 from impplan_cli.files.trials_table import TableRow, read_trials_table, rows_for_logs
 from impplan_cli.logs.reader import log_root
+from impplan_cli.logs.recover import Recovery
 from impplan_cli.naming import AXES, TRANSLATIONAL, parse_axes, unit
 from impplan_cli.outputs import same_file
 from impplan_cli.report.jsonout import json_object
-from impplan_cli.signals.load import TrackingData, load_tracking, source_notes
+from impplan_cli.signals.load import TrackingData, load_tracking, recovered_json, source_notes
 from impplan_cli.signals.profile import Profile, SignalSpec
 from impplan_cli.signals.series import ProgressCallback
 
@@ -76,6 +77,7 @@ class LogTrials:
         duration_s: Its time axis, 0 .. this, s.
         signals: The topics that served each signal.
         notes: Remarks on events that could not be used.
+        recovered: What was read of the log where it is not whole.
     """
 
     path: Path
@@ -84,6 +86,7 @@ class LogTrials:
     duration_s: float
     signals: dict[str, Any]
     notes: tuple[str, ...] = ()
+    recovered: tuple[Recovery, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -235,6 +238,7 @@ class IdentifyResult:
         for white noise, are too narrow."""
         out = []
         for log in self.logs:
+            out += [f"{log.path.name}: {r.note}" for r in log.recovered]
             out += [f"{log.path.name}: {note}" for note in source_notes(log.signals)]
         for axis, res in self.axes.items():
             rho = res.residual_lag1
@@ -269,6 +273,9 @@ class IdentifyResult:
                 ],
                 "skipped": dict(self.skipped),
                 "warnings": self.warnings,
+                "recovered": [
+                    entry for log in self.logs for entry in recovered_json(log.path, log.recovered)
+                ],
             }
         )
 
@@ -298,6 +305,7 @@ def identify(
     msg_dirs: Sequence[str | Path] = (),
     criteria: TrialCriteria | None = None,
     progress: ProgressCallback | None = None,
+    strict: bool = False,
 ) -> IdentifyResult:
     """Identify ``m`` and ``d_intrinsic`` per axis from the trials in ``log_paths``.
 
@@ -311,6 +319,7 @@ def identify(
         overrides, distro, msg_dirs: How to read the logs (see :func:`load_tracking`).
         criteria: Thresholds of the trial checks.
         progress: ``callback(done, total)`` while reading each log.
+        strict: Refuse a log that is not whole instead of reading what is there.
 
     Raises:
         InputError: No logs, no trials found, all trials rejected, a single stiffness value
@@ -348,6 +357,7 @@ def identify(
                 distro=distro,
                 msg_dirs=msg_dirs,
                 progress=progress,
+                strict=strict,
             )
         )
     durations = [float(d.t[-1]) for d in loaded]
@@ -396,7 +406,7 @@ def _detect(
     detection = extract_trials(
         data.t, data.x, spans, xdot=data.xdot, valid=data.valid, criteria=criteria
     )
-    return LogTrials(data.path, origin, detection, t_end, data.source, tuple(notes))
+    return LogTrials(data.path, origin, detection, t_end, data.source, tuple(notes), data.recovered)
 
 
 def _fit_all(

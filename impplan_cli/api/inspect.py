@@ -12,8 +12,10 @@ import numpy as np
 
 from impplan_cli.errors import SignalError
 from impplan_cli.logs.reader import open_log
+from impplan_cli.logs.recover import Recovery
 from impplan_cli.report.jsonout import json_object
 from impplan_cli.signals.fastpath import topic_log_times
+from impplan_cli.signals.load import recovered_json
 from impplan_cli.signals.messages import field_paths_of, first_tf_pairs
 from impplan_cli.signals.profile import (
     SIGNAL_KEYS,
@@ -45,7 +47,8 @@ class InspectResult:
 
     ``fields``: per topic of a custom type, the ``field:`` paths of the poses and twists its
     first message holds (by kind); ``undecodable``: custom topics whose messages cannot be
-    decoded (no definition: ``--msg-dir``).
+    decoded (no definition: ``--msg-dir``); ``recovered``: what was read of a log that is
+    not whole.
     """
 
     path: Path
@@ -64,6 +67,12 @@ class InspectResult:
     definitions: str = "stored"
     fields: dict[str, dict[str, list[str]]] = field(default_factory=dict)
     undecodable: tuple[str, ...] = ()
+    recovered: tuple[Recovery, ...] = ()
+
+    @property
+    def warnings(self) -> list[str]:
+        """What to know about the log: what was read of it where it is not whole."""
+        return [r.note for r in self.recovered]
 
     @property
     def duration_s(self) -> float:
@@ -110,6 +119,8 @@ class InspectResult:
                 "fields": self.fields,
                 "undecodable": list(self.undecodable),
                 "metadata": sorted(self.metadata),
+                "warnings": self.warnings,
+                "recovered": recovered_json(self.path, self.recovered),
             }
         )
 
@@ -125,12 +136,14 @@ def inspect_log(
     distro: str = "humble",
     msg_dirs: Sequence[str | Path] = (),
     progress: ProgressCallback | None = None,
+    strict: bool = False,
 ) -> InspectResult:
     """Topics, types, counts, rates and largest gaps of a log, and which signals each can serve.
 
-    Reads every message's log time once (no decoding).
+    Reads every message's log time once (no decoding). ``strict``: refuse a log that is not
+    whole (see :func:`impplan_cli.logs.reader.open_log`).
     """
-    with open_log(log_path, distro=distro, msg_dirs=msg_dirs) as log:
+    with open_log(log_path, distro=distro, msg_dirs=msg_dirs, strict=strict) as log:
         total = log.message_count
         stamps: dict[str, Any] | None = topic_log_times(log)  # bulk, when the format allows
         if stamps is not None and progress is not None:
@@ -214,4 +227,5 @@ def inspect_log(
             definitions=log.definitions,
             fields=fields,
             undecodable=tuple(undecodable),
+            recovered=tuple(log.recovered),
         )

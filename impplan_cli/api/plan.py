@@ -46,6 +46,8 @@ class LogOptions:
     overrides: Sequence[tuple[str, SignalSpec]] = ()
     distro: str = "humble"
     msg_dirs: Sequence[str | Path] = ()
+    strict: bool = False
+    """Refuse a log that is not whole instead of reading what is there."""
 
 
 @dataclass(frozen=True)
@@ -380,7 +382,9 @@ def _disturbance(
             distro=opts.distro,
             msg_dirs=opts.msg_dirs,
             progress=progress,
+            strict=opts.strict,
         )
+        _note_recovered(result.data.path, result.data.recovered, inputs, warn=False)
         x0, xd = np.asarray(result.x0_max, float), np.asarray(result.xdot0_max, float)
         inputs["disturbance"] = {
             "walk_log": str(walk_log),
@@ -425,10 +429,11 @@ def _load(
     opts: LogOptions,
     progress: ProgressCallback | None,
     keys: tuple[str, ...] = ("inertia", "events"),
+    inputs: dict[str, Any] | None = None,
 ) -> Any:
     from impplan_cli.signals.load import load_companions
 
-    return load_companions(
+    data = load_companions(
         path,
         keys=keys,
         profile=opts.profile,
@@ -436,7 +441,25 @@ def _load(
         distro=opts.distro,
         msg_dirs=opts.msg_dirs,
         progress=progress,
+        strict=opts.strict,
     )
+    if inputs is not None:
+        _note_recovered(data.path, data.recovered, inputs)
+    return data
+
+
+def _note_recovered(
+    path: Path, recovered: Sequence[Any], inputs: dict[str, Any], *, warn: bool = True
+) -> None:
+    """Keep what was read of a log that is not whole in ``inputs["recovered"]``, and (unless
+    the log's own warnings say it already) its notes in ``inputs["warnings"]``."""
+    from impplan_cli.signals.load import recovered_json
+
+    for entry in recovered_json(path, recovered):
+        if entry not in inputs.setdefault("recovered", []):
+            inputs["recovered"].append(entry)
+            if warn:
+                inputs.setdefault("warnings", []).append(f"{path.name}: {entry['note']}")
 
 
 def _grid(n: int, ts: float, start: float = 0.0) -> FloatArray:
@@ -490,7 +513,7 @@ def _inertia(
         _note_short(duration, ts, n, inputs)
         return _grid(n, ts), m[None, :], None, ()  # one row: constant over the grid
 
-    data = _load(inertia_log, opts, progress)
+    data = _load(inertia_log, opts, progress, inputs=inputs)
     series = data.inertia
     if series is None or len(series.t) == 0:
         raise SignalError(
@@ -566,7 +589,7 @@ def _bounds(
             )
         inputs["bounds"] = {"events": str(inertia_log), "table": table.to_json()}
     elif _is_log(bounds):
-        data = _load(bounds, opts, progress, keys=("events",))
+        data = _load(bounds, opts, progress, keys=("events",), inputs=inputs)
         table = bounds_from_events(data.events, path=bounds)
         if table is None:
             raise ConfigError(

@@ -41,6 +41,7 @@ from impplan_cli.signals.load import (
     TrackingData,
     check_window,
     load_tracking,
+    recovered_json,
     source_notes,
     take_rows,
 )
@@ -273,7 +274,7 @@ class ReplayResult:
                 f"the schedule was planned from x0_max and xdot0_max in the {frame} frame, but "
                 "the replay checks the errors in the world frame"
             )
-        return out + source_notes(self.data.source)
+        return [r.note for r in self.data.recovered] + out + source_notes(self.data.source)
 
     def to_json(self) -> dict[str, Any]:
         """The ``summary.json`` of the report."""
@@ -312,6 +313,7 @@ class ReplayResult:
                 "samples": len(self.t),
                 "window": [float(self.t[0]), float(self.t[-1])],
                 "warnings": self.warnings,
+                "recovered": recovered_json(self.data.path, self.data.recovered),
             }
         )
         return summary
@@ -451,6 +453,7 @@ def replay_log(
     distro: str = "humble",
     msg_dirs: Sequence[str | Path] = (),
     progress: ProgressCallback | None = None,
+    strict: bool = False,
 ) -> ReplayResult:
     """Replay a log's disturbance under ``schedule`` (and ``compare`` gains) and check it.
 
@@ -482,6 +485,7 @@ def replay_log(
             :data:`FIT_WARN_PERCENT`.
         start_s, end_s: Window, s from the log's first message.
         progress: Progress callback while reading.
+        strict: Refuse a log that is not whole instead of reading what is there.
 
     Raises:
         SignalError, ConfigError: Missing gains, a schedule that does not cover the log, a bad
@@ -534,6 +538,7 @@ def replay_log(
         progress=progress,
         held=("inertia", "gains"),
         optional=("gains",) if logged_gains is not None else (),
+        strict=strict,
     )
     t = data.t
     if len(t) < 3:

@@ -22,7 +22,8 @@ def _apply(options: list[Decorator], func: Callable[..., Any]) -> Callable[..., 
 
 
 def type_options(func: Callable[..., Any]) -> Callable[..., Any]:
-    """``--distro`` and ``--msg-dir``: message definitions a log may not carry."""
+    """``--distro`` and ``--msg-dir``: message definitions a log may not carry; ``--strict``:
+    refuse a log that is not whole."""
     return _apply(
         [
             click.option(
@@ -39,13 +40,20 @@ def type_options(func: Callable[..., Any]) -> Callable[..., Any]:
                 type=click.Path(file_okay=False),
                 help="Folder of .msg files for custom message types (repeatable).",
             ),
+            click.option(
+                "--strict",
+                is_flag=True,
+                help="Refuse a log that is not whole (a bag never closed or cut short, an MCAP "
+                "without summary, a chunk whose CRC fails, a ROS 2 bag without metadata.yaml) "
+                "instead of reading what is there with a warning.",
+            ),
         ],
         func,
     )
 
 
 def log_options(func: Callable[..., Any]) -> Callable[..., Any]:
-    """``--profile``, ``--time``, ``--signal``, ``--distro`` and ``--msg-dir``.
+    """``--profile``, ``--time``, ``--signal``, ``--distro``, ``--msg-dir`` and ``--strict``.
 
     The command gets ``profile`` as the file's path, or, with ``--time``, as the
     :class:`~impplan_cli.signals.profile.Profile` read from it (or an empty one) with that time

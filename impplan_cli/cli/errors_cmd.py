@@ -64,6 +64,7 @@ def errors_command(
     signals: tuple[str, ...],
     distro: str,
     msg_dirs: tuple[str, ...],
+    strict: bool,
     start_s: float | None,
     end_s: float | None,
     percentile: float | None,
@@ -97,6 +98,7 @@ def errors_command(
             distro=distro,
             msg_dirs=msg_dirs,
             progress=callback,
+            strict=strict,
         )
     if plot:
         from impplan_cli.report.errors_plot import plot_errors

@@ -73,6 +73,7 @@ def identify_command(
     signals: tuple[str, ...],
     distro: str,
     msg_dirs: tuple[str, ...],
+    strict: bool,
     axes: str,
     trials_file: str | None,
     mass: str | None,
@@ -111,6 +112,7 @@ def identify_command(
             distro=distro,
             msg_dirs=msg_dirs,
             progress=callback,
+            strict=strict,
         )
     js = result.to_json()
     figures: list[Path] = []

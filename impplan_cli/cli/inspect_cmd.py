@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import click
 
-from impplan_cli.cli._common import echo_json, json_option, progress, stdout_console
+from impplan_cli.cli._common import (
+    echo_json,
+    json_option,
+    progress,
+    stderr_console,
+    stdout_console,
+)
 from impplan_cli.cli._logopts import type_options
 
 
@@ -15,7 +21,9 @@ from impplan_cli.cli._logopts import type_options
 @click.argument("log", type=click.Path())
 @json_option
 @type_options
-def inspect_command(log: str, as_json: bool, distro: str, msg_dirs: tuple[str, ...]) -> None:
+def inspect_command(
+    log: str, as_json: bool, distro: str, msg_dirs: tuple[str, ...], strict: bool
+) -> None:
     """Show what is in LOG: format, duration, topics with type, count, rate and largest gap,
     and which topics can serve which signal.
 
@@ -24,7 +32,11 @@ def inspect_command(log: str, as_json: bool, distro: str, msg_dirs: tuple[str, .
     from impplan_cli.api.inspect import inspect_log
 
     with progress("Reading") as callback:
-        result = inspect_log(log, distro=distro, msg_dirs=msg_dirs, progress=callback)
+        result = inspect_log(
+            log, distro=distro, msg_dirs=msg_dirs, progress=callback, strict=strict
+        )
+    for warning in result.warnings:
+        stderr_console().print(f"[yellow]warning[/yellow]: {warning}", soft_wrap=True)
     if as_json:
         echo_json(result.to_json())
         return

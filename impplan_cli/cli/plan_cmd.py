@@ -160,6 +160,7 @@ def plan_command(**options: Any) -> None:
         overrides=[parse_signal_option(s) for s in options["signals"]],
         distro=options["distro"],
         msg_dirs=options["msg_dirs"],
+        strict=options["strict"],
     )
     with progress("Reading") as callback:
         result = plan(

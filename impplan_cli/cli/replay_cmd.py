@@ -113,6 +113,7 @@ def replay_command(
     signals: tuple[str, ...],
     distro: str,
     msg_dirs: tuple[str, ...],
+    strict: bool,
     identified: str | None,
     logged_gains: str | None,
     compare: tuple[str, ...],
@@ -173,6 +174,7 @@ def replay_command(
             distro=distro,
             msg_dirs=msg_dirs,
             progress=callback,
+            strict=strict,
         )
     summary = result.to_json()
     report = None

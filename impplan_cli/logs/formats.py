@@ -41,9 +41,12 @@ def _head(path: Path, size: int = 16) -> bytes:
 def bag_root(path: Path) -> Path:
     """The directory of a ROS 2 bag when ``path`` is one of its storage files, else ``path``
     (a ``.db3`` file stands for its folder also where the folder has no metadata.yaml)."""
-    if path.is_file() and path.suffix in {".db3", ".mcap"}:
-        if (path.parent / "metadata.yaml").exists() or path.suffix == ".db3":
-            return path.parent
+    if (
+        path.is_file()
+        and path.suffix in {".db3", ".mcap"}
+        and ((path.parent / "metadata.yaml").exists() or path.suffix == ".db3")
+    ):
+        return path.parent
     return path
 
 

@@ -287,7 +287,10 @@ class Log:
         from impplan_cli.logs.recover.mcap import bad_chunk_note
 
         note = bad_chunk_note(
-            index.chunk_start_offset, index.message_start_time, index.message_end_time, self.start_ns
+            index.chunk_start_offset,
+            index.message_start_time,
+            index.message_end_time,
+            self.start_ns,
         )
         if note not in self.recovered:
             self.recovered.append(note)
@@ -310,7 +313,9 @@ class Log:
             self._reader = TolerantReader(self._stream, on_bad_chunk=self._bad_chunk, scan=scan)
             summary = scan.summary
             self.recovered.extend(notes(scan))
-        counts = summary.statistics.channel_message_counts
+        stats = summary.statistics
+        assert stats is not None
+        counts = stats.channel_message_counts
         by_topic: dict[str, list[Any]] = {}
         for channel in summary.channels.values():
             by_topic.setdefault(channel.topic, []).append(channel)
@@ -324,8 +329,8 @@ class Log:
                 count=sum(int(counts.get(c.id, 0)) for c in channels),
                 encoding=channel.message_encoding,
             )
-        self.start_ns = int(summary.statistics.message_start_time)
-        self.end_ns = int(summary.statistics.message_end_time)
+        self.start_ns = int(stats.message_start_time)
+        self.end_ns = int(stats.message_end_time)
         for record in self._reader.iter_metadata():
             self.metadata[record.name] = dict(record.metadata)
 

@@ -91,8 +91,8 @@ class LogWriter:
                 self.compression or "zstd", CompressionType.ZSTD
             )
             self._stream = self.path.open("xb")
-            size = {} if self.chunk_bytes is None else {"chunk_size": self.chunk_bytes}
-            self._writer = Writer(self._stream, compression=mode, **size)
+            size = 1 << 20 if self.chunk_bytes is None else self.chunk_bytes
+            self._writer = Writer(self._stream, compression=mode, chunk_size=size)
             self._writer.start(
                 profile="" if self.mcap_profile == "json" else self.mcap_profile, library="impplan"
             )

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from impplan_cli.core.tracking.errors import ERROR_FRAMES, ErrorFrame, ErrorSeries
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.logs.reader import Log, open_log
+from impplan_cli.logs.recover import Recovery
 from impplan_cli.signals.align import Gap, align, same_times_offset, seconds
 from impplan_cli.signals.extract import WIDTHS, check_first_messages, check_types, extract
 from impplan_cli.signals.messages import parse_event
@@ -95,6 +96,7 @@ class TrackingData:
         truth: The simulator's ground truth, when the log has it.
         source: Which topics served which signal, how they were chosen, and the frame.
         gaps: Gaps found in the streams.
+        recovered: What was read of a log that is not whole (:attr:`Log.recovered`).
     """
 
     path: Path
@@ -108,6 +110,7 @@ class TrackingData:
     truth: dict[str, Any] | None = None
     source: dict[str, Any] = field(default_factory=dict)
     gaps: tuple[Gap, ...] = ()
+    recovered: tuple[Recovery, ...] = ()
 
     @property
     def x(self) -> FloatArray:
@@ -159,6 +162,7 @@ def load_tracking(
     progress: ProgressCallback | None = None,
     held: Sequence[str] = (),
     optional: Sequence[str] = (),
+    strict: bool = False,
 ) -> TrackingData:
     """Read a log once and compute its tracking errors on the measured pose's time base.
 
@@ -177,13 +181,14 @@ def load_tracking(
         optional: Extras the caller can do without (a replay given the logged gains): a
             profile's entry for one whose topic the log lacks is noted, as for an entry the
             command does not read, instead of being an error.
+        strict: Refuse a log that is not whole (see :func:`impplan_cli.logs.reader.open_log`).
 
     Raises:
         LogError, SignalError, ConfigError: Bad log, missing or bad signals, empty window.
     """
     if frame not in ERROR_FRAMES:
         raise ConfigError("the errors' frame must be world, base or heading", value=frame)
-    with open_log(log_path, distro=distro, msg_dirs=msg_dirs) as log:
+    with open_log(log_path, distro=distro, msg_dirs=msg_dirs, strict=strict) as log:
         prof = resolve_profile(
             log, profile, overrides=overrides, needed=("measured.pose", "reference.pose")
         )
@@ -232,6 +237,7 @@ def load_tracking(
                 )
         metadata = log.metadata
         path = log.path
+        recovered = tuple(log.recovered)
     meas_pose = series["measured.pose"]
     ref_pose = series["reference.pose"]
     assert isinstance(meas_pose, StampedPoses)
@@ -289,6 +295,7 @@ def load_tracking(
         truth=_truth(metadata, series.get("truth")),
         source=source,
         gaps=aligned.gaps,
+        recovered=recovered,
     )
 
 
@@ -413,6 +420,7 @@ class Companions:
         inertia, gains: As in :class:`TrackingData`, or None.
         events: Events in time order.
         source: Which topics served which signal.
+        recovered: What was read of a log that is not whole.
     """
 
     path: Path
@@ -421,6 +429,7 @@ class Companions:
     gains: VectorSeries | None
     events: tuple[Event, ...]
     source: dict[str, Any]
+    recovered: tuple[Recovery, ...] = ()
 
 
 def load_companions(
@@ -432,17 +441,18 @@ def load_companions(
     distro: str = "humble",
     msg_dirs: Sequence[str | Path] = (),
     progress: ProgressCallback | None = None,
+    strict: bool = False,
 ) -> Companions:
     """Read only ``keys`` of inertia, gains and events from a log (its poses need not exist).
 
     Raises:
         LogError, SignalError, ConfigError: Bad log or bad signals.
     """
-    with open_log(log_path, distro=distro, msg_dirs=msg_dirs) as log:
+    with open_log(log_path, distro=distro, msg_dirs=msg_dirs, strict=strict) as log:
         prof = resolve_profile(log, profile, overrides=overrides)
         specs = {k: spec for k in keys if _wanted(log, spec := prof.get(k)) and spec is not None}
         series = extract(log, specs, time=prof.time, progress=progress) if specs else {}
-        t0_ns, path = log.start_ns, log.path
+        t0_ns, path, recovered = log.start_ns, log.path, tuple(log.recovered)
     return Companions(
         path=path,
         t0_ns=t0_ns,
@@ -450,7 +460,14 @@ def load_companions(
         gains=_vectors(series.get("gains"), t0_ns),
         events=_events(series.get("events"), t0_ns),
         source={key: spec.describe() for key, spec in specs.items()},
+        recovered=recovered,
     )
+
+
+def recovered_json(path: Path, recovered: Sequence[Recovery]) -> list[dict[str, Any]]:
+    """The JSON outputs' ``recovered`` entries of one log: what was read of it, where it
+    was not whole (an empty list for a whole log)."""
+    return [{"log": str(path), **r.to_json()} for r in recovered]
 
 
 def check_window(start_s: float | None, end_s: float | None) -> None:

@@ -132,16 +132,18 @@ def _cut_offsets(size: int) -> list[int]:
 
 
 @pytest.mark.parametrize("fmt", [LogFormat.MCAP, LogFormat.ROS1])
-def test_truncated_files_are_one_clear_error(tmp_path: Path, fmt: LogFormat) -> None:
+def test_strict_refuses_truncated_files_with_one_clear_error(
+    tmp_path: Path, fmt: LogFormat
+) -> None:
     good = write_walk_log(tmp_path / "good", trajectory(2000), fmt)
     data = good.read_bytes()
     for cut in _cut_offsets(len(data)):
         bad = tmp_path / f"cut{cut}"
         bad.write_bytes(data[:cut])
         with pytest.raises(
-            LogError, match=r"truncated or corrupt|no summary|not a log|no messages"
+            LogError, match=r"truncated or corrupt|no summary|not indexed|not a log|no messages"
         ) as err:
-            inspect_log(bad)
+            inspect_log(bad, strict=True)
         if "truncated or corrupt" in str(err.value):
             assert ("mcap recover" if fmt is LogFormat.MCAP else "rosbag reindex") in str(err.value)
 
@@ -159,7 +161,7 @@ def test_truncated_sqlite_bag_is_an_error(tmp_path: Path) -> None:
         assert "PRAGMA integrity_check" in str(err.value)  # what to do, for this format
 
 
-def test_corrupt_mcap_chunk(tmp_path: Path) -> None:
+def test_corrupt_mcap_chunk_with_strict(tmp_path: Path) -> None:
     good = write_walk_log(tmp_path / "good", trajectory(2000), LogFormat.MCAP)
     data = bytearray(good.read_bytes())
     inside_first_chunk = 2000  # the first chunk starts right after the header and is ~170 kB
@@ -167,8 +169,9 @@ def test_corrupt_mcap_chunk(tmp_path: Path) -> None:
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
     with pytest.raises(LogError, match="truncated or corrupt") as err:
-        inspect_log(bad)
+        inspect_log(bad, strict=True)
     assert "`mcap recover LOG -o FIXED.mcap`" in str(err.value)
+    assert "corrupt chunk at byte" in inspect_log(bad).warnings[0]
 
 
 @pytest.mark.parametrize("fmt", [LogFormat.MCAP, LogFormat.ROS1, LogFormat.ROS2_SQLITE3])

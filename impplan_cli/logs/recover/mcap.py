@@ -193,9 +193,7 @@ def _finish(
     """Statistics; a chunk's message indexes kept only where they cover all its channels."""
     summary = scan.summary
     for index in summary.chunk_indexes:
-        if not channels_of.get(index.chunk_start_offset, set()) <= set(
-            index.message_index_offsets
-        ):
+        if not channels_of.get(index.chunk_start_offset, set()) <= set(index.message_index_offsets):
             index.message_index_offsets, index.message_index_length = {}, 0
     summary.statistics = Statistics(
         message_count=sum(counts.values()),

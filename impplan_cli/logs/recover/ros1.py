@@ -43,7 +43,7 @@ def needs_scan(path: Path) -> bool:
     if fields is None or "index_pos" not in fields:
         return False
     (index_pos,) = struct.unpack("<Q", fields["index_pos"].ljust(8, b"\0")[:8])
-    return index_pos == 0 or index_pos >= size
+    return bool(index_pos == 0 or index_pos >= size)
 
 
 class _Bad(Exception):
@@ -304,7 +304,9 @@ def scanning_reader_class() -> type[Any]:
                 self.chunk_infos.append(r1.ChunkInfo(pos, start, end, counts))
                 self.chunks[pos] = r1.Chunk(dlen, data_at, r1.decompressors[compression])
             self.indexes = {cid: sorted(e) for cid, e in entries.items()}
-            self.connections = [c._replace(msgcount=len(self.indexes[c.id])) for c in conns.values()]
+            self.connections = [
+                c._replace(msgcount=len(self.indexes[c.id])) for c in conns.values()
+            ]
             self.recovery = _notes(self, scan, index_pos, orphans)
 
     return ScanningReader

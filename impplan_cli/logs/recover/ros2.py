@@ -97,15 +97,23 @@ def _compression_problem(folder: Path, info: dict[str, Any], names: list[str]) -
         with (folder / name).open("rb") as f:
             zipped = f.read(4) == ZSTD_MAGIC
         if mode == "file" and not zipped:
-            return f"metadata.yaml names {fmt or 'zstd'} file compression, but {name} is not compressed"
+            return (
+                f"metadata.yaml names {fmt or 'zstd'} file compression, but {name} is not "
+                "compressed"
+            )
         if mode in ("", "none") and zipped:
             return f"metadata.yaml names no compression, but {name} is zstd-compressed"
     if names and storage_kind(folder / names[0]) == "sqlite3" and mode != "file":
         first = _first_sqlite_row(folder / names[0])
         if first is not None and mode == "message" and not first.startswith(ZSTD_MAGIC):
-            return f"metadata.yaml names {fmt or 'zstd'} message compression, but {names[0]}'s messages are not compressed"
+            return (
+                f"metadata.yaml names {fmt or 'zstd'} message compression, but {names[0]}'s "
+                "messages are not compressed"
+            )
         if first is not None and mode != "message" and first.startswith(ZSTD_MAGIC):
-            return f"metadata.yaml names no compression, but {names[0]}'s messages are zstd-compressed"
+            return (
+                f"metadata.yaml names no compression, but {names[0]}'s messages are zstd-compressed"
+            )
     return None
 
 
@@ -145,7 +153,10 @@ def _count_problem(folder: Path, info: dict[str, Any], names: list[str]) -> str 
         total += summary.statistics.message_count
     said = info.get("message_count")
     if isinstance(said, int) and said != total:
-        return f"metadata.yaml counts {count_text(said)} messages, the storage files hold {count_text(total)}"
+        return (
+            f"metadata.yaml counts {count_text(said)} messages, the storage files hold "
+            f"{count_text(total)}"
+        )
     return None
 
 
@@ -201,8 +212,10 @@ def _zipped(path: Path) -> bool:
 def _make_metadata(kind: str, paths: list[Path], old: dict[str, Any]) -> dict[str, Any]:
     """The metadata of the storage files at ``paths`` (each opened with rosbags' storage
     reader, which counts their messages)."""
+    from rosbags.rosbag2 import writer
     from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
-    from rosbags.rosbag2.writer import dump_qos_v8
+
+    dump_qos: Any = writer.dump_qos_v8  # type: ignore[attr-defined]
 
     counts: dict[tuple[str, str, str, str], int] = {}
     start, end, message_mode = 2**63 - 1, 0, False
@@ -212,8 +225,9 @@ def _make_metadata(kind: str, paths: list[Path], old: dict[str, Any]) -> dict[st
         storage.open()
         try:
             for c in storage.connections:
-                qos = dump_qos_v8(c.ext.offered_qos_profiles)
-                key = (c.topic, c.msgtype, c.ext.serialization_format, qos)
+                ext: Any = c.ext
+                qos = dump_qos(ext.offered_qos_profiles)
+                key = (c.topic, c.msgtype, ext.serialization_format, qos)
                 counts[key] = counts.get(key, 0) + c.msgcount
             m = storage.metadata
             if m.message_count:
@@ -272,6 +286,7 @@ def scanning_mcap_storage_class() -> type[Any]:
     """
     from rosbags.interfaces import Connection, ConnectionExtRosbag2
     from rosbags.rosbag2 import storage_mcap as sm
+    from rosbags.rosbag2.errors import ReaderError
 
     from impplan_cli.logs.recover.mcap import notes, scan_mcap
 
@@ -285,14 +300,14 @@ def scanning_mcap_storage_class() -> type[Any]:
             try:
                 super()._open()
                 return
-            except sm.ReaderError as err:
+            except ReaderError as err:
                 if str(err) in _NOT_CUT or "seems to be empty" in str(err):
                     raise
                 assert self.bio is not None
                 try:
                     scan = scan_mcap(self.bio)
                 except ValueError as err:
-                    raise sm.ReaderError(str(err)) from None
+                    raise ReaderError(str(err)) from None
             for store in (self.schemas, self.channels, self.chunks, self.connections):
                 store.clear()
             summary = scan.summary
@@ -347,7 +362,7 @@ def scanning_mcap_storage_class() -> type[Any]:
                 message_count=n,
             )
             self.recovery = [
-                Recovery(r.kind, f"{self.path.name}: {r.note}", r.messages, r.lost_s)
+                Recovery(r.kind, f"{Path(str(self.path)).name}: {r.note}", r.messages, r.lost_s)
                 for r in notes(scan)
             ]
 

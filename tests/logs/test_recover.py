@@ -1,0 +1,300 @@
+"""Logs that are not whole, built with the real writers and cut: what is read is exactly the
+complete prefix, the errors equal those of that prefix, the input is never changed, and
+``strict`` refuses them."""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from impplan_cli.api.errors import compute_errors
+from impplan_cli.api.inspect import inspect_log
+from impplan_cli.errors import LogError
+from impplan_cli.logs.formats import LogFormat
+from impplan_cli.logs.reader import RawMessage, open_log
+from impplan_cli.logs.writers import LogWriter
+from impplan_cli.signals import fastpath
+from tests.logbuilder import trajectory, write_walk_log
+
+TOPICS = {
+    "/odom": "nav_msgs/msg/Odometry",
+    "/base_ref/pose": "geometry_msgs/msg/PoseStamped",
+    "/base_ref/twist": "geometry_msgs/msg/TwistStamped",
+    "/diagnostics_text": "std_msgs/msg/String",
+}
+
+
+def _digest(path: Path) -> str:
+    h = hashlib.sha256()
+    files = sorted(path.rglob("*")) if path.is_dir() else [path]
+    for f in files:
+        if f.is_file():
+            h.update(f.name.encode() + f.read_bytes())
+    return h.hexdigest()
+
+
+def _messages(path: Path, **kw: bool) -> tuple[list[RawMessage], list[str]]:
+    with open_log(path, **kw) as log:
+        return list(log.messages()), [r.note for r in log.recovered]
+
+
+def _chunk_ends(path: Path, fmt: LogFormat) -> list[int]:
+    """Per message of a whole log (in the order it is read), where its chunk's record ends."""
+    import heapq
+
+    with open_log(path) as log:
+        if fmt is LogFormat.MCAP:
+            from mcap.data_stream import ReadDataStream
+            from mcap.records import Chunk, Message
+            from mcap.stream_reader import breakup_chunk
+
+            summary = log._reader.get_summary()
+            keyed = []
+            with path.open("rb") as f:
+                for ci in summary.chunk_indexes:
+                    f.seek(ci.chunk_start_offset + 9)
+                    records = breakup_chunk(Chunk.read(ReadDataStream(f)))
+                    end = ci.chunk_start_offset + ci.chunk_length
+                    for k, r in enumerate(records):
+                        if isinstance(r, Message):
+                            keyed.append((r.log_time, ci.chunk_start_offset, k, end))
+            return [end for *_, end in sorted(keyed)]
+        reader = log._reader.readers[0]
+        ends = {p: c.datapos + c.datasize for p, c in reader.chunks.items()}
+        merged = heapq.merge(*(reader.indexes[c.id] for c in reader.connections))
+        return [ends[e.chunk_pos] for e in merged]
+
+
+def _complete(full: list[RawMessage], ends: list[int], cut: int) -> list[RawMessage]:
+    """The messages whose chunks end at or before ``cut``, in the order they are read."""
+    assert len(full) == len(ends)
+    return [m for m, end in zip(full, ends, strict=True) if end <= cut]
+
+
+def _write_prefix(path: Path, fmt: LogFormat, messages: list[RawMessage]) -> Path:
+    """A whole log of ``messages`` (their bytes as read), written by the real writers."""
+    with LogWriter(path, fmt) as log:
+        handles = {t: log.add_topic(t, msgtype) for t, msgtype in TOPICS.items()}
+        for msg in messages:
+            log.write_raw(handles[msg.topic], msg.t_ns, msg.data)
+    return path
+
+
+def _errors_json(path: Path) -> dict[str, object]:
+    out = compute_errors(path).to_json()
+    for key in ("log", "warnings", "recovered"):
+        out.pop(key)
+    return out
+
+
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory: pytest.TempPathFactory) -> dict[LogFormat, Path]:
+    """A walking log per format, in chunks of 16 kB: many chunks to cut between."""
+    work = tmp_path_factory.mktemp("whole")
+    traj = trajectory(1200)
+    return {
+        fmt: write_walk_log(work / f"walk{ext}", traj, fmt, compression=comp, chunk_bytes=16384)
+        for fmt, ext, comp in [(LogFormat.MCAP, ".mcap", None), (LogFormat.ROS1, ".bag", "lz4")]
+    }
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.MCAP, LogFormat.ROS1])
+def test_cut_anywhere_reads_the_complete_prefix(
+    tmp_path: Path, whole: dict[LogFormat, Path], fmt: LogFormat
+) -> None:
+    good = whole[fmt]
+    data = good.read_bytes()
+    full, _ = _messages(good)
+    ends = _chunk_ends(good, fmt)
+    assert len(set(ends)) > 20
+    for frac in np.linspace(0.05, 0.999, 15):
+        cut = int(len(data) * frac)
+        bad = tmp_path / f"cut{cut}{good.suffix}"
+        bad.write_bytes(data[:cut])
+        before = _digest(bad)
+        expected = _complete(full, ends, cut)
+        if not expected:
+            with pytest.raises(LogError, match="no messages"):
+                open_log(bad)
+            continue
+        got, notes = _messages(bad)
+        assert got == expected, f"cut at {cut}"
+        assert got == full[: len(got)]  # (chunks in time order: a prefix of the whole log)
+        (note,) = notes
+        assert f"read {len(expected):,} messages by scanning".replace(",", " ") in note
+        assert "up to t = " in note
+        assert _digest(bad) == before  # never modified
+        with pytest.raises(LogError, match=r"--strict|truncated or corrupt"):
+            open_log(bad, strict=True)
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.MCAP, LogFormat.ROS1])
+def test_errors_of_a_cut_log_are_those_of_its_prefix(
+    tmp_path: Path, whole: dict[LogFormat, Path], fmt: LogFormat, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    data = whole[fmt].read_bytes()
+    bad = tmp_path / f"cut{whole[fmt].suffix}"
+    bad.write_bytes(data[: int(len(data) * 0.7)])
+    got, _ = _messages(bad)
+    prefix = _write_prefix(tmp_path / f"prefix{whole[fmt].suffix}", fmt, got)
+    fast = _errors_json(bad)
+    assert fast == _errors_json(prefix)
+    result = compute_errors(bad)
+    assert result.warnings[0].startswith("truncated (cut short at byte")
+    (entry,) = result.to_json()["recovered"]
+    assert entry["kind"] == "truncated"
+    assert entry["messages"] == len(got)
+    monkeypatch.setattr(fastpath, "extract_fast", lambda *a, **k: {})  # the library path
+    assert _errors_json(bad) == fast
+
+
+def _unclose_ros1(src: Path, dst: Path) -> None:
+    """A ROS 1 bag as its recorder leaves it when killed: index_pos 0, no index records."""
+    data = bytearray(src.read_bytes())
+    at = data.index(b"index_pos=") + len("index_pos=")
+    (index_pos,) = struct.unpack_from("<Q", data, at)
+    struct.pack_into("<Q", data, at, 0)
+    dst.write_bytes(bytes(data[:index_pos]))
+
+
+def test_ros1_bag_never_closed(tmp_path: Path, whole: dict[LogFormat, Path]) -> None:
+    bag = tmp_path / "unclosed.bag"
+    _unclose_ros1(whole[LogFormat.ROS1], bag)
+    full, _ = _messages(whole[LogFormat.ROS1])
+    got, notes = _messages(bag)
+    assert got == full
+    n = f"{len(full):,}".replace(",", " ")
+    assert notes == [f"not indexed: read {n} messages by scanning, up to t = 3.0 s"]
+    assert _errors_json(bag) == _errors_json(whole[LogFormat.ROS1])
+    with pytest.raises(LogError, match="not indexed"):
+        open_log(bag, strict=True)
+
+
+def test_mcap_chunk_whose_crc_fails_is_skipped(
+    tmp_path: Path, whole: dict[LogFormat, Path]
+) -> None:
+    good = whole[LogFormat.MCAP]
+    data = bytearray(good.read_bytes())
+    with open_log(good) as log:
+        chunk = log._reader.get_summary().chunk_indexes[5]
+        t0 = log.start_ns
+    data[chunk.chunk_start_offset + 200 : chunk.chunk_start_offset + 264] = b"\xff" * 64
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    full, _ = _messages(good)
+    ends = _chunk_ends(good, LogFormat.MCAP)
+    end = chunk.chunk_start_offset + chunk.chunk_length
+    got, notes = _messages(bad)
+    assert got == [m for m, e in zip(full, ends, strict=True) if e != end]
+    (note,) = notes
+    lo = (chunk.message_start_time - t0) / 1e9
+    assert note.startswith(f"corrupt chunk at byte {chunk.chunk_start_offset:,}".replace(",", " "))
+    assert f"between t = {lo:.1f} s" in note
+    result = compute_errors(bad)
+    (entry,) = result.to_json()["recovered"]
+    assert entry["lost"][0] == pytest.approx(lo)
+    with pytest.raises(LogError, match="truncated or corrupt"):
+        compute_errors(bad, strict=True)
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.ROS2_SQLITE3, LogFormat.ROS2_MCAP])
+def test_ros2_folder_without_metadata(tmp_path: Path, fmt: LogFormat) -> None:
+    good = write_walk_log(tmp_path / "good", trajectory(600), fmt)
+    bag = tmp_path / "killed"
+    shutil.copytree(good, bag)
+    (bag / "metadata.yaml").unlink()
+    before = _digest(bag)
+    full, _ = _messages(good)
+    got, notes = _messages(bag)
+    assert got == full
+    n = f"{len(full):,}".replace(",", " ")
+    assert notes == [f"no metadata.yaml: read {n} messages from its 1 storage file directly"]
+    assert _errors_json(bag) == _errors_json(good)
+    assert _digest(bag) == before
+    assert sorted(p.name for p in bag.iterdir()) == sorted(
+        p.name for p in good.iterdir() if p.name != "metadata.yaml"
+    )
+    with pytest.raises(LogError, match=r"no metadata\.yaml"):
+        open_log(bag, strict=True)
+
+
+def test_ros2_mcap_storage_cut_short(tmp_path: Path) -> None:
+    # rosbags' mcap storage writes chunks of 1 MiB: 4 of them
+    good = write_walk_log(tmp_path / "good", trajectory(5000), LogFormat.ROS2_MCAP)
+    (storage,) = good.glob("*.mcap")
+    bag = tmp_path / "cut"
+    shutil.copytree(good, bag)
+    (bag / "metadata.yaml").unlink()
+    data = storage.read_bytes()
+    (bag / storage.name).write_bytes(data[: len(data) * 2 // 3])
+    full, _ = _messages(good)
+    got, notes = _messages(bag)
+    assert 0 < len(got) < len(full)
+    assert got == full[: len(got)]
+    assert any("cut short at byte" in n for n in notes)
+
+
+def test_ros2_metadata_naming_a_compression_it_does_not_use(tmp_path: Path) -> None:
+    good = write_walk_log(tmp_path / "good", trajectory(300), LogFormat.ROS2_SQLITE3)
+    bag = tmp_path / "wrong"
+    shutil.copytree(good, bag)
+    meta = bag / "metadata.yaml"
+    text = meta.read_text()
+    assert "compression_mode: ''" in text
+    meta.write_text(
+        text.replace("compression_mode: ''", "compression_mode: file").replace(
+            "compression_format: ''", "compression_format: zstd"
+        )
+    )
+    full, _ = _messages(good)
+    got, notes = _messages(bag)
+    assert got == full
+    assert notes[0].startswith("metadata.yaml names zstd file compression, but")
+    with pytest.raises(LogError, match="zstd file compression"):
+        open_log(bag, strict=True)
+
+
+def test_ros2_metadata_listing_a_missing_file(tmp_path: Path) -> None:
+    good = write_walk_log(tmp_path / "good", trajectory(300), LogFormat.ROS2_SQLITE3)
+    bag = tmp_path / "wrong"
+    shutil.copytree(good, bag)
+    (db,) = bag.glob("*.db3")
+    db.rename(bag / "renamed_0.db3")
+    got, notes = _messages(bag)
+    assert got == _messages(good)[0]
+    assert "which is not in the folder" in notes[0]
+
+
+@pytest.mark.parametrize(
+    ("name", "fmt"),
+    [
+        ("cruise-automation_rosbag.js/example-bz2.bag", LogFormat.ROS1),
+        ("leggedrobotics_kleinkram/test_small.mcap", LogFormat.MCAP),
+    ],
+)
+def test_third_party_logs_cut_short(
+    tmp_path: Path, realworld: Path, name: str, fmt: LogFormat
+) -> None:
+    src = realworld / name
+    good = tmp_path / src.name
+    shutil.copyfile(src, good)
+    data = good.read_bytes()
+    full, _ = _messages(good)
+    ends = _chunk_ends(good, fmt)
+    for frac in (0.2, 0.5, 0.7, 0.95):
+        cut = int(len(data) * frac)
+        bad = tmp_path / f"cut{cut}{good.suffix}"
+        bad.write_bytes(data[:cut])
+        expected = _complete(full, ends, cut)
+        if not expected:
+            with pytest.raises(LogError, match="no messages"):
+                inspect_log(bad)
+            continue
+        got, notes = _messages(bad)
+        assert got == expected, f"cut at {cut}"
+        assert "cut short at byte" in notes[0]
