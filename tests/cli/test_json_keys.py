@@ -128,6 +128,11 @@ def produce(work: Path, capsys: pytest.CaptureFixture[str]) -> Outputs:
 
     out["inspect"].append(_json(["inspect", walk, "--json"], capsys))
     out["errors"].append(_json(["errors", walk, "--json", "-o", str(errors_file)], capsys))
+    cut = work / "walk-cut.mcap"  # a log cut short: what was recovered of it
+    data = (SAMPLES / "walk-rough.mcap").read_bytes()
+    cut.write_bytes(data[: len(data) * 7 // 10])
+    out["inspect"].append(_json(["inspect", str(cut), "--json"], capsys))
+    out["errors"].append(_json(["errors", str(cut), "--json"], capsys))
 
     out["identify"].append(_json(["identify", ident, "--json", "-o", str(identified)], capsys))
     table = work / "trials.csv"  # the x trials of identify.mcap, and one too short to use
