@@ -199,6 +199,7 @@ def _check_step(name: str, step: Any, path: Path) -> None:
                 path=path,
                 hint=f"its options are {', '.join(STEP_KEYS[name])}",
             )
+        _check_types(name, one, path)
         if name == "plan":
             _check_plan_numbers(one, path)
         if name == "replay":
@@ -212,6 +213,43 @@ def _check_step(name: str, step: Any, path: Path) -> None:
                     value=repr(one["min_fit"]),
                     path=path,
                 )
+
+
+PATH_KEYS = ("log", "inertia_log", "bounds", "limits")
+"""Step options that name a file (relative to the check file)."""
+NUMBER_KEYS = ("percentile", "start", "end", "duration", "zeta", "ts", "margin", "min_fit")
+"""Step options that are one finite number."""
+NAMES_KEYS = ("logs", "axes", "compare")
+"""Step options that are a name or a list of names."""
+REQUIRED_KEYS = {"errors": ("log",), "identify": ("logs",), "replay": ("log",)}
+
+
+def _check_types(name: str, step: Mapping[str, Any], path: Path) -> None:
+    """Each option of a step has the type it takes: a path, a number, names."""
+    for key in REQUIRED_KEYS.get(name, ()):
+        if key not in step:
+            raise ConfigError(f"the check's '{name}' step needs '{key}'", path=path)
+    for key, value in step.items():
+        if key in PATH_KEYS and not (isinstance(value, str) and value):
+            bad = "a path (text)"
+        elif key in NUMBER_KEYS and not (
+            isinstance(value, int | float)
+            and not isinstance(value, bool)
+            and math.isfinite(value)
+        ):
+            bad = "a finite number"
+        elif key in NAMES_KEYS and not (
+            isinstance(value, str)
+            or (isinstance(value, list) and all(isinstance(v, str) for v in value))
+        ):
+            bad = "a name or a list of names"
+        else:
+            continue
+        raise ConfigError(
+            f"the check's '{name}' step needs {bad} for '{key}'",
+            value=repr(value)[:80],
+            path=path,
+        )
 
 
 def replay_name(step: Mapping[str, Any]) -> str:

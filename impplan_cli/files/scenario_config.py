@@ -56,15 +56,15 @@ def load_override(path: str | Path) -> dict[str, Any]:
     Raises:
         ConfigError: Missing, unreadable, not YAML, or not a mapping at the top.
     """
-    from impplan_cli.files.textfile import parse_yaml
+    from impplan_cli.errors import InputError
+    from impplan_cli.files.textfile import parse_yaml, read_text
 
     path = Path(path)
     note_input(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        reason = err.strerror if isinstance(err, OSError) else "not UTF-8 text"
-        raise ConfigError("cannot read the config file", value=reason, path=path) from None
+        text = read_text(path)
+    except InputError as err:
+        raise ConfigError("cannot read the config file", value=err.value, path=path) from None
     doc = parse_yaml(text, path=path)
     if doc is None:
         return {}

@@ -4,7 +4,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Collection, Iterable, Mapping
 from pathlib import Path
@@ -20,7 +19,7 @@ from impplan_cli.files.schedule_write import (
     REQUIRED,
     FloatArray,
 )
-from impplan_cli.files.textfile import load_json, read_text
+from impplan_cli.files.textfile import load_json, parse_json, read_text
 from impplan_cli.naming import AXES
 from impplan_cli.outputs import note_input
 
@@ -111,8 +110,8 @@ def _from_npz(path: str | Path) -> Schedule:
         if key not in contents:
             raise ConfigError(f"the schedule has no {key!r}", path=path)
     try:
-        meta = json.loads(str(contents["meta"][()]))
-    except (ValueError, IndexError):
+        meta = parse_json(str(contents["meta"][()]), path=path)
+    except (ConfigError, IndexError):
         meta = None
     if not isinstance(meta, Mapping):
         raise ConfigError("the schedule's 'meta' must be a JSON object", path=path)
@@ -369,13 +368,14 @@ def _from_csv(text: str, path: str | Path) -> Schedule:
     inputs: Any = {}
     if meta.get("inputs"):
         try:
-            inputs = _inputs(json.loads(meta["inputs"]), path)
-        except json.JSONDecodeError:
+            loaded = parse_json(meta["inputs"], path=path)
+        except ConfigError:
             raise ConfigError(
                 "the CSV schedule's '# inputs:' line is not valid JSON",
                 value=meta["inputs"][:60],
                 path=path,
             ) from None
+        inputs = _inputs(loaded, path)
     return _build(
         ts=ts,
         t=t,

@@ -4,6 +4,11 @@ YAML mappings may not repeat a key: PyYAML keeps the last silently, which turns 
 with ``measured:`` twice into one that reads the wrong topic without a word. Numbers are read
 as YAML 1.2 and JSON read them: PyYAML (YAML 1.1) takes ``1e6`` and ``1.0e6`` for strings, since
 its floats need a dot and a signed exponent; here they are floats in every YAML input.
+
+Every text input has a size cap (:data:`MAX_TEXT_BYTES`, read no further than that: a
+``/dev/zero`` given as a file is refused, not read until memory runs out) and a nesting cap
+(documents nested deeper than Python's recursion allows, ``[[[[...`` 50 000 deep, are one clear
+error, not a RecursionError).
 """
 
 from __future__ import annotations
@@ -16,13 +21,26 @@ from typing import Any
 from impplan_cli.errors import ConfigError, InputError
 from impplan_cli.outputs import note_input
 
+MAX_TEXT_BYTES = 256 << 20
+"""The largest text input read (bytes): a schedule of an hour at 400 Hz is about 100 MB."""
 
-def read_text(path: str | Path) -> str:
-    """The text of an input file; a one-line InputError when it cannot be read."""
+
+def read_text(path: str | Path, *, limit: int = MAX_TEXT_BYTES) -> str:
+    """The text of an input file; a one-line InputError when it cannot be read or is larger
+    than ``limit`` bytes (read no further than that)."""
     path = Path(path)
     note_input(path)
     try:
-        return path.read_text(encoding="utf-8")
+        with path.open("rb") as f:
+            raw = f.read(limit + 1)
+        if len(raw) > limit:
+            raise InputError(
+                "the file is larger than a text input may be",
+                value=f"over {limit >> 20} MiB",
+                path=path,
+                hint="give the input file itself (not a device or a log)",
+            )
+        return raw.decode("utf-8")
     except FileNotFoundError:
         raise InputError("no such file", path=path, hint="check the path") from None
     except (OSError, UnicodeDecodeError) as err:
@@ -40,6 +58,10 @@ def parse_yaml(text: str, *, path: str | Path, what: str = "not valid YAML") -> 
 
     try:
         return yaml.load(text, Loader=_loader())  # a SafeLoader subclass
+    except RecursionError:
+        raise _too_deep(what, path) from None
+    except ValueError as err:  # e.g. an integer of more digits than Python converts
+        raise ConfigError(what, value=str(err).split(":")[0][:100], path=path) from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         problem = getattr(err, "problem", None) or str(err).splitlines()[0]
@@ -53,12 +75,34 @@ def load_yaml(path: str | Path) -> Any:
 
 
 def load_json(path: str | Path) -> Any:
-    """Parse a JSON file (ConfigError with the line on a syntax error)."""
-    text = read_text(path)
+    """Parse a JSON file (:func:`parse_json`)."""
+    return parse_json(read_text(path), path=path)
+
+
+def parse_json(text: str, *, path: str | Path, what: str = "not valid JSON") -> Any:
+    """JSON text parsed strictly.
+
+    Raises:
+        ConfigError: ``what``, with the line on a syntax error; nesting too deep; a number
+            too long to convert.
+    """
     try:
         return json.loads(text)
     except json.JSONDecodeError as err:
-        raise ConfigError("not valid JSON", value=f"line {err.lineno}", path=path) from None
+        raise ConfigError(what, value=f"line {err.lineno}", path=path) from None
+    except RecursionError:
+        raise _too_deep(what, path) from None
+    except ValueError as err:  # e.g. an integer of more digits than Python converts
+        raise ConfigError(what, value=str(err).split(":")[0][:100], path=path) from None
+
+
+def _too_deep(what: str, path: str | Path) -> ConfigError:
+    return ConfigError(
+        what,
+        value="nested too deeply",
+        path=path,
+        hint="inputs nest lists and mappings a few levels deep",
+    )
 
 
 _LOADER: Any = None

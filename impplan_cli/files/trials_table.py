@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from impplan_cli.errors import ConfigError
+from impplan_cli.errors import ConfigError, InputError
 from impplan_cli.naming import AXES
 from impplan_cli.outputs import note_input
 
@@ -67,13 +67,14 @@ def read_trials_table(path: str | Path) -> list[TableRow]:
     Raises:
         ConfigError: Unreadable file, missing columns, bad values, no rows.
     """
+    from impplan_cli.files.textfile import read_text
+
     path = Path(path)
     note_input(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        reason = err.strerror if isinstance(err, OSError) else "not UTF-8 text"
-        raise ConfigError("cannot read the trials table", value=reason, path=path) from None
+        text = read_text(path)
+    except InputError as err:
+        raise ConfigError("cannot read the trials table", value=err.value, path=path) from None
     if path.suffix.lower() in (".yaml", ".yml", ".json"):  # JSON is YAML
         records = _yaml_records(text, path)
     else:
@@ -144,13 +145,31 @@ def _which_log(row: TableRow, logs: Sequence[str | Path], path: str | Path) -> i
 
 def _csv_records(text: str, path: Path) -> list[dict[str, Any]]:
     lines = [line for line in text.splitlines() if line.strip() and not line.startswith("#")]
-    reader = csv.DictReader(lines)
-    fields = [f.strip().lower() for f in reader.fieldnames or []]
-    _check_columns(fields, path)
+    csv.field_size_limit(MAX_FIELD)
+    reader = csv.DictReader(lines, restkey=_EXTRA)
     records = []
-    for raw in reader:
-        records.append({(k or "").strip().lower(): (v or "").strip() for k, v in raw.items()})
+    try:
+        fields = [f.strip().lower() for f in reader.fieldnames or []]
+        _check_columns(fields, path)
+        for raw in reader:
+            if _EXTRA in raw:
+                raise ConfigError(
+                    f"trial table row {len(records) + 1} has more cells than the header",
+                    value=f"{len(fields) + len(raw[_EXTRA])} cells, {len(fields)} columns",
+                    path=path,
+                    hint="quote a cell that holds a comma, or add the column to the header",
+                )
+            records.append({(k or "").strip().lower(): (v or "").strip() for k, v in raw.items()})
+    except csv.Error as err:
+        raise ConfigError(
+            "the trials table is not valid CSV", value=str(err)[:100], path=path
+        ) from None
     return records
+
+
+MAX_FIELD = 1 << 20
+"""The longest CSV cell read (characters); a longer one is an error (csv's own limit)."""
+_EXTRA = "\0extra"
 
 
 def _yaml_records(text: str, path: Path) -> list[dict[str, Any]]:
