@@ -233,9 +233,7 @@ def _check_types(name: str, step: Mapping[str, Any], path: Path) -> None:
         if key in PATH_KEYS and not (isinstance(value, str) and value):
             bad = "a path (text)"
         elif key in NUMBER_KEYS and not (
-            isinstance(value, int | float)
-            and not isinstance(value, bool)
-            and math.isfinite(value)
+            isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
         ):
             bad = "a finite number"
         elif key in NAMES_KEYS and not (

@@ -46,7 +46,7 @@ from impplan_cli.errors import ConfigError, InputError
 from impplan_cli.files.trials_table import TableRow, read_trials_table, rows_for_logs
 from impplan_cli.logs.reader import log_root
 from impplan_cli.logs.recover import Recovery
-from impplan_cli.naming import AXES, TRANSLATIONAL, parse_axes, unit
+from impplan_cli.naming import AXES, ROTATIONAL, TRANSLATIONAL, parse_axes, unit
 from impplan_cli.outputs import same_file
 from impplan_cli.report.jsonout import json_object
 from impplan_cli.signals.load import TrackingData, load_tracking, recovered_json, source_notes
@@ -471,7 +471,19 @@ def _masses(mass: float | Mapping[str, float] | None, axes: tuple[str, ...]) -> 
     for axis, value in values.items():
         if not (np.isfinite(value) and value > 0):
             raise ConfigError(f"the mass of axis {axis} must be positive", value=value)
+        lo, hi = MASS_RANGE["rotational" if axis in ROTATIONAL else "translational"]
+        if not lo <= value <= hi:
+            raise ConfigError(
+                f"the mass of axis {axis} is outside a robot's range",
+                value=f"{value:g} {unit('m', axis)}",
+                hint=f"give {lo:g} .. {hi:g} {unit('m', axis)}",
+            )
     return values
+
+
+MASS_RANGE = {"translational": (1e-3, 1e6), "rotational": (1e-6, 1e6)}
+"""Masses (kg) and inertias (kg m^2) a fixed --mass may have: a milligram-scale or a
+thousand-tonne mass is a units mistake, and the fit's steps have no bound on such a scale."""
 
 
 def _looked_for(loaded: list[TrackingData], axes: tuple[str, ...]) -> str:

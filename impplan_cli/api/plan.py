@@ -222,6 +222,12 @@ def plan(
         raise ConfigError("--ts must be > 0", value=ts, hint="e.g. --ts 0.0025 for 400 Hz")
     if constraint not in CONSTRAINTS:
         raise ConfigError("unknown constraint", value=constraint, hint="use exact or linear")
+    if not (isinstance(zeta, int | float) and math.isfinite(zeta) and 0.0 < zeta <= MAX_ZETA):
+        raise ConfigError(
+            f"--zeta must be a damping ratio in (0, {MAX_ZETA:g}]",
+            value=zeta,
+            hint="1 is critical damping (the paper's)",
+        )
     if duration is not None and not (math.isfinite(duration) and duration >= 0.0):
         raise ConfigError("--duration must be >= 0", value=duration)
     if not (math.isfinite(mdot_window_s) and mdot_window_s >= 0.0):
@@ -466,9 +472,38 @@ def _grid(n: int, ts: float, start: float = 0.0) -> FloatArray:
     return start + ts * np.arange(n, dtype=np.float64)
 
 
+MAX_ZETA = 100.0
+"""The largest damping ratio planned for: beyond it the response is a creep no schedule needs,
+and its peak formula loses all precision."""
+BYTES_PER_SAMPLE = 1024
+"""Memory a schedule takes per sample while it is planned (its arrays and their
+intermediates), bytes: an estimate on the safe side."""
+MAX_PLAN_BYTES = 4 << 30
+"""The most memory a plan may take (bytes): a longer schedule is refused before any is used."""
+
+
 def _samples(duration: float, ts: float) -> int:
-    """Samples from 0 to ``duration`` inclusive at ``ts``."""
-    return math.floor(duration / ts + 1e-9) + 1
+    """Samples from 0 to ``duration`` inclusive at ``ts``.
+
+    Raises:
+        ConfigError: More samples than :data:`MAX_PLAN_BYTES` holds, with the size needed.
+    """
+    steps = duration / ts + 1e-9
+    most = MAX_PLAN_BYTES // BYTES_PER_SAMPLE
+    if not steps < most:
+        need = (steps + 1) * BYTES_PER_SAMPLE
+        size = next(
+            f"{need / 2**p:.3g} {unit}"
+            for p, unit in ((50, "PiB"), (40, "TiB"), (30, "GiB"), (0, "B"))
+            if need >= 2**p or p == 0
+        )
+        raise ConfigError(
+            "the schedule would be too long to plan in memory",
+            value=f"{duration:g} s at ts = {ts:g} s: {steps:.3g} samples, about {size}",
+            hint=f"plan at most {most:,} samples ({(most - 1) * ts:g} s at this ts): shorten "
+            "--duration or raise --ts",
+        )
+    return math.floor(steps) + 1
 
 
 def _note_short(duration: float, ts: float, n: int, inputs: dict[str, Any]) -> None:

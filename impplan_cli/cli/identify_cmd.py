@@ -144,6 +144,10 @@ def _parse_mass(text: str | None, axes: tuple[str, ...]) -> float | dict[str, fl
             name = name.strip()
             if name not in AXES:
                 raise ConfigError("--mass names an unknown axis", value=name, hint=_mass_hint())
+            if name in out:
+                raise ConfigError(
+                    "--mass gives an axis twice", value=name, hint="give each axis once"
+                )
             out[name] = float(value)
     except ValueError:
         raise ConfigError(

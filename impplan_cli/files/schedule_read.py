@@ -115,6 +115,7 @@ def _from_npz(path: str | Path) -> Schedule:
         meta = None
     if not isinstance(meta, Mapping):
         raise ConfigError("the schedule's 'meta' must be a JSON object", path=path)
+    check_format(meta.get("format"), path)
     if list(meta.get("axes") or AXES) != list(AXES):
         raise ConfigError("the schedule's axes must be " + " ".join(AXES), path=path)
     if list(meta.get("limit_names") or LIMIT_NAMES) != list(LIMIT_NAMES):
@@ -185,6 +186,22 @@ def read_schedule(path: str | Path) -> Schedule:
     return _from_csv(read_text(path), path)
 
 
+def check_format(value: Any, path: str | Path) -> None:
+    """A schedule's ``format`` tag, where it has one, is the one this version writes."""
+    from impplan_cli.files.schedule_write import FORMAT_TAG
+
+    if value is None or value == FORMAT_TAG:
+        return
+    newer = isinstance(value, str) and value.startswith("impplan-schedule/")
+    raise ConfigError(
+        "the schedule's format is not one this impplan reads",
+        value=repr(value)[:60],
+        path=path,
+        hint=f"this version reads {FORMAT_TAG}"
+        + ("; a newer impplan wrote it: upgrade, or plan it again" if newer else ""),
+    )
+
+
 def _from_json(data: Any, path: str | Path) -> Schedule:
     if not isinstance(data, Mapping):
         raise ConfigError("a schedule must be a JSON object", path=path)
@@ -194,6 +211,7 @@ def _from_json(data: Any, path: str | Path) -> Schedule:
     for key in ("ts", "t", "axes"):
         if key not in data:
             raise ConfigError(f"the schedule has no {key!r}", path=path)
+    check_format(data.get("format"), path)
     t = _float_array(data["t"], "t", path)
     axes = data["axes"]
     if not isinstance(axes, Mapping):
@@ -317,6 +335,7 @@ def _from_csv(text: str, path: str | Path) -> Schedule:
         elif line.strip():
             body_start = i
             break
+    check_format(meta.get("format"), path)
     body = [line for line in lines[body_start:] if line.strip()]
     if not body:
         raise ConfigError("the CSV schedule has no header row", path=path)

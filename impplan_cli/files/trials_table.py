@@ -147,7 +147,7 @@ def _csv_records(text: str, path: Path) -> list[dict[str, Any]]:
     lines = [line for line in text.splitlines() if line.strip() and not line.startswith("#")]
     csv.field_size_limit(MAX_FIELD)
     reader = csv.DictReader(lines, restkey=_EXTRA)
-    records = []
+    records: list[dict[str, Any]] = []
     try:
         fields = [f.strip().lower() for f in reader.fieldnames or []]
         _check_columns(fields, path)

@@ -188,6 +188,7 @@ def load_tracking(
     """
     if frame not in ERROR_FRAMES:
         raise ConfigError("the errors' frame must be world, base or heading", value=frame)
+    check_window(start_s, end_s)
     with open_log(log_path, distro=distro, msg_dirs=msg_dirs, strict=strict) as log:
         prof = resolve_profile(
             log, profile, overrides=overrides, needed=("measured.pose", "reference.pose")
@@ -470,8 +471,20 @@ def recovered_json(path: Path, recovered: Sequence[Recovery]) -> list[dict[str, 
     return [{"log": str(path), **r.to_json()} for r in recovered]
 
 
+MAX_WINDOW_S = 1e9
+"""The largest ``--start``/``--end`` magnitude, s (31 years: beyond it a time in ns overflows)."""
+
+
 def check_window(start_s: float | None, end_s: float | None) -> None:
-    """Raise ConfigError unless ``--end`` is after ``--start`` (where both are given)."""
+    """Raise ConfigError unless ``--end`` is after ``--start`` (where both are given) and both
+    are within :data:`MAX_WINDOW_S` of the log's start."""
+    for name, value in (("--start", start_s), ("--end", end_s)):
+        if value is not None and not (math.isfinite(value) and abs(value) <= MAX_WINDOW_S):
+            raise ConfigError(
+                f"{name} is beyond any log's length",
+                value=f"{value:g} s",
+                hint="give seconds from the log's first message (see `impplan inspect`)",
+            )
     if start_s is not None and end_s is not None and end_s <= start_s:
         raise ConfigError("--end must be after --start", value=f"{start_s} .. {end_s}")
 
