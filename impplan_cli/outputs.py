@@ -18,13 +18,14 @@ import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
-from contextvars import ContextVar
+from contextvars import ContextVar, Token
 from pathlib import Path
 
 from impplan_cli.errors import ConfigError, OutputExistsError
 
 _INPUTS: ContextVar[set[Path] | None] = ContextVar("impplan_inputs", default=None)
 _OUTPUTS: ContextVar[set[Path] | None] = ContextVar("impplan_outputs", default=None)
+_GROUP: ContextVar[list[_Pending] | None] = ContextVar("impplan_group", default=None)
 _SCRATCH: dict[Path, Path] = {}  # temporary outputs being written -> their final path
 _OLD = ".previous"  # a replaced output directory is moved into the scratch under this name
 
@@ -216,26 +217,103 @@ def atomic_output(
         ) from None
     tmp = scratch / path.name
     _SCRATCH[scratch] = path
+    group = _GROUP.get()
+    pending = _Pending(given, path, tmp, scratch, directory)
+    deferred = False
     try:
         yield tmp
         if not (tmp.exists() or directory):
             tmp.touch()
-        _check_kind(given, directory=directory)  # it may have appeared meanwhile
-        if path.is_dir() and not path.is_symlink():
-            _check_no_strangers(given, tmp)
-            os.replace(path, scratch / _OLD)  # aside, not deleted, until the new one is in
-            try:
-                os.replace(tmp, path)
-            except OSError:
-                os.replace(scratch / _OLD, path)
-                raise
+        if group is not None:  # put in place with the group's other outputs
+            group.append(pending)
+            deferred = True
         else:
-            os.replace(tmp, path)
-        if (written := _OUTPUTS.get()) is not None:
-            written.add(Path(os.path.realpath(path)))
+            _commit(pending)
     finally:
-        shutil.rmtree(scratch, ignore_errors=True)
-        _SCRATCH.pop(scratch, None)
+        if not deferred:
+            _discard(pending)
+
+
+class _Pending:
+    """An output written to its scratch folder, to be put in place."""
+
+    def __init__(self, given: Path, path: Path, tmp: Path, scratch: Path, directory: bool) -> None:
+        self.given, self.path, self.tmp, self.scratch, self.directory = (
+            given,
+            path,
+            tmp,
+            scratch,
+            directory,
+        )
+
+
+def _commit(out: _Pending) -> None:
+    """Put an output in place; a previous one it replaces is kept aside in its scratch folder
+    (until :func:`_discard`), so that :func:`_undo` can put it back."""
+    given, path, tmp, scratch = out.given, out.path, out.tmp, out.scratch
+    _check_kind(given, directory=out.directory)  # it may have appeared meanwhile
+    if path.is_dir() and not path.is_symlink():
+        _check_no_strangers(given, tmp)
+    if path.exists() and not path.is_symlink():
+        os.replace(path, scratch / _OLD)  # aside, not deleted, until the new one is in
+        try:
+            os.replace(tmp, path)
+        except OSError:
+            os.replace(scratch / _OLD, path)
+            raise
+    else:
+        os.replace(tmp, path)
+    if (written := _OUTPUTS.get()) is not None:
+        written.add(Path(os.path.realpath(path)))
+
+
+def _undo(out: _Pending) -> None:
+    """Take a committed output away again, putting back what it replaced."""
+    if out.path.is_dir() and not out.path.is_symlink():
+        shutil.rmtree(out.path, ignore_errors=True)
+    else:
+        out.path.unlink(missing_ok=True)
+    if (out.scratch / _OLD).exists():
+        os.replace(out.scratch / _OLD, out.path)
+
+
+def _discard(out: _Pending) -> None:
+    shutil.rmtree(out.scratch, ignore_errors=True)
+    _SCRATCH.pop(out.scratch, None)
+
+
+@contextmanager
+def output_group() -> Iterator[None]:
+    """The outputs of one command, written all or none.
+
+    Within this context, every :func:`atomic_output` is written to its temporary folder and
+    put in place only when the context ends without an error, together with the others; on an
+    error none is (and an output already put in place is taken away again, what it replaced
+    put back). Nested groups join the outer one.
+    """
+    if _GROUP.get() is not None:
+        yield
+        return
+    pending: list[_Pending] = []
+    token: Token[list[_Pending] | None] | None = _GROUP.set(pending)
+    try:
+        yield
+        _GROUP.reset(token)  # type: ignore[arg-type]
+        token = None
+        done: list[_Pending] = []
+        try:
+            for out in pending:
+                _commit(out)
+                done.append(out)
+        except BaseException:
+            for out in reversed(done):
+                _undo(out)
+            raise
+    finally:
+        if token is not None:
+            _GROUP.reset(token)
+        for out in pending:
+            _discard(out)
 
 
 def write_text(path: str | Path, text: str, *, force: bool, rewrites_input: bool = False) -> Path:

@@ -100,15 +100,17 @@ def errors_command(
             progress=callback,
             strict=strict,
         )
-    if plot:
-        from impplan_cli.report.errors_plot import plot_errors
+    from impplan_cli.outputs import output_group, write_text
 
-        plot_errors(result, plot, force=force)
-    if output:
-        from impplan_cli.outputs import write_text
-        from impplan_cli.report.jsonout import dumps
+    with output_group():  # the plot and the result, all or none
+        if plot:
+            from impplan_cli.report.errors_plot import plot_errors
 
-        write_text(output, dumps(result.to_json()) + "\n", force=force)
+            plot_errors(result, plot, force=force)
+        if output:
+            from impplan_cli.report.jsonout import dumps
+
+            write_text(output, dumps(result.to_json()) + "\n", force=force)
     if as_json:
         echo_json(result.to_json())
         return

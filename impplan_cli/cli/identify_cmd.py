@@ -94,7 +94,7 @@ def identify_command(
     """
     from impplan_cli.api.identify import identify
     from impplan_cli.naming import parse_axes
-    from impplan_cli.outputs import check_outputs, write_text
+    from impplan_cli.outputs import check_outputs, output_group, write_text
     from impplan_cli.signals.profile import parse_signal_option
 
     axis_list = parse_axes(axes)
@@ -116,12 +116,13 @@ def identify_command(
         )
     js = result.to_json()
     figures: list[Path] = []
-    if plot_dir:
-        from impplan_cli.report.identify_figures import plot_identification
+    with output_group():  # the figures and the result, all or none
+        if plot_dir:
+            from impplan_cli.report.identify_figures import plot_identification
 
-        figures = plot_identification(result, plot_dir, force=force)
-    if output:
-        write_text(output, dumps(js) + "\n", force=force)
+            figures = plot_identification(result, plot_dir, force=force)
+        if output:
+            write_text(output, dumps(js) + "\n", force=force)
     if as_json:
         echo_json(js)
         return

@@ -184,17 +184,21 @@ def plan_command(**options: Any) -> None:
             log_options=log_opts,
             progress=callback,
         )
-    if ros_params:
-        write_ros_params(result.schedule, ros_params, node=options["ros_node"], force=force)
-        result.outputs["ros_params"] = ros_params
-    if output:
-        result.write(output, force=force)
-        _suggest_npz(Path(output))
-    if plot:
-        from impplan_cli.report.plan_figure import plot_plan
+    from impplan_cli.outputs import output_group
 
-        plot_plan(result, plot, force=force)
-        result.outputs["plot"] = plot
+    with output_group():  # the schedule, its plot and its ROS parameters, all or none
+        if ros_params:
+            write_ros_params(result.schedule, ros_params, node=options["ros_node"], force=force)
+            result.outputs["ros_params"] = ros_params
+        if output:
+            result.write(output, force=force)
+        if plot:
+            from impplan_cli.report.plan_figure import plot_plan
+
+            plot_plan(result, plot, force=force)
+            result.outputs["plot"] = plot
+    if output:
+        _suggest_npz(Path(output))
     if options["as_json"]:
         echo_json(result.to_json())
         return

@@ -82,7 +82,9 @@ def simulate_command(
 
     if duration_s is not None and not duration_s > 0:
         raise ConfigError("--duration must be positive", value=duration_s, hint="give seconds")
-    with progress(f"Simulating {scenario}") as callback:
+    from impplan_cli.outputs import output_group
+
+    with progress(f"Simulating {scenario}") as callback, output_group():
         result = simulate(
             scenario,
             output,

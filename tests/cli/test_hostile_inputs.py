@@ -1,0 +1,162 @@
+"""Input files and option values that once broke the tool: each is now one clear line and
+exit 2, and the outputs of a command that fails are none of them."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tests.clirun import run_cli
+
+ROOT = Path(__file__).resolve().parents[2]
+SAMPLES = ROOT / "sample_logs"
+SIX = "0.02,0.02,0.01,0.02,0.01,0.02"
+PLAN = [
+    "plan",
+    "--x0-max",
+    SIX,
+    "--xdot0-max",
+    "0.2,0.1,0.1,0.4,0.1,0.1",
+    "--inertia",
+    "30,30,30,0.6,1.6,1.8",
+    "--b",
+    "0.04,0.04,0.04,0.5,0.5,0.5",
+]
+
+
+def _exit2(args: list[str], capsys: pytest.CaptureFixture[str], match: str) -> str:
+    code, _, err = run_cli(args, capsys)
+    assert code == 2, err
+    assert err.startswith("Error: "), err
+    assert len(err.strip().splitlines()) == 1, err
+    assert match in err, err
+    return err
+
+
+def test_deeply_nested_yaml_and_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    deep = "[" * 50_000
+    (tmp_path / "b.yaml").write_text(deep)
+    _exit2([*PLAN[:7], "--bounds", str(tmp_path / "b.yaml"), "--duration", "1"], capsys, "deeply")
+    for name in ("errors", "identified"):
+        (tmp_path / f"{name}.json").write_text(deep)
+    _exit2(["plan", *PLAN[5:], "--errors", str(tmp_path / "errors.json")], capsys, "deeply")
+    (tmp_path / "s.json").write_text(deep)
+    _exit2(
+        ["replay", str(SAMPLES / "push-ros2-mcap"), "--schedule", str(tmp_path / "s.json")],
+        capsys,
+        "nested too deeply",
+    )
+    (tmp_path / "check.json").write_text(deep)
+    _exit2(["check", str(tmp_path / "check.json")], capsys, "nested too deeply")
+
+
+def test_npz_meta_nested_too_deeply(tmp_path: Path) -> None:
+    import numpy as np
+
+    from impplan_cli.errors import ConfigError
+    from impplan_cli.files.schedule_read import read_schedule
+
+    path = tmp_path / "s.npz"
+    six = np.zeros((1, 6))
+    np.savez(path, meta=np.array("[" * 50_000), t=np.zeros(1), m=six, b=six, k=six, d=six)
+    with pytest.raises(ConfigError, match="'meta' must be a JSON object"):
+        read_schedule(path)
+
+
+def test_trials_csv_rows(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ident = str(SAMPLES / "identify.mcap")
+    table = tmp_path / "t.csv"
+    table.write_text("axis,start,end,k\nx,0.4,2.0,800,9\n")
+    _exit2(["identify", ident, "--trials", str(table)], capsys, "more cells than the header")
+    table.write_text("axis,start,end,k\nx,0.4,2.0," + "8" * 2_000_000 + "\n")
+    _exit2(["identify", ident, "--trials", str(table)], capsys, "not valid CSV")
+
+
+def test_a_5001_digit_ts(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "s.json"
+    path.write_text('{"ts": ' + "1" * 5001 + ', "t": [0], "axes": {}}')
+    _exit2(["replay", str(SAMPLES / "push-ros2-mcap"), "--schedule", str(path)], capsys, "digits")
+
+
+@pytest.mark.parametrize(
+    ("step", "match"),
+    [
+        ({"log": "x.mcap", "percentile": "abc"}, "a finite number for 'percentile'"),
+        ({"log": "x.mcap", "percentile": [1]}, "a finite number for 'percentile'"),
+        ({"log": "x.mcap", "start": "x"}, "a finite number for 'start'"),
+        ({"log": 5}, "a path (text) for 'log'"),
+    ],
+)
+def test_check_file_options_of_the_wrong_type(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], step: dict[str, object], match: str
+) -> None:
+    path = tmp_path / "check.json"
+    path.write_text(json.dumps({"chain": {"errors": step}}))
+    _exit2(["check", str(path)], capsys, match)
+
+
+@pytest.mark.parametrize("command", ["errors", "replay"])
+def test_start_beyond_any_log(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str
+) -> None:
+    extra = ["--schedule", str(tmp_path / "none.json")] if command == "replay" else []
+    _exit2(
+        [command, str(SAMPLES / "walk-rough.mcap"), *extra, "--start", "1e308"],
+        capsys,
+        "beyond any log's length",
+    )
+
+
+def test_plan_values_out_of_range(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    _exit2([*PLAN, "--duration", "1e9"], capsys, "TiB")
+    _exit2([*PLAN, "--zeta", "1e300"], capsys, "--zeta must be a damping ratio")
+    bounds = tmp_path / "b.yaml"
+    bounds.write_text("- {t: 0.0, b: [0.04, 0.04, 0.04, 0.5, 0.5, 0.5]}\n")
+    args = [*PLAN[:7], "--bounds", str(bounds), "--duration", "1e6"]
+    _exit2(args, capsys, "too long to plan in memory")
+
+
+def test_a_device_as_a_text_input(capsys: pytest.CaptureFixture[str]) -> None:
+    _exit2([*PLAN, "--limits", "/dev/zero"], capsys, "larger than a text input may be")
+
+
+def test_plan_outputs_all_or_none(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = tmp_path / "afile"
+    blocker.write_text("")
+    out = tmp_path / "ok.json"
+    _exit2([*PLAN, "-o", str(out), "--plot", str(blocker / "p.png")], capsys, "cannot write")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+def test_simulate_outputs_all_or_none(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = tmp_path / "afile"
+    blocker.write_text("")
+    args = ["simulate", "walk-rough", "-o", str(tmp_path / "w.mcap"), "--duration", "0.2"]
+    _exit2([*args, "--truth-json", str(blocker / "t.json")], capsys, "cannot write")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+def test_identify_mass_out_of_range_and_twice(capsys: pytest.CaptureFixture[str]) -> None:
+    ident = str(SAMPLES / "identify.mcap")
+    _exit2(["identify", ident, "--mass", "1e-300"], capsys, "outside a robot's range")
+    _exit2(["identify", ident, "--mass", "x=1,x=2"], capsys, "gives an axis twice")
+
+
+@pytest.mark.parametrize("tag", ["impplan-schedule/99", 1])
+def test_schedule_of_another_format(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], tag: object
+) -> None:
+    good = tmp_path / "s.json"
+    code, _, err = run_cli([*PLAN, "-o", str(good)], capsys)
+    assert code == 0, err
+    doc = json.loads(good.read_text())
+    doc["format"] = tag
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    _exit2(
+        ["replay", str(SAMPLES / "push-ros2-mcap"), "--schedule", str(bad)],
+        capsys,
+        "format is not one this impplan reads",
+    )
