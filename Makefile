@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed-stamp
 LOCK   := requirements.lock
 UV     := uv==0.13.15
 
-.PHONY: demo test lint bench docs lock clean
+.PHONY: demo test lint bench docs lock clean fuzz
 
 # The lock's exact versions first (setuptools among them, for the build), then the project itself
 # without resolving anything again (--no-deps, --no-build-isolation). compat: the editable install
@@ -42,6 +42,10 @@ lint: $(STAMP)
 
 test: lint
 	MPLBACKEND=Agg $(BIN)/pytest --cov --cov-report=term:skip-covered -q
+
+# A long fuzz run over the readers and input files (docs/development.md); new seeds each run.
+fuzz: $(STAMP)
+	IMPPLAN_FUZZ=long MPLBACKEND=Agg $(BIN)/pytest -q -p no:cacheprovider tests/test_fuzz.py
 
 docs: $(STAMP)
 	$(BIN)/python -m impplan_cli.cli.reference > docs/commands.md
