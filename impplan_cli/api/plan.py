@@ -222,9 +222,9 @@ def plan(
         raise ConfigError("--ts must be > 0", value=ts, hint="e.g. --ts 0.0025 for 400 Hz")
     if constraint not in CONSTRAINTS:
         raise ConfigError("unknown constraint", value=constraint, hint="use exact or linear")
-    if not (isinstance(zeta, int | float) and math.isfinite(zeta) and 0.0 < zeta <= MAX_ZETA):
+    if not (isinstance(zeta, int | float) and MIN_ZETA <= zeta <= MAX_ZETA):
         raise ConfigError(
-            f"--zeta must be a damping ratio in (0, {MAX_ZETA:g}]",
+            f"--zeta must be a damping ratio in [{MIN_ZETA:g}, {MAX_ZETA:g}]",
             value=zeta,
             hint="1 is critical damping (the paper's)",
         )
@@ -472,9 +472,10 @@ def _grid(n: int, ts: float, start: float = 0.0) -> FloatArray:
     return start + ts * np.arange(n, dtype=np.float64)
 
 
-MAX_ZETA = 100.0
-"""The largest damping ratio planned for: beyond it the response is a creep no schedule needs,
-and its peak formula loses all precision."""
+MIN_ZETA, MAX_ZETA = 0.01, 100.0
+"""The damping ratios planned for: below, a response that rings for a hundred periods (and a
+stiffness ``d^2 / (4 zeta^2 m)`` that overflows); above, a creep no schedule needs, whose peak
+formula loses all precision."""
 BYTES_PER_SAMPLE = 1024
 """Memory a schedule takes per sample while it is planned (its arrays and their
 intermediates), bytes: an estimate on the safe side."""
