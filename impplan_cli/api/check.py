@@ -174,6 +174,7 @@ def load_check(path: str | Path) -> dict[str, Any]:
         raise ConfigError("'tolerances' must map figure patterns to tolerances", path=path)
     for pattern, tol in overrides.items():
         _check_tolerance(f"tolerances.{pattern}", tol, path)
+    _check_required(data["chain"], path)
     return dict(data)
 
 
@@ -199,7 +200,6 @@ def _check_step(name: str, step: Any, path: Path) -> None:
                 path=path,
                 hint=f"its options are {', '.join(STEP_KEYS[name])}",
             )
-        _check_types(name, one, path)
         if name == "plan":
             _check_plan_numbers(one, path)
         if name == "replay":
@@ -213,6 +213,7 @@ def _check_step(name: str, step: Any, path: Path) -> None:
                     value=repr(one["min_fit"]),
                     path=path,
                 )
+        _check_types(name, one, path)
 
 
 PATH_KEYS = ("log", "inertia_log", "bounds", "limits")
@@ -224,11 +225,17 @@ NAMES_KEYS = ("logs", "axes", "compare")
 REQUIRED_KEYS = {"errors": ("log",), "identify": ("logs",), "replay": ("log",)}
 
 
+def _check_required(chain: Mapping[str, Any], path: Path) -> None:
+    """Each step has the options it cannot do without (a log to read)."""
+    for name, step in chain.items():
+        for one in step if name == "replay" else [step]:
+            for key in REQUIRED_KEYS.get(name, ()):
+                if isinstance(one, Mapping) and key not in one:
+                    raise ConfigError(f"the check's '{name}' step needs '{key}'", path=path)
+
+
 def _check_types(name: str, step: Mapping[str, Any], path: Path) -> None:
     """Each option of a step has the type it takes: a path, a number, names."""
-    for key in REQUIRED_KEYS.get(name, ()):
-        if key not in step:
-            raise ConfigError(f"the check's '{name}' step needs '{key}'", path=path)
     for key, value in step.items():
         if key in PATH_KEYS and not (isinstance(value, str) and value):
             bad = "a path (text)"
