@@ -153,8 +153,11 @@ class CompressingLogWriter(LogWriter):
         *,
         mcap_profile: McapProfile = "ros2",
         compression: Compression | None = None,
+        chunk_bytes: int | None = None,
     ) -> None:
-        super().__init__(path, fmt, mcap_profile=mcap_profile, compression=compression)
+        super().__init__(
+            path, fmt, mcap_profile=mcap_profile, compression=compression, chunk_bytes=chunk_bytes
+        )
 
     def open(self) -> None:
         """Create the output."""

@@ -40,11 +40,11 @@ def _head(path: Path, size: int = 16) -> bytes:
 
 def bag_root(path: Path) -> Path:
     """The directory of a ROS 2 bag when ``path`` is one of its storage files, else ``path``
-    (a ``.db3`` file stands for its folder also where the folder has no metadata.yaml)."""
+    (a folder without metadata.yaml is given as the folder, not as one of its files)."""
     if (
         path.is_file()
         and path.suffix in {".db3", ".mcap"}
-        and ((path.parent / "metadata.yaml").exists() or path.suffix == ".db3")
+        and (path.parent / "metadata.yaml").exists()
     ):
         return path.parent
     return path
@@ -104,9 +104,7 @@ def detect_format(path: str | Path) -> LogFormat:
         return LogFormat.MCAP
     if head.startswith(ROS1_MAGIC):
         return LogFormat.ROS1
-    if (head.startswith(SQLITE_MAGIC) or path.name.endswith(".db3.zstd")) and bag_root(
-        path
-    ) != path:
+    if head.startswith(SQLITE_MAGIC) and bag_root(path) != path:
         return LogFormat.ROS2_SQLITE3
     if head.startswith(b"#ROSBAG"):
         raise LogError(

@@ -202,9 +202,26 @@ def test_mcap_chunk_whose_crc_fails_is_skipped(
         compute_errors(bad, strict=True)
 
 
-@pytest.mark.parametrize("fmt", [LogFormat.ROS2_SQLITE3, LogFormat.ROS2_MCAP])
-def test_ros2_folder_without_metadata(tmp_path: Path, fmt: LogFormat) -> None:
-    good = write_walk_log(tmp_path / "good", trajectory(600), fmt)
+@pytest.mark.parametrize(
+    ("fmt", "zstd"),
+    [
+        (LogFormat.ROS2_SQLITE3, False),
+        (LogFormat.ROS2_MCAP, False),
+        (LogFormat.ROS2_SQLITE3, True),  # the whole file compressed: .db3.zstd
+        (LogFormat.ROS2_MCAP, True),  # each chunk compressed
+    ],
+)
+def test_ros2_folder_without_metadata(
+    tmp_path: Path, fmt: LogFormat, zstd: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    if zstd:
+        from impplan_cli.logs.fastwrite import CompressingLogWriter
+        from tests import logbuilder
+
+        monkeypatch.setattr(logbuilder, "LogWriter", CompressingLogWriter)
+    good = write_walk_log(
+        tmp_path / "good", trajectory(600), fmt, compression="zstd" if zstd else None
+    )
     bag = tmp_path / "killed"
     shutil.copytree(good, bag)
     (bag / "metadata.yaml").unlink()
