@@ -174,6 +174,7 @@ def load_check(path: str | Path) -> dict[str, Any]:
         raise ConfigError("'tolerances' must map figure patterns to tolerances", path=path)
     for pattern, tol in overrides.items():
         _check_tolerance(f"tolerances.{pattern}", tol, path)
+    _check_required(data["chain"], path)
     return dict(data)
 
 
@@ -212,6 +213,48 @@ def _check_step(name: str, step: Any, path: Path) -> None:
                     value=repr(one["min_fit"]),
                     path=path,
                 )
+        _check_types(name, one, path)
+
+
+PATH_KEYS = ("log", "inertia_log", "bounds", "limits")
+"""Step options that name a file (relative to the check file)."""
+NUMBER_KEYS = ("percentile", "start", "end", "duration", "zeta", "ts", "margin", "min_fit")
+"""Step options that are one finite number."""
+NAMES_KEYS = ("logs", "axes", "compare")
+"""Step options that are a name or a list of names."""
+REQUIRED_KEYS = {"errors": ("log",), "identify": ("logs",), "replay": ("log",)}
+
+
+def _check_required(chain: Mapping[str, Any], path: Path) -> None:
+    """Each step has the options it cannot do without (a log to read)."""
+    for name, step in chain.items():
+        for one in step if name == "replay" else [step]:
+            for key in REQUIRED_KEYS.get(name, ()):
+                if isinstance(one, Mapping) and key not in one:
+                    raise ConfigError(f"the check's '{name}' step needs '{key}'", path=path)
+
+
+def _check_types(name: str, step: Mapping[str, Any], path: Path) -> None:
+    """Each option of a step has the type it takes: a path, a number, names."""
+    for key, value in step.items():
+        if key in PATH_KEYS and not (isinstance(value, str) and value):
+            bad = "a path (text)"
+        elif key in NUMBER_KEYS and not (
+            isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+        ):
+            bad = "a finite number"
+        elif key in NAMES_KEYS and not (
+            isinstance(value, str)
+            or (isinstance(value, list) and all(isinstance(v, str) for v in value))
+        ):
+            bad = "a name or a list of names"
+        else:
+            continue
+        raise ConfigError(
+            f"the check's '{name}' step needs {bad} for '{key}'",
+            value=repr(value)[:80],
+            path=path,
+        )
 
 
 def replay_name(step: Mapping[str, Any]) -> str:

@@ -46,6 +46,8 @@ class LogOptions:
     overrides: Sequence[tuple[str, SignalSpec]] = ()
     distro: str = "humble"
     msg_dirs: Sequence[str | Path] = ()
+    strict: bool = False
+    """Refuse a log that is not whole instead of reading what is there."""
 
 
 @dataclass(frozen=True)
@@ -220,6 +222,12 @@ def plan(
         raise ConfigError("--ts must be > 0", value=ts, hint="e.g. --ts 0.0025 for 400 Hz")
     if constraint not in CONSTRAINTS:
         raise ConfigError("unknown constraint", value=constraint, hint="use exact or linear")
+    if not (isinstance(zeta, int | float) and MIN_ZETA <= zeta <= MAX_ZETA):
+        raise ConfigError(
+            f"--zeta must be a damping ratio in [{MIN_ZETA:g}, {MAX_ZETA:g}]",
+            value=zeta,
+            hint="1 is critical damping (the paper's)",
+        )
     if duration is not None and not (math.isfinite(duration) and duration >= 0.0):
         raise ConfigError("--duration must be >= 0", value=duration)
     if not (math.isfinite(mdot_window_s) and mdot_window_s >= 0.0):
@@ -380,7 +388,9 @@ def _disturbance(
             distro=opts.distro,
             msg_dirs=opts.msg_dirs,
             progress=progress,
+            strict=opts.strict,
         )
+        _note_recovered(result.data.path, result.data.recovered, inputs, warn=False)
         x0, xd = np.asarray(result.x0_max, float), np.asarray(result.xdot0_max, float)
         inputs["disturbance"] = {
             "walk_log": str(walk_log),
@@ -425,10 +435,11 @@ def _load(
     opts: LogOptions,
     progress: ProgressCallback | None,
     keys: tuple[str, ...] = ("inertia", "events"),
+    inputs: dict[str, Any] | None = None,
 ) -> Any:
     from impplan_cli.signals.load import load_companions
 
-    return load_companions(
+    data = load_companions(
         path,
         keys=keys,
         profile=opts.profile,
@@ -436,16 +447,64 @@ def _load(
         distro=opts.distro,
         msg_dirs=opts.msg_dirs,
         progress=progress,
+        strict=opts.strict,
     )
+    if inputs is not None:
+        _note_recovered(data.path, data.recovered, inputs)
+    return data
+
+
+def _note_recovered(
+    path: Path, recovered: Sequence[Any], inputs: dict[str, Any], *, warn: bool = True
+) -> None:
+    """Keep what was read of a log that is not whole in ``inputs["recovered"]``, and (unless
+    the log's own warnings say it already) its notes in ``inputs["warnings"]``."""
+    from impplan_cli.signals.load import recovered_json
+
+    for entry in recovered_json(path, recovered):
+        if entry not in inputs.setdefault("recovered", []):
+            inputs["recovered"].append(entry)
+            if warn:
+                inputs.setdefault("warnings", []).append(f"{path.name}: {entry['note']}")
 
 
 def _grid(n: int, ts: float, start: float = 0.0) -> FloatArray:
     return start + ts * np.arange(n, dtype=np.float64)
 
 
+MIN_ZETA, MAX_ZETA = 0.01, 100.0
+"""The damping ratios planned for: below, a response that rings for a hundred periods (and a
+stiffness ``d^2 / (4 zeta^2 m)`` that overflows); above, a creep no schedule needs, whose peak
+formula loses all precision."""
+BYTES_PER_SAMPLE = 1024
+"""Memory a schedule takes per sample while it is planned (its arrays and their
+intermediates), bytes: an estimate on the safe side."""
+MAX_PLAN_BYTES = 4 << 30
+"""The most memory a plan may take (bytes): a longer schedule is refused before any is used."""
+
+
 def _samples(duration: float, ts: float) -> int:
-    """Samples from 0 to ``duration`` inclusive at ``ts``."""
-    return math.floor(duration / ts + 1e-9) + 1
+    """Samples from 0 to ``duration`` inclusive at ``ts``.
+
+    Raises:
+        ConfigError: More samples than :data:`MAX_PLAN_BYTES` holds, with the size needed.
+    """
+    steps = duration / ts + 1e-9
+    most = MAX_PLAN_BYTES // BYTES_PER_SAMPLE
+    if not steps < most:
+        need = (steps + 1) * BYTES_PER_SAMPLE
+        size = next(
+            f"{need / 2**p:.3g} {unit}"
+            for p, unit in ((50, "PiB"), (40, "TiB"), (30, "GiB"), (0, "B"))
+            if need >= 2**p or p == 0
+        )
+        raise ConfigError(
+            "the schedule would be too long to plan in memory",
+            value=f"{duration:g} s at ts = {ts:g} s: {steps:.3g} samples, about {size}",
+            hint=f"plan at most {most:,} samples ({(most - 1) * ts:g} s at this ts): shorten "
+            "--duration or raise --ts",
+        )
+    return math.floor(steps) + 1
 
 
 def _note_short(duration: float, ts: float, n: int, inputs: dict[str, Any]) -> None:
@@ -490,7 +549,7 @@ def _inertia(
         _note_short(duration, ts, n, inputs)
         return _grid(n, ts), m[None, :], None, ()  # one row: constant over the grid
 
-    data = _load(inertia_log, opts, progress)
+    data = _load(inertia_log, opts, progress, inputs=inputs)
     series = data.inertia
     if series is None or len(series.t) == 0:
         raise SignalError(
@@ -566,7 +625,7 @@ def _bounds(
             )
         inputs["bounds"] = {"events": str(inertia_log), "table": table.to_json()}
     elif _is_log(bounds):
-        data = _load(bounds, opts, progress, keys=("events",))
+        data = _load(bounds, opts, progress, keys=("events",), inputs=inputs)
         table = bounds_from_events(data.events, path=bounds)
         if table is None:
             raise ConfigError(

@@ -64,6 +64,7 @@ def errors_command(
     signals: tuple[str, ...],
     distro: str,
     msg_dirs: tuple[str, ...],
+    strict: bool,
     start_s: float | None,
     end_s: float | None,
     percentile: float | None,
@@ -97,16 +98,19 @@ def errors_command(
             distro=distro,
             msg_dirs=msg_dirs,
             progress=callback,
+            strict=strict,
         )
-    if plot:
-        from impplan_cli.report.errors_plot import plot_errors
+    from impplan_cli.outputs import output_group, write_text
 
-        plot_errors(result, plot, force=force)
-    if output:
-        from impplan_cli.outputs import write_text
-        from impplan_cli.report.jsonout import dumps
+    with output_group():  # the plot and the result, all or none
+        if plot:
+            from impplan_cli.report.errors_plot import plot_errors
 
-        write_text(output, dumps(result.to_json()) + "\n", force=force)
+            plot_errors(result, plot, force=force)
+        if output:
+            from impplan_cli.report.jsonout import dumps
+
+            write_text(output, dumps(result.to_json()) + "\n", force=force)
     if as_json:
         echo_json(result.to_json())
         return

@@ -73,6 +73,7 @@ def identify_command(
     signals: tuple[str, ...],
     distro: str,
     msg_dirs: tuple[str, ...],
+    strict: bool,
     axes: str,
     trials_file: str | None,
     mass: str | None,
@@ -93,7 +94,7 @@ def identify_command(
     """
     from impplan_cli.api.identify import identify
     from impplan_cli.naming import parse_axes
-    from impplan_cli.outputs import check_outputs, write_text
+    from impplan_cli.outputs import check_outputs, output_group, write_text
     from impplan_cli.signals.profile import parse_signal_option
 
     axis_list = parse_axes(axes)
@@ -111,15 +112,17 @@ def identify_command(
             distro=distro,
             msg_dirs=msg_dirs,
             progress=callback,
+            strict=strict,
         )
     js = result.to_json()
     figures: list[Path] = []
-    if plot_dir:
-        from impplan_cli.report.identify_figures import plot_identification
+    with output_group():  # the figures and the result, all or none
+        if plot_dir:
+            from impplan_cli.report.identify_figures import plot_identification
 
-        figures = plot_identification(result, plot_dir, force=force)
-    if output:
-        write_text(output, dumps(js) + "\n", force=force)
+            figures = plot_identification(result, plot_dir, force=force)
+        if output:
+            write_text(output, dumps(js) + "\n", force=force)
     if as_json:
         echo_json(js)
         return
@@ -142,6 +145,10 @@ def _parse_mass(text: str | None, axes: tuple[str, ...]) -> float | dict[str, fl
             name = name.strip()
             if name not in AXES:
                 raise ConfigError("--mass names an unknown axis", value=name, hint=_mass_hint())
+            if name in out:
+                raise ConfigError(
+                    "--mass gives an axis twice", value=name, hint="give each axis once"
+                )
             out[name] = float(value)
     except ValueError:
         raise ConfigError(

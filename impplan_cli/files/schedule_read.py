@@ -4,7 +4,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Collection, Iterable, Mapping
 from pathlib import Path
@@ -16,7 +15,7 @@ from numpy.typing import NDArray
 from impplan_cli.core.planning.schedule import LIMIT_CODES, LIMIT_NAMES, Schedule
 from impplan_cli.errors import ConfigError, InputError
 from impplan_cli.files.schedule_format import OPTIONAL, REQUIRED
-from impplan_cli.files.textfile import load_json, read_text
+from impplan_cli.files.textfile import load_json, parse_json, read_text
 from impplan_cli.naming import AXES
 from impplan_cli.outputs import note_input
 
@@ -109,11 +108,12 @@ def _from_npz(path: str | Path) -> Schedule:
         if key not in contents:
             raise ConfigError(f"the schedule has no {key!r}", path=path)
     try:
-        meta = json.loads(str(contents["meta"][()]))
-    except (ValueError, IndexError):
+        meta = parse_json(str(contents["meta"][()]), path=path)
+    except (ConfigError, IndexError):
         meta = None
     if not isinstance(meta, Mapping):
         raise ConfigError("the schedule's 'meta' must be a JSON object", path=path)
+    check_format(meta.get("format"), path)
     if list(meta.get("axes") or AXES) != list(AXES):
         raise ConfigError("the schedule's axes must be " + " ".join(AXES), path=path)
     if list(meta.get("limit_names") or LIMIT_NAMES) != list(LIMIT_NAMES):
@@ -184,6 +184,22 @@ def read_schedule(path: str | Path) -> Schedule:
     return _from_csv(read_text(path), path)
 
 
+def check_format(value: Any, path: str | Path) -> None:
+    """A schedule's ``format`` tag, where it has one, is the one this version writes."""
+    from impplan_cli.files.schedule_write import FORMAT_TAG
+
+    if value is None or value == FORMAT_TAG:
+        return
+    newer = isinstance(value, str) and value.startswith("impplan-schedule/")
+    raise ConfigError(
+        "the schedule's format is not one this impplan reads",
+        value=repr(value)[:60],
+        path=path,
+        hint=f"this version reads {FORMAT_TAG}"
+        + ("; a newer impplan wrote it: upgrade, or plan it again" if newer else ""),
+    )
+
+
 def _from_json(data: Any, path: str | Path) -> Schedule:
     if not isinstance(data, Mapping):
         raise ConfigError("a schedule must be a JSON object", path=path)
@@ -193,6 +209,7 @@ def _from_json(data: Any, path: str | Path) -> Schedule:
     for key in ("ts", "t", "axes"):
         if key not in data:
             raise ConfigError(f"the schedule has no {key!r}", path=path)
+    check_format(data.get("format"), path)
     t = _float_array(data["t"], "t", path)
     axes = data["axes"]
     if not isinstance(axes, Mapping):
@@ -316,6 +333,7 @@ def _from_csv(text: str, path: str | Path) -> Schedule:
         elif line.strip():
             body_start = i
             break
+    check_format(meta.get("format"), path)
     body = [line for line in lines[body_start:] if line.strip()]
     if not body:
         raise ConfigError("the CSV schedule has no header row", path=path)
@@ -367,13 +385,14 @@ def _from_csv(text: str, path: str | Path) -> Schedule:
     inputs: Any = {}
     if meta.get("inputs"):
         try:
-            inputs = _inputs(json.loads(meta["inputs"]), path)
-        except json.JSONDecodeError:
+            loaded = parse_json(meta["inputs"], path=path)
+        except ConfigError:
             raise ConfigError(
                 "the CSV schedule's '# inputs:' line is not valid JSON",
                 value=meta["inputs"][:60],
                 path=path,
             ) from None
+        inputs = _inputs(loaded, path)
     return _build(
         ts=ts,
         t=t,
