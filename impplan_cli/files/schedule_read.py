@@ -186,7 +186,7 @@ def read_schedule(path: str | Path) -> Schedule:
 
 def check_format(value: Any, path: str | Path) -> None:
     """A schedule's ``format`` tag, where it has one, is the one this version writes."""
-    from impplan_cli.files.schedule_write import FORMAT_TAG
+    from impplan_cli.files.schedule_format import FORMAT_TAG
 
     if value is None or value == FORMAT_TAG:
         return
