@@ -20,7 +20,7 @@ from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.logs.reader import Log, open_log
 from impplan_cli.signals.align import Gap, align, same_times_offset, seconds
 from impplan_cli.signals.extract import WIDTHS, check_first_messages, check_types, extract
-from impplan_cli.signals.messages import parse_event
+from impplan_cli.signals.messages import EventPatterns, parse_event
 from impplan_cli.signals.profile import (
     TRACKING_KEYS,
     Profile,
@@ -285,7 +285,7 @@ def load_tracking(
         valid=aligned.valid,
         gains=_vectors(series.get("gains"), t0_ns),
         inertia=_vectors(series.get("inertia"), t0_ns),
-        events=_events(series.get("events"), t0_ns),
+        events=_events(series.get("events"), t0_ns, prof.event_patterns),
         truth=_truth(metadata, series.get("truth")),
         source=source,
         gaps=aligned.gaps,
@@ -448,7 +448,7 @@ def load_companions(
         t0_ns=t0_ns,
         inertia=_vectors(series.get("inertia"), t0_ns),
         gains=_vectors(series.get("gains"), t0_ns),
-        events=_events(series.get("events"), t0_ns),
+        events=_events(series.get("events"), t0_ns, prof.event_patterns),
         source={key: spec.describe() for key, spec in specs.items()},
     )
 
@@ -489,13 +489,14 @@ def _vectors(series: object, t0_ns: int) -> VectorSeries | None:
     return VectorSeries(seconds(series.t_ns, t0_ns), series.values)
 
 
-def _events(series: object, t0_ns: int) -> tuple[Event, ...]:
+def _events(series: object, t0_ns: int, patterns: EventPatterns | None = None) -> tuple[Event, ...]:
     if series is None:
         return ()
     assert isinstance(series, StampedTexts)
     t = seconds(series.t_ns, t0_ns)
     return tuple(
-        Event(float(ti), text, parse_event(text)) for ti, text in zip(t, series.texts, strict=True)
+        Event(float(ti), text, parse_event(text, patterns))
+        for ti, text in zip(t, series.texts, strict=True)
     )
 
 

@@ -9,7 +9,9 @@ reached through ``pose`` or ``transform`` members; a twist anything with ``linea
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from impplan_cli.errors import SignalError
@@ -243,10 +245,95 @@ def tf_pairs(msg: Any) -> list[tuple[str, str]]:
     ]
 
 
-def parse_event(text: str) -> dict[str, Any] | None:
-    """An event's JSON object, or None when the text is not a JSON object."""
-    try:
-        data = json.loads(text)
-    except ValueError:
+START_WORDS = frozenset({"trial_start", "start", "release", "released", "begin", "go", "push"})
+"""First words of a key=value event text that start a trial (case-insensitive)."""
+END_WORDS = frozenset({"trial_end", "end", "stop", "done", "finish", "finished"})
+"""First words of a key=value event text that end one."""
+EVENT_GROUPS = frozenset({"axis", "k", "x0", "trial", "rep", "d"})
+"""The named groups an event pattern may have (docs/identify.md)."""
+
+_PAIR = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(\"[^\"]*\"|'[^']*'|[^\s,;]+)")
+_WORD = re.compile(r"\s*([A-Za-z_][A-Za-z0-9_]*)")
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+_UNITS = {"": 1.0, "m": 1.0, "mm": 1e-3, "cm": 1e-2, "rad": 1.0, "n/m": 1.0, "nm/rad": 1.0}
+_ALIASES = {"id": "trial", "repetition": "rep", "kp": "k", "stiffness": "k", "kd": "d"}
+
+
+@dataclass(frozen=True)
+class EventPatterns:
+    """Regular expressions that turn a lab's own event texts into trial starts and ends.
+
+    Attributes:
+        start: Patterns of a trial's start (its release); any one matching (``re.search``)
+            makes the text a ``trial_start``.
+        end: Patterns of a trial's end.
+
+    The named groups ``axis``, ``k``, ``x0``, ``trial``, ``rep`` and ``d`` (the controller's
+    damping gain) give the trial's values; numbers may carry a unit (``50mm``).
+    """
+
+    start: tuple[re.Pattern[str], ...] = ()
+    end: tuple[re.Pattern[str], ...] = ()
+
+
+def parse_event(text: str, patterns: EventPatterns | None = None) -> dict[str, Any] | None:
+    """An event's fields, or None when the text is none of the known forms.
+
+    The forms, in this order: a JSON object (kept as it is); a text a profile's
+    ``event_patterns`` match (``trial_start`` or ``trial_end`` with the named groups); a
+    text of ``key=value`` pairs (at least one) whose first word starts or ends a trial
+    (``release k=1200 x0=0.050 axis=x rep=3``, ``end axis=x rep=3``; see
+    :data:`START_WORDS`, :data:`END_WORDS`). Numbers become numbers (with ``mm``, ``cm``,
+    ``m``, ``rad``, ``N/m`` units read), the rest stays text.
+    """
+    stripped = text.strip()
+    if stripped.startswith("{"):
+        try:
+            data = json.loads(stripped)
+        except ValueError:
+            data = None
+        if isinstance(data, dict):
+            return data
+    if patterns is not None:
+        for kind, group in (("trial_start", patterns.start), ("trial_end", patterns.end)):
+            for pattern in group:
+                found = pattern.search(text)
+                if found is not None:
+                    fields = {
+                        name: _value(value)
+                        for name, value in found.groupdict().items()
+                        if value is not None
+                    }
+                    return {"event": kind, **fields}
+    word = _WORD.match(stripped)
+    if word is None:
         return None
-    return data if isinstance(data, dict) else None
+    first = word.group(1).lower()
+    word_kind = (
+        "trial_start" if first in START_WORDS else "trial_end" if first in END_WORDS else None
+    )
+    if word_kind is None:
+        return None
+    pairs = _PAIR.findall(stripped[word.end() :])
+    if not pairs:  # a bare word ("start recording") is no trial event
+        return None
+    out: dict[str, Any] = {"event": word_kind}
+    for name, value in pairs:
+        key = name.lower()
+        out[_ALIASES.get(key, key)] = _value(value.strip("\"'"))
+    return out
+
+
+def _value(text: str) -> Any:
+    """A number when ``text`` is one (an integer stays an integer), with a unit if any."""
+    text = text.strip()
+    found = _NUMBER.fullmatch(text)
+    if found is not None:
+        number = float(text)
+        return int(number) if re.fullmatch(r"[-+]?\d+", text) else number
+    head = _NUMBER.match(text)
+    if head is not None:
+        scale = _UNITS.get(text[head.end() :].strip().lower())
+        if scale is not None:
+            return float(head.group(0)) * scale
+    return text

@@ -11,6 +11,9 @@ A profile is YAML::
     inertia: {topic: /impedance/inertia}
     gains:   {topic: /impedance/gains}
     events:  {topic: /experiment/event}
+    event_patterns:
+      start: 'Trial (?P<trial>\\d+): release (?P<axis>[xyz]) at k=(?P<k>[\\d.]+)'
+      end: 'Trial (?P<trial>\\d+) done'
     time: header
 
 Without a profile, :func:`detect_profile` picks standard types by name and type
@@ -28,6 +31,7 @@ from typing import Any, Literal
 
 from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.logs.reader import Log, TopicInfo
+from impplan_cli.signals.messages import EVENT_GROUPS, EventPatterns
 
 POSE_TYPES = frozenset(
     {
@@ -124,6 +128,7 @@ class Profile:
 
     signals: Mapping[str, SignalSpec] = field(default_factory=dict)
     time: TimeSource = "header"
+    event_patterns: EventPatterns | None = None
 
     def get(self, key: str) -> SignalSpec | None:
         """The spec of ``key`` (one of :data:`SIGNAL_KEYS`)."""
@@ -142,8 +147,11 @@ def parse_profile(data: Any, *, source: str = "<profile>") -> Profile:
         raise ConfigError("a profile must be a mapping", value=type(data).__name__, path=source)
     signals: dict[str, SignalSpec] = {}
     time: TimeSource = "header"
+    patterns: EventPatterns | None = None
     for top, value in data.items():
-        if top == "time":
+        if top == "event_patterns":
+            patterns = _parse_patterns(value, source)
+        elif top == "time":
             if value not in ("header", "log"):
                 raise ConfigError(
                     "profile key time must be header or log", value=value, path=source
@@ -161,7 +169,63 @@ def parse_profile(data: Any, *, source: str = "<profile>") -> Profile:
             signals[top] = _parse_entry(top, value, source)
         else:
             raise _unknown_key(str(top), source)
-    return Profile(signals, time)
+    return Profile(signals, time, patterns)
+
+
+def _parse_patterns(value: Any, source: str) -> EventPatterns:
+    """The ``event_patterns`` entry: ``start`` (needed) and ``end``, each a regular expression
+    or a list of them, whose named groups are among :data:`EVENT_GROUPS`."""
+    example = (
+        "e.g. event_patterns: {start: 'release (?P<axis>[xyz]) k=(?P<k>[0-9.]+)', end: 'done'}"
+    )
+    if not isinstance(value, Mapping) or "start" not in value:
+        raise ConfigError(
+            "profile key event_patterns must be a mapping with start (and end) patterns",
+            value=value,
+            path=source,
+            hint=example,
+        )
+    if extra := set(value) - {"start", "end"}:
+        raise ConfigError(
+            "unknown key in profile entry event_patterns",
+            value=",".join(sorted(map(str, extra))),
+            path=source,
+            hint="allowed: start, end",
+        )
+    compiled: dict[str, tuple[re.Pattern[str], ...]] = {}
+    for kind in ("start", "end"):
+        raw = value.get(kind, [])
+        items = [raw] if isinstance(raw, str) else raw
+        if not isinstance(items, list) or not all(isinstance(p, str) and p for p in items):
+            raise ConfigError(
+                f"event_patterns.{kind} must be a regular expression or a list of them",
+                value=repr(raw),
+                path=source,
+                hint=example,
+            )
+        if kind == "start" and not items:
+            raise ConfigError("event_patterns.start is empty", path=source, hint=example)
+        out = []
+        for text in items:
+            try:
+                pattern = re.compile(text)
+            except re.error as err:
+                raise ConfigError(
+                    f"event_patterns.{kind} is not a valid regular expression ({err})",
+                    value=text,
+                    path=source,
+                    hint="Python re syntax; quote the pattern in single quotes in YAML",
+                ) from None
+            if unknown := set(pattern.groupindex) - EVENT_GROUPS:
+                raise ConfigError(
+                    f"event_patterns.{kind} has named groups impplan does not read",
+                    value=",".join(sorted(unknown)),
+                    path=source,
+                    hint=f"name groups {', '.join(sorted(EVENT_GROUPS))}; use (?:...) for others",
+                )
+            out.append(pattern)
+        compiled[kind] = tuple(out)
+    return EventPatterns(compiled["start"], compiled["end"])
 
 
 def load_profile(path: str | Path) -> Profile:
@@ -260,7 +324,7 @@ def _unknown_key(key: str, source: str) -> ConfigError:
         "unknown profile key",
         value=key,
         path=source,
-        hint=f"keys are {', '.join(SIGNAL_KEYS)}, time",
+        hint=f"keys are {', '.join(SIGNAL_KEYS)}, event_patterns, time",
     )
 
 

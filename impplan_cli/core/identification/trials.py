@@ -27,12 +27,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.core.identification.release import (
-    find_holds,
-    locate_release,
-    noise_sigma,
-    split_holds,
-)
+from impplan_cli.core.identification.protocols import HOLD, find_start
+from impplan_cli.core.identification.release import noise_sigma, split_holds
 from impplan_cli.naming import AXES
 
 FloatArray = NDArray[np.float64]
@@ -62,7 +58,10 @@ class TrialSpan:
         label: The trial's name or number when known.
         source: Index of the log the span is in.
         search_from_s: Where the release may be looked for, when earlier than ``start_s``
-            (an event may mark the release itself; the hold before it helps find it).
+            (an event may mark the release itself; the hold before it helps find it; a
+            reference's step may come before the logged gains change).
+        d_c: The controller's damping gain during the trial, N s/m (N m s/rad): the fit
+            is of the total damping ``d_intrinsic + d_c``.
     """
 
     axis: str
@@ -74,6 +73,7 @@ class TrialSpan:
     label: str | None = None
     source: int = 0
     search_from_s: float | None = None
+    d_c: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,6 +87,8 @@ class Trial:
         x: (n,) position error on the axis, m (rad).
         xdot: (n,) velocity error on the axis from the log, m/s (rad/s), or None.
         sigma: Noise level estimated from the samples, m (rad).
+        protocol: How its free response was started (one of
+            :data:`impplan_cli.core.identification.protocols.PROTOCOLS`).
     """
 
     span: TrialSpan
@@ -95,11 +97,17 @@ class Trial:
     x: FloatArray
     xdot: FloatArray | None
     sigma: float
+    protocol: str = HOLD
 
     @property
     def k(self) -> float:
         """Stiffness, N/m (N m/rad)."""
         return self.span.k
+
+    @property
+    def d_c(self) -> float:
+        """The controller's damping gain during the trial, N s/m (N m s/rad)."""
+        return self.span.d_c
 
     @property
     def axis(self) -> str:
@@ -158,7 +166,8 @@ class Detection:
     Attributes:
         trials: Accepted trials.
         rejected: Rejected spans, with reasons.
-        unexcited: Gains spans without motion on their axis (not trials; not rejections).
+        unexcited: Gains spans without motion on their axis, and damped gains spans with
+            neither a hold nor a step (not trials; not rejections).
     """
 
     trials: tuple[Trial, ...] = ()
@@ -180,9 +189,11 @@ def spans_from_events(
 ) -> tuple[list[TrialSpan], list[str]]:
     """Trial spans from ``trial_start`` / ``trial_end`` events.
 
-    A start is paired with the end of the same axis and ``trial`` number (or, without a
-    number, the next end of that axis); without an end the trial runs to the next start or
-    to ``t_end``. The stiffness is the event's ``k``, else the logged gains at the start.
+    A start is paired with the end of the same axis and ``trial`` number (and ``rep``, where
+    both carry them; without, the next end of that axis); without an end the trial runs to
+    the next start or to ``t_end``. The stiffness is the event's ``k``, else the logged
+    stiffness that holds longest over the span; the controller's damping gain likewise
+    (``d``, else the logged one, else 0).
     The release is looked for from ``lookback_s`` before the start (not before the
     previous trial event), since a start event may mark the release itself.
 
@@ -219,12 +230,12 @@ def spans_from_events(
             continue
         if axis not in axes:
             continue
-        number = data.get("trial")
+        number, rep = data.get("trial"), data.get("rep")
         t1 = None
         for j, (te, end) in enumerate(ends):
             if used[j] or te < t0 or str(end.get("axis", axis)) != axis:
                 continue
-            if number is not None and end.get("trial") is not None and end["trial"] != number:
+            if not _same_id(number, end.get("trial")) or not _same_id(rep, end.get("rep")):
                 continue
             used[j] = True
             t1 = te
@@ -233,11 +244,18 @@ def spans_from_events(
             later = [t for t in start_times if t > t0]
             t1 = later[0] if later else t_end
             notes.append(f"trial_start at t = {t0:.3f} s has no trial_end; ends at {t1:.3f} s")
+        col = AXES.index(axis)
         k = _number(data.get("k"))
         if k is None and gains is not None:
-            k = _gain_at(gains, t0, AXES.index(axis))
+            k = _gain_over(gains, t0, t1, col)
+        d_c = _number(data.get("d"))
+        if d_c is None and gains is not None:
+            d_c = _gain_over(gains, t0, t1, 6 + col, positive=False)
         before = [t for t in marks if t < t0]
         search = max(t0 - lookback_s, before[-1]) if before else t0 - lookback_s
+        label = None if number is None else str(number)
+        if label is None and rep is not None:
+            label = f"rep {rep}"
         spans.append(
             TrialSpan(
                 axis=axis,
@@ -246,9 +264,10 @@ def spans_from_events(
                 end_s=t1,
                 origin="events",
                 x0=_number(data.get("x0")),
-                label=None if number is None else str(number),
+                label=label,
                 source=source,
                 search_from_s=search if search < t0 else None,
+                d_c=0.0 if d_c is None else d_c,
             )
         )
     spans.sort(key=lambda s: (s.start_s, AXES.index(s.axis)))
@@ -262,8 +281,14 @@ def spans_from_gains(
     t_end: float,
     axes: Sequence[str] = AXES,
     source: int = 0,
+    lookback_s: float = 0.25,
 ) -> list[TrialSpan]:
-    """Spans in which an axis's logged damping gain is 0 and its stiffness constant.
+    """Spans in which an axis's logged gains are constant (stiffness positive).
+
+    A span's damping gain is its ``d_c`` (0 for the classic protocol). Whether a span holds
+    a trial is decided from the motion in it (:func:`extract_trials`). A span may be
+    searched from ``lookback_s`` before its start, never before the previous change: a
+    reference's step that comes with the gains change may be logged before it.
 
     Args:
         t: (M,) times of the gains messages, s from the log start.
@@ -271,6 +296,7 @@ def spans_from_gains(
         t_end: End of the log, s; the last span ends there.
         axes: Axes to look at.
         source: Index of the log.
+        lookback_s: How far before a span's start it may be searched, s.
     """
     spans: list[TrialSpan] = []
     t = np.asarray(t, dtype=float)
@@ -278,16 +304,31 @@ def spans_from_gains(
     for axis in axes:
         i = AXES.index(axis)
         k, d = values[:, i], values[:, 6 + i]
-        free = d == 0.0
         change = np.ones(len(t), dtype=bool)
-        change[1:] = (free[1:] != free[:-1]) | (k[1:] != k[:-1])
+        change[1:] = (d[1:] != d[:-1]) | (k[1:] != k[:-1])
         starts = np.flatnonzero(change)
         stops = np.append(starts[1:], len(t))
+        previous = None
         for a, b in zip(starts, stops, strict=True):
-            if not free[a] or not np.isfinite(k[a]) or k[a] <= 0:
-                continue
-            end = float(t[b]) if b < len(t) else float(t_end)
-            spans.append(TrialSpan(axis, float(k[a]), float(t[a]), end, "gains", source=source))
+            usable = np.isfinite(k[a]) and k[a] > 0 and np.isfinite(d[a]) and d[a] >= 0
+            if usable:
+                end = float(t[b]) if b < len(t) else float(t_end)
+                search = float(t[a]) - lookback_s
+                if previous is not None:
+                    search = max(search, previous)
+                spans.append(
+                    TrialSpan(
+                        axis,
+                        float(k[a]),
+                        float(t[a]),
+                        end,
+                        "gains",
+                        source=source,
+                        search_from_s=search if search < t[a] else None,
+                        d_c=float(d[a]),
+                    )
+                )
+            previous = float(t[a])
     spans.sort(key=lambda s: (s.start_s, AXES.index(s.axis)))
     return spans
 
@@ -323,19 +364,20 @@ def extract_trials(
     for span in spans:
         col = AXES.index(span.axis)
         first = span.start_s if span.search_from_s is None else span.search_from_s
-        i0, i1 = np.searchsorted(t, [first, span.end_s], side="left")
-        pieces: list[tuple[TrialSpan, int, int]] = [(span, int(i0), int(i1))]
-        y_all = x[i0:i1, col]
-        holdless = False
-        if span.origin == "gains" and i1 - i0 > 4 and np.all(np.isfinite(y_all)):
-            # A gains span is a trial only where the base was held and released in it.
-            sigma = noise_sigma(y_all)
-            holdless = not find_holds(t[i0:i1], y_all, sigma=sigma, min_hold_s=crit.min_hold_s)
-            sub = split_holds(t[i0:i1], y_all, sigma=sigma, min_hold_s=crit.min_hold_s)
+        i0, i_nom, i1 = (int(i) for i in np.searchsorted(t, [first, span.start_s, span.end_s]))
+        pieces: list[tuple[TrialSpan, int, int]] = [(span, i0, i1)]
+        y_own = x[i_nom:i1, col]
+        if span.origin == "gains" and i1 - i_nom > 4 and np.all(np.isfinite(y_own)):
+            # One gains span may hold several trials, told apart by their holds.
+            sigma = noise_sigma(y_own)
+            sub = split_holds(t[i_nom:i1], y_own, sigma=sigma, min_hold_s=crit.min_hold_s)
             if len(sub) > 1:
-                pieces = [(_sub_span(span, t, i0 + a, i0 + b), i0 + a, i0 + b) for a, b in sub]
+                pieces = [
+                    (_sub_span(span, t, i_nom + a, i_nom + b), i_nom + a, i_nom + b) for a, b in sub
+                ]
         for piece, a, b in pieces:
-            outcome = _one_trial(t, x[:, col], xdot, col, ok, piece, a, b, crit, holdless)
+            nominal = max(a, int(np.searchsorted(t, piece.start_s)))
+            outcome = _one_trial(t, x[:, col], xdot, col, ok, piece, a, b, crit, nominal)
             if isinstance(outcome, Trial):
                 trials.append(outcome)
             elif outcome is None:
@@ -355,15 +397,15 @@ def _one_trial(
     i0: int,
     i1: int,
     crit: TrialCriteria,
-    holdless: bool = False,
+    nominal: int,
 ) -> Trial | Rejection | None:
     def reject(reason: str, detail: str) -> Rejection:
         return Rejection(span, reason, detail)
 
     if not np.isfinite(span.k) or span.k <= 0:
         return reject(NO_STIFFNESS, "no k in the event and no logged gains")
-    if i1 - i0 < 4:
-        return reject(TOO_SHORT, f"{max(i1 - i0, 0)} samples in the span")
+    if i1 - i0 < 4 or i1 - nominal < 4:
+        return reject(TOO_SHORT, f"{max(i1 - nominal, 0)} samples in the span")
     ts, y = t[i0:i1], x[i0:i1]
     bad = ~ok[i0:i1] | ~np.isfinite(y)
     if bad.any():
@@ -375,29 +417,34 @@ def _one_trial(
         j = int(np.argmax(dt))
         return reject(GAP, f"{dt[j]:.3f} s without samples at t = {ts[j]:.3f} s")
     sigma = noise_sigma(y)
-    amp = float(np.max(np.abs(y)))
+    amp = float(np.max(np.abs(y[nominal - i0 :])))
     if amp <= crit.min_snr * sigma or amp == 0.0:
         if span.origin == "gains":
             return None
         return reject(NO_DECAY, f"no motion above the noise (peak {amp:.3g}, noise {sigma:.2g})")
-    if holdless:
-        return reject(
-            CLIPPED,
-            f"no hold in the span: |x| up to {amp:.3g} from motion under way when it began",
-        )
-    rel = locate_release(y, sigma=sigma, t=ts)
-    r = rel.sample
+    start = find_start(
+        ts,
+        y,
+        sigma=sigma,
+        nominal=nominal - i0,
+        origin=span.origin,
+        min_hold_s=crit.min_hold_s,
+        damped=span.d_c > 0 and span.origin == "gains",
+    )
+    if start is None:
+        return None
+    r = start.sample
     free_t, free_y = _since(ts[r:], ts[r]), y[r:]
     n = len(free_y)
     duration = float(free_t[-1]) if n else 0.0
     if n < crit.min_samples or duration < crit.min_duration_s:
         return reject(TOO_SHORT, f"{duration:.3f} s ({n} samples) after the release")
     step = float(np.median(dt))
-    if r == 0 and rel.t_release < ts[0] - 2.0 * step:
+    if start.protocol == HOLD and r == 0 and start.t_release < ts[0] - 2.0 * step:
         return reject(
             CLIPPED,
-            f"the release was {ts[0] - rel.t_release:.3f} s before the span's first sample "
-            f"(|x| = {abs(float(y[0])):.4g} there, moving)",
+            f"the release was {ts[0] - start.t_release:.3f} s before the span's first sample "
+            f"(|x| = {abs(float(y[0])):.4g} there, moving, with no hold, jump or push before)",
         )
     run, value = _flat_run(free_y, 10.0 * sigma + 0.05 * amp)
     if run >= crit.saturation_run:
@@ -411,7 +458,7 @@ def _one_trial(
         )
     vel = None if xdot is None else np.asarray(xdot[i0 + r : i1, col], dtype=float)
     free_x = np.array(free_y, dtype=float)  # its own contiguous copy (y is a column)
-    return Trial(span, float(ts[r]), free_t, free_x, vel, sigma)
+    return Trial(span, float(ts[r]), free_t, free_x, vel, sigma, start.protocol)
 
 
 def _since(ts: FloatArray, origin: float) -> FloatArray:
@@ -455,10 +502,33 @@ def _number(value: Any) -> float | None:
     return float(value) if np.isfinite(value) else None
 
 
-def _gain_at(gains: tuple[FloatArray, FloatArray], t: float, col: int) -> float | None:
+def _same_id(a: Any, b: Any) -> bool:
+    """Whether two events' trial numbers (or repetitions) agree; a missing one agrees."""
+    return a is None or b is None or str(a) == str(b)
+
+
+def _gain_over(
+    gains: tuple[FloatArray, FloatArray],
+    t0: float,
+    t1: float,
+    col: int,
+    *,
+    positive: bool = True,
+) -> float | None:
+    """The value of gains column ``col`` that holds longest over ``[t0, t1]`` (a gains topic
+    at its own rate may log a change a little after the event that announced it)."""
     tg, values = gains
-    idx = int(np.searchsorted(tg, t, side="right")) - 1
-    if idx < 0:
+    if len(tg) == 0:
         return None
-    k = float(values[idx, col])
-    return k if np.isfinite(k) and k > 0 else None
+    i_first = max(int(np.searchsorted(tg, t0, side="right")) - 1, 0)
+    i_last = max(int(np.searchsorted(tg, t1, side="left")), i_first + 1)
+    edges = np.clip(np.append(tg[i_first + 1 : i_last], t1), t0, t1)
+    starts = np.clip(tg[i_first:i_last], t0, t1)
+    if tg[i_first] > t1:
+        return None
+    held: dict[float, float] = {}
+    for value, a, b in zip(values[i_first:i_last, col], starts, edges, strict=True):
+        held[float(value)] = held.get(float(value), 0.0) + float(b - a)
+    best = max(held, key=lambda v: held[v]) if held else float("nan")
+    good = np.isfinite(best) and (best > 0 if positive else best >= 0)
+    return best if good else None

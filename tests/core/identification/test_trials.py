@@ -100,7 +100,7 @@ def test_events_pairing_and_notes() -> None:
     assert np.isnan(no_k[0].k)
 
 
-def test_gains_spans_where_the_damping_is_zero() -> None:
+def test_gains_spans_are_runs_of_constant_gains_with_their_damping() -> None:
     t = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
     k = [1000.0, 800.0, 800.0, 1200.0, 1200.0, 1000.0]
     dx = [200.0, 0.0, 0.0, 0.0, 150.0, 0.0]
@@ -108,13 +108,20 @@ def test_gains_spans_where_the_damping_is_zero() -> None:
     values[:, 0] = k
     values[:, 6] = dx
     values[:, 1] = 900.0
-    values[:, 7] = 100.0  # y never free
+    values[:, 7] = 100.0  # y: one damped span all along
+    values[2, 1] = -1.0  # a negative stiffness is no span
     spans = spans_from_gains(t, values, t_end=7.0, axes=("x", "y"))
-    assert [(s.axis, s.k, s.start_s, s.end_s, s.origin) for s in spans] == [
-        ("x", 800.0, 1.0, 3.0, "gains"),
-        ("x", 1200.0, 3.0, 4.0, "gains"),
-        ("x", 1000.0, 5.0, 7.0, "gains"),
+    got = [(s.axis, s.k, s.d_c, s.start_s, s.end_s, s.search_from_s) for s in spans]
+    assert got == [
+        ("x", 1000.0, 200.0, 0.0, 1.0, -0.25),
+        ("y", 900.0, 100.0, 0.0, 2.0, -0.25),
+        ("x", 800.0, 0.0, 1.0, 3.0, 0.75),
+        ("x", 1200.0, 0.0, 3.0, 4.0, 2.75),
+        ("y", 900.0, 100.0, 3.0, 7.0, 2.75),
+        ("x", 1200.0, 150.0, 4.0, 5.0, 3.75),
+        ("x", 1000.0, 0.0, 5.0, 7.0, 4.75),
     ]
+    assert {s.origin for s in spans} == {"gains"}
 
 
 def test_gains_find_the_same_trials_as_events() -> None:
@@ -274,22 +281,23 @@ def test_velocity_is_carried_when_given() -> None:
     assert trial.xdot.shape == trial.x.shape
 
 
-def test_a_gains_span_without_a_hold_is_not_a_trial() -> None:
-    # Motion left over from a trial before the gains changed: free, but never held.
+def test_a_gains_span_that_begins_mid_motion_is_a_trial_from_its_first_sample() -> None:
+    # The gains switch to (k, d = 0) while the axis moves: free from the switch on.
     t = np.arange(1200) / 400
     y = response(30.0, 50.0, 800.0, t + 0.3, x0=0.02)
     x = np.zeros((len(t), 6))
     x[:, 0] = y + np.random.default_rng(1).normal(scale=2e-4, size=len(t))
     span = TrialSpan("x", 800.0, 0.0, 3.0, "gains")
     det = extract_trials(t, x, [span])
-    assert [r.reason for r in det.rejected] == [CLIPPED]
-    assert "no hold in the span" in det.rejected[0].detail
-    # Said to be a trial (by an event), it starts at its first extremum, where it is at
-    # rest: from there on it is a free response like any other.
+    (trial,) = det.trials
+    assert (trial.protocol, trial.release_s, len(trial.t)) == ("switch", 0.0, len(t))
+    # Said to be a trial by an event, it is taken from its first extremum, where it is at
+    # rest: an event marks a release, and this span starts after one.
     det = extract_trials(t, x, [TrialSpan("x", 800.0, 0.0, 3.0, "events")])
     (trial,) = det.trials
     omega_d = np.sqrt(800.0 / 30.0 - (50.0 / 60.0) ** 2)
     assert trial.release_s == pytest.approx(np.pi / omega_d - 0.3, abs=0.03)
+    assert trial.protocol == "hold"
 
 
 def test_times_from_the_release_are_whole_nanoseconds_late_in_a_long_log() -> None:
