@@ -34,8 +34,11 @@ _SERIES = 1e-2
 """Below this |s| t², the s-derivative of S is taken from its power series."""
 
 
-def _ec_es(sigma: float, s: FloatArray, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``e^{-σt}``, ``e^{-σt} C`` and ``e^{-σt} S`` without overflow, for every sample."""
+def _ec_es(
+    sigma: float | FloatArray, s: FloatArray, t: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``e^{-σt}``, ``e^{-σt} C`` and ``e^{-σt} S`` without overflow, for every sample
+    (``σ`` one value or one per sample)."""
     e = np.exp(-sigma * t)
     w = np.sqrt(np.abs(s))
     wt = w * t
@@ -49,6 +52,8 @@ def _ec_es(sigma: float, s: FloatArray, t: FloatArray) -> tuple[FloatArray, Floa
     es[u] = e[u] * np.sin(wt[u]) / w[u]
     o = ~under
     wo, to, eo, wto = w[o], t[o], e[o], wt[o]
+    if np.ndim(sigma):
+        sigma = np.broadcast_to(sigma, t.shape)[o]
     # Over-damped: combine exponentials so that neither factor overflows (w < σ when k > 0).
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         a = np.exp((wo - sigma) * to)
@@ -62,13 +67,13 @@ def _ec_es(sigma: float, s: FloatArray, t: FloatArray) -> tuple[FloatArray, Floa
 
 
 def basis(
-    m: float, d: float, k: FloatArray | float, t: FloatArray
+    m: float, d: float | FloatArray, k: FloatArray | float, t: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """The responses ``h0`` to a unit initial position and ``h1`` to a unit initial velocity.
 
     Args:
         m: Mass, kg (kg m² on rotational axes); positive.
-        d: Damping, N s/m (N m s/rad).
+        d: Damping, N s/m (N m s/rad), one value or one per sample.
         k: Stiffness per sample (or one value), N/m (N m/rad).
         t: Times since the start of the free response, s.
 
@@ -100,9 +105,12 @@ def response(
 
 
 def basis_derivatives(
-    m: float, d: float, k: FloatArray, t: FloatArray
+    m: float, d: float | FloatArray, k: FloatArray, t: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """``h0, h1`` and their partial derivatives with respect to ``m`` and ``d``.
+
+    ``d`` is one value or one per sample (the derivative is then with respect to a common
+    change of them all).
 
     Returns:
         ``(h0, h1, dh0_dm, dh1_dm, dh0_dd, dh1_dd)``, each shaped like ``t``.

@@ -50,7 +50,10 @@ MIN_WINDOW = 8
 
 
 class FreeResponse(Protocol):
-    """One trial: ``t`` (n,) s from its start, ``x`` (n,) position error, ``k`` stiffness."""
+    """One trial: ``t`` (n,) s from its start, ``x`` (n,) position error, ``k`` stiffness;
+    an attribute ``d_c``, where it has one, is the controller's damping gain (0 without, as
+    in the classic protocol): the trial is a free response of
+    ``m x'' + (d_intrinsic + d_c) x' + k x = 0``."""
 
     @property
     def t(self) -> FloatArray: ...
@@ -70,11 +73,13 @@ class TrialData:
         t: (n,) s from the trial's start.
         x: (n,) position error, m (rad on rotational axes).
         k: Stiffness of the trial, N/m (N m/rad).
+        d_c: The controller's damping gain in the trial, N s/m (N m s/rad).
     """
 
     t: FloatArray
     x: FloatArray
     k: float
+    d_c: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -202,6 +207,10 @@ class TrialSet:
         self.x = np.concatenate([tr.x for tr in trials], dtype=np.float64)
         self.k_trial = np.array([float(tr.k) for tr in trials])
         self.k_positive = bool(self.k_trial.min() > 0)  # (False for a NaN)
+        self.dc_trial = np.array([float(getattr(tr, "d_c", 0.0)) for tr in trials])
+        self.damped = bool(self.dc_trial.any())
+        if not _all_finite(self.dc_trial):
+            raise InputError("a trial's controller damping is not finite", value=self.dc_trial)
         if not (_all_finite(self.x) and _all_finite(self.t)):
             raise InputError("a trial has NaN or infinite samples", hint="reject it first")
 
@@ -213,6 +222,11 @@ class TrialSet:
     def k(self) -> FloatArray:
         """(N,) each sample's stiffness (its trial's), N/m (N m/rad)."""
         return np.repeat(self.k_trial, self.seg.counts)
+
+    @cached_property
+    def dc(self) -> FloatArray | float:
+        """Each sample's controller damping (its trial's), N s/m; 0.0 when none is damped."""
+        return np.repeat(self.dc_trial, self.seg.counts) if self.damped else 0.0
 
     def windows(self, lengths_s: FloatArray) -> tuple[Segments, NDArray[np.intp]]:
         """The samples cut into windows of about ``lengths_s[j]`` s within trial j.
@@ -241,7 +255,7 @@ class TrialSet:
         ``Σ x``, ``Σ x²`` (J, 3)."""
         seg = self.seg
         if not self.k_positive:  # the recursion's transition matrix needs k > 0
-            h0, h1 = basis(m, d, self.k, self.t)
+            h0, h1 = basis(m, d + self.dc, self.k, self.t)
             fitted = np.asarray(x0[seg.ids] * h0 + v0[seg.ids] * h1)
             return fitted, self.fit_sums(fitted)
         fitted = np.empty(self.n)
@@ -253,7 +267,7 @@ class TrialSet:
             seg.starts,
             seg.counts,
             float(m),
-            float(d),
+            float(d) + self.dc_trial,
             np.ascontiguousarray(x0, dtype=np.float64),
             np.ascontiguousarray(v0, dtype=np.float64),
             fitted,
@@ -291,7 +305,7 @@ class TrialSet:
 
     def initial_conditions(self, m: float, d: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Least-squares x0, xdot0 per trial for the given m, d; and the fitted response."""
-        h0, h1 = basis(m, d, self.k, self.t)
+        h0, h1 = basis(m, d + self.dc, self.k, self.t)
         c0, c1 = self.solve2(h0, h1, self.x)
         return c0, c1, c0[self.seg.ids] * h0 + c1[self.seg.ids] * h1
 
@@ -358,7 +372,9 @@ def fit_linear(
     # They are the affine fit of x + β ∫x + α k ∫∫x, i.e. of the columns' fits combined.
     fit = work.coef[firsts]
     x0 = fit[:, 2, 0] - beta * fit[:, 0, 0] - alpha * fit[:, 1, 0]
-    v0 = fit[:, 2, 1] - beta * fit[:, 0, 1] - alpha * fit[:, 1, 1] - beta * x0
+    v0 = (
+        fit[:, 2, 1] - beta * fit[:, 0, 1] - alpha * fit[:, 1, 1] - (beta + alpha * p.dc_trial) * x0
+    )
     theta_cols = 1 if mass is not None else 2
     n_par = theta_cols + 2 * p.seg.n
     dof = max(p.n - n_par, 1)
@@ -424,6 +440,12 @@ class _Integrated:
             self.x1,
             self.x2,
         )
+        if p.damped:
+            # With a controller damping d_c the α column is -(k ∫∫x + d_c ∫x): k x2 + d_c x1
+            # = k (x2 + d_c/k x1), so the kernels run unchanged on x2 + d_c/k x1.
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = np.where(p.k_trial != 0, p.dc_trial / p.k_trial, 0.0)
+            self.x2 += np.repeat(ratio, p.seg.counts) * self.x1
         self.gram = np.empty((3, 3))
         self.coef = np.empty((0, 3, 2))
 
@@ -467,6 +489,7 @@ class _Integrated:
             beta,
             alpha,
             out,
+            p.dc_trial,
         )
         return out
 
@@ -522,7 +545,7 @@ def fit_output_error(
 
     def jacobian_md(m: float, d: float) -> FloatArray:
         """∂ residual / ∂ (m, d) (or ∂ / ∂ d), the initial conditions projected out."""
-        h0, h1, h0m, h1m, h0d, h1d = basis_derivatives(m, d, p.k, p.t)
+        h0, h1, h0m, h1m, h0d, h1d = basis_derivatives(m, d + p.dc, p.k, p.t)
         c0, c1 = p.solve2(h0, h1, p.x)
         cols = [] if fixed else [(h0m, h1m)]
         cols.append((h0d, h1d))

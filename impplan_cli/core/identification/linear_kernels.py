@@ -10,7 +10,7 @@ running sums in registers, where numpy would make a pass and a temporary per ter
   Gram matrix of the three projected columns; :func:`rough_gram_into` the same on whole
   trials from one pass of moments (to size the windows);
 - :func:`sandwich_into`: the Gram matrix of ``Mᵀ c`` for the two projected regressors ``c``,
-  ``Mᵀ c = c + Lᵀ(β c + α Lᵀ(k c))`` (``L`` the integration operator), which carries white
+  ``Mᵀ c = c + Lᵀ((β + α d_c) c + α Lᵀ(k c))`` (``L`` the integration operator), which carries white
   position noise into the covariance of the estimate;
 - :func:`free_response_into`: each trial's free response ``m x'' + d x' + k x = 0`` from its
   initial conditions, by the exact transition matrix of each sample interval, with the
@@ -379,11 +379,12 @@ def sandwich_into(
     beta: float,
     alpha: float,
     out: FloatArray,
+    dc: FloatArray,
 ) -> None:
     """``out`` (2, 2) = the Gram matrix of ``Mᵀ c`` for the two projected regressors ``c``.
 
-    ``Mᵀ c = c + Lᵀ(β c + α Lᵀ(k c))`` per trial (``starts``, ``counts``, ``k`` (J,) their
-    stiffness), ``Lᵀ`` the transpose
+    ``Mᵀ c = c + Lᵀ((β + α d_c) c + α Lᵀ(k c))`` per trial (``starts``, ``counts``, ``k``
+    (J,) their stiffness, ``dc`` (J,) their controller damping), ``Lᵀ`` the transpose
     of :func:`integrate_into`'s integration with its weights ``w`` and ``regular``; ``c``
     are ``-x1`` and ``-k x2`` with the affine fits ``coef`` of the windows (``win_starts``,
     ``win_counts``, within the trials, in order) removed, as from :func:`projected_gram_into`.
@@ -400,6 +401,7 @@ def sandwich_into(
         s = starts[g]
         n = counts[g]
         kk = k[g]
+        bb = beta + alpha * dc[g]
         while win < win_starts.shape[0] and win_starts[win] < s + n:
             ws = win_starts[win]
             t0 = t[ws]
@@ -416,8 +418,8 @@ def sandwich_into(
         else:
             _adjoint(z, n, w, s, u)
         for i in range(n):
-            z[i, 0] = beta * c[i, 0] + alpha * u[i, 0]
-            z[i, 1] = beta * c[i, 1] + alpha * u[i, 1]
+            z[i, 0] = bb * c[i, 0] + alpha * u[i, 0]
+            z[i, 1] = bb * c[i, 1] + alpha * u[i, 1]
         if regular[g]:
             _adjoint_regular(z, n, w, s, u)
         else:
@@ -439,7 +441,7 @@ def free_response_into(
     starts: IntArray,
     counts: IntArray,
     m: float,
-    d: float,
+    d: FloatArray,
     x0: FloatArray,
     v0: FloatArray,
     fitted: FloatArray,
@@ -447,14 +449,14 @@ def free_response_into(
 ) -> None:
     """Each trial's free response from ``x0``, ``v0`` (J,), and the sums of its fit to ``x``.
 
-    ``fitted`` (N,) is the response of ``m x'' + d x' + k x = 0`` (m kg, d N s/m, k (J,) N/m per
-    trial) at the samples' times ``t`` s. Each interval applies the exact transition matrix
-    of :func:`kernels.step`; intervals within 1e-10 of the last computed one (relative) share
-    its matrix (sample times from nanosecond stamps differ by rounding), so a trial's time
-    is kept to 1e-10 of its duration. ``sums`` (J, 3): per
+    ``fitted`` (N,) is the response of ``m x'' + d x' + k x = 0`` (m kg, d (J,) N s/m and
+    k (J,) N/m per trial) at the samples' times ``t`` s. Each interval applies the exact
+    transition matrix of :func:`kernels.step`; intervals within 1e-10 of the last computed
+    one (relative) share its matrix (sample times from nanosecond stamps differ by rounding),
+    so a trial's time is kept to 1e-10 of its duration. ``sums`` (J, 3): per
     trial ``Σ (x - fitted)²``, ``Σ x`` and ``Σ x²``.
     """
-    h_last = k_last = -1.0
+    h_last = k_last = d_last = -1.0
     p11 = p12 = p21 = p22 = 0.0
     for g in range(starts.shape[0]):
         s = starts[g]
@@ -467,11 +469,12 @@ def free_response_into(
         sx = x[s]
         sxx = x[s] * x[s]
         kk = k[g]
+        dd = d[g]
         for i in range(s + 1, e):
             h = t[i] - t[i - 1]
-            if kk != k_last or abs(h - h_last) > 1e-10 * abs(h_last):
-                p11, p12, p21, p22, _, _ = step(m, d, kk, h)
-                h_last, k_last = h, kk
+            if kk != k_last or dd != d_last or abs(h - h_last) > 1e-10 * abs(h_last):
+                p11, p12, p21, p22, _, _ = step(m, dd, kk, h)
+                h_last, k_last, d_last = h, kk, dd
             pos, vel = p11 * pos + p12 * vel, p21 * pos + p22 * vel
             fitted[i] = pos
             r = x[i] - pos

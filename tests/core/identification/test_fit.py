@@ -268,3 +268,47 @@ def test_the_finite_check_survives_an_overflowing_sum() -> None:
     assert not _all_finite(np.array([1.0, np.nan, 2.0]))
     assert not _all_finite(np.array([np.inf, -np.inf]))
     assert not _all_finite(np.array([1e308, 1e308, np.inf]))
+
+
+def damped_trials(
+    m: float, d: float, d_cs: tuple[float, ...], *, noise: float, seed: int, fixed: bool = False
+) -> list[TrialData]:
+    """Trials of the paper's design, each repetition at its own controller damping d_c."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(800) / 400.0
+    out = []
+    for k in PAPER_K:
+        for x0 in (0.01, 0.02, 0.035, 0.05):
+            for d_c in d_cs:
+                x = response(m, d + d_c, k, t, x0=x0) + rng.normal(scale=noise, size=len(t))
+                out.append(TrialData(t, x, k, d_c))
+    return out
+
+
+def test_controller_damping_is_subtracted_from_the_total_exactly() -> None:
+    """Noise-free: m x'' + (d_intrinsic + d_c) x' + k x = 0 with d_c of 0, 40 and 120 N s/m
+    gives back d_intrinsic itself from both estimators, a fixed mass too."""
+    trials = damped_trials(30.0, 50.4885, (0.0, 40.0, 120.0), noise=0.0, seed=0)
+    result = identify_axis(trials)
+    for est in (result.linear, result.output_error):
+        assert est.m == pytest.approx(30.0, rel=1e-6)
+        assert est.d_intrinsic == pytest.approx(50.4885, rel=1e-6)
+        assert est.fit_percent > 99.99
+    fixed = identify_axis(trials, mass=30.0)
+    assert fixed.output_error.d_intrinsic == pytest.approx(50.4885, rel=1e-6)
+    assert fixed.linear.d_intrinsic == pytest.approx(50.4885, rel=1e-6)
+    # Ignoring d_c would have fitted a much larger damping.
+    ignored = identify_axis([TrialData(tr.t, tr.x, tr.k) for tr in trials])
+    assert ignored.output_error.d_intrinsic > 80.0
+
+
+def test_controller_damping_intervals_cover_the_truth() -> None:
+    hits = {"linear": 0, "output_error": 0}
+    for seed in range(40):
+        trials = damped_trials(30.0, 50.0, (20.0, 60.0), noise=5e-4, seed=100 + seed)
+        res = identify_axis(trials, cross_validate=False)
+        for est in (res.linear, res.output_error):
+            both = inside(est.m_ci95, 30.0) and inside(est.d_intrinsic_ci95, 50.0)
+            hits[est.method] += both
+            assert est.d_intrinsic == pytest.approx(50.0, rel=0.01)
+    assert min(hits.values()) >= 34, hits  # ~95 % of 40 (joint coverage of two ~95 % intervals)

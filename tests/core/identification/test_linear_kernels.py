@@ -272,6 +272,7 @@ def test_regular_trials_share_their_weights_exactly(
             beta,
             alpha,
             general,
+            np.zeros(p.seg.n),
         )
         np.testing.assert_array_equal(meat, general)  # bit for bit
 
