@@ -142,6 +142,10 @@ class AxisResult:
             "residual_rms": best.sigma,
             "residual_lag1": self.residual_lag1,
             "k_values": list(self.fit.k_values),
+            "d_c_values": self.d_c_values,
+            **self._d_total(),
+            "by_d_c": self._by_d_c(),
+            "protocols": self.protocols,
             "linear": _estimate_json(self.fit.linear),
             "output_error": _estimate_json(best),
             "by_k": self._by_k(),
@@ -155,6 +159,37 @@ class AxisResult:
             },
         }
         return out
+
+    @property
+    def d_c_values(self) -> list[float]:
+        """The distinct controller damping gains of the accepted trials, ascending."""
+        return sorted({float(getattr(tr, "d_c", 0.0)) for tr in self.fit.trials})
+
+    @property
+    def protocols(self) -> dict[str, int]:
+        """Accepted trials per protocol that found them."""
+        return dict(Counter(getattr(tr, "protocol", "hold") for tr in self.fit.trials))
+
+    def d_total(self, d_c: float) -> tuple[float, tuple[float, float]]:
+        """The total damping ``d_intrinsic + d_c`` and its 95 % interval (d_c is known)."""
+        best = self.best
+        lo, hi = best.d_intrinsic_ci95
+        return best.d_intrinsic + d_c, (lo + d_c, hi + d_c)
+
+    def _d_total(self) -> dict[str, Any]:
+        values = self.d_c_values
+        if len(values) != 1:  # one total per d_c: see by_d_c
+            return {"d_total": None, "d_total_ci95": None}
+        total, ci = self.d_total(values[0])
+        return {"d_total": total, "d_total_ci95": list(ci)}
+
+    def _by_d_c(self) -> list[dict[str, Any]]:
+        rows = []
+        for d_c in self.d_c_values:
+            total, ci = self.d_total(d_c)
+            count = sum(float(getattr(tr, "d_c", 0.0)) == d_c for tr in self.fit.trials)
+            rows.append({"d_c": d_c, "trials": count, "d_total": total, "d_total_ci95": list(ci)})
+        return rows
 
     def _by_k(self) -> list[dict[str, Any]]:
         best = self.best
@@ -198,6 +233,7 @@ class AxisResult:
                 row.update(_span_json(tr.span, sources))
                 row["release"] = tr.release_s
                 row["end"] = tr.end_s
+                row["protocol"] = tr.protocol
             rows.append(row)
         return rows
 
@@ -261,6 +297,7 @@ class IdentifyResult:
                         "trials_from": log.origin,
                         "trials_found": len(log.detection.trials) + len(log.detection.rejected),
                         "trials_accepted": len(log.detection.trials),
+                        "protocols": dict(Counter(tr.protocol for tr in log.detection.trials)),
                         "duration": log.duration_s,
                         "signals": log.signals,
                         "notes": list(log.notes),
@@ -375,7 +412,7 @@ def _detect(
     if rows is not None:
         origin = "table"
         spans = [
-            TrialSpan(r.axis, r.k, r.start_s, r.end_s, "table", r.x0, r.label, index)
+            TrialSpan(r.axis, r.k, r.start_s, r.end_s, "table", r.x0, r.label, index, d_c=r.d_c)
             for r in rows
             if r.axis in axes
         ]
@@ -420,9 +457,9 @@ def _fit_all(
     rejected = [r for log in logs for r in log.detection.rejected]
     if not accepted:
         raise InputError(
-            f"all {len(rejected)} trials rejected",
-            value=_reasons(rejected),
-            hint="see docs/identify.md for what each reason means and how to record trials",
+            f"all {len(rejected)} trials rejected ({_reasons(rejected)})",
+            value=_first_rejections(rejected, logs),
+            hint=_rejection_hint(rejected, logs),
         )
     results: dict[str, AxisResult] = {}
     skipped: dict[str, str] = {}
@@ -476,6 +513,41 @@ def _looked_for(loaded: list[TrackingData], axes: tuple[str, ...]) -> str:
     return "; ".join(parts) + "; or give a trials table with --trials FILE"
 
 
+FIRST_SHOWN = 3
+"""Rejected trials the error names one by one."""
+
+
+def _first_rejections(rejected: Sequence[Rejection], logs: Sequence[LogTrials]) -> str:
+    """The first few rejections, each with its log, time, axis, reason and what was seen."""
+    parts = []
+    for rej in rejected[:FIRST_SHOWN]:
+        span = rej.span
+        name = logs[span.source].path.name if span.source < len(logs) else "?"
+        label = f" trial {span.label}" if span.label else ""
+        parts.append(
+            f"{name}{label} {span.axis} at t = {span.start_s:.3f} s ({span.origin}): "
+            f"{rej.reason}, {rej.detail}"
+        )
+    more = len(rejected) - FIRST_SHOWN
+    return "; ".join(parts) + (f"; and {more} more" if more > 0 else "")
+
+
+def _rejection_hint(rejected: Sequence[Rejection], logs: Sequence[LogTrials]) -> str:
+    """What to try when every trial was rejected."""
+    origins = {r.span.origin for r in rejected}
+    tips = []
+    if "gains" in origins:
+        tips.append(
+            "the spans come from the logged gains: if the log's events mark the trials in "
+            "words of their own, map them with a profile's event_patterns (start/end "
+            "regular expressions with named groups axis, k, x0, trial)"
+        )
+    if origins - {"table"}:
+        tips.append("or give the spans yourself with --trials FILE (axis, start, end, k)")
+    tips.append("docs/identify.md says what each reason means and how trials are found")
+    return "; ".join(tips)
+
+
 def _reasons(rejected: Sequence[Rejection]) -> str:
     counts = Counter(r.reason for r in rejected)
     return ", ".join(f"{n} {reason}" for reason, n in counts.most_common())
@@ -489,6 +561,7 @@ def _span_json(span: TrialSpan, sources: Sequence[Path]) -> dict[str, Any]:
         "origin": span.origin,
         "start": span.start_s,
         "k": span.k,
+        "d_c": span.d_c,
         "x0_nominal": span.x0,
     }
 

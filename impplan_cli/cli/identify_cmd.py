@@ -165,9 +165,13 @@ def _render(result: Any, output: str | None, figures: list[Path]) -> None:
     out, notes = stdout_console(), stderr_console()
     for log in result.logs:
         det = log.detection
+        by_protocol: dict[str, int] = {}
+        for tr in det.trials:
+            by_protocol[tr.protocol] = by_protocol.get(tr.protocol, 0) + 1
+        how = ", ".join(f"{n} {name}" for name, n in by_protocol.items())
         notes.print(
-            f"{log.path.name}: {len(det.trials)} trials accepted, {len(det.rejected)} rejected "
-            f"(from {log.origin})"
+            f"{log.path.name}: {len(det.trials)} trials accepted{f' ({how})' if how else ''}, "
+            f"{len(det.rejected)} rejected (from {log.origin})"
         )
         for note in log.notes:
             notes.print(f"  [yellow]note[/yellow] {note}")
@@ -216,6 +220,16 @@ def _render(result: Any, output: str | None, figures: list[Path]) -> None:
                 str(len(res.fit.trials)) if label == axis else "",
             )
     out.print(table)
+    for axis, res in result.axes.items():
+        if res.d_c_values == [0.0]:
+            continue
+        d_unit = unit("d", axis)
+        parts = []
+        for d_c in res.d_c_values:
+            total, ci = res.d_total(d_c)
+            text, ci_text = _with_interval(total, ci)
+            parts.append(f"d_c {d_c:g}: d_total {text} ({ci_text})")
+        out.print(f"{axis}: d_intrinsic = d_total - d_c; " + "; ".join(parts) + f" {d_unit}")
 
     implied = Table(title="Implied per stiffness", header_style="bold", show_edge=False)
     for col in ("axis", "k", "zeta", "omega_n [rad/s]", "fit %", "held-out fit %"):

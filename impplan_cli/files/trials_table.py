@@ -7,9 +7,10 @@ list: the ``--truth-json`` of ``impplan simulate identify`` is one). Columns / k
 - ``start``, ``end`` (or ``start_s``, ``end_s``): the trial's span, s from the log's first
   message (the release is found inside it);
 - ``k``: the stiffness during the trial, N/m (N m/rad);
-- optional ``x0`` (nominal displacement, m or rad), ``trial`` (a name), and ``log`` (which
-  log the times refer to: its path as given, file name, stem, or 0-based position; needed
-  with several logs).
+- optional ``d`` (the controller's damping gain during the trial, N s/m or N m s/rad;
+  default 0), ``x0`` (nominal displacement, m or rad), ``trial`` (a name), and ``log``
+  (which log the times refer to: its path as given, file name, stem, or 0-based position;
+  needed with several logs).
 
 Example (CSV)::
 
@@ -31,7 +32,7 @@ from impplan_cli.naming import AXES
 from impplan_cli.outputs import note_input
 
 REQUIRED = ("axis", "start", "end", "k")
-OPTIONAL = ("x0", "trial", "log")
+OPTIONAL = ("d", "x0", "trial", "log")
 TIME_TOLERANCE_S = 1e-6
 """Times this close outside a log still count as inside (rounding of printed times)."""
 
@@ -48,6 +49,7 @@ class TableRow:
         label: The row's ``trial`` name, or its row number.
         log: The ``log`` column as written, or None.
         line: Row number in the file (1 = first data row), for messages.
+        d_c: The controller's damping gain during the trial, N s/m (N m s/rad).
     """
 
     axis: str
@@ -58,6 +60,7 @@ class TableRow:
     label: str
     log: str | None
     line: int
+    d_c: float = 0.0
 
 
 def read_trials_table(path: str | Path) -> list[TableRow]:
@@ -211,7 +214,10 @@ def _row(record: Mapping[str, Any], line: int, path: Path) -> TableRow:
     label = str(line) if label_raw in (None, "") else str(label_raw)
     log_raw = record.get("log")
     log = None if log_raw in (None, "") else str(log_raw)
-    return TableRow(axis, start, end, k, x0, label, log, line)
+    d_c = 0.0 if record.get("d") in (None, "") else _float(record, "d", line, path)
+    if d_c < 0:
+        raise ConfigError(f"trial table row {line}: d must not be negative", value=d_c, path=path)
+    return TableRow(axis, start, end, k, x0, label, log, line, d_c)
 
 
 def _float(record: Mapping[str, Any], key: str, line: int, path: Path) -> float:
@@ -228,4 +234,4 @@ def _float(record: Mapping[str, Any], key: str, line: int, path: Path) -> float:
 
 
 def _columns_hint() -> str:
-    return "columns: axis, start, end, k (and optionally x0, trial, log)"
+    return "columns: axis, start, end, k (and optionally d, x0, trial, log)"

@@ -48,7 +48,11 @@ NAMED: dict[str, dict[str, frozenset[str]]] = {
         "fields": frozenset(),
     },
     "errors": {"signals": SIGNAL_LITERALS},
-    "identify": {"source[].signals": SIGNAL_LITERALS},
+    "identify": {
+        "source[].signals": SIGNAL_LITERALS,
+        "source[].protocols": frozenset(),
+        "axes.<axis>.protocols": frozenset(),
+    },
     "plan": {"axes.<axis>.limits": frozenset()},
     "schedule": {},
     "replay": {"compare": frozenset(), "inputs.signals": SIGNAL_LITERALS},
