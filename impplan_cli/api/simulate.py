@@ -170,6 +170,7 @@ def simulate(
     force: bool = False,
     compression: Compression | None = None,
     progress: ProgressCallback | None = None,
+    protocol: str | None = None,
 ) -> SimulateResult:
     """Simulate ``scenario`` and write it as a log at ``output``.
 
@@ -186,6 +187,8 @@ def simulate(
         compression: Container compression (MCAP: none, lz4, zstd; ROS 1: none, bz2, lz4;
             ROS 2: none, zstd); None for each format's default.
         progress: Called with ``(samples written, samples in all)``.
+        protocol: ``identify`` only: how each trial's free response starts, ``hold``,
+            ``step``, ``push`` or ``damped`` (overrides the configured ``protocol``).
 
     Raises:
         ConfigError: Unknown scenario or format, or a bad parameter.
@@ -198,6 +201,15 @@ def simulate(
     started = time.perf_counter()
     log_format = infer_format(output, fmt)
     check_compression(log_format, compression)
+    if protocol is not None:
+        if scenario != "identify":
+            raise ConfigError(
+                "--protocol applies to the identify scenario only",
+                value=scenario,
+                hint="leave --protocol out, or simulate identify",
+            )
+        section = dict((overrides or {}).get("identify") or {})
+        overrides = {**(overrides or {}), "identify": {**section, "protocol": protocol}}
     cfg = scenario_config(
         scenario, config=config, overrides=overrides, seed=seed, duration_s=duration_s
     )

@@ -56,6 +56,13 @@ SCENARIO_HELP = "walk-rough, identify, crawl, bound-change or push"
     type=Choice(["none", "zstd", "lz4", "bz2"]),
     help="Container compression [default: zstd for MCAP, none for bags].",
 )
+@click.option(
+    "--protocol",
+    type=Choice(["hold", "step", "push", "damped"]),
+    help="identify only: how each trial starts: hold (held, released), step (the tracked "
+    "reference steps back), push (a push from rest), damped (hold with controller damping) "
+    "[default: hold].",
+)
 @json_option
 @force_option
 def simulate_command(
@@ -67,6 +74,7 @@ def simulate_command(
     config: str | None,
     truth_json: str | None,
     compression: str | None,
+    protocol: str | None,
     as_json: bool,
     force: bool,
 ) -> None:
@@ -94,6 +102,7 @@ def simulate_command(
             force=force,
             compression=compression,  # type: ignore[arg-type]
             progress=callback,
+            protocol=protocol,
         )
     if as_json:
         echo_json(result.to_json())

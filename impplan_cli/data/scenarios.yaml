@@ -61,6 +61,9 @@ walk-rough:                     # walking on rough terrain with the fixed refere
 
 identify:                       # the paper's identification procedure (Sec. V-A)
   duration_s: null              # null: the whole procedure; shorter keeps only whole trials
+  protocol: hold                # how each free response starts (docs/simulate.md): hold (held,
+                                # released), step (the tracked reference steps back), push (a
+                                # push from rest), damped (hold with controller damping d_c)
   stiffness: [800.0, 1000.0, 1200.0]   # k of the trials, N/m; the damping gain is 0
   displacements:                # initial displacement of each trial, m
     x: [0.010, 0.020, 0.035, 0.050]
@@ -70,6 +73,9 @@ identify:                       # the paper's identification procedure (Sec. V-A
   ramp_s: 0.5                   # the base is moved to the displacement over this time,
   hold_s: 0.5                   # held there this long,
   free_s: 3.0                   # then released and its free response recorded this long
+  holding_gains: {k: 5000.0, d: 400.0}   # step, push: the stiff gains that hold the axes
+  push_s: 0.03                  # push: length of the push (a raised-sine force), s
+  controller_damping: [20.0, 40.0, 60.0]   # damped: d_c of the trials, one per repetition in turn
   touchdown: {enabled: false}
 
 crawl:                          # walking, a transition, crawling under a table (Fig. 4)

@@ -335,6 +335,22 @@ def _check_identify(
     positive("ramp_s", cfg["ramp_s"])
     non_negative("hold_s", cfg["hold_s"])
     positive("free_s", cfg["free_s"])
+    protocols = ("hold", "step", "push", "damped")
+    if cfg["protocol"] not in protocols:
+        raise bad("protocol", cfg["protocol"], f"one of {', '.join(protocols)}")
+    positive("holding_gains.k", cfg["holding_gains"]["k"])
+    positive("holding_gains.d", cfg["holding_gains"]["d"])
+    positive("push_s", cfg["push_s"])
+    values = cfg["controller_damping"]
+    if not isinstance(values, list) or not values:
+        raise bad("controller_damping", values, "a non-empty list of numbers")
+    non_negative("controller_damping", values)
+    if cfg["protocol"] == "push" and cfg["hold_s"] < 0.15:
+        raise bad(
+            "hold_s",
+            cfg["hold_s"],
+            "at least 0.15 s with protocol push (the rest before the push)",
+        )
 
 
 def _check_crawl(

@@ -96,8 +96,9 @@ def find_push(
     """The start of the free response after a push from rest, or None when there is no rest.
 
     The motion's onset is the first of three samples in a row beyond 5 noise standard
-    deviations (at or after ``first``, the span's start); before it the axis must be at
-    rest for ``rest_s`` (within the band, its RMS within 2 standard deviations). The
+    deviations (at or after ``first``, the span's start); before it (a quarter of ``rest_s``
+    before, where the motion may already have begun) the axis must be at rest for
+    ``rest_s``: its RMS within 2 noise standard deviations, its mean within 2. The
     response is taken from its first extremum after the onset (the release found there,
     :func:`locate_release`, if later): the push has ended by then for any push shorter
     than a quarter period, and a free sample lost costs little while a pushed one biases.
@@ -114,10 +115,11 @@ def find_push(
     dt = float(np.median(np.diff(t)))
     w = max(3, round(rest_s / dt)) if dt > 0 else 3
     onset = None
-    for r in rising[rising >= w][:50].tolist():
-        before = y[r - w : r]
+    gap = max(3, w // 4)  # the motion begins a little before it leaves the band
+    for r in rising[rising >= w + gap][:50].tolist():
+        before = y[r - w - gap : r - gap]
         rms = float(np.sqrt(np.mean(before**2)))
-        if not np.any(np.abs(before) > band) and rms <= 2.0 * sigma + 0.01 * amp:
+        if rms <= 2.0 * sigma + 0.01 * amp and abs(float(np.mean(before))) <= 2.0 * sigma:
             onset = int(r)
             break
     if onset is None:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -153,6 +153,8 @@ class ScenarioData:
         events: Events, in sample order.
         noise: The sensor noise.
         truth: The ground truth (JSON-able).
+        reference_offset: Added to the reference's position (``x[:, :3]``) and world
+            velocity (``xdot[:, :3]``) at every sample, or None (a displaced reference).
     """
 
     name: str
@@ -167,6 +169,7 @@ class ScenarioData:
     events: tuple[Event, ...]
     noise: Noise
     truth: dict[str, Any] = field(default_factory=dict)
+    reference_offset: ErrorTrajectory | None = None
 
     @property
     def ts(self) -> float:
@@ -184,6 +187,13 @@ class ScenarioData:
         for start in range(0, self.n, size):
             stop = min(start + size, self.n)
             ref = self.reference.sample(start, stop)
+            if self.reference_offset is not None:
+                off = self.reference_offset
+                ref = replace(
+                    ref,
+                    p=ref.p + off.x[start:stop, :3],
+                    v=ref.v + off.xdot[start:stop, :3],
+                )
             x = self.errors.x[start:stop]
             xdot = self.errors.xdot[start:stop]
             if self.noise.enabled:
