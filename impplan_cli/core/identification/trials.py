@@ -286,7 +286,9 @@ def spans_from_gains(
     """Spans in which an axis's logged gains are constant (stiffness positive).
 
     A span's damping gain is its ``d_c`` (0 for the classic protocol). Whether a span holds
-    a trial is decided from the motion in it (:func:`extract_trials`). A span may be
+    a trial is decided from the motion in it (:func:`extract_trials`). A span ends one
+    message period (at most 0.05 s) before the next change is logged: a gains topic shows a
+    change at its first message after it. A span may be
     searched from ``lookback_s`` before its start, never before the previous change: a
     reference's step that comes with the gains change may be logged before it.
 
@@ -301,6 +303,9 @@ def spans_from_gains(
     spans: list[TrialSpan] = []
     t = np.asarray(t, dtype=float)
     values = np.asarray(values, dtype=float)
+    # A change is logged at the first message after it, up to one period late: a span ends
+    # that much before the next change is seen, so that it holds no sample of other gains.
+    period = min(float(np.median(np.diff(t))), 0.05) if len(t) > 1 else 0.0
     for axis in axes:
         i = AXES.index(axis)
         k, d = values[:, i], values[:, 6 + i]
@@ -312,7 +317,8 @@ def spans_from_gains(
         for a, b in zip(starts, stops, strict=True):
             usable = np.isfinite(k[a]) and k[a] > 0 and np.isfinite(d[a]) and d[a] >= 0
             if usable:
-                end = float(t[b]) if b < len(t) else float(t_end)
+                end = float(t[b]) - period if b < len(t) else float(t_end)
+                end = max(end, float(t[a]))
                 search = float(t[a]) - lookback_s
                 if previous is not None:
                     search = max(search, previous)
