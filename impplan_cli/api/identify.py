@@ -507,7 +507,8 @@ def _looked_for(loaded: list[TrackingData], axes: tuple[str, ...]) -> str:
     parts = [
         "looked for trial_start/trial_end events"
         + (f" on {', '.join(sorted(events))}" if events else " (the logs have no events topic)"),
-        f"spans with damping gain 0 on axes {','.join(axes)}"
+        f"spans of constant logged gains on axes {','.join(axes)} (damping gain 0: a hold, "
+        "a step, a push or motion from the span's start; a damping gain above 0: a hold or a step)"
         + (f" in {', '.join(sorted(gains))}" if gains else " (the logs have no gains topic)"),
     ]
     return "; ".join(parts) + "; or give a trials table with --trials FILE"
