@@ -248,6 +248,13 @@ def plan(
             **where,
             "d_intrinsic": dict(zip(AXES, d_int.tolist(), strict=True)),
         }
+        missing = [axis for axis in AXES if axis not in ident.axes]
+        name = str(identified) if not isinstance(source, Mapping) else "the identification"
+        inputs.setdefault("warnings", []).extend(
+            f"{name} has no {axis} axis: the plan uses d_intrinsic = 0 there (the planned "
+            f"damping on {axis} is not reduced by any intrinsic damping)"
+            for axis in missing
+        )
     elif d_intrinsic is not None:
         d_int = _six(d_intrinsic, "d_intrinsic")
         check_positive(d_int, "d_intrinsic", strict=False)

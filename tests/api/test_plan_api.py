@@ -98,3 +98,15 @@ def test_an_infeasible_plan_says_so_in_its_warnings() -> None:
     (text,) = [w for w in result.warnings if w.startswith("b cannot be guaranteed on x ")]
     assert result.to_json()["warnings"][-1] == text
     assert plan(x0_max=[0.02] * 6, xdot0_max=[0.2] * 6, **ARGS).infeasible_warning() is None
+
+
+def test_an_identification_without_some_axes_is_warned_about_per_axis(tmp_path: Path) -> None:
+    errors = compute_errors(SAMPLES / "walk-rough.mcap")
+    ident = identify(SAMPLES / "identify.mcap", axes="x,z")
+    (tmp_path / "i.json").write_text(dumps(ident.to_json()))
+    result = plan(errors=errors, identified=tmp_path / "i.json", **ARGS)
+    missing = [w for w in result.warnings if "uses d_intrinsic = 0 there" in w]
+    assert [w.split(" has no ")[1].split(" ")[0] for w in missing] == ["y", "roll", "pitch", "yaw"]
+    assert all(str(tmp_path / "i.json") in w for w in missing)
+    direct = plan(errors=errors, d_intrinsic=[50.0] * 3 + [0.0] * 3, **ARGS)
+    assert not [w for w in direct.warnings if "d_intrinsic = 0" in w]
