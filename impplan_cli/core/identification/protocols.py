@@ -98,7 +98,8 @@ def find_push(
     The motion's onset is the first of three samples in a row beyond 5 noise standard
     deviations (at or after ``first``, the span's start); before it (a quarter of ``rest_s``
     before, where the motion may already have begun) the axis must be at rest for
-    ``rest_s``: its RMS within 2 noise standard deviations, its mean within 2. The
+    ``rest_s``: its RMS within 2 noise standard deviations, its mean within 2, and nothing
+    between ``first`` and it beyond the band (the push sets a resting axis moving). The
     response is taken from its first extremum after the onset (the release found there,
     :func:`locate_release`, if later): the push has ended by then for any push shorter
     than a quarter period, and a free sample lost costs little while a pushed one biases.
@@ -116,12 +117,12 @@ def find_push(
     w = max(3, round(rest_s / dt)) if dt > 0 else 3
     onset = None
     gap = max(3, w // 4)  # the motion begins a little before it leaves the band
-    for r in rising[rising >= w + gap][:50].tolist():
+    for r in rising[rising >= w + gap][:1].tolist():  # the first motion in the span only
         before = y[r - w - gap : r - gap]
         rms = float(np.sqrt(np.mean(before**2)))
-        if rms <= 2.0 * sigma + 0.01 * amp and abs(float(np.mean(before))) <= 2.0 * sigma:
+        still = not np.any(np.abs(y[first : r - gap]) > band)  # no motion before it
+        if still and rms <= 2.0 * sigma + 0.01 * amp and abs(float(np.mean(before))) <= 2.0 * sigma:
             onset = int(r)
-            break
     if onset is None:
         return None
     after = y[onset:]

@@ -286,9 +286,9 @@ def spans_from_gains(
     """Spans in which an axis's logged gains are constant (stiffness positive).
 
     A span's damping gain is its ``d_c`` (0 for the classic protocol). Whether a span holds
-    a trial is decided from the motion in it (:func:`extract_trials`). A span ends one
-    message period (at most 0.05 s) before the next change is logged: a gains topic shows a
-    change at its first message after it. A span may be
+    a trial is decided from the motion in it (:func:`extract_trials`). On a topic published
+    at a rate (messages at most 0.05 s apart), a span ends one message period before the
+    next change is logged: the topic shows a change at its first message after it. A span may be
     searched from ``lookback_s`` before its start, never before the previous change: a
     reference's step that comes with the gains change may be logged before it.
 
@@ -303,9 +303,11 @@ def spans_from_gains(
     spans: list[TrialSpan] = []
     t = np.asarray(t, dtype=float)
     values = np.asarray(values, dtype=float)
-    # A change is logged at the first message after it, up to one period late: a span ends
-    # that much before the next change is seen, so that it holds no sample of other gains.
-    period = min(float(np.median(np.diff(t))), 0.05) if len(t) > 1 else 0.0
+    # A topic published at a rate logs a change at its first message after it, up to one
+    # period late: a span ends that much before the next change is seen, so that it holds no
+    # sample of other gains. (A topic published on change, seconds apart, logs it at once.)
+    period = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    period = period if period <= 0.05 else 0.0
     for axis in axes:
         i = AXES.index(axis)
         k, d = values[:, i], values[:, 6 + i]

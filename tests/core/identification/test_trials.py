@@ -121,6 +121,11 @@ def test_gains_spans_are_runs_of_constant_gains_with_their_damping() -> None:
         ("x", 1200.0, 150.0, 4.0, 5.0, 3.75),
         ("x", 1000.0, 0.0, 5.0, 7.0, 4.75),
     ]
+    # At a rate, a change shows up to a message late: spans end a message earlier.
+    fast = np.repeat(values, 100, axis=0)
+    t_fast = np.arange(len(fast)) * 0.01
+    ends = [s.end_s for s in spans_from_gains(t_fast, fast, t_end=7.0, axes=("x",))]
+    assert ends == pytest.approx([0.99, 2.99, 3.99, 4.99, 7.0])
     assert {s.origin for s in spans} == {"gains"}
 
 
