@@ -1,0 +1,275 @@
+"""The one way many logs are worked on at once: Dask's ``distributed``, or this process.
+
+:func:`open_pool` gives a :class:`Pool` with one method, :meth:`Pool.run`: ``func`` over items,
+results as they finish. Behind it, one of:
+
+- this process, one item after the other: one job (``jobs=1``), or a single item; nothing of
+  Dask is imported;
+- a ``distributed.LocalCluster`` of ``jobs`` worker processes (one thread each: the readers
+  and the math hold the GIL in part), started and shut down with the run, its dashboard off;
+- a running Dask scheduler at ``scheduler`` (``tcp://host:8786``), whatever started it:
+  ``dask scheduler`` and ``dask worker``, dask-jobqueue (SLURM, PBS), dask-kubernetes.
+
+The last two are the same code: a ``Client`` and ``submit``. Items go to the workers in small
+batches (:func:`batch_size`), so that a fleet of short logs does not pay the scheduler's
+per-task cost for each log. A worker that dies has its batches run again elsewhere (Dask's
+own retries); a batch whose workers keep dying is reported as failed with
+:class:`WorkerDied` in place of its results.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import os
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+from impplan_cli.errors import ConfigError, InputError
+
+CONNECT_TIMEOUT_S = 10.0
+"""How long a scheduler is tried before it counts as unreachable, s."""
+
+WORKERS_TIMEOUT_S = 60.0
+"""How long a scheduler without workers is waited on for its first, s."""
+
+MAX_BATCH = 16
+"""Items per task at most."""
+
+TASKS_PER_WORKER = 8
+"""Batches are made small enough that each worker gets about this many (load balance)."""
+
+
+def _dask() -> Any:
+    """The ``distributed`` package (imported when a run needs it; it has no type hints)."""
+    import distributed
+
+    return distributed
+
+
+def default_jobs() -> int:
+    """The cores this process may run on (``--jobs``'s default)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def batch_size(items: int, workers: int) -> int:
+    """Items per task: about :data:`TASKS_PER_WORKER` tasks per worker, 1 to :data:`MAX_BATCH`."""
+    return max(1, min(MAX_BATCH, math.ceil(items / (max(1, workers) * TASKS_PER_WORKER))))
+
+
+@dataclass(frozen=True)
+class WorkerDied:
+    """What an item gives when the workers that ran it kept dying (a crash of the reader, the
+    memory limit). ``message`` is its one line."""
+
+    message: str
+
+
+class Pool:
+    """Runs a function over items in this process; the Dask pools run it on workers."""
+
+    where = "in this process"
+    """Where the work runs, for messages."""
+
+    workers = 1
+    """Workers working (1 in this process)."""
+
+    def run(self, func: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
+        """``(index, func(items[index]))`` for every item, in the order they finish.
+
+        ``func`` must be a module-level function and the items and results picklable (they
+        travel to and from the workers); ``func`` handles its own expected errors.
+        """
+        for i, item in enumerate(items):
+            yield i, func(item)
+
+
+def run_batch(func: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
+    """``func`` over ``items``, on a worker: one task's work."""
+    return [func(item) for item in items]
+
+
+def worker_version() -> str:
+    """The impplan version a worker imports (checked against the client's)."""
+    from impplan_cli import __version__
+
+    return __version__
+
+
+class DaskPool(Pool):
+    """A ``distributed.Client``: of a LocalCluster it started, or of a running scheduler."""
+
+    def __init__(self, client: Any, where: str) -> None:
+        self.client = client
+        self.where = where
+        self.workers = max(1, len(client.scheduler_info().get("workers", {})))
+
+    def run(self, func: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
+        size = batch_size(len(items), self.workers)
+        run_id = uuid.uuid4().hex[:12]
+        futures = {}
+        for start in range(0, len(items), size):
+            future = self.client.submit(
+                run_batch,
+                func,
+                list(items[start : start + size]),
+                key=f"impplan-{getattr(func, '__name__', 'task')}-{run_id}-{start}",
+                pure=False,
+            )
+            futures[future] = start
+        try:
+            for future in _dask().as_completed(list(futures), loop=self.client.loop):
+                start = futures.pop(future)
+                results = _batch_results(future, min(size, len(items) - start))
+                future.release()
+                for offset, result in enumerate(results):
+                    yield start + offset, result
+        finally:
+            if futures:  # stopped early (Ctrl-C, an error): nothing left running
+                self.client.cancel(list(futures))
+
+
+def _batch_results(future: Any, count: int) -> list[Any]:
+    """A finished task's results, or :class:`WorkerDied` for each of its items."""
+    try:
+        results = future.result()
+    except _dask().KilledWorker as err:
+        died = WorkerDied(
+            f"the worker processes running it died {err.allowed_failures} times (a crash of "
+            "the reader, or the workers' memory limit)"
+        )
+        return [died] * count
+    assert isinstance(results, list)
+    assert len(results) == count
+    return results
+
+
+@contextmanager
+def quiet_dask() -> Iterator[None]:
+    """Dask's own log lines stay off the terminal (a worker restarting, a slow event loop):
+    what a run shows is one line per bad log."""
+    loggers = [logging.getLogger(name) for name in ("distributed", "tornado", "asyncio")]
+    levels = [log.level for log in loggers]
+    for log in loggers:
+        log.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for log, level in zip(loggers, levels, strict=True):
+            log.setLevel(level)
+
+
+@contextmanager
+def open_pool(
+    *, jobs: int | None = None, scheduler: str | None = None, items: int = 2
+) -> Iterator[Pool]:
+    """The pool that runs ``items`` items with ``jobs`` local processes or on ``scheduler``.
+
+    Args:
+        jobs: Local worker processes (default: :func:`default_jobs`); 1 runs in this process.
+        scheduler: Address of a running Dask scheduler (``tcp://host:8786``); ``jobs`` is then
+            not used: the scheduler's workers are.
+        items: How many items will be run: a single one runs in this process (no cluster is
+            worth starting for it) unless a scheduler is given.
+
+    Raises:
+        ConfigError: ``jobs`` < 1, both ``jobs`` and ``scheduler``, or a scheduler that cannot
+            be reached, has no workers, or whose workers run another impplan.
+    """
+    if jobs is not None and jobs < 1:
+        raise ConfigError("--jobs must be at least 1", value=jobs)
+    if scheduler is not None and jobs is not None:
+        raise ConfigError(
+            "give --jobs or --scheduler, not both",
+            value=f"--jobs {jobs}, --scheduler {scheduler}",
+            hint="a scheduler's workers are the jobs",
+        )
+    if scheduler is not None:
+        with quiet_dask(), _remote(scheduler) as pool:
+            yield pool
+        return
+    jobs = default_jobs() if jobs is None else jobs
+    if jobs == 1 or items <= 1:
+        yield Pool()
+        return
+    with quiet_dask(), _local(min(jobs, items)) as pool:
+        yield pool
+
+
+@contextmanager
+def _local(workers: int) -> Iterator[Pool]:
+    dask = _dask()
+    cluster = dask.LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=logging.CRITICAL,
+    )
+    try:
+        with dask.Client(cluster, set_as_default=False) as client:
+            yield DaskPool(client, f"{workers} local worker processes")
+    finally:
+        with contextlib.suppress(Exception):  # a worker already gone, Ctrl-C twice
+            cluster.close()
+
+
+@contextmanager
+def _remote(address: str) -> Iterator[Pool]:
+    try:
+        client = _dask().Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
+    except (OSError, TimeoutError, ValueError, TypeError) as err:
+        raise InputError(
+            "cannot reach the Dask scheduler",
+            value=f"{address}: {_reason(err)}",
+            hint="start one with `dask scheduler` (and workers with `dask worker ADDRESS`), "
+            "or check the address and port",
+        ) from None
+    try:
+        try:
+            client.wait_for_workers(1, timeout=WORKERS_TIMEOUT_S)
+        except (OSError, TimeoutError) as err:
+            raise InputError(
+                "the Dask scheduler has no workers",
+                value=f"{address}, none after {WORKERS_TIMEOUT_S:g} s ({_reason(err)})",
+                hint="start workers with `dask worker ADDRESS`",
+            ) from None
+        _check_versions(client, address)
+        yield DaskPool(client, f"the Dask scheduler at {address}")
+    finally:
+        with contextlib.suppress(Exception):
+            client.close()
+
+
+def _check_versions(client: Any, address: str) -> None:
+    """Every worker imports the same impplan as this process (its tasks are its functions)."""
+    from impplan_cli import __version__
+
+    try:
+        versions = client.run(worker_version)
+    except Exception as err:  # the workers cannot unpickle impplan's functions
+        raise InputError(
+            "the Dask workers cannot run impplan",
+            value=f"{address}: {_reason(err)}",
+            hint="install impplan on every worker (the same version as here)",
+        ) from None
+    other = {w: v for w, v in versions.items() if v != __version__}
+    if other:
+        raise InputError(
+            f"Dask workers run another impplan than this one ({__version__})",
+            value=", ".join(f"{w}: {v}" for w, v in sorted(other.items())),
+            hint="install the same impplan version on every worker",
+        )
+
+
+def _reason(err: BaseException) -> str:
+    text = " ".join(str(err).split())
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
