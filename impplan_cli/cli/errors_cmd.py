@@ -18,6 +18,7 @@ from impplan_cli.cli._common import (
     stderr_console,
     stdout_console,
 )
+from impplan_cli.cli._fleetopts import fleet_options, one_log
 from impplan_cli.cli._logopts import log_options
 
 if TYPE_CHECKING:
@@ -28,10 +29,10 @@ if TYPE_CHECKING:
     "errors",
     epilog=(
         "Example: impplan errors sample_logs/walk-rough.mcap --start 2 --percentile 99.5 "
-        "-o errors.json"
+        "-o errors.json; over a fleet: impplan errors logs/ --cache ~/.cache/impplan -o fleet.json"
     ),
 )
-@click.argument("log", type=click.Path())
+@click.argument("logs", metavar="LOG...", nargs=-1, required=True, type=click.Path())
 @log_options
 @click.option(
     "--start", "start_s", type=FINITE, help="Window start, s from the log's first message."
@@ -55,11 +56,14 @@ if TYPE_CHECKING:
     type=click.Path(dir_okay=False),
     help="Write the JSON (what --json prints) to this file: the input of `impplan plan --errors`.",
 )
-@click.option("--plot", type=FigurePath(), help="Write the error time series (.png/.svg/.pdf).")
+@click.option(
+    "--plot", type=FigurePath(), help="Write the error time series (.png/.svg/.pdf); one log."
+)
+@fleet_options
 @json_option
 @force_option
 def errors_command(
-    log: str,
+    logs: tuple[str, ...],
     profile: Profile | str | None,  # a Profile with --time (see log_options)
     signals: tuple[str, ...],
     distro: str,
@@ -70,6 +74,10 @@ def errors_command(
     frame: str,
     output: str | None,
     plot: str | None,
+    jobs: int | None,
+    scheduler: str | None,
+    cache: str | None,
+    keep_going: bool,
     as_json: bool,
     force: bool,
 ) -> None:
@@ -78,13 +86,43 @@ def errors_command(
     These are the paper's worst-case initial errors that `impplan plan` needs. Errors are
     measured minus reference: x y z in m and m/s, roll pitch yaw (rotation vector) in rad
     and rad/s.
+
+    Several logs, or folders (searched for logs of every format), give the envelope: per
+    axis the largest over the logs (with --percentile: the percentile of every log's samples
+    pooled), the log it comes from, and each log's own result, read in parallel (--jobs, or
+    a Dask cluster with --scheduler; docs/fleet.md).
     """
-    from impplan_cli.api.errors import compute_errors
     from impplan_cli.outputs import check_outputs
     from impplan_cli.signals.profile import parse_signal_option
 
     check_outputs(output, plot, force=force)
     overrides = [parse_signal_option(s) for s in signals]
+    if not one_log(logs):
+        from impplan_cli.cli._errors_many import errors_many
+
+        errors_many(
+            logs,
+            profile=profile,
+            overrides=overrides,
+            start_s=start_s,
+            end_s=end_s,
+            percentile=percentile,
+            frame=frame,
+            distro=distro,
+            msg_dirs=msg_dirs,
+            output=output,
+            plot=plot,
+            jobs=jobs,
+            scheduler=scheduler,
+            cache=cache,
+            keep_going=keep_going,
+            as_json=as_json,
+            force=force,
+        )
+        return
+    from impplan_cli.api.errors import compute_errors
+
+    log = logs[0]
     with progress("Reading") as callback:
         result = compute_errors(
             log,

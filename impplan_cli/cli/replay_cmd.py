@@ -17,6 +17,7 @@ from impplan_cli.cli._common import (
     stderr_console,
     stdout_console,
 )
+from impplan_cli.cli._fleetopts import fleet_options, one_log
 from impplan_cli.cli._logopts import log_options
 
 if TYPE_CHECKING:
@@ -27,10 +28,11 @@ if TYPE_CHECKING:
     "replay",
     epilog=(
         "Example: impplan replay sample_logs/push-ros2-mcap --schedule schedule.json "
-        "--compare low --compare high -o replay_report (exit 1 when a check fails)"
+        "--compare low --compare high -o replay_report (exit 1 when a check fails); a fleet: "
+        "impplan replay logs/ --schedule schedule.json -o fleet_report"
     ),
 )
-@click.argument("log", type=click.Path())
+@click.argument("logs", metavar="LOG...", nargs=-1, required=True, type=click.Path())
 @click.option(
     "--schedule",
     "schedule_path",
@@ -104,10 +106,11 @@ if TYPE_CHECKING:
     show_default=True,
     help="Exit 1 when a check fails (violation) or never (none).",
 )
+@fleet_options
 @json_option
 @force_option
 def replay_command(
-    log: str,
+    logs: tuple[str, ...],
     schedule_path: str,
     profile: Profile | str | None,  # a Profile with --time (see log_options)
     signals: tuple[str, ...],
@@ -125,6 +128,10 @@ def replay_command(
     end_s: float | None,
     output: str | None,
     fail_on: str,
+    jobs: int | None,
+    scheduler: str | None,
+    cache: str | None,
+    keep_going: bool,
     as_json: bool,
     force: bool,
 ) -> None:
@@ -133,6 +140,10 @@ def replay_command(
     The external force is reconstructed from the logged error and the gains the log was
     recorded with, then drives the closed-loop model under the schedule (and the --compare
     gains). Exit code 0 when every check passes, 1 when one fails, 2 for bad input.
+
+    Several logs, or folders (searched for logs of every format), are replayed in parallel
+    (--jobs, or a Dask cluster with --scheduler; docs/fleet.md) under the one schedule: a
+    verdict per log and overall, and with -o one report of all with a page per log.
     """
     from impplan_cli.api.replay import parse_contact, parse_gains, replay_log
     from impplan_cli.errors import CheckFailed
@@ -153,6 +164,37 @@ def replay_command(
     check_window(start_s, end_s)
     schedule = read_schedule(schedule_path)
     d_int = load_identified(identified).d_intrinsic if identified else None
+    if not one_log(logs):
+        from impplan_cli.cli._replay_many import replay_many_command
+
+        replay_many_command(
+            logs,
+            schedule_path,
+            profile=profile,
+            overrides=[parse_signal_option(s) for s in signals],
+            d_intrinsic=None if d_int is None else d_int.tolist(),
+            logged_gains=logged_gains,
+            compare=compare,
+            contacts=[parse_contact(c) for c in contacts],
+            limits=load_limits(limits) if limits else None,
+            reconstruction=reconstruction,
+            window=window,
+            min_fit=min_fit,
+            start_s=start_s,
+            end_s=end_s,
+            distro=distro,
+            msg_dirs=msg_dirs,
+            output=output,
+            fail_on=fail_on,
+            jobs=jobs,
+            scheduler=scheduler,
+            cache=cache,
+            keep_going=keep_going,
+            as_json=as_json,
+            force=force,
+        )
+        return
+    log = logs[0]
     with progress("Reading") as callback:
         result = replay_log(
             log,

@@ -216,7 +216,7 @@ def _local(workers: int) -> Iterator[Pool]:
     )
     try:
         with dask.Client(cluster, set_as_default=False) as client:
-            yield DaskPool(client, f"{workers} local worker processes")
+            yield DaskPool(client, f"on {workers} local worker processes")
     finally:
         with contextlib.suppress(Exception):  # a worker already gone, Ctrl-C twice
             cluster.close()
@@ -243,7 +243,7 @@ def _remote(address: str) -> Iterator[Pool]:
                 hint="start workers with `dask worker ADDRESS`",
             ) from None
         _check_versions(client, address)
-        yield DaskPool(client, f"the Dask scheduler at {address}")
+        yield DaskPool(client, f"on the workers of the Dask scheduler at {address}")
     finally:
         with contextlib.suppress(Exception):
             client.close()
