@@ -190,16 +190,17 @@ def test_every_command_has_help_with_an_example() -> None:
 
 @pytest.mark.parametrize("which", ["built", "sample"])
 def test_errors_do_not_load_the_compiled_loops(which: str, walk_log: Path) -> None:
-    """Importing numba and loading a first loop would add ~0.9 s to `impplan errors`."""
+    """Importing numba and loading a first loop would add ~0.9 s to `impplan errors`, and
+    Dask's distributed ~0.8 s: one log is read in this process, with neither."""
     log = walk_log if which == "built" else Path("sample_logs/walk-rough.mcap")  # body twist
     code = (
         "import sys; from impplan_cli.cli import main;"
         f"sys.argv = ['impplan', 'errors', {str(log)!r}, '--json'];"
         "exec('try:\\n main()\\nexcept SystemExit as e:\\n assert not e.code, e.code');"
-        "print('numba' in sys.modules, file=sys.stderr)"
+        "print('numba' in sys.modules, 'distributed' in sys.modules, file=sys.stderr)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stderr.strip().splitlines()[-1] == "False"
+    assert out.stderr.strip().splitlines()[-1] == "False False"
 
 
 def test_repeated_stamps_that_differ_are_noted(

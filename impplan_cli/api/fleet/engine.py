@@ -24,6 +24,7 @@ import logging
 import math
 import os
 import uuid
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -206,14 +207,16 @@ def open_pool(
 @contextmanager
 def _local(workers: int) -> Iterator[Pool]:
     dask = _dask()
-    cluster = dask.LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        silence_logs=logging.CRITICAL,
-    )
+    with warnings.catch_warnings():  # the scheduler's health page on another port than 8787
+        warnings.filterwarnings("ignore", message="Port .* is already in use")
+        cluster = dask.LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=logging.CRITICAL,
+        )
     try:
         with dask.Client(cluster, set_as_default=False) as client:
             yield DaskPool(client, f"on {workers} local worker processes")
