@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -15,3 +17,24 @@ def realworld() -> Path:
     if not REALWORLD.is_dir():
         pytest.skip(f"third-party logs not present at {REALWORLD}")
     return REALWORLD
+
+
+@pytest.fixture(scope="session")
+def fleet(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[Path]]:
+    """A folder of 8 short logs in every format (and files that are not logs), and the logs."""
+    from tests.fleetbuilder import write_fleet
+
+    folder = tmp_path_factory.mktemp("fleet") / "logs"
+    return folder, write_fleet(folder)
+
+
+@pytest.fixture(scope="session")
+def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    """A Dask scheduler and two single-threaded workers on 127.0.0.1 (the dask CLI's)."""
+    from tests.fleetbuilder import Cluster
+
+    running = Cluster(tmp_path_factory.mktemp("dask"))
+    try:
+        yield running
+    finally:
+        running.close()

@@ -20,7 +20,7 @@ from impplan_cli.api.fleet.errors import FleetErrors, compute_errors_many
 from impplan_cli.errors import InputError
 from impplan_cli.logs.formats import LogFormat
 from impplan_cli.naming import AXES
-from tests.api.fleet.conftest import Cluster
+from tests.fleetbuilder import Cluster
 from tests.logbuilder import trajectory, write_walk_log
 
 

@@ -1,4 +1,5 @@
-"""A fleet of short logs in every format, and a real Dask cluster on 127.0.0.1 to read it."""
+"""A fleet of short logs in every format, and a real Dask cluster on 127.0.0.1 to read it
+(the fixtures ``fleet`` and ``cluster`` are in tests/conftest.py, for every test folder)."""
 
 from __future__ import annotations
 
@@ -7,15 +8,12 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import pytest
-
 from tests.logbuilder import ALL_FORMATS, trajectory, write_walk_log
 
-ROOT = Path(__file__).resolve().parents[3]
+ROOT = Path(__file__).resolve().parents[1]
 START_TIMEOUT_S = 60.0
 
 
@@ -36,13 +34,6 @@ def write_fleet(folder: Path, n: int = 300) -> list[Path]:
     (folder / "README.md").write_text("walking logs of two robots\n")
     (folder / "robot-b" / "notes.json").write_text("{}\n")
     return logs
-
-
-@pytest.fixture(scope="package")
-def fleet(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[Path]]:
-    """A folder of 8 short logs in every format, and the logs."""
-    folder = tmp_path_factory.mktemp("fleet") / "logs"
-    return folder, write_fleet(folder)
 
 
 class Cluster:
@@ -117,13 +108,3 @@ class Cluster:
             except subprocess.TimeoutExpired:
                 os.kill(proc.pid, signal.SIGKILL)
                 proc.wait(timeout=5)
-
-
-@pytest.fixture(scope="package")
-def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
-    """A scheduler and two single-threaded workers on 127.0.0.1, for the package's tests."""
-    running = Cluster(tmp_path_factory.mktemp("dask"))
-    try:
-        yield running
-    finally:
-        running.close()

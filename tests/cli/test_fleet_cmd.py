@@ -1,0 +1,163 @@
+"""``impplan errors`` and ``replay`` over several logs and folders: outputs, exit codes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from impplan_cli.api.errors import compute_errors
+from impplan_cli.api.fleet import engine
+from impplan_cli.api.replay import replay_log
+from tests.clirun import run_cli
+
+SCALE = "0.04,0.04,0.04,0.5236,0.5236,0.5236"
+
+
+def _json(args: list[str], capsys: pytest.CaptureFixture[str], code: int = 0) -> Any:
+    got, out, err = run_cli(args, capsys)
+    assert got == code, err
+    return json.loads(out)
+
+
+def test_one_log_gives_the_single_log_result(
+    fleet: tuple[Path, list[Path]], capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = fleet[1][0]
+    js = _json(["errors", str(log), "--json"], capsys)
+    assert js == json.loads(json.dumps(compute_errors(log).to_json()))
+    assert "logs" not in js
+
+
+def test_a_folder_gives_the_envelope_the_same_however_it_is_read(
+    fleet: tuple[Path, list[Path]],
+    cluster: Any,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    tmp_path: Path,
+) -> None:
+    folder = str(fleet[0])
+    one = _json(["errors", folder, "--jobs", "1", "--json", "-o", str(tmp_path / "e.json")], capsys)
+    assert one == json.loads((tmp_path / "e.json").read_text())
+    assert len(one["logs"]) == 8
+    assert one["failed"] == []
+    assert set(one["worst_log"]["x0_max"].values()) <= {js["log"] for js in one["logs"]}
+    for axis in one["axes"]:
+        assert one["x0_max"][axis] == max(js["x0_max"][axis] for js in one["logs"])
+    monkeypatch.setenv("DASK_SCHEDULER_ADDRESS", cluster.address)  # --jobs 2: tests/api/fleet
+    remote = _json(["errors", folder, "--json"], capsys)
+    assert one == remote
+    code, out, err = run_cli(["errors", folder], capsys)  # the tables
+    assert code == 0, err
+    assert "envelope over 8 logs" in out
+    assert f"read on the workers of the Dask scheduler at {cluster.address}" in err
+
+
+def test_plan_takes_the_envelope(
+    fleet: tuple[Path, list[Path]], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    envelope = tmp_path / "fleet.json"
+    js = _json(["errors", str(fleet[0]), "--jobs", "1", "-o", str(envelope), "--json"], capsys)
+    args = ["plan", "--errors", str(envelope), "--inertia", "30,30,30,0.6,1.6,1.8"]
+    plan = _json([*args, "--b", SCALE, "--duration", "1", "--json"], capsys)
+    assert plan["inputs"]["x0_max"] == js["x0_max"]
+    assert plan["inputs"]["xdot0_max"] == js["xdot0_max"]
+
+
+def test_bad_logs_exit_2_each_with_its_line_unless_keep_going(
+    fleet: tuple[Path, list[Path]], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    cut = tmp_path / "cut.bag"
+    cut.write_bytes(fleet[1][3].read_bytes()[:500])
+    logs = [str(fleet[1][0]), str(fleet[1][1]), str(cut)]
+    out_file = tmp_path / "e.json"
+    code, _, err = run_cli(["errors", *logs, "--jobs", "1", "-o", str(out_file)], capsys)
+    assert code == 2
+    lines = err.strip().splitlines()
+    first = next(line for line in lines if line.startswith("Error: "))
+    assert first.startswith(f"Error: {cut}: ")
+    assert lines[-1].startswith("Error: 1 of 3 logs could not be read")
+    assert "--keep-going" in lines[-1]
+    assert not out_file.exists()  # no envelope that leaves a log out without being asked to
+    js = _json(
+        ["errors", *logs, "--jobs", "1", "--keep-going", "-o", str(out_file), "--json"], capsys
+    )
+    assert [f["log"] for f in js["failed"]] == [str(cut)]
+    assert len(js["logs"]) == 2
+    assert json.loads(out_file.read_text()) == js
+
+
+def test_an_unreachable_scheduler_is_one_line_and_exit_2(
+    fleet: tuple[Path, list[Path]],
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(engine, "CONNECT_TIMEOUT_S", 1.0)
+    args = ["errors", str(fleet[0]), "--scheduler", "tcp://127.0.0.1:9"]
+    code, _, err = run_cli(args, capsys)
+    assert code == 2
+    assert err.startswith("Error: cannot reach the Dask scheduler (tcp://127.0.0.1:9")
+    assert len(err.strip().splitlines()) == 1
+    code, _, err = run_cli([*args[:2], "--jobs", "2", "--scheduler", "tcp://h:1"], capsys)
+    assert code == 2
+    assert "give --jobs or --scheduler, not both" in err
+
+
+def test_plot_is_for_one_log(
+    fleet: tuple[Path, list[Path]], capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, _, err = run_cli(["errors", str(fleet[0]), "--plot", "p.png"], capsys)
+    assert code == 2
+    assert "--plot draws one log's error series" in err
+
+
+@pytest.fixture(scope="module")
+def schedule(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from impplan_cli.api.plan import plan
+    from impplan_cli.files.schedule_write import write_schedule
+
+    path = tmp_path_factory.mktemp("schedule") / "s.json"
+    result = plan(
+        x0_max=[0.03, 0.03, 0.015, 0.06, 0.03, 0.09],
+        xdot0_max=[0.3, 0.3, 0.15, 0.9, 0.6, 0.3],
+        inertia=[30, 30, 30, 0.6, 1.6, 1.8],
+        b=[float(v) for v in SCALE.split(",")],
+        duration=1.0,
+    )
+    write_schedule(result.schedule, path, force=False)
+    return path
+
+
+def test_replay_gives_each_logs_verdict_and_one_report(
+    fleet: tuple[Path, list[Path]],
+    schedule: Path,
+    capsys: pytest.CaptureFixture[str],
+    tmp_path: Path,
+) -> None:
+    logs = fleet[1][:2]
+    report = tmp_path / "report"
+    args = ["replay", *map(str, logs), "--schedule", str(schedule), "--logged-gains", "low"]
+    js = _json([*args, "--jobs", "1", "-o", str(report), "--json"], capsys, code=1)
+    assert js == json.loads((report / "summary.json").read_text())
+    single = [replay_log(p, schedule, logged_gains="low").to_json() for p in logs]
+    assert [s["pass"] for s in js["logs"]] == [s["pass"] for s in single]
+    assert js["pass"] == all(s["pass"] for s in single)
+    assert js["counts"] == {
+        "logs": 2,
+        "passed": sum(s["pass"] for s in single),
+        "not_passed": sum(not s["pass"] for s in single),
+        "bad": 0,
+    }
+    for mine, theirs in zip(js["logs"], single, strict=True):
+        assert mine["axes"] == json.loads(json.dumps(theirs["axes"]))
+        page = report / mine["page"]
+        assert page.is_file()
+        assert (page.parent / "replay_x.png").is_file()
+        assert json.loads((page.parent / "summary.json").read_text())["axes"] == mine["axes"]
+    html = (report / "report.html").read_text()
+    assert all(s["page"] in html for s in js["logs"])
+    code, out, err = run_cli([*args, "--jobs", "1", "--fail-on", "none"], capsys)
+    assert code == 0, err
+    assert "replay of 2 logs" in out
