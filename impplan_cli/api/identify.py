@@ -298,6 +298,8 @@ def identify(
     msg_dirs: Sequence[str | Path] = (),
     criteria: TrialCriteria | None = None,
     progress: ProgressCallback | None = None,
+    jobs: int | None = 1,
+    scheduler: str | None = None,
 ) -> IdentifyResult:
     """Identify ``m`` and ``d_intrinsic`` per axis from the trials in ``log_paths``.
 
@@ -310,7 +312,10 @@ def identify(
         mass: Fix the mass (one value for every axis, or per axis) and fit d_intrinsic only.
         overrides, distro, msg_dirs: How to read the logs (see :func:`load_tracking`).
         criteria: Thresholds of the trial checks.
-        progress: ``callback(done, total)`` while reading each log.
+        progress: ``callback(done, total)`` while reading each log (in this process), or
+            over the logs (on workers).
+        jobs, scheduler: Read the logs in ``jobs`` local processes (None: the cores here), or
+            on a running Dask scheduler's workers (:mod:`impplan_cli.api.fleet.engine`).
 
     Raises:
         InputError: No logs, no trials found, all trials rejected, a single stiffness value
@@ -336,31 +341,98 @@ def identify(
         seen[real] = path
     masses = _masses(mass, axes)
     table = read_trials_table(trials_file) if trials_file is not None else None
-    loaded: list[TrackingData] = []
-    for path in log_paths:
-        loaded.append(
-            load_tracking(
-                path,
-                profile=profile,
-                overrides=overrides,
-                extras=("gains", "events"),
-                optional=("gains", "events") if table is not None else (),
-                distro=distro,
-                msg_dirs=msg_dirs,
-                progress=progress,
-            )
-        )
-    durations = [float(d.t[-1]) for d in loaded]
+    # Which rows are whose is known before reading; their times are checked against each
+    # log's duration once read.
     rows_per_log = (
-        rows_for_logs(table, logs=list(log_paths), durations=durations, path=trials_file or "")
-        if table is not None
+        rows_for_logs(
+            table, logs=list(log_paths), durations=[math.inf] * len(log_paths), path=trials_file
+        )
+        if table is not None and trials_file is not None
         else None
     )
-    logs: list[LogTrials] = []
-    for i, data in enumerate(loaded):
-        rows = None if rows_per_log is None else rows_per_log[i]
-        logs.append(_detect(data, i, axes, rows, criteria))
-    return _fit_all(logs, axes, masses, loaded, trials_file)
+    reads = [
+        _Read(
+            path,
+            i,
+            profile,
+            tuple(overrides),
+            distro,
+            tuple(msg_dirs),
+            axes,
+            None if rows_per_log is None else tuple(rows_per_log[i]),
+            criteria,
+        )
+        for i, path in enumerate(log_paths)
+    ]
+    logs = _read_all(reads, jobs=jobs, scheduler=scheduler, progress=progress)
+    if table is not None and trials_file is not None:
+        rows_for_logs(
+            table,
+            logs=list(log_paths),
+            durations=[log.duration_s for log in logs],
+            path=trials_file,
+        )
+    return _fit_all(logs, axes, masses, [log.signals for log in logs], trials_file)
+
+
+@dataclass(frozen=True)
+class _Read:
+    """One log to read and find the trials of (on a worker, or here)."""
+
+    path: str | Path
+    index: int
+    profile: Profile | str | Path | None
+    overrides: tuple[tuple[str, SignalSpec], ...]
+    distro: str
+    msg_dirs: tuple[str | Path, ...]
+    axes: tuple[str, ...]
+    rows: tuple[TableRow, ...] | None
+    criteria: TrialCriteria | None
+
+
+def _read_one(read: _Read, progress: ProgressCallback | None = None) -> LogTrials:
+    data = load_tracking(
+        read.path,
+        profile=read.profile,
+        overrides=read.overrides,
+        extras=("gains", "events"),
+        optional=("gains", "events") if read.rows is not None else (),
+        distro=read.distro,
+        msg_dirs=read.msg_dirs,
+        progress=progress,
+    )
+    rows = None if read.rows is None else list(read.rows)
+    return _detect(data, read.index, read.axes, rows, read.criteria)
+
+
+def _read_all(
+    reads: list[_Read],
+    *,
+    jobs: int | None,
+    scheduler: str | None,
+    progress: ProgressCallback | None,
+) -> list[LogTrials]:
+    """Every log's trials, read in parallel (:mod:`impplan_cli.api.fleet.engine`); in this
+    process ``progress`` follows the bytes read, on workers the logs read."""
+    from impplan_cli.api.fleet.engine import Pool, open_pool
+
+    with open_pool(jobs=jobs, scheduler=scheduler, items=len(reads)) as pool:
+        if type(pool) is Pool:
+            return [_read_one(read, progress) for read in reads]
+        out: list[LogTrials | None] = [None] * len(reads)
+        for done, (i, logged) in enumerate(pool.run(_read_one, reads), start=1):
+            out[i] = logged
+            if progress is not None:
+                progress(done, len(reads))
+    if any(not isinstance(log, LogTrials) for log in out):
+        raise InputError("the workers reading a log kept dying", value=_died(out, reads))
+    return [log for log in out if isinstance(log, LogTrials)]
+
+
+def _died(out: list[Any], reads: list[_Read]) -> str:
+    return ", ".join(
+        str(r.path) for r, log in zip(reads, out, strict=True) if not isinstance(log, LogTrials)
+    )
 
 
 def _detect(
@@ -403,7 +475,7 @@ def _fit_all(
     logs: list[LogTrials],
     axes: tuple[str, ...],
     masses: dict[str, float],
-    loaded: list[TrackingData],
+    sources: Sequence[Mapping[str, Any]],
     trials_file: str | Path | None = None,
 ) -> IdentifyResult:
     found = sum(len(log.detection.trials) + len(log.detection.rejected) for log in logs)
@@ -411,7 +483,7 @@ def _fit_all(
         hint = (
             f"the trials table {trials_file} has no rows for axes {','.join(axes)} in these logs"
             if trials_file is not None
-            else _looked_for(loaded, axes)
+            else _looked_for(sources, axes)
         )
         raise InputError(
             "no trials found", value=", ".join(log.path.name for log in logs), hint=hint
@@ -464,9 +536,9 @@ def _masses(mass: float | Mapping[str, float] | None, axes: tuple[str, ...]) -> 
     return values
 
 
-def _looked_for(loaded: list[TrackingData], axes: tuple[str, ...]) -> str:
-    events = {str(d.source.get("events", {}).get("topic", "")) for d in loaded} - {""}
-    gains = {str(d.source.get("gains", {}).get("topic", "")) for d in loaded} - {""}
+def _looked_for(sources: Sequence[Mapping[str, Any]], axes: tuple[str, ...]) -> str:
+    events = {str(s.get("events", {}).get("topic", "")) for s in sources} - {""}
+    gains = {str(s.get("gains", {}).get("topic", "")) for s in sources} - {""}
     parts = [
         "looked for trial_start/trial_end events"
         + (f" on {', '.join(sorted(events))}" if events else " (the logs have no events topic)"),

@@ -17,6 +17,7 @@ from impplan_cli.cli._common import (
     stderr_console,
     stdout_console,
 )
+from impplan_cli.cli._fleetopts import pool_options, scheduler_address
 from impplan_cli.cli._logopts import log_options
 
 if TYPE_CHECKING:
@@ -65,6 +66,7 @@ MAX_REJECTED_SHOWN = 20
     type=click.Path(file_okay=False),
     help="Write figures to this folder: measured vs fitted responses and residuals per axis.",
 )
+@pool_options
 @json_option
 @force_option
 def identify_command(
@@ -78,6 +80,8 @@ def identify_command(
     mass: str | None,
     output: str | None,
     plot_dir: str | None,
+    jobs: int | None,
+    scheduler: str | None,
     as_json: bool,
     force: bool,
 ) -> None:
@@ -89,7 +93,8 @@ def identify_command(
     gains. One m and one d_intrinsic per axis are fitted over all accepted trials of all
     logs, by an integrated-ODE linear least squares refined by output error; both are
     reported with 95 % intervals, NRMSE fits and a leave-one-stiffness-out
-    cross-validation (docs/identify.md).
+    cross-validation (docs/identify.md). Several logs are read in parallel (--jobs, or a Dask
+    cluster with --scheduler; docs/fleet.md).
     """
     from impplan_cli.api.identify import identify
     from impplan_cli.naming import parse_axes
@@ -111,6 +116,8 @@ def identify_command(
             distro=distro,
             msg_dirs=msg_dirs,
             progress=callback,
+            jobs=jobs,
+            scheduler=scheduler_address(jobs, scheduler),
         )
     js = result.to_json()
     figures: list[Path] = []

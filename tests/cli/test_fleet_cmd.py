@@ -161,3 +161,21 @@ def test_replay_gives_each_logs_verdict_and_one_report(
     code, out, err = run_cli([*args, "--jobs", "1", "--fail-on", "none"], capsys)
     assert code == 0, err
     assert "replay of 2 logs" in out
+
+
+def test_identify_reads_its_logs_in_parallel_to_the_same_result(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    import shutil
+
+    sample = Path(__file__).resolve().parents[2] / "sample_logs" / "identify.mcap"
+    other = tmp_path / "identify-again.mcap"  # another file: its trials count again
+    shutil.copy(sample, other)
+    args = ["identify", str(sample), str(other), "--axes", "x", "--json"]
+    here = _json([*args, "--jobs", "1"], capsys)
+    there = _json([*args, "--jobs", "2"], capsys)
+    assert here == there
+    assert (
+        here["axes"]["x"]["trials_used"]
+        == 2 * _json(args[:2] + args[3:], capsys)["axes"]["x"]["trials_used"]
+    )
