@@ -32,7 +32,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from impplan_cli.errors import ConfigError
+import numpy as np
+
+from impplan_cli.errors import ConfigError, InputError
 from impplan_cli.naming import AXES
 from impplan_cli.report.jsonout import json_object
 
@@ -292,15 +294,37 @@ def _flatten(prefix: str, value: Any, out: dict[str, Figure]) -> None:
         out[prefix] = value
 
 
-def run_chain(
-    spec: Mapping[str, Any], base: Path, warnings: list[str] | None = None
-) -> dict[str, Figure]:
-    """Run the chain of a check file; returns its figures by dotted name. What makes a step's
-    figures doubtful (the errors step's warnings) is appended to ``warnings``."""
+def _step(item: tuple[str, dict[str, Any]]) -> Any:
+    """One step of a chain, where the work runs: ``(kind, options)`` -> its JSON."""
     from impplan_cli.api.errors import compute_errors
     from impplan_cli.api.identify import identify
-    from impplan_cli.api.plan import LogOptions, plan
     from impplan_cli.api.replay import replay_log
+
+    kind, options = item
+    if kind == "errors":
+        res = compute_errors(**options)
+        return res.to_json()
+    if kind == "identify":
+        return identify(**options).to_json()
+    return replay_log(**options).to_json()
+
+
+def run_chain(
+    spec: Mapping[str, Any],
+    base: Path,
+    warnings: list[str] | None = None,
+    *,
+    jobs: int | None = 1,
+    scheduler: str | None = None,
+) -> dict[str, Figure]:
+    """Run the chain of a check file; returns its figures by dotted name. What makes a step's
+    figures doubtful (the errors step's warnings) is appended to ``warnings``.
+
+    The steps that do not wait on each other run at once, in ``jobs`` local processes (None:
+    the cores here) or on a Dask scheduler's workers: errors beside identify, then, after
+    the plan, every replay."""
+    from impplan_cli.api.fleet.engine import open_pool
+    from impplan_cli.api.plan import LogOptions, plan
 
     chain = spec["chain"]
 
@@ -313,34 +337,53 @@ def run_chain(
     profile = rel(chain.get("profile"))
     figures: dict[str, Figure] = {}
     x0 = xd0 = None
+    first: list[tuple[str, dict[str, Any]]] = []
     if "errors" in chain:
         step = chain["errors"]
-        res = compute_errors(
-            need(step["log"]),
-            profile=profile,
-            percentile=step.get("percentile"),
-            start_s=step.get("start"),
-            end_s=step.get("end"),
-        )
-        x0, xd0 = res.x0_max, res.xdot0_max
-        if warnings is not None:
-            warnings.extend(f"errors step: {w}" for w in res.warnings)
-        js = res.to_json()
-        _flatten(
-            "errors",
-            {"x0_max": js["x0_max"], "xdot0_max": js["xdot0_max"], "samples": js["samples"]},
-            figures,
-        )
-    with tempfile.TemporaryDirectory(prefix="impplan-check-") as scratch:
-        identified = None
-        if "identify" in chain:
-            step = chain["identify"]
-            ident = identify(
-                [need(p) for p in step["logs"]],
-                profile=profile,
-                axes=step.get("axes", ("x", "y", "z")),
+        first.append(
+            (
+                "errors",
+                {
+                    "log_path": need(step["log"]),
+                    "profile": profile,
+                    "percentile": step.get("percentile"),
+                    "start_s": step.get("start"),
+                    "end_s": step.get("end"),
+                },
             )
-            js = ident.to_json()
+        )
+    if "identify" in chain:
+        step = chain["identify"]
+        first.append(
+            (
+                "identify",
+                {
+                    "log_paths": [need(p) for p in step["logs"]],
+                    "profile": profile,
+                    "axes": step.get("axes", ("x", "y", "z")),
+                },
+            )
+        )
+    size = max(len(first), len(chain.get("replay", [])))
+    with (
+        open_pool(jobs=jobs, scheduler=scheduler, items=size) as pool,
+        tempfile.TemporaryDirectory(prefix="impplan-check-") as scratch,
+    ):
+        done = dict(_in_order(pool, first))
+        if "errors" in done:
+            js = done["errors"]
+            x0 = np.array([js["x0_max"][a] for a in AXES])
+            xd0 = np.array([js["xdot0_max"][a] for a in AXES])
+            if warnings is not None:
+                warnings.extend(f"errors step: {w}" for w in js["warnings"])
+            _flatten(
+                "errors",
+                {"x0_max": js["x0_max"], "xdot0_max": js["xdot0_max"], "samples": js["samples"]},
+                figures,
+            )
+        identified = None
+        if "identify" in done:
+            js = done["identify"]
             for axis, row in js["axes"].items():
                 keep = {
                     k: row[k]
@@ -385,25 +428,27 @@ def run_chain(
                     figures,
                 )
             figures["plan.feasible"] = result.feasible
+        replays: list[tuple[str, dict[str, Any]]] = []
         for step in chain.get("replay", []):
             if schedule is None:
                 raise ConfigError("the check's replay steps need a plan step")
-            log = need(step["log"])
             d_int = None
             if identified is not None:
                 from impplan_cli.files.plan_inputs import load_identified
 
                 d_int = load_identified(identified).d_intrinsic.tolist()
-            replayed = replay_log(
-                log,
-                schedule,
-                profile=profile,
-                d_intrinsic=d_int,
-                compare=step.get("compare", ()),
-                min_fit=step.get("min_fit"),
-            )
-            js = replayed.to_json()
-            name = replay_name(step)
+            options = {
+                "log_path": need(step["log"]),
+                "schedule": schedule,
+                "profile": profile,
+                "d_intrinsic": d_int,
+                "compare": step.get("compare", ()),
+                "min_fit": step.get("min_fit"),
+            }
+            replays.append((replay_name(step), options))
+        for name, js in _in_order(
+            pool, [("replay", o) for _, o in replays], [n for n, _ in replays]
+        ):
             figures[f"replay.{name}.pass"] = js["pass"]
             for axis in AXES:
                 row = js["axes"][axis]
@@ -427,6 +472,22 @@ def run_chain(
                     keep = {k: run["axes"][axis][k] for k in ("max_abs_error", "peak_force")}
                     _flatten(f"replay.{name}.compare.{cmp_name}.{axis}", keep, figures)
     return figures
+
+
+def _in_order(
+    pool: Any, items: list[tuple[str, dict[str, Any]]], names: list[str] | None = None
+) -> list[tuple[str, Any]]:
+    """``(name, JSON)`` of each step run in ``pool``, in the chain's order (the first error
+    in that order is the one raised, as when the steps ran one by one)."""
+    from impplan_cli.api.fleet.engine import WorkerDied
+
+    names = [kind for kind, _ in items] if names is None else names
+    out: list[Any] = [None] * len(items)
+    for i, js in pool.run(_step, items):
+        if isinstance(js, WorkerDied):
+            raise InputError(f"the check's {names[i]} step: {js.message}")
+        out[i] = js
+    return list(zip(names, out, strict=True))
 
 
 def _tolerance(name: str, spec: Mapping[str, Any]) -> tuple[float, float]:
@@ -460,12 +521,13 @@ def compare(
     return tuple(diffs)
 
 
-def check(path: str | Path) -> CheckResult:
-    """Run the check file at ``path`` and compare; nothing is written."""
+def check(path: str | Path, *, jobs: int | None = 1, scheduler: str | None = None) -> CheckResult:
+    """Run the check file at ``path`` and compare; nothing is written. ``jobs`` and
+    ``scheduler``: where its steps run (:func:`run_chain`)."""
     path = Path(path)
     spec = load_check(path)
     chain_warnings: list[str] = []
-    actual = run_chain(spec, path.parent, chain_warnings)
+    actual = run_chain(spec, path.parent, chain_warnings, jobs=jobs, scheduler=scheduler)
     expected = spec.get("expected") or {}
     if not isinstance(expected, Mapping):
         raise ConfigError("'expected' must map figure names to values", path=path)

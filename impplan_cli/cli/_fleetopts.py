@@ -77,7 +77,19 @@ def one_log(logs: Sequence[str]) -> bool:
 
 
 def scheduler_address(jobs: int | None, scheduler: str | None) -> str | None:
-    """``--scheduler``, else ``$DASK_SCHEDULER_ADDRESS`` unless ``--jobs`` was given."""
+    """``--scheduler``, else ``$DASK_SCHEDULER_ADDRESS`` unless ``--jobs`` was given.
+
+    Raises:
+        ConfigError: Both ``--jobs`` and ``--scheduler``.
+    """
+    if scheduler is not None and jobs is not None:
+        from impplan_cli.errors import ConfigError
+
+        raise ConfigError(
+            "give --jobs or --scheduler, not both",
+            value=f"--jobs {jobs}, --scheduler {scheduler}",
+            hint="a scheduler's workers are the jobs",
+        )
     if scheduler is None and jobs is None:
         return os.environ.get(SCHEDULER_ENV) or None
     return scheduler

@@ -7,6 +7,7 @@ from typing import Any
 import click
 
 from impplan_cli.cli._common import echo_json, json_option, stderr_console, stdout_console
+from impplan_cli.cli._fleetopts import pool_options, scheduler_address
 
 
 @click.command(
@@ -15,14 +16,18 @@ from impplan_cli.cli._common import echo_json, json_option, stderr_console, stdo
 )
 @click.argument("check_file", type=click.Path(dir_okay=False))
 @click.option("--update", is_flag=True, help="Rewrite the expected values with this run's figures.")
+@pool_options
 @json_option
-def check_command(check_file: str, update: bool, as_json: bool) -> None:
+def check_command(
+    check_file: str, update: bool, jobs: int | None, scheduler: str | None, as_json: bool
+) -> None:
     """Run errors, identify, plan and replay as CHECK_FILE says and compare every figure.
 
     CHECK_FILE (JSON or YAML) names the logs, profile, bounds and limits, and holds the expected
     figures with absolute and relative tolerances. Prints the figures that moved; exits 1 when
     any is outside its tolerance (or new, or missing), 0 otherwise. With --update the expected
-    values are rewritten (JSON files) and the changes listed.
+    values are rewritten (JSON files) and the changes listed. Steps that do not wait on each
+    other run in parallel (errors beside identify, then every replay; --jobs, --scheduler).
     """
     from impplan_cli.api.check import check
     from impplan_cli.api.check import update as write_update
@@ -34,7 +39,7 @@ def check_command(check_file: str, update: bool, as_json: bool) -> None:
             path=check_file,
             hint="keep the expected figures in a JSON check file to update them",
         )
-    result = check(check_file)
+    result = check(check_file, jobs=jobs, scheduler=scheduler_address(jobs, scheduler))
     if as_json:
         echo_json(result.to_json())
     else:

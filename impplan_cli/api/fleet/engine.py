@@ -176,22 +176,16 @@ def open_pool(
     Args:
         jobs: Local worker processes (default: :func:`default_jobs`); 1 runs in this process.
         scheduler: Address of a running Dask scheduler (``tcp://host:8786``); ``jobs`` is then
-            not used: the scheduler's workers are.
+            not used: the scheduler's workers are the jobs.
         items: How many items will be run: a single one runs in this process (no cluster is
             worth starting for it) unless a scheduler is given.
 
     Raises:
-        ConfigError: ``jobs`` < 1, both ``jobs`` and ``scheduler``, or a scheduler that cannot
-            be reached, has no workers, or whose workers run another impplan.
+        ConfigError: ``jobs`` < 1. InputError: a scheduler that cannot be reached, has no
+            workers, or whose workers run another impplan.
     """
     if jobs is not None and jobs < 1:
         raise ConfigError("--jobs must be at least 1", value=jobs)
-    if scheduler is not None and jobs is not None:
-        raise ConfigError(
-            "give --jobs or --scheduler, not both",
-            value=f"--jobs {jobs}, --scheduler {scheduler}",
-            hint="a scheduler's workers are the jobs",
-        )
     if scheduler is not None:
         with quiet_dask(), _remote(scheduler) as pool:
             yield pool
