@@ -8,16 +8,20 @@ limit names) ``<name>``, and list elements ``[]``. A list of numbers or strings 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
+from impplan_cli.logs.formats import LogFormat
 from impplan_cli.naming import AXES
 from tests.clirun import run_cli
+from tests.logbuilder import trajectory, write_walk_log
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLES = ROOT / "sample_logs"
@@ -26,10 +30,12 @@ DOC = ROOT / "docs" / "json.md"
 SECTIONS = {
     "impplan inspect": "inspect",
     "impplan errors": "errors",
+    "impplan errors, several logs": "errors-many",
     "impplan identify": "identify",
     "impplan plan": "plan",
     "Schedule file": "schedule",
     "impplan replay": "replay",
+    "impplan replay, several logs": "replay-many",
     "impplan simulate": "simulate",
     "impplan check": "check",
 }
@@ -48,10 +54,12 @@ NAMED: dict[str, dict[str, frozenset[str]]] = {
         "fields": frozenset(),
     },
     "errors": {"signals": SIGNAL_LITERALS},
+    "errors-many": {"signals": SIGNAL_LITERALS, "logs[].signals": SIGNAL_LITERALS},
     "identify": {"source[].signals": SIGNAL_LITERALS},
     "plan": {"axes.<axis>.limits": frozenset()},
     "schedule": {},
     "replay": {"compare": frozenset(), "inputs.signals": SIGNAL_LITERALS},
+    "replay-many": {"logs[].compare": frozenset(), "logs[].inputs.signals": SIGNAL_LITERALS},
     "simulate": {"messages": frozenset()},
     "check": {},
 }
@@ -60,6 +68,9 @@ that stay as they are."""
 
 BORROWED = {"schedule": ("inputs", "plan")}
 """The schedule file's ``inputs`` are the plan's: its rows are in the plan's table."""
+
+NESTED = {"errors-many": ("logs[]", "errors"), "replay-many": ("logs[]", "replay")}
+"""Outputs that hold another's whole output per log: its rows, under ``logs[].``."""
 
 SPLIT = re.compile(r"(?<!\\)\|")
 
@@ -128,6 +139,18 @@ def produce(work: Path, capsys: pytest.CaptureFixture[str]) -> Outputs:
 
     out["inspect"].append(_json(["inspect", walk, "--json"], capsys))
     out["errors"].append(_json(["errors", walk, "--json", "-o", str(errors_file)], capsys))
+    bad = work / "bad.bag"
+    bad.write_text("not a bag\n")
+    crawl, cache = str(SAMPLES / "crawl.bag"), str(work / "cache")
+    many = [walk, crawl, str(bad), "--jobs", "1", "--keep-going", "--cache", cache, "--json"]
+    out["errors-many"].append(_json(["errors", *many], capsys))
+    gappy = work / "gappy"  # a folder, a log with a gap, no cache
+    gappy.mkdir()
+    traj = trajectory(300, seed=1)
+    keep = np.r_[0:100, 150:300]
+    holed = type(traj)(*(getattr(traj, f.name)[keep] for f in dataclasses.fields(traj)))
+    write_walk_log(gappy / "holed.mcap", holed, LogFormat.MCAP)
+    out["errors-many"].append(_json(["errors", str(gappy), "--jobs", "1", "--json"], capsys))
 
     out["identify"].append(_json(["identify", ident, "--json", "-o", str(identified)], capsys))
     table = work / "trials.csv"  # the x trials of identify.mcap, and one too short to use
@@ -194,6 +217,9 @@ def produce(work: Path, capsys: pytest.CaptureFixture[str]) -> Outputs:
         "--json",
     ]
     out["replay"].append(_json(replay, capsys, codes=(0, 1)))
+    replays = [push, str(SAMPLES / "walk-rough.mcap"), str(bad), "--schedule", str(schedule)]
+    replays += ["--jobs", "1", "--keep-going", "--cache", cache, "--json"]
+    out["replay-many"].append(_json(["replay", *replays], capsys, codes=(0, 1)))
 
     config = work / "scenario.yaml"  # a push log short enough for its obstacle to fit
     config.write_text(
@@ -266,6 +292,9 @@ def test_every_output_key_is_documented(
     if name in BORROWED:
         prefix, other = BORROWED[name]
         rows |= {key for key in docs[other] if within(key, prefix)}
+    if name in NESTED:
+        prefix, other = NESTED[name]
+        rows |= {f"{prefix}.{key}" for key in docs[other]}
     missing = sorted(p for p in produced(outputs, name) if not any(within(k, p) for k in rows))
     assert not missing, f"keys of {name} not in docs/json.md: {missing}"
 

@@ -59,7 +59,7 @@ class Cache:
     """Results by key under ``folder``: ``folder/ab/abcdef.../result.json`` and its files."""
 
     def __init__(self, folder: str | Path) -> None:
-        self.folder = Path(folder)
+        self.folder = Path(folder).expanduser()
 
     def __repr__(self) -> str:
         return f"Cache({str(self.folder)!r})"
