@@ -89,7 +89,7 @@ def main() -> None:
         data = load_tracking(log, extras=("gains", "events"))
         axes = ("x", "y", "z")
         t_rest, c_rest = best(
-            lambda: _fit_all([_detect(data, 0, axes, None, None)], axes, {}, [data])
+            lambda: _fit_all([_detect(data, 0, axes, None, None)], axes, {}, [data.source])
         )
         print(
             f"   identify() end to end: {t_all:.3f} s wall, {c_all:.3f} s CPU (target < 2 s); "
