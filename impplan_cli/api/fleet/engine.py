@@ -93,8 +93,24 @@ class Pool:
 
 
 def run_batch(func: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
-    """``func`` over ``items``, on a worker: one task's work."""
+    """``func`` over ``items``, on a worker: one task's work (the worker's memory set as the
+    command line's first, :func:`impplan_cli.memory.prefer_base_pages`)."""
+    _prepare_worker()
     return [func(item) for item in items]
+
+
+_PREPARED: list[bool] = []
+
+
+def _prepare_worker() -> None:
+    """Once per worker process: the memory settings of the command line, whose absence (and
+    Dask's own eager trimming of the heap) costs a worker several times the reading time on
+    VMs that report free pages."""
+    if not _PREPARED:
+        from impplan_cli.memory import prefer_base_pages
+
+        prefer_base_pages()
+        _PREPARED.append(True)
 
 
 def worker_version() -> str:
