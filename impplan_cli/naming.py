@@ -25,6 +25,7 @@ UNITS: Final = {
     "m": ("kg", "kg m^2"),
     "d": ("N s/m", "N m s/rad"),
     "k": ("N/m", "N m/rad"),
+    "force": ("N", "N m"),
 }
 """Units of each symbol for (translational, rotational) axes."""
 

@@ -34,8 +34,9 @@ from impplan_cli.core.planning.planner import Limits, estimate_mdot
 from impplan_cli.core.planning.ratelimit import eq24_min_slack
 from impplan_cli.core.planning.schedule import Schedule
 from impplan_cli.core.replay import model as rp
+from impplan_cli.core.replay.validity import Validity, validity
 from impplan_cli.errors import ConfigError, SignalError
-from impplan_cli.naming import AXES
+from impplan_cli.naming import AXES, unit
 from impplan_cli.report.jsonout import to_jsonable
 from impplan_cli.signals.load import (
     TrackingData,
@@ -55,6 +56,7 @@ FloatArray = NDArray[np.float64]
 __all__ = [
     "FIT_WARN_PERCENT",
     "PRESETS",
+    "VERDICTS",
     "Contact",
     "ReplayResult",
     "Run",
@@ -65,6 +67,22 @@ __all__ = [
 
 LIMIT_TOLERANCE = 1e-9
 """Relative slack allowed when checking gains against limits (rounding in files)."""
+
+VERDICTS = ("pass", "fail", "inconclusive")
+"""A replay's verdicts: every check held; a bound, limit or stability check broke; or the
+replay cannot vouch for the robot (the model does not reproduce the log, or the plan could not
+guarantee the bound there)."""
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """One verdict (:data:`VERDICTS`) and its reason in one line."""
+
+    verdict: str
+    reason: str
+
+    def to_json(self) -> dict[str, str]:
+        return {"verdict": self.verdict, "reason": self.reason}
 
 
 @dataclass(frozen=True)
@@ -111,16 +129,27 @@ class Run:
         """(N, 6) impedance force ``k x + d x'``, N (N m) (computed on each access)."""
         return rp.impedance_force(self.x, self.xdot, self.d, self.k)
 
-    def axis_json(self, j: int) -> dict[str, Any]:
-        """Figures of axis ``j``."""
+    def axis_json(self, j: int, b: FloatArray, t: FloatArray) -> dict[str, Any]:
+        """Figures of axis ``j``; ``b`` (N, 6) and ``t`` (N,) give the bound at the worst
+        sample."""
+        b_worst = _at(b[:, j], t, float(self.bounds.t_worst[j]))
         return {
             "max_abs_error": float(self.bounds.max_abs_error[j]),
             "worst_margin": float(self.bounds.worst_margin[j]),
             "t_worst": float(self.bounds.t_worst[j]),
+            "b_at_worst": b_worst,
+            "abs_error_at_worst": b_worst - float(self.bounds.worst_margin[j]),
             "violations": int(self.bounds.violations[j]),
             "peak_force": float(self.figures.peak_force[j]),
             "rms_force": float(self.figures.rms_force[j]),
         }
+
+
+def _at(values: FloatArray, t: FloatArray, when: float) -> float:
+    """``values`` at the sample of time ``when`` (NaN for no such time)."""
+    if not (len(t) and np.isfinite(when)):
+        return math.nan
+    return float(values[int(np.clip(np.searchsorted(t, when), 0, len(t) - 1))])
 
 
 def _limit(value: Any) -> float:
@@ -139,7 +168,7 @@ class ReplayResult:
         m: (N, 6) inertia at each sample, kg / kg m^2.
         b: (N, 6) the schedule's bounds at each sample, m / rad.
         u: (N - 1, 6) reconstructed input ``-F_ext`` held over each step, N / N m.
-        logged: The model under the logged gains (its fit to the log is the validity figure).
+        logged: The model under the logged gains (its agreement with the log is the validity).
         schedule_run: The model under the schedule's gains.
         compare: The model under each ``compare`` gain set.
         reconstruction_fit: (6,) NRMSE fit of ``logged`` to the log, %, NaN where the logged
@@ -147,6 +176,9 @@ class ReplayResult:
         stability_min_slack: (6,) least slack of the schedule's eq. 24 over its steps (> 0:
             stable), N s/m / N m s/rad.
         limit_violations: (6,) samples whose closed-loop gains leave the limits.
+        validity: The replay's residual against the log's noise, per axis.
+        feasible: (N, 6) the samples the plan guarantees b for, or None (a hand-written
+            schedule says nothing of it).
         contacts: The contact springs modelled.
         inputs: What was replayed with what (files, hashes, options), as in ``summary.json``.
     """
@@ -162,19 +194,20 @@ class ReplayResult:
     reconstruction_fit: FloatArray
     stability_min_slack: FloatArray
     limit_violations: NDArray[np.int64]
+    validity: Validity
+    feasible: NDArray[np.bool_] | None = None
     contacts: tuple[Contact, ...] = ()
     inputs: dict[str, Any] = field(default_factory=dict)
 
     def __repr__(self) -> str:
-        failed = [a for a, ok in zip(AXES, self.axis_pass, strict=True) if not ok]
         fit = ", ".join(
             f"{a} {f:.0f} %" for a, f in zip(AXES, self.reconstruction_fit, strict=True)
         )
         return (
             f"ReplayResult({self.data.path.name}: {len(self.t)} samples; "
-            f"{'passed' if self.passed else 'failed on ' + ', '.join(failed)}; fit {fit}; "
+            f"{self.verdict.verdict}: {self.verdict.reason}; fit {fit}; "
             f"{len(self.warnings)} warning(s))"
-        )
+        )[:380]
 
     @property
     def stability_ok(self) -> NDArray[np.bool_]:
@@ -183,44 +216,82 @@ class ReplayResult:
 
     @property
     def fit_ok(self) -> NDArray[np.bool_]:
-        """(6,) the replay reproduces the log at least as well as ``min_fit`` asks (where the
-        logged error moves; every axis when no ``min_fit`` was given)."""
-        least = self.inputs.get("min_fit_percent")
-        fit = self.reconstruction_fit
-        if least is None:
-            return np.ones(len(fit), dtype=bool)
-        return np.asarray(np.isnan(fit) | (fit >= float(least)))
+        """(6,) the replay reproduces the log well enough to vouch for the rest: a fit of at
+        least ``min_fit`` or a residual within the log's noise (:attr:`validity`)."""
+        return self.validity.trusted
 
     @property
-    def axis_pass(self) -> NDArray[np.bool_]:
-        """(6,) no bound violation, stable, within limits (and, with ``min_fit``, a replay
-        that reproduces the log well enough to vouch for the rest)."""
-        return np.asarray(
-            (self.schedule_run.bounds.violations == 0)
-            & self.stability_ok
-            & (self.limit_violations == 0)
-            & self.fit_ok
+    def infeasible(self) -> NDArray[np.int64]:
+        """(6,) replayed samples the plan marked infeasible (0 without that information)."""
+        if self.feasible is None:
+            return np.zeros(len(AXES), np.int64)
+        return np.asarray(np.count_nonzero(~self.feasible, axis=0), np.int64)
+
+    def axis_verdict(self, j: int) -> Verdict:
+        """The verdict of axis ``j`` and why."""
+        bounds = self.schedule_run.bounds
+        axis = AXES[j]
+        fails = []
+        if n := int(bounds.violations[j]):
+            t_w = float(bounds.t_worst[j])
+            b_w = _at(self.b[:, j], self.t, t_w)
+            fails.append(
+                f"{n} samples beyond b (|x| {b_w - float(bounds.worst_margin[j]):.4g} "
+                f"{unit('b', axis)} at t = {t_w:.3f} s, b there {b_w:.4g})"
+            )
+        if not self.stability_ok[j]:
+            fails.append(f"eq. 24 violated (least slack {self.stability_min_slack[j]:.3g})")
+        if n := int(self.limit_violations[j]):
+            fails.append(f"{n} samples outside the gain limits")
+        if fails:
+            return Verdict("fail", "; ".join(fails))
+        if not self.validity.trusted[j]:
+            return Verdict("inconclusive", self.validity.reason(j))
+        if n := int(self.infeasible[j]):
+            return Verdict(
+                "inconclusive",
+                f"the plan cannot guarantee b on {n} of {len(self.t)} samples "
+                f"({100 * n / max(len(self.t), 1):.0f} %) of this window (the paper's Remark 2)",
+            )
+        return Verdict(
+            "pass",
+            f"within b (least margin {float(bounds.worst_margin[j]):.4g} {unit('b', axis)} "
+            f"at t = {float(bounds.t_worst[j]):.3f} s), stable, within the limits; "
+            + self.validity.reason(j),
         )
 
     @property
+    def axis_verdicts(self) -> tuple[Verdict, ...]:
+        """:meth:`axis_verdict` of every axis, in axis order."""
+        return tuple(self.axis_verdict(j) for j in range(len(AXES)))
+
+    @property
+    def verdict(self) -> Verdict:
+        """The overall verdict: ``fail`` if an axis failed, else ``inconclusive`` if one is,
+        else ``pass``; the reason names the axes."""
+        verdicts = self.axis_verdicts
+        for kind in ("fail", "inconclusive"):
+            axes = [a for a, v in zip(AXES, verdicts, strict=True) if v.verdict == kind]
+            if axes:
+                what = "a check failed on" if kind == "fail" else "the replay cannot vouch for"
+                return Verdict(kind, f"{what} {', '.join(axes)}")
+        return Verdict("pass", "every axis within its bound, stable and within the limits")
+
+    @property
+    def axis_pass(self) -> NDArray[np.bool_]:
+        """(6,) the axis's verdict is ``pass``."""
+        return np.array([v.verdict == "pass" for v in self.axis_verdicts])
+
+    @property
     def passed(self) -> bool:
-        """Every check on every axis passed."""
-        return bool(self.axis_pass.all())
+        """The overall verdict is ``pass``."""
+        return self.verdict.verdict == "pass"
 
     @property
     def warnings(self) -> list[str]:
-        """What limits the trust in the checks: axes the replay reproduces only roughly, samples
-        the plan could not guarantee b for, and a start from errors larger than the schedule's
-        bounds are guaranteed for."""
+        """What limits the trust in the checks: samples the plan could not guarantee b for,
+        and a start from errors larger than the schedule's bounds are guaranteed for."""
         out = []
-        fit = self.reconstruction_fit
-        low = [a for j, a in enumerate(AXES) if np.isfinite(fit[j]) and fit[j] < FIT_WARN_PERCENT]
-        if low:
-            out.append(
-                f"the replay reproduces the logged error below {FIT_WARN_PERCENT:g} % fit on "
-                f"{', '.join(low)}: there its peaks are the model's, not the robot's (sensor noise "
-                "or forces the model leaves out)"
-            )
         infeasible = self.inputs.get("schedule_infeasible") or {}
         if bad := {a: n for a, n in infeasible.items() if n}:
             out.append(
@@ -277,11 +348,15 @@ class ReplayResult:
 
     def to_json(self) -> dict[str, Any]:
         """The ``summary.json`` of the report."""
+        from impplan_cli.api.replay_notes import comparison_notes, contact_hints, events_json
+
         axes = {}
         valid = np.asarray(self.data.valid, bool)  # as impplan errors takes its x0_max
         measured = np.max(np.abs(self.data.x[valid]), axis=0) if valid.any() else np.zeros(6)
+        v = self.validity
         for j, axis in enumerate(AXES):
-            row = self.schedule_run.axis_json(j)
+            verdict = self.axis_verdict(j)
+            row = self.schedule_run.axis_json(j, self.b, self.t)
             row.update(
                 {
                     "bound_min": float(self.schedule_run.bounds.bound_min[j]),
@@ -290,25 +365,42 @@ class ReplayResult:
                     "limits_ok": bool(self.limit_violations[j] == 0),
                     "limit_violations": int(self.limit_violations[j]),
                     "reconstruction_fit_percent": float(self.reconstruction_fit[j]),
-                    "fit_ok": bool(self.fit_ok[j]),
+                    "residual_rms": float(v.residual_rms[j]),
+                    "noise_rms": float(v.noise_rms[j]),
+                    "residual_to_noise": float(v.noise_ratio[j]),
+                    "fit_ok": bool(v.trusted[j]),
+                    "infeasible_samples": int(self.infeasible[j]),
                     "logged_max_abs_error": float(self.logged.max_abs_all[j]),
                     "measured_max_abs_error": float(measured[j]),
-                    "pass": bool(self.axis_pass[j]),
+                    "pass": verdict.verdict == "pass",
+                    **verdict.to_json(),
                 }
             )
             axes[axis] = row
         compare = {
-            run.name: {"axes": {axis: run.axis_json(j) for j, axis in enumerate(AXES)}}
+            run.name: {
+                "axes": {axis: run.axis_json(j, self.b, self.t) for j, axis in enumerate(AXES)}
+            }
             for run in self.compare
         }
         summary: dict[str, Any] = to_jsonable(
             {
                 "pass": self.passed,
+                **self.verdict.to_json(),
                 "axes": axes,
                 "compare": compare,
-                "logged": {"axes": {axis: self.logged.axis_json(j) for j, axis in enumerate(AXES)}},
+                "comparison_notes": comparison_notes(self),
+                "logged": {
+                    "axes": {
+                        axis: self.logged.axis_json(j, self.b, self.t)
+                        for j, axis in enumerate(AXES)
+                    }
+                },
                 "inputs": self.inputs,
                 "contacts": [c.__dict__ for c in self.contacts],
+                "events": events_json(self.data.events, self.t),
+                "contact_hints": contact_hints(self),
+                "infeasible_spans": infeasible_spans(self.t, self.feasible),
                 "samples": len(self.t),
                 "window": [float(self.t[0]), float(self.t[-1])],
                 "warnings": self.warnings,
@@ -317,8 +409,22 @@ class ReplayResult:
         return summary
 
 
+def infeasible_spans(
+    t: FloatArray, feasible: NDArray[np.bool_] | None
+) -> dict[str, list[list[float]]]:
+    """Per axis, the ``[t0, t1]`` spans (s) of samples the plan marked infeasible."""
+    from impplan_cli.core.planning.spans import false_spans
+
+    if feasible is None:
+        return {}
+    return {
+        a: false_spans(t, feasible[:, j]) for j, a in enumerate(AXES) if not feasible[:, j].all()
+    }
+
+
 FIT_WARN_PERCENT = 80.0
-"""Below this reconstruction fit (%) an axis is warned about."""
+"""An axis whose replay fits the log below this (%) and whose residual the noise does not
+explain is inconclusive (``min_fit`` sets another threshold)."""
 
 
 HOLD_S = 0.5
@@ -383,9 +489,9 @@ def _run(
     valid: NDArray[np.bool_],
     contacts: Sequence[Contact],
     reference: FloatArray | None = None,
-) -> tuple[Run, FloatArray | None]:
+) -> tuple[Run, FloatArray | None, FloatArray | None]:
     """The run under gains ``d``, ``k``; and, with a ``reference`` error, the replay's fit to
-    it over the valid samples (%)."""
+    it over the valid samples (%) and its residual's sum of squares there (m², rad²)."""
     ref_rows = None if reference is None else (reference if valid.all() else reference[valid])
 
     def states() -> tuple[FloatArray, FloatArray]:
@@ -408,9 +514,12 @@ def _run(
     if contacts:  # state-dependent: the states are needed to take the figures
         x, xdot = states()
         figures = rp.run_figures(t, x, xdot, d, k, b, valid)
-        fit = None if ref_rows is None else rp.fit_percent(ref_rows, x[valid])
+        fit = res2 = None
+        if ref_rows is not None:
+            res2 = np.square(ref_rows - x[valid]).sum(axis=0)
+            fit = rp.fit_from_residual(ref_rows, res2)
         run = Run(name, d, k, figures, np.abs(x).max(axis=0), lambda: (x, xdot))
-        return run, fit
+        return run, fit, res2
     summary = rp.simulate_run(
         u,
         m[:-1],
@@ -427,7 +536,8 @@ def _run(
         reference=reference,
     )
     fit = None if ref_rows is None else rp.fit_from_residual(ref_rows, summary.residual2)
-    return Run(name, d, k, summary.figures, summary.max_abs_all, states), fit
+    res2 = None if ref_rows is None else summary.residual2
+    return Run(name, d, k, summary.figures, summary.max_abs_all, states), fit, res2
 
 
 def replay_log(
@@ -477,8 +587,9 @@ def replay_log(
             sensor noise. ``zoh``: the exact inverse of the sampled model from the logged
             ``x`` and ``xdot``; exact for noise-free logs, noise-sensitive otherwise.
         window: Samples of the Savitzky–Golay window (odd); 21 is 52.5 ms at 400 Hz.
-        min_fit: Fail an axis whose replay under the logged gains fits the log below this, %
-            (its verdict would be the model's, not the robot's); None: only warn below
+        min_fit: An axis whose replay under the logged gains fits the log below this (%)
+            and whose residual is larger than the log's noise explains is ``inconclusive``
+            (its verdict would be the model's, not the robot's); None:
             :data:`FIT_WARN_PERCENT`.
         start_s, end_s: Window, s from the log's first message.
         progress: Progress callback while reading.
@@ -528,7 +639,7 @@ def replay_log(
         overrides=overrides,
         start_s=start_s,
         end_s=end_s,
-        extras=("inertia", "gains"),
+        extras=("inertia", "gains", "events"),
         distro=distro,
         msg_dirs=msg_dirs,
         progress=progress,
@@ -569,6 +680,10 @@ def replay_log(
     # ~1e-13 s of rounding), and equal steps let the recursion reuse its coefficients.
     steps = np.round(np.diff(t) * 1e9) / 1e9
     s0 = np.stack([data.x[0], data.xdot[0]], axis=-1)
+    if reconstruction == "savgol" and window <= len(t):
+        # Start from the state of the reconstruction's own first fit: the noisy logged state is
+        # not the one its input continues from, and the difference rings for a second or so.
+        s0 = rp.savgol_state(data.x[:window], float(np.median(steps)), window=window)
     c_log = _plus_row(d_log, d_int)
     if reconstruction == "zoh":
         u = rp.reconstruct_zoh(data.x, data.xdot, m, c_log, k_log, steps[:, None])
@@ -596,10 +711,13 @@ def replay_log(
     def run(name: str, d: FloatArray, k: FloatArray) -> Run:
         return _run(name, t, d, k, d_int, m, u, s0, steps, b, data.valid, contacts)[0]
 
-    logged, fit = _run(
+    logged, fit, res2 = _run(
         "logged", t, d_log, k_log, d_int, m, u, s0, steps, b, data.valid, contacts, data.x
     )
     assert fit is not None
+    assert res2 is not None
+    least = FIT_WARN_PERCENT if min_fit is None else float(min_fit)
+    trust = validity(data.x, res2, fit, data.valid, min_fit=least)
     sched = run("schedule", take_rows(schedule.d, idx), take_rows(schedule.k, idx))
     runs = []
     for text in compare:
@@ -623,7 +741,8 @@ def replay_log(
         "limits": limits.to_json(),
         "reconstruction": reconstruction,
         "savgol_window": window if reconstruction == "savgol" else None,
-        "min_fit_percent": min_fit,
+        "min_fit_percent": least,
+        "noise_ratio_max": trust.noise_ratio_max,
         "signals": data.source,
         "window": [start_s, end_s],
     }
@@ -642,8 +761,10 @@ def replay_log(
     frame = disturbance.get("frame") if isinstance(disturbance, dict) else None
     if isinstance(frame, str) and frame != "world":  # replay checks the world-frame errors
         inputs["schedule_frame"] = frame
+    feasible = None
     if schedule.feasible is not None:  # samples the plan itself could not guarantee b for
-        infeasible = np.count_nonzero(~take_rows(schedule.feasible, idx), axis=0)
+        feasible = np.asarray(take_rows(schedule.feasible, idx), bool)
+        infeasible = np.count_nonzero(~feasible, axis=0)
         inputs["schedule_infeasible"] = {a: int(n) for a, n in zip(AXES, infeasible, strict=True)}
     return ReplayResult(
         data=data,
@@ -657,6 +778,8 @@ def replay_log(
         reconstruction_fit=fit,
         stability_min_slack=np.asarray(slack, np.float64),
         limit_violations=_check_limits(schedule, d_total, limits),
+        validity=trust,
+        feasible=feasible,
         contacts=tuple(contacts),
         inputs=inputs,
     )

@@ -104,10 +104,71 @@ def stderr_console() -> Any:
 
 
 def stdout_console() -> Any:
-    """A rich console on stdout; 120 columns wide when not a terminal (pipes, files, CI logs)."""
+    """A rich console on stdout; when not a terminal (pipes, files, CI logs), ``COLUMNS``
+    columns wide (120 without it)."""
     from rich.console import Console
 
-    return Console() if sys.stdout.isatty() else Console(width=120)
+    if sys.stdout.isatty():
+        return Console()
+    try:
+        width = int(os.environ.get("COLUMNS", "120"))
+    except ValueError:
+        width = 120
+    return Console(width=max(width, 40))
+
+
+def print_table(
+    console: Any,
+    title: str,
+    columns: list[str],
+    rows: list[list[str]],
+    *,
+    caption: str | None = None,
+) -> None:
+    """Print a rich table that fits the console's width without cutting a number: when all
+    columns do not fit, they are split over several tables, each with the first column (the
+    row's name) again.
+
+    Args:
+        console: The rich console.
+        title: The table's title (the parts after the first say ``(continued)``).
+        columns: Headers; the first is left-aligned, the others right-aligned.
+        rows: Cells (rich markup allowed), one list per row.
+        caption: Under the last part.
+    """
+    from rich.table import Table
+
+    def build(cols: list[int], part: int, last: bool) -> Any:
+        table = Table(
+            title=title if part == 0 else f"{title} (continued)",
+            caption=caption if last else None,
+            header_style="bold",
+            show_edge=False,
+        )
+        for i in cols:
+            table.add_column(columns[i], justify="left" if i == 0 else "right", no_wrap=True)
+        for row in rows:
+            table.add_row(*(row[i] for i in cols))
+        return table
+
+    def width(cols: list[int]) -> int:
+        from rich.measure import Measurement
+
+        table = build(cols, 1, False)
+        table.title = None
+        wide = console.options.update(max_width=10_000)
+        return int(Measurement.get(console, wide, table).maximum)
+
+    groups: list[list[int]] = []
+    current = [0]
+    for i in range(1, len(columns)):
+        if len(current) > 1 and width([*current, i]) > console.width:
+            groups.append(current)
+            current = [0]
+        current.append(i)
+    groups.append(current)
+    for part, cols in enumerate(groups):
+        console.print(build(cols, part, part == len(groups) - 1))
 
 
 @contextmanager

@@ -13,6 +13,7 @@ from impplan_cli.cli._common import (
     force_option,
     json_option,
     note_skipped,
+    print_table,
     progress,
     stderr_console,
     stdout_console,
@@ -84,8 +85,9 @@ if TYPE_CHECKING:
 @click.option(
     "--min-fit",
     type=click.FloatRange(0, 100),
-    help="Fail an axis whose replay under the logged gains fits the log below this, % "
-    "(there the verdict is the model's, not the robot's); without it, below 80 % is a warning.",
+    help="Fit (%) from which the replay under the logged gains vouches for an axis whatever "
+    "its residual; below it, an axis whose residual the log's noise does not explain is "
+    "inconclusive. Default 80.",
 )
 @click.option(
     "--start", "start_s", type=FINITE, help="Window start, s from the log's first message."
@@ -99,10 +101,10 @@ if TYPE_CHECKING:
 )
 @click.option(
     "--fail-on",
-    type=Choice(["violation", "none"]),
-    default="violation",
+    type=Choice(["both", "violation", "inconclusive", "none"]),
+    default="both",
     show_default=True,
-    help="Exit 1 when a check fails (violation) or never (none).",
+    help="Which verdicts exit 1: fail (violation), inconclusive, both, or none.",
 )
 @json_option
 @force_option
@@ -132,7 +134,10 @@ def replay_command(
 
     The external force is reconstructed from the logged error and the gains the log was
     recorded with, then drives the closed-loop model under the schedule (and the --compare
-    gains). Exit code 0 when every check passes, 1 when one fails, 2 for bad input.
+    gains). Each axis and the whole replay get a verdict with its reason: pass, fail (a bound,
+    limit or stability check broke) or inconclusive (the model does not reproduce the log
+    beyond its noise, or the plan could not guarantee b there). Exit code 0 for pass, 1 for
+    the verdicts --fail-on names, 2 for bad input.
     """
     from impplan_cli.api.replay import parse_contact, parse_gains, replay_log
     from impplan_cli.errors import CheckFailed
@@ -185,85 +190,112 @@ def replay_command(
         echo_json(summary)
     else:
         _render(summary, report)
-    if not result.passed and fail_on == "violation":
-        least = result.inputs.get("min_fit_percent")
-        failed = [
-            f"{a}: {_why(row, least)}" for a, row in summary["axes"].items() if not row["pass"]
+    verdict = result.verdict.verdict
+    failing = {"both": ("fail", "inconclusive"), "violation": ("fail",), "none": ()}
+    if verdict in failing.get(fail_on, (fail_on,)):
+        reasons = [
+            f"{a}: {row['reason']}"
+            for a, row in summary["axes"].items()
+            if row["verdict"] == verdict
         ]
         raise CheckFailed(
-            "replay check failed",
-            value="; ".join(failed),
+            f"replay {verdict}",
+            value="; ".join(reasons),
             hint=f"see {report}" if report else "rerun with -o DIR for the report",
         )
 
 
-def _why(row: dict[str, Any], least: float | None) -> str:
-    """Which checks an axis failed, in a few words."""
-    reasons = []
-    if row.get("violations"):
-        reasons.append(f"{row['violations']} samples beyond b")
-    if not row.get("stability_ok", True):
-        reasons.append("eq. 24 violated")
-    if not row.get("limits_ok", True):
-        reasons.append(f"{row.get('limit_violations')} samples outside the limits")
-    if not row.get("fit_ok", True):
-        reasons.append(f"fit {row['reconstruction_fit_percent']:.1f} % < --min-fit {least:g}")
-    return ", ".join(reasons) or "failed"
+VERDICT_STYLE = {"pass": "green", "fail": "red", "inconclusive": "yellow"}
 
 
-def _render(summary: dict[str, object], report: object) -> None:
-    from rich.table import Table
+def _verdict(word: str) -> str:
+    return f"[{VERDICT_STYLE.get(word, 'white')}]{word}[/]"
 
+
+def _num(value: object) -> str:
+    return "-" if value is None else f"{value:.4g}"
+
+
+def _render(summary: dict[str, Any], report: object) -> None:
     from impplan_cli.naming import AXES
 
     console = stdout_console()
-    table = Table(title="replay under the schedule", header_style="bold", show_edge=False)
-    cols = (
-        "axis",
-        "peak |x|",
-        "min b",
-        "margin",
-        "violations",
-        "stable",
-        "limits",
-        "peak force",
-        "RMS force",
-        "fit %",
-        "pass",
-    )
-    for col in cols:
-        table.add_column(col, justify="left" if col == "axis" else "right")
     axes = summary["axes"]
-    assert isinstance(axes, dict)
-
-    def num(value: object) -> str:
-        return "-" if value is None else f"{value:.4g}"
-
+    rows = []
     for axis in AXES:
         r = axes[axis]
-        table.add_row(
-            axis,
-            num(r["max_abs_error"]),
-            num(r["bound_min"]),
-            num(r["worst_margin"]),
-            str(r["violations"]),
-            "yes" if r["stability_ok"] else "[red]no[/red]",
-            "yes" if r["limits_ok"] else "[red]no[/red]",
-            num(r["peak_force"]),
-            num(r["rms_force"]),
-            num(r["reconstruction_fit_percent"])
-            + ("" if r.get("fit_ok", True) else " [red]<[/red]"),
-            "[green]pass[/green]" if r["pass"] else "[red]FAIL[/red]",
+        rows.append(
+            [
+                axis,
+                _num(r["max_abs_error"]),
+                f"{r['t_worst']:.3f}",
+                _num(r["abs_error_at_worst"]),
+                _num(r["b_at_worst"]),
+                _num(r["worst_margin"]),
+                str(r["violations"]),
+                _num(r["peak_force"]),
+                _num(r["rms_force"]),
+                "yes" if r["stability_ok"] else "[red]no[/red]",
+                "yes" if r["limits_ok"] else "[red]no[/red]",
+                _num(r["reconstruction_fit_percent"]),
+                _num(r["residual_to_noise"]),
+                _verdict(r["verdict"]),
+            ]
         )
-    console.print(table)
+    print_table(
+        console,
+        "replay under the schedule",
+        [
+            "axis",
+            "peak |x|",
+            "worst t s",
+            "|x| there",
+            "b there",
+            "margin",
+            "viol.",
+            "peak F",
+            "RMS F",
+            "stable",
+            "limits",
+            "fit %",
+            "res/noise",
+            "verdict",
+        ],
+        rows,
+        caption="|x|, b, margin in m (x y z), rad (roll pitch yaw); the worst sample is the one "
+        "of least margin b - |x|; F: impedance force k x + d x', N, N m; res/noise: the "
+        "replay's residual against the log's noise",
+    )
+    for axis in AXES:
+        console.print(f"{axis}: {_verdict(axes[axis]['verdict'])}: {axes[axis]['reason']}")
+    console.print(f"verdict: {_verdict(summary['verdict'])}: {summary['reason']}")
     compare = summary.get("compare")
     assert isinstance(compare, dict)
-    for name, run in compare.items():
-        peaks = ", ".join(
-            f"{a} {run['axes'][a]['max_abs_error']:.3g}/{run['axes'][a]['peak_force']:.3g}"
-            for a in AXES
+    if compare:
+        runs = [("schedule", axes)] + [(name, run["axes"]) for name, run in compare.items()]
+        cols = ["axis"]
+        for name, _ in runs:
+            cols += [f"{name} peak |x|", f"{name} viol.", f"{name} peak F", f"{name} RMS F"]
+        table_rows = []
+        for axis in AXES:
+            cells = [axis]
+            for _, by_axis in runs:
+                r = by_axis[axis]
+                viol = str(r["violations"]) if not r["violations"] else f"[red]{r['violations']}[/]"
+                cells += [
+                    _num(r["max_abs_error"]),
+                    viol,
+                    _num(r["peak_force"]),
+                    _num(r["rms_force"]),
+                ]
+            table_rows.append(cells)
+        print_table(
+            console, "the schedule against the fixed gains, same disturbance", cols, table_rows
         )
-        console.print(f"compare {name}: peak |x| / peak force: {peaks}")
+    for note in summary.get("comparison_notes") or []:
+        console.print(f"[cyan]note[/cyan]: {note}")
+    for hint in summary.get("contact_hints") or []:
+        console.print(f"[cyan]hint[/cyan]: {hint['reason']}")
     inputs = summary.get("inputs")
     note_skipped(inputs.get("signals") if isinstance(inputs, dict) else None)
     warnings = summary.get("warnings") or []
@@ -300,7 +332,7 @@ def report_command(summary: str, output: str | None, force: bool) -> None:
         raise ConfigError("no such file", path=path, hint="give a replay's summary.json") from None
     except ValueError as err:
         raise ConfigError("not valid JSON", value=str(err), path=path) from None
-    if not isinstance(data, dict) or "axes" not in data or "pass" not in data:
+    if not isinstance(data, dict) or "axes" not in data or "verdict" not in data:
         raise ConfigError("not a replay summary", path=path, hint="give a replay's summary.json")
     target = Path(output) if output else path.with_name("report.html")
     if target.suffix.lower() not in (".html", ".htm"):

@@ -27,12 +27,16 @@ MAX_POINTS = 20_000
 """Samples drawn per line at most (longer series are decimated for the figures only)."""
 
 CSS = """
-body { font-family: sans-serif; margin: 2em; color: #222; }
-table { border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }
+body { font-family: sans-serif; margin: 1em auto; max-width: 72em; padding: 0 1em; color: #222; }
+.scroll { overflow-x: auto; }
+table { border-collapse: collapse; margin: 0.5em 0 1em; font-size: 0.9em; }
 th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: right; }
-tr.ok th { background: #e6f4e6; } tr.bad th { background: #f8e0e0; }
-.verdict { font-size: 1.6em; font-weight: bold; }
-figure { margin: 1em 0; } img { max-width: 100%; }
+td:nth-child(3):last-child { text-align: left; }
+tr.pass th { background: #e6f4e6; } tr.fail th { background: #f8e0e0; }
+tr.inconclusive th { background: #fbefd5; }
+.verdict { font-size: 1.6em; font-weight: bold; margin-bottom: 0; }
+.v-pass { color: #1a7f1a; } .v-fail { color: #b00; } .v-inconclusive { color: #a66a00; }
+figure { margin: 1em 0; } img { max-width: 100%; height: auto; }
 pre { background: #f6f6f6; padding: 1em; overflow-x: auto; font-size: 0.8em; }
 """
 
@@ -129,6 +133,165 @@ def _fmt(value: Any) -> str:
     return html.escape(str(value))
 
 
+def _table(head: list[str], rows: list[tuple[str, list[str]]]) -> str:
+    """A table whose first column names the row; ``rows`` as ``(css class, cells)``, the
+    cells already HTML."""
+    heads = "".join(f"<th>{h}</th>" for h in head)
+    body = "".join(
+        f"<tr class='{cls}'><th>{cells[0]}</th>"
+        + "".join(f"<td>{c}</td>" for c in cells[1:])
+        + "</tr>"
+        for cls, cells in rows
+    )
+    return f"<div class='scroll'><table><tr>{heads}</tr>{body}</table></div>"
+
+
+def _verdict(word: str) -> str:
+    return f"<span class='v-{html.escape(word)}'>{html.escape(word)}</span>"
+
+
+def verdict_section(summary: dict[str, Any]) -> str:
+    """The verdicts (overall and per axis, with reasons) and the per-axis tables of a replay
+    summary, as HTML (also used by the chain's report)."""
+    axes = summary["axes"]
+    verdict_rows = [
+        (row["verdict"], [axis, _verdict(row["verdict"]), html.escape(row["reason"])])
+        for axis, row in ((a, axes[a]) for a in AXES)
+    ]
+    bounds_rows = []
+    for axis in AXES:
+        r = axes[axis]
+        bounds_rows.append(
+            (
+                r["verdict"],
+                [
+                    axis,
+                    _fmt(r["max_abs_error"]),
+                    f"{r['t_worst']:.3f}",
+                    _fmt(r["abs_error_at_worst"]),
+                    _fmt(r["b_at_worst"]),
+                    _fmt(r["worst_margin"]),
+                    _fmt(r["violations"]),
+                ],
+            )
+        )
+    model_rows = []
+    for axis in AXES:
+        r = axes[axis]
+        model_rows.append(
+            (
+                r["verdict"],
+                [
+                    axis,
+                    _fmt(r["peak_force"]),
+                    _fmt(r["rms_force"]),
+                    _fmt(r["stability_ok"]),
+                    _fmt(r["limits_ok"]),
+                    _fmt(r.get("infeasible_samples", 0)),
+                    _fmt(r["reconstruction_fit_percent"]),
+                    _fmt(r.get("residual_to_noise")),
+                ],
+            )
+        )
+    inputs = summary.get("inputs", {})
+    least = inputs.get("min_fit_percent")
+    ratio = inputs.get("noise_ratio_max")
+    return f"""
+<h2>Verdict per axis</h2>
+{_table(["axis", "verdict", "reason"], verdict_rows)}
+<h2>Bounds under the schedule</h2>
+{
+        _table(
+            [
+                "axis",
+                "peak |x|",
+                "worst sample t (s)",
+                "|x| there",
+                "b there",
+                "margin b - |x|",
+                "violations",
+            ],
+            bounds_rows,
+        )
+    }
+<p>m on x y z, rad on roll pitch yaw. The worst sample is the one of least margin; with a bound
+that changes over time it need not be the peak.</p>
+<h2>Forces, stability and the model</h2>
+{
+        _table(
+            [
+                "axis",
+                "peak force",
+                "RMS force",
+                "stable (eq. 24)",
+                "within limits",
+                "infeasible samples",
+                "fit %",
+                "residual / noise",
+            ],
+            model_rows,
+        )
+    }
+<p>Forces are the impedance force k x + d x' (N, N m). The fit and the residual say how well the
+logged gains, replayed with the reconstructed disturbance, give back the logged error: an axis
+is trusted when its fit reaches {_fmt(least)} % or its residual is at most {_fmt(ratio)} times
+the sensor noise estimated from the log (the rest is noise); otherwise it is inconclusive.</p>
+"""
+
+
+def comparison_section(summary: dict[str, Any]) -> str:
+    """The schedule against each ``--compare`` set: one table per figure, rows the runs."""
+    runs = [("schedule", summary["axes"])] + [
+        (name, run["axes"]) for name, run in summary.get("compare", {}).items()
+    ]
+    if len(runs) == 1:
+        return ""
+    out = ["<h2>The schedule against the fixed gains (same disturbance)</h2>"]
+    for key, label in (
+        ("max_abs_error", "peak |x| (m, rad)"),
+        ("violations", "samples beyond b"),
+        ("peak_force", "peak force (N, N m)"),
+        ("rms_force", "RMS force (N, N m)"),
+    ):
+        rows = [
+            ("", [html.escape(name), *(_fmt(by_axis[a][key]) for a in AXES)])
+            for name, by_axis in runs
+        ]
+        out.append(f"<h3>{label}</h3>" + _table(["gains", *AXES], rows))
+    notes = summary.get("comparison_notes") or []
+    if notes:
+        out.append("<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes) + "</ul>")
+    return "".join(out)
+
+
+def events_section(summary: dict[str, Any]) -> str:
+    """The log's events, the plan's infeasible spans and the contact hints."""
+    out = []
+    if events := summary.get("events"):
+        rows = [
+            ("", [f"{e['t']:.3f}", html.escape(e["label"]), _fmt(e.get("duration_s"))])
+            for e in events
+        ]
+        out.append("<h2>Events in the log</h2>" + _table(["t (s)", "event", "lasts (s)"], rows))
+    if spans := summary.get("infeasible_spans"):
+        items = "".join(
+            f"<li>{a}: "
+            + ", ".join(f"{t0:.3f}-{t1:.3f} s" for t0, t1 in spans[a][:10])
+            + (f" and {len(spans[a]) - 10} more" if len(spans[a]) > 10 else "")
+            + "</li>"
+            for a in AXES
+            if a in spans
+        )
+        out.append(
+            "<h2>Where the plan cannot guarantee b</h2><p>Samples the plan marked infeasible "
+            f"(shaded in the figures):</p><ul>{items}</ul>"
+        )
+    if hints := summary.get("contact_hints"):
+        items = "".join(f"<li>{html.escape(h['reason'])}</li>" for h in hints)
+        out.append(f"<h2>Contacts</h2><ul>{items}</ul>")
+    return "".join(out)
+
+
 def render_html(summary: dict[str, Any], folder: Path) -> str:
     """The report page for ``summary`` (a ``summary.json``) with the PNGs found in ``folder``
     (the ones not found are listed on the page; :func:`missing_figures` names them).
@@ -136,37 +299,39 @@ def render_html(summary: dict[str, Any], folder: Path) -> str:
     Raises:
         KeyError, TypeError, ValueError: ``summary`` lacks what a replay writes.
     """
-    verdict = "PASS" if summary["pass"] else "FAIL"
-    rows = []
-    cols = [
-        ("max_abs_error", "peak |x| (m, rad)"),
-        ("bound_min", "min b (m, rad)"),
-        ("worst_margin", "worst margin (m, rad)"),
-        ("violations", "violations"),
-        ("stability_ok", "stable (eq. 24)"),
-        ("limits_ok", "within limits"),
-        ("peak_force", "peak force (N, N m)"),
-        ("rms_force", "RMS force (N, N m)"),
-        ("reconstruction_fit_percent", "fit %"),
-        ("pass", "pass"),
-    ]
-    least = summary.get("inputs", {}).get("min_fit_percent")
-    if least is not None:  # --min-fit: the fit is one of the checks
-        cols.insert(-1, ("fit_ok", f"fit &ge; {_fmt(float(least))} %"))
-    for axis in AXES:
-        row = summary["axes"][axis]
-        cells = "".join(f"<td>{_fmt(row.get(key))}</td>" for key, _ in cols)
-        cls = "ok" if row.get("pass") else "bad"
-        rows.append(f"<tr class='{cls}'><th>{axis}</th>{cells}</tr>")
-    head = "".join(f"<th>{label}</th>" for _, label in cols)
-    compare_rows = []
-    for name, run in [("schedule", {"axes": summary["axes"]}), *summary.get("compare", {}).items()]:
-        cells = "".join(
-            f"<td>{_fmt(run['axes'][a]['max_abs_error'])} / {_fmt(run['axes'][a]['peak_force'])}"
-            f" / {_fmt(run['axes'][a]['violations'])}</td>"
-            for a in AXES
-        )
-        compare_rows.append(f"<tr><th>{html.escape(name)}</th>{cells}</tr>")
+    verdict = str(summary["verdict"])
+    figures = figure_section(folder)
+    notes = "".join(f"<li>{html.escape(str(w))}</li>" for w in summary.get("warnings") or [])
+    warnings = f"<h2>Warnings</h2><ul>{notes}</ul>" if notes else ""
+    inputs = summary.get("inputs", {})
+    t0, t1 = (_fmt(v) for v in summary["window"])
+    log = html.escape(str(inputs.get("log", "")))
+    schedule = html.escape(str(inputs.get("schedule", "")))
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<title>impplan replay: {html.escape(verdict)}</title>
+<style>{CSS}</style></head><body>
+<h1>impplan replay</h1>
+<p class="verdict">{_verdict(verdict)}</p>
+<p>{html.escape(str(summary["reason"]))}.</p>
+<p>{summary.get("samples", 0)} samples, t = {t0} .. {t1} s of <code>{log}</code>
+under <code>{schedule}</code>.</p>
+{warnings}
+{verdict_section(summary)}
+{comparison_section(summary)}
+{events_section(summary)}
+<h2>Figures</h2>
+{figures}
+<h2>Inputs</h2>
+<pre>{html.escape(json.dumps(inputs, indent=2))}</pre>
+</body></html>
+"""
+
+
+def figure_section(folder: Path, *, caption: str = "") -> str:
+    """The replay figures found in ``folder``, embedded as data URIs (and a line naming the
+    ones not found)."""
     figures = []
     for axis in AXES:
         png, svg = figure_names(axis)
@@ -177,42 +342,13 @@ def render_html(summary: dict[str, Any], folder: Path) -> str:
             data = base64.b64encode(path.read_bytes()).decode()
             figures.append(
                 f"<figure><img alt='replay of axis {axis}' src='data:image/png;base64,{data}'>"
-                f"<figcaption>{axis} (also <code>{svg}</code>)</figcaption></figure>"
+                f"<figcaption>{caption}{axis} (also <code>{svg}</code>)</figcaption></figure>"
             )
     if missing := missing_figures(folder):
         figures.append(
             f"<p>Not found in the report's folder: {html.escape(', '.join(missing))}.</p>"
         )
-    notes = "".join(f"<li>{html.escape(str(w))}</li>" for w in summary.get("warnings") or [])
-    warnings = f"<h2>Warnings</h2><ul>{notes}</ul>" if notes else ""
-    inputs = summary.get("inputs", {})
-    color = "#1a7f1a" if summary["pass"] else "#b00"
-    t0, t1 = (_fmt(v) for v in summary["window"])
-    log = html.escape(str(inputs.get("log", "")))
-    schedule = html.escape(str(inputs.get("schedule", "")))
-    axis_heads = "".join(f"<th>{a}</th>" for a in AXES)
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8">
-<title>impplan replay: {verdict}</title>
-<style>{CSS} .verdict {{ color: {color}; }}</style></head><body>
-<h1>impplan replay</h1>
-<p class="verdict">{verdict}</p>
-<p>{summary.get("samples", 0)} samples, t = {t0} .. {t1} s of <code>{log}</code>
-under <code>{schedule}</code>.</p>
-{warnings}
-<h2>Checks per axis (schedule)</h2>
-<table><tr><th>axis</th>{head}</tr>{"".join(rows)}</table>
-<p>Forces are the impedance force k x + d x' (N, N m). "fit %" says how well the logged
-gains, replayed with the reconstructed disturbance, reproduce the logged error: the
-replay's own validity.</p>
-<h2>Comparison: peak |x| / peak force / violations</h2>
-<table><tr><th>gains</th>{axis_heads}</tr>{"".join(compare_rows)}</table>
-<h2>Figures</h2>
-{"".join(figures)}
-<h2>Inputs</h2>
-<pre>{html.escape(json.dumps(inputs, indent=2))}</pre>
-</body></html>
-"""
+    return "".join(figures)
 
 
 def write_report(

@@ -66,16 +66,89 @@ def test_logged_gains_reproduce_the_noise_free_log(push_quiet: Path) -> None:
     assert exact.warnings == []  # axes that do not move are not warned about
 
 
-def test_noisy_log_translational_fit(push_noisy: Path) -> None:
+def test_noisy_log_with_the_exact_model_passes(push_noisy: Path) -> None:
     # Sensor noise (0.5 mm, 5 mm/s) bounds what any replay can reproduce; translations stay high.
     result = replay_log(push_noisy, constant_schedule(0.5), d_intrinsic=D_INTRINSIC)
     assert np.all(result.reconstruction_fit[:3] >= 90.0), result.reconstruction_fit
-    # the small rotational errors are dominated by noise: those axes are warned about
+    # The small rotational errors are mostly noise: their fit is low, but the residual is the
+    # noise the simulator added (0.5 mm, 1 mrad), so the replay is trusted there.
     low = [a for a, f in zip(AXES, result.reconstruction_fit, strict=True) if f < FIT_WARN_PERCENT]
     assert low
-    assert result.warnings == result.to_json()["warnings"]
-    assert len(result.warnings) == 1
-    assert f"fit on {', '.join(low)}:" in result.warnings[0]
+    sigma = np.array([5e-4] * 3 + [1e-3] * 3)
+    np.testing.assert_allclose(result.validity.noise_rms, sigma, rtol=0.1)
+    assert np.all(result.validity.noise_ratio < 2.0), result.validity.noise_ratio
+    assert result.validity.trusted.all()
+    assert result.verdict.verdict == "pass", result.verdict
+    js = result.to_json()
+    assert js["verdict"] == "pass"
+    assert js["pass"] is True
+    for axis in low:
+        assert js["axes"][axis]["verdict"] == "pass"
+        assert "the rest is noise" in js["axes"][axis]["reason"]
+    assert result.warnings == js["warnings"] == []
+
+
+def _drop(log: Path, out: Path, topic: str, t0_s: float, t1_s: float) -> Path:
+    """``log`` rewritten with mcap's own Writer, without ``topic``'s messages in [t0, t1] s."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with log.open("rb") as f_in, out.open("wb") as f_out:
+        reader = make_reader(f_in)
+        writer = Writer(f_out)
+        writer.start(profile="ros2", library="test")
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        start = None
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            start = message.log_time if start is None else start
+            if schema is not None and schema.id not in schemas:
+                schemas[schema.id] = writer.register_schema(
+                    schema.name, schema.encoding, schema.data
+                )
+            if channel.id not in channels:
+                channels[channel.id] = writer.register_channel(
+                    channel.topic,
+                    channel.message_encoding,
+                    schemas.get(channel.schema_id, 0),
+                    dict(channel.metadata),
+                )
+            t = (message.log_time - start) / 1e9
+            if channel.topic == topic and t0_s <= t <= t1_s:
+                continue
+            writer.add_message(
+                channels[channel.id], message.log_time, message.data, message.publish_time
+            )
+        writer.finish()
+    return out
+
+
+def test_a_force_the_replay_does_not_see_makes_it_inconclusive(
+    push_noisy: Path, tmp_path: Path
+) -> None:
+    # The pose stream stops for 0.15 s during the walk and the push: the replay has no input
+    # there, so after the gap it no longer follows the log. On x (the walking's forces) its
+    # residual is far above the noise and the fit far below 80 %: the verdict would be the
+    # model's, not the robot's.
+    gapped = _drop(push_noisy, tmp_path / "gap.mcap", "/odom", 1.4, 1.55)
+    result = replay_log(gapped, constant_schedule(0.5), d_intrinsic=D_INTRINSIC)
+    assert result.data.gaps
+    assert result.validity.noise_ratio[0] > 4 * result.validity.noise_ratio_max
+    assert result.reconstruction_fit[0] < FIT_WARN_PERCENT
+    assert not result.validity.trusted[0]
+    verdict = result.axis_verdict(0)
+    assert verdict.verdict == "inconclusive"
+    assert "the replay does not reproduce the log" in verdict.reason
+    assert result.verdict.verdict == "inconclusive"
+    assert result.verdict.reason.startswith("the replay cannot vouch for x")
+    assert result.to_json()["axes"]["x"]["verdict"] == "inconclusive"
+    # y's push is large against what the gap takes from it: its fit still vouches for it.
+    assert result.validity.trusted[1]
+    # With a tight bound the axis fails: a broken bound is a failure whatever the model.
+    tight = replay_log(gapped, constant_schedule(0.01), d_intrinsic=D_INTRINSIC)
+    assert tight.axis_verdict(1).verdict == "fail"
+    assert tight.axis_verdict(0).verdict in ("fail", "inconclusive")
+    assert tight.verdict.verdict == "fail"
 
 
 def test_replay_low_under_high_matches_the_simulator_for_the_step_force(push_quiet: Path) -> None:
@@ -398,18 +471,26 @@ def test_a_profiles_absent_gains_topic_is_noted_when_the_logged_gains_are_given(
         replay_log(log, constant_schedule(), profile=profile)  # needed: an error
 
 
-def test_the_report_shows_the_fit_check_when_asked_for(tmp_path: Path, push_quiet: Path) -> None:
+def test_the_report_shows_the_verdicts_and_their_reasons(tmp_path: Path, push_quiet: Path) -> None:
     from impplan_cli.report.replay_report import render_html
 
-    result = replay_log(push_quiet, constant_schedule(), min_fit=100.0)
+    # Noise-free: no noise explains the residual, and savgol's smoothing keeps the fit just
+    # short of 100 %: the moving axes are inconclusive at --min-fit 100.
+    result = replay_log(push_quiet, constant_schedule(0.5), min_fit=100.0)
     summary = result.to_json()
     page = render_html(summary, tmp_path)
-    assert "<th>fit &ge; 100 %</th>" in page
-    failing = [a for a in AXES if not summary["axes"][a]["fit_ok"]]
-    assert failing  # savgol's smoothing keeps a noise-free replay just short of 100 %
+    inconclusive = [a for a in AXES if summary["axes"][a]["verdict"] == "inconclusive"]
+    assert inconclusive == ["y", "z"]
+    assert summary["verdict"] == "inconclusive"
     assert summary["pass"] is False
-    plain = render_html(replay_log(push_quiet, constant_schedule()).to_json(), tmp_path)
-    assert "fit &ge;" not in plain
+    assert "<p class=\"verdict\"><span class='v-inconclusive'>inconclusive</span></p>" in page
+    for axis in AXES:
+        reason = summary["axes"][axis]["reason"]
+        assert f"<th>{axis}</th><td><span class='v-" in page
+        assert reason.replace("'", "&#x27;").replace(">", "&gt;").replace("<", "&lt;") in page
+    plain = replay_log(push_quiet, constant_schedule(0.5)).to_json()
+    assert plain["verdict"] == "pass"
+    assert "fit 100 % >= 80 %" in plain["axes"]["y"]["reason"]
     still = replay_log(push_quiet, constant_schedule(), end_s=2.0, min_fit=100.0)
     assert np.isnan(still.reconstruction_fit).all()  # nothing moves before the push
     assert still.fit_ok.all()  # no fit: nothing to fail

@@ -194,6 +194,12 @@ def produce(work: Path, capsys: pytest.CaptureFixture[str]) -> Outputs:
         "--json",
     ]
     out["replay"].append(_json(replay, capsys, codes=(0, 1)))
+    # b below x0_max on x: infeasible spans; z breaks b in the obstacle: a contact hint.
+    tight = work / "s_c.json"
+    plan_c = [*plan_a[: plan_a.index("--b")], "--b", ",".join(["0.02", *SCALE[1:]])]
+    _json([*plan_c, "-o", str(tight), "--json"], capsys)
+    replay_c = ["replay", push, "--schedule", str(tight), "--compare", "high", "--json"]
+    out["replay"].append(_json(replay_c, capsys, codes=(1,)))
 
     config = work / "scenario.yaml"  # a push log short enough for its obstacle to fit
     config.write_text(

@@ -138,35 +138,65 @@ def test_failing_check_exits_1_unless_told_not_to(
     assert code == 1
     violations = json.loads(out)["axes"]["y"]["violations"]
     assert violations > 0
+    summary = json.loads(out)
+    assert summary["verdict"] == "fail"
+    assert summary["pass"] is False
+    assert summary["axes"]["y"]["verdict"] == "fail"
     assert err.strip() == (
-        f"Error: replay check failed (y: {violations} samples beyond b); "
+        f"Error: replay fail (y: {summary['axes']['y']['reason']}); "
         "rerun with -o DIR for the report"
     )
-    code, _, _ = run(
-        ["replay", str(push_log), "--schedule", str(sched), "--fail-on", "none", "--json"], capsys
-    )
-    assert code == 0
+    assert summary["axes"]["y"]["reason"].startswith(f"{violations} samples beyond b (|x| ")
+    assert "b there 0.005" in summary["axes"]["y"]["reason"]
+    for fail_on, exit_code in (("none", 0), ("inconclusive", 0), ("violation", 1), ("both", 1)):
+        args = ["replay", str(push_log), "--schedule", str(sched), "--fail-on", fail_on, "--json"]
+        code, _, _ = run(args, capsys)
+        assert code == exit_code, fail_on
 
 
-def test_min_fit_fails_the_axes_the_replay_cannot_vouch_for(
+def test_an_inconclusive_replay_exits_as_fail_on_says(
+    push_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    doc = json.loads(json.dumps(SCHEDULE))
+    for axis, row in doc["axes"].items():
+        row["feasible"] = [axis != "y"]  # the plan could not guarantee y's bound
+    sched = tmp_path / "infeasible.json"
+    sched.write_text(json.dumps(doc))
+    args = ["replay", str(push_log), "--schedule", str(sched), "--json"]
+    code, out, err = run(args, capsys)
+    assert code == 1
+    summary = json.loads(out)
+    assert summary["verdict"] == "inconclusive"
+    assert summary["reason"] == "the replay cannot vouch for y"
+    assert summary["axes"]["y"]["verdict"] == "inconclusive"
+    assert "the plan cannot guarantee b on" in summary["axes"]["y"]["reason"]
+    assert [a for a, r in summary["axes"].items() if r["verdict"] != "pass"] == ["y"]
+    assert err.startswith("Error: replay inconclusive (y: the plan cannot guarantee b on ")
+    for fail_on, exit_code in (("none", 0), ("violation", 0), ("inconclusive", 1), ("both", 1)):
+        code, _, _ = run([*args, "--fail-on", fail_on], capsys)
+        assert code == exit_code, fail_on
+
+
+def test_min_fit_leaves_axes_whose_residual_is_noise_trusted(
     push_log: Path, schedule_file: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     sched = schedule_file
-    code, out, _ = run(["replay", str(push_log), "--schedule", str(sched), "--json"], capsys)
+    args = ["replay", str(push_log), "--schedule", str(sched), "--json"]
+    code, out, _ = run(args, capsys)
     assert code == 0
-    fits = {a: row["reconstruction_fit_percent"] for a, row in json.loads(out)["axes"].items()}
-    worst = min(fits, key=lambda a: fits[a])
-    least = fits[worst] + 0.5  # just above the worst axis's fit, below the others'
-    assert sorted(fits.values())[1] > least
-    args = ["replay", str(push_log), "--schedule", str(sched), "--min-fit", str(least)]
-    code, out, err = run([*args, "--json"], capsys)
-    assert code == 1
     js = json.loads(out)
-    assert [a for a, row in js["axes"].items() if not row["fit_ok"]] == [worst]
-    assert [a for a, row in js["axes"].items() if not row["pass"]] == [worst]
-    assert js["inputs"]["min_fit_percent"] == least
-    assert f"{worst}: fit {fits[worst]:.1f} % < --min-fit {least:g}" in err
-    code, _, err = run([*args[:-1], "101"], capsys)
+    assert js["inputs"]["min_fit_percent"] == 80.0
+    assert any(row["reconstruction_fit_percent"] < 80 for row in js["axes"].values())
+    # No fit reaches 100 %, but every residual is the log's noise: every axis is trusted.
+    code, out, err = run([*args, "--min-fit", "100"], capsys)
+    assert code == 0, err
+    js = json.loads(out)
+    assert js["inputs"]["min_fit_percent"] == 100.0
+    for row in js["axes"].values():
+        assert row["residual_to_noise"] <= js["inputs"]["noise_ratio_max"]
+        assert row["fit_ok"] is True
+        assert "the rest is noise" in row["reason"]
+    code, _, err = run([*args, "--min-fit", "101"], capsys)
     assert code == 2
 
 
@@ -241,7 +271,8 @@ def test_what_the_schedule_does_not_guarantee_is_warned_about(
     doc["inputs"]["x0_max"]["yaw"] = None  # no number: no limit (a hand-edited file)
     sched = tmp_path / "schedule.json"
     sched.write_text(json.dumps(doc))
-    code, out, err = run(["replay", str(push_log), "--schedule", str(sched), "--json"], capsys)
+    args = ["replay", str(push_log), "--schedule", str(sched), "--json", "--fail-on", "violation"]
+    code, out, err = run(args, capsys)
     assert code == 0, err
     summary = json.loads(out)
     assert summary["inputs"]["schedule_infeasible"]["y"] == summary["samples"]

@@ -92,6 +92,19 @@ def reconstruct_savgol(
     return out
 
 
+def savgol_state(x: ArrayLike, ts: float, *, window: int, polyorder: int = 3) -> FloatArray:
+    """``(x, x')`` at the first sample of the Savitzky–Golay fit over the first ``window``
+    samples of ``x`` (N >= window, ...): (..., 2), m and m/s (rad, rad/s).
+
+    The state :func:`reconstruct_savgol`'s input continues from, without the sensor noise of
+    the first sample.
+    """
+    x_ = np.asarray(x, np.float64)[:window]
+    pos = savgol_weights(window, polyorder, 0, ts)[0]
+    vel = savgol_weights(window, polyorder, 1, ts)[0]
+    return np.stack([np.tensordot(pos, x_, axes=1), np.tensordot(vel, x_, axes=1)], axis=-1)
+
+
 def savgol_weights(window: int, polyorder: int, deriv: int, ts: float) -> FloatArray:
     """Savitzky–Golay weights: row p gives the ``deriv``-th derivative at sample p of a window.
 
