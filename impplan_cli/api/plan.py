@@ -23,7 +23,7 @@ from impplan_cli.core.planning.planner import Limits, check_positive, d_star_ran
 from impplan_cli.core.planning.ratelimit import DEFAULT_MARGIN
 from impplan_cli.core.planning.schedule import LIMIT_CODES, LIMIT_NAMES, BoundsTable, Schedule
 from impplan_cli.errors import ConfigError, SignalError
-from impplan_cli.naming import AXES, per_axis_text
+from impplan_cli.naming import AXES, per_axis_text, unit
 from impplan_cli.report.jsonout import json_object
 from impplan_cli.signals.profile import Profile, SignalSpec
 from impplan_cli.signals.series import ProgressCallback
@@ -86,16 +86,55 @@ class PlanResult:
         )
 
     def infeasible_warning(self) -> str | None:
-        """Which axes cannot guarantee b for some samples, or None."""
-        assert self.schedule.feasible is not None
-        bad = [a for j, a in enumerate(AXES) if not self.schedule.feasible[:, j].all()]
-        if not bad:
+        """Per axis where b cannot be guaranteed on some samples (the paper's Remark 2): the
+        share of samples, the time spans, and what would make it feasible; or None."""
+        from impplan_cli.core.planning.spans import false_spans, spans_text
+
+        s = self.schedule
+        assert s.feasible is not None
+        parts = []
+        for j, axis in enumerate(AXES):
+            bad = ~s.feasible[:, j]
+            if not bad.any():
+                continue
+            share = 100.0 * np.count_nonzero(bad) / len(s)
+            where = spans_text(false_spans(s.t, s.feasible[:, j])) if len(s) > 1 else "always"
+            parts.append(f"{axis} on {share:.3g} % of the samples ({where}): {self._remedy(j)}")
+        if not parts:
             return None
-        return (
-            f"b cannot be guaranteed on {', '.join(bad)} for some samples (b <= x0_max, d* "
-            "above the upper limit, or no d within all limits; the paper's Remark 2): see "
-            "peak/b for the guaranteed worst case"
+        return "b cannot be guaranteed within the limits (the paper's Remark 2) on " + "; ".join(
+            parts
         )
+
+    def _remedy(self, j: int) -> str:
+        """What would make axis ``j`` feasible: the smallest b the limits allow, or the limit
+        to raise."""
+        s = self.schedule
+        assert s.feasible is not None
+        axis = AXES[j]
+        bad = ~s.feasible[:, j]
+        u = unit("b", axis)
+        x0 = s.inputs.get("x0_max", {}).get(axis) if isinstance(s.inputs, dict) else None
+        b_bad = s.b[bad, j]
+        if isinstance(x0, int | float) and np.any(b_bad <= x0):
+            return (
+                f"b ({b_bad.min():.4g} {u}) is at or below x0_max ({x0:.4g} {u}): raise b above it"
+            )
+        text = []
+        if s.peak is not None:
+            peak = s.peak[bad, j]
+            finite = peak[np.isfinite(peak)]
+            if finite.size:
+                text.append(f"b of at least {finite.max():.4g} {u} is guaranteed there")
+        if s.limit is not None and s.constraint in self.d_star:
+            codes = {LIMIT_NAMES[c] for c in np.unique(s.limit[bad, j])}
+            need = float(self.d_star[s.constraint][1][j])  # the most the constraint asks for
+            total = "" if s.d_intrinsic is None else " (closed-loop damping)"
+            if "u_d" in codes and math.isfinite(need):
+                text.append(f"or raise u_d to {need:.4g} {unit('d', axis)}{total}")
+            elif others := sorted(codes & {"u_k", "l_k", "l_d"}):
+                text.append(f"or relax the {', '.join(others)} limit")
+        return ", ".join(text) or "relax b or the limits"
 
     def axis_summary(self) -> dict[str, dict[str, Any]]:
         """Per axis: ranges of d and k, share of samples at each limit, infeasible samples."""

@@ -15,6 +15,7 @@ from impplan_cli.cli._common import (
     echo_json,
     force_option,
     json_option,
+    print_table,
     progress,
     stderr_console,
     stdout_console,
@@ -123,6 +124,13 @@ SIX = "V_X,...,V_YAW"
     type=FigurePath(),
     help="Figure of m, d, k and b over time (.png/.svg/.pdf).",
 )
+@click.option(
+    "--fail-on",
+    type=Choice(["infeasible", "none"]),
+    default="none",
+    show_default=True,
+    help="Exit 1 when b cannot be guaranteed on some samples (infeasible), or never.",
+)
 @log_options
 @json_option
 @force_option
@@ -196,8 +204,16 @@ def plan_command(**options: Any) -> None:
         result.outputs["plot"] = plot
     if options["as_json"]:
         echo_json(result.to_json())
-        return
-    _render(result)
+    else:
+        _render(result)
+    if options["fail_on"] == "infeasible" and not result.feasible:
+        from impplan_cli.errors import CheckFailed
+
+        raise CheckFailed(
+            "the plan is infeasible",
+            value=result.infeasible_warning(),
+            hint="relax b or the limits as the warning says, or plan without --fail-on",
+        )
 
 
 LARGE_TEXT_BYTES = 100e6
@@ -215,8 +231,6 @@ def _suggest_npz(path: Path) -> None:
 
 
 def _render(result: Any) -> None:
-    from rich.table import Table
-
     from impplan_cli.api.plan import PlanResult
     from impplan_cli.naming import AXES
 
@@ -225,55 +239,47 @@ def _render(result: Any) -> None:
     s = result.schedule
     summary = result.axis_summary()
     span = f"t = {s.t[0]:.3f} .. {s.t[-1]:.3f} s, " if len(s) > 1 else ""
-    table = Table(
-        title=f"{s.constraint} constraint, zeta = {s.zeta:g}: {span}{len(s)} "
+    title = (
+        f"{s.constraint} constraint, zeta = {s.zeta:g}: {span}{len(s)} "
         f"sample{'s' if len(s) != 1 else ''} at ts = {s.ts:g} s"
-        + (" (constant gains)" if s.is_constant() else ""),
-        caption="d in N s/m (x y z), N m s/rad (roll pitch yaw); k in N/m, N m/rad; "
+        + (" (constant gains)" if s.is_constant() else "")
+    )
+    caption = (
+        "d in N s/m (x y z), N m s/rad (roll pitch yaw); k in N/m, N m/rad; "
         "d*: the constraint's damping before the limits"
         + (
             "; d is the controller's: the planned total (d*, clipped to the limits) minus "
             "d_intrinsic " + " ".join(f"{v:.4g}" for v in s.d_intrinsic)
             if s.d_intrinsic is not None
             else ""
-        ),
-        header_style="bold",
-        show_edge=False,
+        )
     )
-    for col in (
-        "axis",
-        "d",
-        "k",
-        "d* exact",
-        "d* linear",
-        "at limit",
-        "rate",
-        "infeasible",
-        "peak/b",
-    ):
-        table.add_column(col, justify="left" if col == "axis" else "right")
+    rows = []
     for axis in AXES:
         e = summary[axis]
         limits = e["limits"]
-        table.add_row(
-            axis,
-            _range(e["d"]),
-            _range(e["k"]),
-            _range(e["d_star"]["exact"]),
-            _range(e["d_star"]["linear"]),
-            _share(e["at_limit"] - limits.get("rate", 0.0), _names(limits)),
-            _share(limits.get("rate", 0.0), ""),
-            str(e["infeasible"]) if e["infeasible"] else "-",
-            f"{e['peak_over_b_max']:.3f}",
+        rows.append(
+            [
+                axis,
+                _range(e["d"]),
+                _range(e["k"]),
+                _range(e["d_star"]["exact"]),
+                _range(e["d_star"]["linear"]),
+                _share(e["at_limit"] - limits.get("rate", 0.0), _names(limits)),
+                _share(limits.get("rate", 0.0), ""),
+                str(e["infeasible"]) if e["infeasible"] else "-",
+                f"{e['peak_over_b_max']:.3f}",
+            ]
         )
-    out.print(table)
+    cols = ["axis", "d", "k", "d* exact", "d* linear", "at limit", "rate", "infeasible", "peak/b"]
+    print_table(out, title, cols, rows, caption=caption)
     for warning in s.inputs.get("disturbance", {}).get("warnings", []):
         notes.print(f"[yellow]warning[/yellow] on x0_max/xdot0_max: {warning}")
     for warning in s.inputs.get("warnings", []):
         notes.print(f"[yellow]warning[/yellow]: {warning}")
     if (infeasible := result.infeasible_warning()) is not None:
         head = "b cannot be guaranteed"
-        notes.print(f"[yellow]{head}[/yellow]{infeasible.removeprefix(head)}.")
+        notes.print(f"[yellow]{head}[/yellow]{infeasible.removeprefix(head)}")
     for what, path in result.outputs.items():
         notes.print(f"{what} written to {path}")
 

@@ -95,6 +95,7 @@ def test_per_axis_values_may_be_keyed_by_axis() -> None:
 def test_an_infeasible_plan_says_so_in_its_warnings() -> None:
     result = plan(x0_max=[0.02] * 6, xdot0_max=[0.2] * 6, **{**ARGS, "b": [0.01] + [0.5] * 5})
     assert not result.feasible
-    (text,) = [w for w in result.warnings if w.startswith("b cannot be guaranteed on x ")]
+    (text,) = [w for w in result.warnings if w.startswith("b cannot be guaranteed within")]
+    assert "on x on 100 % of the samples (always): b (0.01 m) is at or below x0_max" in text
     assert result.to_json()["warnings"][-1] == text
     assert plan(x0_max=[0.02] * 6, xdot0_max=[0.2] * 6, **ARGS).infeasible_warning() is None

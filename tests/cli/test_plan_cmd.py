@@ -344,3 +344,65 @@ def test_what_the_schedule_leaves_out_is_warned_about(tmp_path: Path) -> None:
     assert warning.startswith("--duration 1 s is not a multiple of ts = 2 s")
     doc = run([*PAPER, "--inertia", M, "--b", B, "--duration", "1", "--ts", "0.25"])
     assert "warnings" not in doc["inputs"]  # type: ignore[operator]
+
+
+def _bound_change_bounds(tmp_path: Path) -> Path:
+    bounds = tmp_path / "bounds.yaml"  # tightened on x below x0_max from 1 s to 2 s
+    tight = B.replace("0.04", "0.01", 1)
+    bounds.write_text(
+        f"- {{t: 0.0, b: [{B}]}}\n- {{t: 1.0, b: [{tight}]}}\n- {{t: 2.0, b: [{B}]}}\n"
+    )
+    return bounds
+
+
+def test_infeasible_samples_are_said_with_their_share_spans_and_remedy(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["plan", *PAPER, "--inertia", M, "--bounds", str(_bound_change_bounds(tmp_path))]
+    args += ["--duration", "3"]
+    code = _main([*args, "--json"], capsys)
+    out, err = capsys.readouterr()
+    assert code == 0
+    warning = json.loads(out)["warnings"][-1]
+    assert warning == (
+        "b cannot be guaranteed within the limits (the paper's Remark 2) on x on 33.3 % of the "
+        "samples (1.000-1.998 s): b (0.01 m) is at or below x0_max (0.0218 m): raise b above it"
+    )
+    assert _main([*args, "--fail-on", "infeasible"], capsys) == 1
+    out, err = capsys.readouterr()
+    assert "33.3 % of the samples (1.000-1.998 s)" in err
+    assert err.strip().splitlines()[-1].startswith("Error: the plan is infeasible (b cannot be")
+    # Raising u_d is what a bound above x0_max but too tight for the damping limit needs.
+    code = _main(
+        ["plan", *PAPER, "--inertia", M, "--b", B.replace("0.04", "0.023", 1), "--json"], capsys
+    )
+    out, _ = capsys.readouterr()
+    warning = json.loads(out)["warnings"][-1]
+    assert "on x on 100 % of the samples (always): b of at least " in warning
+    assert "or raise u_d to " in warning
+    assert _main(["plan", *PAPER, "--inertia", M, "--b", B, "--fail-on", "infeasible"], capsys) == 0
+
+
+def _main(args: list[str], capsys: pytest.CaptureFixture[str]) -> int:
+    try:
+        main(args)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    return 0
+
+
+@pytest.mark.parametrize("columns", [80, 120])
+def test_the_table_fits_the_terminal_without_losing_a_number(
+    columns: int, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("COLUMNS", str(columns))
+    args = ["plan", *PAPER, "--inertia", M, "--b", B, "--duration", "1"]
+    assert _main(args, capsys) == 0
+    out, _ = capsys.readouterr()
+    assert max(len(line) for line in out.splitlines()) <= columns
+    assert "…" not in out
+    summary = json.loads(CliRunner().invoke(cli, [*args, "--json"]).stdout)
+    for axis in AXES:
+        assert f"{summary['axes'][axis]['peak_over_b_max']:.3f}" in out
+        lo = summary["axes"][axis]["d"][0]
+        assert f"{lo:.4g}" in out

@@ -287,3 +287,35 @@ def test_what_the_schedule_does_not_guarantee_is_warned_about(
     sched.write_text(json.dumps(SCHEDULE))  # a hand-written schedule says nothing of either
     code, out, _ = run(["replay", str(push_log), "--schedule", str(sched), "--json"], capsys)
     assert [w for w in json.loads(out)["warnings"] if "fit" not in w] == []
+
+
+@pytest.mark.parametrize("columns", [80, 120])
+def test_the_tables_fit_the_terminal_without_losing_a_number(
+    push_log: Path,
+    schedule_file: Path,
+    columns: int,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    args = ["replay", str(push_log), "--schedule", str(schedule_file), "--compare", "low"]
+    args += ["--compare", "high"]
+    code, out, _ = run([*args, "--json"], capsys)
+    summary = json.loads(out)
+    monkeypatch.setenv("COLUMNS", str(columns))
+    code, out, _ = run(args, capsys)
+    assert code == 0
+    assert max(len(line) for line in out.splitlines()) <= columns
+    assert "…" not in out
+    for axis, row in summary["axes"].items():
+        for key in ("max_abs_error", "abs_error_at_worst", "b_at_worst", "worst_margin"):
+            assert f" {row[key]:.4g} " in out, (axis, key)
+        assert f" {row['t_worst']:.3f} " in out
+        assert f" {row['peak_force']:.4g} " in out
+        assert f" {row['rms_force']:.4g} " in out
+        assert f"{axis}: {row['verdict']}: " in out
+        for name in ("low", "high"):
+            run_row = summary["compare"][name]["axes"][axis]
+            assert f" {run_row['max_abs_error']:.4g} " in out
+            assert f" {run_row['peak_force']:.4g} " in out
+    assert "low viol." in out.replace("\n", " ") or "low viol" in out
+    assert f"verdict: {summary['verdict']}: {summary['reason']}" in out
