@@ -37,7 +37,7 @@ if TYPE_CHECKING:
     "schedule_path",
     required=True,
     type=click.Path(dir_okay=False),
-    help="Schedule to verify (.json, .csv or .npz from `impplan plan`, or hand-written).",
+    help="Schedule to verify (.json, .csv, .npz or .mcap from `impplan plan`, or hand-written).",
 )
 @log_options
 @click.option(

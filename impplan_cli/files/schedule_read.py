@@ -1,4 +1,4 @@
-"""Read gain schedules back from JSON, CSV and NPZ (the layouts are in
+"""Read gain schedules back from JSON, CSV, NPZ and MCAP (the layouts are in
 :mod:`impplan_cli.files.schedule_write`), checking every field: a schedule may be written by hand.
 """
 
@@ -24,7 +24,7 @@ from impplan_cli.files.textfile import load_json, read_text
 from impplan_cli.naming import AXES
 from impplan_cli.outputs import note_input
 
-READABLE = ("json", "csv", "npz")
+READABLE = ("json", "csv", "npz", "mcap")
 TOP_KEYS = ("ts", "t", "axes", "constraint", "zeta", "d_intrinsic", "inputs", "units", "format")
 
 
@@ -123,7 +123,7 @@ def _from_npz(path: str | Path) -> Schedule:
     t = contents["t"]
     if t.ndim != 1 or t.dtype.kind != "f" or len(t) == 0:
         raise ConfigError("'t' must be a non-empty 1-D float array", path=path)
-    _check_times(t.astype(np.float64, copy=False), path)
+    check_times(t.astype(np.float64, copy=False), path)
     n = len(t)
     stacked: dict[str, Any] = {}
     for name in (*REQUIRED, *OPTIONAL):
@@ -145,17 +145,17 @@ def _from_npz(path: str | Path) -> Schedule:
         elif kind == "f":
             arr = arr.astype(np.float64, copy=False)
         stacked[name] = np.broadcast_to(arr, (n, len(AXES))) if len(arr) == 1 < n else arr
-    d_int_arr = _d_intrinsic(meta.get("d_intrinsic"), path)
+    d_int_arr = d_intrinsic_of(meta.get("d_intrinsic"), path)
     if "ts" not in meta:
         raise ConfigError("the schedule has no 'ts'", path=path)
-    return _checked(
+    return checked(
         ts=_scalar(meta["ts"], "ts", path),
         t=t.astype(np.float64, copy=False),
         stacked=stacked,
         constraint=meta.get("constraint"),
         zeta=_scalar(meta.get("zeta", 1.0), "zeta", path),
         d_intrinsic=d_int_arr,
-        inputs=_inputs(meta.get("inputs"), path),
+        inputs=inputs_of(meta.get("inputs"), path),
         path=path,
     )
 
@@ -173,7 +173,7 @@ def read_schedule(path: str | Path) -> Schedule:
     suffix = Path(path).suffix.lower().lstrip(".")
     if suffix not in READABLE:
         raise ConfigError(
-            "schedules are read from .json, .csv or .npz",
+            "schedules are read from .json, .csv, .npz or .mcap",
             value=Path(path).name,
             path=path,
             hint="write the schedule with `impplan plan -o NAME.json`",
@@ -183,7 +183,31 @@ def read_schedule(path: str | Path) -> Schedule:
         return _from_json(load_json(path), path)
     if fmt == "npz":
         return _from_npz(path)
+    if fmt == "mcap":
+        return _from_mcap(path)
     return _from_csv(read_text(path), path)
+
+
+def _from_mcap(path: str | Path) -> Schedule:
+    from impplan_cli.files.schedule_mcap import read_mcap_series
+
+    series = read_mcap_series(path)
+    check_times(series["t"], path)
+    stacked: dict[str, Any] = {name: series.get(name) for name in (*REQUIRED, *OPTIONAL)}
+    if (codes := stacked["limit"]) is not None:
+        if codes.size and (codes.min() < 0 or codes.max() >= len(LIMIT_NAMES)):
+            raise ConfigError("unknown limit code", value=int(codes.max()), path=path)
+        stacked["limit"] = codes.astype(np.int8)
+    return checked(
+        ts=_scalar(series["ts"], "ts", path),
+        t=series["t"],
+        stacked=stacked,
+        constraint=series["constraint"],
+        zeta=_scalar(series["zeta"], "zeta", path),
+        d_intrinsic=d_intrinsic_of(series["d_intrinsic"], path),
+        inputs=inputs_of(series["inputs"], path),
+        path=path,
+    )
 
 
 def _from_json(data: Any, path: str | Path) -> Schedule:
@@ -223,7 +247,7 @@ def _from_json(data: Any, path: str | Path) -> Schedule:
                 series[name].append(None)
                 continue
             series[name].append(_axis_series(entry[name], name, axis, len(t), path))
-    d_int_arr = _d_intrinsic(data.get("d_intrinsic"), path)
+    d_int_arr = d_intrinsic_of(data.get("d_intrinsic"), path)
     return _build(
         ts=_scalar(data["ts"], "ts", path),
         t=t,
@@ -231,7 +255,7 @@ def _from_json(data: Any, path: str | Path) -> Schedule:
         constraint=data.get("constraint"),
         zeta=_scalar(data.get("zeta", 1.0), "zeta", path),
         d_intrinsic=d_int_arr,
-        inputs=_inputs(data.get("inputs"), path),
+        inputs=inputs_of(data.get("inputs"), path),
         path=path,
     )
 
@@ -245,7 +269,7 @@ def _refuse_unknown(
         raise ConfigError(message, value=",".join(unknown), path=path, hint=hint)
 
 
-def _d_intrinsic(value: Any, path: str | Path) -> FloatArray | None:
+def d_intrinsic_of(value: Any, path: str | Path) -> FloatArray | None:
     """The six intrinsic dampings of a schedule's ``d_intrinsic`` entry, or None without one."""
     if value is None:
         return None
@@ -369,7 +393,7 @@ def _from_csv(text: str, path: str | Path) -> Schedule:
     inputs: Any = {}
     if meta.get("inputs"):
         try:
-            inputs = _inputs(json.loads(meta["inputs"]), path)
+            inputs = inputs_of(json.loads(meta["inputs"]), path)
         except json.JSONDecodeError:
             raise ConfigError(
                 "the CSV schedule's '# inputs:' line is not valid JSON",
@@ -388,7 +412,7 @@ def _from_csv(text: str, path: str | Path) -> Schedule:
     )
 
 
-def _inputs(value: Any, path: str | Path) -> dict[str, Any]:
+def inputs_of(value: Any, path: str | Path) -> dict[str, Any]:
     """A schedule's ``inputs`` (what it was planned from): a JSON object, or none."""
     if value is None:
         return {}
@@ -423,13 +447,13 @@ def _float_array(value: Any, name: str, path: str | Path) -> FloatArray:
         raise ConfigError(f"{name} must be numbers", path=path)
     arr = raw.astype(np.float64, copy=False)
     if name == "t":
-        _check_times(arr, path)
+        check_times(arr, path)
     elif not np.isfinite(arr).all():
         raise ConfigError(f"{name} must be finite", path=path)
     return arr
 
 
-def _check_times(t: FloatArray, path: str | Path) -> None:
+def check_times(t: FloatArray, path: str | Path) -> None:
     """Raise unless the times ``t`` are finite and strictly increasing."""
     if not np.isfinite(t).all():
         raise ConfigError("t must be finite", path=path)
@@ -461,7 +485,7 @@ def _build(
             stacked[name] = np.broadcast_to(np.array([c[0] for c in cols]), (len(t), len(cols)))
         else:
             stacked[name] = np.stack(cols, axis=1)
-    return _checked(
+    return checked(
         ts=ts,
         t=t,
         stacked=stacked,
@@ -473,7 +497,7 @@ def _build(
     )
 
 
-def _checked(
+def checked(
     *,
     ts: float,
     t: FloatArray,

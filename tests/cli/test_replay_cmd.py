@@ -10,6 +10,8 @@ import pytest
 from impplan_cli.api.simulate import simulate
 from tests.clirun import run_cli as run
 
+IDENT = Path(__file__).resolve().parents[2] / "sample_logs" / "identify.mcap"
+
 SCHEDULE = {
     "ts": 0.0025,
     "t": [0.0],
@@ -225,13 +227,16 @@ def test_bad_input_exit_2(
     assert err.count("\n") == 1
 
 
-def test_plan_to_npz_replays_as_its_json(
+def test_every_schedule_format_plan_writes_replays_alike(
     push_log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    code, _, err = run(["identify", str(IDENT), "-o", str(tmp_path / "i.json")], capsys)
+    assert code == 0, err
     plan = ["plan", "--inertia-log", str(push_log), "--x0-max", "0.02,0.02,0.01,0.02,0.01,0.01"]
     plan += ["--xdot0-max", "0.2,0.15,0.08,0.4,0.15,0.15", "--b", "0.04,0.04,0.04,0.52,0.52,0.52"]
+    plan += ["--identified", str(tmp_path / "i.json")]
     summaries = []
-    for name in ("plan.json", "plan.npz"):
+    for name in ("plan.json", "plan.csv", "plan.npz", "plan.mcap"):
         code, _, err = run([*plan, "-o", str(tmp_path / name)], capsys)
         assert code == 0, err
         args = ["replay", str(push_log), "--schedule", str(tmp_path / name), "--json"]
@@ -241,7 +246,9 @@ def test_plan_to_npz_replays_as_its_json(
         assert summary["inputs"].pop("schedule").endswith(name)
         summary["inputs"].pop("schedule_sha256")
         summaries.append(summary)
-    assert summaries[0] == summaries[1]
+    assert summaries[0]["inputs"]["d_intrinsic"] != [0.0] * 6
+    for other in summaries[1:]:
+        assert other == summaries[0]
 
 
 def test_the_measured_peak_is_the_errors_commands(

@@ -15,6 +15,7 @@ from impplan_cli.core.planning.schedule import Schedule
 from impplan_cli.errors import ConfigError, InputError, OutputExistsError
 from impplan_cli.files.schedule_read import read_schedule
 from impplan_cli.files.schedule_write import write_ros_params, write_schedule
+from impplan_cli.logs.formats import LogFormat
 from impplan_cli.logs.reader import open_log
 
 X0 = np.array([0.0218, 0.0160, 0.0057, 0.0192, 0.0097, 0.0301])
@@ -174,9 +175,8 @@ def test_a_csv_inputs_line_that_is_not_an_object(tmp_path: Path) -> None:
 def test_unknown_suffix(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="unknown schedule format"):
         write_schedule(planned(10), tmp_path / "plan.txt")
-    for name in ("plan.mcap", "plan.bag"):
-        with pytest.raises(ConfigError, match=r"read from \.json, \.csv or \.npz"):
-            read_schedule(tmp_path / name)
+    with pytest.raises(ConfigError, match=r"read from \.json, \.csv, \.npz or \.mcap"):
+        read_schedule(tmp_path / "plan.bag")
 
 
 def test_mcap_gains_and_bounds(tmp_path: Path) -> None:
@@ -303,3 +303,35 @@ def test_large_npz_series_are_mapped_from_the_file(tmp_path: Path) -> None:
     truncated.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
     with pytest.raises(ConfigError, match=r"not a schedule \.npz"):
         read_schedule(truncated)
+
+
+def test_mcap_reads_back_what_was_written(tmp_path: Path) -> None:
+    import dataclasses
+
+    sched = planned(600)
+    sched = dataclasses.replace(sched, d_intrinsic=np.arange(6.0), inputs={"t0_ns": 5, "a": [1]})
+    back = read_schedule(write_schedule(sched, tmp_path / "plan.mcap"))
+    for name in ("t", "m", "b", "d", "k", "d_total", "mdot", "limit", "feasible", "peak"):
+        ours, theirs = getattr(sched, name), getattr(back, name)
+        assert (ours is None) == (theirs is None), name
+        if ours is not None:
+            np.testing.assert_array_equal(theirs, ours, err_msg=name)
+            assert theirs.dtype == np.asarray(ours).dtype, name
+    assert (back.ts, back.zeta, back.constraint) == (sched.ts, sched.zeta, sched.constraint)
+    np.testing.assert_array_equal(back.d_intrinsic, sched.d_intrinsic)
+    assert back.inputs == sched.inputs
+
+
+def test_an_mcap_that_is_no_schedule_is_one_error(tmp_path: Path) -> None:
+    from impplan_cli.logs.writers import LogWriter
+
+    other = tmp_path / "log.mcap"
+    with LogWriter(other, LogFormat.MCAP) as log:
+        handle = log.add_topic("/impedance/gains", "std_msgs/msg/Float64MultiArray")
+        log.write(handle, 1, log.float64_array(np.zeros(12)))
+    with pytest.raises(ConfigError, match="not a schedule MCAP"):
+        read_schedule(other)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(write_schedule(planned(50), tmp_path / "p.mcap").read_bytes()[:300])
+    with pytest.raises(ConfigError):
+        read_schedule(cut)
