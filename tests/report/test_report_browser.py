@@ -30,9 +30,15 @@ PROBE = """<script>
 window.addEventListener('load', () => {
   const imgs = Array.from(document.images);
   const shown = imgs.filter(i => i.complete && i.naturalWidth > 100 && i.naturalHeight > 100);
-  document.title = 'IMAGES ' + shown.length + '/' + imgs.length;
+  const page = document.documentElement.scrollWidth;
+  const verdict = document.querySelector('.verdict span');
+  document.title = 'IMAGES ' + shown.length + '/' + imgs.length
+    + ' OVERFLOW ' + (page > window.innerWidth ? 'yes' : 'no')
+    + ' VERDICT ' + (verdict ? verdict.textContent : 'none');
 });
 </script>"""
+WIDTHS = {"desktop": "1200,2000", "phone": "390,844"}
+"""Window sizes the page is checked at: a desktop and a phone's portrait width."""
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (Debian package chromium)")
@@ -69,41 +75,48 @@ def test_report_loads_in_chromium(tmp_path: Path, capsys: pytest.CaptureFixture[
         )
     capsys.readouterr()
     page = (tmp_path / "rep" / "report.html").read_text()
+    verdict = json.loads((tmp_path / "rep" / "summary.json").read_text())["verdict"]
     probed = tmp_path / "probed.html"
     probed.write_text(page.replace("</body>", PROBE + "</body>"))
     assert CHROMIUM is not None
-    out = subprocess.run(
-        [
-            CHROMIUM,
-            *FLAGS,
-            f"--user-data-dir={tmp_path / 'profile'}",
-            "--dump-dom",
-            probed.as_uri(),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert "<title>IMAGES 6/6</title>" in out.stdout
-    console = [line for line in out.stderr.splitlines() if "CONSOLE" in line or "Uncaught" in line]
-    assert console == []
-    # The page as shipped (no probe) renders too.
-    shot = tmp_path / "shot.png"
-    res = subprocess.run(
-        [
-            CHROMIUM,
-            *FLAGS,
-            f"--user-data-dir={tmp_path / 'profile2'}",
-            f"--screenshot={shot}",
-            "--window-size=1200,2000",
-            (tmp_path / "rep" / "report.html").as_uri(),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert shot.stat().st_size > 20_000
+    for name, size in WIDTHS.items():
+        out = subprocess.run(
+            [
+                CHROMIUM,
+                *FLAGS,
+                f"--user-data-dir={tmp_path / ('profile-' + name)}",
+                f"--window-size={size}",
+                "--dump-dom",
+                probed.as_uri(),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+        assert out.returncode == 0, out.stderr[-2000:]
+        # Every figure shown; the page no wider than the window (wide tables scroll inside
+        # their own box); the verdict on top.
+        assert f"<title>IMAGES 6/6 OVERFLOW no VERDICT {verdict}</title>" in out.stdout, name
+        console = [
+            line for line in out.stderr.splitlines() if "CONSOLE" in line or "Uncaught" in line
+        ]
+        assert console == [], name
+        # The page as shipped (no probe) renders too.
+        shot = tmp_path / f"shot-{name}.png"
+        res = subprocess.run(
+            [
+                CHROMIUM,
+                *FLAGS,
+                f"--user-data-dir={tmp_path / ('profile-shot-' + name)}",
+                f"--screenshot={shot}",
+                f"--window-size={size}",
+                (tmp_path / "rep" / "report.html").as_uri(),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+        assert res.returncode == 0, res.stderr[-2000:]
+        assert shot.stat().st_size > 20_000, name

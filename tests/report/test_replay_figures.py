@@ -1,0 +1,99 @@
+"""The replay figures: decimation that keeps every extreme, events marked, the worst sample
+zoomed, the schedule on top, one quantity per panel, small files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from impplan_cli.api.replay import replay_log
+from impplan_cli.api.simulate import simulate
+from impplan_cli.core.planning.schedule import Schedule
+from impplan_cli.naming import AXES
+from impplan_cli.report.figure import envelope
+from impplan_cli.report.replay_report import display_points, replay_figure, write_figures
+
+M = np.array([30.0, 30.0, 30.0, 0.6, 1.6, 1.8])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_decimation_keeps_the_exact_extremes(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = 100_003
+    t = np.cumsum(rng.uniform(0.001, 0.004, n))
+    y = np.cumsum(rng.normal(size=n))
+    y[rng.integers(n)] = 1e3  # a spike of one sample
+    t_out, y_out = envelope(t, y, 1600)
+    assert len(t_out) <= 1600 + 2 * (n // 800)
+    assert y_out.max() == y.max()
+    assert y_out.min() == y.min()
+    assert t_out[np.argmax(y_out)] == t[np.argmax(y)]
+    assert np.all(np.diff(t_out) >= 0)  # in time order
+    # Every kept point is a sample, and every bucket's extremes are kept.
+    index = np.searchsorted(t, t_out)
+    np.testing.assert_array_equal(y[index], y_out)
+    size = int(np.ceil(n / 800))
+    for start in range(0, (n // size) * size, size * 97):
+        bucket = y[start : start + size]
+        assert bucket.max() in y_out
+        assert bucket.min() in y_out
+
+
+@pytest.fixture(scope="module")
+def push(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("push") / "push.mcap"
+    simulate("push", path, duration_s=16.0)
+    return path
+
+
+def test_the_figure_marks_events_zooms_on_the_worst_sample_and_shades_infeasible_spans(
+    push: Path, tmp_path: Path
+) -> None:
+    n = 6401
+    feasible = np.ones((n, 6), bool)
+    feasible[1000:1400, 1] = False  # 2.5-3.5 s on y
+    sched = Schedule(
+        ts=0.0025,
+        t=np.arange(n) * 0.0025,
+        m=np.tile(M, (n, 1)),
+        b=np.full((n, 6), 0.04),
+        d=np.tile([230.0, 230, 230, 19, 36, 38], (n, 1)),
+        k=np.tile([440.0, 440, 440, 200, 200, 200], (n, 1)),
+        feasible=feasible,
+    )
+    result = replay_log(push, sched, compare=["low", "high"])
+    assert result.data.events
+    fig = replay_figure(result, "y")
+    ax_e, ax_zoom, ax_d, ax_k, ax_m = fig.axes
+    labels = {text.get_text() for text in ax_e.texts}
+    assert {"step_force (y)", "obstacle (z)", "low_impedance"} <= labels
+    # the zoom spans the worst sample +-0.5 s
+    t_worst = float(result.schedule_run.bounds.t_worst[1])
+    lo, hi = ax_zoom.get_xlim()
+    assert lo == pytest.approx(t_worst - 0.5, abs=0.01)
+    assert hi == pytest.approx(t_worst + 0.5, abs=0.01)
+    # the schedule is drawn on top of the comparisons, in every panel that shows runs
+    for ax in (ax_e, ax_d, ax_k):
+        lines = {line.get_label(): line for line in ax.get_lines()}
+        top = max(line.get_zorder() for line in ax.get_lines())
+        schedule = lines.get("replay: schedule", lines.get("schedule"))
+        if schedule is not None:
+            assert schedule.get_zorder() == top
+    # one quantity per panel: no twin axes
+    assert len(fig.axes) == 5
+    assert ax_d.get_ylabel().startswith("d [")
+    assert ax_k.get_ylabel().startswith("k [")
+    # infeasible spans shaded on every time panel (an orange span from 2.5 to 3.5 s)
+    for ax in (ax_e, ax_d, ax_k, ax_m):
+        orange = (1.0, 0.498, 0.055)
+        spans = [p for p in ax.patches if p.get_facecolor()[:3] == pytest.approx(orange, abs=0.01)]
+        assert spans, ax.get_ylabel()
+    # each line keeps at most its min and max per pixel column
+    for line in ax_e.get_lines():
+        assert len(line.get_xdata()) <= display_points(0.74) + 16
+    written = write_figures(result, tmp_path)
+    assert len(written) == 12
+    assert all(p.stat().st_size < 300_000 for p in written if p.suffix == ".svg")
+    assert {p.name for p in written} >= {f"replay_{a}.png" for a in AXES}
