@@ -42,4 +42,12 @@ impplan plan --x0-max "$exp_x0" --xdot0-max "$exp_xd0" --inertia-log "$tmp/fig7.
 impplan replay "$tmp/fig7.mcap" --schedule "$tmp/fig7.json" --identified "$tmp/identified.json" \
     --fail-on none -o "$tmp/fig7-replay" > /dev/null
 cp "$tmp/fig7-replay/replay_x.png" "$out/fig7_rough_terrain_replay_x.png"
+
+echo "== Replay verdicts: a push and an obstacle under a plan for walking (docs/replay.md)"
+impplan simulate push -o "$tmp/push.mcap" "${dur[@]}" > /dev/null
+impplan plan --x0-max "$sim_x0" --xdot0-max "$sim_xd0" --inertia-log "$tmp/push.mcap" \
+    --b "$b_fig4" -o "$tmp/push.json" --force > /dev/null
+impplan replay "$tmp/push.mcap" --schedule "$tmp/push.json" --compare low --compare high \
+    --fail-on none -o "$tmp/push-replay" > /dev/null
+cp "$tmp/push-replay/replay_z.png" "$out/replay_push_z.png"
 echo "figures written to $out/"

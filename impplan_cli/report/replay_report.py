@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -117,7 +118,7 @@ def replay_figure(result: ReplayResult, axis: str) -> Any:
 
     j = AXES.index(axis)
     t = result.t
-    points = display_points(0.74)
+    points = display_points(0.73)
 
     def line(y: Any, n: int = points) -> tuple[Any, Any]:  # min and max per column
         return envelope(t, np.asarray(y), n)
@@ -140,9 +141,11 @@ def replay_figure(result: ReplayResult, axis: str) -> Any:
     )
     ax_e = fig.add_subplot(grid[0, 0])
     ax_z = fig.add_subplot(grid[0, 1])
-    ax_d = fig.add_subplot(grid[1, :], sharex=ax_e)
-    ax_k = fig.add_subplot(grid[2, :], sharex=ax_e)
-    ax_m = fig.add_subplot(grid[3, :], sharex=ax_e)
+    ax_d = fig.add_subplot(grid[1, 0], sharex=ax_e)
+    ax_k = fig.add_subplot(grid[2, 0], sharex=ax_e)
+    ax_m = fig.add_subplot(grid[3, 0], sharex=ax_e)
+    card = fig.add_subplot(grid[1:, 1])  # the verdict and the worst sample, in words
+    card.axis("off")
     time_axes = (ax_e, ax_d, ax_k, ax_m)
     b = result.b[:, j]
     bounds = result.schedule_run.bounds
@@ -182,8 +185,33 @@ def replay_figure(result: ReplayResult, axis: str) -> Any:
         ax_e.plot([], [], color="crimson", alpha=0.3, lw=6, label="beyond b (schedule)")
     ax_e.set_ylabel(f"{axis} error [{unit('b', axis)}]")
     ax_e.legend(loc="upper right", fontsize=7, ncol=3)
-    verdict = result.axis_verdict(j).verdict
-    ax_e.set_title(f"{axis}: replayed error ({verdict})", loc="left", fontsize=10)
+    verdict = result.axis_verdict(j)
+    ax_e.set_title(f"{axis}: replayed error ({verdict.verdict})", loc="left", fontsize=10)
+    margin = float(bounds.worst_margin[j])
+    b_there = float(b[int(np.clip(np.searchsorted(t, t_worst), 0, len(t) - 1))])
+    u = unit("b", axis)
+    card.text(
+        0.02,
+        0.98,
+        "\n".join(
+            [
+                f"verdict: {verdict.verdict}",
+                f"peak |x| {float(bounds.max_abs_error[j]):.4g} {u}",
+                f"worst sample t = {t_worst:.3f} s:",
+                f"  |x| {b_there - margin:.4g}, b {b_there:.4g} {u}",
+                f"  margin {margin:.4g} {u}",
+                f"violations {int(bounds.violations[j])}",
+                f"peak force {float(result.schedule_run.figures.peak_force[j]):.4g} "
+                f"{unit('force', axis)}",
+                "",
+                *textwrap.wrap(verdict.reason, 34),
+            ]
+        ),
+        transform=card.transAxes,
+        va="top",
+        fontsize=7.5,
+        family="monospace",
+    )
     ax_z.set_title(f"worst sample, t = {t_worst:.3f} s", fontsize=8)
     ax_z.axvline(t_worst, color="crimson", lw=0.6, ls=":")
     ax_z.tick_params(labelsize=7)

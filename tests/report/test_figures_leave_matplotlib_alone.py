@@ -74,7 +74,7 @@ def test_figures_for_a_notebook_are_returned_not_written(
         "plan": (plan_figure(planned), 8),
         "identify": (identify_figure(ident, "z"), len(ident.axes["z"].fit.trials)),
         "summary": (identify_summary_figure(ident), 3),
-        "replay": (replay_figure(replayed, "yaw"), 5),  # error, its zoom, d, k, inertia
+        "replay": (replay_figure(replayed, "yaw"), 6),  # error, zoom, d, k, inertia, verdict
     }
     for name, (fig, panels) in figures.items():
         assert isinstance(fig, Figure), name

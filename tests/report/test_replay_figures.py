@@ -66,7 +66,7 @@ def test_the_figure_marks_events_zooms_on_the_worst_sample_and_shades_infeasible
     result = replay_log(push, sched, compare=["low", "high"])
     assert result.data.events
     fig = replay_figure(result, "y")
-    ax_e, ax_zoom, ax_d, ax_k, ax_m = fig.axes
+    ax_e, ax_zoom, ax_d, ax_k, ax_m, card = fig.axes
     labels = {text.get_text() for text in ax_e.texts}
     assert {"step_force (y)", "obstacle (z)", "low_impedance"} <= labels
     # the zoom spans the worst sample +-0.5 s
@@ -82,7 +82,8 @@ def test_the_figure_marks_events_zooms_on_the_worst_sample_and_shades_infeasible
         if schedule is not None:
             assert schedule.get_zorder() == top
     # one quantity per panel: no twin axes
-    assert len(fig.axes) == 5
+    assert len(fig.axes) == 6
+    assert card.texts[0].get_text().startswith(f"verdict: {result.axis_verdict(1).verdict}")
     assert ax_d.get_ylabel().startswith("d [")
     assert ax_k.get_ylabel().startswith("k [")
     # infeasible spans shaded on every time panel (an orange span from 2.5 to 3.5 s)
@@ -92,7 +93,7 @@ def test_the_figure_marks_events_zooms_on_the_worst_sample_and_shades_infeasible
         assert spans, ax.get_ylabel()
     # each line keeps at most its min and max per pixel column
     for line in ax_e.get_lines():
-        assert len(line.get_xdata()) <= display_points(0.74) + 16
+        assert len(line.get_xdata()) <= display_points(0.73) + 16
     written = write_figures(result, tmp_path)
     assert len(written) == 12
     assert all(p.stat().st_size < 300_000 for p in written if p.suffix == ".svg")
