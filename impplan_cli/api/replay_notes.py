@@ -29,21 +29,13 @@ DEFAULT_CONTACT_STIFFNESS = 20000.0
 
 
 def event_label(event: Event) -> str:
-    """A short label: the event's ``kind``, ``name`` or ``event``, with its axis."""
-    data = event.data or {}
-    name = data.get("kind") or data.get("name") or data.get("event")
-    label = str(name) if name is not None else event.text.strip()[:40]
-    if isinstance(axis := data.get("axis"), str):
-        label += f" ({axis})"
-    return label
+    """A short label of ``event`` (:attr:`impplan_cli.signals.load.Event.label`)."""
+    return event.label
 
 
 def event_span(event: Event) -> float:
-    """How long the event lasts, s (its ``duration_s``; 0 for an instant)."""
-    value = (event.data or {}).get("duration_s")
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return 0.0
-    return float(value) if np.isfinite(value) and value > 0 else 0.0
+    """How long ``event`` lasts, s (:attr:`impplan_cli.signals.load.Event.span_s`)."""
+    return event.span_s
 
 
 def events_json(events: Sequence[Event], t: FloatArray) -> list[dict[str, Any]]:

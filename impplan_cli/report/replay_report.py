@@ -114,8 +114,6 @@ def replay_figure(result: ReplayResult, axis: str) -> Any:
     Raises:
         ValueError: ``axis`` is not one of :data:`impplan_cli.naming.AXES`.
     """
-    from impplan_cli.api.replay_notes import event_label, event_span
-
     j = AXES.index(axis)
     t = result.t
     points = display_points(0.73)
@@ -239,10 +237,10 @@ def replay_figure(result: ReplayResult, axis: str) -> Any:
     for event in shown:
         for ax in time_axes:
             ax.axvline(event.t, color="0.3", lw=0.6, ls="--", zorder=1)
-            if span := event_span(event):
+            if span := event.span_s:
                 ax.axvspan(event.t, event.t + span, color="0.5", alpha=0.06, lw=0)
         ax_e.annotate(
-            event_label(event),
+            event.label,
             (event.t, 1.0),
             xycoords=("data", "axes fraction"),
             xytext=(2, -2),

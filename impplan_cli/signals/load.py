@@ -77,6 +77,25 @@ class Event:
     text: str
     data: dict[str, Any] | None
 
+    @property
+    def label(self) -> str:
+        """A short label: its ``kind``, ``name`` or ``event``, with its axis; else the start of
+        its text."""
+        data = self.data or {}
+        name = data.get("kind") or data.get("name") or data.get("event")
+        label = str(name) if name is not None else self.text.strip()[:40]
+        if isinstance(axis := data.get("axis"), str):
+            label += f" ({axis})"
+        return label
+
+    @property
+    def span_s(self) -> float:
+        """How long it lasts, s (its ``duration_s``; 0 for an instant)."""
+        value = (self.data or {}).get("duration_s")
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return 0.0
+        return float(value) if math.isfinite(value) and value > 0 else 0.0
+
 
 @dataclass(frozen=True)
 class TrackingData:
