@@ -24,7 +24,7 @@ def replay_many_command(
     **options: Any,
 ) -> None:
     """Replay, render, and exit: 2 for a bad log (unless ``keep_going``), else 1 when a log
-    fails a check (``fail_on`` violation), else 0."""
+    has a verdict ``fail_on`` names (as for one log), else 0."""
     from impplan_cli.api.fleet.replay import replay_many
     from impplan_cli.errors import CheckFailed
 
@@ -47,13 +47,18 @@ def replay_many_command(
     else:
         _render(summary, result)
     end_of_batch(result.failed, result.internal, summary["counts"]["logs"], keep_going=keep_going)
-    if not result.passed and fail_on == "violation":
-        failing = [s["inputs"]["log"] for s in result.logs if not s["pass"]]
+    exits = {"both": ("fail", "inconclusive"), "violation": ("fail",), "none": ()}
+    failing = [
+        s["inputs"]["log"]
+        for s in result.logs
+        if s.get("verdict", "pass" if s["pass"] else "fail") in exits.get(fail_on, (fail_on,))
+    ]
+    if failing:
         shown = ", ".join(failing[:3]) + (
             f" and {len(failing) - 3} more" if len(failing) > 3 else ""
         )
         raise CheckFailed(
-            f"replay check failed on {len(failing)} of {len(result.logs)} logs",
+            f"replay {result.verdict} on {len(failing)} of {len(result.logs)} logs",
             value=shown,
             hint=f"see {result.report}" if result.report else "rerun with -o DIR for the report",
         )

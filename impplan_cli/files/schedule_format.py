@@ -16,4 +16,6 @@ OPTIONAL = ("d_total", "mdot", "limit", "feasible", "peak")
 
 GAINS_TOPIC = "/impedance/gains"
 BOUNDS_TOPIC = "/impedance/bounds"
+INERTIA_TOPIC = "/impedance/planned_inertia"
+STATE_TOPIC = "/impplan/schedule"
 FORMAT_TAG = "impplan-schedule/1"

@@ -18,8 +18,14 @@ and CSV hold as text (an hour at 400 Hz is ~0.6 GB of JSON). ``t`` (N,) and per 
 ``format``, ``ts``, ``constraint``, ``zeta``, ``d_intrinsic``, ``inputs``, ``axes``.
 
 MCAP: the gains as ``std_msgs/Float64MultiArray`` on ``/impedance/gains`` (k for the six
-axes, then d) and the bounds on ``/impedance/bounds``, stamped on the source log's clock,
-so the schedule opens beside the log in Foxglove or PlotJuggler.
+axes, then d), the bounds on ``/impedance/bounds`` and the inertia on
+``/impedance/planned_inertia`` (each where it changes: at the first and last sample and on
+both sides of each change), stamped on the source log's clock, so the schedule opens beside
+the log in Foxglove or PlotJuggler. ``/impplan/schedule`` holds per sample the rest of the plan
+(``t`` exactly, then ``d_total``, ``mdot``, ``peak``, ``feasible`` as 0/1 and ``limit`` codes,
+six each, those the schedule has: metadata ``state_layout`` names them), and the metadata
+record ``impplan_schedule`` the scalar fields and ``inputs`` as JSON, so that
+:func:`impplan_cli.files.schedule_read.read_schedule` reads back the schedule written.
 
 ROS 2 parameters: a parameter YAML with the (constant) gains.
 """
@@ -43,13 +49,18 @@ from impplan_cli.files.schedule_format import (
     FORMAT_TAG,
     FORMATS,
     GAINS_TOPIC,
+    INERTIA_TOPIC,
     OPTIONAL,
     REQUIRED,
+    STATE_TOPIC,
 )
 from impplan_cli.naming import AXES
 from impplan_cli.outputs import atomic_output, write_text
 
 FloatArray = NDArray[np.float64]
+
+MCAP_BLOCK_ROWS = 4096
+"""Samples of gains and state written at once into an MCAP schedule."""
 
 
 def schedule_format(path: str | Path) -> str:
@@ -183,8 +194,19 @@ def write_schedule_npz(schedule: Schedule, path: str | Path, *, force: bool = Fa
 # -- MCAP and ROS 2 parameters ------------------------------------------------------------------
 
 
+def _changes(values: NDArray[Any]) -> set[int]:
+    """Rows to write of a held series: first, last, and both sides of every change."""
+    changes = np.flatnonzero(np.any(values[1:] != values[:-1], axis=1)) + 1
+    return set(np.unique(np.concatenate([[0, len(values) - 1], changes, changes - 1])).tolist())
+
+
+def state_fields(schedule: Schedule) -> list[str]:
+    """The per-sample fields ``/impplan/schedule`` holds for ``schedule`` (after ``t``)."""
+    return [name for name in OPTIONAL if getattr(schedule, name) is not None]
+
+
 def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = False) -> Path:
-    """Write the gains and bounds of ``schedule`` as an MCAP log (ros2 profile, CDR).
+    """Write ``schedule`` as an MCAP log (ros2 profile, CDR; layout in the module docstring).
 
     Stamps are ``inputs["t0_ns"]`` (the source log's first message, when known) plus ``t``.
     """
@@ -195,30 +217,59 @@ def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = F
     stamps = t0_ns + np.round(schedule.t * 1e9).astype(np.int64)
     gains = np.ascontiguousarray(np.hstack([schedule.k, schedule.d]), dtype="<f8")
     bounds = np.ascontiguousarray(schedule.b, dtype="<f8")
-    changes = np.flatnonzero(np.any(bounds[1:] != bounds[:-1], axis=1)) + 1
-    # Bounds at the first and last sample and on both sides of every change (steps plot right).
-    keep = np.unique(np.concatenate([[0, len(bounds) - 1], changes, changes - 1]))
+    inertia = np.ascontiguousarray(schedule.m, dtype="<f8")
+    fields = state_fields(schedule)
+    state = np.ascontiguousarray(
+        np.hstack(
+            [schedule.t[:, None]]
+            + [np.asarray(getattr(schedule, name), np.float64) for name in fields]
+        ),
+        dtype="<f8",
+    )
     with atomic_output(path, force=force) as tmp, LogWriter(tmp, LogFormat.MCAP) as log:
-        gains_topic = log.add_topic(GAINS_TOPIC, "std_msgs/msg/Float64MultiArray")
-        bounds_topic = log.add_topic(BOUNDS_TOPIC, "std_msgs/msg/Float64MultiArray")
+        topics = {
+            name: log.add_topic(topic, "std_msgs/msg/Float64MultiArray")
+            for name, topic in (
+                ("gains", GAINS_TOPIC),
+                ("bounds", BOUNDS_TOPIC),
+                ("inertia", INERTIA_TOPIC),
+                ("state", STATE_TOPIC),
+            )
+        }
+        d_int = None if schedule.d_intrinsic is None else schedule.d_intrinsic.tolist()
         log.add_metadata(
             "impplan_schedule",
             {
+                "format": FORMAT_TAG,
                 "ts": repr(schedule.ts),
                 "constraint": str(schedule.constraint),
                 "zeta": repr(schedule.zeta),
                 "gains_layout": "k_x k_y k_z k_roll k_pitch k_yaw d_x d_y d_z d_roll d_pitch d_yaw",
+                "state_layout": " ".join(["t", *fields]),
+                "t0_ns": str(t0_ns),
+                "d_intrinsic": json.dumps(d_int),
+                "inputs": json.dumps(_jsonable(schedule.inputs), allow_nan=False),
             },
         )
-        payload_g = _float64_arrays(_cdr_prefix(log, gains_topic, 12), gains)
-        payload_b = _float64_arrays(_cdr_prefix(log, bounds_topic, 6), bounds[keep])
-        # Gains at every sample; at a kept bounds row the bounds follow that row's gains.
-        start = 0
-        for j, row in enumerate(keep.tolist()):
-            log.write_fixed(gains_topic, stamps[start : row + 1], payload_g[start : row + 1])
-            log.write_raw(bounds_topic, int(stamps[row]), payload_b[j].tobytes())
-            start = row + 1
-        log.write_fixed(gains_topic, stamps[start:], payload_g[start:])
+        payload = {
+            "gains": _float64_arrays(_cdr_prefix(log, topics["gains"], 12), gains),
+            "state": _float64_arrays(_cdr_prefix(log, topics["state"], state.shape[1]), state),
+        }
+        prefix_b = _cdr_prefix(log, topics["bounds"], 6)
+        prefix_m = _cdr_prefix(log, topics["inertia"], 6)
+        rows_b, rows_m = sorted(_changes(bounds)), sorted(_changes(inertia))
+        # Time blocks: every sample's gains and state at once, then the block's held rows.
+        for start in range(0, len(stamps), MCAP_BLOCK_ROWS):
+            block = slice(start, start + MCAP_BLOCK_ROWS)
+            for name in ("gains", "state"):
+                log.write_fixed(topics[name], stamps[block], payload[name][block])
+            end = start + MCAP_BLOCK_ROWS
+            for rows, prefix, values, name in (
+                (rows_b, prefix_b, bounds, "bounds"),
+                (rows_m, prefix_m, inertia, "inertia"),
+            ):
+                for i in (r for r in rows if start <= r < end):
+                    log.write_raw(topics[name], int(stamps[i]), prefix + values[i].tobytes())
     return Path(path)
 
 

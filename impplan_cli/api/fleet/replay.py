@@ -200,6 +200,13 @@ class FleetReplay:
         """Every log that gave a verdict passed (and at least one did)."""
         return bool(self.logs) and self.passed_count == len(self.logs)
 
+    @property
+    def verdict(self) -> str:
+        """The fleet's verdict: ``fail`` if a log failed, else ``inconclusive`` if one was,
+        else ``pass`` (each log's verdict as its single-log replay gives it)."""
+        verdicts = {s.get("verdict", "pass" if s["pass"] else "fail") for s in self.logs}
+        return next((v for v in ("fail", "inconclusive") if v in verdicts), "pass")
+
     def axes(self) -> dict[str, dict[str, Any]]:
         """Per axis over the logs: pass, the least margin and its log, the largest replayed
         error and its log, violations and failing logs."""
@@ -226,6 +233,7 @@ class FleetReplay:
         return json_object(
             {
                 "pass": self.passed,
+                "verdict": self.verdict,
                 "schedule": self.schedule,
                 "counts": {
                     "logs": len(self.logs) + len(self.failed),
