@@ -1,6 +1,5 @@
-"""The schedule writers as they were before they streamed: one Python string or message per
-value, the oracle the streaming writers must match byte for byte (JSON, CSV) and message for
-message (MCAP)."""
+"""The schedule writers one Python string or message per value: the oracle the streaming
+writers must match byte for byte (JSON, CSV) and topic by topic, message for message (MCAP)."""
 
 from __future__ import annotations
 
@@ -18,8 +17,10 @@ from impplan_cli.files.schedule_format import (
     BOUNDS_TOPIC,
     FORMAT_TAG,
     GAINS_TOPIC,
+    INERTIA_TOPIC,
     OPTIONAL,
     REQUIRED,
+    STATE_TOPIC,
 )
 from impplan_cli.files.schedule_write import _jsonable
 from impplan_cli.naming import AXES
@@ -105,8 +106,19 @@ def schedule_csv_text(schedule: Schedule) -> str:
     return "\n".join([*head, ",".join(names), *rows]) + "\n"
 
 
+def _changes(values: NDArray[Any]) -> set[int]:
+    """Rows to write of a held series: first, last, and both sides of every change."""
+    changes = np.flatnonzero(np.any(values[1:] != values[:-1], axis=1)) + 1
+    return set(np.unique(np.concatenate([[0, len(values) - 1], changes, changes - 1])).tolist())
+
+
+def state_fields(schedule: Schedule) -> list[str]:
+    """The per-sample fields ``/impplan/schedule`` holds for ``schedule`` (after ``t``)."""
+    return [name for name in OPTIONAL if getattr(schedule, name) is not None]
+
+
 def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = False) -> Path:
-    """Write the gains and bounds of ``schedule`` as an MCAP log (ros2 profile, CDR).
+    """Write ``schedule`` as an MCAP log (ros2 profile, CDR; layout in the module docstring).
 
     Stamps are ``inputs["t0_ns"]`` (the source log's first message, when known) plus ``t``.
     """
@@ -117,28 +129,54 @@ def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = F
     stamps = t0_ns + np.round(schedule.t * 1e9).astype(np.int64)
     gains = np.ascontiguousarray(np.hstack([schedule.k, schedule.d]), dtype="<f8")
     bounds = np.ascontiguousarray(schedule.b, dtype="<f8")
-    changes = np.flatnonzero(np.any(bounds[1:] != bounds[:-1], axis=1)) + 1
-    # Bounds at the first and last sample and on both sides of every change (steps plot right).
-    keep = np.unique(np.concatenate([[0, len(bounds) - 1], changes, changes - 1]))
+    inertia = np.ascontiguousarray(schedule.m, dtype="<f8")
+    fields = state_fields(schedule)
+    state = np.ascontiguousarray(
+        np.hstack(
+            [schedule.t[:, None]]
+            + [np.asarray(getattr(schedule, name), np.float64) for name in fields]
+        ),
+        dtype="<f8",
+    )
     with atomic_output(path, force=force) as tmp, LogWriter(tmp, LogFormat.MCAP) as log:
-        gains_topic = log.add_topic(GAINS_TOPIC, "std_msgs/msg/Float64MultiArray")
-        bounds_topic = log.add_topic(BOUNDS_TOPIC, "std_msgs/msg/Float64MultiArray")
+        topics = {
+            name: log.add_topic(topic, "std_msgs/msg/Float64MultiArray")
+            for name, topic in (
+                ("gains", GAINS_TOPIC),
+                ("bounds", BOUNDS_TOPIC),
+                ("inertia", INERTIA_TOPIC),
+                ("state", STATE_TOPIC),
+            )
+        }
+        d_int = None if schedule.d_intrinsic is None else schedule.d_intrinsic.tolist()
         log.add_metadata(
             "impplan_schedule",
             {
+                "format": FORMAT_TAG,
                 "ts": repr(schedule.ts),
                 "constraint": str(schedule.constraint),
                 "zeta": repr(schedule.zeta),
                 "gains_layout": "k_x k_y k_z k_roll k_pitch k_yaw d_x d_y d_z d_roll d_pitch d_yaw",
+                "state_layout": " ".join(["t", *fields]),
+                "t0_ns": str(t0_ns),
+                "d_intrinsic": json.dumps(d_int),
+                "inputs": json.dumps(_jsonable(schedule.inputs), allow_nan=False),
             },
         )
-        prefix_g = _cdr_prefix(log, gains_topic, 12)
-        prefix_b = _cdr_prefix(log, bounds_topic, 6)
-        rows_b = set(keep.tolist())
+        prefix = {
+            "gains": _cdr_prefix(log, topics["gains"], 12),
+            "bounds": _cdr_prefix(log, topics["bounds"], 6),
+            "inertia": _cdr_prefix(log, topics["inertia"], 6),
+            "state": _cdr_prefix(log, topics["state"], state.shape[1]),
+        }
+        rows_b, rows_m = _changes(bounds), _changes(inertia)
         for i, t_ns in enumerate(stamps.tolist()):
-            log.write_raw(gains_topic, t_ns, prefix_g + gains[i].tobytes())
+            log.write_raw(topics["gains"], t_ns, prefix["gains"] + gains[i].tobytes())
             if i in rows_b:
-                log.write_raw(bounds_topic, t_ns, prefix_b + bounds[i].tobytes())
+                log.write_raw(topics["bounds"], t_ns, prefix["bounds"] + bounds[i].tobytes())
+            if i in rows_m:
+                log.write_raw(topics["inertia"], t_ns, prefix["inertia"] + inertia[i].tobytes())
+            log.write_raw(topics["state"], t_ns, prefix["state"] + state[i].tobytes())
     return Path(path)
 
 
