@@ -219,13 +219,12 @@ def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = F
     bounds = np.ascontiguousarray(schedule.b, dtype="<f8")
     inertia = np.ascontiguousarray(schedule.m, dtype="<f8")
     fields = state_fields(schedule)
-    state = np.ascontiguousarray(
-        np.hstack(
-            [schedule.t[:, None]]
-            + [np.asarray(getattr(schedule, name), np.float64) for name in fields]
-        ),
-        dtype="<f8",
-    )
+    columns = [schedule.t[:, None]] + [getattr(schedule, name) for name in fields]
+
+    def state(rows: slice) -> FloatArray:
+        """The ``/impplan/schedule`` values of ``rows``: t, then each field's six."""
+        return np.hstack([np.asarray(c[rows], np.float64) for c in columns])
+
     with atomic_output(path, force=force) as tmp, LogWriter(tmp, LogFormat.MCAP) as log:
         topics = {
             name: log.add_topic(topic, "std_msgs/msg/Float64MultiArray")
@@ -251,9 +250,9 @@ def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = F
                 "inputs": json.dumps(_jsonable(schedule.inputs), allow_nan=False),
             },
         )
-        payload = {
-            "gains": _float64_arrays(_cdr_prefix(log, topics["gains"], 12), gains),
-            "state": _float64_arrays(_cdr_prefix(log, topics["state"], state.shape[1]), state),
+        prefix = {
+            "gains": _cdr_prefix(log, topics["gains"], 12),
+            "state": _cdr_prefix(log, topics["state"], 1 + 6 * len(fields)),
         }
         prefix_b = _cdr_prefix(log, topics["bounds"], 6)
         prefix_m = _cdr_prefix(log, topics["inertia"], 6)
@@ -261,15 +260,16 @@ def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = F
         # Time blocks: every sample's gains and state at once, then the block's held rows.
         for start in range(0, len(stamps), MCAP_BLOCK_ROWS):
             block = slice(start, start + MCAP_BLOCK_ROWS)
-            for name in ("gains", "state"):
-                log.write_fixed(topics[name], stamps[block], payload[name][block])
+            for name, values in (("gains", gains[block]), ("state", state(block))):
+                payload = _float64_arrays(prefix[name], values)
+                log.write_fixed(topics[name], stamps[block], payload)
             end = start + MCAP_BLOCK_ROWS
-            for rows, prefix, values, name in (
+            for held_rows, head, held, name in (
                 (rows_b, prefix_b, bounds, "bounds"),
                 (rows_m, prefix_m, inertia, "inertia"),
             ):
-                for i in (r for r in rows if start <= r < end):
-                    log.write_raw(topics[name], int(stamps[i]), prefix + values[i].tobytes())
+                for i in (r for r in held_rows if start <= r < end):
+                    log.write_raw(topics[name], int(stamps[i]), head + held[i].tobytes())
     return Path(path)
 
 
