@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from impplan_cli.errors import ConfigError, InputError
+from impplan_cli.errors import ConfigError, ImpplanError, InputError
 from impplan_cli.naming import AXES
 from impplan_cli.report.jsonout import json_object
 
@@ -344,12 +344,14 @@ def _step(item: tuple[str, dict[str, Any]]) -> Any:
     from impplan_cli.api.replay import replay_log
 
     kind, options = item
-    if kind == "errors":
-        res = compute_errors(**options)
-        return res.to_json()
-    if kind == "identify":
-        return identify(**options).to_json()
-    return replay_log(**options).to_json()
+    try:
+        if kind == "errors":
+            return compute_errors(**options).to_json()
+        if kind == "identify":
+            return identify(**options).to_json()
+        return replay_log(**options).to_json()
+    except ImpplanError as err:  # raised by the caller, in the chain's order
+        return err
 
 
 def run_chain(
@@ -527,9 +529,12 @@ def _in_order(
     names = [kind for kind, _ in items] if names is None else names
     out: list[Any] = [None] * len(items)
     for i, js in pool.run(_step, items):
-        if isinstance(js, WorkerDied):
-            raise InputError(f"the check's {names[i]} step: {js.message}")
         out[i] = js
+    for name, js in zip(names, out, strict=True):  # the first error in the chain's order
+        if isinstance(js, WorkerDied):
+            raise InputError(f"the check's {name} step: {js.message}")
+        if isinstance(js, ImpplanError):
+            raise js
     return list(zip(names, out, strict=True))
 
 
