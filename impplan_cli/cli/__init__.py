@@ -16,7 +16,7 @@ from typing import Any
 import click
 
 from impplan_cli import __version__
-from impplan_cli.cli._choice import did_you_mean
+from impplan_cli.cli._common import did_you_mean
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "inspect": ("impplan_cli.cli.inspect_cmd", "Show what is in a log: topics, rates, signals."),

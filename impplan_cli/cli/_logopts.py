@@ -9,7 +9,7 @@ from typing import Any
 
 import click
 
-from impplan_cli.cli._choice import Choice
+from impplan_cli.cli._common import Choice
 from impplan_cli.logs.typestores import DISTROS
 
 Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]

@@ -6,9 +6,9 @@ from typing import TYPE_CHECKING
 
 import click
 
-from impplan_cli.cli._choice import Choice
 from impplan_cli.cli._common import (
     FINITE,
+    Choice,
     FigurePath,
     echo_json,
     force_option,

@@ -8,9 +8,9 @@ from typing import Any
 
 import click
 
-from impplan_cli.cli._choice import Choice
 from impplan_cli.cli._common import (
     FINITE,
+    Choice,
     FigurePath,
     echo_json,
     force_option,

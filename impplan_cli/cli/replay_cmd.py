@@ -6,9 +6,9 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from impplan_cli.cli._choice import Choice
 from impplan_cli.cli._common import (
     FINITE,
+    Choice,
     echo_json,
     force_option,
     json_option,
