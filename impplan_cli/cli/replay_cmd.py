@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
@@ -350,25 +351,124 @@ def _render(summary: dict[str, Any], report: object) -> None:
         console.print(f"report: {report}")
 
 
-@click.command("report", epilog="Example: impplan report replay_report/summary.json --force")
-@click.argument("summary", type=click.Path(dir_okay=False))
+@click.command(
+    "report",
+    epilog=(
+        "Example: impplan report --errors errors.json --identified identified.json "
+        "--schedule schedule.json --replay replay-walk --replay replay-push -o report.html "
+        "(the whole chain on one page); impplan report replay_report/summary.json --force "
+        "(re-render one replay's page)"
+    ),
+)
+@click.argument("summary", required=False, type=click.Path(dir_okay=False))
+@click.option(
+    "--errors",
+    "errors_path",
+    type=click.Path(dir_okay=False),
+    help="The JSON of `impplan errors -o`: the errors found, and where.",
+)
+@click.option(
+    "--identified",
+    type=click.Path(dir_okay=False),
+    help="The JSON of `impplan identify -o`: masses, intrinsic damping, fits.",
+)
+@click.option(
+    "--schedule",
+    "schedules",
+    multiple=True,
+    type=click.Path(dir_okay=False),
+    help="A schedule of `impplan plan -o` (.json, .csv, .npz, .mcap); repeatable.",
+)
+@click.option(
+    "--replay",
+    "replays",
+    multiple=True,
+    type=click.Path(),
+    help="A replay's -o folder or its summary.json (one log or several); repeatable.",
+)
 @click.option(
     "-o",
     "--output",
     type=click.Path(dir_okay=False),
-    help="HTML to write (default: report.html beside SUMMARY).",
+    help="HTML to write (default, for SUMMARY alone: report.html beside it).",
 )
 @force_option
-def report_command(summary: str, output: str | None, force: bool) -> None:
-    """Re-render report.html from a replay's saved summary.json and figures, without recomputing."""
+def report_command(
+    summary: str | None,
+    errors_path: str | None,
+    identified: str | None,
+    schedules: tuple[str, ...],
+    replays: tuple[str, ...],
+    output: str | None,
+    force: bool,
+) -> None:
+    """Write one self-contained report.html from the commands' JSON outputs, without
+    recomputing.
+
+    With --errors, --identified, --schedule and --replay (any of them): the whole chain on one
+    page, each part given: the errors found and where, the identification with its 95 %
+    intervals and fits, each schedule's figure and ranges, and each replay's verdicts with
+    its main figure. Each file is checked to be the kind its option takes. SUMMARY alone (a
+    replay's summary.json) re-renders that replay's own page from it and its figures.
+    """
+    from impplan_cli.errors import ConfigError
+
+    chain = bool(errors_path or identified or schedules or replays)
+    if not chain and summary is None:
+        raise ConfigError(
+            "nothing to report",
+            hint="give a replay's summary.json, or --errors, --identified, --schedule, --replay",
+        )
+    if chain and not output:
+        raise ConfigError("the chain's report needs -o", hint="give -o NAME.html")
+    target = Path(output) if output else Path(str(summary)).with_name("report.html")
+    if target.suffix.lower() not in (".html", ".htm"):
+        raise ConfigError(
+            "the report is an HTML page", value=str(target), hint="give -o a name ending in .html"
+        )
+    if chain:
+        _chain_report(summary, errors_path, identified, schedules, replays, target, force)
+    else:
+        _replay_page(Path(str(summary)), target, force)
+    click.echo(f"report: {target}")
+
+
+def _chain_report(
+    summary: str | None,
+    errors_path: str | None,
+    identified: str | None,
+    schedules: tuple[str, ...],
+    replays: tuple[str, ...],
+    target: Path,
+    force: bool,
+) -> None:
+    from impplan_cli.files.report_inputs import (
+        read_errors,
+        read_identified,
+        read_replay,
+        read_report_schedule,
+    )
+    from impplan_cli.outputs import check_writable, write_text
+    from impplan_cli.report.chain_report import render_chain
+
+    check_writable(target, force=force)
+    with progress("Drawing the report"):
+        page = render_chain(
+            errors=read_errors(errors_path) if errors_path else None,
+            identified=read_identified(identified) if identified else None,
+            schedules=[read_report_schedule(p) for p in schedules],
+            replays=[read_replay(p) for p in ((summary,) if summary else ()) + replays],
+        )
+    write_text(target, page, force=force)
+
+
+def _replay_page(path: Path, target: Path, force: bool) -> None:
     import json
-    from pathlib import Path
 
     from impplan_cli.errors import ConfigError
     from impplan_cli.outputs import note_input, write_text
     from impplan_cli.report.replay_report import missing_figures, render_html
 
-    path = Path(summary)
     note_input(path)
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
@@ -378,11 +478,6 @@ def report_command(summary: str, output: str | None, force: bool) -> None:
         raise ConfigError("not valid JSON", value=str(err), path=path) from None
     if not isinstance(data, dict) or "axes" not in data or "verdict" not in data:
         raise ConfigError("not a replay summary", path=path, hint="give a replay's summary.json")
-    target = Path(output) if output else path.with_name("report.html")
-    if target.suffix.lower() not in (".html", ".htm"):
-        raise ConfigError(
-            "the report is an HTML page", value=str(target), hint="give -o a name ending in .html"
-        )
     try:
         page = render_html(data, path.parent)
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as err:
@@ -398,4 +493,3 @@ def report_command(summary: str, output: str | None, force: bool) -> None:
             f"[yellow]warning[/yellow]: not found beside {path}, so not in the report: "
             + ", ".join(missing)
         )
-    click.echo(f"report: {target}")

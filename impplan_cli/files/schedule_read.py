@@ -224,6 +224,15 @@ def _from_mcap(path: str | Path) -> Schedule:
     )
 
 
+def schedule_from_json(data: Any, path: str | Path) -> Schedule:
+    """A schedule from the JSON of a schedule file already parsed (``path`` for messages).
+
+    Raises:
+        ConfigError: As :func:`read_schedule`.
+    """
+    return _from_json(data, path)
+
+
 def _from_json(data: Any, path: str | Path) -> Schedule:
     if not isinstance(data, Mapping):
         raise ConfigError("a schedule must be a JSON object", path=path)

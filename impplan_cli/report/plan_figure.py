@@ -20,6 +20,7 @@ from impplan_cli.report.figure import envelope, new_figure, save_figure
 
 if TYPE_CHECKING:
     from impplan_cli.api.plan import PlanResult
+    from impplan_cli.core.planning.schedule import Schedule
 
 COLORS = ("tab:blue", "tab:orange", "tab:green")
 
@@ -44,7 +45,11 @@ def plot_plan(result: PlanResult, path: str | Path, *, force: bool = False) -> P
 
 def plan_figure(result: PlanResult) -> Any:
     """The plan's ``matplotlib.figure.Figure`` (a notebook shows it inline; nothing is written)."""
-    s = result.schedule
+    return schedule_figure(result.schedule)
+
+
+def schedule_figure(s: Schedule) -> Any:
+    """:func:`plan_figure` of a schedule (one read from its file, for the chain's report)."""
     limits = s.inputs.get("limits", {})
     t = s.t if len(s) > 1 else np.array([s.t[0], s.t[0] + s.ts])
     rows = 1 if len(s) > 1 else 0

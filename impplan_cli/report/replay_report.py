@@ -287,9 +287,9 @@ def _verdict(word: str) -> str:
     return f"<span class='v-{html.escape(word)}'>{html.escape(word)}</span>"
 
 
-def verdict_section(summary: dict[str, Any]) -> str:
+def verdict_section(summary: dict[str, Any], *, level: int = 2) -> str:
     """The verdicts (overall and per axis, with reasons) and the per-axis tables of a replay
-    summary, as HTML (also used by the chain's report)."""
+    summary, as HTML with ``<h{level}>`` headings (also used by the chain's report)."""
     axes = summary["axes"]
     verdict_rows = [
         (row["verdict"], [axis, _verdict(row["verdict"]), html.escape(row["reason"])])
@@ -334,9 +334,9 @@ def verdict_section(summary: dict[str, Any]) -> str:
     least = inputs.get("min_fit_percent")
     ratio = inputs.get("noise_ratio_max")
     return f"""
-<h2>Verdict per axis</h2>
+<h{level}>Verdict per axis</h{level}>
 {_table(["axis", "verdict", "reason"], verdict_rows)}
-<h2>Bounds under the schedule</h2>
+<h{level}>Bounds under the schedule</h{level}>
 {
         _table(
             [
@@ -353,7 +353,7 @@ def verdict_section(summary: dict[str, Any]) -> str:
     }
 <p>m on x y z, rad on roll pitch yaw. The worst sample is the one of least margin; with a bound
 that changes over time it need not be the peak.</p>
-<h2>Forces, stability and the model</h2>
+<h{level}>Forces, stability and the model</h{level}>
 {
         _table(
             [
@@ -376,14 +376,15 @@ the sensor noise estimated from the log (the rest is noise); otherwise it is inc
 """
 
 
-def comparison_section(summary: dict[str, Any]) -> str:
-    """The schedule against each ``--compare`` set: one table per figure, rows the runs."""
+def comparison_section(summary: dict[str, Any], *, level: int = 2) -> str:
+    """The schedule against each ``--compare`` set: one table per figure, rows the runs, under
+    an ``<h{level}>`` heading."""
     runs = [("schedule", summary["axes"])] + [
         (name, run["axes"]) for name, run in summary.get("compare", {}).items()
     ]
     if len(runs) == 1:
         return ""
-    out = ["<h2>The schedule against the fixed gains (same disturbance)</h2>"]
+    out = [f"<h{level}>The schedule against the fixed gains (same disturbance)</h{level}>"]
     for key, label in (
         ("max_abs_error", "peak |x| (m, rad)"),
         ("violations", "samples beyond b"),
@@ -394,7 +395,7 @@ def comparison_section(summary: dict[str, Any]) -> str:
             ("", [html.escape(name), *(_fmt(by_axis[a][key]) for a in AXES)])
             for name, by_axis in runs
         ]
-        out.append(f"<h3>{label}</h3>" + _table(["gains", *AXES], rows))
+        out.append(f"<h{level + 1}>{label}</h{level + 1}>" + _table(["gains", *AXES], rows))
     notes = summary.get("comparison_notes") or []
     if notes:
         out.append("<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes) + "</ul>")
