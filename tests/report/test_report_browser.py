@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -120,3 +121,42 @@ def test_report_loads_in_chromium(tmp_path: Path, capsys: pytest.CaptureFixture[
         )
         assert res.returncode == 0, res.stderr[-2000:]
         assert shot.stat().st_size > 20_000, name
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (Debian package chromium)")
+def test_chain_report_loads_in_chromium(chain: dict[str, Path], tmp_path: Path) -> None:
+    page = chain["report"].read_text()
+    images = page.count("<img ")
+    assert images == 13  # the schedule's figure, and six per replay
+    verdicts = [
+        json.loads((chain[n] / "summary.json").read_text())["verdict"]
+        for n in ("replay_bounds", "replay_walk")
+    ]
+    worst = next((w for w in ("fail", "inconclusive") if w in verdicts), "pass")
+    probed = tmp_path / "probed.html"
+    probed.write_text(page.replace("</body>", PROBE + "</body>"))
+    assert CHROMIUM is not None
+    for name, size in WIDTHS.items():
+        out = subprocess.run(
+            [
+                CHROMIUM,
+                *FLAGS,
+                f"--user-data-dir={tmp_path / ('profile-' + name)}",
+                f"--window-size={size}",
+                "--dump-dom",
+                probed.as_uri(),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+        assert out.returncode == 0, out.stderr[-2000:]
+        # Every figure decoded (the folded ones too), the page no wider than the window, the
+        # replays' overall verdict on top.
+        title = f"<title>IMAGES {images}/{images} OVERFLOW no VERDICT {worst}</title>"
+        assert title in out.stdout, (name, re.findall(r"<title>.*?</title>", out.stdout))
+        console = [
+            line for line in out.stderr.splitlines() if "CONSOLE" in line or "Uncaught" in line
+        ]
+        assert console == [], name
