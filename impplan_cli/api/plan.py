@@ -59,11 +59,14 @@ class PlanResult:
         d_star: Per constraint (``exact``, ``linear``), per axis ``(min, max)`` of the
             damping before the limits, N s/m / N m s/rad.
         outputs: Files written for this result (filled in by the caller).
+        coupled: With the full coupled inertia, how its plan compares with the per-axis one
+            (:func:`~impplan_cli.core.coupled.to_schedule.plan_coupled`), else None.
     """
 
     schedule: Schedule
     d_star: dict[str, tuple[FloatArray, FloatArray]]
     outputs: dict[str, str] = field(default_factory=dict)
+    coupled: dict[str, Any] | None = None
 
     def __repr__(self) -> str:
         s = self.schedule
@@ -188,6 +191,7 @@ class PlanResult:
                 "inputs": s.inputs,
                 "warnings": self.warnings,
                 "outputs": dict(self.outputs),
+                **({} if self.coupled is None else {"coupled": self.coupled}),
             }
         )
 
@@ -208,6 +212,7 @@ def plan(
     xdot0_max: PerAxis | None = None,
     inertia_log: str | Path | None = None,
     inertia: PerAxis | None = None,
+    inertia_matrix: ArrayLike | str | Path | None = None,
     bounds: str | Path | None = None,
     b: PerAxis | None = None,
     limits: Limits | str | Path | None = None,
@@ -234,6 +239,10 @@ def plan(
             axis order or a mapping axis -> number, as the JSON outputs key them.
         inertia_log: A log with an inertia signal: the schedule spans it, resampled at ``ts``.
         inertia: Or six constant inertias, kg / kg m^2.
+        inertia_matrix: Or the full 6x6 task-space inertia (kg, kg m, kg m^2; rows and
+            columns in axis order), or a YAML/JSON file holding it: the plan is coupled
+            (docs/method.md, "Coupled inertia"), the limits hold on the diagonals of K and D,
+            and the schedule carries the matrices.
         bounds: A bounds YAML table, or a log whose ``{"event": "bounds"}`` events set them.
         b: Or six constant bounds, m / rad. Without either, the inertia log's bounds events.
         limits: Limits or a limits YAML (default the paper's).
@@ -307,9 +316,14 @@ def plan(
         check_positive(d_int, "d_intrinsic", strict=False)
         inputs["identified"] = {"d_intrinsic": dict(zip(AXES, d_int.tolist(), strict=True))}
 
+    lam = _inertia_matrix(inertia_matrix, inertia_log, inertia, d_int, mdot, inputs)
+    if lam is not None:
+        inertia = np.diagonal(lam)
     t, m, t0_ns, log_events = _inertia(
         inertia_log, inertia, ts, duration, bounds, opts, progress, inputs
     )
+    if lam is not None:
+        inputs["inertia"] = {**inputs.pop("inertia_matrix"), "constant": m[0].tolist()}
     b_rows = _bounds(bounds, b, t, t0_ns, log_events, inertia_log, opts, progress, inputs)
     if mdot is not None:
         if not isinstance(mdot, Mapping) and np.size(mdot) == 1:  # one value for every axis
@@ -325,6 +339,26 @@ def plan(
     if t0_ns is not None:
         inputs["t0_ns"] = t0_ns
     _warn_implausible(m, b_rows, x0, inputs)
+    if lam is not None:
+        from impplan_cli.core.coupled.to_schedule import compare_text, plan_coupled
+
+        coupled = plan_coupled(
+            lam,
+            b_rows,
+            x0_max=x0,
+            xdot0_max=xd,
+            ts=ts,
+            t=t,
+            limits=limits_obj,
+            constraint=constraint,
+            zeta=zeta,
+            margin=margin,
+            inputs=inputs,
+        )
+        inputs.setdefault("warnings", []).append(compare_text(coupled.compare))
+        return PlanResult(
+            coupled.schedule, _d_star(coupled.schedule, x0, xd, zeta), coupled=coupled.compare
+        )
 
     schedule = plan_schedule(
         m,
@@ -342,10 +376,54 @@ def plan(
         mdot_window_s=mdot_window_s,
         inputs=inputs,
     )
-    d_star: dict[str, tuple[FloatArray, FloatArray]] = {
-        c: d_star_range(schedule.b, schedule.m, x0, xd, c, zeta) for c in CONSTRAINTS
-    }
-    return PlanResult(schedule, d_star)
+    return PlanResult(schedule, _d_star(schedule, x0, xd, zeta))
+
+
+def _d_star(
+    schedule: Schedule, x0: FloatArray, xd: FloatArray, zeta: float
+) -> dict[str, tuple[FloatArray, FloatArray]]:
+    """Per constraint, the per-axis damping before the limits: ``(min, max)`` per axis."""
+    return {c: d_star_range(schedule.b, schedule.m, x0, xd, c, zeta) for c in CONSTRAINTS}
+
+
+def _inertia_matrix(
+    value: ArrayLike | str | Path | None,
+    inertia_log: str | Path | None,
+    inertia: PerAxis | None,
+    d_int: FloatArray | None,
+    mdot: PerAxis | None,
+    inputs: dict[str, Any],
+) -> FloatArray | None:
+    """The checked 6x6 inertia of a coupled plan (a file or values), or None."""
+    if value is None:
+        return None
+    others = [
+        n for n, v in (("--inertia-log", inertia_log), ("--inertia", inertia)) if v is not None
+    ]
+    if others:
+        raise ConfigError("give the inertia once", value=f"--inertia-matrix and {others[0]}")
+    if d_int is not None:
+        raise ConfigError(
+            "the coupled plan takes no intrinsic damping",
+            hint="plan without --identified/d_intrinsic, or per axis with --inertia",
+        )
+    if mdot is not None:
+        raise ConfigError(
+            "--mdot is for a time-varying per-axis inertia, not --inertia-matrix",
+            hint="drop --mdot: a constant inertia matrix does not change",
+        )
+    if isinstance(value, (str, Path)):
+        from impplan_cli.files.plan_inputs import load_inertia_matrix
+
+        lam = load_inertia_matrix(value)
+        inputs["inertia_matrix"] = {"matrix_file": str(value)}
+    else:
+        from impplan_cli.core.coupled.matrices import check_matrix
+
+        lam = check_matrix(value, "the inertia matrix")
+        inputs["inertia_matrix"] = {}
+    inputs["inertia_matrix"]["matrix"] = lam.tolist()
+    return lam
 
 
 def _warn_implausible(m: FloatArray, b: FloatArray, x0: FloatArray, inputs: dict[str, Any]) -> None:

@@ -51,6 +51,12 @@ SIX = "V_X,...,V_YAW"
 )
 @click.option("--inertia", metavar=SIX, help="Or a constant inertia (kg, kg m^2).")
 @click.option(
+    "--inertia-matrix",
+    type=click.Path(dir_okay=False),
+    help="Or the full 6x6 task-space inertia from a YAML/JSON nested list (axis order; "
+    "kg, kg m, kg m^2): plan the coupled loop.",
+)
+@click.option(
     "--bounds",
     type=click.Path(),
     help="b(t): a bounds YAML table, or a log with bounds events.",
@@ -141,7 +147,9 @@ def plan_command(**options: Any) -> None:
     b for initial errors up to (x0_max, xdot0_max), clipped to the limits (stiffness limits
     act through k = d^2/(4 m)), and slowed down on decreases to keep the time-varying
     system stable (eq. 24). Samples where b cannot be guaranteed are marked, with the peak
-    that is guaranteed instead. docs/method.md has the math.
+    that is guaranteed instead. With --inertia-matrix the six axes are planned as one
+    coupled system (K diagonal, D = 2 zeta Lambda # K, every axis' exact worst case at b);
+    the per-axis columns are the diagonals. docs/method.md has the math.
     """
     from impplan_cli.api.plan import LogOptions, plan
     from impplan_cli.files.schedule_write import schedule_format, write_ros_params
@@ -178,6 +186,7 @@ def plan_command(**options: Any) -> None:
             xdot0_max=six("--xdot0-max", "xdot0_max"),
             inertia_log=options["inertia_log"],
             inertia=six("--inertia", "inertia"),
+            inertia_matrix=options["inertia_matrix"],
             bounds=options["bounds"],
             b=six("--b", "b_values"),
             limits=options["limits"],
@@ -248,6 +257,7 @@ def _render(result: Any) -> None:
         f"{s.constraint} constraint, zeta = {s.zeta:g}: {span}{len(s)} "
         f"sample{'s' if len(s) != 1 else ''} at ts = {s.ts:g} s"
         + (" (constant gains)" if s.is_constant() else "")
+        + ("; coupled inertia, d and k are the diagonals of D and K" if s.matrices else "")
     )
     caption = (
         "d in N s/m (x y z), N m s/rad (roll pitch yaw); k in N/m, N m/rad; "

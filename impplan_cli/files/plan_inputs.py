@@ -311,3 +311,42 @@ def load_identified(source: str | Path | Mapping[str, Any]) -> Identified:
             if m[j] <= 0.0:
                 raise ConfigError(f"m of {axis} must be > 0", value=f"{m[j]:g}", path=path)
     return Identified(d_int, m, tuple(str(a) for a in axes))
+
+
+# -- inertia matrix ---------------------------------------------------------------------------
+
+
+def load_inertia_matrix(path: str | Path) -> FloatArray:
+    """The 6x6 task-space inertia from a YAML or JSON file: a nested list, rows and columns in
+    axis order x y z roll pitch yaw (kg, kg m, kg m^2).
+
+    Raises:
+        ConfigError: Not a 6x6 list of finite numbers, not symmetric, not positive definite.
+    """
+    from impplan_cli.core.coupled.matrices import check_matrix
+
+    data = load_json(path) if Path(path).suffix.lower() == ".json" else load_yaml(path)
+    n = len(AXES)
+    shape_hint = f"a {n}x{n} nested list, rows and columns in axis order {' '.join(AXES)}"
+    if not isinstance(data, list) or len(data) != n:
+        size = f"{len(data)} rows" if isinstance(data, list) else type(data).__name__
+        raise ConfigError(
+            f"the inertia matrix must be {n}x{n}", value=size, path=path, hint=shape_hint
+        )
+    rows = []
+    for i, row in enumerate(data):
+        if not isinstance(row, list) or len(row) != n:
+            size = f"{len(row)} values" if isinstance(row, list) else type(row).__name__
+            raise ConfigError(
+                f"row {AXES[i]} of the inertia matrix must have {n} values",
+                value=size,
+                path=path,
+                hint=shape_hint,
+            )
+        rows.append(
+            [_number(v, name=f"row {AXES[i]} of the inertia matrix", path=path) for v in row]
+        )
+    try:
+        return check_matrix(np.array(rows, dtype=np.float64), "the inertia matrix")
+    except ConfigError as err:
+        raise ConfigError(err.what, value=err.value, hint=err.hint, path=path) from None

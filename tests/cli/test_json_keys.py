@@ -213,6 +213,28 @@ def produce(work: Path, capsys: pytest.CaptureFixture[str]) -> Outputs:
     ]
     out["plan"].append(_json(plan_b, capsys))
     out["schedule"].append(json.loads((work / "s_b.json").read_text()))
+    from tests.core.coupled.example import base_inertia
+
+    matrix = work / "lam.yaml"  # the coupled inertia: one design, then a bounds table
+    matrix.write_text(json.dumps(base_inertia().tolist()))
+    box = [
+        "--x0-max",
+        "0.02,0.016,0.006,0.019,0.01,0.03",
+        "--xdot0-max",
+        "0.17,0.12,0.06,0.4,0.2,0.2",
+    ]
+    coupled = ["plan", *box, "--inertia-matrix", str(matrix), "--json"]
+    out["plan"].append(_json([*coupled, "--b", ",".join(SCALE)], capsys))
+    plan_d = [
+        *coupled,
+        "--bounds",
+        str(bounds),
+        "--duration",
+        "0.0101",
+        "-o",
+        str(work / "s_d.json"),
+    ]
+    out["plan"].append(_json(plan_d, capsys))
 
     replay = [
         "replay",

@@ -3,7 +3,9 @@
 A schedule is what ``impplan plan`` writes and ``impplan replay`` reads. Only ``ts``,
 ``t`` and per axis ``m``, ``b``, ``d``, ``k`` are required; a planned schedule also
 carries why each sample is what it is (limits, feasibility, guaranteed peak).
-Arrays are (N, 6), columns in axis order x y z roll pitch yaw, SI units.
+Arrays are (N, 6), columns in axis order x y z roll pitch yaw, SI units. A plan with the
+full coupled inertia also holds its 6x6 matrices (``matrices``), whose diagonals the
+per-axis arrays are.
 """
 
 from __future__ import annotations
@@ -45,6 +47,10 @@ class Schedule:
         zeta: Damping ratio of the plan.
         d_intrinsic: (6,) intrinsic damping subtracted from ``d_total``, or None.
         inputs: What the schedule was planned from (JSON-ready).
+        matrices: For a plan with the full coupled inertia: ``K``, ``D`` and ``Lambda``,
+            each (N, 6, 6) or (1, 6, 6) when the same at every sample (SI units as above,
+            rows and columns in axis order); the per-axis ``m``, ``d``, ``k`` are their
+            diagonals. None for a per-axis schedule.
     """
 
     ts: float
@@ -63,6 +69,7 @@ class Schedule:
     zeta: float = 1.0
     d_intrinsic: FloatArray | None = None
     inputs: dict[str, Any] = field(default_factory=dict)
+    matrices: dict[str, FloatArray] | None = None
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -90,6 +97,17 @@ class Schedule:
         """``(d, k)`` in force at times ``t``, each (..., 6)."""
         idx = self.index_at(t)
         return self.d[idx], self.k[idx]
+
+    def matrix(self, name: str) -> FloatArray:
+        """``matrices[name]`` as (N, 6, 6) (a broadcast view when it is the same throughout).
+
+        Raises:
+            KeyError: A per-axis schedule, or no such matrix.
+        """
+        if self.matrices is None:
+            raise KeyError(name)
+        value = self.matrices[name]
+        return np.broadcast_to(value, (len(self), *value.shape[1:])) if len(value) == 1 else value
 
     def limit_names(self) -> list[list[str]] | None:
         """``limit`` as names, per sample then axis."""
