@@ -159,8 +159,14 @@ def plan_command(**options: Any) -> None:
 
     force: bool = options["force"]
     output, plot, ros_params = options["output"], options["plot"], options["ros_params"]
-    if output:
-        schedule_format(output)
+    if output and schedule_format(output) == "csv" and options["inertia_matrix"]:
+        from impplan_cli.errors import ConfigError
+
+        raise ConfigError(
+            "CSV holds per-axis schedules; write .json, .npz or .mcap",
+            path=output,
+            hint="a coupled plan's damping and inertia are full 6x6 matrices",
+        )
     check_outputs(output, plot, ros_params, force=force)
 
     def six(name: str, key: str) -> tuple[float, ...] | None:

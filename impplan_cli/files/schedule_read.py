@@ -22,7 +22,20 @@ from impplan_cli.outputs import note_input
 FloatArray = NDArray[np.float64]
 
 READABLE = ("json", "csv", "npz", "mcap")
-TOP_KEYS = ("ts", "t", "axes", "constraint", "zeta", "d_intrinsic", "inputs", "units", "format")
+TOP_KEYS = (
+    "ts",
+    "t",
+    "axes",
+    "constraint",
+    "zeta",
+    "d_intrinsic",
+    "inputs",
+    "units",
+    "format",
+    "matrices",
+)
+MATRIX_NAMES = ("K", "D", "Lambda")
+"""The 6x6 series of a coupled schedule."""
 
 
 def _npz_arrays(path: Path) -> dict[str, NDArray[Any]]:
@@ -100,7 +113,7 @@ def _from_npz(path: str | Path) -> Schedule:
             path=path,
             hint="write it with `impplan plan -o NAME.npz`",
         ) from None
-    known = sorted({"t", "meta", *REQUIRED, *OPTIONAL})
+    known = sorted({"t", "meta", *REQUIRED, *OPTIONAL, *(f"matrices_{m}" for m in MATRIX_NAMES)})
     _refuse_unknown(
         sorted(contents), known, "unknown array in the schedule", path, f"known: {', '.join(known)}"
     )
@@ -155,6 +168,12 @@ def _from_npz(path: str | Path) -> Schedule:
         d_intrinsic=d_int_arr,
         inputs=inputs_of(meta.get("inputs"), path),
         path=path,
+        matrices=matrices_of(
+            {m: contents[f"matrices_{m}"] for m in MATRIX_NAMES if f"matrices_{m}" in contents}
+            or None,
+            n,
+            path,
+        ),
     )
 
 
@@ -264,6 +283,7 @@ def _from_json(data: Any, path: str | Path) -> Schedule:
             series[name].append(_axis_series(entry[name], name, axis, len(t), path))
     d_int_arr = d_intrinsic_of(data.get("d_intrinsic"), path)
     return _build(
+        matrices=matrices_of(data.get("matrices"), len(t), path),
         ts=_scalar(data["ts"], "ts", path),
         t=t,
         series=series,
@@ -491,6 +511,7 @@ def _build(
     d_intrinsic: FloatArray | None,
     inputs: dict[str, Any],
     path: str | Path,
+    matrices: dict[str, FloatArray] | None = None,
 ) -> Schedule:
     stacked: dict[str, Any] = {}
     for name, cols in series.items():
@@ -511,7 +532,42 @@ def _build(
         d_intrinsic=d_intrinsic,
         inputs=inputs,
         path=path,
+        matrices=matrices,
     )
+
+
+def matrices_of(value: Any, n: int, path: str | Path) -> dict[str, FloatArray] | None:
+    """A coupled schedule's ``K``, ``D`` and ``Lambda``: each (n, 6, 6) or (1, 6, 6), finite.
+
+    Raises:
+        ConfigError: Not a mapping of the three, a wrong shape, a value that is not a number.
+    """
+    if value is None:
+        return None
+    if not isinstance(value, Mapping) or sorted(value) != sorted(MATRIX_NAMES):
+        raise ConfigError(
+            "'matrices' must hold K, D and Lambda",
+            value=", ".join(map(str, value))
+            if isinstance(value, Mapping)
+            else type(value).__name__,
+            path=path,
+        )
+    out: dict[str, FloatArray] = {}
+    for name in MATRIX_NAMES:
+        try:
+            arr = np.array(value[name], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ConfigError(f"matrices.{name} must be numbers", path=path) from None
+        if arr.ndim != 3 or arr.shape[1:] != (len(AXES), len(AXES)) or arr.shape[0] not in (1, n):
+            raise ConfigError(
+                f"matrices.{name} must be ({n}, 6, 6) or (1, 6, 6)",
+                value=f"shape {arr.shape}",
+                path=path,
+            )
+        if not np.isfinite(arr).all():
+            raise ConfigError(f"matrices.{name} must be finite", path=path)
+        out[name] = arr
+    return out
 
 
 def checked(
@@ -524,6 +580,7 @@ def checked(
     d_intrinsic: FloatArray | None,
     inputs: dict[str, Any],
     path: str | Path,
+    matrices: dict[str, FloatArray] | None = None,
 ) -> Schedule:
     for name, strict in (("m", True), ("b", True), ("d", False), ("k", False)):
         arr = stacked[name]
@@ -553,4 +610,5 @@ def checked(
         zeta=zeta,
         d_intrinsic=d_intrinsic,
         inputs=inputs,
+        matrices=matrices,
     )

@@ -119,6 +119,13 @@ def write_json(schedule: Schedule, out: IO[str], inputs: Any) -> None:
             out.write(",\n" if i < len(fields) - 1 else "\n")
         out.write("    }" + ("," if j < len(AXES) - 1 else "") + "\n")
     out.write("  },\n")
+    if schedule.matrices is not None:
+        out.write('  "matrices": {\n')
+        for i, (name, arr) in enumerate(schedule.matrices.items()):
+            out.write(f'    "{name}": [')
+            out.write(", ".join(json.dumps(sample.tolist()) for sample in np.asarray(arr)))
+            out.write("]" + ("," if i < len(schedule.matrices) - 1 else "") + "\n")
+        out.write("  },\n")
     text = json.dumps(inputs, indent=2, allow_nan=False).replace("\n", "\n  ")
     out.write(f'  "inputs": {text}\n')
     out.write("}\n")

@@ -143,9 +143,14 @@ def _csv_head(schedule: Schedule) -> str:
 
 
 def write_schedule_csv(schedule: Schedule, path: str | Path, *, force: bool = False) -> Path:
-    """Write ``schedule`` as CSV (see the module docstring), streamed, atomically."""
+    """Write ``schedule`` as CSV (see the module docstring), streamed, atomically.
+
+    Raises:
+        ConfigError: A coupled schedule (its matrices have no CSV columns).
+    """
     from impplan_cli.files.schedule_text import write_csv_rows
 
+    _refuse_coupled_csv(schedule, path)
     with atomic_output(path, force=force) as tmp, open(tmp, "w", encoding="utf-8") as out:
         out.write(_csv_head(schedule))
         write_csv_rows(schedule, out)
@@ -156,10 +161,20 @@ def schedule_csv_text(schedule: Schedule) -> str:
     """The CSV text of a schedule: ``# key: value`` comments, a header, one row per sample."""
     from impplan_cli.files.schedule_text import write_csv_rows
 
+    _refuse_coupled_csv(schedule, None)
     out = io.StringIO()
     out.write(_csv_head(schedule))
     write_csv_rows(schedule, out)
     return out.getvalue()
+
+
+def _refuse_coupled_csv(schedule: Schedule, path: str | Path | None) -> None:
+    if schedule.matrices is not None:
+        raise ConfigError(
+            "CSV holds per-axis schedules; write .json, .npz or .mcap",
+            path=path,
+            hint="a coupled plan's damping and inertia are full 6x6 matrices",
+        )
 
 
 # -- NPZ --------------------------------------------------------------------------------------
@@ -175,6 +190,8 @@ def write_schedule_npz(schedule: Schedule, path: str | Path, *, force: bool = Fa
         arr = np.asarray(arr)
         one = len(arr) > 0 and bool(np.all(arr == arr[0]))
         arrays[name] = np.ascontiguousarray(arr[:1] if one else arr)
+    for name, arr in (schedule.matrices or {}).items():
+        arrays[f"matrices_{name}"] = np.ascontiguousarray(arr, dtype=np.float64)
     meta = {
         "format": FORMAT_TAG,
         "ts": schedule.ts,
@@ -302,6 +319,12 @@ def write_ros_params(
     Raises:
         ConfigError: The gains change over the schedule.
     """
+    if schedule.matrices is not None:
+        raise ConfigError(
+            "--ros-params holds per-axis gains, not a coupled plan's 6x6 damping",
+            path=path,
+            hint="write the schedule with -o NAME.json (its matrices.K and matrices.D)",
+        )
     if not schedule.is_constant():
         raise ConfigError(
             "--ros-params needs constant gains, but the planned gains change over time",

@@ -235,6 +235,7 @@ def produce(work: Path, capsys: pytest.CaptureFixture[str]) -> Outputs:
         str(work / "s_d.json"),
     ]
     out["plan"].append(_json(plan_d, capsys))
+    out["schedule"].append(json.loads((work / "s_d.json").read_text()))
 
     replay = [
         "replay",
