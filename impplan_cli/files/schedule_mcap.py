@@ -17,6 +17,9 @@ from impplan_cli.files.schedule_format import (
     BOUNDS_TOPIC,
     GAINS_TOPIC,
     INERTIA_TOPIC,
+    MATRIX_GAINS_TOPIC,
+    MATRIX_INERTIA_TOPIC,
+    MATRIX_LAYOUT,
     OPTIONAL,
     STATE_TOPIC,
 )
@@ -77,7 +80,9 @@ def read_mcap_series(path: str | Path) -> dict[str, Any]:
                     hint=HINT,
                 )
             by_topic: dict[str, list[Any]] = {t: [] for t in log.topics}
-            for message in log.messages([GAINS_TOPIC, BOUNDS_TOPIC, INERTIA_TOPIC, STATE_TOPIC]):
+            wanted = [GAINS_TOPIC, BOUNDS_TOPIC, INERTIA_TOPIC, STATE_TOPIC]
+            wanted += [t for t in (MATRIX_GAINS_TOPIC, MATRIX_INERTIA_TOPIC) if t in log.topics]
+            for message in log.messages(wanted):
                 by_topic[message.topic].append(message)
     except LogError as err:
         raise ConfigError(f"not a readable MCAP ({err})", path=path, hint=HINT) from None
@@ -112,6 +117,8 @@ def read_mcap_series(path: str | Path) -> dict[str, Any]:
             else:
                 out[name] = block
     out["t"] = np.asarray(t, np.float64)
+    if "matrix_layout" in meta:
+        out["matrices"] = _matrices(meta["matrix_layout"], by_topic, stamps, path)
     try:
         out["ts"] = float(meta["ts"])
         out["zeta"] = float(meta.get("zeta", "1.0"))
@@ -122,3 +129,24 @@ def read_mcap_series(path: str | Path) -> dict[str, Any]:
     constraint = meta.get("constraint")
     out["constraint"] = None if constraint in (None, "None") else constraint
     return out
+
+
+def _matrices(
+    layout: str, by_topic: dict[str, list[Any]], stamps: Any, path: Path
+) -> dict[str, FloatArray]:
+    """A coupled schedule's ``K``, ``D`` (per gains sample) and ``Lambda`` (held), (N, 6, 6)."""
+    if layout != MATRIX_LAYOUT:
+        raise ConfigError("unknown matrix layout", value=layout, path=path, hint=HINT)
+    t_gains, gains = _values(by_topic.get(MATRIX_GAINS_TOPIC, []), 72, MATRIX_GAINS_TOPIC, path)
+    if not np.array_equal(t_gains, stamps):
+        raise ConfigError(f"{MATRIX_GAINS_TOPIC} and the gains have other stamps", path=path)
+    t_lam, lam = _values(by_topic.get(MATRIX_INERTIA_TOPIC, []), 36, MATRIX_INERTIA_TOPIC, path)
+    if not len(t_lam) or t_lam[0] > stamps[0]:
+        raise ConfigError(f"{MATRIX_INERTIA_TOPIC} starts after the gains", path=path, hint=HINT)
+    held = lam[np.searchsorted(t_lam, stamps, side="right") - 1]
+    n = len(stamps)
+    return {
+        "K": gains[:, :36].reshape(n, 6, 6),
+        "D": gains[:, 36:].reshape(n, 6, 6),
+        "Lambda": held.reshape(n, 6, 6),
+    }

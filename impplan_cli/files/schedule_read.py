@@ -240,6 +240,7 @@ def _from_mcap(path: str | Path) -> Schedule:
         d_intrinsic=d_intrinsic_of(series["d_intrinsic"], path),
         inputs=inputs_of(series["inputs"], path),
         path=path,
+        matrices=matrices_of(series.get("matrices"), len(series["t"]), path),
     )
 
 

@@ -27,6 +27,10 @@ six each, those the schedule has: metadata ``state_layout`` names them), and the
 record ``impplan_schedule`` the scalar fields and ``inputs`` as JSON, so that
 :func:`impplan_cli.files.schedule_read.read_schedule` reads back the schedule written.
 
+A coupled schedule adds ``/impedance/gains_matrix`` (72 values per sample: K then D, each
+6x6 row-major; metadata ``matrix_layout``) and ``/impedance/planned_inertia_matrix`` (Lambda,
+36 values row-major, where it changes).
+
 ROS 2 parameters: a parameter YAML with the (constant) gains.
 """
 
@@ -50,6 +54,9 @@ from impplan_cli.files.schedule_format import (
     FORMATS,
     GAINS_TOPIC,
     INERTIA_TOPIC,
+    MATRIX_GAINS_TOPIC,
+    MATRIX_INERTIA_TOPIC,
+    MATRIX_LAYOUT,
     OPTIONAL,
     REQUIRED,
     STATE_TOPIC,
@@ -252,6 +259,14 @@ def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = F
                 ("state", STATE_TOPIC),
             )
         }
+        coupled = schedule.matrices is not None
+        if coupled:
+            topics["gains_matrix"] = log.add_topic(
+                MATRIX_GAINS_TOPIC, "std_msgs/msg/Float64MultiArray"
+            )
+            topics["inertia_matrix"] = log.add_topic(
+                MATRIX_INERTIA_TOPIC, "std_msgs/msg/Float64MultiArray"
+            )
         d_int = None if schedule.d_intrinsic is None else schedule.d_intrinsic.tolist()
         log.add_metadata(
             "impplan_schedule",
@@ -265,6 +280,7 @@ def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = F
                 "t0_ns": str(t0_ns),
                 "d_intrinsic": json.dumps(d_int),
                 "inputs": json.dumps(_jsonable(schedule.inputs), allow_nan=False),
+                **({"matrix_layout": MATRIX_LAYOUT} if coupled else {}),
             },
         )
         prefix = {
@@ -274,17 +290,25 @@ def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = F
         prefix_b = _cdr_prefix(log, topics["bounds"], 6)
         prefix_m = _cdr_prefix(log, topics["inertia"], 6)
         rows_b, rows_m = sorted(_changes(bounds)), sorted(_changes(inertia))
+        held_series = [(rows_b, prefix_b, bounds, "bounds"), (rows_m, prefix_m, inertia, "inertia")]
+        fixed: list[tuple[str, Any]] = [("gains", gains), ("state", None)]
+        if coupled:
+            n = len(schedule)
+            K, D = (schedule.matrix(name).reshape(n, 36) for name in ("K", "D"))
+            lam = np.ascontiguousarray(schedule.matrix("Lambda").reshape(n, 36), dtype="<f8")
+            prefix["gains_matrix"] = _cdr_prefix(log, topics["gains_matrix"], 72)
+            fixed.append(("gains_matrix", np.hstack([K, D])))
+            prefix_lam = _cdr_prefix(log, topics["inertia_matrix"], 36)
+            held_series.append((sorted(_changes(lam)), prefix_lam, lam, "inertia_matrix"))
         # Time blocks: every sample's gains and state at once, then the block's held rows.
         for start in range(0, len(stamps), MCAP_BLOCK_ROWS):
             block = slice(start, start + MCAP_BLOCK_ROWS)
-            for name, values in (("gains", gains[block]), ("state", state(block))):
+            for name, series in fixed:
+                values = state(block) if series is None else series[block]
                 payload = _float64_arrays(prefix[name], values)
                 log.write_fixed(topics[name], stamps[block], payload)
             end = start + MCAP_BLOCK_ROWS
-            for held_rows, head, held, name in (
-                (rows_b, prefix_b, bounds, "bounds"),
-                (rows_m, prefix_m, inertia, "inertia"),
-            ):
+            for held_rows, head, held, name in held_series:
                 for i in (r for r in held_rows if start <= r < end):
                     log.write_raw(topics[name], int(stamps[i]), head + held[i].tobytes())
     return Path(path)

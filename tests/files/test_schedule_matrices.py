@@ -1,4 +1,4 @@
-"""A coupled schedule's matrices survive JSON and NPZ, and CSV refuses it in one line."""
+"""A coupled schedule's matrices survive JSON, NPZ and MCAP, and CSV refuses it in one line."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ def _same(a: Schedule, b: Schedule) -> None:
         assert np.array_equal(np.asarray(getattr(a, name)), np.asarray(getattr(b, name))), name
 
 
-@pytest.mark.parametrize("suffix", [".json", ".npz"])
+@pytest.mark.parametrize("suffix", [".json", ".npz", ".mcap"])
 def test_round_trip(tmp_path: Path, coupled: Schedule, suffix: str) -> None:
     path = write_schedule(coupled, tmp_path / f"s{suffix}")
     back = read_schedule(path)
@@ -65,3 +65,18 @@ def test_bad_matrices_are_named(tmp_path: Path, coupled: Schedule) -> None:
     path.write_text(json.dumps(data))
     with pytest.raises(ConfigError, match=r"matrices.K must be \(5, 6, 6\) or \(1, 6, 6\)"):
         read_schedule(path)
+
+
+def test_mcap_holds_the_gains_matrix_topic(tmp_path: Path, coupled: Schedule) -> None:
+    from mcap.reader import make_reader
+
+    path = write_schedule(coupled, tmp_path / "s.mcap")
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        topics = {c.topic: c.id for c in summary.channels.values()}
+        count = summary.statistics.channel_message_counts[topics["/impedance/gains_matrix"]]
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert count == len(coupled)
+    assert meta["impplan_schedule"]["matrix_layout"].startswith("K then D")
