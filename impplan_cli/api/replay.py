@@ -491,10 +491,28 @@ def _run(
     valid: NDArray[np.bool_],
     contacts: Sequence[Contact],
     reference: FloatArray | None = None,
+    coupled: tuple[FloatArray, FloatArray | None, FloatArray | None] | None = None,
 ) -> tuple[Run, FloatArray | None, FloatArray | None]:
     """The run under gains ``d``, ``k``; and, with a ``reference`` error, the replay's fit to
-    it over the valid samples (%) and its residual's sum of squares there (m², rad²)."""
+    it over the valid samples (%) and its residual's sum of squares there (m², rad²).
+
+    ``coupled``: ``(Lambda, K, D)`` (N, 6, 6) for the full 12-state model (``K``, ``D`` None:
+    the diagonal ``k``, ``d``); the figures' force is then ``K x + D x'``."""
     ref_rows = None if reference is None else (reference if valid.all() else reference[valid])
+    if coupled is not None:
+        from impplan_cli.api import replay_coupled as rc
+
+        lam, K_run, D_run = coupled
+        K = rc.diagonal(k) if K_run is None else K_run
+        D = rc.diagonal(d) if D_run is None else D_run
+        x, xdot = rc.coupled_states(lam, K, D + np.diag(d_int), u, s0, steps)
+        force = rc.coupled_force(x, xdot, K, D)
+        figures = rp.run_figures(t, x, force, 1.0, 0.0, b, valid)  # force in the rate's place
+        fit = res2 = None
+        if ref_rows is not None:
+            res2 = np.square(ref_rows - x[valid]).sum(axis=0)
+            fit = rp.fit_from_residual(ref_rows, res2)
+        return Run(name, d, k, figures, np.abs(x).max(axis=0), lambda: (x, xdot)), fit, res2
 
     def states() -> tuple[FloatArray, FloatArray]:
         x, xdot = rp.replay(u, m[:-1], d[:-1], k[:-1], s0, steps[:, None], c_offset=d_int)
@@ -675,6 +693,16 @@ def replay_log(
             hint="give the gains it was recorded with: --logged-gains low|high|k1,...,k6,d1,...,d6",
         )
     m = data.inertia.hold(t) if data.inertia is not None else take_rows(schedule.m, idx)
+    lam = None  # a coupled schedule: its inertia, (N, 6, 6) on the log's samples
+    if schedule.matrices is not None:
+        if contacts:
+            raise ConfigError(
+                "contacts are replayed per axis, not under a coupled schedule",
+                path=schedule_path,
+                hint="replay the coupled schedule without --contact",
+            )
+        lam = take_rows(schedule.matrix("Lambda"), idx)
+        m = np.ascontiguousarray(np.diagonal(lam, axis1=1, axis2=2))
     if d_given is not None:
         d_int = d_given
     elif schedule.d_intrinsic is not None:
@@ -690,7 +718,20 @@ def replay_log(
         # not the one its input continues from, and the difference rings for a second or so.
         s0 = rp.savgol_state(data.x[:window], float(np.median(steps)), window=window)
     c_log = _plus_row(d_log, d_int)
-    if reconstruction == "zoh":
+    if lam is not None and (reconstruction == "zoh" or window <= len(t)):
+        from impplan_cli.api.replay_coupled import coupled_input
+
+        u = coupled_input(
+            data.x,
+            data.xdot,
+            lam,
+            c_log,
+            k_log,
+            steps,
+            reconstruction=reconstruction,
+            window=window,
+        )
+    elif reconstruction == "zoh":
         u = rp.reconstruct_zoh(data.x, data.xdot, m, c_log, k_log, steps[:, None])
     else:
         if window > len(t):
@@ -713,17 +754,36 @@ def replay_log(
         )
     b = take_rows(schedule.b, idx)
 
-    def run(name: str, d: FloatArray, k: FloatArray) -> Run:
-        return _run(name, t, d, k, d_int, m, u, s0, steps, b, data.valid, contacts)[0]
+    Mats = tuple[FloatArray | None, FloatArray | None]
+
+    def run(name: str, d: FloatArray, k: FloatArray, mats: Mats = (None, None)) -> Run:
+        full = None if lam is None else (lam, mats[0], mats[1])
+        return _run(name, t, d, k, d_int, m, u, s0, steps, b, data.valid, contacts, coupled=full)[0]
 
     logged, fit, res2 = _run(
-        "logged", t, d_log, k_log, d_int, m, u, s0, steps, b, data.valid, contacts, data.x
+        "logged",
+        t,
+        d_log,
+        k_log,
+        d_int,
+        m,
+        u,
+        s0,
+        steps,
+        b,
+        data.valid,
+        contacts,
+        data.x,
+        coupled=None if lam is None else (lam, None, None),
     )
     assert fit is not None
     assert res2 is not None
     least = FIT_WARN_PERCENT if min_fit is None else float(min_fit)
     trust = validity(data.x, res2, fit, data.valid, min_fit=least)
-    sched = run("schedule", take_rows(schedule.d, idx), take_rows(schedule.k, idx))
+    mats: Mats = (None, None)
+    if lam is not None:
+        mats = (take_rows(schedule.matrix("K"), idx), take_rows(schedule.matrix("D"), idx))
+    sched = run("schedule", take_rows(schedule.d, idx), take_rows(schedule.k, idx), mats)
     runs = []
     for text in compare:
         name, k6, d6 = parse_gains(text)
@@ -751,6 +811,8 @@ def replay_log(
         "signals": data.source,
         "window": [start_s, end_s],
     }
+    if lam is not None:
+        inputs["coupled"] = True
     planned = schedule.d_intrinsic
     if d_given is not None and planned is not None:
         planned_six = np.broadcast_to(np.asarray(planned, np.float64), (6,))
