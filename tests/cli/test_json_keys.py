@@ -224,7 +224,10 @@ def produce(work: Path, capsys: pytest.CaptureFixture[str]) -> Outputs:
         "0.17,0.12,0.06,0.4,0.2,0.2",
     ]
     coupled = ["plan", *box, "--inertia-matrix", str(matrix), "--json"]
-    out["plan"].append(_json([*coupled, "--b", ",".join(SCALE)], capsys))
+    coupled_schedule = work / "s_coupled.json"
+    plan_e = [*coupled, "--b", ",".join(SCALE), "-o", str(coupled_schedule)]
+    out["plan"].append(_json(plan_e, capsys))
+    out["schedule"].append(json.loads(coupled_schedule.read_text()))
     plan_d = [
         *coupled,
         "--bounds",
@@ -235,6 +238,8 @@ def produce(work: Path, capsys: pytest.CaptureFixture[str]) -> Outputs:
         str(work / "s_d.json"),
     ]
     out["plan"].append(_json(plan_d, capsys))
+    replay_d = ["replay", push, "--schedule", str(coupled_schedule)]
+    out["replay"].append(_json([*replay_d, "--json"], capsys, codes=(0, 1)))
     out["schedule"].append(json.loads((work / "s_d.json").read_text()))
 
     replay = [
