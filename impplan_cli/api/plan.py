@@ -319,10 +319,13 @@ def plan(
     lam = _inertia_matrix(inertia_matrix, inertia_log, inertia, d_int, mdot, inputs)
     if lam is not None:
         inertia = np.diagonal(lam)
-    t, m, t0_ns, log_events = _inertia(
+    t, m, t0_ns, log_events, lam_log = _inertia(
         inertia_log, inertia, ts, duration, bounds, opts, progress, inputs
     )
-    if lam is not None:
+    if lam_log is not None:  # a log's inertia matrices: the coupled plan over Lambda(t)
+        _inertia_matrix(None, None, None, d_int, mdot, inputs)
+        lam = lam_log
+    elif lam is not None:
         inputs["inertia"] = {**inputs.pop("inertia_matrix"), "constant": m[0].tolist()}
     b_rows = _bounds(bounds, b, t, t0_ns, log_events, inertia_log, opts, progress, inputs)
     if mdot is not None:
@@ -395,6 +398,14 @@ def _inertia_matrix(
     inputs: dict[str, Any],
 ) -> FloatArray | None:
     """The checked 6x6 inertia of a coupled plan (a file or values), or None."""
+    if value is None and inertia_log is None:  # the matrices come from the inertia log
+        if d_int is not None or mdot is not None:
+            raise ConfigError(
+                "the coupled plan (an inertia log with matrices) takes no "
+                + ("intrinsic damping" if d_int is not None else "--mdot"),
+                hint="plan without --identified/--mdot, or with the inertia's diagonal",
+            )
+        return None
     if value is None:
         return None
     others = [
@@ -650,8 +661,10 @@ def _inertia(
     opts: LogOptions,
     progress: ProgressCallback | None,
     inputs: dict[str, Any],
-) -> tuple[FloatArray, FloatArray, int | None, tuple[Any, ...]]:
-    """``(t, m, t0_ns, events)``: the time grid and inertia on it, with the log's events."""
+) -> tuple[FloatArray, FloatArray, int | None, tuple[Any, ...], FloatArray | None]:
+    """``(t, m, t0_ns, events, Lambda)``: the time grid and inertia on it, with the log's
+    events; ``Lambda`` (N, 6, 6) when the log's inertia signal holds matrices (a profile's
+    ``layout: full`` or ``upper``), else None."""
     if inertia_log is not None and inertia is not None:
         raise ConfigError("give the inertia once", value="--inertia-log and --inertia")
     if inertia_log is None:
@@ -667,11 +680,11 @@ def _inertia(
                     "nothing sets the schedule's length",
                     hint="with a constant --inertia and a bounds table, give --duration S",
                 )
-            return np.zeros(1), m[None, :], None, ()
+            return np.zeros(1), m[None, :], None, (), None
         n = _samples(duration, ts)
         inputs["duration"] = duration
         _note_short(duration, ts, n, inputs)
-        return _grid(n, ts), m[None, :], None, ()  # one row: constant over the grid
+        return _grid(n, ts), m[None, :], None, (), None  # one row: constant over the grid
 
     data = _load(inertia_log, opts, progress, inputs=inputs)
     series = data.inertia
@@ -682,6 +695,9 @@ def _inertia(
             hint="give the inertia topic with --signal inertia=TOPIC, or --inertia values",
         )
     values = np.asarray(series.values, dtype=np.float64)
+    layout = (data.source.get("inertia") or {}).get("layout")
+    if layout in ("full", "upper"):
+        return _inertia_matrices(series, values, layout, ts, duration, inertia_log, data, inputs)
     if values.ndim != 2 or values.shape[1] != len(AXES):
         raise SignalError(
             f"the inertia signal needs {len(AXES)} values per message",
@@ -715,7 +731,80 @@ def _inertia(
         "source": data.source.get("inertia"),
         "messages": len(series.t),
     }
-    return t, m, int(data.t0_ns), tuple(data.events)
+    return t, m, int(data.t0_ns), tuple(data.events), None
+
+
+def _log_grid(
+    t_first: float,
+    t_last: float,
+    ts: float,
+    duration: float | None,
+    inertia_log: str | Path,
+    inputs: dict[str, Any],
+) -> FloatArray:
+    """The grid over an inertia log's span at ``ts`` (shortened to ``duration``)."""
+    span = t_last - t_first
+    n = _samples(span, ts)
+    if duration is not None:
+        if duration > span * (1 + 1e-9) + 1e-9:
+            raise ConfigError(
+                "the schedule would be longer than the inertia log",
+                value=f"--duration {duration:g} s > {span:.6g} s",
+                path=inertia_log,
+                hint="shorten --duration or give a longer log",
+            )
+        n = _samples(duration, ts)
+        inputs["duration"] = duration
+        _note_short(duration, ts, n, inputs)
+    return _grid(n, ts, t_first)
+
+
+def _inertia_matrices(
+    series: Any,
+    values: FloatArray,
+    layout: str,
+    ts: float,
+    duration: float | None,
+    inertia_log: str | Path,
+    data: Any,
+    inputs: dict[str, Any],
+) -> tuple[FloatArray, FloatArray, int | None, tuple[Any, ...], FloatArray]:
+    """:func:`_inertia` for a log whose inertia messages are 6x6 matrices: each checked
+    (symmetric positive definite, named by message), resampled entry by entry at ``ts``
+    (a convex combination of two such matrices is one too)."""
+    from impplan_cli.core.coupled.matrices import check_stack
+    from impplan_cli.signals.inertia import LAYOUT_WIDTHS, inertia_matrices
+
+    width = LAYOUT_WIDTHS[layout]
+    if values.ndim != 2 or values.shape[1] != width:
+        raise SignalError(
+            f"the inertia signal ({layout} layout) needs {width} values per message",
+            value=f"{values.shape[-1]} values",
+            path=inertia_log,
+            hint="full: the 6x6 matrix row-major; upper: its upper triangle row-major",
+        )
+    try:
+        matrices = inertia_matrices(values, layout)
+        rows = np.arange(1, len(matrices) + 1)  # messages counted from 1
+        lam_msgs = check_stack(matrices, "the inertia signal's matrix", rows=rows)
+    except ConfigError as err:
+        raise SignalError(
+            err.what, value=str(err.value).replace("sample", "message"), path=inertia_log
+        ) from None
+    t = _log_grid(float(series.t[0]), float(series.t[-1]), ts, duration, inertia_log, inputs)
+    if len(series.t) == 1:
+        lam = np.broadcast_to(lam_msgs[0], (len(t), 6, 6))
+    else:
+        flat = lam_msgs.reshape(len(lam_msgs), -1)
+        cols = [np.interp(t, series.t, flat[:, j]) for j in range(flat.shape[1])]
+        lam = np.stack(cols, axis=1).reshape(len(t), 6, 6)
+    inputs["inertia"] = {
+        "log": str(inertia_log),
+        "source": data.source.get("inertia"),
+        "messages": len(series.t),
+    }
+    m = np.ascontiguousarray(np.diagonal(lam, axis1=1, axis2=2))
+    return t, m, int(data.t0_ns), tuple(data.events), lam
 
 
 def _bounds(

@@ -693,6 +693,10 @@ def replay_log(
             hint="give the gains it was recorded with: --logged-gains low|high|k1,...,k6,d1,...,d6",
         )
     m = data.inertia.hold(t) if data.inertia is not None else take_rows(schedule.m, idx)
+    if (layout := (data.source.get("inertia") or {}).get("layout")) not in (None, "diagonal"):
+        from impplan_cli.signals.inertia import inertia_diagonal
+
+        m = inertia_diagonal(m, layout)  # a per-axis replay runs on the matrices' diagonals
     lam = None  # a coupled schedule: its inertia, (N, 6, 6) on the log's samples
     if schedule.matrices is not None:
         if contacts:

@@ -101,6 +101,15 @@ WIDTHS = {"inertia": 6, "gains": 12}
 """Values per message of the vector signals: the inertia diagonal; k then d for six axes."""
 
 
+def signal_width(key: str, spec: SignalSpec) -> int | None:
+    """Values per message of signal ``key`` read by ``spec`` (the inertia's by its layout)."""
+    if key == "inertia":
+        from impplan_cli.signals.inertia import layout_width
+
+        return layout_width(spec.layout)
+    return WIDTHS.get(key)
+
+
 def check_first_messages(log: Log, specs: Mapping[str, SignalSpec]) -> None:
     """Each signal can be read from its topic's first message: its ``field:`` path is there
     and leads to what the signal needs (and a vector has :data:`WIDTHS` values). For entries
@@ -121,7 +130,7 @@ def check_first_messages(log: Log, specs: Mapping[str, SignalSpec]) -> None:
             continue
         collector = _Collector(key, spec, "log")
         collector.add(msg, first.t_ns, log)
-        width = WIDTHS.get(key)
+        width = signal_width(key, spec)
         if width is not None and collector.values and len(collector.values[0]) != width:
             raise SignalError(
                 f"the {key} signal on {spec.topic} has {len(collector.values[0])} values per "

@@ -20,7 +20,13 @@ from impplan_cli.errors import ConfigError, SignalError
 from impplan_cli.logs.reader import Log, open_log
 from impplan_cli.logs.recover import Recovery
 from impplan_cli.signals.align import Gap, align, same_times_offset, seconds
-from impplan_cli.signals.extract import WIDTHS, check_first_messages, check_types, extract
+from impplan_cli.signals.extract import (
+    WIDTHS,
+    check_first_messages,
+    check_types,
+    extract,
+    signal_width,
+)
 from impplan_cli.signals.messages import EventPatterns, parse_event
 from impplan_cli.signals.profile import (
     TRACKING_KEYS,
@@ -239,8 +245,9 @@ def load_tracking(
         window = _window_ns(t0_ns, start_s, end_s)
         series = extract(log, specs, time=prof.time, progress=progress, held=held, window=window)
         clocks = clock_notes(log, specs, series)
-        for key, width in WIDTHS.items():
+        for key in WIDTHS:
             got = series.get(key)  # one the command can do without is not checked
+            width = signal_width(key, specs[key]) if key in specs else None
             if (
                 key not in optional
                 and isinstance(got, StampedVectors)

@@ -108,6 +108,9 @@ class SignalSpec:
         parent: For /tf: the parent frame of the wanted transform.
         child: For /tf: its child frame.
         derived: How it was chosen: ``profile``, ``detected`` or ``option``.
+        layout: For the inertia: ``diagonal`` (6 values, the default), ``full`` (36, the
+            6x6 matrix row-major) or ``upper`` (21, its upper triangle row-major); None is
+            ``diagonal``.
     """
 
     topic: str
@@ -116,6 +119,7 @@ class SignalSpec:
     parent: str | None = None
     child: str | None = None
     derived: str = "profile"
+    layout: str | None = None
 
     def describe(self) -> dict[str, Any]:
         """The spec as a JSON object (for outputs' ``signals``)."""
@@ -338,12 +342,23 @@ def _parse_entry(key: str, entry: Any, source: str) -> SignalSpec:
         allowed.add("frame")
     if KIND[key] == "pose":
         allowed |= {"parent", "child"}
+    if key == "inertia":
+        allowed.add("layout")
     if extra := set(entry) - allowed:
         raise ConfigError(
             f"unknown key in profile entry {key}",
             value=",".join(sorted(map(str, extra))),
             path=source,
             hint=f"allowed: {', '.join(sorted(allowed))}",
+        )
+    layout = entry.get("layout")
+    if layout is not None and layout not in ("diagonal", "full", "upper"):
+        raise ConfigError(
+            f"{key}.layout must be diagonal, full or upper",
+            value=layout,
+            path=source,
+            hint="diagonal: 6 values; full: the 6x6 matrix row-major (36); upper: its upper "
+            "triangle row-major (21)",
         )
     frame = entry.get("frame")
     if frame is not None and frame not in ("body", "world"):
@@ -366,6 +381,7 @@ def _parse_entry(key: str, entry: Any, source: str) -> SignalSpec:
         frame=frame,
         parent=entry.get("parent"),
         child=entry.get("child"),
+        layout=layout,
     )
 
 

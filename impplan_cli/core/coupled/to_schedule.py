@@ -114,7 +114,7 @@ def plan_coupled(
     """Plan with the full (6, 6) inertia ``lam`` over the grid ``t``.
 
     Args:
-        lam: (6, 6) inertia, kg / kg m / kg m^2 (checked).
+        lam: (6, 6) inertia, or (N, 6, 6) on the grid, kg / kg m / kg m^2 (checked).
         b: (6,) bounds for every sample, or (N, 6) on the grid, m / rad.
         x0_max, xdot0_max: (6,) the disturbance box, m (rad) and m/s (rad/s).
         ts: Sampling time, s.
@@ -134,6 +134,8 @@ def plan_coupled(
         hold) and ``eps`` (s).
     """
     n = len(t)
+    if n == 1 and np.ndim(lam) == 3:
+        lam = np.asarray(lam)[0]
     if n == 1 and np.ndim(b) == 1:
         g = design_gains(
             lam,
