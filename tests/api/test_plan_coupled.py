@@ -133,3 +133,19 @@ def test_cli_shows_the_comparison(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert "coupled inertia:" in err
     for axis in AXES:
         assert axis in out
+
+
+def test_cli_refuses_a_coupled_csv_before_planning(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "lam.json"
+    path.write_text(json.dumps(base_inertia().tolist()))
+    six = ",".join
+    out_csv = tmp_path / "s.csv"
+    args = ["plan", "--inertia-matrix", str(path), "--b", six(map(str, B)), "-o", str(out_csv)]
+    args += ["--x0-max", six(map(str, X0)), "--xdot0-max", six(map(str, XDOT0))]
+    code, _out, err = run_cli(args, capsys)
+    assert code == 2
+    assert err.strip().count("\n") == 0
+    assert "CSV holds per-axis schedules; write .json, .npz or .mcap" in err
+    assert not out_csv.exists()
