@@ -323,7 +323,12 @@ def plan(
         inertia_log, inertia, ts, duration, bounds, opts, progress, inputs
     )
     if lam_log is not None:  # a log's inertia matrices: the coupled plan over Lambda(t)
-        _inertia_matrix(None, None, None, d_int, mdot, inputs)
+        if d_int is not None or mdot is not None:
+            raise ConfigError(
+                "the coupled plan (an inertia log with matrices) takes no "
+                + ("intrinsic damping" if d_int is not None else "--mdot"),
+                hint="plan without --identified/--mdot, or with the inertia's diagonal",
+            )
         lam = lam_log
     elif lam is not None:
         inputs["inertia"] = {**inputs.pop("inertia_matrix"), "constant": m[0].tolist()}
@@ -398,14 +403,6 @@ def _inertia_matrix(
     inputs: dict[str, Any],
 ) -> FloatArray | None:
     """The checked 6x6 inertia of a coupled plan (a file or values), or None."""
-    if value is None and inertia_log is None:  # the matrices come from the inertia log
-        if d_int is not None or mdot is not None:
-            raise ConfigError(
-                "the coupled plan (an inertia log with matrices) takes no "
-                + ("intrinsic damping" if d_int is not None else "--mdot"),
-                hint="plan without --identified/--mdot, or with the inertia's diagonal",
-            )
-        return None
     if value is None:
         return None
     others = [

@@ -82,3 +82,18 @@ def test_unknown_layout_is_refused() -> None:
         parse_profile({"inertia": {"topic": "/i", "layout": "lower"}})
     with pytest.raises(ConfigError, match="unknown key in profile entry gains"):
         parse_profile({"gains": {"topic": "/g", "layout": "full"}})
+
+
+def test_matrix_log_takes_no_intrinsic_damping(tmp_path: Path) -> None:
+    from impplan_cli.errors import ConfigError
+
+    log = _log(tmp_path / "full.mcap", [lam.ravel() for lam in LAMS])
+    with pytest.raises(ConfigError, match="takes no intrinsic damping"):
+        plan(
+            inertia_log=log,
+            b=B,
+            d_intrinsic=[1.0] * 6,
+            x0_max=X0,
+            xdot0_max=XDOT0,
+            log_options=LogOptions(profile=_profile(tmp_path / "f.yaml", "full")),
+        )
