@@ -27,6 +27,10 @@ six each, those the schedule has: metadata ``state_layout`` names them), and the
 record ``impplan_schedule`` the scalar fields and ``inputs`` as JSON, so that
 :func:`impplan_cli.files.schedule_read.read_schedule` reads back the schedule written.
 
+A coupled schedule adds ``/impedance/gains_matrix`` (72 values per sample: K then D, each
+6x6 row-major; metadata ``matrix_layout``) and ``/impedance/planned_inertia_matrix`` (Lambda,
+36 values row-major, where it changes).
+
 ROS 2 parameters: a parameter YAML with the (constant) gains.
 """
 
@@ -50,6 +54,9 @@ from impplan_cli.files.schedule_format import (
     FORMATS,
     GAINS_TOPIC,
     INERTIA_TOPIC,
+    MATRIX_GAINS_TOPIC,
+    MATRIX_INERTIA_TOPIC,
+    MATRIX_LAYOUT,
     OPTIONAL,
     REQUIRED,
     STATE_TOPIC,
@@ -143,9 +150,14 @@ def _csv_head(schedule: Schedule) -> str:
 
 
 def write_schedule_csv(schedule: Schedule, path: str | Path, *, force: bool = False) -> Path:
-    """Write ``schedule`` as CSV (see the module docstring), streamed, atomically."""
+    """Write ``schedule`` as CSV (see the module docstring), streamed, atomically.
+
+    Raises:
+        ConfigError: A coupled schedule (its matrices have no CSV columns).
+    """
     from impplan_cli.files.schedule_text import write_csv_rows
 
+    _refuse_coupled_csv(schedule, path)
     with atomic_output(path, force=force) as tmp, open(tmp, "w", encoding="utf-8") as out:
         out.write(_csv_head(schedule))
         write_csv_rows(schedule, out)
@@ -156,10 +168,20 @@ def schedule_csv_text(schedule: Schedule) -> str:
     """The CSV text of a schedule: ``# key: value`` comments, a header, one row per sample."""
     from impplan_cli.files.schedule_text import write_csv_rows
 
+    _refuse_coupled_csv(schedule, None)
     out = io.StringIO()
     out.write(_csv_head(schedule))
     write_csv_rows(schedule, out)
     return out.getvalue()
+
+
+def _refuse_coupled_csv(schedule: Schedule, path: str | Path | None) -> None:
+    if schedule.matrices is not None:
+        raise ConfigError(
+            "CSV holds per-axis schedules; write .json, .npz or .mcap",
+            path=path,
+            hint="a coupled plan's damping and inertia are full 6x6 matrices",
+        )
 
 
 # -- NPZ --------------------------------------------------------------------------------------
@@ -175,6 +197,8 @@ def write_schedule_npz(schedule: Schedule, path: str | Path, *, force: bool = Fa
         arr = np.asarray(arr)
         one = len(arr) > 0 and bool(np.all(arr == arr[0]))
         arrays[name] = np.ascontiguousarray(arr[:1] if one else arr)
+    for name, arr in (schedule.matrices or {}).items():
+        arrays[f"matrices_{name}"] = np.ascontiguousarray(arr, dtype=np.float64)
     meta = {
         "format": FORMAT_TAG,
         "ts": schedule.ts,
@@ -235,6 +259,14 @@ def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = F
                 ("state", STATE_TOPIC),
             )
         }
+        coupled = schedule.matrices is not None
+        if coupled:
+            topics["gains_matrix"] = log.add_topic(
+                MATRIX_GAINS_TOPIC, "std_msgs/msg/Float64MultiArray"
+            )
+            topics["inertia_matrix"] = log.add_topic(
+                MATRIX_INERTIA_TOPIC, "std_msgs/msg/Float64MultiArray"
+            )
         d_int = None if schedule.d_intrinsic is None else schedule.d_intrinsic.tolist()
         log.add_metadata(
             "impplan_schedule",
@@ -248,6 +280,7 @@ def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = F
                 "t0_ns": str(t0_ns),
                 "d_intrinsic": json.dumps(d_int),
                 "inputs": json.dumps(_jsonable(schedule.inputs), allow_nan=False),
+                **({"matrix_layout": MATRIX_LAYOUT} if coupled else {}),
             },
         )
         prefix = {
@@ -257,17 +290,25 @@ def write_schedule_mcap(schedule: Schedule, path: str | Path, *, force: bool = F
         prefix_b = _cdr_prefix(log, topics["bounds"], 6)
         prefix_m = _cdr_prefix(log, topics["inertia"], 6)
         rows_b, rows_m = sorted(_changes(bounds)), sorted(_changes(inertia))
+        held_series = [(rows_b, prefix_b, bounds, "bounds"), (rows_m, prefix_m, inertia, "inertia")]
+        fixed: list[tuple[str, Any]] = [("gains", gains), ("state", None)]
+        if coupled:
+            n = len(schedule)
+            K, D = (schedule.matrix(name).reshape(n, 36) for name in ("K", "D"))
+            lam = np.ascontiguousarray(schedule.matrix("Lambda").reshape(n, 36), dtype="<f8")
+            prefix["gains_matrix"] = _cdr_prefix(log, topics["gains_matrix"], 72)
+            fixed.append(("gains_matrix", np.hstack([K, D])))
+            prefix_lam = _cdr_prefix(log, topics["inertia_matrix"], 36)
+            held_series.append((sorted(_changes(lam)), prefix_lam, lam, "inertia_matrix"))
         # Time blocks: every sample's gains and state at once, then the block's held rows.
         for start in range(0, len(stamps), MCAP_BLOCK_ROWS):
             block = slice(start, start + MCAP_BLOCK_ROWS)
-            for name, values in (("gains", gains[block]), ("state", state(block))):
+            for name, series in fixed:
+                values = state(block) if series is None else series[block]
                 payload = _float64_arrays(prefix[name], values)
                 log.write_fixed(topics[name], stamps[block], payload)
             end = start + MCAP_BLOCK_ROWS
-            for held_rows, head, held, name in (
-                (rows_b, prefix_b, bounds, "bounds"),
-                (rows_m, prefix_m, inertia, "inertia"),
-            ):
+            for held_rows, head, held, name in held_series:
                 for i in (r for r in held_rows if start <= r < end):
                     log.write_raw(topics[name], int(stamps[i]), head + held[i].tobytes())
     return Path(path)
@@ -302,6 +343,12 @@ def write_ros_params(
     Raises:
         ConfigError: The gains change over the schedule.
     """
+    if schedule.matrices is not None:
+        raise ConfigError(
+            "--ros-params holds per-axis gains, not a coupled plan's 6x6 damping",
+            path=path,
+            hint="write the schedule with -o NAME.json (its matrices.K and matrices.D)",
+        )
     if not schedule.is_constant():
         raise ConfigError(
             "--ros-params needs constant gains, but the planned gains change over time",

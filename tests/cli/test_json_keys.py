@@ -213,6 +213,34 @@ def produce(work: Path, capsys: pytest.CaptureFixture[str]) -> Outputs:
     ]
     out["plan"].append(_json(plan_b, capsys))
     out["schedule"].append(json.loads((work / "s_b.json").read_text()))
+    from tests.core.coupled.example import base_inertia
+
+    matrix = work / "lam.yaml"  # the coupled inertia: one design, then a bounds table
+    matrix.write_text(json.dumps(base_inertia().tolist()))
+    box = [
+        "--x0-max",
+        "0.02,0.016,0.006,0.019,0.01,0.03",
+        "--xdot0-max",
+        "0.17,0.12,0.06,0.4,0.2,0.2",
+    ]
+    coupled = ["plan", *box, "--inertia-matrix", str(matrix), "--json"]
+    coupled_schedule = work / "s_coupled.json"
+    plan_e = [*coupled, "--b", ",".join(SCALE), "-o", str(coupled_schedule)]
+    out["plan"].append(_json(plan_e, capsys))
+    out["schedule"].append(json.loads(coupled_schedule.read_text()))
+    plan_d = [
+        *coupled,
+        "--bounds",
+        str(bounds),
+        "--duration",
+        "0.0101",
+        "-o",
+        str(work / "s_d.json"),
+    ]
+    out["plan"].append(_json(plan_d, capsys))
+    replay_d = ["replay", push, "--schedule", str(coupled_schedule)]
+    out["replay"].append(_json([*replay_d, "--json"], capsys, codes=(0, 1)))
+    out["schedule"].append(json.loads((work / "s_d.json").read_text()))
 
     replay = [
         "replay",
