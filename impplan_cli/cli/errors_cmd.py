@@ -103,6 +103,7 @@ def errors_command(
 
         errors_many(
             logs,
+            strict=strict,
             profile=profile,
             overrides=overrides,
             start_s=start_s,

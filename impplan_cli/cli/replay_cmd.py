@@ -171,26 +171,29 @@ def replay_command(
     check_window(start_s, end_s)
     schedule = read_schedule(schedule_path)
     d_int = load_identified(identified).d_intrinsic if identified else None
+    options: dict[str, Any] = {
+        "profile": profile,
+        "overrides": [parse_signal_option(s) for s in signals],
+        "d_intrinsic": None if d_int is None else d_int.tolist(),
+        "logged_gains": logged_gains,
+        "compare": compare,
+        "contacts": [parse_contact(c) for c in contacts],
+        "limits": load_limits(limits) if limits else None,
+        "reconstruction": reconstruction,
+        "window": window,
+        "min_fit": min_fit,
+        "start_s": start_s,
+        "end_s": end_s,
+        "distro": distro,
+        "msg_dirs": msg_dirs,
+        "strict": strict,
+    }
     if not one_log(logs):
         from impplan_cli.cli._replay_many import replay_many_command
 
         replay_many_command(
             logs,
             schedule_path,
-            profile=profile,
-            overrides=[parse_signal_option(s) for s in signals],
-            d_intrinsic=None if d_int is None else d_int.tolist(),
-            logged_gains=logged_gains,
-            compare=compare,
-            contacts=[parse_contact(c) for c in contacts],
-            limits=load_limits(limits) if limits else None,
-            reconstruction=reconstruction,
-            window=window,
-            min_fit=min_fit,
-            start_s=start_s,
-            end_s=end_s,
-            distro=distro,
-            msg_dirs=msg_dirs,
             output=output,
             fail_on=fail_on,
             jobs=jobs,
@@ -199,30 +202,12 @@ def replay_command(
             keep_going=keep_going,
             as_json=as_json,
             force=force,
+            **options,
         )
         return
-    log = logs[0]
     with progress("Reading") as callback:
         result = replay_log(
-            log,
-            schedule,
-            schedule_path=schedule_path,
-            profile=profile,
-            overrides=[parse_signal_option(s) for s in signals],
-            d_intrinsic=None if d_int is None else d_int.tolist(),
-            logged_gains=logged_gains,
-            compare=compare,
-            contacts=[parse_contact(c) for c in contacts],
-            limits=load_limits(limits) if limits else None,
-            reconstruction=reconstruction,
-            window=window,
-            min_fit=min_fit,
-            start_s=start_s,
-            end_s=end_s,
-            distro=distro,
-            msg_dirs=msg_dirs,
-            progress=callback,
-            strict=strict,
+            logs[0], schedule, schedule_path=schedule_path, progress=callback, **options
         )
     summary = result.to_json()
     report = None

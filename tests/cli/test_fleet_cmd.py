@@ -179,3 +179,32 @@ def test_identify_reads_its_logs_in_parallel_to_the_same_result(
         here["axes"]["x"]["trials_used"]
         == 2 * _json(args[:2] + args[3:], capsys)["axes"]["x"]["trials_used"]
     )
+
+
+def test_strict_refuses_a_cut_log_in_a_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A log cut short is read as far as it goes, with a warning; --strict makes it a bad
+    log of the batch (exit 2), in errors and replay alike."""
+    folder = tmp_path / "logs"
+    folder.mkdir()
+    whole = Path("sample_logs/walk-rough.mcap").read_bytes()
+    (folder / "whole.mcap").write_bytes(whole)
+    (folder / "cut.mcap").write_bytes(whole[: len(whole) * 7 // 10])
+    read = _json(["errors", str(folder), "--jobs", "1", "--json"], capsys)
+    assert sorted(Path(js["log"]).name for js in read["logs"]) == ["cut.mcap", "whole.mcap"]
+    cut = next(js for js in read["logs"] if js["log"].endswith("cut.mcap"))
+    assert [r["kind"] for r in cut["recovered"]] == ["truncated"]
+    code, out, err = run_cli(["errors", str(folder), "--jobs", "1", "--strict", "--json"], capsys)
+    assert code == 2
+    assert "cut.mcap" in err
+    assert [Path(js["log"]).name for js in json.loads(out)["logs"]] == ["whole.mcap"]
+    schedule = tmp_path / "s.json"
+    plan = ["plan", "--errors", str(tmp_path / "e.json"), "--inertia", "30,30,30,1,1,1"]
+    assert run_cli(["errors", str(folder / "whole.mcap"), "-o", str(plan[2])], capsys)[0] == 0
+    assert run_cli([*plan, "--b", SCALE, "-o", str(schedule)], capsys)[0] == 0
+    replay = ["replay", str(folder), "--schedule", str(schedule), "--jobs", "1", "--json"]
+    code, out, err = run_cli([*replay, "--strict", "--fail-on", "none"], capsys)
+    assert code == 2
+    assert "cut.mcap" in err
+    assert [Path(s["inputs"]["log"]).name for s in json.loads(out)["logs"]] == ["whole.mcap"]

@@ -53,6 +53,8 @@ class ErrorsOptions:
     tail: int | None = None  # rows of the pooled percentile's tail, None: tail_rows
     """Rows of the largest samples each log sends for a pooled percentile (None: by
     :func:`tail_rows`)."""
+    strict: bool = False
+    """Refuse a log that is not whole instead of reading what is there."""
 
     def cache_key(self) -> str:
         """The digest of these options for the cache (files by their content)."""
@@ -72,6 +74,7 @@ class ErrorsOptions:
             "distro": self.distro,
             "msg_dirs": file_digests(list(self.msg_dirs)),
             "tail": self.tail,
+            "strict": self.strict,
         }
         return options_digest("errors", options, __version__)
 
@@ -99,6 +102,7 @@ def errors_work(
         frame=options.frame,
         distro=options.distro,
         msg_dirs=options.msg_dirs,
+        strict=options.strict,
     )
     js = result.to_json()
     js["log"] = log  # a URL's, not its temporary copy's
@@ -219,12 +223,13 @@ def compute_errors_many(
     cache: str | Path | None = None,
     progress: ProgressCallback | None = None,
     on_failed: Callable[[str, str], None] | None = None,
+    strict: bool = False,
 ) -> FleetErrors:
     """The envelope of the worst-case tracking errors over ``logs``.
 
     Args:
         logs: Logs, folders to search (:func:`impplan_cli.logs.discover.find_logs`) or URLs.
-        profile, overrides, start_s, end_s, percentile, frame, distro, msg_dirs: As
+        profile, overrides, start_s, end_s, percentile, frame, distro, msg_dirs, strict: As
             :func:`impplan_cli.api.errors.compute_errors`, for every log.
         jobs: Local worker processes (default: the cores here; 1: in this process).
         scheduler: Address of a running Dask scheduler to run on instead.
@@ -254,7 +259,15 @@ def compute_errors_many(
             "no logs to read", value="; ".join(e for _, e in found.bad) or "none given"
         )
     options = ErrorsOptions(
-        profile, tuple(overrides), start_s, end_s, percentile, frame, distro, tuple(msg_dirs)
+        profile,
+        tuple(overrides),
+        start_s,
+        end_s,
+        percentile,
+        frame,
+        distro,
+        tuple(msg_dirs),
+        strict=strict,
     )
     store = None
     if cache is not None:

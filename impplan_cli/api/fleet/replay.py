@@ -59,6 +59,7 @@ class ReplayOptions:
     distro: str = "humble"
     msg_dirs: tuple[str | Path, ...] = ()
     report: bool = False
+    strict: bool = False
 
     def cache_key(self) -> str:
         """The digest of these options for the cache (files by their content)."""
@@ -89,6 +90,7 @@ class ReplayOptions:
             "distro": self.distro,
             "msg_dirs": file_digests(list(self.msg_dirs)),
             "report": self.report,
+            "strict": self.strict,
         }
         return options_digest("replay", options, __version__)
 
@@ -143,6 +145,7 @@ def replay_work(
         end_s=options.end_s,
         distro=options.distro,
         msg_dirs=options.msg_dirs,
+        strict=options.strict,
     )
     summary = result.to_json()
     summary["inputs"]["log"] = log  # a URL's, not its temporary copy's
@@ -295,6 +298,7 @@ def replay_many(
     cache: str | Path | None = None,
     progress: ProgressCallback | None = None,
     on_failed: Callable[[str, str], None] | None = None,
+    strict: bool = False,
 ) -> FleetReplay:
     """Replay every log under ``schedule`` and check each; optionally one report of all.
 
@@ -306,7 +310,7 @@ def replay_many(
             (:meth:`FleetReplay.to_json`) and ``logs/NAME/``, each log's own report.
         force: Replace an existing report folder.
         profile, overrides, d_intrinsic, logged_gains, compare, contacts, limits,
-        reconstruction, window, min_fit, start_s, end_s, distro, msg_dirs: As
+        reconstruction, window, min_fit, start_s, end_s, distro, msg_dirs, strict: As
             :func:`impplan_cli.api.replay.replay_log`, for every log.
         jobs, scheduler, cache, progress, on_failed: As
             :func:`impplan_cli.api.fleet.errors.compute_errors_many`.
@@ -352,6 +356,7 @@ def replay_many(
         distro,
         tuple(msg_dirs),
         report is not None,
+        strict,
     )
     found = find_logs([str(p) for p in logs])
     for log, error in found.bad:
