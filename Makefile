@@ -6,6 +6,8 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 LOCK   := requirements.lock
 UV     := uv==0.13.15
+# Test processes (pytest-xdist): the suite halves on two cores; TEST_JOBS=0 runs it in one process.
+TEST_JOBS ?= 2
 
 .PHONY: demo test lint bench docs lock clean fuzz
 
@@ -43,7 +45,7 @@ lint: $(STAMP)
 	$(BIN)/mypy impplan_cli benchmarks
 
 test: lint
-	MPLBACKEND=Agg $(BIN)/pytest --cov --cov-report=term:skip-covered -q
+	MPLBACKEND=Agg $(BIN)/pytest -n $(TEST_JOBS) --cov --cov-report=term:skip-covered -q
 
 # A long fuzz run over the readers and input files (docs/development.md); new seeds each run.
 fuzz: $(STAMP)

@@ -11,6 +11,14 @@ import pytest
 REALWORLD = Path(__file__).resolve().parents[1].parent / "shared" / "realworld"
 
 
+@pytest.fixture(autouse=True)
+def _console_width(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Outputs not on a terminal are 120 columns wide unless ``COLUMNS`` says otherwise; the
+    test runner's own workers may set it, so each test starts without it (the tests of
+    narrow terminals set it themselves)."""
+    monkeypatch.delenv("COLUMNS", raising=False)
+
+
 @pytest.fixture
 def realworld() -> Path:
     """The third-party logs in ../shared/realworld (skipped when absent)."""
