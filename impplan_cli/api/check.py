@@ -368,7 +368,7 @@ def run_chain(
     The steps that do not wait on each other run at once, in ``jobs`` local processes (None:
     the cores here) or on a Dask scheduler's workers: errors beside identify, then, after
     the plan, every replay."""
-    from impplan_cli.api.fleet.engine import open_pool
+    from impplan_cli.api.fleet.engine import estimate_s, open_pool
     from impplan_cli.api.plan import LogOptions, plan
 
     chain = spec["chain"]
@@ -410,8 +410,12 @@ def run_chain(
             )
         )
     size = max(len(first), len(chain.get("replay", [])))
+    work = sum(
+        estimate_s(list(o["log_paths"]) if k == "identify" else [o["log_path"]], k)
+        for k, o in first
+    ) + estimate_s([need(s["log"]) for s in chain.get("replay", [])], "replay")
     with (
-        open_pool(jobs=jobs, scheduler=scheduler, items=size) as pool,
+        open_pool(jobs=jobs, scheduler=scheduler, items=size, work_s=work) as pool,
         tempfile.TemporaryDirectory(prefix="impplan-check-") as scratch,
     ):
         done = dict(_in_order(pool, first))

@@ -463,9 +463,10 @@ def _read_all(
 ) -> list[LogTrials]:
     """Every log's trials, read in parallel (:mod:`impplan_cli.api.fleet.engine`); in this
     process ``progress`` follows the bytes read, on workers the logs read."""
-    from impplan_cli.api.fleet.engine import Pool, open_pool
+    from impplan_cli.api.fleet.engine import Pool, estimate_s, open_pool
 
-    with open_pool(jobs=jobs, scheduler=scheduler, items=len(reads)) as pool:
+    work = estimate_s([read.path for read in reads], "identify")
+    with open_pool(jobs=jobs, scheduler=scheduler, items=len(reads), work_s=work) as pool:
         if type(pool) is Pool:
             return [_read_one(read, progress) for read in reads]
         out: list[LogTrials | None] = [None] * len(reads)

@@ -28,8 +28,9 @@ def pool_options(func: Callable[..., Any]) -> Callable[..., Any]:
                 "--jobs",
                 type=click.IntRange(min=1),
                 metavar="N",
-                help="Read the logs in N local processes  [default: the cores here; 1: in this "
-                "process].",
+                help="Read the logs in N local processes  [default: the cores here, for work "
+                "that would take 15 s or more in this process (estimated from the logs' sizes), "
+                "else this process; 1: in this process].",
             ),
             click.option(
                 "--scheduler",

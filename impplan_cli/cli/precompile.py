@@ -13,6 +13,7 @@ from __future__ import annotations
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 SCENARIOS: tuple[tuple[str, float | None], ...] = (
     ("identify", None),
@@ -47,7 +48,35 @@ def precompile() -> float:
         ).write(schedule)
         for name in ("push", "walk-rough"):
             replay_log(logs[name], schedule, compare=["low", "high"])
+        _coupled(errors, logs["walk-rough"], Path(tmp))
     return time.perf_counter() - start
+
+
+def _coupled(errors: Any, log: Path, tmp: Path) -> None:
+    """The coupled chain: a plan with a full inertia, its 12-state replay, and the online
+    planner over a changing inertia and a bound decrease."""
+    import numpy as np
+
+    from impplan_cli.api.plan import plan
+    from impplan_cli.api.replay import replay_log
+    from impplan_cli.core.coupled.online import CoupledPlanner
+
+    mass, offset = 30.0, np.array([0.03, 0.03, -0.04])
+    skew = np.array(
+        [[0.0, -offset[2], offset[1]], [offset[2], 0.0, -offset[0]], [-offset[1], offset[0], 0.0]]
+    )
+    lam = np.zeros((6, 6))
+    lam[:3, :3] = mass * np.eye(3)
+    lam[:3, 3:] = -mass * skew
+    lam[3:, :3] = mass * skew
+    lam[3:, 3:] = np.diag([0.3, 0.9, 1.1]) - mass * skew @ skew
+    b = np.array([0.04, 0.04, 0.04, 0.5236, 0.5236, 0.5236])
+    schedule = tmp / "coupled.json"
+    plan(errors=errors, inertia_matrix=lam, b=b).write(schedule)
+    replay_log(log, schedule)
+    planner = CoupledPlanner(x0_max=errors.x0_max, xdot0_max=errors.xdot0_max, ts=0.0025)
+    for step in range(8):
+        planner.step(lam * (1.0 + 0.01 * step), b * (0.8 if 2 <= step < 5 else 1.0))
 
 
 def main() -> None:

@@ -38,6 +38,15 @@ CONNECT_TIMEOUT_S = 10.0
 WORKERS_TIMEOUT_S = 60.0
 """How long a scheduler without workers is waited on for its first, s."""
 
+PARALLEL_MIN_S = 15.0
+"""Without ``--jobs``, local processes are started only for work estimated to take at least
+this long in this process, s: starting a local cluster, importing impplan in its workers and
+shutting it down costs 3-6 s on two cores, which shorter work never wins back."""
+
+SECONDS_PER_MB = {"errors": 0.07, "identify": 0.2, "replay": 1.5}
+"""Work per MB of log in this process, s, by command (measured warm on the sample logs on two
+cores; replay with two comparisons): what :func:`estimate_s` scales the logs' sizes by."""
+
 MAX_BATCH = 16
 """Items per task at most."""
 
@@ -58,6 +67,23 @@ def default_jobs() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not on Linux
         return max(1, os.cpu_count() or 1)
+
+
+def estimate_s(logs: Sequence[str | os.PathLike[str]], kind: str) -> float:
+    """How long ``kind`` (a key of :data:`SECONDS_PER_MB`) would take over ``logs`` in this
+    process, s, from their sizes (a bag folder's files summed); inf when a log is not a local
+    file (a URL) or cannot be sized, so that such work goes to the workers."""
+    total = 0
+    for log in logs:
+        path = os.fspath(log)
+        try:
+            if os.path.isdir(path):
+                total += sum(e.stat().st_size for e in os.scandir(path) if e.is_file())
+            else:
+                total += os.stat(path).st_size
+        except OSError:
+            return math.inf
+    return total / 1e6 * SECONDS_PER_MB[kind]
 
 
 def batch_size(items: int, workers: int) -> int:
@@ -185,16 +211,23 @@ def quiet_dask() -> Iterator[None]:
 
 @contextmanager
 def open_pool(
-    *, jobs: int | None = None, scheduler: str | None = None, items: int = 2
+    *,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    items: int = 2,
+    work_s: float = math.inf,
 ) -> Iterator[Pool]:
     """The pool that runs ``items`` items with ``jobs`` local processes or on ``scheduler``.
 
     Args:
-        jobs: Local worker processes (default: :func:`default_jobs`); 1 runs in this process.
+        jobs: Local worker processes (default: :func:`default_jobs`, or this process for
+            work shorter than :data:`PARALLEL_MIN_S`); 1 runs in this process.
         scheduler: Address of a running Dask scheduler (``tcp://host:8786``); ``jobs`` is then
             not used: the scheduler's workers are the jobs.
         items: How many items will be run: a single one runs in this process (no cluster is
             worth starting for it) unless a scheduler is given.
+        work_s: The work's estimated time in this process (:func:`estimate_s`), s; it decides
+            only when ``jobs`` is not given.
 
     Raises:
         ConfigError: ``jobs`` < 1. InputError: a scheduler that cannot be reached, has no
@@ -206,7 +239,8 @@ def open_pool(
         with quiet_dask(), _remote(scheduler) as pool:
             yield pool
         return
-    jobs = default_jobs() if jobs is None else jobs
+    if jobs is None:
+        jobs = default_jobs() if work_s >= PARALLEL_MIN_S else 1
     if jobs == 1 or items <= 1:
         yield Pool()
         return

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from impplan_cli.api.fleet.cache import Cache, file_digests, options_digest
-from impplan_cli.api.fleet.engine import WorkerDied, open_pool
+from impplan_cli.api.fleet.engine import WorkerDied, estimate_s, open_pool
 from impplan_cli.api.fleet.jobs import Job, Outcome, run_job
 from impplan_cli.core.tracking.errors import ErrorFrame
 from impplan_cli.errors import ConfigError, InputError
@@ -277,7 +277,8 @@ def compute_errors_many(
     folder = None if store is None else str(store.folder.resolve())
     jobs_list = [Job(log, errors_work, options, folder, key) for log in found.logs]
     outcomes: list[Outcome | None] = [None] * len(jobs_list)
-    with open_pool(jobs=jobs, scheduler=scheduler, items=len(jobs_list)) as pool:
+    work = estimate_s([j.log for j in jobs_list], "errors")
+    with open_pool(jobs=jobs, scheduler=scheduler, items=len(jobs_list), work_s=work) as pool:
         where = pool.where
         for done, (i, outcome) in enumerate(pool.run(run_job, jobs_list), start=1):
             if isinstance(outcome, WorkerDied):

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from impplan_cli.api.fleet.cache import Cache, file_digests, options_digest
-from impplan_cli.api.fleet.engine import WorkerDied, open_pool
+from impplan_cli.api.fleet.engine import WorkerDied, estimate_s, open_pool
 from impplan_cli.api.fleet.jobs import Job, Outcome, run_job
 from impplan_cli.api.replay_inputs import Contact
 from impplan_cli.core.planning.planner import Limits
@@ -417,7 +417,8 @@ class _Run:
         self.where = "in this process"
 
     def all(self, jobs: int | None, scheduler: str | None, folder: Path | None) -> None:
-        with open_pool(jobs=jobs, scheduler=scheduler, items=len(self.jobs)) as pool:
+        work = estimate_s([j.log for j in self.jobs], "replay")
+        with open_pool(jobs=jobs, scheduler=scheduler, items=len(self.jobs), work_s=work) as pool:
             self.where = pool.where
             for done, (i, outcome) in enumerate(pool.run(run_job, self.jobs), start=1):
                 self.take(i, outcome, folder)

@@ -71,6 +71,27 @@ def test_local_processes_and_a_cluster_give_the_same_numbers(
     assert _numbers(remote) == _numbers(in_process)
 
 
+def test_without_jobs_short_work_stays_in_this_process_and_long_work_goes_to_the_cores(
+    fleet: tuple[Path, list[Path]], in_process: FleetErrors, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The default --jobs: a local cluster only for work estimated to outlast its start."""
+    logs = fleet[1]
+    size = sum(
+        sum(f.stat().st_size for f in p.iterdir()) if p.is_dir() else p.stat().st_size
+        for p in logs
+    )
+    estimate = engine.estimate_s(logs, "errors")
+    assert estimate == pytest.approx(size / 1e6 * engine.SECONDS_PER_MB["errors"])
+    assert engine.estimate_s([*logs, "s3://bucket/walk.mcap"], "errors") == float("inf")
+    assert estimate < engine.PARALLEL_MIN_S  # short logs: no cluster is worth starting
+    short = compute_errors_many([fleet[0]])
+    assert short.where == "in this process"
+    monkeypatch.setattr(engine, "PARALLEL_MIN_S", estimate / 2)
+    long = compute_errors_many([fleet[0]])
+    assert long.where == f"on {min(engine.default_jobs(), len(logs))} local worker processes"
+    assert _numbers(long) == _numbers(short) == _numbers(in_process)
+
+
 def test_the_pooled_percentile_is_numpys_over_every_logs_samples(
     fleet: tuple[Path, list[Path]], cluster: Cluster
 ) -> None:
