@@ -45,7 +45,7 @@ lint: $(STAMP)
 	$(BIN)/mypy impplan_cli benchmarks
 
 test: lint
-	MPLBACKEND=Agg $(BIN)/pytest -n $(TEST_JOBS) --cov --cov-report=term:skip-covered -q
+	MPLBACKEND=Agg $(BIN)/pytest -n $(TEST_JOBS) --dist loadgroup --cov --cov-report=term:skip-covered -q
 
 # A long fuzz run over the readers and input files (docs/development.md); new seeds each run.
 fuzz: $(STAMP)

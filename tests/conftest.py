@@ -10,6 +10,33 @@ import pytest
 
 REALWORLD = Path(__file__).resolve().parents[1].parent / "shared" / "realworld"
 
+GROUPS = {
+    "report/test_chain_report.py": "chain",
+    "report/test_report_browser.py": "chain",
+    "api/fleet/": "fleet",
+    "cli/test_fleet_cmd.py": "fleet",
+    "logs/test_discover.py": "fleet",
+}
+"""Test files that share an expensive session fixture (the chain's outputs, the fleet of logs
+and the Dask cluster): with ``-n`` they run in one worker process, so it is built once."""
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Slow tests first, the longest (``@pytest.mark.slow(seconds=...)``, an estimate) before the
+    others, so that with ``-n`` none is left running alone at the end; the groups above."""
+    tests = Path(__file__).resolve().parent
+    for item in items:
+        rel = item.path.resolve().relative_to(tests).as_posix()
+        group = next((g for prefix, g in GROUPS.items() if rel.startswith(prefix)), None)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
+
+    def seconds(item: pytest.Item) -> float:
+        slow = item.get_closest_marker("slow")
+        return 0.0 if slow is None else float(slow.kwargs.get("seconds", 10.0))
+
+    items.sort(key=seconds, reverse=True)
+
 
 @pytest.fixture(autouse=True)
 def _console_width(monkeypatch: pytest.MonkeyPatch) -> None:

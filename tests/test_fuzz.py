@@ -220,6 +220,7 @@ def test_mutated_input_files(seeds: dict[str, Path], tmp_path: Path, kind: str) 
 LOGS = ["walk-rough.mcap", "walk-rough.bag"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", LOGS)
 def test_mutated_logs(tmp_path: Path, name: str) -> None:
     from impplan_cli.api.inspect import inspect_log

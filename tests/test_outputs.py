@@ -107,6 +107,7 @@ def test_inputs_are_never_replaced_while_guarded(tmp_path: Path) -> None:
     write_text(tmp_path / "run" / "walk.mcap", "now allowed", force=True)  # outside the guard
 
 
+@pytest.mark.slow
 def test_command_line_refuses_to_replace_its_input(tmp_path: Path) -> None:
 
     impplan = [sys.executable, "-m", "impplan_cli"]

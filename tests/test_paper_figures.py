@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = [
     "fig4_crawl_schedule.png",
@@ -17,6 +19,7 @@ NAMES = [
 ]
 
 
+@pytest.mark.slow(seconds=90)
 def test_paper_figure_commands_run(tmp_path: Path) -> None:
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"

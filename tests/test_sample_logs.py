@@ -22,6 +22,7 @@ def size(path: Path) -> int:
     return path.stat().st_size
 
 
+@pytest.mark.slow
 def test_shipped_samples_are_what_the_simulator_writes(tmp_path: Path) -> None:
     assert verify_samples(SAMPLE_DIR, scratch=tmp_path) == []
 

@@ -421,6 +421,7 @@ def test_contact_model_limits_the_replayed_penetration(push_quiet: Path) -> None
     ]
 
 
+@pytest.mark.slow
 def test_the_report_says_how_far_its_figures_are(tmp_path: Path, push_quiet: Path) -> None:
     from impplan_cli.report.replay_report import write_report
 

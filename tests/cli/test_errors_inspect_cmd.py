@@ -62,6 +62,7 @@ def test_errors_output_file(
     assert "overlap" in err
 
 
+@pytest.mark.slow
 def test_errors_table_and_plot(walk_log: Path, tmp_path: Path) -> None:
     plot = tmp_path / "errors.png"
     result = CliRunner().invoke(cli, ["errors", str(walk_log), "--plot", str(plot)])

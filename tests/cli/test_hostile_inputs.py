@@ -35,6 +35,7 @@ def _exit2(args: list[str], capsys: pytest.CaptureFixture[str], match: str) -> s
     return err
 
 
+@pytest.mark.slow
 def test_deeply_nested_yaml_and_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     deep = "[" * 50_000
     (tmp_path / "b.yaml").write_text(deep)

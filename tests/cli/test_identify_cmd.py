@@ -74,6 +74,7 @@ def test_json_and_output_file(
     assert code == 0
 
 
+@pytest.mark.slow
 def test_plots(log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     folder = tmp_path / "plots"
     code, _, err = run(["identify", str(log), "--axes", "x", "--plot", str(folder)], capsys)

@@ -44,6 +44,7 @@ def push_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_replay_report_and_rerender(
     push_log: Path, schedule_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -27,6 +27,7 @@ def test_no_module_switches_the_backend_or_uses_pyplot() -> None:
     assert offenders == []
 
 
+@pytest.mark.slow
 def test_plots_keep_the_callers_backend(tmp_path: Path) -> None:
     script = f"""
 import sys, matplotlib
