@@ -9,7 +9,7 @@ UV     := uv==0.13.15
 # Test processes (pytest-xdist): the suite halves on two cores; TEST_JOBS=0 runs it in one process.
 TEST_JOBS ?= 2
 
-.PHONY: demo test lint bench docs lock clean fuzz
+.PHONY: demo test lint coverage bench docs lock clean fuzz
 
 # The lock's exact versions first (setuptools among them, for the build), then the project itself
 # without resolving anything again (--no-deps, --no-build-isolation). compat: the editable install
@@ -45,6 +45,11 @@ lint: $(STAMP)
 	$(BIN)/mypy impplan_cli benchmarks
 
 test: lint
+	MPLBACKEND=Agg $(BIN)/pytest -n $(TEST_JOBS) --dist loadgroup -q
+
+# The same suite measuring which lines and branches it runs (coverage's tracer about doubles
+# the suite's time, so make test leaves it out).
+coverage: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/pytest -n $(TEST_JOBS) --dist loadgroup --cov --cov-report=term:skip-covered -q
 
 # A long fuzz run over the readers and input files (docs/development.md); new seeds each run.
