@@ -757,6 +757,27 @@ def replay_log(
             data.x[:-1, j], position=contact.position, stiffness=contact.stiffness
         )
     b = take_rows(schedule.b, idx)
+    if reconstruction == "savgol" and lam is not None:
+        from impplan_cli.api.replay_coupled import coupled_initial_state, diagonal
+
+        s0 = coupled_initial_state(
+            lam, diagonal(k_log), diagonal(c_log), u, s0, steps, data.x, data.valid
+        )
+    elif reconstruction == "savgol" and not contacts:
+        # The state the log starts from, fitted to the whole log under the logged gains: the
+        # reconstruction's first fit carries the noise of its first samples, which with soft
+        # gains rings for seconds; every run starts from the fitted state.
+        s0 = rp.estimate_initial_state(
+            data.x,
+            u,
+            m[:-1],
+            d_log[:-1],
+            k_log[:-1],
+            s0,
+            steps[:, None],
+            data.valid,
+            c_offset=d_int,
+        )
 
     Mats = tuple[FloatArray | None, FloatArray | None]
 

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from impplan_cli.core.coupled.replay_step import reconstruct, simulate
 from impplan_cli.core.replay import model as rp
+from impplan_cli.core.replay.model import IC_SAMPLES
 
 FloatArray = NDArray[np.float64]
 
@@ -74,6 +75,39 @@ def coupled_states(
     driven by ``u`` (N - 1, 6) from ``s0`` (6, 2)."""
     states = simulate(lam[:-1], K[:-1], D[:-1], u, s0, steps)
     return states[..., 0], states[..., 1]
+
+
+def coupled_initial_state(
+    lam: FloatArray,
+    K: FloatArray,
+    D: FloatArray,
+    u: FloatArray,
+    s0: FloatArray,
+    steps: FloatArray,
+    reference: FloatArray,
+    valid: NDArray[np.bool_],
+    samples: int = IC_SAMPLES,
+) -> FloatArray:
+    """The initial state (6, 2) from which the coupled loop fits ``reference`` (N, 6) best over
+    the valid samples among the first ``samples``: :func:`~impplan_cli.core.replay.model.
+    estimate_initial_state` with the 12 free responses of the coupled loop."""
+    n = min(len(reference), max(int(samples), 2))
+    use = np.asarray(valid, bool)[:n]
+    start = np.array(s0, np.float64)
+    if use.sum() < 3:
+        return start
+    lam_, K_, D_, u_, st = lam[:n], K[:n], D[:n], u[: n - 1], steps[: n - 1]
+    residual = (reference[:n] - coupled_states(lam_, K_, D_, u_, start, st)[0])[use].ravel()
+    zero = np.zeros_like(u_)
+    basis = np.empty((residual.size, 12))
+    for i in range(12):
+        unit = np.zeros((6, 2))
+        unit[i % 6, i // 6] = 1.0
+        basis[:, i] = coupled_states(lam_, K_, D_, zero, unit, st)[0][use].ravel()
+    delta, _, rank, _ = np.linalg.lstsq(basis, residual, rcond=None)
+    if rank == 12 and np.all(np.isfinite(delta)):
+        start += delta.reshape(2, 6).T
+    return start
 
 
 def coupled_force(x: FloatArray, xdot: FloatArray, K: FloatArray, D: FloatArray) -> FloatArray:

@@ -151,6 +151,22 @@ def test_a_force_the_replay_does_not_see_makes_it_inconclusive(
     assert tight.verdict.verdict == "fail"
 
 
+@pytest.mark.parametrize("name", ["walk-rough.bag", "walk-rough-ros2-sqlite3"])
+def test_the_exact_model_with_noise_is_trusted_from_the_first_second(name: str) -> None:
+    """On 4 s of walking simulated with the replay's own model, the residual is the noise on
+    every axis: the fitted initial state leaves no start transient (the first samples' state
+    was 0.027 m/s off in y, which rang for a second: 2.8 times the noise)."""
+    log = Path(__file__).resolve().parents[2] / "sample_logs" / name
+    result = replay_log(log, constant_schedule(0.5))
+    assert np.all(result.validity.noise_ratio < 1.2), result.validity.noise_ratio
+    assert np.all(result.validity.trusted)
+    t, x, valid = result.t, result.data.x, result.data.valid
+    first = (t - t[0] < 1.0) & valid
+    residual = x - result.logged.states()[0]
+    early = np.sqrt(np.mean(residual[first] ** 2, axis=0))
+    assert np.all(early < 1.5 * result.validity.noise_rms), early / result.validity.noise_rms
+
+
 def test_replay_low_under_high_matches_the_simulator_for_the_step_force(push_quiet: Path) -> None:
     # The push log runs the same step force (y, 170 N at 2 s) with low gains in its first half
     # and with high gains in its second half (from 10 s).

@@ -145,6 +145,73 @@ def replay(
     return states[..., 0], states[..., 1]
 
 
+IC_SAMPLES = 16384
+"""Samples the initial state is fitted over at most (41 s at 400 Hz: the free response of any
+gains worth replaying has died out long before)."""
+
+
+def estimate_initial_state(
+    reference: ArrayLike,
+    u: ArrayLike,
+    m: ArrayLike,
+    c: ArrayLike,
+    k: ArrayLike,
+    s0: ArrayLike,
+    ts: ArrayLike,
+    valid: ArrayLike,
+    *,
+    c_offset: ArrayLike | None = None,
+    samples: int = IC_SAMPLES,
+) -> FloatArray:
+    """The initial state from which :func:`replay` fits ``reference`` best, per column.
+
+    The model is linear in its initial state: the replay from ``s0 + delta`` is the replay
+    from ``s0`` plus the free responses to ``delta``. ``delta`` is the least-squares fit of
+    those two free responses (from unit position and unit velocity) to the residual over the
+    valid samples among the first ``samples``, as system identification tools estimate the
+    initial condition before comparing a model with data (MATLAB's ``compare``). A state taken
+    from the first samples alone carries their noise; with soft gains its error rings for
+    seconds and reads as a model that does not fit.
+
+    Args:
+        reference: (N, T) the logged error, m (rad).
+        u, m, c, k, ts, c_offset: As :func:`replay` (per step, N - 1 rows).
+        s0: (T, 2) the first guess, ``(x, xdot)``.
+        valid: (N,) samples to fit.
+        samples: Fit over the first this many samples at most.
+
+    Returns:
+        (T, 2) the fitted ``(x, xdot)``; ``s0`` where fewer than 3 valid samples are there to
+        fit, or where the two free responses cannot be told apart.
+    """
+    ref = np.asarray(reference, np.float64)
+    n = min(len(ref), max(int(samples), 2))
+    use = np.asarray(valid, bool)[:n]
+    start = np.array(s0, np.float64)
+    if use.sum() < 3:
+        return start
+
+    def head(a: ArrayLike) -> FloatArray:
+        a_ = np.asarray(a, np.float64)
+        return a_[: n - 1] if a_.ndim and a_.shape[0] > 1 else a_
+
+    u_, m_, c_, k_, ts_ = (head(a) for a in (u, m, c, k, ts))
+    width = ref.shape[1]
+    x_a, _ = replay(u_, m_, c_, k_, start, ts_, c_offset=c_offset)
+    zero = np.zeros((n - 1, width))
+    free = [
+        replay(zero, m_, c_, k_, np.tile(unit, (width, 1)), ts_, c_offset=c_offset)[0][use]
+        for unit in ((1.0, 0.0), (0.0, 1.0))
+    ]
+    residual = (ref[:n] - x_a)[use]
+    for j in range(width):
+        basis = np.stack([free[0][:, j], free[1][:, j]], axis=1)
+        delta, _, rank, _ = np.linalg.lstsq(basis, residual[:, j], rcond=None)
+        if rank == 2 and np.all(np.isfinite(delta)):
+            start[j] += delta
+    return start
+
+
 def replay_contact(
     u_free: ArrayLike,
     m: ArrayLike,

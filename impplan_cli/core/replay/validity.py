@@ -25,8 +25,8 @@ FloatArray = NDArray[np.float64]
 
 NOISE_RATIO_MAX = 2.5
 """A residual RMS up to this many times the noise's is explained by the noise. With the exact
-model and white noise, the residual of the default reconstruction is 0.9 to 1.9 times the
-noise over 12 s logs (seeded runs); a missed force shows well above it."""
+model, white noise and the fitted initial state, the residual of the default reconstruction is
+0.9 to 1.1 times the noise on the sample logs (4 s and 12 s); a missed force shows well above it."""
 
 _MAD_TO_SIGMA = 1.0 / 0.6744897501960817
 _THIRD_DIFF_GAIN = np.sqrt(20.0)  # 1 + 9 + 9 + 1: the third difference of white noise

@@ -8,6 +8,7 @@ import pytest
 from impplan_cli.core.dynamics.sampled import simulate
 from impplan_cli.core.replay.model import (
     check_bounds,
+    estimate_initial_state,
     fit_from_residual,
     fit_percent,
     impedance_force,
@@ -41,6 +42,36 @@ def test_zoh_inverse_recovers_the_input_exactly() -> None:
     s = simulate(m, c, k, u, np.zeros((6, 2)), TS)
     u_hat = reconstruct_zoh(s[..., 0], s[..., 1], m, c, k, TS)
     np.testing.assert_allclose(u_hat, u, rtol=1e-9, atol=1e-7)
+
+
+def test_initial_state_fit_recovers_the_true_state() -> None:
+    """Exactly without noise (the model is linear in its initial state); with noise, far closer
+    than the noisy first sample, and the replay's residual falls to the noise."""
+    n = 1600
+    m = np.array([30.0, 30.0, 30.0, 1.2, 2.5, 2.8])
+    c = np.array([40.0, 40.0, 40.0, 2.0, 3.0, 3.0])  # soft: a wrong start rings for seconds
+    k = np.array([300.0, 300.0, 300.0, 20.0, 30.0, 30.0])
+    u = _force(n, seed=3)[:-1]
+    truth = np.stack([np.full(6, 0.004), np.full(6, -0.08)], axis=1)
+    x = simulate(m, c, k, u, truth, TS)[..., 0]
+    guess = truth + np.array([0.002, 0.05])
+    valid = np.ones(n, bool)
+    exact = estimate_initial_state(x, u, m, c, k, guess, TS, valid)
+    np.testing.assert_allclose(exact, truth, rtol=1e-8, atol=1e-10)
+    noise = 0.0005
+    noisy = x + np.random.default_rng(4).normal(scale=noise, size=x.shape)
+    valid[100:140] = False  # a gap is left out of the fit
+    fitted = estimate_initial_state(noisy, u, m, c, k, guess, TS, valid)
+    assert np.all(np.abs(fitted[:, 0] - truth[:, 0]) < noise / 4)
+    assert np.all(np.abs(fitted[:, 1] - truth[:, 1]) < 0.01)
+    rms = np.sqrt(np.mean((replay(u, m, c, k, fitted, TS)[0] - noisy)[valid] ** 2, axis=0))
+    assert np.all(rms < 1.05 * noise)
+    before = np.sqrt(np.mean((replay(u, m, c, k, guess, TS)[0] - noisy)[valid] ** 2, axis=0))
+    assert np.all(before > 2 * noise)
+    # Too few samples to fit: the guess is kept.
+    few = np.zeros(n, bool)
+    few[:2] = True
+    np.testing.assert_array_equal(estimate_initial_state(x, u, m, c, k, guess, TS, few), guess)
 
 
 def test_replay_under_new_gains_equals_direct_simulation() -> None:
