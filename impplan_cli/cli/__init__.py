@@ -116,9 +116,11 @@ def main(argv: list[str] | None = None) -> None:
         click.echo(f"Error: {err.format_message()}", err=True)
         sys.exit(err.exit_code)
     except click.Abort:
+        _quiet_exit()
         click.echo("Aborted.", err=True)
         sys.exit(130)
     except KeyboardInterrupt:
+        _quiet_exit()
         click.echo("Interrupted.", err=True)
         sys.exit(130)
     except BrokenPipeError:
@@ -140,6 +142,14 @@ def main(argv: list[str] | None = None) -> None:
 
 
 _TERMINATED: list[int] = []  # the exit code, once SIGTERM arrived
+
+
+def _quiet_exit() -> None:
+    """After Ctrl-C, nothing more than the one line: the tasks of a Dask cluster cut short in
+    its start are collected on the way out, and asyncio would log each with its traceback."""
+    import logging
+
+    logging.disable(logging.CRITICAL)
 
 
 def _terminate_as_exit() -> Any:

@@ -208,3 +208,45 @@ def test_strict_refuses_a_cut_log_in_a_folder(
     assert code == 2
     assert "cut.mcap" in err
     assert [Path(s["inputs"]["log"]).name for s in json.loads(out)["logs"]] == ["whole.mcap"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("when", ["starting", "running"])
+def test_ctrl_c_gives_one_line_and_leaves_no_worker_behind(
+    fleet: tuple[Path, list[Path]], when: str
+) -> None:
+    """Ctrl-C while the local workers start or while they read: exit 130, the one line, no
+    traceback, and no worker process left running."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "impplan_cli", "errors", str(fleet[0]), "--jobs", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    me = psutil.Process(proc.pid)
+    seen: set[int] = set()
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        workers = [c for c in me.children(recursive=True) if "spawn_main" in " ".join(c.cmdline())]
+        seen |= {c.pid for c in workers}
+        if (when == "starting" and workers) or (when == "running" and len(workers) >= 2):
+            break
+        time.sleep(0.05)
+    if when == "running":
+        time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert seen, "no worker process was started"
+    assert proc.returncode == 130, err
+    assert err.decode().strip() == "Aborted.", err.decode()
+    time.sleep(1.0)
+    assert not [p for p in seen if psutil.pid_exists(p) and psutil.Process(p).status() != "zombie"]

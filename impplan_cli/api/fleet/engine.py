@@ -253,20 +253,36 @@ def _local(workers: int) -> Iterator[Pool]:
     dask = _dask()
     with warnings.catch_warnings():  # the scheduler's health page on another port than 8787
         warnings.filterwarnings("ignore", message="Port .* is already in use")
-        cluster = dask.LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-            silence_logs=logging.CRITICAL,
-        )
+        try:
+            cluster = dask.LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                silence_logs=logging.CRITICAL,
+            )
+        except BaseException:  # Ctrl-C while the workers start: close what did, quietly
+            _abandon_clusters()
+            raise
     try:
         with dask.Client(cluster, set_as_default=False) as client:
             yield DaskPool(client, f"on {workers} local worker processes")
     finally:
         with contextlib.suppress(Exception):  # a worker already gone, Ctrl-C twice
             cluster.close()
+
+
+def _abandon_clusters() -> None:
+    """Close the local clusters whose start was cut short, and keep Dask from closing them again
+    at exit (its own attempt asserts on a worker that never started, with a traceback); their
+    worker processes are daemons, ended with this process."""
+    from distributed.deploy.spec import SpecCluster
+
+    for cluster in list(SpecCluster._instances):
+        with contextlib.suppress(BaseException):
+            cluster.close(timeout=5)
+        cluster.shutdown_on_close = False
 
 
 @contextmanager
