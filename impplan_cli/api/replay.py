@@ -181,6 +181,9 @@ class ReplayResult:
         feasible: (N, 6) the samples the plan guarantees b for, or None (a hand-written
             schedule says nothing of it).
         contacts: The contact springs modelled.
+        schedule_limit: (N, 6) what limited the schedule's damping at each replayed sample
+            (codes into :data:`impplan_cli.core.planning.schedule.LIMIT_NAMES`), or None (a
+            hand-written schedule says nothing of it).
         inputs: What was replayed with what (files, hashes, options), as in ``summary.json``.
     """
 
@@ -198,6 +201,7 @@ class ReplayResult:
     validity: Validity
     feasible: NDArray[np.bool_] | None = None
     contacts: tuple[Contact, ...] = ()
+    schedule_limit: NDArray[np.int8] | None = None
     inputs: dict[str, Any] = field(default_factory=dict)
 
     def __repr__(self) -> str:
@@ -349,7 +353,8 @@ class ReplayResult:
 
     def to_json(self) -> dict[str, Any]:
         """The ``summary.json`` of the report."""
-        from impplan_cli.api.replay_notes import comparison_notes, contact_hints, events_json
+        from impplan_cli.api.replay_compare import comparison_notes, comparison_reasons
+        from impplan_cli.api.replay_notes import contact_hints, events_json
 
         axes = {}
         valid = np.asarray(self.data.valid, bool)  # as impplan errors takes its x0_max
@@ -391,6 +396,7 @@ class ReplayResult:
                 "axes": axes,
                 "compare": compare,
                 "comparison_notes": comparison_notes(self),
+                "comparison_reasons": comparison_reasons(self),
                 "logged": {
                     "axes": {
                         axis: self.logged.axis_json(j, self.b, self.t)
@@ -802,6 +808,7 @@ def replay_log(
         "schedule": str(schedule_path),
         "schedule_sha256": hashes.result()[1],
         "schedule_constraint": schedule.constraint,
+        "schedule_zeta": schedule.zeta,
         "schedule_ts": schedule.ts,
         "d_intrinsic": d_int.tolist(),
         "logged_gains": gains_source,
@@ -852,5 +859,6 @@ def replay_log(
         validity=trust,
         feasible=feasible,
         contacts=tuple(contacts),
+        schedule_limit=None if schedule.limit is None else take_rows(schedule.limit, idx),
         inputs=inputs,
     )

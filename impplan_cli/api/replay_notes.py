@@ -1,5 +1,6 @@
-"""What a replay's report says beside the checks: the log's events, where a contact model
-would change the verdict, and how the schedule compares with the fixed gains.
+"""What a replay's report says beside the checks: the log's events and where a contact model
+would change the verdict (how the schedule compares with the fixed gains:
+:mod:`impplan_cli.api.replay_compare`).
 
 :meth:`impplan_cli.api.replay.ReplayResult.to_json` puts these in ``summary.json``.
 """
@@ -12,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.naming import AXES, unit
+from impplan_cli.naming import AXES
 
 if TYPE_CHECKING:
     from impplan_cli.api.replay import ReplayResult
@@ -139,33 +140,3 @@ def estimate_contact(
                 surface = middle
             return surface, stiffness
     return middle, DEFAULT_CONTACT_STIFFNESS
-
-
-def comparison_notes(result: ReplayResult) -> list[str]:
-    """Per ``--compare`` set that kept the bounds with less peak force than the schedule on
-    some axes, a plain note of it and of why the schedule still differs."""
-    sched = result.schedule_run
-    out = []
-    for run in result.compare:
-        better = [
-            j
-            for j in range(len(AXES))
-            if run.bounds.violations[j] == 0
-            and sched.bounds.violations[j] == 0
-            and run.figures.peak_force[j] < sched.figures.peak_force[j] * (1 - 1e-3)
-        ]
-        if not better:
-            continue
-        figures = ", ".join(
-            f"{AXES[j]} {run.figures.peak_force[j]:.3g} against {sched.figures.peak_force[j]:.3g} "
-            f"{unit('force', AXES[j])}"
-            for j in better
-        )
-        out.append(
-            f"the fixed gains {run.name} kept the bounds on this log with less peak force than "
-            f"the schedule on {', '.join(AXES[j] for j in better)} ({figures}). The schedule is "
-            "the softest that keeps b for the worst case of the error box it was planned for "
-            "(x0_max, xdot0_max: any initial error within it), not for this log's disturbance: "
-            "a fixed set that happens to suffice here carries no such guarantee"
-        )
-    return out
