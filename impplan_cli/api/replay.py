@@ -674,6 +674,7 @@ def replay_log(
         held=("inertia", "gains"),
         optional=("gains",) if logged_gains is not None else (),
         strict=strict,
+        keep_position=True,  # where a contact's surface is fixed (the contact hints)
     )
     t = data.t
     if len(t) < 3:

@@ -28,6 +28,9 @@ force there depends on the motion, which a replay of the logged force does not c
 DEFAULT_CONTACT_STIFFNESS = 20000.0
 """The contact stiffness suggested when the log does not show one (N/m, N m/rad)."""
 
+CONTACT_SPAN_S = 5.0
+"""Without an event, a contact is looked for this long (s) on either side of the worst sample."""
+
 
 def event_label(event: Event) -> str:
     """A short label of ``event`` (:attr:`impplan_cli.signals.load.Event.label`)."""
@@ -93,7 +96,7 @@ def contact_hints(result: ReplayResult) -> list[dict[str, Any]]:
                 f"its worst sample (t = {t_w:.3f} s) lies within the {event_label(inside[0])} event"
             )
         else:
-            lo, hi = float(result.t[0]), float(result.t[-1])
+            lo, hi = t_w - CONTACT_SPAN_S, t_w + CONTACT_SPAN_S
             why = f"its worst sample (t = {t_w:.3f} s) is below the reference, towards the ground"
         position, stiffness = estimate_contact(result, j, lo, hi, side=float(np.sign(run.x[k, j])))
         option = f"{axis},{position:.3g},{stiffness:.3g}"
@@ -114,29 +117,36 @@ def contact_hints(result: ReplayResult) -> list[dict[str, Any]]:
 def estimate_contact(
     result: ReplayResult, j: int, t0: float, t1: float, *, side: float
 ) -> tuple[float, float]:
-    """Surface (m, rad) and stiffness (N/m, N m/rad) of a contact on axis ``j`` within
-    ``[t0, t1]`` s: where the reconstructed input grows against the logged error.
+    """Surface (error coordinates, m or rad) and stiffness (N/m, N m/rad) of a contact on axis
+    ``j`` within ``[t0, t1]`` s: where the reconstructed input grows against the position.
 
-    Inside a contact the input holds ``-stiffness (x - surface)``: over the deeper half of the
-    logged error in the span (the side of ``side``), a straight line through ``(x, u)`` gives
-    the stiffness (minus its slope) and the surface (where it crosses zero). A slope of the
-    wrong sign (no contact shows) gives :data:`DEFAULT_CONTACT_STIFFNESS` at the logged
-    error's median over the span.
+    The contact's hinge ``u = a - stiffness (p - s)`` beyond the surface ``s`` is fitted over
+    short windows (:func:`impplan_cli.core.replay.contact.fit_contact`) in the measured world
+    position on x y z, where a fixed obstacle's surface stays put while the reference moves
+    (in the error on roll pitch yaw, or without the position); the surface is then given in
+    error coordinates, where ``--contact`` takes it: ``s`` minus the reference (its median over
+    the span). Where no window shows a contact, or its surface is not on
+    the side of zero the error went (``side``), the logged error's median over the span and
+    :data:`DEFAULT_CONTACT_STIFFNESS`.
     """
+    from impplan_cli.core.replay.contact import fit_contact
+
     t = result.t
     use = (t[:-1] >= t0) & (t[:-1] <= t1) & result.data.valid[:-1]
-    x, u = result.data.x[:-1, j][use], result.u[:, j][use]
+    x = result.data.x[:-1, j][use]
     side = side or -1.0
     if len(x) < 10:
         return float(np.median(result.data.x[:, j])), DEFAULT_CONTACT_STIFFNESS
     middle = float(np.median(x))
-    deep = side * (x - middle) > 0
-    if deep.sum() >= 10:
-        slope, intercept = np.polyfit(x[deep], u[deep], 1)
-        stiffness = -float(slope)
-        if stiffness > 0 and np.isfinite(stiffness):
-            surface = float(intercept) / stiffness
-            if side * (surface - middle) < 0 or not np.isfinite(surface):
-                surface = middle
-            return surface, stiffness
-    return middle, DEFAULT_CONTACT_STIFFNESS
+    position = result.data.position
+    world = position is not None and j < 3 and result.data.source.get("frame", "world") == "world"
+    coordinate = position[:-1, j][use] if world and position is not None else x
+    ts = float(np.median(np.diff(t))) if len(t) > 1 else 0.0025
+    fit = fit_contact(coordinate, result.u[:, j][use], ts)
+    if fit is None:
+        return middle, DEFAULT_CONTACT_STIFFNESS
+    # in error coordinates: the surface less the reference (p - x), its median over the span
+    surface = fit.surface - (float(np.median(coordinate - x)) if world else 0.0)
+    if side * surface <= 0 or not np.isfinite(surface):
+        return middle, DEFAULT_CONTACT_STIFFNESS
+    return surface, fit.stiffness

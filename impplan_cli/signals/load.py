@@ -122,6 +122,8 @@ class TrackingData:
         source: Which topics served which signal, how they were chosen, and the frame.
         gaps: Gaps found in the streams.
         recovered: What was read of a log that is not whole (:attr:`Log.recovered`).
+        position: (N, 3) measured position on ``t``, world frame, m, when asked for
+            (``load_tracking(keep_position=True)``), else None.
     """
 
     path: Path
@@ -136,6 +138,7 @@ class TrackingData:
     source: dict[str, Any] = field(default_factory=dict)
     gaps: tuple[Gap, ...] = ()
     recovered: tuple[Recovery, ...] = ()
+    position: FloatArray | None = None
 
     @property
     def x(self) -> FloatArray:
@@ -188,6 +191,7 @@ def load_tracking(
     held: Sequence[str] = (),
     optional: Sequence[str] = (),
     strict: bool = False,
+    keep_position: bool = False,
 ) -> TrackingData:
     """Read a log once and compute its tracking errors on the measured pose's time base.
 
@@ -207,6 +211,8 @@ def load_tracking(
             profile's entry for one whose topic the log lacks is noted, as for an entry the
             command does not read, instead of being an error.
         strict: Refuse a log that is not whole (see :func:`impplan_cli.logs.reader.open_log`).
+        keep_position: Keep the measured world position (:attr:`TrackingData.position`),
+            where a contact's surface is fixed while the reference moves.
 
     Raises:
         LogError, SignalError, ConfigError: Bad log, missing or bad signals, empty window.
@@ -323,6 +329,7 @@ def load_tracking(
         source=source,
         gaps=aligned.gaps,
         recovered=recovered,
+        position=aligned.p_meas if keep_position else None,
     )
 
 
