@@ -1,8 +1,8 @@
 """Replay speed: the simulation core on a 1-hour, 400 Hz, six-axis time-varying schedule, and
 ``impplan replay`` end to end against ``impplan errors`` on the same simulated log.
 
-Targets: the core under 0.7 s; the command within 1.5x of ``impplan errors``; ``replay -o``
-(figures and report) within 1.5x of ``replay`` without it on the sample push log.
+Targets: the core under 0.7 s; the command within 1.5x of ``impplan errors``. ``replay -o``
+against ``replay`` on the sample logs: ``bench_replay_report.py``.
 ``IMPPLAN_BENCH_SCALE`` scales the duration (default 1.0 = 3600 s).
 """
 
@@ -66,38 +66,9 @@ def main() -> None:
         f"both {core:.3f} s (best of 3)"
     )
     figures: dict[str, float] = {"simulation_s": sim, "reconstruction_s": recon}
-    figures.update(_report())
     for scenario in ("crawl", "walk-rough"):
         figures.update(_command(scenario, duration))
     print("   " + json.dumps(figures))
-
-
-def _report() -> dict[str, float]:
-    """``impplan replay -o`` against ``impplan replay`` on the sample push log (12 s, 400 Hz),
-    under a plan over its inertia, with the paper's low and high gains compared."""
-    OUT.mkdir(exist_ok=True)
-    log = Path(__file__).resolve().parents[1] / "sample_logs" / "push-ros2-mcap"
-    sched = OUT / "push-schedule.json"
-    subprocess.run(
-        [*IMPPLAN, "plan", "--inertia-log", str(log), *PLAN_ARGS, "-o", str(sched), "--force"],
-        check=True,
-        capture_output=True,
-    )
-    args = ["replay", str(log), "--schedule", str(sched), "--compare", "low", "--compare", "high"]
-    args += ["--fail-on", "none"]
-    plain, report = [], []
-    for _ in range(5):  # interleaved; best and median
-        plain.append(_timed(args))
-        report.append(_timed([*args, "-o", str(OUT / "push-report"), "--force"]))
-    best, med = min(report) / min(plain), float(np.median(report) / np.median(plain))
-    size = max(p.stat().st_size for p in (OUT / "push-report").glob("*.svg")) / 1e3
-    print(
-        f"   impplan replay {log.name}: best {min(plain):.2f} s; with -o (6 figures as PNG and "
-        f"SVG, report.html) best {min(report):.2f} s = {best:.2f}x (median {med:.2f}x) "
-        f"(target <= 1.5x); largest SVG {size:.0f} KB (target < 300 KB)",
-        flush=True,
-    )
-    return {"push_replay_s": min(plain), "push_replay_report_s": min(report)}
 
 
 def _command(scenario: str, duration: float) -> dict[str, float]:
