@@ -13,7 +13,7 @@ from impplan_cli.api.simulate import simulate
 from impplan_cli.core.planning.schedule import Schedule
 from impplan_cli.naming import AXES
 from impplan_cli.report.figure import envelope
-from impplan_cli.report.replay_report import display_points, replay_figure, write_figures
+from impplan_cli.report.replay_report import DPI, display_points, replay_figure, write_figures
 
 M = np.array([30.0, 30.0, 30.0, 0.6, 1.6, 1.8])
 
@@ -98,3 +98,15 @@ def test_the_figure_marks_events_zooms_on_the_worst_sample_and_shades_infeasible
     assert len(written) == 12
     assert all(p.stat().st_size < 300_000 for p in written if p.suffix == ".svg")
     assert {p.name for p in written} >= {f"replay_{a}.png" for a in AXES}
+    # The six are drawn on one figure refilled axis by axis: each file is the one a figure of
+    # its own gives, pixel for pixel; z follows y, whose infeasible span must not stay.
+    for axis in ("y", "z"):
+        alone = tmp_path / f"alone_{axis}.png"
+        replay_figure(result, axis).savefig(alone, dpi=DPI)
+        np.testing.assert_array_equal(_pixels(tmp_path / f"replay_{axis}.png"), _pixels(alone))
+
+
+def _pixels(path: Path) -> np.ndarray:
+    from matplotlib.image import imread
+
+    return np.asarray(imread(path))
