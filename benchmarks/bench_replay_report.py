@@ -130,7 +130,7 @@ def _phases(args: list[str]) -> tuple[dict[str, float], dict[str, float]]:
     shares = {
         part: sum(v[3] for k, v in stats.items() if k[2] in names) / total
         for part, names in (
-            ("drawing", ("_draw", "_empty", "_panels")),
+            ("drawing", ("_draw", "_empty", "_panels", "replay_figure")),
             ("PNG", ("print_png",)),
             ("SVG", ("print_svg",)),
         )
