@@ -8,7 +8,8 @@ Example:
 The log holds, at the log rate, the measured state ``/odom`` (nav_msgs/Odometry, twist in
 the body frame), the reference ``/base_ref/pose`` and ``/base_ref/twist`` (world frame), the
 gains ``/impedance/gains`` (``k`` then ``d`` per axis) and the inertia diagonal
-``/impedance/inertia``; events on ``/experiment/event`` (JSON in std_msgs/String); and the
+``/impedance/inertia`` (``walk-coupled``: the full 6x6 matrix, row-major); events on
+``/experiment/event`` (JSON in std_msgs/String); and the
 ground truth as one JSON message on ``/impplan_truth`` and, in MCAP files and ROS 2 bags, as
 metadata ``impplan_truth`` (key ``json``).
 """
@@ -284,7 +285,7 @@ def write_log(
             "gains": lambda t, v: log.float64_array(v),
             "inertia": lambda t, v: log.float64_array(v),
         }
-        widths = {"odom": 13, "pose": 7, "twist": 6, "gains": 12, "inertia": 6}
+        widths = {"odom": 13, "pose": 7, "twist": 6, "gains": 12, "inertia": data.inertia.width}
 
         def serializer(role: str) -> Callable[[int, Sequence[float]], bytes]:
             return lambda t, v: log.serialize(h[role], builders[role](t, v))

@@ -17,7 +17,7 @@ from impplan_cli.cli._common import (
     stdout_console,
 )
 
-SCENARIO_HELP = "walk-rough, identify, crawl, bound-change or push"
+SCENARIO_HELP = "walk-rough, identify, crawl, bound-change, push or walk-coupled"
 
 
 @click.command(
@@ -80,7 +80,8 @@ def simulate_command(
 ) -> None:
     """Simulate SCENARIO and write it as a log with its ground truth.
 
-    SCENARIO is one of walk-rough, identify, crawl, bound-change, push (docs/simulate.md).
+    SCENARIO is one of walk-rough, identify, crawl, bound-change, push, walk-coupled
+    (docs/simulate.md).
     The log carries the measured state, the reference, the gains, the inertia and events at
     400 Hz, and the ground truth (true intrinsic damping, inertia, and x0_max and xdot0_max
     of the noise-free error) on /impplan_truth and as metadata.

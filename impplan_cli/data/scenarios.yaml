@@ -104,3 +104,18 @@ push:                           # a step force and an obstacle, with low then hi
   obstacles:                    # repeated in each half: an unseen obstacle 2 cm below the
     - {axis: z, start_s: 5.0, end_s: 8.0, stiffness: 20000.0, surface: 0.46, side: 1.0, ramp_s: 0.5}
   walk: {turn_every_s: 0.0}     # reference base height (Sec. V-B), pressing the base down
+
+walk-coupled:                   # walking with the base frame 6 cm from the centre of mass: the full
+                                # 6x6 inertia couples translation and rotation (docs/simulate.md)
+  duration_s: 20.0
+  robot: {d_intrinsic: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]}   # robot.m is not used: the body sets it
+  body:                         # the torso as a rigid body
+    mass_kg: 30.0
+    inertia_com: [0.325, 1.0, 1.125]   # principal moments about the centre of mass, kg m^2
+                                       # (a uniform 0.6 x 0.3 x 0.2 m box)
+    com_offset_m: [0.0245, 0.0245, -0.049]   # the centre of mass seen from the base frame, m (6 cm)
+  com_shift:                    # the centre of mass moves (a payload shifting), raised cosine
+    start_s: 8.0
+    duration_s: 2.0
+    offset_m: [0.027, 0.027, -0.054]   # where it ends, m (10 % further)
+  walk: {turn_every_s: 0.0}

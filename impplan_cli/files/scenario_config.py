@@ -312,6 +312,7 @@ def check_values(cfg: Mapping[str, Any], name: str, path: Path | None) -> None:
         "crawl": _check_crawl,
         "bound-change": _check_bounds,
         "push": _check_push,
+        "walk-coupled": _check_coupled,
     }
     if name in checks:
         checks[name](cfg, bad, positive, non_negative, whole)
@@ -396,3 +397,31 @@ def _check_push(
                     f"over by half of duration_s ({half:g} s)",
                     hint="push repeats its disturbances in each half of duration_s",
                 )
+
+
+def _check_coupled(
+    cfg: Mapping[str, Any], bad: Any, positive: Any, non_negative: Any, whole: Any
+) -> None:
+    body, shift = cfg["body"], cfg["com_shift"]
+    positive("body.mass_kg", body["mass_kg"])
+    for key, where in (
+        ("body.inertia_com", body["inertia_com"]),
+        ("body.com_offset_m", body["com_offset_m"]),
+        ("com_shift.offset_m", shift["offset_m"]),
+    ):
+        if len(where) != 3:
+            raise bad(key, where, "3 numbers (x y z)")
+        if not all(math.isfinite(v) for v in where):
+            raise bad(key, where, "finite")
+    positive("body.inertia_com", body["inertia_com"])
+    positive("gains.k", cfg["gains"]["k"])  # the coupled model needs K and D positive definite
+    positive("gains.d", cfg["gains"]["d"])
+    non_negative("com_shift.start_s", shift["start_s"])
+    non_negative("com_shift.duration_s", shift["duration_s"])
+    if cfg["obstacles"]:
+        raise bad(
+            "obstacles",
+            cfg["obstacles"],
+            "empty",
+            hint="obstacles are simulated per axis; the coupled model takes step_forces",
+        )

@@ -78,7 +78,7 @@ def test_unknown_scenario_lists_the_known_ones(
     assert code == 2
     assert err.strip() == (
         "Error: unknown scenario (walking); known scenarios: walk-rough, identify, crawl, "
-        "bound-change, push"
+        "bound-change, push, walk-coupled"
     )
 
 

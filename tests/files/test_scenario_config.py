@@ -22,7 +22,9 @@ def write(tmp_path: Path, text: str) -> Path:
 def test_defaults_are_valid_and_documented(name: str) -> None:
     cfg = scenario_config(name)
     assert cfg["rate_hz"] == 400.0
-    assert cfg["robot"]["d_intrinsic"][:3] == [50.4885, 64.4859, 75.6533]
+    # walk-coupled: the coupled plan takes no intrinsic damping, so its robot has none
+    paper = [0.0] * 3 if name == "walk-coupled" else [50.4885, 64.4859, 75.6533]
+    assert cfg["robot"]["d_intrinsic"][:3] == paper
     assert cfg["robot"]["m"][:3] == [30.0, 30.0, 30.0]
     doc = default_document()
     assert set(doc) == {"defaults", *SCENARIOS}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from impplan_cli.core.simulation.coupled_walk import walk_coupled
 from impplan_cli.core.simulation.identification_trials import identify_scenario
 from impplan_cli.core.simulation.scenarios import (
     Config,
@@ -20,6 +21,7 @@ BUILDERS: dict[str, Callable[[Config], ScenarioData]] = {
     "crawl": crawl,
     "bound-change": bound_change,
     "push": push,
+    "walk-coupled": walk_coupled,
 }
 
 

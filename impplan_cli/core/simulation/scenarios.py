@@ -1,4 +1,4 @@
-"""The five simulation scenarios: the arrays a log is written from, with their ground truth.
+"""The simulation scenarios: the arrays a log is written from, with their ground truth.
 
 Each builder takes the scenario's effective parameters (the validated mapping that
 ``impplan_cli/data/scenarios.yaml`` and ``--config`` produce) and returns a
@@ -13,12 +13,14 @@ Scenarios:
     ``crawl``: walking, a transition and crawling, with the inertia changing (Fig. 4).
     ``bound-change``: walking while the user changes the error bounds (Fig. 5 and Fig. 7).
     ``push``: a step force and an obstacle, with low then high gains (Fig. 2).
+    ``walk-coupled``: walking with a base frame away from the centre of mass, the full 6x6
+    inertia coupling the axes (:mod:`.coupled_walk`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -40,7 +42,7 @@ from impplan_cli.naming import AXES
 FloatArray = NDArray[np.float64]
 Config = Mapping[str, Any]
 
-SCENARIOS = ("walk-rough", "identify", "crawl", "bound-change", "push")
+SCENARIOS = ("walk-rough", "identify", "crawl", "bound-change", "push", "walk-coupled")
 """The scenario names, in the order the documentation lists them."""
 
 # Independent random streams per purpose, so that e.g. switching the noise off leaves the
@@ -218,7 +220,7 @@ def six(value: Any) -> FloatArray:
     return np.asarray(value, dtype=np.float64).reshape(len(AXES))
 
 
-def _grid(cfg: Config, duration_s: float | None = None) -> tuple[int, int, float]:
+def sample_grid(cfg: Config, duration_s: float | None = None) -> tuple[int, int, float]:
     """``(n, period_ns, ts)`` of the scenario's sample grid."""
     period_ns = round(1e9 / float(cfg["rate_hz"]))
     ts = period_ns * 1e-9
@@ -370,7 +372,7 @@ def _contacts_truth(errors: ErrorTrajectory, labels: list[str]) -> list[dict[str
     return out
 
 
-def _walking(
+def walking(
     cfg: Config,
     name: str,
     *,
@@ -381,9 +383,14 @@ def _walking(
     forcing: Forcing | None = None,
     obstacles: tuple[Obstacle, ...] | None = None,
     events: tuple[Event, ...] = (),
+    errors_of: Callable[..., ErrorTrajectory] = simulate_errors,
 ) -> ScenarioData:
-    """A walking scenario: build the reference, the plant, simulate, add the truth."""
-    n, period_ns, ts = _grid(cfg)
+    """A walking scenario: build the reference, the plant, simulate, add the truth.
+
+    ``inertia`` is the plant's ``m`` (the diagonal, width 6, by default ``robot.m``), as
+    ``errors_of`` (with :func:`~impplan_cli.core.simulation.plant.simulate_errors`'s
+    arguments) simulates it; the log's inertia topic carries it as it is."""
+    n, period_ns, ts = sample_grid(cfg)
     ref = _walk_reference(cfg, n, ts, speed=speed, height=height)
     plant = Plant(
         m=inertia if inertia is not None else StepSeries.constant(six(cfg["robot"]["m"])),
@@ -394,7 +401,7 @@ def _walking(
         ),
         obstacles=obstacles if obstacles is not None else _obstacles(cfg, ts),
     )
-    errors = simulate_errors(
+    errors = errors_of(
         plant,
         n,
         ts,
@@ -428,12 +435,12 @@ def _walking(
 
 def walk_rough(cfg: Config) -> ScenarioData:
     """Walking on rough terrain with the fixed gains of the reference controller."""
-    return _walking(cfg, "walk-rough")
+    return walking(cfg, "walk-rough")
 
 
 def crawl(cfg: Config) -> ScenarioData:
     """Walking, a transition, and crawling, with the inertia changing between phases."""
-    n, _, ts = _grid(cfg)
+    n, _, ts = sample_grid(cfg)
     t1 = float(cfg["walking_s"])
     dur = float(cfg["transition_s"])
     m_walk, m_crawl = six(cfg["robot"]["m"]), six(cfg["m_crawl"])
@@ -450,7 +457,7 @@ def crawl(cfg: Config) -> ScenarioData:
         Event(i1, {"event": "phase", "name": "transition"}),
         Event(i2, {"event": "phase", "name": "crawling"}),
     )
-    data = _walking(
+    data = walking(
         cfg,
         "crawl",
         inertia=StepSeries.from_changes(changes),
@@ -479,19 +486,19 @@ def bound_schedule(cfg: Config) -> list[tuple[float, list[float]]]:
 
 def bound_change(cfg: Config) -> ScenarioData:
     """Walking while the user tightens and relaxes the error bounds."""
-    n, _, ts = _grid(cfg)
+    n, _, ts = sample_grid(cfg)
     schedule = bound_schedule(cfg)
     events = tuple(
         Event(round(t / ts), {"event": "bounds", "b": b}) for t, b in schedule if round(t / ts) < n
     )
-    data = _walking(cfg, "bound-change", events=events)
+    data = walking(cfg, "bound-change", events=events)
     data.truth["bounds"] = [{"t_s": e.index * ts, "b": e.data["b"]} for e in events]
     return data
 
 
 def push(cfg: Config) -> ScenarioData:
     """A step force and an obstacle, in a first half with low gains and a second with high."""
-    n, _, ts = _grid(cfg)
+    n, _, ts = sample_grid(cfg)
     half = (n - 1) // 2
     half_s = half * ts
     gains = StepSeries.from_changes(
@@ -529,7 +536,7 @@ def push(cfg: Config) -> ScenarioData:
                     },
                 )
             )
-    data = _walking(
+    data = walking(
         cfg,
         "push",
         gains=gains,
