@@ -241,7 +241,7 @@ class ReplayResult:
                 f"{unit('b', axis)} at t = {t_w:.3f} s, b there {b_w:.4g})"
             )
         if not self.stability_ok[j]:
-            fails.append(f"eq. 24 violated (least slack {self.stability_min_slack[j]:.3g})")
+            fails.append(self._stability_failure(j))
         if n := int(self.limit_violations[j]):
             fails.append(f"{n} samples outside the gain limits")
         if fails:
@@ -259,6 +259,18 @@ class ReplayResult:
             f"within b (least margin {float(bounds.worst_margin[j]):.4g} {unit('b', axis)} "
             f"at t = {float(bounds.t_worst[j]):.3f} s), stable, within the limits; "
             + self.validity.reason(j),
+        )
+
+    def _stability_failure(self, j: int) -> str:
+        """Why the stability check failed on axis ``j``."""
+        about = self.inputs.get("stability") or {}
+        if about.get("check") != "lyapunov":
+            return f"eq. 24 violated (least slack {self.stability_min_slack[j]:.3g})"
+        worst = about.get("max_decrease")
+        grows = "without bound" if worst is None else f"by up to {worst:.3g} of itself"
+        return (
+            f"the plan's Lyapunov condition fails on {about.get('violated_steps')} step(s) "
+            f"from t = {about.get('first_violated_t'):.3f} s (V grows {grows} in a step)"
         )
 
     @property
@@ -293,6 +305,9 @@ class ReplayResult:
         """What limits the trust in the checks: samples the plan could not guarantee b for,
         and a start from errors larger than the schedule's bounds are guaranteed for."""
         out = []
+        stability = self.inputs.get("stability") or {}
+        if stability.get("note"):
+            out.append(str(stability["note"]))
         infeasible = self.inputs.get("schedule_infeasible") or {}
         if bad := {a: n for a, n in infeasible.items() if n}:
             out.append(
@@ -793,8 +808,16 @@ def replay_log(
         name, k6, d6 = parse_gains(text)
         runs.append(run(name, np.broadcast_to(d6, (len(t), 6)), np.broadcast_to(k6, (len(t), 6))))
     d_total = schedule.d_total if schedule.d_total is not None else schedule.d + d_int
-    mdot = schedule.mdot if schedule.mdot is not None else estimate_mdot(schedule.m, schedule.ts)
-    slack = eq24_min_slack(d_total, schedule.m, mdot, schedule.ts)
+    slack, stability = None, None
+    if lam is not None:  # the coupled plan's own condition, when the schedule stores it
+        from impplan_cli.api.replay_coupled import lyapunov_check
+
+        slack, stability = lyapunov_check(schedule, schedule_path)
+    if slack is None:
+        mdot = (
+            schedule.mdot if schedule.mdot is not None else estimate_mdot(schedule.m, schedule.ts)
+        )
+        slack = eq24_min_slack(d_total, schedule.m, mdot, schedule.ts)
     limits = limits or Limits()
     inputs = {
         "log": str(data.path),
@@ -817,6 +840,7 @@ def replay_log(
     }
     if lam is not None:
         inputs["coupled"] = True
+        inputs["stability"] = stability
     planned = schedule.d_intrinsic
     if d_given is not None and planned is not None:
         planned_six = np.broadcast_to(np.asarray(planned, np.float64), (6,))

@@ -4,16 +4,24 @@ The external force is reconstructed with the schedule's full inertia ``Lambda`` 
 logged error under the logged (per-axis, so diagonal) gains, then the six axes are simulated
 together under the schedule's ``K`` and ``D`` (:mod:`impplan_cli.core.coupled.replay_step`).
 The checks stay per axis (:mod:`impplan_cli.api.replay`): bounds, limits on the diagonals,
-verdicts. For a diagonal ``Lambda`` this is the per-axis replay.
+verdicts; the stability check is the plan's own matrix condition (:func:`lyapunov_check`)
+when the schedule stores its Lyapunov parameter. For a diagonal ``Lambda`` this is the
+per-axis replay.
 """
 
 from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from impplan_cli.core.coupled.replay_step import reconstruct, simulate
+from impplan_cli.core.planning.schedule import Schedule
 from impplan_cli.core.replay import model as rp
+from impplan_cli.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
 
@@ -79,3 +87,63 @@ def coupled_states(
 def coupled_force(x: FloatArray, xdot: FloatArray, K: FloatArray, D: FloatArray) -> FloatArray:
     """The controller's force ``K x + D x'`` (N, 6), N (N m)."""
     return np.asarray(np.einsum("nij,nj->ni", K, x) + np.einsum("nij,nj->ni", D, xdot))
+
+
+EQ24_NOTE = (
+    "the coupled schedule stores no Lyapunov parameter (inputs.lyapunov.eps: written before "
+    "it was stored, or by hand): its stability is checked with eq. 24 on the diagonals, not "
+    "with the plan's own matrix condition"
+)
+"""The note of a coupled schedule checked with eq. 24 on its diagonals."""
+
+
+def lyapunov_check(
+    schedule: Schedule, path: str | Path
+) -> tuple[FloatArray | None, dict[str, Any]]:
+    """The coupled plan's own stability condition on ``schedule``: the Lyapunov function
+    ``V`` of docs/method.md ("Stability while the gains change") decreases over every step.
+
+    Returns:
+        ``(slack, about)``: ``slack`` (6,) the same for every axis, ``-max_n (V_{n+1} / V_n
+        - 1)`` over the schedule's steps (> 0: ``V`` decreases at every step; inf for one
+        sample), or None when the schedule stores no ``inputs.lyapunov.eps`` (then eq. 24 on
+        the diagonals applies); ``about`` what was checked, for the replay's inputs.
+
+    Raises:
+        ConfigError: ``inputs.lyapunov.eps`` is there but not a positive number.
+    """
+    from impplan_cli.core.coupled.stability import schedule_decrease
+
+    lyap = schedule.inputs.get("lyapunov") if isinstance(schedule.inputs, dict) else None
+    if not isinstance(lyap, dict) or "eps" not in lyap:
+        return None, {"check": "eq24", "note": EQ24_NOTE}
+    eps = lyap["eps"]
+    if (
+        isinstance(eps, bool)
+        or not isinstance(eps, int | float)
+        or not (math.isfinite(eps) and eps > 0)
+    ):
+        raise ConfigError(
+            "the schedule's inputs.lyapunov.eps must be a positive number of seconds",
+            value=repr(eps),
+            path=path,
+            hint="plan the schedule again, or remove inputs.lyapunov to check eq. 24 instead",
+        )
+    D = schedule.matrix("D")
+    if schedule.d_intrinsic is not None:
+        D = D + np.diag(np.asarray(schedule.d_intrinsic, np.float64))
+    decrease = schedule_decrease(
+        schedule.matrix("Lambda"), schedule.matrix("K"), D, schedule.ts, float(eps)
+    )
+    about: dict[str, Any] = {"check": "lyapunov", "eps": float(eps)}
+    if not decrease.size:
+        about.update(max_decrease=None, violated_steps=0, first_violated_t=None)
+        return np.full(6, math.inf), about
+    bad = np.flatnonzero(~(decrease < 0.0))
+    worst = float(np.max(np.where(np.isnan(decrease), np.inf, decrease)))
+    about.update(
+        max_decrease=worst if math.isfinite(worst) else None,
+        violated_steps=int(bad.size),
+        first_violated_t=float(schedule.t[bad[0]]) if bad.size else None,
+    )
+    return np.full(6, -worst), about

@@ -29,7 +29,10 @@ record ``impplan_schedule`` the scalar fields and ``inputs`` as JSON, so that
 
 A coupled schedule adds ``/impedance/gains_matrix`` (72 values per sample: K then D, each
 6x6 row-major; metadata ``matrix_layout``) and ``/impedance/planned_inertia_matrix`` (Lambda,
-36 values row-major, where it changes).
+36 values row-major, where it changes). A coupled series keeps in ``inputs`` (JSON
+``inputs``, NPZ ``meta["inputs"]``, MCAP metadata ``impplan_schedule`` key ``inputs``) the
+``lyapunov`` ``eps`` (s) and ``margin`` of its stability condition, which ``impplan replay``
+checks again.
 
 ROS 2 parameters: a parameter YAML with the (constant) gains.
 """

@@ -117,6 +117,56 @@ def lyapunov_decrease(
     return _relative_max_eig(M, W[:-1]) - 1.0
 
 
+def schedule_decrease(
+    lam: ArrayLike, K: ArrayLike, D: ArrayLike, ts: float, eps: float
+) -> FloatArray:
+    """:func:`lyapunov_decrease` of a whole schedule, computed once per distinct step.
+
+    A step inside a run of equal ``(Lambda, K, D)`` is the frozen system's, the same for the
+    whole run; only the first such step of each run and each step into a change are
+    evaluated, so an hour of schedule that changes a few thousand times costs a few thousand
+    exponentials. A sample where ``V`` is not positive definite (a modal frequency at or
+    above ``1 / eps``) makes its steps ``inf``: ``V`` is no Lyapunov function there.
+
+    Args:
+        lam, K, D: (N, 6, 6) inertia, stiffness and (total) damping per sample.
+        ts: Sampling time, s.
+        eps: The Lyapunov function's ``eps``, s.
+
+    Returns:
+        (N-1,) per step the worst relative change of ``V``; negative at every step: ``V``
+        decreases along every trajectory.
+    """
+    lam_a, K_a, D_a = (np.asarray(a, np.float64) for a in (lam, K, D))
+    n = len(lam_a)
+    if n < 2:
+        return np.zeros(0)
+    starts = change_rows(lam_a, K_a, D_a)
+    into = starts[1:] - 1  # steps into a change
+    ends = np.r_[starts[1:], n]
+    frozen = starts[(ends - starts) >= 2]  # a run's first step to a sample of the same run
+    steps = np.union1d(into, frozen).astype(np.intp)
+    none = np.zeros((2 * N_AXES, 1))
+    phi = np.stack(
+        [kernels.expm_pair(closed_loop(lam_a[i], K_a[i], D_a[i]) * ts, none)[0] for i in steps]
+    )
+    W0 = lyapunov_weight(lam_a[steps], K_a[steps], eps)
+    W1 = lyapunov_weight(lam_a[steps + 1], K_a[steps + 1], eps)
+    positive = np.all(np.linalg.eigvalsh(W0)[:, :1] > 0, axis=1)
+    positive &= np.all(np.linalg.eigvalsh(W1)[:, :1] > 0, axis=1)
+    values = np.full(len(steps), np.inf)
+    if positive.any():
+        M = np.swapaxes(phi[positive], -1, -2) @ W1[positive] @ phi[positive]
+        values[positive] = _relative_max_eig(M, W0[positive]) - 1.0
+    per_run = np.full(len(starts), np.nan)
+    long_runs = (ends - starts) >= 2
+    per_run[long_runs] = values[np.searchsorted(steps, frozen)]
+    run = np.searchsorted(starts, np.arange(n - 1), side="right") - 1
+    out = per_run[run]  # every step inside a run is its frozen step
+    out[into] = values[np.searchsorted(steps, into)]
+    return np.asarray(out, np.float64)
+
+
 def lyapunov_rates(lam: ArrayLike, K: ArrayLike, D: ArrayLike, ts: float, eps: float) -> FloatArray:
     """Per step the largest eigenvalue of ``N = W' + A^T W + W A`` relative to ``W``, 1/s.
 

@@ -123,7 +123,8 @@ def plan_coupled(
         constraint, zeta: As per axis.
         margin: Share of the frozen-gain decrease of the Lyapunov function each step keeps
             while the gains change, in (0, 1).
-        inputs: The schedule's ``inputs`` (JSON-ready).
+        inputs: The schedule's ``inputs`` (JSON-ready); a series adds ``lyapunov``: the
+            ``eps`` (s) and ``margin`` of its stability condition.
 
     Returns:
         The schedule and its comparison with the per-axis plan: ``designs`` (distinct
@@ -172,6 +173,8 @@ def plan_coupled(
             unmet=int(np.count_nonzero(series.unmet)),
             eps=series.eps,
         )
+        # what a replay needs to check the plan's own stability condition
+        inputs["lyapunov"] = {"eps": float(series.eps), "margin": float(margin)}
     matrices = {"K": _same(K), "D": _same(D), "Lambda": _same(lam_s)}
     schedule = Schedule(
         ts=float(ts),
