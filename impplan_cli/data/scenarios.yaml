@@ -109,6 +109,7 @@ walk-coupled:                   # walking with the base frame 6 cm from the cent
                                 # 6x6 inertia couples translation and rotation (docs/simulate.md)
   duration_s: 20.0
   robot: {d_intrinsic: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]}   # robot.m is not used: the body sets it
+                                # (give d_intrinsic to simulate the robot's own damping)
   body:                         # the torso as a rigid body
     mass_kg: 30.0
     inertia_com: [0.325, 1.0, 1.125]   # principal moments about the centre of mass, kg m^2

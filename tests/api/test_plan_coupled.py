@@ -80,8 +80,8 @@ def test_series_over_a_bounds_table(tmp_path: Path) -> None:
 def test_inertia_given_twice_is_refused() -> None:
     with pytest.raises(ConfigError, match="give the inertia once"):
         plan(inertia_matrix=base_inertia(), inertia=[1] * 6, b=B, **BOX)
-    with pytest.raises(ConfigError, match="intrinsic damping"):
-        plan(inertia_matrix=base_inertia(), d_intrinsic=[1] * 6, b=B, **BOX)
+    with pytest.raises(ConfigError, match="takes no --mdot"):
+        plan(inertia_matrix=base_inertia(), mdot=[1] * 6, b=B, **BOX)
 
 
 def _bad(text: str) -> str:

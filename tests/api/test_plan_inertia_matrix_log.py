@@ -84,16 +84,23 @@ def test_unknown_layout_is_refused() -> None:
         parse_profile({"gains": {"topic": "/g", "layout": "full"}})
 
 
-def test_matrix_log_takes_no_intrinsic_damping(tmp_path: Path) -> None:
+def test_matrix_log_plans_the_total_damping_with_intrinsic_damping(tmp_path: Path) -> None:
+    """The series over Lambda(t) with intrinsic damping: the schedule's D is the controller's,
+    the total less diag(d_intrinsic), positive definite at every sample."""
     from impplan_cli.errors import ConfigError
 
     log = _log(tmp_path / "full.mcap", [lam.ravel() for lam in LAMS])
-    with pytest.raises(ConfigError, match="takes no intrinsic damping"):
-        plan(
-            inertia_log=log,
-            b=B,
-            d_intrinsic=[1.0] * 6,
-            x0_max=X0,
-            xdot0_max=XDOT0,
-            log_options=LogOptions(profile=_profile(tmp_path / "f.yaml", "full")),
-        )
+    profile = LogOptions(profile=_profile(tmp_path / "f.yaml", "full"))
+    common = {"inertia_log": log, "b": B, "limits": FREE, "x0_max": X0, "xdot0_max": XDOT0}
+    bare = plan(log_options=profile, **common).schedule
+    d_int = 0.5 * bare.d.min(axis=0)  # well below the total: the floor does not bind
+    s = plan(d_intrinsic=d_int, log_options=profile, **common).schedule
+    assert s.d_total is not None
+    assert s.d_intrinsic is not None
+    D = s.matrix("D")
+    np.testing.assert_allclose(D + np.diag(d_int), bare.matrix("D"), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(s.d_total, bare.d, rtol=1e-9)
+    np.testing.assert_allclose(s.d, bare.d - d_int, rtol=1e-9)
+    assert np.all(np.linalg.eigvalsh(D)[:, 0] > 0)
+    with pytest.raises(ConfigError, match="takes no --mdot"):
+        plan(mdot=[1.0] * 6, log_options=profile, **common)

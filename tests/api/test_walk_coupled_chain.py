@@ -157,3 +157,33 @@ def test_the_chain_runs_from_the_command_line(
     replayed = json.loads(out)
     assert replayed["inputs"]["coupled"] is True
     assert replayed["verdict"] == "pass", replayed["reason"]
+
+
+def test_intrinsic_damping_is_planned_for_and_replayed(tmp_path: Path) -> None:
+    """A robot with intrinsic damping: the coupled plan subtracts it (the controller's D is
+    the total less diag(d_intrinsic), positive definite), and the replay of the total loop
+    reproduces the log and keeps b."""
+    d_int = [50.4885, 64.4859, 75.6533, 0.3, 0.5, 0.5]
+    over = {
+        "defaults": {"noise": {"enabled": False}},
+        "walk-coupled": {
+            "com_shift": {"start_s": 0.5, "duration_s": 0.1},
+            "robot": {"d_intrinsic": d_int},
+        },
+    }
+    log = tmp_path / "damped.mcap"
+    simulate("walk-coupled", log, duration_s=2.0, overrides=over)
+    profile = tmp_path / "coupled.yaml"
+    profile.write_text(PROFILE)
+    errors = compute_errors(log)
+    b = 2.0 * np.asarray(errors.x0_max)
+    opts = LogOptions(profile)
+    s = plan(
+        errors=errors, inertia_log=log, b=b, limits=FREE, d_intrinsic=d_int, log_options=opts
+    ).schedule
+    assert s.d_intrinsic is not None
+    assert np.all(np.linalg.eigvalsh(s.matrix("D"))[:, 0] > 0)
+    run = replay_log(log, schedule=s, profile=profile, limits=FREE, reconstruction="zoh")
+    assert np.all(run.reconstruction_fit > 99.9)  # the log's loop is the replay's: total D
+    assert run.inputs["stability"]["check"] == "lyapunov"
+    assert run.verdict.verdict == "pass", run.verdict

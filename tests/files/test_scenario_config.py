@@ -22,7 +22,7 @@ def write(tmp_path: Path, text: str) -> Path:
 def test_defaults_are_valid_and_documented(name: str) -> None:
     cfg = scenario_config(name)
     assert cfg["rate_hz"] == 400.0
-    # walk-coupled: the coupled plan takes no intrinsic damping, so its robot has none
+    # walk-coupled: its robot has no intrinsic damping unless asked (the coupled model is exact)
     paper = [0.0] * 3 if name == "walk-coupled" else [50.4885, 64.4859, 75.6533]
     assert cfg["robot"]["d_intrinsic"][:3] == paper
     assert cfg["robot"]["m"][:3] == [30.0, 30.0, 30.0]

@@ -12,27 +12,19 @@ from impplan_cli.core.planning.planner import Limits
 from impplan_cli.errors import ConfigError
 
 
-def refuse_extras(d_int: FloatArray | None, mdot: PerAxis | None, *, from_log: bool) -> None:
-    """Refuse what only a per-axis plan takes: an intrinsic damping and a constant ``mdot``.
-
-    Args:
-        d_int: The intrinsic damping given, or None.
-        mdot: The constant inertia rate given, or None.
-        from_log: The matrices come from an inertia log (else ``--inertia-matrix``).
+def refuse_mdot(mdot: PerAxis | None, *, from_log: bool) -> None:
+    """Refuse a constant ``mdot``, which only a per-axis plan takes.
 
     Raises:
-        ConfigError: Either is given.
+        ConfigError: ``mdot`` is given.
     """
-    if d_int is None and mdot is None:
+    if mdot is None:
         return
     where = "an inertia log with matrices" if from_log else "--inertia-matrix"
-    what = "intrinsic damping" if d_int is not None else "--mdot"
-    hint = (
-        "plan without --identified/d_intrinsic, or per axis with the inertia's diagonal"
-        if d_int is not None
-        else "drop --mdot: the coupled plan bounds the rate of Lambda(t) itself"
+    raise ConfigError(
+        f"the coupled plan ({where}) takes no --mdot",
+        hint="drop --mdot: the coupled plan bounds the rate of Lambda(t) itself",
     )
-    raise ConfigError(f"the coupled plan ({where}) takes no {what}", hint=hint)
 
 
 def plan_matrices(
@@ -49,10 +41,12 @@ def plan_matrices(
     margin: float,
     inputs: dict[str, Any],
     d_star: Any,
+    d_intrinsic: FloatArray | None = None,
 ) -> PlanResult:
     """The coupled plan over ``lam`` ((6, 6) or (N, 6, 6)), its comparison with the per-axis
     plan among the warnings and in :attr:`PlanResult.coupled`; ``d_star(schedule)`` gives
-    the per-axis damping before the limits."""
+    the per-axis damping before the limits. With ``d_intrinsic`` the plan is for the total
+    damping and the controller commands the rest, kept positive definite."""
     from impplan_cli.core.coupled.to_schedule import compare_text, plan_coupled
 
     coupled = plan_coupled(
@@ -67,6 +61,7 @@ def plan_matrices(
         zeta=zeta,
         margin=margin,
         inputs=inputs,
+        d_intrinsic=d_intrinsic,
     )
     warn(inputs, compare_text(coupled.compare))
     return PlanResult(coupled.schedule, d_star(coupled.schedule), coupled=coupled.compare)

@@ -99,12 +99,12 @@ def plan(
     d_int = read.intrinsic(identified, d_intrinsic, inputs)
     lam_given = grids.inertia_matrix(inertia_matrix, inertia_log, inertia, inputs)
     if lam_given is not None:
-        coupled.refuse_extras(d_int, mdot, from_log=False)
+        coupled.refuse_mdot(mdot, from_log=False)
     grid = grids.read_inertia(
         inertia_log, inertia, lam_given, ts, duration, bounds, opts, progress, inputs
     )
     if grid.matrix is not None and lam_given is None:
-        coupled.refuse_extras(d_int, mdot, from_log=True)
+        coupled.refuse_mdot(mdot, from_log=True)
     t, m = grid.t, grid.m
     b_rows = read.bounds_on(
         bounds, b, t, grid.t0_ns, grid.events, inertia_log, opts, progress, inputs
@@ -133,6 +133,7 @@ def plan(
             margin=margin,
             inputs=inputs,
             d_star=d_star,
+            d_intrinsic=d_int,
         )
     schedule = plan_schedule(
         m,

@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import eigh
 
 from impplan_cli.core.coupled.design import FEASIBLE_RTOL, CoupledGains, design_gains
+from impplan_cli.core.coupled.intrinsic import with_intrinsic
 from impplan_cli.core.coupled.matrices import N_AXES, change_rows, check_stack, modal_form
 from impplan_cli.core.coupled.matrices import series_shape as _series_shape
 from impplan_cli.core.coupled.stability import DEFAULT_MARGIN, Vet, default_eps, rate_limit
@@ -82,6 +83,7 @@ def plan_series(
     zeta: float = 1.0,
     margin: float = DEFAULT_MARGIN,
     eps: float | None = None,
+    d_intrinsic: ArrayLike | None = None,
 ) -> CoupledSchedule:
     """Plan ``K`` and ``D`` for every sample of ``Lambda(t)`` and ``b(t)``.
 
@@ -96,6 +98,9 @@ def plan_series(
         margin: Share of the frozen-gain decrease of ``V`` every step keeps, in (0, 1).
         eps: The Lyapunov function's ``eps``, s; default from the targets' largest modal
             frequency (:func:`~.stability.default_eps`).
+        d_intrinsic: (6,) intrinsic damping, N s/m / N m s/rad: ``D`` stays the total
+            damping, each design raised where the commanded ``D - diag(d_intrinsic)`` would
+            not be positive definite (:func:`~.intrinsic.with_intrinsic`).
 
     Returns:
         The schedule.
@@ -138,6 +143,16 @@ def plan_series(
             start=previous,
         )
         designs.append(previous)
+    beta = np.concatenate([six(x0_max, "x0_max"), six(xdot0_max, "xdot0_max")])
+    if d_intrinsic is not None:
+        d_int = check_positive(six(d_intrinsic, "d_intrinsic"), "d_intrinsic", strict=False)
+        at = [int(starts[first[u]]) for u in order]
+        designs = [
+            with_intrinsic(
+                g, lam_s[i], b_s[i], d_int, beta=beta, zeta=zeta, limits=limits or Limits()
+            )
+            for g, i in zip(designs, at, strict=True)
+        ]
     index = np.repeat(rank[inverse.ravel()], np.diff(np.r_[starts, n])).astype(np.intp)
     K_t = np.stack([g.K for g in designs])[index]
     D_t = np.stack([g.D for g in designs])[index]
@@ -148,7 +163,6 @@ def plan_series(
     lam_full = lam_s  # a broadcast view when one inertia holds for every sample
     peak = np.stack([g.peak for g in designs])[index]
     limit = np.stack([g.limit for g in designs])[index]
-    beta = np.concatenate([six(x0_max, "x0_max"), six(xdot0_max, "xdot0_max")])
     vet = Vet(
         beta=beta,
         index=index,

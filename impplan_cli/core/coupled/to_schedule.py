@@ -110,6 +110,7 @@ def plan_coupled(
     zeta: float,
     margin: float,
     inputs: dict[str, Any],
+    d_intrinsic: FloatArray | None = None,
 ) -> CoupledPlan:
     """Plan with the full (6, 6) inertia ``lam`` over the grid ``t``.
 
@@ -125,6 +126,10 @@ def plan_coupled(
             while the gains change, in (0, 1).
         inputs: The schedule's ``inputs`` (JSON-ready); a series adds ``lyapunov``: the
             ``eps`` (s) and ``margin`` of its stability condition.
+        d_intrinsic: (6,) intrinsic damping, N s/m / N m s/rad: the plan is for the total
+            damping, the schedule's ``D`` (and ``d``) the controller's, ``D_total -
+            diag(d_intrinsic)``, kept positive definite (:mod:`.intrinsic`); ``d_total`` the
+            diagonal of the total.
 
     Returns:
         The schedule and its comparison with the per-axis plan: ``designs`` (distinct
@@ -148,6 +153,11 @@ def plan_coupled(
             zeta=zeta,
             compare=True,
         )
+        if d_intrinsic is not None:
+            from impplan_cli.core.coupled.intrinsic import with_intrinsic
+
+            beta = np.concatenate([np.asarray(x0_max, np.float64), np.asarray(xdot0_max)])
+            g = with_intrinsic(g, lam, b, d_intrinsic, beta=beta, zeta=zeta, limits=limits)
         K, D, lam_s = g.K[None], g.D[None], np.asarray(lam, np.float64)[None]
         peak, feasible, limit = g.peak[None], g.feasible[None], g.limit[None]
         b_s = np.asarray(b, np.float64)[None]
@@ -164,6 +174,7 @@ def plan_coupled(
             constraint=constraint,
             zeta=zeta,
             margin=margin,
+            d_intrinsic=d_intrinsic,
         )
         K, D, lam_s = series.K, series.D, series.lam
         peak, feasible, limit = series.peak, series.feasible, series.limit
@@ -175,6 +186,10 @@ def plan_coupled(
         )
         # what a replay needs to check the plan's own stability condition
         inputs["lyapunov"] = {"eps": float(series.eps), "margin": float(margin)}
+    d_total = None
+    if d_intrinsic is not None:  # the controller commands the total less the robot's own
+        d_total = _diag(_same(D), n)
+        D = D - np.diag(np.asarray(d_intrinsic, np.float64))
     matrices = {"K": _same(K), "D": _same(D), "Lambda": _same(lam_s)}
     schedule = Schedule(
         ts=float(ts),
@@ -190,5 +205,7 @@ def plan_coupled(
         zeta=float(zeta),
         inputs=inputs,
         matrices=matrices,
+        d_total=d_total,
+        d_intrinsic=None if d_intrinsic is None else np.asarray(d_intrinsic, np.float64),
     )
     return CoupledPlan(schedule, compare)
