@@ -57,6 +57,7 @@ def _coupled(errors: Any, log: Path, tmp: Path) -> None:
     planner over a changing inertia and a bound decrease."""
     import numpy as np
 
+    from impplan_cli.api.errors import compute_errors
     from impplan_cli.api.plan import plan
     from impplan_cli.api.replay import replay_log
     from impplan_cli.core.coupled.online import CoupledPlanner
@@ -77,6 +78,23 @@ def _coupled(errors: Any, log: Path, tmp: Path) -> None:
     planner = CoupledPlanner(x0_max=errors.x0_max, xdot0_max=errors.xdot0_max, ts=0.0025)
     for step in range(8):
         planner.step(lam * (1.0 + 0.01 * step), b * (0.8 if 2 <= step < 5 else 1.0))
+    # Lambda(t) read from a log (its arrays read-only, as a reader gives them).
+    from impplan_cli.api.plan import LogOptions
+    from impplan_cli.api.simulate import simulate
+
+    coupled_log = tmp / "walk-coupled.mcap"
+    shift = {"walk-coupled": {"com_shift": {"start_s": 0.5, "duration_s": 0.1}}}
+    simulate("walk-coupled", coupled_log, duration_s=1.0, seed=1, overrides=shift)
+    profile = tmp / "coupled.yaml"
+    profile.write_text("inertia: {topic: /impedance/inertia, layout: full}\n")
+    varying = tmp / "coupled-varying.json"
+    plan(
+        errors=compute_errors(coupled_log),
+        inertia_log=coupled_log,
+        b=b,
+        log_options=LogOptions(profile),
+    ).write(varying)
+    replay_log(coupled_log, varying, profile=profile)
 
 
 def main() -> None:
