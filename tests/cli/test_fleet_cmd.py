@@ -139,9 +139,10 @@ def test_replay_gives_each_logs_verdict_and_one_report(
     logs = fleet[1][:2]
     report = tmp_path / "report"
     args = ["replay", *map(str, logs), "--schedule", str(schedule), "--logged-gains", "low"]
-    js = _json([*args, "--jobs", "1", "-o", str(report), "--json"], capsys, code=1)
-    assert js == json.loads((report / "summary.json").read_text())
     single = [replay_log(p, schedule, logged_gains="low").to_json() for p in logs]
+    code = 0 if all(s["pass"] for s in single) else 1
+    js = _json([*args, "--jobs", "1", "-o", str(report), "--json"], capsys, code=code)
+    assert js == json.loads((report / "summary.json").read_text())
     assert [s["pass"] for s in js["logs"]] == [s["pass"] for s in single]
     assert js["pass"] == all(s["pass"] for s in single)
     assert js["counts"] == {
