@@ -1,22 +1,27 @@
 """Identification speed and accuracy on the paper's full design (Sec. V-A).
 
-Input: ``impplan simulate identify`` with the paper's procedure: 3 translational axes x 3
-stiffness values (800, 1000, 1200 N/m) x 4 displacements x 3 repetitions = 108 trials,
-each a 2 s free response at 400 Hz (after a 0.25 s ramp and a 0.25 s hold), with the
-default sensor noise (0.5 mm) and the paper's d_intrinsic as ground truth, written as an
-MCAP file. ``IMPPLAN_BENCH_SCALE`` scales the number of repetitions.
+Input: ``impplan simulate identify`` as it ships, the paper's procedure: 3 translational
+axes x 3 stiffness values (800, 1000, 1200 N/m) x 4 displacements x 3 repetitions = 108
+trials, each a 3 s free response at 400 Hz after a 0.5 s ramp and a 0.5 s hold, with the
+default sensor noise (0.5 mm) and the paper's d_intrinsic as ground truth: 864 k messages,
+written as the MCAP file it writes by default (zstd, about 38 MB) and as a ROS 1 bag
+(uncompressed, about 230 MB, what a new user who asks for ``.bag`` gets).
+``IMPPLAN_BENCH_SCALE`` scales the number of repetitions.
 
-Figures (best of 3 runs each; the machine may be shared):
+Figures, per log (the best of several runs each; the machine is shared, so CPU time, which
+does not count waiting for a core, is given beside wall time):
 
-- ``identify()`` end to end, log to result (target < 2 s), split into reading the log
-  and everything after it (detection, both estimators, cross-validation);
-- ``impplan identify LOG --json`` as a process (interpreter start and imports included);
+- ``impplan identify LOG --json`` as a process, interpreter start and imports included,
+  numba's cache warm (target: at most 2 s on the MCAP log);
+- ``impplan errors LOG --json`` as a process on the same log, and the ratio (target: at
+  most 2x on the bag);
+- ``identify()`` in this process, split into reading the log, finding the trials, and
+  everything after it (both estimators and the cross-validation);
 - per axis, the linear estimator vs the output-error refinement on the same trials
   (target: linear at least 20x faster), each the best of at least 1 s of calls made in
   turn, and both estimates against the truth. This part
-  runs in a child process with BLAS on one thread: scipy's least squares calls BLAS, whose
-  idle worker threads spin for a while after each call, which doubles the refinement's
-  CPU time (not its wall time) on this 2-core machine without doing any of its work.
+  runs in a child process with BLAS on one thread: BLAS's idle worker threads spin for a
+  while after each call, which would count as CPU time of work not done.
 """
 
 from __future__ import annotations
@@ -24,14 +29,13 @@ from __future__ import annotations
 import functools
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-
-FREE_S = 2.0
 
 
 def best(func: Callable[[], object], runs: int = 3, *, for_s: float = 0.0) -> tuple[float, float]:
@@ -63,52 +67,84 @@ def best_pair(
     return (fw, fc), (gw, gc)
 
 
+def run_process(cmd: Sequence[str], runs: int = 3) -> tuple[float, float]:
+    """Best wall time and best CPU time (user + system, from the children's rusage) of
+    ``runs`` runs of ``cmd``, s."""
+    wall: list[float] = []
+    cpu: list[float] = []
+    for _ in range(runs):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        start = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True)
+        wall.append(time.perf_counter() - start)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+    return min(wall), min(cpu)
+
+
 def main() -> None:
     """Simulate the design, then time and check the identification."""
-    from impplan_cli.api.identify import _detect, _fit_all, identify
     from impplan_cli.api.simulate import simulate
-    from impplan_cli.signals.load import load_tracking
 
     scale = float(os.environ.get("IMPPLAN_BENCH_SCALE", "1.0"))
     reps = max(1, round(3 * scale))
-    overrides = {
-        "identify": {"repetitions": reps, "free_s": FREE_S, "ramp_s": 0.25, "hold_s": 0.25}
-    }
+    overrides = {"identify": {"repetitions": reps}}
     with tempfile.TemporaryDirectory(prefix="impplan-bench-") as tmp:
-        log = Path(tmp) / "identify.mcap"
-        sim = simulate("identify", log, overrides=overrides)
-        size = log.stat().st_size / 1e6
+        logs = {"MCAP": Path(tmp) / "identify.mcap", "ROS 1 bag": Path(tmp) / "identify.bag"}
+        for log in logs.values():
+            sim = simulate("identify", log, overrides=overrides)
+        sizes = ", ".join(f"{name} {log.stat().st_size / 1e6:.0f} MB" for name, log in logs.items())
         print(
-            f"   design: 3 axes x 3 k x 4 x0 x {reps} reps = {len(sim.truth['trials'])} trials, "
-            f"{FREE_S:g} s free response each at 400 Hz; log {sim.samples} samples, "
-            f"{sum(sim.messages.values())} messages, {size:.1f} MB MCAP"
+            f"   design: 3 axes x 3 k x 4 x0 x {reps} reps = {len(sim.truth['trials'])} trials; "
+            f"log {sim.samples} samples, {sum(sim.messages.values())} messages: {sizes}"
         )
-        identify([log])  # compiles the loops once
-        t_all, c_all = best(lambda: identify([log]))
-        t_read, c_read = best(lambda: load_tracking(log, extras=("gains", "events")))
-        data = load_tracking(log, extras=("gains", "events"))
-        axes = ("x", "y", "z")
-        t_rest, c_rest = best(
-            lambda: _fit_all([_detect(data, 0, axes, None, None)], axes, {}, [data.source])
-        )
-        print(
-            f"   identify() end to end: {t_all:.3f} s wall, {c_all:.3f} s CPU (target < 2 s); "
-            f"reading the log {t_read:.3f} s ({c_read:.3f} s CPU), finding the trials, both "
-            f"estimators and the cross-validation {t_rest:.3f} s ({c_rest:.3f} s CPU)"
-        )
-        cmd = [sys.executable, "-m", "impplan_cli", "identify", str(log), "--json"]
-        t_cli, _ = best(lambda: subprocess.run(cmd, check=True, capture_output=True), runs=2)
-        print(f"   impplan identify LOG --json (a process): {t_cli:.3f} s wall")
-
+        met = []
+        for name, log in logs.items():
+            met.append(time_log(name, log))
         truth = Path(tmp) / "truth.json"
         truth.write_text(json.dumps(sim.truth))
         env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
-        child = [sys.executable, "-m", "benchmarks.bench_identify", str(log), str(truth)]
+        child = [sys.executable, "-m", "benchmarks.bench_identify", str(logs["MCAP"]), str(truth)]
         subprocess.run(child, check=True, env=env)
+        (cli_wall, cli_cpu), _ = met[0]
+        _, (ratio_wall, ratio_cpu) = met[1]
         print(
-            f"   end to end {'met' if t_all < 2.0 else 'NOT met'} (wall), "
-            f"{'met' if c_all < 2.0 else 'NOT met'} (CPU)"
+            f"   MCAP end to end at most 2 s: {'met' if cli_wall <= 2.0 else 'NOT met'} "
+            f"(wall), {'met' if cli_cpu <= 2.0 else 'NOT met'} (CPU); bag at most 2x errors: "
+            f"{'met' if ratio_wall <= 2.0 else 'NOT met'} (wall), "
+            f"{'met' if ratio_cpu <= 2.0 else 'NOT met'} (CPU)"
         )
+
+
+def time_log(name: str, log: Path) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Time ``identify`` and ``errors`` on ``log``; returns the process's (wall, CPU) s and
+    the ratios to ``errors`` (wall, CPU)."""
+    from impplan_cli.api.identify import _detect, _fit_all, identify
+    from impplan_cli.signals.load import load_tracking
+
+    identify_cmd = [sys.executable, "-m", "impplan_cli", "identify", str(log), "--json"]
+    errors_cmd = [sys.executable, "-m", "impplan_cli", "errors", str(log), "--json"]
+    subprocess.run(identify_cmd, check=True, capture_output=True)  # numba's cache, the pages
+    t_cli, c_cli = run_process(identify_cmd)
+    t_err, c_err = run_process(errors_cmd)
+    print(
+        f"   {name}: impplan identify LOG --json {t_cli:.3f} s wall, {c_cli:.3f} s CPU; "
+        f"impplan errors LOG --json {t_err:.3f} s wall, {c_err:.3f} s CPU; identify / errors "
+        f"{t_cli / t_err:.2f}x wall, {c_cli / c_err:.2f}x CPU"
+    )
+    t_all, c_all = best(lambda: identify([log]))
+    t_read, c_read = best(lambda: load_tracking(log, extras=("gains", "events")))
+    data = load_tracking(log, extras=("gains", "events"))
+    axes = ("x", "y", "z")
+    t_find, c_find = best(lambda: _detect(data, 0, axes, None, None))
+    found = _detect(data, 0, axes, None, None)
+    t_fit, c_fit = best(lambda: _fit_all([found], axes, {}, [data.source]))
+    print(
+        f"      identify() in process {t_all:.3f} s wall ({c_all:.3f} s CPU): reading the log "
+        f"{t_read:.3f} s ({c_read:.3f}), finding the trials {t_find:.3f} s ({c_find:.3f}), both "
+        f"estimators and the cross-validation {t_fit:.3f} s ({c_fit:.3f})"
+    )
+    return (t_cli, c_cli), (t_cli / t_err, c_cli / c_err)
 
 
 def compare_estimators(log: Path, truth_file: Path) -> None:
