@@ -61,7 +61,7 @@ METHOD = (
     "joint least squares over all trials of an axis (one m and one d_intrinsic, per-trial "
     "initial conditions) of m x'' + d_intrinsic x' + k x = 0 with k known: an integrated-ODE "
     "linear estimate (no initial guess) refined by output error on the closed-form free "
-    "responses (scipy.optimize.least_squares); m, d_intrinsic and the fits are the "
+    "responses (Levenberg-Marquardt); m, d_intrinsic and the fits are the "
     "output-error estimate, both estimates are under 'linear' and 'output_error'"
 )
 

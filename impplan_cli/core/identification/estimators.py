@@ -8,10 +8,13 @@ position and velocity (docs/identify.md):
    a window and dividing by ``m`` gives an equation linear in ``d/m``, ``1/m`` and two
    per-window unknowns; positions are integrated, never differentiated. Solved with
    :func:`numpy.linalg.lstsq` after projecting the per-window unknowns out.
-2. :func:`fit_output_error` simulates every trial's closed-form response and minimises
-   the position residual over ``m`` and ``d`` with :func:`scipy.optimize.least_squares`,
+2. :func:`impplan_cli.core.identification.output_error.fit_output_error` simulates every
+   trial's closed-form response and minimises the position residual over ``m`` and ``d``,
    starting from (1). The initial conditions, linear in the response, are solved for
    exactly at every step (variable projection).
+
+This module holds (1) and what both share: the trials laid end to end (:class:`TrialSet`)
+and the estimate (:class:`Estimate`).
 
 Confidence intervals are 95 %, t-distribution, from the residual variance; those of the
 linear estimator propagate white position noise through the integrals (a sandwich
@@ -28,16 +31,15 @@ from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import optimize, special
 
 from impplan_cli.core.dynamics.free_response import (
     Segments,
     basis,
-    basis_derivatives,
     damping_ratio,
     natural_frequency,
 )
 from impplan_cli.core.identification import linear_kernels
+from impplan_cli.core.identification.student_t import t_quantile
 from impplan_cli.errors import InputError
 
 FloatArray = NDArray[np.float64]
@@ -303,22 +305,6 @@ class TrialSet:
         with np.errstate(divide="ignore", invalid="ignore"):  # a trial without spread
             return np.asarray(100.0 * (1.0 - np.sqrt(err / spread)))
 
-    def initial_conditions(self, m: float, d: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Least-squares x0, xdot0 per trial for the given m, d; and the fitted response."""
-        h0, h1 = basis(m, d + self.dc, self.k, self.t)
-        c0, c1 = self.solve2(h0, h1, self.x)
-        return c0, c1, c0[self.seg.ids] * h0 + c1[self.seg.ids] * h1
-
-    def solve2(
-        self, h0: FloatArray, h1: FloatArray, y: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
-        seg = self.seg
-        g00, g01, g11 = seg.sums(h0 * h0), seg.sums(h0 * h1), seg.sums(h1 * h1)
-        b0, b1 = seg.sums(h0 * y), seg.sums(h1 * y)
-        det = g00 * g11 - g01 * g01
-        det = np.where(det == 0.0, np.finfo(float).tiny, det)
-        return (g11 * b0 - g01 * b1) / det, (g00 * b1 - g01 * b0) / det
-
 
 def fit_linear(
     trials: Sequence[FreeResponse],
@@ -509,93 +495,6 @@ def _solve_gram(g: FloatArray, *, mass: float | None) -> tuple[float, float]:
     return float((g11 * r0 - g01 * r1) / det / d0), float((g00 * r1 - g01 * r0) / det / d1)
 
 
-def fit_output_error(
-    trials: Sequence[FreeResponse],
-    *,
-    start: Estimate,
-    mass: float | None = None,
-    trial_set: TrialSet | None = None,
-) -> Estimate:
-    """The output-error refinement: simulated responses fitted to the measured positions.
-
-    Args:
-        trials: Free responses with known k.
-        start: The estimate to start from (normally :func:`fit_linear`'s).
-        mass: Fix the mass and fit ``d_intrinsic`` only.
-    """
-    p = trial_set or TrialSet(trials)
-    fixed = mass is not None
-    m_start = float(mass) if mass is not None else _positive_mass(start.m, p)
-    ids = p.seg.ids
-    # Unknowns: log m (keeps m positive without bounds) and d; d only with a fixed mass.
-    theta0 = (
-        np.array([start.d_intrinsic]) if fixed else np.array([np.log(m_start), start.d_intrinsic])
-    )
-    d_scale = max(abs(start.d_intrinsic), 0.01 * 2.0 * np.sqrt(float(np.mean(p.k)) * m_start))
-
-    def params(theta: FloatArray) -> tuple[float, float]:
-        if fixed:
-            return m_start, float(theta[0])
-        return float(np.exp(theta[0])), float(theta[1])
-
-    def residual(theta: FloatArray) -> FloatArray:
-        m, d = params(theta)
-        _, _, fitted = p.initial_conditions(m, d)
-        return np.asarray(p.x - fitted)
-
-    def jacobian_md(m: float, d: float) -> FloatArray:
-        """∂ residual / ∂ (m, d) (or ∂ / ∂ d), the initial conditions projected out."""
-        h0, h1, h0m, h1m, h0d, h1d = basis_derivatives(m, d + p.dc, p.k, p.t)
-        c0, c1 = p.solve2(h0, h1, p.x)
-        cols = [] if fixed else [(h0m, h1m)]
-        cols.append((h0d, h1d))
-        jac = np.empty((p.n, len(cols)))
-        for j, (dh0, dh1) in enumerate(cols):
-            deriv = c0[ids] * dh0 + c1[ids] * dh1
-            al, be = p.solve2(h0, h1, deriv)
-            jac[:, j] = -(deriv - al[ids] * h0 - be[ids] * h1)
-        return jac
-
-    def jacobian(theta: FloatArray) -> FloatArray:
-        m, d = params(theta)
-        jac = jacobian_md(m, d)
-        if not fixed:
-            jac[:, 0] *= m  # ∂/∂ log m = m ∂/∂m
-        return jac
-
-    sol = optimize.least_squares(
-        residual,
-        theta0,
-        jac=jacobian,
-        x_scale=np.array([d_scale]) if fixed else np.array([1.0, d_scale]),
-        method="lm",
-        ftol=1e-12,
-        xtol=1e-12,
-        gtol=1e-12,
-        max_nfev=200,
-    )
-    m, d = params(sol.x)
-    x0, v0, fitted = p.initial_conditions(m, d)
-    jac = jacobian_md(m, d)
-    n_par = len(theta0) + 2 * p.seg.n
-    dof = max(p.n - n_par, 1)
-    resid = p.x - fitted
-    sigma2 = _sumsq(resid) / dof
-    cov_theta = np.asarray(sigma2 * np.linalg.pinv(_gram(jac)), dtype=float)
-    return _estimate(
-        p, "output_error", m, d, cov_theta, fixed, x0, v0, fitted, sigma2, dof, int(sol.nfev)
-    )
-
-
-def predict(
-    trials: Sequence[FreeResponse], *, m: float, d_intrinsic: float
-) -> tuple[FloatArray, ...]:
-    """Each trial's response under (m, d_intrinsic), from its least-squares initial conditions."""
-    p = TrialSet(trials)
-    _, _, fitted = p.initial_conditions(m, d_intrinsic)
-    return p.split(fitted)
-
-
 # -- helpers -----------------------------------------------------------------------------
 
 
@@ -620,8 +519,8 @@ def _gram(a: FloatArray) -> FloatArray:
 
 @lru_cache(maxsize=256)
 def _t_quantile(dof: int) -> float:
-    """The 97.5 % quantile of Student's t (what ``scipy.stats.t.ppf`` computes, directly)."""
-    return float(special.stdtrit(max(dof, 1), 0.975))
+    """The 97.5 % quantile of Student's t (:func:`.student_t.t_quantile`)."""
+    return t_quantile(max(dof, 1), 0.975)
 
 
 def _estimate(

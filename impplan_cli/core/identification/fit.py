@@ -2,7 +2,8 @@
 
 :func:`identify_axis` fits one ``m`` and one ``d_intrinsic`` to all trials of an axis
 (trials of different k, each a free response of ``m x'' + d_intrinsic x' + k x = 0``)
-with both estimators of :mod:`impplan_cli.core.identification.estimators`, and cross-validates them
+with both estimators (:mod:`impplan_cli.core.identification.estimators`,
+:mod:`impplan_cli.core.identification.output_error`), and cross-validates them
 by leaving out one stiffness value at a time (docs/identify.md).
 """
 
@@ -22,10 +23,9 @@ from impplan_cli.core.identification.estimators import (
     TrialData,
     TrialSet,
     fit_linear,
-    fit_output_error,
     fit_percent,
-    predict,
 )
+from impplan_cli.core.identification.output_error import fit_output_error, predict
 from impplan_cli.errors import InputError
 
 __all__ = [
