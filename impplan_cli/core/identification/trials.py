@@ -534,9 +534,22 @@ def _gain_over(
     starts = np.clip(tg[i_first:i_last], t0, t1)
     if tg[i_first] > t1:
         return None
-    held: dict[float, float] = {}
-    for value, a, b in zip(values[i_first:i_last, col], starts, edges, strict=True):
-        held[float(value)] = held.get(float(value), 0.0) + float(b - a)
-    best = max(held, key=lambda v: held[v]) if held else float("nan")
+    best = _longest_held(np.asarray(values[i_first:i_last, col], dtype=float), edges - starts)
     good = np.isfinite(best) and (best > 0 if positive else best >= 0)
     return best if good else None
+
+
+def _longest_held(values: FloatArray, durations: FloatArray) -> float:
+    """The value whose samples hold longest in all (``durations[i]`` s each); of several, the
+    first to appear; NaN when there are none. Each NaN sample counts on its own."""
+    if len(values) == 0:
+        return float("nan")
+    if np.isnan(values).any():  # (rare: every NaN its own value, as a dict keyed by them has)
+        held: dict[float, float] = {}
+        for value, dt in zip(values.tolist(), durations.tolist(), strict=True):
+            held[value] = held.get(value, 0.0) + dt
+        return max(held, key=lambda v: held[v])
+    uniq, first, which = np.unique(values, return_index=True, return_inverse=True)
+    totals = np.bincount(which.ravel(), weights=durations, minlength=len(uniq))  # sums in order
+    tied = np.flatnonzero(totals == totals.max())
+    return float(values[first[tied].min()])

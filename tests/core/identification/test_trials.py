@@ -318,3 +318,27 @@ def test_times_from_the_release_are_whole_nanoseconds_late_in_a_long_log() -> No
     for trial in det.trials:
         exact = np.arange(len(trial.t)) * 2_500_000 / 1e9
         np.testing.assert_array_equal(trial.t, exact)
+
+
+def test_the_longest_held_gain_is_the_first_of_the_longest() -> None:
+    """The vectorised tally gives what summing each value's durations in a dict gives, ties
+    to the value seen first, the sign of a zero and every NaN on its own included."""
+    from impplan_cli.core.identification.trials import _longest_held
+
+    def by_dict(values: np.ndarray, durations: np.ndarray) -> float:
+        held: dict[float, float] = {}
+        for value, dt in zip(values.tolist(), durations.tolist(), strict=True):
+            held[value] = held.get(value, 0.0) + dt
+        return max(held, key=lambda v: held[v]) if held else float("nan")
+
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        n = int(rng.integers(0, 30))
+        values = rng.choice([0.0, -0.0, 800.0, 1000.0, np.inf, np.nan], size=n, p=[0.2] * 5 + [0.0])
+        if rng.random() < 0.1 and n:
+            values[rng.integers(n)] = np.nan
+        durations = rng.choice([0.0025, 0.001, 0.0025000001, 0.0], size=n)
+        got, want = _longest_held(values, durations), by_dict(values, durations)
+        assert (np.isnan(got) and np.isnan(want)) or (
+            got == want and np.signbit(got) == np.signbit(want)
+        ), (values, durations)
