@@ -69,12 +69,14 @@ def fleet_options(func: Callable[..., Any]) -> Callable[..., Any]:
 def one_log(logs: Sequence[str]) -> bool:
     """Whether LOG... is one log (the single-log result) rather than several, a folder to
     search or a URL (a fleet's result, even of one log)."""
-    from impplan_cli.logs.discover import is_url
+    from pathlib import Path
+
+    from impplan_cli.logs.discover import is_bag_folder, is_url
 
     if len(logs) != 1 or is_url(logs[0]):
         return False
     log = logs[0]
-    return not (os.path.isdir(log) and not os.path.exists(os.path.join(log, "metadata.yaml")))
+    return not os.path.isdir(log) or is_bag_folder(Path(log))
 
 
 def scheduler_address(jobs: int | None, scheduler: str | None) -> str | None:

@@ -3,7 +3,9 @@
 ``impplan errors DIR`` and ``impplan replay DIR`` read every log below ``DIR``:
 
 - a folder with a ``metadata.yaml`` is one ROS 2 bag (its storage files are not counted
-  again, and nothing below it is searched);
+  again, and nothing below it is searched); so is a folder without one that holds sqlite3
+  storage files (``.db3``, ``.db3.zstd``: only ever a ROS 2 bag's), a bag whose recorder
+  was killed before it wrote its metadata;
 - a file is a log when its first bytes say so (MCAP, ROS 1 bag), whatever its name;
 - a file named like a log (``.mcap``, ``.bag``, ``.db3``) that is not one is a bad log, reported
   as such; any other file (a README, a JSON result, a profile) is not a log and is left out;
@@ -78,7 +80,7 @@ def find_logs(inputs: list[str] | tuple[str, ...]) -> Found:
             add(given)
             continue
         path = Path(given)
-        if path.is_dir() and not (path / "metadata.yaml").exists():
+        if path.is_dir() and not is_bag_folder(path):
             searched = True
             before = len(logs) + len(bad)
             _search(path, add, bad)
@@ -94,13 +96,26 @@ def find_logs(inputs: list[str] | tuple[str, ...]) -> Found:
     return Found(tuple(logs), tuple(bad), searched)
 
 
+def is_bag_folder(folder: Path) -> bool:
+    """Whether ``folder`` is one ROS 2 bag: it has a ``metadata.yaml``, or holds sqlite3
+    storage files (a bag without its metadata; ``.mcap`` files alone are MCAP logs)."""
+    from impplan_cli.logs.recover.ros2 import storage_files, storage_kind
+
+    if (folder / "metadata.yaml").is_file():
+        return True
+    try:
+        return any(storage_kind(p) == "sqlite3" for p in storage_files(folder))
+    except OSError:
+        return False
+
+
 def _search(folder: Path, add: Callable[[str], None], bad: list[tuple[str, str]]) -> None:
     """Every log below ``folder`` (in name order) to ``add``, files named like logs that are
     not to ``bad``."""
     for root, dirs, files in os.walk(folder):
         here = Path(root)
         dirs[:] = sorted(d for d in dirs if not d.startswith("."))
-        bags = [d for d in dirs if (here / d / "metadata.yaml").is_file()]
+        bags = [d for d in dirs if is_bag_folder(here / d)]
         dirs[:] = [d for d in dirs if d not in bags]  # a bag is one log: not searched within
         entries = [(name, True) for name in bags]
         entries += [(name, False) for name in files if not name.startswith(".")]

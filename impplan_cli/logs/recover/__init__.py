@@ -1,11 +1,13 @@
 """Reading logs that are not whole: a recorder killed, a battery gone, a file cut short.
 
 Each container is scanned record by record, in memory, the way its own repair tool would
-rebuild it, and nothing is ever written: ROS 1 bags without an index or cut anywhere
-(:mod:`.ros1`, as ``rosbag reindex``), MCAP files without a summary or cut mid-record, and
-chunks whose CRC fails (:mod:`.mcap`, as ``mcap recover``), ROS 2 bag folders without a
-``metadata.yaml`` or whose metadata disagrees with their storage files (:mod:`.ros2`). What
-was recovered is told by a :class:`Recovery`.
+rebuild it, and nothing is ever written into the log: ROS 1 bags without an index or cut
+anywhere (:mod:`.ros1`, as ``rosbag reindex``), MCAP files without a summary or cut
+mid-record, and chunks whose CRC fails (:mod:`.mcap`, as ``mcap recover``), ROS 2 bag folders
+without a ``metadata.yaml`` or whose metadata disagrees with their storage files
+(:mod:`.ros2`), and their sqlite3 storage files cut short (:mod:`.sqlite`, read page by page;
+the rows read are copied to a scratch folder). What was recovered is told by a
+:class:`Recovery`.
 
 May import: :mod:`impplan_cli.errors`, :mod:`impplan_cli.logs.formats`; the libraries
 (rosbags, mcap).

@@ -5,8 +5,9 @@ storage files without it, or with one that lists fewer files, other counts or an
 compression than the files have. :func:`folder_problem` says what disagrees;
 :func:`rebuild_folder` then makes, in a scratch folder (never in the bag's), the metadata the
 storage files call for, beside links to them (compressed files are decompressed there, as
-rosbags does itself), so that rosbags reads the bag as a whole one. sqlite3 files are opened
-read-only and immutable, as always.
+rosbags does itself; sqlite3 files cut short are read as far as their whole pages go,
+:mod:`impplan_cli.logs.recover.sqlite`), so that rosbags reads the bag as a whole one.
+sqlite3 files are opened read-only and immutable, as always.
 
 :func:`scanning_mcap_storage_class` is rosbags' mcap storage reader that falls back on a
 scan (:mod:`impplan_cli.logs.recover.mcap`) for a storage file without summary or footer.
@@ -20,7 +21,8 @@ from collections.abc import Mapping
 from pathlib import Path, PurePath
 from typing import Any
 
-from impplan_cli.logs.recover import Recovery, count_text
+from impplan_cli.logs.recover import Recovery, count_text, seconds
+from impplan_cli.logs.recover.sqlite import cut_short, salvage
 
 SUFFIXES = {".db3": "sqlite3", ".mcap": "mcap", ".db3.zstd": "sqlite3", ".mcap.zstd": "mcap"}
 """Storage file name endings and the storage they hold."""
@@ -65,7 +67,9 @@ def folder_problem(folder: Path) -> str | None:
     """What makes the folder's ``metadata.yaml`` untrustworthy, or None where it agrees with
     the storage files (file list, storage, compression; mcap files' message counts)."""
     if not (folder / "metadata.yaml").exists():
-        return "no metadata.yaml"
+        dbs = [p for p in storage_files(folder) if p.name.endswith(".db3")]
+        cut = next(filter(None, map(cut_short, dbs)), None)
+        return "no metadata.yaml" + (f", and {cut}" if cut else "")
     info = _metadata(folder)
     if info is None:
         return "metadata.yaml is not a ROS 2 bag's metadata"
@@ -87,6 +91,9 @@ def folder_problem(folder: Path) -> str | None:
         kind = storage_kind(folder / name)
         if kind is not None and kind != storage:
             return f"metadata.yaml names {storage} storage, but {name} is {kind}"
+    for name in names:
+        if name.endswith(".db3") and (cut := cut_short(folder / name)):
+            return cut
     return _compression_problem(folder, info, names) or _count_problem(folder, info, names)
 
 
@@ -177,7 +184,7 @@ def rebuild_folder(folder: Path, scratch: Path, problem: str) -> tuple[Path, Rec
     assert kind is not None
     bag = scratch / folder.name
     bag.mkdir()
-    paths = []
+    paths, cuts = [], []
     for src in files:
         if src.name.endswith(".zstd") or _zipped(src):
             import zstandard
@@ -185,6 +192,13 @@ def rebuild_folder(folder: Path, scratch: Path, problem: str) -> tuple[Path, Rec
             dst = bag / src.name.removesuffix(".zstd")
             with src.open("rb") as fin, dst.open("wb") as fout:
                 zstandard.ZstdDecompressor().copy_stream(fin, fout)
+            if kind == "sqlite3" and cut_short(dst):
+                whole = dst.rename(dst.with_name(f"{dst.name}.cut"))
+                cuts.append(salvage(whole, dst).replace(".cut ", " ", 1))
+                whole.unlink()
+        elif kind == "sqlite3" and cut_short(src):
+            dst = bag / src.name
+            cuts.append(salvage(src, dst))
         else:
             dst = bag / src.name
             dst.symlink_to(src.resolve())
@@ -194,9 +208,19 @@ def rebuild_folder(folder: Path, scratch: Path, problem: str) -> tuple[Path, Rec
     import yaml
 
     (bag / "metadata.yaml").write_text(yaml.safe_dump(meta), encoding="utf-8")
-    count = meta["rosbag2_bagfile_information"]["message_count"]
-    what = "no-metadata" if problem == "no metadata.yaml" else "metadata-mismatch"
+    info = meta["rosbag2_bagfile_information"]
+    count = info["message_count"]
     n = len(paths)
+    if cuts:  # one note: what was cut, and what was read of the whole bag
+        read = f"read {count_text(count)} messages"
+        if count:
+            start = info["starting_time"]["nanoseconds_since_epoch"]
+            read += f" up to t = {seconds(start + info['duration']['nanoseconds'], start)}"
+        lead = problem.partition(", and ")[0]  # (what else was wrong, said once)
+        lead = "" if " is cut short" in lead else f"{lead}; "
+        note = f"{lead}{'; '.join(cuts)}: {read}"
+        return bag, Recovery("truncated", note, messages=count)
+    what = "no-metadata" if problem == "no metadata.yaml" else "metadata-mismatch"
     note = (
         f"{problem}: read {count_text(count)} messages from its {n} storage "
         f"file{'s' if n != 1 else ''} directly"

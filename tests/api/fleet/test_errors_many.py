@@ -77,8 +77,7 @@ def test_without_jobs_short_work_stays_in_this_process_and_long_work_goes_to_the
     """The default --jobs: a local cluster only for work estimated to outlast its start."""
     logs = fleet[1]
     size = sum(
-        sum(f.stat().st_size for f in p.iterdir()) if p.is_dir() else p.stat().st_size
-        for p in logs
+        sum(f.stat().st_size for f in p.iterdir()) if p.is_dir() else p.stat().st_size for p in logs
     )
     estimate = engine.estimate_s(logs, "errors")
     assert estimate == pytest.approx(size / 1e6 * engine.SECONDS_PER_MB["errors"])

@@ -1,0 +1,285 @@
+"""ROS 2 sqlite3 storage files cut short (the recorder killed, the disk full), built with the
+real writers (rosbags' Writer, ``impplan simulate``) and a third party's bag, cut at many
+offsets: what is read is exactly the longest run of rows the whole pages hold (told by
+sqlite's own ``dbstat`` on the whole file), the errors equal those of that prefix, the
+input is never changed, ``strict`` refuses, and a cut where nothing can be read is one
+line and exit 2."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from pathlib import Path
+
+import apsw
+import numpy as np
+import pytest
+
+from impplan_cli.api.errors import compute_errors
+from impplan_cli.errors import LogError
+from impplan_cli.logs.formats import LogFormat
+from impplan_cli.logs.reader import RawMessage, open_log
+from impplan_cli.logs.writers import LogWriter
+from impplan_cli.signals import fastpath
+from tests.clirun import run_cli
+from tests.logbuilder import trajectory, write_walk_log
+
+TOPICS = {
+    "/odom": "nav_msgs/msg/Odometry",
+    "/base_ref/pose": "geometry_msgs/msg/PoseStamped",
+    "/base_ref/twist": "geometry_msgs/msg/TwistStamped",
+    "/diagnostics_text": "std_msgs/msg/String",
+}
+
+
+def _db(path: Path) -> apsw.Connection:
+    return apsw.Connection(
+        f"{path.resolve().as_uri()}?immutable=1",
+        flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI,
+    )
+
+
+def _rows_and_pages(db3: Path) -> tuple[list[RawMessage], list[int], int]:
+    """The whole file's messages in rowid order, the last page each needs (its leaf page,
+    its overflow pages), from sqlite's ``dbstat``; and the page size."""
+    db = _db(db3)
+    topics = dict(db.execute("SELECT id, name FROM topics"))
+    rows = [
+        RawMessage(topics[tid], t, bytes(data))
+        for tid, t, data in db.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY id")
+    ]
+    stat = list(
+        db.execute(
+            "SELECT path, pageno, pagetype, ncell FROM dbstat WHERE name = 'messages' ORDER BY path"
+        )
+    )
+    need: list[int] = []
+    cell: dict[tuple[str, int], int] = {}
+    for path, pgno, kind, ncell in stat:  # leaves in key order: their cells are the rows
+        if kind == "leaf":
+            for c in range(ncell):
+                cell[(path, c)] = len(need)
+                need.append(pgno)
+    for path, pgno, kind, _ in stat:  # overflow pages: '<leaf path><cell>+<k>'
+        if kind == "overflow":
+            leaf, _, tail = path.rpartition("/")
+            k = cell[(f"{leaf}/", int(tail.split("+")[0], 16))]
+            need[k] = max(need[k], pgno)
+    ((page_size,),) = db.execute("PRAGMA page_size")
+    db.close()
+    assert len(need) == len(rows)
+    return rows, need, int(page_size)
+
+
+def _expected(rows: list[RawMessage], need: list[int], whole_pages: int) -> list[RawMessage]:
+    """The rows up to the first whose pages are not all whole, in the reader's order (log
+    time, ties in rowid order)."""
+    k = next((i for i, pgno in enumerate(need) if pgno > whole_pages), len(need))
+    order = sorted(range(k), key=lambda i: (rows[i].t_ns, i))
+    return [rows[i] for i in order]
+
+
+def _digest(path: Path) -> str:
+    h = hashlib.sha256()
+    for f in sorted(path.rglob("*")):
+        if f.is_file():
+            h.update(f.name.encode() + f.read_bytes())
+    return h.hexdigest()
+
+
+def _overflow_bag(path: Path) -> Path:
+    """A bag of rosbags' Writer whose messages span 1 to 4 pages (overflow chains)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    string = store.types["std_msgs/msg/String"]
+    rng = np.random.default_rng(3)
+    with Writer(path, version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        conns = [writer.add_connection(t, "std_msgs/msg/String", typestore=store) for t in "ab"]
+        for i in range(400):
+            n = int(rng.choice([10, 300, 5000, 12000]))
+            data = store.serialize_cdr(string(chr(97 + i % 26) * n), "std_msgs/msg/String")
+            writer.write(conns[i % 2], 1_000_000_000 + i * 10_000_000, data)
+    return path
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """A walking log (rosbags' Writer, through impplan's LogWriter; its messages table three
+    levels deep, so that a cut can take interior pages), and a bag with overflow pages."""
+    work = tmp_path_factory.mktemp("sqlite")
+    return {
+        "walk": write_walk_log(work / "walk", trajectory(2500), LogFormat.ROS2_SQLITE3),
+        "overflow": _overflow_bag(work / "overflow"),
+    }
+
+
+def _cut_folder(src: Path, dst: Path, cut: int, *, metadata: bool) -> Path:
+    dst.mkdir()
+    (db3,) = src.glob("*.db3")
+    (dst / db3.name).write_bytes(db3.read_bytes()[:cut])
+    if metadata:
+        shutil.copyfile(src / "metadata.yaml", dst / "metadata.yaml")
+    return dst
+
+
+def _offsets(size: int, page: int, n: int) -> list[int]:
+    special = [0, 10, 99, 100, 500, page - 1, page, page + 7, 3 * page, 7 * page + 100]
+    fractions = [int(size * f) for f in np.linspace(0.02, 0.995, n)]
+    return sorted({c for c in special + fractions if c < size})
+
+
+def _check_cuts(src: Path, tmp_path: Path, n: int, *, sorted_in_rowid_order: bool = True) -> int:
+    """Cut ``src``'s storage file at many offsets; return how many cuts read messages."""
+    (db3,) = src.glob("*.db3")
+    rows, need, page = _rows_and_pages(db3)
+    with open_log(src) as log:
+        full = list(log.messages())
+    read = 0
+    for i, cut in enumerate(_offsets(db3.stat().st_size, page, n)):
+        bag = _cut_folder(src, tmp_path / f"cut{cut}", cut, metadata=i % 2 == 0)
+        before = _digest(bag)
+        expected = _expected(rows, need, cut // page)
+        if not expected:
+            with pytest.raises(LogError, match=r"cut short|no messages|cannot be read"):
+                open_log(bag)
+        else:
+            with open_log(bag) as log:
+                got = list(log.messages())
+                notes = [r.note for r in log.recovered]
+                kinds = [r.kind for r in log.recovered]
+            assert got == expected, f"cut at {cut}"
+            if sorted_in_rowid_order:
+                assert got == full[: len(got)]
+            (note,) = notes
+            assert kinds == ["truncated"]
+            assert f"{db3.name} truncated at " in note
+            assert f"read {len(got):,} messages up to t = ".replace(",", " ") in note
+            assert note.startswith("no metadata.yaml; ") == (i % 2 == 1)
+            read += 1
+        assert _digest(bag) == before  # never modified
+        assert sorted(p.name for p in bag.iterdir()) == sorted(
+            [db3.name] + (["metadata.yaml"] if i % 2 == 0 else [])
+        )
+        with pytest.raises(LogError, match=r"--strict|cut short|no metadata"):
+            open_log(bag, strict=True)
+    return read
+
+
+@pytest.mark.parametrize("name", ["walk", "overflow"])
+def test_cut_db3_reads_the_longest_prefix_its_pages_hold(
+    tmp_path: Path, bags: dict[str, Path], name: str
+) -> None:
+    assert _check_cuts(bags[name], tmp_path, 14) >= 12
+
+
+def test_third_party_db3_cut_short(tmp_path: Path, realworld: Path) -> None:
+    # rosbag2's own recorder (C++), WAL mode: PlotJuggler's test bag
+    src = realworld / "facontidavide_PlotJuggler" / "rosbag2_test"
+    bag = tmp_path / "rosbag2_test"
+    bag.mkdir()
+    for name in ("metadata.yaml", "rosbag2_test_0.db3"):
+        shutil.copyfile(src / name, bag / name)
+    assert _check_cuts(bag, tmp_path, 6, sorted_in_rowid_order=False) >= 5
+
+
+def test_cut_below_a_lost_interior_page(tmp_path: Path, bags: dict[str, Path]) -> None:
+    """Cut before the interior page that the root points to: sqlite alone reads nothing,
+    the leaves below it are read all the same."""
+    (db3,) = bags["walk"].glob("*.db3")
+    rows, need, page = _rows_and_pages(db3)
+    db = _db(db3)
+    interior = sorted(
+        pgno
+        for (pgno,) in db.execute(
+            "SELECT pageno FROM dbstat WHERE name = 'messages' AND pagetype = 'internal' "
+            "AND path != '/'"
+        )
+    )
+    db.close()
+    cut = (interior[0] - 1) * page
+    bag = _cut_folder(bags["walk"], tmp_path / "cut", cut, metadata=True)
+    expected = _expected(rows, need, cut // page)
+    assert len(expected) > 1000
+    with open_log(bag) as log:
+        assert list(log.messages()) == expected
+
+
+def _write_prefix(path: Path, messages: list[RawMessage]) -> Path:
+    with LogWriter(path, LogFormat.ROS2_SQLITE3) as log:
+        handles = {t: log.add_topic(t, msgtype) for t, msgtype in TOPICS.items()}
+        for msg in messages:
+            log.write_raw(handles[msg.topic], msg.t_ns, msg.data)
+    return path
+
+
+def _errors_json(path: Path) -> dict[str, object]:
+    out = compute_errors(path).to_json()
+    for key in ("log", "warnings", "recovered"):
+        out.pop(key)
+    return out
+
+
+@pytest.mark.parametrize("metadata", [True, False])
+def test_errors_of_a_cut_db3_are_those_of_its_prefix(
+    tmp_path: Path, bags: dict[str, Path], metadata: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    (db3,) = bags["walk"].glob("*.db3")
+    bag = _cut_folder(
+        bags["walk"], tmp_path / "cut", db3.stat().st_size * 7 // 10, metadata=metadata
+    )
+    with open_log(bag) as log:
+        got = list(log.messages())
+    prefix = _write_prefix(tmp_path / "prefix", got)
+    fast = _errors_json(bag)
+    assert fast == _errors_json(prefix)
+    result = compute_errors(bag)
+    (warning,) = [w for w in result.warnings if "truncated" in w]
+    assert "walk.db3 truncated at 70 % of its" in warning
+    (entry,) = result.to_json()["recovered"]
+    assert entry["kind"] == "truncated"
+    assert entry["messages"] == len(got)
+    monkeypatch.setattr(fastpath, "extract_fast", lambda *a, **k: {})  # the library path
+    assert _errors_json(bag) == fast
+
+
+def test_simulated_db3_cut_on_the_command_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "w"
+    code, _, err = run_cli(
+        ["simulate", "walk-rough", "-o", str(log), "--format", "ros2-sqlite3", "--duration", "3"],
+        capsys,
+    )
+    assert code == 0, err
+    (db3,) = log.glob("*.db3")
+    data = db3.read_bytes()
+    rows, need, page = _rows_and_pages(db3)
+    for cut in (len(data) // 2, len(data) * 9 // 10):
+        bag = tmp_path / f"cut{cut}"
+        bag.mkdir()
+        (bag / db3.name).write_bytes(data[:cut])
+        code, out, err = run_cli(["errors", str(bag), "--json"], capsys)
+        assert code == 0, err
+        result = json.loads(out)
+        (entry,) = result["recovered"]
+        assert entry["kind"] == "truncated"
+        assert entry["messages"] == len(_expected(rows, need, cut // page))
+        assert sum("w.db3 truncated at" in w for w in result["warnings"]) == 1
+        code, _, err = run_cli(["errors", str(bag)], capsys)
+        assert code == 0, err
+        assert err.count("warning: no metadata.yaml; w.db3 truncated at") == 1, err
+        code, _, err = run_cli(["errors", str(bag), "--strict"], capsys)
+        assert code == 2
+        assert len(err.strip().splitlines()) == 1
+        assert "cut short" in err
+    for cut in (0, 16, 60, 100, 2000, page, 2 * page + 1):  # nothing readable: one line
+        bag = tmp_path / f"cut{cut}"
+        bag.mkdir()
+        (bag / db3.name).write_bytes(data[:cut])
+        code, _, err = run_cli(["errors", str(bag)], capsys)
+        assert code == 2, (cut, err)
+        assert err.startswith("Error: "), err
+        assert len(err.strip().splitlines()) == 1, err
