@@ -148,17 +148,22 @@ def test_strict_refuses_truncated_files_with_one_clear_error(
             assert ("mcap recover" if fmt is LogFormat.MCAP else "rosbag reindex") in str(err.value)
 
 
-def test_truncated_sqlite_bag_is_an_error(tmp_path: Path) -> None:
+def test_corrupt_sqlite_bag_is_an_error(tmp_path: Path) -> None:
     good = write_walk_log(tmp_path / "good", trajectory(2000), LogFormat.ROS2_SQLITE3)
     db = next(good.glob("*.db3"))
-    data = db.read_bytes()
-    for cut in (len(data) // 3, len(data) // 2):
-        bag = tmp_path / f"cut{cut}"
-        shutil.copytree(good, bag)
-        (bag / db.name).write_bytes(data[:cut])
-        with pytest.raises(LogError, match="truncated or corrupt") as err:
-            inspect_log(bag)
-        assert "PRAGMA integrity_check" in str(err.value)  # what to do, for this format
+    data = bytearray(db.read_bytes())
+    data[4096 : 6 * 4096] = b"\xff" * (5 * 4096)  # the small tables' pages, same size
+    bag = tmp_path / "corrupt"
+    shutil.copytree(good, bag)
+    (bag / db.name).write_bytes(bytes(data))
+    with pytest.raises(LogError, match="truncated or corrupt") as err:
+        inspect_log(bag)
+    assert "PRAGMA integrity_check" in str(err.value)  # what to do, for this format
+    (bag / db.name).write_bytes(
+        bytes(data[: len(data) // 2])
+    )  # cut short: read (test_recover_sqlite)
+    with pytest.raises(LogError, match=r"cut short .*--strict"):
+        inspect_log(bag, strict=True)
 
 
 def test_corrupt_mcap_chunk_with_strict(tmp_path: Path) -> None:

@@ -10,11 +10,14 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import apsw
 import numpy as np
 import pytest
+import yaml
 
 from impplan_cli.api.errors import compute_errors
 from impplan_cli.errors import LogError
@@ -283,3 +286,111 @@ def test_simulated_db3_cut_on_the_command_line(
         assert code == 2, (cut, err)
         assert err.startswith("Error: "), err
         assert len(err.strip().splitlines()) == 1, err
+
+
+# -- metadata.yaml's counts against sqlite3 storage --------------------------------------------
+
+
+def _edit_metadata(bag: Path, edit: Callable[[dict[str, Any]], None]) -> None:
+    meta = bag / "metadata.yaml"
+    data = yaml.safe_load(meta.read_text())
+    edit(data["rosbag2_bagfile_information"])
+    meta.write_text(yaml.safe_dump(data))
+
+
+def _n(k: int) -> str:
+    return f"{k:,}".replace(",", " ")
+
+
+def _read(bag: Path, **kw: bool) -> tuple[list[RawMessage], list[str]]:
+    with open_log(bag, **kw) as log:
+        return list(log.messages()), [r.note for r in log.recovered]
+
+
+@pytest.fixture(scope="module")
+def short_and_long(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    work = tmp_path_factory.mktemp("counts")
+    return (
+        write_walk_log(work / "short" / "walk", trajectory(200), LogFormat.ROS2_SQLITE3),
+        write_walk_log(work / "long" / "walk", trajectory(300), LogFormat.ROS2_SQLITE3),
+    )
+
+
+def test_sqlite_metadata_of_an_earlier_state(
+    tmp_path: Path, short_and_long: tuple[Path, Path]
+) -> None:
+    """The recorder died after writing the metadata of an earlier state of the same file."""
+    short, long = short_and_long
+    bag = tmp_path / "walk"
+    shutil.copytree(long, bag)
+    shutil.copyfile(short / "metadata.yaml", bag / "metadata.yaml")
+    full, _ = _read(long)
+    got, notes = _read(bag)
+    assert got == full
+    n_short, n_long = (len(_read(b)[0]) for b in short_and_long)
+    assert notes == [
+        f"metadata.yaml counts {_n(n_short)} messages in walk.db3, which holds {_n(n_long)}: "
+        f"read {_n(n_long)} messages from its 1 storage file directly"
+    ]
+    assert _errors_json(bag) == _errors_json(long)
+    with pytest.raises(LogError, match=r"metadata\.yaml counts"):
+        open_log(bag, strict=True)
+
+
+@pytest.mark.parametrize("per_file", [True, False])
+def test_sqlite_metadata_count_edited(
+    tmp_path: Path, short_and_long: tuple[Path, Path], per_file: bool
+) -> None:
+    good = short_and_long[1]
+    bag = tmp_path / "walk"
+    shutil.copytree(good, bag)
+
+    def edit(info: dict[str, Any]) -> None:
+        info["message_count"] += 7
+        if per_file:
+            info["files"][0]["message_count"] += 7
+        else:
+            del info["files"]
+
+    _edit_metadata(bag, edit)
+    full, _ = _read(good)
+    got, notes = _read(bag)
+    assert got == full
+    said, held = _n(len(full) + 7), _n(len(full))
+    where = f" in walk.db3, which holds {held}" if per_file else f", the storage files hold {held}"
+    assert notes == [
+        f"metadata.yaml counts {said} messages{where}: read {held} messages from its 1 storage "
+        "file directly"
+    ]
+    with pytest.raises(LogError, match=r"metadata\.yaml counts"):
+        open_log(bag, strict=True)
+
+
+def test_sqlite_rows_deleted_and_counted_right(
+    tmp_path: Path, short_and_long: tuple[Path, Path]
+) -> None:
+    """Rows deleted from the middle (an edited bag) with metadata that counts what is left:
+    the rowid span disagrees, the rows counted agree, and nothing is recovered."""
+    bag = tmp_path / "walk"
+    shutil.copytree(short_and_long[1], bag)
+    (db3,) = bag.glob("*.db3")
+    db = apsw.Connection(str(db3))  # (this test's own copy)
+    db.execute("DELETE FROM messages WHERE id BETWEEN 100 AND 119")
+    left = dict(
+        db.execute(
+            "SELECT topics.name, count(*) FROM messages JOIN topics "
+            "ON topics.id = messages.topic_id GROUP BY topics.name"
+        )
+    )
+    db.close()
+    total = sum(left.values())
+
+    def edit(info: dict[str, Any]) -> None:
+        info["message_count"] = info["files"][0]["message_count"] = total
+        for topic in info["topics_with_message_count"]:
+            topic["message_count"] = left.get(topic["topic_metadata"]["name"], 0)
+
+    _edit_metadata(bag, edit)
+    got, notes = _read(bag, strict=True)
+    assert notes == []
+    assert len(got) == total

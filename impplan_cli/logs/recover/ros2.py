@@ -142,9 +142,14 @@ def _first_sqlite_row(path: Path) -> bytes | None:
 
 
 def _count_problem(folder: Path, info: dict[str, Any], names: list[str]) -> str | None:
-    """mcap storage files' message counts (their summaries, cheap to read) against the
-    metadata's; sqlite3 files are not counted here (a scan of every row)."""
-    if info.get("storage_identifier") != "mcap" or str(info.get("compression_mode")) == "file":
+    """The storage files' message counts against the metadata's: mcap files' summaries
+    (cheap to read); sqlite3 files' rowid spans (two index look-ups each), counted only
+    where a span disagrees (see :func:`_sqlite_count_problem`)."""
+    if str(info.get("compression_mode")) == "file":
+        return None
+    if info.get("storage_identifier") == "sqlite3":
+        return _sqlite_count_problem(folder, info, names)
+    if info.get("storage_identifier") != "mcap":
         return None
     from mcap.reader import make_reader
 
@@ -164,6 +169,54 @@ def _count_problem(folder: Path, info: dict[str, Any], names: list[str]) -> str 
             f"metadata.yaml counts {count_text(said)} messages, the storage files hold "
             f"{count_text(total)}"
         )
+    return None
+
+
+def _sqlite_count_problem(folder: Path, info: dict[str, Any], names: list[str]) -> str | None:
+    """sqlite3 files' message counts against metadata.yaml's, per file (``files``) and in all.
+
+    A recorder numbers its rows 1, 2, 3, ...: a file's rowid span (its first and last id,
+    two look-ups) is its count unless rows were deleted. Only where a span disagrees with
+    the metadata are the rows counted (``count(*)``, one scan of the smallest index: 13 ms
+    for a bag of 600 000 messages, 176 MB). Per-topic counts are not checked on every read
+    (``GROUP BY topic_id`` scans every row: 0.6 s for that bag); metadata rebuilt from the
+    files counts them.
+    """
+    from impplan_cli.logs.recover.sqlite import row_count, rowid_span
+
+    per_file: dict[str, Any] = {}
+    for entry in info.get("files") or []:
+        if isinstance(entry, dict) and isinstance(entry.get("path"), str):
+            per_file[PurePath(entry["path"]).name] = entry.get("message_count")
+    spans: dict[str, int] = {}
+    for name in names:
+        span = rowid_span(folder / name)
+        if span is None:
+            return None  # (not a file sqlite reads: rosbags says what is wrong)
+        spans[name] = span
+    counted: dict[str, int | None] = {}
+
+    def held(name: str) -> int | None:
+        if name not in counted:
+            counted[name] = row_count(folder / name)
+        return counted[name]
+
+    for name in names:
+        want = per_file.get(name)
+        if isinstance(want, int) and spans[name] != want and held(name) not in (want, None):
+            return (
+                f"metadata.yaml counts {count_text(want)} messages in {name}, which holds "
+                f"{count_text(held(name) or 0)}"
+            )
+    said = info.get("message_count")
+    if isinstance(said, int) and sum(spans.values()) != said:
+        found = [held(name) for name in names]
+        if None not in found and sum(n or 0 for n in found) != said:
+            total = sum(n or 0 for n in found)
+            return (
+                f"metadata.yaml counts {count_text(said)} messages, the storage files hold "
+                f"{count_text(total)}"
+            )
     return None
 
 

@@ -55,6 +55,39 @@ def cut_short(path: Path) -> str | None:
     return f"{path.name} is cut short ({share(geo)})"
 
 
+def _query(path: Path, sql: str) -> int | None:
+    """One integer sqlite answers about the file at ``path`` (read-only, immutable), or None
+    where it cannot (then rosbags, reading it, says why)."""
+    import apsw
+
+    try:
+        db = apsw.Connection(
+            f"{path.resolve().as_uri()}?immutable=1",
+            flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI,
+        )
+        try:
+            ((value,),) = db.execute(sql)
+        finally:
+            db.close()
+    except (apsw.Error, ValueError):
+        return None
+    return int(value or 0)
+
+
+def rowid_span(path: Path) -> int | None:
+    """``max(id) - min(id) + 1`` of the ``messages`` table (its row count where none were
+    deleted): two index look-ups."""
+    return _query(
+        path,
+        "SELECT (SELECT max(id) FROM messages) - (SELECT min(id) FROM messages) + 1",
+    )
+
+
+def row_count(path: Path) -> int | None:
+    """The rows of the ``messages`` table (sqlite scans its smallest index)."""
+    return _query(path, "SELECT count(*) FROM messages")
+
+
 def share(geo: Geometry) -> str:
     """``truncated at 70 % of its 11 718 656 bytes``: how much of the file is there."""
     if geo.expected:
