@@ -315,3 +315,75 @@ def test_third_party_logs_cut_short(
         got, notes = _messages(bad)
         assert got == expected, f"cut at {cut}"
         assert "cut short at byte" in notes[0]
+
+
+@pytest.fixture(scope="module")
+def message_compressed(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, Path]]:
+    """A walking log, and its messages written again by rosbags' Writer in rosbag2's message
+    compression mode (each message's data zstd-compressed), per storage."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    work = tmp_path_factory.mktemp("message_compressed")
+    plain = write_walk_log(work / "plain.mcap", trajectory(600), LogFormat.MCAP)
+    with open_log(plain) as log:
+        messages = list(log.messages())
+        types = {t: info.msgtype for t, info in log.topics.items()}
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    out = {}
+    for name, plugin in (("sqlite3", StoragePlugin.SQLITE3), ("mcap", StoragePlugin.MCAP)):
+        writer = Writer(work / name, version=8, storage_plugin=plugin)
+        writer.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
+        with writer:
+            conns = {t: writer.add_connection(t, m, typestore=store) for t, m in types.items()}
+            for msg in messages:
+                writer.write(conns[msg.topic], msg.t_ns, msg.data)
+        out[name] = (plain, work / name)
+    return out
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_message_compressed_folder_without_metadata(
+    tmp_path: Path, message_compressed: dict[str, tuple[Path, Path]], storage: str
+) -> None:
+    plain, good = message_compressed[storage]
+    (stored,) = (p for p in good.iterdir() if p.name != "metadata.yaml")
+    with stored.open("rb") as f:
+        assert f.read(4) != b"\x28\xb5\x2f\xfd"  # (the file itself is not compressed)
+    full, _ = _messages(plain)
+    assert _messages(good) == (full, [])
+    bag = tmp_path / "killed"
+    shutil.copytree(good, bag)
+    (bag / "metadata.yaml").unlink()
+    got, notes = _messages(bag)
+    assert got == full  # (decompressed, as with the metadata)
+    assert notes == [
+        f"no metadata.yaml: read {len(full):,} messages from its 1 storage file directly".replace(
+            ",", " "
+        )
+    ]
+    assert _errors_json(bag) == _errors_json(plain)
+    wrong = tmp_path / "wrong"
+    shutil.copytree(good, wrong)
+    meta = wrong / "metadata.yaml"
+    meta.write_text(meta.read_text().replace("compression_mode: message", "compression_mode: ''"))
+    got, notes = _messages(wrong)
+    assert got == full
+    assert notes[0].startswith("metadata.yaml names no compression, but ")
+
+
+def test_message_compressed_db3_cut_short_without_metadata(
+    tmp_path: Path, message_compressed: dict[str, tuple[Path, Path]]
+) -> None:
+    plain, good = message_compressed["sqlite3"]
+    (db3,) = good.glob("*.db3")
+    bag = tmp_path / "cut"
+    bag.mkdir()
+    data = db3.read_bytes()
+    (bag / db3.name).write_bytes(data[: len(data) * 6 // 10])
+    full, _ = _messages(plain)
+    got, notes = _messages(bag)
+    assert 0 < len(got) < len(full)
+    assert got == full[: len(got)]
+    (note,) = notes
+    assert note.startswith(f"no metadata.yaml; {db3.name} truncated at 60 % of its ")

@@ -110,8 +110,8 @@ def _compression_problem(folder: Path, info: dict[str, Any], names: list[str]) -
             )
         if mode in ("", "none") and zipped:
             return f"metadata.yaml names no compression, but {name} is zstd-compressed"
-    if names and storage_kind(folder / names[0]) == "sqlite3" and mode != "file":
-        first = _first_sqlite_row(folder / names[0])
+    if names and mode != "file":
+        first = _first_message(folder / names[0])
         if first is not None and mode == "message" and not first.startswith(ZSTD_MAGIC):
             return (
                 f"metadata.yaml names {fmt or 'zstd'} message compression, but {names[0]}'s "
@@ -121,6 +121,26 @@ def _compression_problem(folder: Path, info: dict[str, Any], names: list[str]) -
             return (
                 f"metadata.yaml names no compression, but {names[0]}'s messages are zstd-compressed"
             )
+    return None
+
+
+def _first_message(path: Path) -> bytes | None:
+    """The data of the storage file's first message (sqlite3: in rowid order; mcap: in file
+    order), None where there is none or it cannot be read. rosbag2's message compression
+    (each message's data zstd-compressed, the file otherwise plain) shows in it: CDR data
+    starts with its encapsulation header (``00 01``, ``00 00``), never with zstd's magic."""
+    if storage_kind(path) == "sqlite3":
+        return _first_sqlite_row(path)
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+
+    try:
+        with path.open("rb") as f:
+            for record in StreamReader(f).records:  # (stops at the first message)
+                if isinstance(record, Message):
+                    return bytes(record.data)
+    except Exception:  # cut short, or not an mcap file: rosbags says what is wrong
+        return None
     return None
 
 
@@ -312,8 +332,8 @@ def _make_metadata(kind: str, paths: list[Path], old: dict[str, Any]) -> dict[st
             files.append({"path": path.name, "message_count": m.message_count})
         finally:
             storage.close()
-        if kind == "sqlite3" and not message_mode:
-            first = _first_sqlite_row(path)
+        if not message_mode:
+            first = _first_message(path)
             message_mode = first is not None and first.startswith(ZSTD_MAGIC)
     total = sum(counts.values())
     info = {
