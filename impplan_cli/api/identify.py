@@ -277,6 +277,12 @@ class IdentifyResult:
             out += [f"{log.path.name}: {r.note}" for r in log.recovered]
             out += [f"{log.path.name}: {note}" for note in source_notes(log.signals)]
         for axis, res in self.axes.items():
+            if not res.best.converged:
+                out.append(
+                    f"the output-error fit on {axis} stopped at its cap of {res.best.nfev} "
+                    "function evaluations before converging: its m and d_intrinsic are those "
+                    "reached then (compare them with the linear estimate)"
+                )
             rho = res.residual_lag1
             if rho > CORRELATED_RESIDUALS:
                 widen = math.sqrt((1 + rho) / (1 - rho)) if rho < 1 else math.inf
@@ -687,4 +693,5 @@ def _estimate_json(est: Estimate) -> dict[str, Any]:
         "residual_rms": est.sigma,
         "dof": est.dof,
         "function_evaluations": est.nfev,
+        "converged": est.converged,
     }

@@ -138,7 +138,7 @@ def expm_pair(X: FloatArray, Y: FloatArray) -> tuple[FloatArray, FloatArray]:
             col += abs(X[i, j])
         norm = max(norm, col)
     s = 0
-    while norm > 0.5:
+    while norm > 0.5 and s < 1100:  # (2^1100 exceeds every finite norm: bounded for inf too)
         norm *= 0.5
         s += 1
     scale = 0.5**s

@@ -48,6 +48,7 @@ from impplan_cli.core.coupled.matrices import (
     closed_loop,
 )
 from impplan_cli.core.planning.limits import check_positive, six
+from impplan_cli.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
 Rows = tuple[FloatArray, FloatArray, FloatArray]
@@ -58,6 +59,10 @@ _HORIZON = 10.0
 """First horizon, in slowest time constants."""
 _GROW = 1.5
 _POWERS = 64
+MAX_POINTS = 400_000
+"""Grid points at most (about 0.5 GB of rows): the closed loops of legged robots' torsos
+need some thousands (their fastest and slowest modes a few decades apart); more means time
+scales so far apart that the search would exhaust the memory, and is refused."""
 
 
 @dataclass(frozen=True)
@@ -287,14 +292,22 @@ def _search(resp: _Response, beta: FloatArray) -> WorstCase:
     """The grid, the refinement and the tail test (module docstring)."""
     h = _CELL / resp.fast
     n = math.ceil(_HORIZON / (resp.slow * h)) + 2
-    while True:
+    while True:  # the horizon grows by half each time, up to MAX_POINTS
+        if n > MAX_POINTS:
+            raise ConfigError(
+                "the closed loop's modes are too far apart in time to search its worst case",
+                value=f"fastest {resp.fast:.3g} rad/s, slowest decaying at {resp.slow:.3g} 1/s: "
+                f"{n:,} grid points, at most {MAX_POINTS:,}",
+                hint="check the units of Lambda, K and D (an axis with almost no damping, or "
+                "a stiffness or inertia off by orders of magnitude)",
+            )
         rows = resp.grid(h, n)
         pos, vel = rows[0], rows[1]
         t = np.asarray(h * np.arange(n), np.float64)
         f, v, a = (np.asarray(np.einsum("nik,k->ni", np.abs(r), beta), np.float64) for r in rows)
         out = [_axis(resp, i, beta, t, rows, f[:, i], v[:, i], a[:, i], h) for i in range(N_AXES)]
         peak = np.array([o[0] for o in out])
-        if np.all(resp.tail(pos[-1], vel[-1], beta) <= peak) or n > 50_000_000 // N_AXES:
+        if np.all(resp.tail(pos[-1], vel[-1], beta) <= peak):
             break
         n = math.ceil(n * _GROW)
     return WorstCase(
@@ -366,7 +379,8 @@ def worst_case(
         Peaks, their times and worst corners.
 
     Raises:
-        ConfigError: A matrix or vector that is malformed (named in the message).
+        ConfigError: A matrix or vector that is malformed (named in the message), or modes
+            so far apart in time that the search would need more than :data:`MAX_POINTS`.
     """
     lam_c, K_c, D_c = (check_matrix(m, n) for m, n in ((lam, "Lambda"), (K, "K"), (D, "D")))
     return _search(_General(lam_c, K_c, D_c), _beta(x0_max, xdot0_max))

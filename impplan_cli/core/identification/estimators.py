@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property, lru_cache
 from typing import Protocol
 
@@ -47,6 +47,11 @@ WINDOW_PERIODS = 1.0
 
 MIN_WINDOW = 8
 """Fewest samples in one integration window."""
+
+MAX_EVALUATIONS = 200
+"""Function evaluations of the output-error refinement at most (it starts from the linear
+estimate and needs some tens); an estimate that stops at the cap says so
+(:attr:`Estimate.converged`)."""
 
 
 class FreeResponse(Protocol):
@@ -133,6 +138,8 @@ class Estimate:
         sigma: Standard deviation of the position residual, m (rad).
         dof: Residual degrees of freedom.
         nfev: Function evaluations (output error) or None.
+        converged: False where the output-error refinement stopped at its cap of
+            :data:`MAX_EVALUATIONS` function evaluations before its tolerances held.
         cv: Leave-one-stiffness-out cross-validation, or None when not possible.
     """
 
@@ -152,6 +159,7 @@ class Estimate:
     sigma: float
     dof: int
     nfev: int | None = None
+    converged: bool = True
     cv: CrossValidation | None = None
 
     @cached_property
@@ -572,7 +580,7 @@ def fit_output_error(
         ftol=1e-12,
         xtol=1e-12,
         gtol=1e-12,
-        max_nfev=200,
+        max_nfev=MAX_EVALUATIONS,
     )
     m, d = params(sol.x)
     x0, v0, fitted = p.initial_conditions(m, d)
@@ -582,9 +590,10 @@ def fit_output_error(
     resid = p.x - fitted
     sigma2 = _sumsq(resid) / dof
     cov_theta = np.asarray(sigma2 * np.linalg.pinv(_gram(jac)), dtype=float)
-    return _estimate(
+    est = _estimate(
         p, "output_error", m, d, cov_theta, fixed, x0, v0, fitted, sigma2, dof, int(sol.nfev)
     )
+    return replace(est, converged=bool(sol.status > 0))  # (0: the evaluation cap)
 
 
 def predict(

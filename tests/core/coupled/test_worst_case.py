@@ -115,3 +115,23 @@ def test_an_underdamped_coupled_loop_finds_a_later_maximum() -> None:
     assert np.all(f.max(axis=1) <= wc.peak * (1.0 + 1e-9))
     np.testing.assert_allclose(f.max(axis=1), wc.peak, rtol=1e-4)
     assert np.any(wc.t_peak > 1.0)
+
+
+def test_modes_too_far_apart_in_time_are_refused_before_the_search() -> None:
+    """A stiffness off by orders of magnitude beside an axis with almost no damping: the grid
+    would need billions of points; refused in one line instead of exhausting the memory."""
+    from impplan_cli.core.coupled.worst_case import MAX_POINTS
+    from impplan_cli.errors import ConfigError
+
+    K = np.diag([1e8, 1.0, 1.0, 1.0, 1.0, 1.0])
+    D = np.diag([1e3, 1e-3, 1.0, 1.0, 1.0, 1.0])
+    with pytest.raises(ConfigError, match="too far apart in time") as err:
+        worst_case(np.eye(6), K, D, np.full(6, 0.01), np.full(6, 0.1))
+    assert f"at most {MAX_POINTS:,}" in str(err.value)
+
+
+def test_matrix_exponential_of_an_infinite_matrix_ends() -> None:
+    from impplan_cli.core.coupled import kernels
+
+    E, _ = kernels.expm_pair(np.full((2, 2), np.inf), np.zeros((2, 1)))
+    assert not np.all(np.isfinite(E))

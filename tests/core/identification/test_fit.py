@@ -312,3 +312,17 @@ def test_controller_damping_intervals_cover_the_truth() -> None:
             hits[est.method] += both
             assert est.d_intrinsic == pytest.approx(50.0, rel=0.01)
     assert min(hits.values()) >= 34, hits  # ~95 % of 40 (joint coverage of two ~95 % intervals)
+
+
+def test_output_error_stopped_at_its_cap_says_so(monkeypatch: pytest.MonkeyPatch) -> None:
+    from impplan_cli.core.identification import estimators
+
+    trials = trials_for(30.0, 50.4885, PAPER_K, (0.02,), reps=1, noise=1e-4, seed=5)
+    lin = fit_linear(trials)
+    poor = type(lin)(**{**lin.__dict__, "m": 12.0, "d_intrinsic": 0.0})
+    assert fit_output_error(trials, start=poor).converged
+    monkeypatch.setattr(estimators, "MAX_EVALUATIONS", 2)
+    capped = fit_output_error(trials, start=poor)
+    assert not capped.converged
+    assert capped.nfev is not None
+    assert capped.nfev <= 3
