@@ -50,6 +50,11 @@ WINDOW_PERIODS = 1.0
 MIN_WINDOW = 8
 """Fewest samples in one integration window."""
 
+MAX_EVALUATIONS = 200
+"""Function evaluations of the output-error refinement at most (it starts from the linear
+estimate and needs some tens); an estimate that stops at the cap says so
+(:attr:`Estimate.converged`)."""
+
 
 class FreeResponse(Protocol):
     """One trial: ``t`` (n,) s from its start, ``x`` (n,) position error, ``k`` stiffness;
@@ -135,6 +140,8 @@ class Estimate:
         sigma: Standard deviation of the position residual, m (rad).
         dof: Residual degrees of freedom.
         nfev: Function evaluations (output error) or None.
+        converged: False where the output-error refinement stopped at its cap of
+            :data:`MAX_EVALUATIONS` function evaluations before its tolerances held.
         cv: Leave-one-stiffness-out cross-validation, or None when not possible.
     """
 
@@ -154,6 +161,7 @@ class Estimate:
     sigma: float
     dof: int
     nfev: int | None = None
+    converged: bool = True
     cv: CrossValidation | None = None
 
     @cached_property

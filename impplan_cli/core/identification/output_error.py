@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -124,8 +124,9 @@ def fit_output_error(
             a, g = a * np.outer(scale, scale), g * scale
         return ev.cost, a, g
 
+    cap = MAX_EVALUATIONS
     theta, nfev = levenberg_marquardt(
-        at, theta0, x_scale=np.array([d_scale] if fixed else [1.0, d_scale])
+        at, theta0, x_scale=np.array([d_scale] if fixed else [1.0, d_scale]), max_nfev=cap
     )
     m, d = params(theta)
     ev = evaluate(p, m, d, fit_mass=not fixed, fitted=True)
@@ -134,9 +135,10 @@ def fit_output_error(
     sigma2 = ev.cost / dof
     cov_theta = np.asarray(sigma2 * np.linalg.pinv(ev.normal[:, :-1]), dtype=float)
     x0, v0 = ev.coef[:, 0], ev.coef[:, 1]
-    return _estimate(
+    est = _estimate(
         p, "output_error", m, d, cov_theta, fixed, x0, v0, ev.fitted, sigma2, dof, nfev, ev.sums
     )
+    return replace(est, converged=nfev < cap)  # (else: stopped at the cap)
 
 
 def levenberg_marquardt(

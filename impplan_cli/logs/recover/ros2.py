@@ -5,8 +5,9 @@ storage files without it, or with one that lists fewer files, other counts or an
 compression than the files have. :func:`folder_problem` says what disagrees;
 :func:`rebuild_folder` then makes, in a scratch folder (never in the bag's), the metadata the
 storage files call for, beside links to them (compressed files are decompressed there, as
-rosbags does itself), so that rosbags reads the bag as a whole one. sqlite3 files are opened
-read-only and immutable, as always.
+rosbags does itself; sqlite3 files cut short are read as far as their whole pages go,
+:mod:`impplan_cli.logs.recover.sqlite`), so that rosbags reads the bag as a whole one.
+sqlite3 files are opened read-only and immutable, as always.
 
 :func:`scanning_mcap_storage_class` is rosbags' mcap storage reader that falls back on a
 scan (:mod:`impplan_cli.logs.recover.mcap`) for a storage file without summary or footer.
@@ -20,7 +21,8 @@ from collections.abc import Mapping
 from pathlib import Path, PurePath
 from typing import Any
 
-from impplan_cli.logs.recover import Recovery, count_text
+from impplan_cli.logs.recover import Recovery, count_text, seconds
+from impplan_cli.logs.recover.sqlite import cut_short, salvage
 
 SUFFIXES = {".db3": "sqlite3", ".mcap": "mcap", ".db3.zstd": "sqlite3", ".mcap.zstd": "mcap"}
 """Storage file name endings and the storage they hold."""
@@ -65,7 +67,9 @@ def folder_problem(folder: Path) -> str | None:
     """What makes the folder's ``metadata.yaml`` untrustworthy, or None where it agrees with
     the storage files (file list, storage, compression; mcap files' message counts)."""
     if not (folder / "metadata.yaml").exists():
-        return "no metadata.yaml"
+        dbs = [p for p in storage_files(folder) if p.name.endswith(".db3")]
+        cut = next(filter(None, map(cut_short, dbs)), None)
+        return "no metadata.yaml" + (f", and {cut}" if cut else "")
     info = _metadata(folder)
     if info is None:
         return "metadata.yaml is not a ROS 2 bag's metadata"
@@ -87,6 +91,9 @@ def folder_problem(folder: Path) -> str | None:
         kind = storage_kind(folder / name)
         if kind is not None and kind != storage:
             return f"metadata.yaml names {storage} storage, but {name} is {kind}"
+    for name in names:
+        if name.endswith(".db3") and (cut := cut_short(folder / name)):
+            return cut
     return _compression_problem(folder, info, names) or _count_problem(folder, info, names)
 
 
@@ -103,8 +110,8 @@ def _compression_problem(folder: Path, info: dict[str, Any], names: list[str]) -
             )
         if mode in ("", "none") and zipped:
             return f"metadata.yaml names no compression, but {name} is zstd-compressed"
-    if names and storage_kind(folder / names[0]) == "sqlite3" and mode != "file":
-        first = _first_sqlite_row(folder / names[0])
+    if names and mode != "file":
+        first = _first_message(folder / names[0])
         if first is not None and mode == "message" and not first.startswith(ZSTD_MAGIC):
             return (
                 f"metadata.yaml names {fmt or 'zstd'} message compression, but {names[0]}'s "
@@ -114,6 +121,26 @@ def _compression_problem(folder: Path, info: dict[str, Any], names: list[str]) -
             return (
                 f"metadata.yaml names no compression, but {names[0]}'s messages are zstd-compressed"
             )
+    return None
+
+
+def _first_message(path: Path) -> bytes | None:
+    """The data of the storage file's first message (sqlite3: in rowid order; mcap: in file
+    order), None where there is none or it cannot be read. rosbag2's message compression
+    (each message's data zstd-compressed, the file otherwise plain) shows in it: CDR data
+    starts with its encapsulation header (``00 01``, ``00 00``), never with zstd's magic."""
+    if storage_kind(path) == "sqlite3":
+        return _first_sqlite_row(path)
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+
+    try:
+        with path.open("rb") as f:
+            for record in StreamReader(f).records:  # (stops at the first message)
+                if isinstance(record, Message):
+                    return bytes(record.data)
+    except Exception:  # cut short, or not an mcap file: rosbags says what is wrong
+        return None
     return None
 
 
@@ -135,9 +162,14 @@ def _first_sqlite_row(path: Path) -> bytes | None:
 
 
 def _count_problem(folder: Path, info: dict[str, Any], names: list[str]) -> str | None:
-    """mcap storage files' message counts (their summaries, cheap to read) against the
-    metadata's; sqlite3 files are not counted here (a scan of every row)."""
-    if info.get("storage_identifier") != "mcap" or str(info.get("compression_mode")) == "file":
+    """The storage files' message counts against the metadata's: mcap files' summaries
+    (cheap to read); sqlite3 files' rowid spans (two index look-ups each), counted only
+    where a span disagrees (see :func:`_sqlite_count_problem`)."""
+    if str(info.get("compression_mode")) == "file":
+        return None
+    if info.get("storage_identifier") == "sqlite3":
+        return _sqlite_count_problem(folder, info, names)
+    if info.get("storage_identifier") != "mcap":
         return None
     from mcap.reader import make_reader
 
@@ -160,6 +192,54 @@ def _count_problem(folder: Path, info: dict[str, Any], names: list[str]) -> str 
     return None
 
 
+def _sqlite_count_problem(folder: Path, info: dict[str, Any], names: list[str]) -> str | None:
+    """sqlite3 files' message counts against metadata.yaml's, per file (``files``) and in all.
+
+    A recorder numbers its rows 1, 2, 3, ...: a file's rowid span (its first and last id,
+    two look-ups) is its count unless rows were deleted. Only where a span disagrees with
+    the metadata are the rows counted (``count(*)``, one scan of the smallest index: 13 ms
+    for a bag of 600 000 messages, 176 MB). Per-topic counts are not checked on every read
+    (``GROUP BY topic_id`` scans every row: 0.6 s for that bag); metadata rebuilt from the
+    files counts them.
+    """
+    from impplan_cli.logs.recover.sqlite import row_count, rowid_span
+
+    per_file: dict[str, Any] = {}
+    for entry in info.get("files") or []:
+        if isinstance(entry, dict) and isinstance(entry.get("path"), str):
+            per_file[PurePath(entry["path"]).name] = entry.get("message_count")
+    spans: dict[str, int] = {}
+    for name in names:
+        span = rowid_span(folder / name)
+        if span is None:
+            return None  # (not a file sqlite reads: rosbags says what is wrong)
+        spans[name] = span
+    counted: dict[str, int | None] = {}
+
+    def held(name: str) -> int | None:
+        if name not in counted:
+            counted[name] = row_count(folder / name)
+        return counted[name]
+
+    for name in names:
+        want = per_file.get(name)
+        if isinstance(want, int) and spans[name] != want and held(name) not in (want, None):
+            return (
+                f"metadata.yaml counts {count_text(want)} messages in {name}, which holds "
+                f"{count_text(held(name) or 0)}"
+            )
+    said = info.get("message_count")
+    if isinstance(said, int) and sum(spans.values()) != said:
+        found = [held(name) for name in names]
+        if None not in found and sum(n or 0 for n in found) != said:
+            total = sum(n or 0 for n in found)
+            return (
+                f"metadata.yaml counts {count_text(said)} messages, the storage files hold "
+                f"{count_text(total)}"
+            )
+    return None
+
+
 def rebuild_folder(folder: Path, scratch: Path, problem: str) -> tuple[Path, Recovery]:
     """A bag folder in ``scratch`` that rosbags reads: the storage files linked (or
     decompressed) there, beside a ``metadata.yaml`` made from them.
@@ -177,7 +257,7 @@ def rebuild_folder(folder: Path, scratch: Path, problem: str) -> tuple[Path, Rec
     assert kind is not None
     bag = scratch / folder.name
     bag.mkdir()
-    paths = []
+    paths, cuts = [], []
     for src in files:
         if src.name.endswith(".zstd") or _zipped(src):
             import zstandard
@@ -185,6 +265,13 @@ def rebuild_folder(folder: Path, scratch: Path, problem: str) -> tuple[Path, Rec
             dst = bag / src.name.removesuffix(".zstd")
             with src.open("rb") as fin, dst.open("wb") as fout:
                 zstandard.ZstdDecompressor().copy_stream(fin, fout)
+            if kind == "sqlite3" and cut_short(dst):
+                whole = dst.rename(dst.with_name(f"{dst.name}.cut"))
+                cuts.append(salvage(whole, dst).replace(".cut ", " ", 1))
+                whole.unlink()
+        elif kind == "sqlite3" and cut_short(src):
+            dst = bag / src.name
+            cuts.append(salvage(src, dst))
         else:
             dst = bag / src.name
             dst.symlink_to(src.resolve())
@@ -194,9 +281,19 @@ def rebuild_folder(folder: Path, scratch: Path, problem: str) -> tuple[Path, Rec
     import yaml
 
     (bag / "metadata.yaml").write_text(yaml.safe_dump(meta), encoding="utf-8")
-    count = meta["rosbag2_bagfile_information"]["message_count"]
-    what = "no-metadata" if problem == "no metadata.yaml" else "metadata-mismatch"
+    info = meta["rosbag2_bagfile_information"]
+    count = info["message_count"]
     n = len(paths)
+    if cuts:  # one note: what was cut, and what was read of the whole bag
+        read = f"read {count_text(count)} messages"
+        if count:
+            start = info["starting_time"]["nanoseconds_since_epoch"]
+            read += f" up to t = {seconds(start + info['duration']['nanoseconds'], start)}"
+        lead = problem.partition(", and ")[0]  # (what else was wrong, said once)
+        lead = "" if " is cut short" in lead else f"{lead}; "
+        note = f"{lead}{'; '.join(cuts)}: {read}"
+        return bag, Recovery("truncated", note, messages=count)
+    what = "no-metadata" if problem == "no metadata.yaml" else "metadata-mismatch"
     note = (
         f"{problem}: read {count_text(count)} messages from its {n} storage "
         f"file{'s' if n != 1 else ''} directly"
@@ -235,8 +332,8 @@ def _make_metadata(kind: str, paths: list[Path], old: dict[str, Any]) -> dict[st
             files.append({"path": path.name, "message_count": m.message_count})
         finally:
             storage.close()
-        if kind == "sqlite3" and not message_mode:
-            first = _first_sqlite_row(path)
+        if not message_mode:
+            first = _first_message(path)
             message_mode = first is not None and first.startswith(ZSTD_MAGIC)
     total = sum(counts.values())
     info = {
