@@ -43,9 +43,11 @@ PARALLEL_MIN_S = 15.0
 this long in this process, s: starting a local cluster, importing impplan in its workers and
 shutting it down costs 3-6 s on two cores, which shorter work never wins back."""
 
-SECONDS_PER_MB = {"errors": 0.07, "identify": 0.2, "replay": 1.5}
-"""Work per MB of log in this process, s, by command (measured warm on the sample logs on two
-cores; replay with two comparisons): what :func:`estimate_s` scales the logs' sizes by."""
+WORK_S = {"errors": (0.015, 0.01), "identify": (0.3, 0.02), "replay": (0.4, 0.05)}
+"""Work in this process by command, s: per log and per MB of log (measured warm on two cores:
+``errors`` reads 10 logs of 300 s, 346 MB, in 3.2 s and 1 000 logs of 0.5 s in 15 s;
+``identify`` the 232 MB bag of the paper's design in 0.6 s of fitting and reading; ``replay``
+with two comparisons 0.4-1.1 s for the sample logs): what :func:`estimate_s` sums."""
 
 MAX_BATCH = 16
 """Items per task at most."""
@@ -70,9 +72,10 @@ def default_jobs() -> int:
 
 
 def estimate_s(logs: Sequence[str | os.PathLike[str]], kind: str) -> float:
-    """How long ``kind`` (a key of :data:`SECONDS_PER_MB`) would take over ``logs`` in this
-    process, s, from their sizes (a bag folder's files summed); inf when a log is not a local
-    file (a URL) or cannot be sized, so that such work goes to the workers."""
+    """How long ``kind`` (a key of :data:`WORK_S`) would take over ``logs`` in this process,
+    s, from their number and sizes (a bag folder's files summed); inf when a log is not a
+    local file (a URL) or cannot be sized, so that such work goes to the workers."""
+    per_log, per_mb = WORK_S[kind]
     total = 0
     for log in logs:
         path = os.fspath(log)
@@ -83,7 +86,7 @@ def estimate_s(logs: Sequence[str | os.PathLike[str]], kind: str) -> float:
                 total += os.stat(path).st_size
         except OSError:
             return math.inf
-    return total / 1e6 * SECONDS_PER_MB[kind]
+    return len(logs) * per_log + total / 1e6 * per_mb
 
 
 def batch_size(items: int, workers: int) -> int:

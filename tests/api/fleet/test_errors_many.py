@@ -80,7 +80,8 @@ def test_without_jobs_short_work_stays_in_this_process_and_long_work_goes_to_the
         sum(f.stat().st_size for f in p.iterdir()) if p.is_dir() else p.stat().st_size for p in logs
     )
     estimate = engine.estimate_s(logs, "errors")
-    assert estimate == pytest.approx(size / 1e6 * engine.SECONDS_PER_MB["errors"])
+    per_log, per_mb = engine.WORK_S["errors"]
+    assert estimate == pytest.approx(len(logs) * per_log + size / 1e6 * per_mb)
     assert engine.estimate_s([*logs, "s3://bucket/walk.mcap"], "errors") == float("inf")
     assert estimate < engine.PARALLEL_MIN_S  # short logs: no cluster is worth starting
     short = compute_errors_many([fleet[0]])
