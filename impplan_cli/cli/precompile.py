@@ -61,16 +61,9 @@ def _coupled(errors: Any, log: Path, tmp: Path) -> None:
     from impplan_cli.api.plan import plan
     from impplan_cli.api.replay import replay_log
     from impplan_cli.core.coupled.online import CoupledPlanner
+    from impplan_cli.core.simulation.coupled_walk import rigid_body_inertia
 
-    mass, offset = 30.0, np.array([0.03, 0.03, -0.04])
-    skew = np.array(
-        [[0.0, -offset[2], offset[1]], [offset[2], 0.0, -offset[0]], [-offset[1], offset[0], 0.0]]
-    )
-    lam = np.zeros((6, 6))
-    lam[:3, :3] = mass * np.eye(3)
-    lam[:3, 3:] = -mass * skew
-    lam[3:, :3] = mass * skew
-    lam[3:, 3:] = np.diag([0.3, 0.9, 1.1]) - mass * skew @ skew
+    lam = rigid_body_inertia(30.0, [0.3, 0.9, 1.1], [0.03, 0.03, -0.04])
     b = np.array([0.04, 0.04, 0.04, 0.5236, 0.5236, 0.5236])
     schedule = tmp / "coupled.json"
     plan(errors=errors, inertia_matrix=lam, b=b).write(schedule)
