@@ -108,3 +108,12 @@ class Cluster:
             except subprocess.TimeoutExpired:
                 os.kill(proc.pid, signal.SIGKILL)
                 proc.wait(timeout=5)
+
+
+def loaded_before_the_task(prefix: str) -> tuple[list[str], str]:
+    """On a worker: the modules starting with ``prefix`` it had imported when its task began,
+    and its parent process's command line (a forkserver's, when it was forked from one)."""
+    import psutil
+
+    modules = sorted(name for name in sys.modules if name.startswith(prefix))
+    return modules, " ".join(psutil.Process(os.getppid()).cmdline())

@@ -415,7 +415,13 @@ def run_chain(
         for k, o in first
     ) + estimate_s([need(s["log"]) for s in chain.get("replay", [])], "replay")
     with (
-        open_pool(jobs=jobs, scheduler=scheduler, items=size, work_s=work) as pool,
+        open_pool(
+            jobs=jobs,
+            scheduler=scheduler,
+            items=size,
+            work_s=work,
+            preload=("impplan_cli.api.check",),
+        ) as pool,
         tempfile.TemporaryDirectory(prefix="impplan-check-") as scratch,
     ):
         done = dict(_in_order(pool, first))

@@ -472,7 +472,13 @@ def _read_all(
     from impplan_cli.api.fleet.engine import Pool, estimate_s, open_pool
 
     work = estimate_s([read.path for read in reads], "identify")
-    with open_pool(jobs=jobs, scheduler=scheduler, items=len(reads), work_s=work) as pool:
+    with open_pool(
+        jobs=jobs,
+        scheduler=scheduler,
+        items=len(reads),
+        work_s=work,
+        preload=("impplan_cli.api.identify",),
+    ) as pool:
         if type(pool) is Pool:
             return [_read_one(read, progress) for read in reads]
         out: list[LogTrials | None] = [None] * len(reads)

@@ -211,11 +211,25 @@ def test_strict_refuses_a_cut_log_in_a_folder(
     assert [Path(s["inputs"]["log"]).name for s in json.loads(out)["logs"]] == ["whole.mcap"]
 
 
+def _worker_processes(me: Any) -> tuple[list[Any], set[int]]:
+    """The Dask worker processes below ``me`` (a ``psutil.Process``): spawned ones, or forked
+    by a multiprocessing forkserver; and the forkservers' pids."""
+    import psutil
+
+    procs, servers = [], set()
+    for child in me.children(recursive=True):
+        try:
+            procs.append((child, " ".join(child.cmdline()), child.ppid()))
+        except psutil.Error:  # gone meanwhile
+            continue
+    servers = {c.pid for c, cmd, parent in procs if "forkserver" in cmd and parent == me.pid}
+    workers = [c for c, cmd, parent in procs if "spawn_main" in cmd or parent in servers]
+    return workers, servers
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("when", ["starting", "running"])
-def test_ctrl_c_gives_one_line_and_leaves_no_worker_behind(
-    fleet: tuple[Path, list[Path]], when: str
-) -> None:
+def test_ctrl_c_gives_one_line_and_leaves_no_worker_behind(tmp_path: Path, when: str) -> None:
     """Ctrl-C while the local workers start or while they read: exit 130, the one line, no
     traceback, and no worker process left running."""
     import os
@@ -226,8 +240,11 @@ def test_ctrl_c_gives_one_line_and_leaves_no_worker_behind(
 
     import psutil
 
+    walk = Path("sample_logs/walk-rough.mcap").read_bytes()
+    for i in range(200):  # about 20 s of reading: still at it when interrupted
+        (tmp_path / f"walk-{i:03d}.mcap").write_bytes(walk)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "impplan_cli", "errors", str(fleet[0]), "--jobs", "2"],
+        [sys.executable, "-m", "impplan_cli", "errors", str(tmp_path), "--jobs", "2"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         env={**os.environ, "MPLBACKEND": "Agg"},
@@ -237,8 +254,8 @@ def test_ctrl_c_gives_one_line_and_leaves_no_worker_behind(
     seen: set[int] = set()
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
-        workers = [c for c in me.children(recursive=True) if "spawn_main" in " ".join(c.cmdline())]
-        seen |= {c.pid for c in workers}
+        workers, servers = _worker_processes(me)
+        seen |= {c.pid for c in workers} | servers
         if (when == "starting" and workers) or (when == "running" and len(workers) >= 2):
             break
         time.sleep(0.05)

@@ -6,7 +6,11 @@ results as they finish. Behind it, one of:
 - this process, one item after the other: one job (``jobs=1``), or a single item; nothing of
   Dask is imported;
 - a ``distributed.LocalCluster`` of ``jobs`` worker processes (one thread each: the readers
-  and the math hold the GIL in part), started and shut down with the run, its dashboard off;
+  and the math hold the GIL in part), started and shut down with the run, its dashboard off.
+  Where the platform has it, the workers are forked from a ``forkserver`` that has imported
+  Dask, numpy and the modules the command's work needs once (:func:`_start_method`): a
+  worker is up in a fraction of the second an interpreter of its own takes to start and
+  import them, and each worker's first log is read as fast as the next;
 - a running Dask scheduler at ``scheduler`` (``tcp://host:8786``), whatever started it:
   ``dask scheduler`` and ``dask worker``, dask-jobqueue (SLURM, PBS), dask-kubernetes.
 
@@ -219,6 +223,7 @@ def open_pool(
     scheduler: str | None = None,
     items: int = 2,
     work_s: float = math.inf,
+    preload: Sequence[str] = (),
 ) -> Iterator[Pool]:
     """The pool that runs ``items`` items with ``jobs`` local processes or on ``scheduler``.
 
@@ -231,6 +236,8 @@ def open_pool(
             worth starting for it) unless a scheduler is given.
         work_s: The work's estimated time in this process (:func:`estimate_s`), s; it decides
             only when ``jobs`` is not given.
+        preload: Modules the work imports, imported once before local workers are forked
+            (the first local cluster of this process decides them).
 
     Raises:
         ConfigError: ``jobs`` < 1. InputError: a scheduler that cannot be reached, has no
@@ -247,12 +254,52 @@ def open_pool(
     if jobs == 1 or items <= 1:
         yield Pool()
         return
-    with quiet_dask(), _local(min(jobs, items)) as pool:
+    with quiet_dask(), _local(min(jobs, items), preload) as pool:
+        yield pool
+
+
+PRELOAD = ("impplan_cli.api.fleet.engine", "impplan_cli.api.fleet.jobs")
+"""Modules every local worker imports before its first task."""
+
+
+def _start_method(preload: Sequence[str]) -> str:
+    """How local workers are started: ``forkserver`` where the platform has it, the server
+    importing Dask, :data:`PRELOAD` and ``preload`` once (the first call of this process
+    decides: a running server keeps its modules), else ``spawn`` (Dask's default: a new
+    interpreter per worker)."""
+    import multiprocessing
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return "spawn"
+    if not _PRELOAD_SET:
+        import dask
+
+        utils = _dask().utils  # imported first: its defaults are not to be undone on exit
+        with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
+            context = utils.get_mp_context()  # sets Dask's preloads, once
+        context.set_forkserver_preload(["distributed", *PRELOAD, *preload])  # ours instead
+        _PRELOAD_SET.append(True)
+    return "forkserver"
+
+
+_PRELOAD_SET: list[bool] = []
+
+
+@contextmanager
+def _local(workers: int, preload: Sequence[str] = ()) -> Iterator[Pool]:
+    import dask
+
+    _dask()
+    method = _start_method(preload)
+    with (
+        dask.config.set({"distributed.worker.multiprocessing-method": method}),
+        _local_cluster(workers) as pool,
+    ):
         yield pool
 
 
 @contextmanager
-def _local(workers: int) -> Iterator[Pool]:
+def _local_cluster(workers: int) -> Iterator[Pool]:
     dask = _dask()
     with warnings.catch_warnings():  # the scheduler's health page on another port than 8787
         warnings.filterwarnings("ignore", message="Port .* is already in use")

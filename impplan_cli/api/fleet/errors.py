@@ -278,7 +278,13 @@ def compute_errors_many(
     jobs_list = [Job(log, errors_work, options, folder, key) for log in found.logs]
     outcomes: list[Outcome | None] = [None] * len(jobs_list)
     work = estimate_s([j.log for j in jobs_list], "errors")
-    with open_pool(jobs=jobs, scheduler=scheduler, items=len(jobs_list), work_s=work) as pool:
+    with open_pool(
+        jobs=jobs,
+        scheduler=scheduler,
+        items=len(jobs_list),
+        work_s=work,
+        preload=("impplan_cli.api.errors",),
+    ) as pool:
         where = pool.where
         for done, (i, outcome) in enumerate(pool.run(run_job, jobs_list), start=1):
             if isinstance(outcome, WorkerDied):

@@ -418,7 +418,13 @@ class _Run:
 
     def all(self, jobs: int | None, scheduler: str | None, folder: Path | None) -> None:
         work = estimate_s([j.log for j in self.jobs], "replay")
-        with open_pool(jobs=jobs, scheduler=scheduler, items=len(self.jobs), work_s=work) as pool:
+        with open_pool(
+            jobs=jobs,
+            scheduler=scheduler,
+            items=len(self.jobs),
+            work_s=work,
+            preload=("impplan_cli.api.replay", "impplan_cli.api.fleet.replay"),
+        ) as pool:
             self.where = pool.where
             for done, (i, outcome) in enumerate(pool.run(run_job, self.jobs), start=1):
                 self.take(i, outcome, folder)
