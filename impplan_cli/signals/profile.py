@@ -30,7 +30,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 from impplan_cli.errors import ConfigError, SignalError
-from impplan_cli.logs.reader import Log, TopicInfo
+from impplan_cli.logs.decoding import TopicInfo
+from impplan_cli.logs.reader import Log
 from impplan_cli.signals.messages import EVENT_GROUPS, EventPatterns
 
 POSE_TYPES = frozenset(
