@@ -2,10 +2,15 @@
 loop over the logs, the per-log cost over a fleet of 1 000 short logs, and the client's memory
 as the fleet grows.
 
-Targets (issue): on a folder of at least 10 logs, ``--jobs 2`` at most 0.6x the time of
-``--jobs 1`` on a 2-core machine, ``--jobs 1`` within 1.1x of a plain loop; per-log overhead
-under 50 ms over 1 000 short logs; the client's memory flat in the number of logs.
-``IMPPLAN_BENCH_SCALE`` scales the logs' duration (default 1.0: 10 logs of 600 s at 400 Hz).
+Targets: on a folder of at least 10 logs, ``--jobs 2`` at most 0.6x the time of ``--jobs 1``
+on a 2-core machine, ``--jobs 1`` within 1.1x of a plain loop; per-log overhead under 50 ms
+over 1 000 short logs; the client's memory flat in the number of logs.
+
+Local workers cost a fixed time to start (Dask's import, the forkserver importing impplan,
+the workers joining, then shutting down): printed first. Against it, ``--jobs 2`` wins
+only once a folder's work in one process is several times longer, so the ratio is given
+for folders of 10 logs of 60 s, 600 s and 3 600 s at 400 Hz (each folder one simulated log
+and nine copies). ``IMPPLAN_BENCH_SCALE`` scales the logs' durations.
 """
 
 from __future__ import annotations
@@ -48,16 +53,32 @@ def _run(args: list[str]) -> tuple[float, str]:
     return time.perf_counter() - start, done.stdout
 
 
-def _errors(folder: Path, jobs: int) -> float:
-    """Best of two wall times of ``impplan errors FOLDER --jobs N --json``, s."""
+START = """
+import time
+from impplan_cli.api.fleet.engine import open_pool
+start = time.perf_counter()
+with open_pool(jobs=2, items=2, preload=("impplan_cli.api.errors",)) as pool:
+    up = time.perf_counter()
+print(up - start, time.perf_counter() - up)
+"""
+
+
+def _errors(folder: Path, jobs: int, runs: int = 2) -> float:
+    """Best of ``runs`` wall times of ``impplan errors FOLDER --jobs N --json``, s."""
     cmd = [sys.executable, "-m", "impplan_cli", "errors", str(folder), "--jobs", str(jobs)]
-    return min(_run([*cmd, "--json"])[0] for _ in range(2))
+    return min(_run([*cmd, "--json"])[0] for _ in range(runs))
 
 
 def _loop(folder: Path) -> float:
     """Best of two wall times of a plain Python loop of ``compute_errors`` over the logs
     (with the interpreter's start and imports, as the command has), s."""
     return min(_run([sys.executable, "-c", LOOP, str(folder)])[0] for _ in range(2))
+
+
+def _start() -> tuple[float, float]:
+    """Best of three: a local cluster of two workers started and shut down, s each."""
+    runs = [tuple(map(float, _run([sys.executable, "-c", START])[1].split())) for _ in range(3)]
+    return min(r[0] for r in runs), min(r[1] for r in runs)
 
 
 def _fleet(folder: Path, count: int, seconds: float, seed0: int) -> None:
@@ -77,19 +98,26 @@ def _copies(source: Path, folder: Path, count: int) -> None:
 def main() -> None:
     """Print the figures."""
     scale = float(os.environ.get("IMPPLAN_BENCH_SCALE", "1.0"))
-    seconds = 600.0 * scale
     shutil.rmtree(OUT, ignore_errors=True)
-    long_dir = OUT / "long"
-    _fleet(long_dir, LONG_LOGS, seconds, 100)
-    size = sum(p.stat().st_size for p in long_dir.iterdir()) / 1e6
-    loop = _loop(long_dir)
-    one = _errors(long_dir, 1)
-    two = _errors(long_dir, 2)
-    print(
-        f"   {LONG_LOGS} logs of {seconds:g} s at 400 Hz ({size:.0f} MB MCAP): plain loop "
-        f"{loop:.2f} s, --jobs 1 {one:.2f} s ({one / loop:.2f}x the loop, target <= 1.1x), "
-        f"--jobs 2 {two:.2f} s ({two / one:.2f}x --jobs 1, target <= 0.6x)"
-    )
+    up, down = _start()
+    print(f"   a local cluster of 2 workers: {up:.2f} s to start, {down:.2f} s to shut down")
+    for seconds in (60.0 * scale, 600.0 * scale, 3600.0 * scale):
+        source, folder = OUT / f"source-{seconds:g}", OUT / f"long-{seconds:g}"
+        _fleet(source, 1, seconds, 100)
+        _copies(source / "walk-0000.mcap", folder, LONG_LOGS)
+        size = sum(p.stat().st_size for p in folder.iterdir()) / 1e6
+        runs = 1 if seconds > 1000 else 2
+        one = _errors(folder, 1, runs)
+        two = _errors(folder, 2, runs)
+        line = f"   {LONG_LOGS} logs of {seconds:g} s ({size:.0f} MB MCAP): "
+        if seconds <= 1000:
+            loop = _loop(folder)
+            line += f"plain loop {loop:.2f} s, --jobs 1 {one:.2f} s ({one / loop:.2f}x, <= 1.1x), "
+        else:
+            line += f"--jobs 1 {one:.2f} s, "
+        print(line + f"--jobs 2 {two:.2f} s ({two / one:.2f}x --jobs 1, target <= 0.6x)")
+        shutil.rmtree(folder)
+        shutil.rmtree(source)
 
     short_dir = OUT / "short"
     _fleet(OUT / "one", 1, 0.5, 7)
