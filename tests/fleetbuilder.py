@@ -117,3 +117,9 @@ def loaded_before_the_task(prefix: str) -> tuple[list[str], str]:
 
     modules = sorted(name for name in sys.modules if name.startswith(prefix))
     return modules, " ".join(psutil.Process(os.getppid()).cmdline())
+
+
+def pid_after(seconds: float) -> int:
+    """The process that ran it, after ``seconds`` of sleep (a task of known length)."""
+    time.sleep(seconds)
+    return os.getpid()

@@ -10,7 +10,9 @@ results as they finish. Behind it, one of:
   Where the platform has it, the workers are forked from a ``forkserver`` that has imported
   Dask, numpy and the modules the command's work needs once (:func:`_start_method`): a
   worker is up in a fraction of the second an interpreter of its own takes to start and
-  import them, and each worker's first log is read as fast as the next;
+  import them. The cluster starts in the background (:class:`StartingPool`): until its
+  workers are up, the items run in this process, so that the start's second or two is not
+  lost;
 - a running Dask scheduler at ``scheduler`` (``tcp://host:8786``), whatever started it:
   ``dask scheduler`` and ``dask worker``, dask-jobqueue (SLURM, PBS), dask-kubernetes.
 
@@ -300,27 +302,87 @@ def _local(workers: int, preload: Sequence[str] = ()) -> Iterator[Pool]:
 
 @contextmanager
 def _local_cluster(workers: int) -> Iterator[Pool]:
-    dask = _dask()
-    with warnings.catch_warnings():  # the scheduler's health page on another port than 8787
-        warnings.filterwarnings("ignore", message="Port .* is already in use")
+    pool = StartingPool(workers)
+    try:
+        yield pool
+    finally:
+        pool.close()
+
+
+class StartingPool(Pool):
+    """A local cluster started in the background: until its workers are up, :meth:`run` works
+    in this process, item after item, and hands what is left to the workers when they are.
+
+    Work shorter than the cluster's start (1-2 s here) is done by the time it would have
+    begun, and longer work gains the start's time: the items are the same either way.
+    """
+
+    def __init__(self, workers: int) -> None:
+        import threading
+
+        self.workers = workers
+        self.where = f"on {workers} local worker processes"
+        self._cluster: Any = None
+        self._client: Any = None
+        self._failed: BaseException | None = None
+        self._ready = threading.Event()
+        self._thread = threading.Thread(target=self._start, name="impplan-cluster", daemon=True)
+        self._thread.start()
+
+    def _start(self) -> None:
         try:
-            cluster = dask.LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                silence_logs=logging.CRITICAL,
-            )
-        except BaseException:  # Ctrl-C while the workers start: close what did, quietly
+            dask = _dask()
+            with warnings.catch_warnings():  # the scheduler's health page on another port
+                warnings.filterwarnings("ignore", message="Port .* is already in use")
+                self._cluster = dask.LocalCluster(
+                    n_workers=self.workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    silence_logs=logging.CRITICAL,
+                )
+            self._client = dask.Client(self._cluster, set_as_default=False)
+        except BaseException as err:  # given to the thread that waits for the workers
+            self._failed = err
+        finally:
+            self._ready.set()
+
+    def wait(self) -> None:
+        """Wait until the workers are up: every item then goes to them.
+
+        Raises:
+            The error that stopped the cluster's start.
+        """
+        self._ready.wait()
+        if self._failed is not None:
+            raise self._failed
+
+    def run(self, func: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
+        done = 0
+        while done < len(items) and not self._ready.is_set():
+            yield done, func(items[done])
+            done += 1
+        if done == len(items):
+            return
+        self.wait()
+        rest = DaskPool(self._client, self.where)
+        for i, result in rest.run(func, items[done:]):
+            yield done + i, result
+
+    def close(self) -> None:
+        """Shut the cluster down (once it has started: its start is waited for)."""
+        try:
+            self._thread.join()
+        except BaseException:  # Ctrl-C while waiting: close what did start, quietly
             _abandon_clusters()
             raise
-    try:
-        with dask.Client(cluster, set_as_default=False) as client:
-            yield DaskPool(client, f"on {workers} local worker processes")
-    finally:
-        with contextlib.suppress(Exception):  # a worker already gone, Ctrl-C twice
-            cluster.close()
+        for part in (self._client, self._cluster):
+            if part is not None:
+                with contextlib.suppress(Exception):  # a worker already gone, Ctrl-C twice
+                    part.close()
+        if self._cluster is None and self._failed is not None:
+            _abandon_clusters()
 
 
 def _abandon_clusters() -> None:
