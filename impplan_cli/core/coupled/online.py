@@ -1,13 +1,18 @@
 """The coupled planner one control step at a time: :class:`CoupledPlanner`.
 
 Each step does for one sample what :func:`~.series.plan_series` does for a series: the
-design of :mod:`.design` for ``(Lambda, b)`` and the rate limit of :mod:`.stability`
-against the previous step. The full design (with its global worst-case search, a few
-milliseconds) runs on the first step, when a bound changes, every ``check_every`` steps and
-whenever the fast path does not converge. Otherwise the step starts from the previous
-step's solution: Newton's method with each axis' maximum followed from where it was and the
-previous derivatives (compiled, no global search), which for a slowly changing inertia
-converges in one or two iterations. An unchanged ``(Lambda, b)`` reuses the target.
+design of :mod:`.design` for ``(Lambda, b)``, the floor of the intrinsic damping
+(:mod:`.intrinsic`) and the rate limit of :mod:`.stability` against the previous step. The
+full design (with its global worst-case search, a few milliseconds) runs on the first step,
+when a bound changes, every ``check_every`` steps and whenever the fast path does not
+converge. Otherwise the step starts from the previous step's solution: Newton's method with
+each axis' maximum followed from where it was and the previous derivatives (no global
+search), which for a slowly changing inertia converges in one or two iterations. An
+unchanged ``(Lambda, b)`` reuses the target.
+
+Everything but the full design is one compiled call (:mod:`.online_kernels`) on arrays
+allocated once: the check of the inertia (finite, symmetric, a Cholesky factorisation), the
+comparison with the previous step, the Newton iteration, the floor and the rate limit.
 """
 
 from __future__ import annotations
@@ -17,8 +22,9 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from impplan_cli.core.coupled import design_kernels, kernels, modal_kernels
+from impplan_cli.core.coupled import online_kernels as ok
 from impplan_cli.core.coupled.design import FEASIBLE_RTOL, TOL, CoupledGains, design_gains
+from impplan_cli.core.coupled.intrinsic import FLOOR_MARGIN, with_intrinsic
 from impplan_cli.core.coupled.matrices import N_AXES, SYMMETRY_RTOL, check_matrix
 from impplan_cli.core.coupled.stability import DEFAULT_MARGIN, default_eps
 from impplan_cli.core.planning.limits import Limits, check_positive, six
@@ -50,6 +56,11 @@ class CoupledPlanner:
             later design goes beyond).
         check_every: Run the full design (with the global search) every this many steps
             even when nothing else asks for it; 0 never.
+        d_intrinsic: (6,) intrinsic damping (or one value for every axis), N s/m
+            (N m s/rad), as :func:`~.series.plan_series` takes it: the plan is for the total
+            damping, raised where the commanded ``D - diag(d_intrinsic)`` would not be
+            positive definite, and :meth:`step` returns the commanded damping
+            (:attr:`D_total` the total).
 
     Example:
         >>> planner = CoupledPlanner(x0_max=x0, xdot0_max=xd, ts=0.0025)   # doctest: +SKIP
@@ -68,6 +79,7 @@ class CoupledPlanner:
         margin: float = DEFAULT_MARGIN,
         eps: float | None = None,
         check_every: int = 0,
+        d_intrinsic: ArrayLike | None = None,
     ) -> None:
         if not (math.isfinite(ts) and ts > 0.0):
             raise ConfigError("ts must be > 0", value=ts)
@@ -88,12 +100,24 @@ class CoupledPlanner:
         x0 = check_positive(six(x0_max, "x0_max"), "x0_max", strict=False)
         xd = check_positive(six(xdot0_max, "xdot0_max"), "xdot0_max", strict=False)
         self._x0, self._xd = x0, xd
+        self._d_int: FloatArray | None = None
+        if d_intrinsic is not None:
+            d_int = six(d_intrinsic, "d_intrinsic")
+            self._d_int = check_positive(d_int, "d_intrinsic", strict=False)
+        n = N_AXES
+        parts = 2 if constraint == "linear" else 1
+        self._fs = np.zeros(ok.N_FS)
+        self._flags = np.zeros(ok.N_FLAGS, dtype=np.int64)
+        self._lam_in, self._b_in = np.empty((n, n)), np.empty(n)
         self._beta = np.concatenate([x0, xd])
         self._bounds = np.stack(
-            [x0, *(np.asarray(getattr(self.limits, n)) for n in ("l_k", "u_k", "l_d", "u_d"))]
+            [x0, *(np.asarray(getattr(self.limits, a)) for a in ("l_k", "u_k", "l_d", "u_d"))]
         )
-        self._linear = constraint == "linear"
-        n = N_AXES
+        self._v, self._v_prev = np.zeros(n), np.zeros(n)
+        self._eq = np.zeros(n, dtype=np.int8)
+        self._jm, self._jd = np.zeros((n, n)), np.zeros((n, n))
+        self._t_parts = np.zeros((parts, n))
+        self._c_parts = np.ones((parts, n, 2 * n))
         self._form = (
             np.empty(n),
             np.empty((n, n)),
@@ -101,7 +125,39 @@ class CoupledPlanner:
             np.empty((n, n, n)),
             np.empty((n, n)),
         )
-        self._measure = np.empty(n)
+        self._K_t, self._D_t = np.zeros((n, n)), np.zeros((n, n))
+        self._lam_prev, self._b_prev = np.zeros((n, n)), np.zeros(n)
+        self._K_prev, self._D_prev = np.zeros((n, n)), np.zeros((n, n))
+        self._t_peak, self._corner = np.zeros(n), np.ones((n, 2 * n))
+        self._ceiling = np.zeros(n)
+        self._K_out, self._D_out = np.zeros((n, n)), np.zeros((n, n))
+        self._state = (
+            self._fs,
+            self._flags,
+            self._bounds,
+            self._beta,
+            np.zeros(n) if self._d_int is None else self._d_int,
+            self._v,
+            self._v_prev,
+            self._eq,
+            self._jm,
+            self._jd,
+            self._t_parts,
+            self._c_parts,
+            self._form,
+            np.empty(n),
+            self._K_t,
+            self._D_t,
+            self._lam_prev,
+            self._b_prev,
+            self._K_prev,
+            self._D_prev,
+            self._t_peak,
+            self._corner,
+            self._ceiling,
+            self._K_out,
+            self._D_out,
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -109,37 +165,48 @@ class CoupledPlanner:
         self.eps = self._eps_given
         self.eps_exceeded = False
         self.design: CoupledGains | None = None
-        self.full_design = False
-        self.limited = False
-        self._limited_before = False
-        self.unmet = False
-        self.iterations = 0
-        self._hint = 0.0
-        self._ceiling = np.zeros(N_AXES)
-        self._lam: FloatArray | None = None
-        self._b: FloatArray | None = None
-        self._since = 0
-        self._w_max = 0.0
-        self._K_target = np.zeros((N_AXES, N_AXES))
-        self._D_target = np.zeros((N_AXES, N_AXES))
-        self._prev: tuple[FloatArray, FloatArray, FloatArray] | None = None
-        self._floor = np.empty((N_AXES, N_AXES))
-        self._raised = np.empty((N_AXES, N_AXES))
-        self._raised_d = np.empty((N_AXES, N_AXES))
+        self._unscaled: CoupledGains | None = None
+        fs, flags = self._fs, self._flags
+        fs[:] = 0.0
+        fs[ok.F_ZETA], fs[ok.F_TS], fs[ok.F_MARGIN] = self.zeta, self.ts, self.margin
+        fs[ok.F_EPS] = 0.0 if self.eps is None else self.eps
+        fs[ok.F_TOL], fs[ok.F_FD_STEP] = TOL, _FD_STEP
+        fs[ok.F_SYM_RTOL], fs[ok.F_FLOOR] = SYMMETRY_RTOL, FLOOR_MARGIN
+        flags[:] = 0
+        flags[ok.I_LINEAR] = self.constraint == "linear"
+        flags[ok.I_MAX_ITER] = _MAX_ITER
+        flags[ok.I_CHECK_EVERY] = self.check_every
+        flags[ok.I_STEPS] = _STEPS
+        flags[ok.I_HAS_DINT] = self._d_int is not None
 
-    def _check(self, lam: ArrayLike, b: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        # copies: a control loop may refill the same buffers at every step
-        lam_a = np.array(lam, dtype=np.float64, order="C")
-        b_a = np.array(b, dtype=np.float64)
-        if lam_a.shape != (N_AXES, N_AXES) or modal_kernels.spd_code(lam_a, SYMMETRY_RTOL):
-            check_matrix(lam_a, "Lambda")  # raises, naming what is wrong
-        if b_a.shape != (N_AXES,) or modal_kernels.positive_code(b_a):
-            b_a = check_positive(six(b_a, "b"), "b")
-        return lam_a, b_a
+    @property
+    def full_design(self) -> bool:
+        """Whether the last step ran the full design (with the global search)."""
+        return bool(self._flags[ok.I_FULL])
+
+    @property
+    def limited(self) -> bool:
+        """Whether the last step was raised above its target by the rate limit."""
+        return bool(self._flags[ok.I_LIMITED])
+
+    @property
+    def unmet(self) -> bool:
+        """Whether no stiffness kept the last step's Lyapunov decrease (target kept)."""
+        return bool(self._flags[ok.I_UNMET])
+
+    @property
+    def iterations(self) -> int:
+        """Newton iterations of the last design (full or warm-started)."""
+        return int(self._flags[ok.I_ITERATIONS])
+
+    @property
+    def D_total(self) -> FloatArray:
+        """(6, 6) the last step's total damping (the commanded plus the intrinsic)."""
+        return np.array(self._D_prev, np.float64)
 
     def _full(self, lam: FloatArray, b: FloatArray) -> None:
         """The full design (global search), warm-started from the previous one."""
-        self.design = design_gains(
+        g = design_gains(
             lam,
             b,
             x0_max=self._x0,
@@ -148,59 +215,33 @@ class CoupledPlanner:
             constraint=self.constraint,
             zeta=self.zeta,
             compare=False,
-            start=self.design,
+            start=self._unscaled,
         )
-        self._v = np.log(np.diagonal(self.design.K)).copy()
-        self._v_prev: FloatArray | None = None
-        self._eq = self.design.limit.astype(np.int8).copy()
-        self._jm, self._jd = (a.copy() for a in self.design.sensitivity)
-        self._t_parts, self._c_parts = (a.copy() for a in self.design.track)
-        self._K_target = self.design.K
-        self._D_target = self.design.D
-        self.iterations = self.design.iterations
-        self._w_max = float(self.design.w[-1])
-        self.full_design = True
-        self._since = 0
-
-    def _fast(self, lam: FloatArray, b: FloatArray) -> bool:
-        """The warm-started compiled iteration; False when it does not converge (the state
-        it leaves is then replaced by the full design)."""
-        v = self._v
-        if self._v_prev is not None:  # predict from the last two solutions
-            self._v_prev, v = v, 2.0 * v - self._v_prev
+        self._unscaled = g
+        if self._d_int is not None:
+            g_total = with_intrinsic(
+                g, lam, b, self._d_int, beta=self._beta, zeta=self.zeta, limits=self.limits
+            )
         else:
-            self._v_prev = v.copy()
-        eq_before = self._eq.copy()
-        self._bounds[0] = b
-        used, converged = design_kernels.solve_tracked(
-            lam,
-            self.zeta,
-            self._beta,
-            self._linear,
-            self._bounds,
-            v,
-            self._eq,
-            self._jm,
-            self._jd,
-            True,
-            self._t_parts,
-            self._c_parts,
-            self._form,
-            self._measure,
-            _MAX_ITER,
-            TOL,
-            _FD_STEP,
-        )
-        if not converged:
-            return False
-        self._v = v
-        if not np.array_equal(eq_before, self._eq):
-            self._v_prev = None
-        self._K_target = np.diag(np.exp(v))
-        self._D_target = self._form[4].copy()
-        self._w_max = float(self._form[0][-1])
-        self.iterations = used
-        return True
+            g_total = g
+        self.design = g_total
+        self._v[:] = np.log(np.diagonal(g.K))
+        self._eq[:] = g.limit
+        self._jm[:], self._jd[:] = g.sensitivity
+        self._t_parts[:], self._c_parts[:] = g.track
+        self._K_t[:], self._D_t[:] = g_total.K, g_total.D
+        self._t_peak[:], self._corner[:] = g_total.t_peak, g_total.corner
+        self._ceiling[:] = np.maximum(b, g_total.peak) * (1.0 + FEASIBLE_RTOL)
+        flags = self._flags
+        flags[ok.I_ITERATIONS] = g.iterations
+        flags[ok.I_HAVE_VPREV] = 0
+        flags[ok.I_HAVE_DESIGN] = 1
+        flags[ok.I_FULL] = 1
+        flags[ok.I_SINCE] = 0
+        self._fs[ok.F_W_MAX] = g_total.w[-1]
+        if self.eps is None:
+            self.eps = default_eps(_HEADROOM * float(g_total.w[-1]), self.zeta)
+            self._fs[ok.F_EPS] = self.eps
 
     def step(self, lam: ArrayLike, b: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Gains for one control step.
@@ -210,69 +251,32 @@ class CoupledPlanner:
             b: (6,) error bounds, m / rad.
 
         Returns:
-            ``(K, D)``: (6, 6) stiffness and damping, N/m (N m/rad) and N s/m (N m s/rad).
+            ``(K, D)``: (6, 6) stiffness and commanded damping, N/m (N m/rad) and N s/m
+            (N m s/rad); the damping is the total less ``diag(d_intrinsic)`` when the
+            planner was given intrinsic damping.
 
         Raises:
             ConfigError: A malformed ``Lambda`` or ``b`` (named in the message).
         """
-        lam_a, b_a = self._check(lam, b)
-        same_b = self._b is not None and np.array_equal(b_a, self._b)
-        self._since += 1
-        self.full_design = False
-        same_lam = self._lam is not None and np.array_equal(lam_a, self._lam)
-        if self.design is None or not same_b or (0 < self.check_every <= self._since):
-            full = True
-        elif same_lam:
-            full = False  # the same inertia and bounds: the same target
-        else:
-            full = not self._fast(lam_a, b_a)
-        if full:
-            self._full(lam_a, b_a)
-            assert self.design is not None
-            self._ceiling = np.maximum(b_a, self.design.peak) * (1.0 + FEASIBLE_RTOL)
-        if self.eps is None:
-            self.eps = default_eps(_HEADROOM * self._w_max, self.zeta)
-        self.eps_exceeded = self.eps_exceeded or self._w_max * self.eps >= 1.0
-        self._lam, self._b = lam_a, b_a
-        K, D = self._K_target, self._D_target
-        self._limited_before = self.limited
-        self.limited = self.unmet = False
-        if self._prev is not None and not (same_lam and self._prev[1] is K):
-            K, D = self._rate_limit(lam_a, K, D)
-        self._prev = (lam_a, K, D)
-        return K.copy(), D.copy()
-
-    def _rate_limit(
-        self, lam: FloatArray, K: FloatArray, D: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
-        """Raise the target where its decrease would break the Lyapunov condition (skipped
-        by the caller when neither the inertia nor the gains changed: the frozen decrease
-        holds)."""
-        assert self._prev is not None
-        assert self.eps is not None
-        lam0, K0, D0 = self._prev
-        if not kernels.stiffness_floor(
-            lam0, K0, D0, lam, self.ts, self.eps, self.margin, self._floor
-        ):
-            self.unmet = True
-            return K, D
-        assert self.design is not None
-        code, self._hint = design_kernels.vet_raise(
-            lam,
-            K,
-            D,
-            self._floor,
-            self.zeta,
-            self._beta,
-            self.design.t_peak,
-            self.design.corner,
-            self._ceiling,
-            self._hint if self._limited_before else 0.0,
-            _STEPS,
-            self._raised,
-            self._raised_d,
-        )
-        if not code:
-            return K, D
-        self.limited = True
-        return self._raised.copy(), self._raised_d.copy()
+        lam_a, b_a = np.asarray(lam, dtype=np.float64), np.asarray(b, dtype=np.float64)
+        if lam_a.shape != (N_AXES, N_AXES):
+            check_matrix(lam_a, "Lambda")  # raises, naming the shape
+        if b_a.shape != (N_AXES,):
+            b_a = np.asarray(six(b_a, "b"))
+        # copies: a control loop may refill the same buffers at every step
+        self._lam_in[:] = lam_a
+        self._b_in[:] = b_a
+        code = ok.step(self._lam_in, self._b_in, ok.NORMAL, *self._state)
+        if code == ok.NEED_FULL:
+            self._full(self._lam_in, self._b_in)
+            code = ok.step(self._lam_in, self._b_in, ok.AFTER_FULL, *self._state)
+        elif code == ok.BAD_LAMBDA:
+            check_matrix(self._lam_in, "Lambda")  # raises, naming what is wrong
+        elif code == ok.BAD_B:
+            check_positive(self._b_in, "b")  # raises, naming the axis
+        if code != ok.DONE:  # every code above raised or ended the step
+            raise ConfigError("the coupled step did not finish", value=code)
+        w_max = self._fs[ok.F_W_MAX]
+        if w_max * self._fs[ok.F_EPS] >= 1.0:
+            self.eps_exceeded = True
+        return self._K_out.copy(), self._D_out.copy()

@@ -1,0 +1,251 @@
+"""The compiled step of :class:`~.online.CoupledPlanner`: one call per control step.
+
+:func:`step` checks the inertia and the bounds, decides whether the step needs the full
+design (returned to the caller, which runs it and calls again with :data:`AFTER_FULL`),
+runs the warm-started Newton iteration of :mod:`.design_kernels`, raises the target for the
+intrinsic damping (:mod:`.intrinsic`) and applies the rate limit of :mod:`.stability`, all
+into preallocated arrays: no Python between the pieces, no allocation the caller sees.
+
+The planner's state lives in a few arrays (see :class:`~.online.CoupledPlanner`):
+
+- ``fs`` (float64): :data:`F_ZETA`, :data:`F_TS`, :data:`F_EPS`, :data:`F_MARGIN`,
+  :data:`F_HINT`, :data:`F_W_MAX`, :data:`F_TOL`, :data:`F_FD_STEP`;
+- ``flags`` (int64): the ``I_*`` indices below;
+- the Newton state ``v, v_prev, eq, jm, jd, t_parts, c_parts``, the modal form
+  ``w, P, Q, C, D`` and ``measure`` (as :func:`~.design_kernels.solve_tracked` takes them);
+- the targets ``K_t, D_t`` (total damping), the previous output ``K_prev, D_prev`` and
+  inertia ``lam_prev``, the last bounds ``b_prev``, what the vetted raise keeps
+  (``t_peak, corner, ceiling``), and the outputs ``K_out, D_out`` (commanded damping).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from impplan_cli.core.coupled.design_kernels import solve_tracked, vet_raise
+from impplan_cli.core.coupled.kernels import (
+    cholesky,
+    compiled,
+    lower_solve,
+    stiffness_floor,
+    sym_eig,
+)
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+CodeArray = NDArray[np.int8]
+
+F_ZETA, F_TS, F_EPS, F_MARGIN, F_HINT, F_W_MAX, F_TOL, F_FD_STEP, F_SYM_RTOL, F_FLOOR = range(10)
+"""Indices into ``fs``; ``F_FLOOR`` is the intrinsic floor's relative margin."""
+N_FS = 10
+(
+    I_LINEAR,
+    I_MAX_ITER,
+    I_HAVE_PREV,
+    I_HAVE_VPREV,
+    I_HAVE_OUT,
+    I_AT_TARGET,
+    I_LIMITED,
+    I_LIMITED_BEFORE,
+    I_UNMET,
+    I_ITERATIONS,
+    I_SINCE,
+    I_CHECK_EVERY,
+    I_STEPS,
+    I_HAVE_DESIGN,
+    I_HAS_DINT,
+    I_FULL,
+) = range(16)
+"""Indices into ``flags``."""
+N_FLAGS = 16
+
+DONE, BAD_LAMBDA, BAD_B, NEED_FULL = 0, 1, 2, 3
+"""What :func:`step` returns: the outputs are written; the inertia or the bounds are not
+valid (the caller names what is wrong); the caller must run the full design."""
+NORMAL, AFTER_FULL = 0, 1
+"""Modes of :func:`step`: a step, or the end of a step whose full design the caller ran."""
+
+
+@compiled
+def valid_inertia(lam: FloatArray, rtol: float) -> bool:
+    """Finite, symmetric to ``rtol`` of its largest entry, and positive definite."""
+    n = lam.shape[0]
+    scale = 0.0
+    for i in range(n):
+        for j in range(n):
+            if not math.isfinite(lam[i, j]):
+                return False
+            scale = max(scale, abs(lam[i, j]))
+    for i in range(n):
+        for j in range(i + 1, n):
+            if abs(lam[i, j] - lam[j, i]) > rtol * scale:
+                return False
+    _, ok = cholesky(lam)
+    return ok
+
+
+@compiled
+def floor_root(D: FloatArray, d_int: FloatArray, margin: float) -> float:
+    """:func:`~.intrinsic.floor_scale`: ``sqrt(s) >= 1`` for which ``sqrt(s) D - diag(d_int)``
+    is positive definite (1 when it already is)."""
+    L, _ = cholesky(D)
+    M = lower_solve(L, np.diag(d_int))
+    mu = sym_eig(lower_solve(L, M.T.copy()))[0][-1]  # lambda_max(D^-1 diag(d_int))
+    return 1.0 if mu < 1.0 / (1.0 + margin) else mu * (1.0 + margin)
+
+
+@compiled
+def step(
+    lam: FloatArray,
+    b: FloatArray,
+    mode: int,
+    fs: FloatArray,
+    flags: IntArray,
+    bounds: FloatArray,
+    beta: FloatArray,
+    d_int: FloatArray,
+    v: FloatArray,
+    v_prev: FloatArray,
+    eq: CodeArray,
+    jm: FloatArray,
+    jd: FloatArray,
+    t_parts: FloatArray,
+    c_parts: FloatArray,
+    form: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+    measure: FloatArray,
+    K_t: FloatArray,
+    D_t: FloatArray,
+    lam_prev: FloatArray,
+    b_prev: FloatArray,
+    K_prev: FloatArray,
+    D_prev: FloatArray,
+    t_peak: FloatArray,
+    corner: FloatArray,
+    ceiling: FloatArray,
+    K_out: FloatArray,
+    D_out: FloatArray,
+) -> int:
+    """One control step of the coupled planner (module docstring); returns ``DONE``,
+    ``BAD_LAMBDA``, ``BAD_B`` or ``NEED_FULL``."""
+    n = lam.shape[0]
+    new_target = mode == AFTER_FULL
+    same_lam = False
+    if mode == NORMAL:
+        if not valid_inertia(lam, fs[F_SYM_RTOL]):
+            return BAD_LAMBDA
+        for i in range(n):
+            if not (b[i] > 0.0 and b[i] < math.inf):
+                return BAD_B
+        same_b = flags[I_HAVE_PREV] == 1
+        same_lam = flags[I_HAVE_PREV] == 1
+        if same_b:
+            for i in range(n):
+                if b[i] != b_prev[i]:
+                    same_b = False
+                    break
+        if same_lam:
+            for i in range(n):
+                for j in range(n):
+                    if lam[i, j] != lam_prev[i, j]:
+                        same_lam = False
+                        break
+        flags[I_SINCE] += 1
+        flags[I_FULL] = 0
+        every = flags[I_CHECK_EVERY]
+        if flags[I_HAVE_DESIGN] == 0 or not same_b or (0 < every <= flags[I_SINCE]):
+            return NEED_FULL
+        if not same_lam:
+            v_try = v.copy()
+            if flags[I_HAVE_VPREV] == 1:  # predict from the last two solutions
+                for i in range(n):
+                    v_try[i] = 2.0 * v[i] - v_prev[i]
+            else:
+                flags[I_HAVE_VPREV] = 1
+            eq_before = eq.copy()
+            bounds[0, :] = b
+            used, converged = solve_tracked(
+                lam,
+                fs[F_ZETA],
+                beta,
+                flags[I_LINEAR] == 1,
+                bounds,
+                v_try,
+                eq,
+                jm,
+                jd,
+                True,
+                t_parts,
+                c_parts,
+                form,
+                measure,
+                flags[I_MAX_ITER],
+                fs[F_TOL],
+                fs[F_FD_STEP],
+            )
+            v_prev[:] = v
+            if not converged:
+                return NEED_FULL
+            v[:] = v_try
+            for i in range(n):
+                if eq[i] != eq_before[i]:
+                    flags[I_HAVE_VPREV] = 0
+            w, D = form[0], form[4]
+            K_t[:, :] = 0.0
+            for i in range(n):
+                K_t[i, i] = math.exp(v[i])
+            D_t[:, :] = D
+            fs[F_W_MAX] = w[n - 1]
+            flags[I_ITERATIONS] = used
+            if flags[I_HAS_DINT] == 1:
+                root = floor_root(D_t, d_int, fs[F_FLOOR])
+                if root != 1.0:
+                    K_t *= root * root
+                    D_t *= root
+                    fs[F_W_MAX] *= root
+            new_target = True
+    # the rate limit against the previous step (skipped when neither the inertia nor the
+    # target changed and the previous step kept its target: the frozen decrease holds)
+    flags[I_LIMITED_BEFORE] = flags[I_LIMITED]
+    flags[I_LIMITED] = 0
+    flags[I_UNMET] = 0
+    K_out[:, :] = K_t
+    D_out[:, :] = D_t
+    if flags[I_HAVE_OUT] == 1 and (new_target or not same_lam or flags[I_AT_TARGET] == 0):
+        floor = np.empty((n, n))
+        if not stiffness_floor(
+            lam_prev, K_prev, D_prev, lam, fs[F_TS], fs[F_EPS], fs[F_MARGIN], floor
+        ):
+            flags[I_UNMET] = 1
+        else:
+            code, hint = vet_raise(
+                lam,
+                K_t,
+                D_t,
+                floor,
+                fs[F_ZETA],
+                beta,
+                t_peak,
+                corner,
+                ceiling,
+                fs[F_HINT] if flags[I_LIMITED_BEFORE] == 1 else 0.0,
+                flags[I_STEPS],
+                K_out,
+                D_out,
+            )
+            fs[F_HINT] = hint
+            if code:
+                flags[I_LIMITED] = 1
+    flags[I_AT_TARGET] = 1 - flags[I_LIMITED]
+    lam_prev[:, :] = lam
+    b_prev[:] = b
+    K_prev[:, :] = K_out
+    D_prev[:, :] = D_out
+    flags[I_HAVE_PREV] = 1
+    flags[I_HAVE_OUT] = 1
+    if flags[I_HAS_DINT] == 1:  # the controller commands the total less the robot's own
+        for i in range(n):
+            D_out[i, i] -= d_int[i]
+    return DONE
