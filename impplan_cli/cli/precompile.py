@@ -54,7 +54,8 @@ def precompile() -> float:
 
 def _coupled(errors: Any, log: Path, tmp: Path) -> None:
     """The coupled chain: a plan with a full inertia, its 12-state replay, and the online
-    planner over a changing inertia and a bound decrease."""
+    planner (its compiled step, :mod:`impplan_cli.core.coupled.online_kernels`) over a
+    changing inertia and a bound decrease, with and without intrinsic damping."""
     import numpy as np
 
     from impplan_cli.api.errors import compute_errors
@@ -68,9 +69,12 @@ def _coupled(errors: Any, log: Path, tmp: Path) -> None:
     schedule = tmp / "coupled.json"
     plan(errors=errors, inertia_matrix=lam, b=b).write(schedule)
     replay_log(log, schedule)
-    planner = CoupledPlanner(x0_max=errors.x0_max, xdot0_max=errors.xdot0_max, ts=0.0025)
-    for step in range(8):
-        planner.step(lam * (1.0 + 0.01 * step), b * (0.8 if 2 <= step < 5 else 1.0))
+    for d_int in (None, np.array([20.0, 20.0, 20.0, 1.0, 1.0, 1.0])):
+        planner = CoupledPlanner(
+            x0_max=errors.x0_max, xdot0_max=errors.xdot0_max, ts=0.0025, d_intrinsic=d_int
+        )
+        for step in range(8):
+            planner.step(lam * (1.0 + 0.01 * step), b * (0.8 if 2 <= step < 5 else 1.0))
     # Lambda(t) read from a log (its arrays read-only, as a reader gives them).
     from impplan_cli.api.plan import LogOptions
     from impplan_cli.api.simulate import simulate

@@ -259,6 +259,60 @@ def weight_into(lam: FloatArray, K: FloatArray, eps: float, W: FloatArray) -> No
 
 
 @compiled
+def step_matrix(lam: FloatArray, K: FloatArray, D: FloatArray, ts: float) -> FloatArray:
+    """``Phi = expm(A ts)`` (12, 12) of the closed loop ``A = [[0, I], [M, N]]``,
+    ``M = -Lambda^-1 K``, ``N = -Lambda^-1 D``.
+
+    The Taylor series of the module docstring with scaling and squaring, summed by Horner's
+    rule, ``E <- I + X E / j``; ``X E`` costs half a 12x12 product (its top rows are the
+    bottom rows of ``E`` times ``ts``), and the series stops at the first ``m`` with
+    ``||X||_1^(m+1) / (m+1)! <= 2^-60`` (14 terms at ``||X||_1 = 1/2``, 9 at 0.03).
+    """
+    n = lam.shape[0]
+    inv = np.asarray(np.linalg.inv(lam), np.float64)
+    M = -matmul(inv, K)
+    N = -matmul(inv, D)
+    norm = 0.0
+    for j in range(n):
+        cm, cn = 0.0, ts
+        for i in range(n):
+            cm += abs(M[i, j])
+            cn += abs(N[i, j])
+        norm = max(norm, ts * cm, ts * cn)
+    s = 0
+    while norm > 0.5 and s < 1100:  # (2^1100 exceeds every finite norm: bounded for inf too)
+        norm *= 0.5
+        s += 1
+    h = ts * 0.5**s
+    M *= h
+    N *= h
+    terms = 1
+    term = norm
+    while term > 8.7e-19 and terms < _TERMS:  # 2^-60
+        terms += 1
+        term *= norm / terms
+    E = np.eye(2 * n)
+    XE = np.empty((2 * n, 2 * n))
+    for j in range(terms, 0, -1):
+        inv_j = 1.0 / j
+        for i in range(n):
+            for c in range(2 * n):
+                XE[i, c] = h * E[n + i, c]
+                XE[n + i, c] = 0.0
+            for k in range(n):
+                m, q = M[i, k], N[i, k]
+                for c in range(2 * n):
+                    XE[n + i, c] += m * E[k, c] + q * E[n + k, c]
+        for a in range(2 * n):
+            for c in range(2 * n):
+                E[a, c] = XE[a, c] * inv_j
+            E[a, a] += 1.0
+    for _ in range(s):
+        E = matmul(E, E)
+    return E
+
+
+@compiled
 def stiffness_floor(
     lam0: FloatArray,
     K0: FloatArray,
@@ -278,18 +332,17 @@ def stiffness_floor(
     when ``R`` is not positive definite: then no stiffness keeps the step's decrease.
     """
     n = lam0.shape[0]
-    A = np.empty((2 * n, 2 * n))
-    closed_loop_into(lam0, K0, D0, A)
-    phi, _ = expm_pair(A * ts, np.zeros((2 * n, 1)))
+    phi = step_matrix(lam0, K0, D0, ts)
     phi_t = phi.T.copy()
     W0 = np.empty((2 * n, 2 * n))
     weight_into(lam0, K0, eps, W0)
-    W1 = np.zeros((2 * n, 2 * n))
-    W1[:n, :n] = lam1
-    W1[:n, n:] = eps * lam1
-    W1[n:, :n] = eps * lam1
-    R = (1.0 - margin) * W0 + margin * matmul(phi_t, matmul(W0, phi))
-    R -= matmul(phi_t, matmul(W1, phi))
+    G = margin * W0  # margin W0 - [[L1, e L1], [e L1, 0]]
+    for i in range(n):
+        for j in range(n):
+            G[i, j] -= lam1[i, j]
+            G[i, n + j] -= eps * lam1[i, j]
+            G[n + i, j] -= eps * lam1[i, j]
+    R = (1.0 - margin) * W0 + matmul(phi_t, matmul(G, phi))
     C, ok = cholesky(R)
     if not ok:
         return False

@@ -7,6 +7,7 @@ import numpy as np
 from impplan_cli.core.coupled.online import CoupledPlanner
 from impplan_cli.core.coupled.series import plan_series
 from impplan_cli.core.planning import Planner
+from impplan_cli.core.planning.schedule import LIMIT_CODES
 from tests.core.coupled.example import FREE, X0, XDOT0, B, schedule_inputs
 
 TS = 0.0025
@@ -25,8 +26,8 @@ def test_online_steps_give_the_series_gains() -> None:
         assert planner.limited == s.limited[i]
         assert not planner.unmet
     assert fast > 0.9 * len(lam)  # the full design only where a bound changes (and first)
-    np.testing.assert_allclose(K, s.K, rtol=0, atol=1e-8 * np.abs(s.K).max())
-    np.testing.assert_allclose(D, s.D, rtol=0, atol=1e-8 * np.abs(s.D).max())
+    np.testing.assert_allclose(K, s.K, rtol=0, atol=1e-9 * np.abs(s.K).max())
+    np.testing.assert_allclose(D, s.D, rtol=0, atol=1e-9 * np.abs(s.D).max())
     assert not planner.eps_exceeded
 
 
@@ -64,3 +65,46 @@ def test_a_buffer_refilled_in_place_is_seen_as_new_inertia() -> None:
         K, _ = planner.step(buffer, b[i])
         K_ref, _ = other.step(lam[i].copy(), b[i])
         np.testing.assert_array_equal(K, K_ref)
+
+
+def _online(lam: np.ndarray, b: np.ndarray, eps: float, **options: object) -> tuple:
+    planner = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE, eps=eps, **options)
+    K, D, D_total = np.empty_like(lam), np.empty_like(lam), np.empty_like(lam)
+    limited = np.zeros(len(lam), dtype=bool)
+    for i in range(len(lam)):
+        K[i], D[i] = planner.step(lam[i], b[i])
+        D_total[i] = planner.D_total
+        limited[i] = planner.limited
+    return K, D, D_total, limited
+
+
+def test_online_steps_with_intrinsic_damping_give_the_series_schedule() -> None:
+    from impplan_cli.core.coupled.design import design_gains
+
+    lam, b = schedule_inputs(120)
+    g = design_gains(lam[0], b[0], x0_max=X0, xdot0_max=XDOT0, limits=FREE)
+    # more than the design's own damping on x and roll: the floor binds there
+    d_int = np.diagonal(g.D) * np.array([1.3, 0.4, 0.2, 1.2, 0.3, 0.1])
+    s = plan_series(lam, b, x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE, d_intrinsic=d_int)
+    assert np.any(s.limit == LIMIT_CODES["d_intrinsic"])
+    assert s.limited.any()
+    K, D, D_total, limited = _online(lam, b, s.eps, d_intrinsic=d_int)
+    np.testing.assert_array_equal(limited, s.limited)
+    scale_k, scale_d = np.abs(s.K).max(), np.abs(s.D).max()
+    np.testing.assert_allclose(K, s.K, rtol=0, atol=1e-9 * scale_k)
+    np.testing.assert_allclose(D_total, s.D, rtol=0, atol=1e-9 * scale_d)
+    # the controller is commanded the total less the robot's own, positive definite
+    np.testing.assert_allclose(D, s.D - np.diag(d_int), rtol=0, atol=1e-9 * scale_d)
+    assert np.all(np.linalg.eigvalsh(D)[:, 0] > 0)
+
+
+def test_intrinsic_damping_below_the_plan_only_lowers_the_command() -> None:
+    lam, b = schedule_inputs(60)
+    d_int = np.full(6, 1e-3)
+    s = plan_series(lam, b, x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE)
+    K, D, D_total, _ = _online(lam, b, s.eps, d_intrinsic=d_int)
+    K0, D0, _, _ = _online(lam, b, s.eps)
+    np.testing.assert_allclose(K, s.K, rtol=0, atol=1e-9 * np.abs(s.K).max())
+    np.testing.assert_array_equal(K, K0)
+    np.testing.assert_array_equal(D_total, D0)
+    np.testing.assert_allclose(D, D0 - np.diag(d_int), rtol=0, atol=1e-12)
