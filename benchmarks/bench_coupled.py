@@ -13,8 +13,10 @@ Figures (best of a few runs; wall and CPU time, the machine may be shared):
   transitions, their guaranteed peaks);
 - ``replay_step.simulate`` and ``reconstruct`` on that schedule (target: 1 h at 400 Hz in at
   most 5 s), and the per-sample cost when every sample's matrices differ;
-- ``CoupledPlanner.step`` on a slowly changing inertia: microseconds per call (target
-  <= 100 us) for the warm-started steps, the rate-limited ones, and the full designs.
+- ``CoupledPlanner.step`` on a slowly changing inertia with the bounds switched every 2 s:
+  microseconds per call (target <= 100 us; median, 90th and 99th percentile, best of three
+  passes per step) for the warm-started steps, the rate-limited ones, and the full designs
+  (the first step and each bound change).
 """
 
 from __future__ import annotations
@@ -154,9 +156,10 @@ def _online(seconds: float) -> None:
     for kind, name in ((0, "warm-started"), (1, "rate-limited"), (2, "full design")):
         sel = us[kinds == kind]
         if len(sel):
+            p90, p99 = np.percentile(sel, [90, 99])
             print(
                 f"   CoupledPlanner.step, {name + ':':14s} median {np.median(sel):7.1f} us, "
-                f"90 % {np.percentile(sel, 90):7.1f} us, max {sel.max():8.1f} us "
+                f"90 % {p90:7.1f} us, 99 % {p99:7.1f} us, max {sel.max():8.1f} us "
                 f"({len(sel)} of {n} steps)"
             )
     print("     (target <= 100 us per call; a full design runs when a bound changes)")

@@ -7,8 +7,9 @@
 a whole time-varying series, :mod:`.stability` the Lyapunov condition that keeps a changing
 schedule stable and the limiter that enforces it, :mod:`.replay_step` the exact sampled
 12-state model (simulation and force reconstruction), :mod:`.online` the one-step planner
-for a control loop; :mod:`.kernels`, :mod:`.modal_kernels` and :mod:`.design_kernels` hold
-their compiled loops. docs/method.md ("Coupled inertia") has the derivations.
+for a control loop; :mod:`.kernels`, :mod:`.modal_kernels`, :mod:`.design_kernels` and
+:mod:`.online_kernels` (the online planner's whole step) hold their compiled loops.
+docs/method.md ("Coupled inertia") has the derivations.
 
 May import: numpy, scipy, numba, :mod:`impplan_cli.naming`, :mod:`impplan_cli.errors` and
 other ``impplan_cli.core`` modules; never files, logs, signals, report, api or cli.

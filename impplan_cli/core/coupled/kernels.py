@@ -106,14 +106,15 @@ def sym_eig(A: FloatArray) -> tuple[FloatArray, FloatArray]:
                 t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
                 c = 1.0 / math.sqrt(t * t + 1.0)
                 s = t * c
+                # the rotation on both sides, M kept symmetric: rows p and q once
+                app, aqq = M[p, p], M[q, q]
                 for k in range(n):
-                    mkp, mkq = M[k, p], M[k, q]
-                    M[k, p] = c * mkp - s * mkq
-                    M[k, q] = s * mkp + c * mkq
-                for k in range(n):
-                    mpk, mqk = M[p, k], M[q, k]
-                    M[p, k] = c * mpk - s * mqk
-                    M[q, k] = s * mpk + c * mqk
+                    if k != p and k != q:
+                        mkp, mkq = M[k, p], M[k, q]
+                        M[k, p] = M[p, k] = c * mkp - s * mkq
+                        M[k, q] = M[q, k] = s * mkp + c * mkq
+                M[p, p] = c * c * app - 2.0 * s * c * apq + s * s * aqq
+                M[q, q] = s * s * app + 2.0 * s * c * apq + c * c * aqq
                 M[p, q] = 0.0
                 M[q, p] = 0.0
                 for k in range(n):
