@@ -108,3 +108,23 @@ def test_intrinsic_damping_below_the_plan_only_lowers_the_command() -> None:
     np.testing.assert_array_equal(K, K0)
     np.testing.assert_array_equal(D_total, D0)
     np.testing.assert_allclose(D, D0 - np.diag(d_int), rtol=0, atol=1e-12)
+
+
+def test_every_kind_of_step_keeps_the_exact_worst_case_within_b() -> None:
+    from impplan_cli.core.coupled.worst_case import worst_case
+
+    lam, b = schedule_inputs(120)
+    d_int = np.array([40.0, 5.0, 5.0, 2.0, 0.2, 0.2])
+    planner = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE, d_intrinsic=d_int)
+    kinds: dict[str, list[int]] = {"full": [], "limited": [], "warm": []}
+    outputs = []
+    for i in range(len(lam)):
+        K, D = planner.step(lam[i], b[i])
+        outputs.append((K, D + np.diag(d_int)))
+        kind = "full" if planner.full_design else ("limited" if planner.limited else "warm")
+        kinds[kind].append(i)
+    assert all(kinds.values())
+    for i in [*kinds["full"], *kinds["limited"][::4], *kinds["warm"][::15]]:
+        K, D_total = outputs[i]
+        peak = worst_case(lam[i], K, D_total, X0, XDOT0).peak  # by expm, not the modal form
+        assert np.all(peak <= b[i] * (1.0 + 1e-8)), (i, peak / b[i])
