@@ -2,10 +2,11 @@
 
 The loops are compiled on first use and cached on disk (numba's ``cache=True``: beside the
 sources when that folder is writable, else in the user's cache folder). Compiling them all
-takes tens of seconds, which the first ``identify`` or ``replay`` after an install would
-otherwise spend. This runs the chain once on short simulated logs in a temporary folder, so
-every loop the commands use is compiled with the argument types they pass, and cached;
-``make`` runs it right after installing. Run it again after upgrading numba or impplan.
+takes tens of seconds, which the first ``simulate``, ``plan`` or ``replay`` after an install
+would otherwise spend (``identify`` uses none). This runs the chain once on
+short simulated logs in a temporary folder, so every loop the commands use is compiled with
+the argument types they pass, and cached; ``make`` runs it right after installing. Run it
+again after upgrading numba or impplan.
 """
 
 from __future__ import annotations

@@ -354,3 +354,36 @@ def test_correlated_residuals_are_warned_about(tmp_path: Path) -> None:
     assert "residuals on x are correlated" in result.warnings[0]
     assert result.to_json()["warnings"] == result.warnings
     assert result.to_json()["axes"]["x"]["residual_lag1"] == rho
+
+
+def test_identification_loads_no_compiled_loops() -> None:
+    """The identify API and the estimators, on every kind of trial (irregular sampling,
+    trials of 4 samples, controller damping, a fixed mass, cross-validation and prediction),
+    run without numba: importing it and loading a first compiled loop would cost ~0.9 s."""
+    import subprocess
+    import sys
+
+    code = """
+import sys
+import numpy as np
+from impplan_cli.api.identify import identify
+from impplan_cli.core.dynamics.free_response import response
+from impplan_cli.core.identification.fit import TrialData, identify_axis, predict
+
+identify(['sample_logs/identify.mcap'])
+rng = np.random.default_rng(0)
+trials = []
+for k in (800.0, 1000.0, 1200.0):
+    for n, d_c in ((4, 0.0), (300, 40.0), (500, 0.0)):
+        t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.5, 1.5, n - 1) / 400)])
+        x = response(30.0, 50.0 + d_c, k, t, x0=0.02) + rng.normal(scale=1e-4, size=n)
+        trials.append(TrialData(t, x, k, d_c))
+free = identify_axis(trials)
+fixed = identify_axis(trials, mass=30.0)
+predict(trials, m=free.output_error.m, d_intrinsic=free.output_error.d_intrinsic)
+assert abs(free.output_error.d_intrinsic - 50.0) < 2.0, free.output_error.d_intrinsic
+assert free.output_error.cv is not None and fixed.linear.cv is not None
+print('LOADED:' + ','.join(m for m in ('numba', 'llvmlite', 'scipy') if m in sys.modules))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "LOADED:"

@@ -167,10 +167,10 @@ def test_estimates_are_shown_to_their_intervals_precision(
     assert _with_interval(value, ci) == want
 
 
-def test_identify_imports_neither_scipys_optimizers_nor_plotting_nor_dask() -> None:
-    """scipy.optimize, its special functions, matplotlib and Dask's distributed would add
-    about a second to `impplan identify` between them: without --plot or a scheduler it reads
-    and fits without them (numba still imports scipy.linalg, to look for BLAS)."""
+def test_identify_imports_neither_numba_nor_scipy_nor_plotting_nor_dask() -> None:
+    """numba (importing it and loading a first compiled loop: about 0.9 s), scipy,
+    matplotlib and Dask's distributed would add seconds to `impplan identify` between them:
+    without --plot or a scheduler it reads and fits without any of them."""
     import subprocess
     import sys
 
@@ -178,8 +178,7 @@ def test_identify_imports_neither_scipys_optimizers_nor_plotting_nor_dask() -> N
         "import sys; from impplan_cli.cli import main;"
         "sys.argv = ['impplan', 'identify', 'sample_logs/identify.mcap', '--json'];"
         "exec('try:\\n main()\\nexcept SystemExit as e:\\n assert not e.code, e.code');"
-        "heavy = ('scipy.optimize', 'scipy.special', 'scipy.stats', 'matplotlib', 'dask',"
-        " 'distributed', 'control');"
+        "heavy = ('numba', 'llvmlite', 'scipy', 'matplotlib', 'dask', 'distributed', 'control');"
         "print('HEAVY:' + ','.join(m for m in heavy if m in sys.modules), file=sys.stderr)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

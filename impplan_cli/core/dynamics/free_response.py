@@ -25,8 +25,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.core.dynamics import kernels
-
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
@@ -34,11 +32,12 @@ _SERIES = 1e-2
 """Below this |s| t², the s-derivative of S is taken from its power series."""
 
 
-def _ec_es(
+def decaying_cos_sin(
     sigma: float | FloatArray, s: FloatArray, t: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``e^{-σt}``, ``e^{-σt} C`` and ``e^{-σt} S`` without overflow, for every sample
-    (``σ`` one value or one per sample)."""
+    (``σ`` one value or one per sample, ``s`` one per sample; C and S as in the module's
+    docstring)."""
     e = np.exp(-sigma * t)
     w = np.sqrt(np.abs(s))
     wt = w * t
@@ -83,7 +82,7 @@ def basis(
     t = np.asarray(t, dtype=float)
     sigma = d / (2.0 * m)
     s = np.broadcast_to(np.asarray(k, dtype=float) / m - sigma * sigma, t.shape)
-    _, ec, es = _ec_es(sigma, s, t)
+    _, ec, es = decaying_cos_sin(sigma, s, t)
     return ec + sigma * es, es
 
 
@@ -118,7 +117,7 @@ def basis_derivatives(
     sigma = d / (2.0 * m)
     k = np.broadcast_to(np.asarray(k, dtype=float), t.shape)
     s = k / m - sigma * sigma
-    e, ec, es = _ec_es(sigma, s, t)
+    e, ec, es = decaying_cos_sin(sigma, s, t)
     h1 = es
     h0 = ec + sigma * es
     # e^{-σt} ∂S/∂s = e^{-σt} (t C - S) / (2 s), from its series where that cancels.
@@ -205,8 +204,11 @@ class Integrator:
     """
 
     def __init__(self, t: FloatArray, segments: Segments) -> None:
+        from impplan_cli.core.dynamics import kernels  # compiled (numba): loaded on use only
+
         if np.any(segments.counts < 4):
             raise ValueError("every trial needs at least 4 samples to integrate")
+        self._kernels = kernels
         self.segments = segments
         n = len(t)
         self._starts = np.ascontiguousarray(segments.starts, dtype=np.intp)
@@ -219,11 +221,11 @@ class Integrator:
 
     def __call__(self, f: FloatArray) -> FloatArray:
         """``L f``: the cumulative integral of ``f`` ((N,) or (N, P)) from each trial's start."""
-        return self._apply(kernels.cumulative_into, f)
+        return self._apply(self._kernels.cumulative_into, f)
 
     def adjoint(self, v: FloatArray) -> FloatArray:
         """``Lᵀ v``, for propagating noise through the integrals."""
-        return self._apply(kernels.cumulative_adjoint_into, v)
+        return self._apply(self._kernels.cumulative_adjoint_into, v)
 
     def _apply(self, kernel: Any, values: FloatArray) -> FloatArray:
         arr = np.ascontiguousarray(values, dtype=np.float64)

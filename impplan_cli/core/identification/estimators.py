@@ -38,7 +38,7 @@ from impplan_cli.core.dynamics.free_response import (
     damping_ratio,
     natural_frequency,
 )
-from impplan_cli.core.identification import linear_kernels
+from impplan_cli.core.identification import integrated
 from impplan_cli.core.identification.student_t import t_quantile
 from impplan_cli.errors import InputError
 
@@ -245,45 +245,21 @@ class TrialSet:
         shorter than half a window joins the window before it; windows keep at least
         :data:`MIN_WINDOW` samples.
         """
-        sizes = np.empty(self.n, dtype=np.intp)
-        firsts = np.empty(self.seg.n, dtype=np.intp)
-        count = linear_kernels.windows_into(
-            self.t,
-            self.seg.starts,
-            self.seg.counts,
-            np.ascontiguousarray(lengths_s, dtype=np.float64),
-            MIN_WINDOW,
-            sizes,
-            firsts,
-        )
-        return Segments.from_counts(sizes[:count]), firsts
+        lengths = np.asarray(lengths_s, dtype=np.float64)
+        sizes, firsts = integrated.window_sizes(self.t, self.seg, lengths, MIN_WINDOW)
+        return Segments.from_counts(sizes), firsts
 
     def free_responses(
         self, m: float, d: float, x0: FloatArray, v0: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
-        """Each trial's response from ``x0``, ``v0``; and per trial ``Σ (x - fitted)²``,
-        ``Σ x``, ``Σ x²`` (J, 3)."""
-        seg = self.seg
-        if not self.k_positive:  # the recursion's transition matrix needs k > 0
-            h0, h1 = basis(m, d + self.dc, self.k, self.t)
-            fitted = np.asarray(x0[seg.ids] * h0 + v0[seg.ids] * h1)
-            return fitted, self.fit_sums(fitted)
-        fitted = np.empty(self.n)
-        sums = np.empty((seg.n, 3))
-        linear_kernels.free_response_into(
-            self.t,
-            self.x,
-            self.k_trial,
-            seg.starts,
-            seg.counts,
-            float(m),
-            float(d) + self.dc_trial,
-            np.ascontiguousarray(x0, dtype=np.float64),
-            np.ascontiguousarray(v0, dtype=np.float64),
-            fitted,
-            sums,
-        )
-        return fitted, sums
+        """Each trial's response from ``x0``, ``v0`` (closed form); and per trial
+        ``Σ (x - fitted)²``, ``Σ x``, ``Σ x²`` (J, 3)."""
+        counts = self.seg.counts
+        h0, h1 = basis(m, d + self.dc, self.k, self.t)
+        h0 *= np.repeat(x0, counts)
+        h1 *= np.repeat(v0, counts)
+        h0 += h1
+        return h0, self.fit_sums(h0)
 
     def split(self, v: FloatArray) -> tuple[FloatArray, ...]:
         """``v`` (N,) cut into the trials' pieces (views)."""
@@ -295,10 +271,16 @@ class TrialSet:
         starts = self.seg.starts.tolist()
         return list(zip(starts, (self.seg.starts + self.seg.counts).tolist(), strict=True))
 
+    @cached_property
+    def x_sums(self) -> FloatArray:
+        """Per trial ``Σ x`` and ``Σ x²`` (J, 2)."""
+        return np.column_stack([self.seg.sums(self.x), self.seg.sums(self.x * self.x)])
+
     def fit_sums(self, fitted: FloatArray) -> FloatArray:
         """Per trial ``Σ (x - fitted)²``, ``Σ x`` and ``Σ x²`` (J, 3)."""
-        seg, x = self.seg, self.x
-        return np.column_stack([seg.sums((x - fitted) ** 2), seg.sums(x), seg.sums(x * x)])
+        r = self.x - fitted
+        r *= r
+        return np.column_stack([self.seg.sums(r), self.x_sums])
 
     def trial_fits(self, fitted: FloatArray, sums: FloatArray | None = None) -> FloatArray:
         """NRMSE fit of each trial, %; ``sums`` as from :meth:`free_responses` if at hand."""
@@ -335,8 +317,8 @@ def fit_linear(
     regressor. The integrals accumulate noise as they run, so they are restarted every
     ``window_periods`` natural periods (from a first pass over whole trials): each window
     gets its own two terms, which is the same as restarting the integrals there. ``None``
-    integrates over whole trials. The passes over the samples are compiled loops
-    (:mod:`impplan_cli.core.identification.linear_kernels`).
+    integrates over whole trials. The passes over the samples are numpy operations on all
+    trials at once (:mod:`impplan_cli.core.identification.integrated`).
 
     Args:
         trials: Free responses with known k.
@@ -419,73 +401,54 @@ class _Integrated:
             raise ValueError("every trial needs at least 4 samples to integrate")
         self.p = p
         self.seg = p.seg
-        self.w = np.empty((p.n, 4))
-        self.regular = np.empty(p.seg.n, dtype=np.bool_)
-        self.x1 = np.empty(p.n)
-        self.x2 = np.empty(p.n)
-        self.rough = np.empty((3, 3))
-        linear_kernels.integrate_into(
-            p.t,
-            p.x,
-            p.seg.starts,
-            p.seg.counts,
-            self.w,
-            self.regular,
-            self.x1,
-            self.x2,
-        )
+        self.rule = integrated.CubicRule.on(p.t, p.seg)
+        self.x1 = self.rule.integrate(p.x)
+        self.x2 = self.rule.integrate(self.x1)
         if p.damped:
             # With a controller damping d_c the α column is -(k ∫∫x + d_c ∫x): k x2 + d_c x1
-            # = k (x2 + d_c/k x1), so the kernels run unchanged on x2 + d_c/k x1.
+            # = k (x2 + d_c/k x1), so the projections run unchanged on x2 + d_c/k x1.
             with np.errstate(divide="ignore", invalid="ignore"):
                 ratio = np.where(p.k_trial != 0, p.dc_trial / p.k_trial, 0.0)
             self.x2 += np.repeat(ratio, p.seg.counts) * self.x1
-        self.gram = np.empty((3, 3))
-        self.coef = np.empty((0, 3, 2))
+        self.projected: integrated.Projected | None = None
+
+    @property
+    def gram(self) -> FloatArray:
+        """(3, 3) Gram matrix of the columns projected in the last :meth:`solve`."""
+        assert self.projected is not None
+        return self.projected.gram
+
+    @property
+    def coef(self) -> FloatArray:
+        """(G, 3, 2) the affine fits of the columns on the segments of the last :meth:`solve`."""
+        assert self.projected is not None
+        return self.projected.coef
 
     def rough_mass(self) -> float:
-        """The mass of the estimate on whole trials, to a few digits (it sizes the windows)."""
-        p = self.p
-        linear_kernels.rough_gram_into(
-            p.t, p.x, p.k_trial, self.x1, self.x2, p.seg.starts, p.seg.counts, self.rough
-        )
-        return _inverse(_solve_gram(self.rough, mass=None)[1])
+        """The mass of the estimate on whole trials (it sizes the windows)."""
+        self.solve(self.p.seg, mass=None)
+        return _inverse(_solve_gram(self.gram, mass=None)[1])
 
     def solve(self, seg: Segments, *, mass: float | None) -> tuple[float, float]:
         """``(β, α)`` with the affine terms of ``seg`` (α = 1/mass when the mass is fixed);
         NaN when singular."""
         p = self.p
         self.seg = seg
-        self.coef = np.empty((seg.n, 3, 2))
-        trial = np.searchsorted(p.seg.starts, seg.starts, side="right") - 1  # of each segment
-        k_seg = p.k_trial[trial]
-        linear_kernels.projected_gram_into(
-            p.t, p.x, k_seg, self.x1, self.x2, seg.starts, seg.counts, self.coef, self.gram
-        )
+        if seg is p.seg:
+            k_seg = p.k_trial
+        else:
+            trial = np.searchsorted(p.seg.starts, seg.starts, side="right") - 1  # of each window
+            k_seg = p.k_trial[trial]
+        self.projected = integrated.projected_gram(p.t, p.x, self.x1, self.x2, k_seg, seg)
         return _solve_gram(self.gram, mass=mass)
 
     def sandwich(self, beta: float, alpha: float) -> FloatArray:
         """Gram matrix of ``Mᵀ`` applied to the projected columns of the last :meth:`solve`."""
-        p, seg = self.p, self.seg
-        out = np.empty((2, 2))
-        linear_kernels.sandwich_into(
-            p.t,
-            p.k_trial,
-            self.x1,
-            self.x2,
-            p.seg.starts,
-            p.seg.counts,
-            self.w,
-            self.regular,
-            seg.starts,
-            seg.counts,
-            self.coef,
-            beta,
-            alpha,
-            out,
-            p.dc_trial,
+        assert self.projected is not None
+        p = self.p
+        return integrated.sandwich(
+            self.rule, self.projected.cols, p.k_trial, p.dc_trial, beta, alpha
         )
-        return out
 
 
 def _solve_gram(g: FloatArray, *, mass: float | None) -> tuple[float, float]:

@@ -5,9 +5,8 @@ Every trial's closed-form response is fitted to its measured positions: one ``m`
 each trial's initial position and velocity solved for exactly at every step (variable
 projection). The minimisation is Levenberg-Marquardt over ``log m`` (which keeps the mass
 positive without bounds) and ``d_intrinsic`` on the normal equations of the projected
-Jacobian, which one compiled pass over the samples builds
-(:mod:`impplan_cli.core.identification.output_error_kernels`): with two unknowns, nothing of
-the size of the samples is left to factorise.
+Jacobian, which numpy builds for all trials at once (:func:`evaluate`): with two unknowns,
+nothing of the size of the samples is left to factorise.
 """
 
 from __future__ import annotations
@@ -18,7 +17,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from impplan_cli.core.identification import output_error_kernels
+from impplan_cli.core.dynamics.free_response import Segments, decaying_cos_sin
 from impplan_cli.core.identification.estimators import (
     Estimate,
     FloatArray,
@@ -34,6 +33,13 @@ between the residual and a Jacobian column, below which the refinement stops."""
 
 MAX_EVALUATIONS = 200
 """Evaluations of the responses after which the refinement stops, converged or not."""
+
+SERIES = 1e-2
+"""Below this ``|s| t²`` the s-derivative of S is taken from its power series (as
+:func:`impplan_cli.core.dynamics.free_response.basis_derivatives` does)."""
+
+TINY = np.finfo(np.float64).tiny
+"""The determinant of a trial's 2 x 2 system when it is exactly zero (no spread)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,33 +63,124 @@ class Evaluation:
 
 
 def evaluate(
-    p: TrialSet, m: float, d: float, *, fit_mass: bool = True, fitted: bool = False
+    p: TrialSet,
+    m: float,
+    d: float,
+    *,
+    fit_mass: bool = True,
+    fitted: bool = False,
+    jacobian: bool = True,
 ) -> Evaluation:
     """The responses of ``p`` under mass ``m`` and intrinsic damping ``d``, with the normal
-    equations of the output error (see :class:`Evaluation`)."""
-    seg = p.seg
-    j = seg.n
-    size = 2 if fit_mass else 1
-    normal = np.empty((size, size + 1))
-    coef = np.empty((j, 2))
-    sums = np.empty((j, 3))
-    out = np.empty(p.n if fitted else 0)
-    output_error_kernels.projected_fit_into(
-        p.t,
-        p.x,
-        p.k_trial,
-        float(d) + p.dc_trial,
-        seg.starts,
-        seg.counts,
-        float(m),
-        fit_mass,
-        coef,
+    equations of the output error (see :class:`Evaluation`; ``normal`` is (0, 0) without
+    ``jacobian``).
+
+    Trial j is a free response of ``m x'' + (d + d_c[j]) x' + k[j] x = 0``: its
+    ``h0 = e^{-σt} (C + σ S)`` and ``h1 = e^{-σt} S`` are those of
+    :func:`~impplan_cli.core.dynamics.free_response.basis`, for all trials at once.
+    """
+    seg, x = p.seg, p.x
+    counts = seg.counts
+    sigma = (d + p.dc_trial) / (2.0 * m)  # (J,)
+    s = p.k_trial / m - sigma * sigma
+    sigma_n = np.repeat(sigma, counts)
+    e, ec, es = decaying_cos_sin(sigma_n, np.repeat(s, counts), p.t)
+    h0 = sigma_n * es
+    h0 += ec
+    basis = _Basis(seg, h0, es)
+    c0, c1 = basis.fit(x)
+    fit = basis.combine(c0, c1)
+    r = x - fit
+    ssr = seg.sums(r * r)
+    cost = float(ssr.sum())
+    normal = np.empty((0, 0))
+    if jacobian:
+        normal = _normal_equations(p, m, sigma, s, (e, ec, es), basis, (c0, c1), fit, r)
+        if not fit_mass:
+            normal = normal[1:, 1:]
+    return Evaluation(
+        cost if math.isfinite(cost) else math.inf,
         normal,
-        sums,
-        out,
+        np.column_stack([c0, c1]),
+        np.column_stack([ssr, p.x_sums]),
+        fit if fitted else np.empty(0),
     )
-    cost = float(sums[:, 0].sum())
-    return Evaluation(cost if math.isfinite(cost) else math.inf, normal, coef, sums, out)
+
+
+class _Basis:
+    """Each trial's ``h0``, ``h1`` (N,) and the least-squares fits by them, per trial."""
+
+    def __init__(self, seg: Segments, h0: FloatArray, h1: FloatArray) -> None:
+        self.seg, self.h0, self.h1 = seg, h0, h1
+        g00, g01, g11 = seg.sums(h0 * h0), seg.sums(h0 * h1), seg.sums(h1 * h1)
+        det = g00 * g11 - g01 * g01
+        det[det == 0.0] = TINY  # (a trial without spread)
+        self.g00, self.g01, self.g11, self.det = g00, g01, g11, det
+
+    def fit(self, v: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(J,) each, per trial the ``(a, b)`` of the least-squares ``a h0 + b h1`` to ``v``."""
+        b0, b1 = self.seg.sums(self.h0 * v), self.seg.sums(self.h1 * v)
+        g00, g01, g11, det = self.g00, self.g01, self.g11, self.det
+        return (g11 * b0 - g01 * b1) / det, (g00 * b1 - g01 * b0) / det
+
+    def combine(self, a: FloatArray, b: FloatArray) -> FloatArray:
+        """(N,) ``a h0 + b h1`` with ``a``, ``b`` (J,) per trial."""
+        counts = self.seg.counts
+        out = np.repeat(a, counts) * self.h0
+        out += np.repeat(b, counts) * self.h1
+        return out
+
+
+def _normal_equations(
+    p: TrialSet,
+    m: float,
+    sigma: FloatArray,
+    s: FloatArray,
+    exps: tuple[FloatArray, FloatArray, FloatArray],
+    basis: _Basis,
+    coef: tuple[FloatArray, FloatArray],
+    fit: FloatArray,
+    r: FloatArray,
+) -> FloatArray:
+    """(2, 3) ``JᵀJ`` and ``Jᵀr`` of the projected Jacobian with respect to ``(m, d)``.
+
+    The response ``x0 h0 + xdot0 h1`` moves along ``σ`` by ``A = x0 e^{-σt} S - t fit`` and
+    along ``s`` by ``B = (σ x0 + xdot0) e^{-σt} ∂S/∂s - x0 t e^{-σt} S / 2`` (the derivatives
+    of :func:`~impplan_cli.core.dynamics.free_response.basis_derivatives`); m and d move
+    ``σ = d/2m`` and ``s = k/m - σ²`` by per-trial factors, so a column of the Jacobian is
+    ``-(∂σ (A - PA) + ∂s (B - PB))``, ``P`` the least-squares fit by the trial's ``h0``, ``h1``
+    (Kaufman's variable projection, the initial conditions projected out).
+    """
+    e, ec, es = exps
+    c0, c1 = coef
+    counts = p.seg.counts
+    t = p.t
+    s_n = np.repeat(s, counts)
+    # e^{-σt} ∂S/∂s = e^{-σt} (t C - S) / (2 s), from its series where that cancels.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        eq = (t * ec - es) / (2.0 * s_n)
+    small = np.flatnonzero(np.abs(s_n) * t * t < SERIES)
+    if small.size:
+        ts, ss = t[small], s_n[small]
+        t3 = ts * ts * ts
+        eq[small] = e[small] * (
+            -t3 / 6.0 + ss * t3 * ts * ts / 60.0 - ss * ss * t3 * ts**4 / 1680.0
+        )
+    c0_n = np.repeat(c0, counts)
+    along_sigma = c0_n * es
+    along_sigma -= t * fit
+    along_s = np.repeat(sigma * c0 + c1, counts) * eq
+    along_s -= 0.5 * c0_n * (t * es)
+    for v in (along_sigma, along_s):
+        v -= basis.combine(*basis.fit(v))
+    # ∂σ/∂m = -σ/m, ∂σ/∂d = 1/(2m), ∂s/∂m = (2σ² - k/m)/m, ∂s/∂d = -σ/m (per trial).
+    ds_dd = np.repeat(-sigma / m, counts)
+    jm = ds_dd * along_sigma  # (∂σ/∂m = ∂s/∂d)
+    jm += np.repeat((2.0 * sigma * sigma - p.k_trial / m) / m, counts) * along_s
+    jd = (0.5 / m) * along_sigma
+    jd += ds_dd * along_s
+    a00, a01, a11 = _dot(jm, jm), _dot(jm, jd), _dot(jd, jd)
+    return np.array([[a00, a01, -_dot(jm, r)], [a01, a11, -_dot(jd, r)]])
 
 
 def fit_output_error(
@@ -115,9 +212,13 @@ def fit_output_error(
             return m_start, float(theta[0])
         return math.exp(float(theta[0])), float(theta[1])
 
+    lowest: list[tuple[float, float, Evaluation]] = []  # the lowest cost's: where LM stands
+
     def at(theta: FloatArray) -> tuple[float, FloatArray, FloatArray]:
         m, d = params(theta)
-        ev = evaluate(p, m, d, fit_mass=not fixed)
+        ev = evaluate(p, m, d, fit_mass=not fixed, fitted=True)
+        if not lowest or ev.cost < lowest[0][2].cost:
+            lowest[:] = [(m, d, ev)]
         a, g = ev.normal[:, :-1], ev.normal[:, -1]
         if not fixed:  # ∂/∂ log m = m ∂/∂m
             scale = np.array([m, 1.0])
@@ -129,7 +230,10 @@ def fit_output_error(
         at, theta0, x_scale=np.array([d_scale] if fixed else [1.0, d_scale]), max_nfev=cap
     )
     m, d = params(theta)
-    ev = evaluate(p, m, d, fit_mass=not fixed, fitted=True)
+    if lowest and lowest[0][:2] == (m, d):  # (LM ends where it stands: the lowest cost)
+        ev = lowest[0][2]
+    else:
+        ev = evaluate(p, m, d, fit_mass=not fixed, fitted=True)
     n_par = len(theta0) + 2 * p.seg.n
     dof = max(p.n - n_par, 1)
     sigma2 = ev.cost / dof
@@ -212,6 +316,12 @@ def _orthogonal(g: FloatArray, diag: FloatArray, cost: float, tol: float) -> boo
     return bool(cosines.max() <= tol)
 
 
+def _dot(a: FloatArray, b: FloatArray) -> float:
+    """``a · b`` of two tall vectors without BLAS: memory-bound, and BLAS's threads would only
+    add their start-up (and, on a busy machine, much waiting) to it."""
+    return float(np.einsum("i,i->", a, b))
+
+
 def _norm(v: FloatArray) -> float:
     return float(math.sqrt(float(v @ v)))
 
@@ -221,4 +331,4 @@ def predict(
 ) -> tuple[FloatArray, ...]:
     """Each trial's response under (m, d_intrinsic), from its least-squares initial conditions."""
     p = TrialSet(trials)
-    return p.split(evaluate(p, m, d_intrinsic, fit_mass=False, fitted=True).fitted)
+    return p.split(evaluate(p, m, d_intrinsic, fitted=True, jacobian=False).fitted)

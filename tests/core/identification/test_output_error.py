@@ -1,5 +1,5 @@
-"""The output-error refinement: its compiled pass against numpy's closed forms, its
-minimisation against scipy's Levenberg-Marquardt on the same problem."""
+"""The output-error refinement: its evaluation against the closed forms column by column,
+its minimisation against scipy's Levenberg-Marquardt on the same problem."""
 
 from __future__ import annotations
 
@@ -69,7 +69,7 @@ def numpy_reference(p: TrialSet, m: float, d: float) -> dict[str, FloatArray]:
         (50.0, (20.0, 60.0), 0.0),  # controller damping per trial
     ],
 )
-def test_the_compiled_pass_equals_numpys_closed_forms(
+def test_the_evaluation_equals_the_closed_forms_column_by_column(
     d: float, d_c: tuple[float, ...], jitter: float
 ) -> None:
     p = trial_set(30.0, d, d_c=d_c, jitter=jitter, seed=3)

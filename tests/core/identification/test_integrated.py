@@ -1,10 +1,11 @@
-"""The compiled integrated-form estimator against its definition in numpy operators.
+"""The integrated-form estimator's passes against their definitions.
 
 The reference builds the same estimate from :class:`Integrator` (the cumulative integral
-as a linear operator, with its adjoint), explicit per-window affine projections,
-:func:`numpy.linalg.lstsq` and the closed-form free response; the compiled loops must
-agree with it to rounding, on uniform and jittered sample times, with and without a fixed
-mass, for any damping ratio.
+as a linear operator, with its adjoint, in compiled loops of their own), explicit per-window
+affine projections, :func:`numpy.linalg.lstsq` and the closed-form free response; the
+estimator's passes over all trials at once must agree with it to rounding, on uniform and
+jittered sample times, with and without a fixed mass, for any damping ratio. The cubic rule
+itself is checked against exact integrals of cubics and its adjoint against the transpose.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from impplan_cli.core.dynamics.free_response import Integrator, Segments, basis
-from impplan_cli.core.identification.estimators import MIN_WINDOW, TrialSet, fit_linear
+from impplan_cli.core.identification.estimators import MIN_WINDOW, TrialData, TrialSet, fit_linear
 from tests.core.identification.test_fit import trials_for
 
 
@@ -193,88 +194,75 @@ def test_free_responses_follow_the_closed_form(zeta: float) -> None:
 @pytest.mark.parametrize("zeta", [0.05, 0.4, 1.8])
 @pytest.mark.parametrize("jitter", [0.0, 0.2])
 def test_the_rough_mass_is_the_whole_trial_estimate(zeta: float, jitter: float) -> None:
-    """The mass that sizes the windows, from moments in one pass, is the whole-trial
-    estimate's to a few digits fewer than rounding."""
+    """The mass that sizes the windows is the estimate's over whole trials."""
     from impplan_cli.core.identification.estimators import _Integrated
 
     m, k = 30.0, (800.0, 1000.0, 1200.0)
     d = zeta * 2 * np.sqrt(k[0] * m)
     trials = trials_for(m, d, k, (0.02, 0.05), reps=2, noise=5e-4, jitter=jitter, v0=0.03)
-    work = _Integrated(TrialSet(trials))
-    rough_mass = work.rough_mass()
-    rough = work.rough.copy()
-    exact = fit_linear(trials, window_periods=None).m
-    work.solve(work.p.seg, mass=None)
-    scale = np.sqrt(np.outer(np.diag(work.gram), np.diag(work.gram)))
-    np.testing.assert_allclose(rough[:2] / scale[:2], work.gram[:2] / scale[:2], rtol=0, atol=1e-9)
-    assert rough_mass == pytest.approx(exact, rel=1e-8)
+    rough_mass = _Integrated(TrialSet(trials)).rough_mass()
+    assert rough_mass == pytest.approx(fit_linear(trials, window_periods=None).m, rel=1e-12)
+    assert rough_mass == pytest.approx(m, rel=0.1)  # (rough: the windows need a period)
 
 
-@settings(max_examples=40, deadline=None)
-@given(
-    counts=st.lists(st.integers(4, 120), min_size=1, max_size=5),
-    irregular=st.lists(st.booleans(), min_size=5, max_size=5),
-    seed=st.integers(0, 1000),
-)
-def test_regular_trials_share_their_weights_exactly(
-    counts: list[int], irregular: list[bool], seed: int
-) -> None:
-    """Trials sampled at one rate keep one set of interior weights; the integrals and the
-    sandwich are then the very numbers the per-interval weights give."""
-    from impplan_cli.core.dynamics.kernels import interval_weights
-    from impplan_cli.core.identification import linear_kernels as lk
-    from impplan_cli.core.identification.estimators import _Integrated
-
+def _trials(counts: list[int], kind: str, seed: int) -> TrialSet:
+    """Trials of the given lengths at about 400 Hz: ``regular`` (i / 400), ``ns`` (stamps
+    rounded to the nanosecond, as logs give them), ``jitter`` (intervals 0.5 to 1.5 of the
+    period) or ``gap`` (regular with one longer interval)."""
     rng = np.random.default_rng(seed)
     trials = []
-    for n, bad in zip(counts, irregular, strict=False):
-        t = np.arange(n) / 400.0  # what the ns-rounded times from a release look like
-        if bad and n > 6:
-            t[n // 2 :] += 1e-5  # one longer interval
-        trials.append(type("T", (), {"t": t, "x": rng.normal(size=n), "k": 900.0})())
-    p = TrialSet(trials)
-    work = _Integrated(p)
-    want_regular = [
-        n >= 5 and not (bad and n > 6) for n, bad in zip(counts, irregular, strict=False)
-    ]
-    assert work.regular.tolist() == want_regular
-    # Every interval's own weights; the irregular path reuses the last ones within 1e-12.
-    own = np.zeros((p.n, 4))
-    for s, n in zip(p.seg.starts, p.seg.counts, strict=True):
-        for i in range(s + 1, s + n):
-            own[i] = interval_weights(p.t, i, s, s + n)[1:]
-    full = work.w.copy()  # what the irregular path would have for every interval
-    for g, (s, n) in enumerate(zip(p.seg.starts, p.seg.counts, strict=True)):
-        if work.regular[g]:  # the first interior interval's, and the two edges' own
-            np.testing.assert_array_equal(work.w[s], own[s + 2])
-            np.testing.assert_array_equal(work.w[[s + 1, s + n - 1]], own[[s + 1, s + n - 1]])
-            full[s + 2 : s + n - 1] = work.w[s]
-        np.testing.assert_allclose(full[s + 1 : s + n], own[s + 1 : s + n], rtol=1e-11)
-    integ = Integrator(p.t, p.seg)
-    np.testing.assert_allclose(work.x1, integ(p.x), rtol=1e-10, atol=1e-15)
-    np.testing.assert_allclose(work.x2, integ(integ(p.x)), rtol=1e-10, atol=1e-16)
-    for seg in (p.seg, p.windows(np.full(p.seg.n, 0.04))[0]):  # whole trials, and windows
-        beta, alpha = work.solve(seg, mass=None)
-        meat = work.sandwich(beta, alpha)
-        general = np.empty((2, 2))
-        lk.sandwich_into(
-            p.t,
-            p.k_trial,
-            work.x1,
-            work.x2,
-            p.seg.starts,
-            p.seg.counts,
-            full,
-            np.zeros(p.seg.n, np.bool_),
-            seg.starts,
-            seg.counts,
-            work.coef,
-            beta,
-            alpha,
-            general,
-            np.zeros(p.seg.n),
-        )
-        np.testing.assert_array_equal(meat, general)  # bit for bit
+    for n in counts:
+        t = np.arange(n) / 400.0
+        if kind == "ns":
+            t = np.round((t + rng.uniform(0, 1e-3)) * 1e9) / 1e9
+            t -= t[0]
+        elif kind == "jitter":
+            t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.5, 1.5, n - 1) / 400)])
+        elif kind == "gap" and n > 6:
+            t[n // 2 :] += 1e-3
+        x = np.sin(7.0 * t + seed) * np.exp(-t) + rng.normal(scale=1e-3, size=n)
+        trials.append(TrialData(t, x, 900.0))
+    return TrialSet(trials)
+
+
+@pytest.mark.parametrize("kind", ["regular", "ns", "jitter", "gap"])
+def test_the_cubic_rule_is_exact_for_cubics(kind: str) -> None:
+    """On any sample times, the running integral of a cubic is its antiderivative (trials of
+    4 samples included: a single cubic through all of them)."""
+    from impplan_cli.core.identification.integrated import CubicRule
+
+    p = _trials([4, 5, 6, 37, 400], kind, seed=1)
+    rule = CubicRule.on(p.t, p.seg)
+    coef = np.array([0.3, -2.0, 5.0, -7.0])  # c0 + c1 t + c2 t² + c3 t³
+    f = np.polynomial.polynomial.polyval(p.t, coef)
+    exact = np.polynomial.polynomial.polyval(p.t, np.polynomial.polynomial.polyint(coef))
+    np.testing.assert_allclose(rule.integrate(f), exact, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("kind", ["regular", "ns", "jitter", "gap"])
+def test_the_cubic_rule_is_the_compiled_operator_and_its_adjoint_the_transpose(kind: str) -> None:
+    from impplan_cli.core.identification.integrated import CubicRule
+
+    p = _trials([4, 5, 9, 120, 4, 333], kind, seed=2)
+    rule = CubicRule.on(p.t, p.seg)
+    reference = Integrator(p.t, p.seg)
+    rng = np.random.default_rng(3)
+    f, v = rng.normal(size=p.n), rng.normal(size=p.n)
+    lf, ltv = rule.integrate(f), rule.adjoint(v)
+    np.testing.assert_allclose(lf, reference(f), rtol=1e-11, atol=1e-14)
+    np.testing.assert_allclose(ltv, reference.adjoint(v), rtol=1e-11, atol=1e-14)
+    assert float(lf @ v) == pytest.approx(float(f @ ltv), rel=1e-12)  # <L f, v> = <f, Lᵀ v>
+    assert (lf[p.seg.starts] == 0.0).all()
+
+
+def test_running_sums_restart_at_every_segment() -> None:
+    from impplan_cli.core.identification.integrated import running_sums
+
+    seg = Segments.from_counts([1, 4, 2, 7])
+    v = np.random.default_rng(4).normal(size=14)
+    pieces = zip(seg.starts, seg.counts, strict=True)
+    want = np.concatenate([np.cumsum(v[s : s + n]) for s, n in pieces])
+    np.testing.assert_allclose(running_sums(v, seg), want, rtol=1e-14, atol=1e-15)
 
 
 def test_a_fixed_mass_on_trials_without_motion_gives_nan_not_an_error() -> None:
@@ -284,34 +272,3 @@ def test_a_fixed_mass_on_trials_without_motion_gives_nan_not_an_error() -> None:
     assert est.m == 30.0
     assert np.isnan(est.d_intrinsic)
     assert np.isnan(est.d_intrinsic_ci95).all()
-
-
-@pytest.mark.parametrize("n", [5, 6, 7, 50, 333])
-def test_regular_integrals_are_the_per_interval_sums_bit_for_bit(n: int) -> None:
-    """The one-pass integrals of a regular trial: each running sum term by term as the
-    two separate passes make it (one set of interior weights, the edges' own)."""
-    from impplan_cli.core.dynamics.kernels import interval_weights
-    from impplan_cli.core.identification.estimators import _Integrated
-
-    t = np.arange(n) / 400.0
-    x = np.random.default_rng(n).normal(size=n)
-    work = _Integrated(TrialSet([type("T", (), {"t": t, "x": x, "k": 900.0})()]))
-    assert work.regular.tolist() == [True]
-    inner = work.w[0]
-    weights = [None] + [
-        interval_weights(t, i, 0, n)[1:] if i in (1, n - 1) else tuple(inner) for i in range(1, n)
-    ]
-    x1, x2 = np.zeros(n), np.zeros(n)
-    for v, out in ((x, x1), (x1, x2)):
-        acc = 0.0
-        for i in range(1, n):
-            f = min(max(i - 2, 0), n - 4)
-            w0, w1, w2, w3 = weights[i]
-            if out is x1:
-                acc += w0 * v[f] + w1 * v[f + 1] + w2 * v[f + 2] + w3 * v[f + 3]
-            else:
-                acc += w0 * v[f] + w1 * v[f + 1]
-                acc += w2 * v[f + 2] + w3 * v[f + 3]
-            out[i] = acc
-    np.testing.assert_array_equal(work.x1, x1)
-    np.testing.assert_array_equal(work.x2, x2)
