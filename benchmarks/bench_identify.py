@@ -11,8 +11,9 @@ written as the MCAP file it writes by default (zstd, about 38 MB) and as a ROS 1
 Figures, per log (the best of several runs each; the machine is shared, so CPU time, which
 does not count waiting for a core, is given beside wall time):
 
-- ``impplan identify LOG --json`` as a process, interpreter start and imports included,
-  numba's cache warm (target: at most 2 s on the MCAP log);
+- ``impplan identify LOG --json`` as a process, interpreter start and imports included, the
+  log in the page cache (target: at most 2 s on the MCAP log); it imports neither numba nor
+  scipy;
 - ``impplan errors LOG --json`` as a process on the same log, and the ratio (target: at
   most 2x on the bag);
 - ``identify()`` in this process, split into reading the log, finding the trials, and
@@ -124,7 +125,7 @@ def time_log(name: str, log: Path) -> tuple[tuple[float, float], tuple[float, fl
 
     identify_cmd = [sys.executable, "-m", "impplan_cli", "identify", str(log), "--json"]
     errors_cmd = [sys.executable, "-m", "impplan_cli", "errors", str(log), "--json"]
-    subprocess.run(identify_cmd, check=True, capture_output=True)  # numba's cache, the pages
+    subprocess.run(identify_cmd, check=True, capture_output=True)  # the pages, the bytecode
     t_cli, c_cli = run_process(identify_cmd)
     t_err, c_err = run_process(errors_cmd)
     print(

@@ -339,7 +339,8 @@ def fit_linear(
             m_window = work.rough_mass()
         if np.isfinite(m_window) and m_window > 0:
             k_trial = p.k_trial
-            lengths = window_periods * 2.0 * np.pi * np.sqrt(m_window / k_trial)
+            with np.errstate(divide="ignore", invalid="ignore"):  # (k = 0: the whole trial)
+                lengths = window_periods * 2.0 * np.pi * np.sqrt(m_window / k_trial)
             windows, firsts = p.windows(lengths)
     beta, alpha = work.solve(windows, mass=mass)
     m = _inverse(alpha) if mass is None else float(mass)

@@ -35,6 +35,10 @@ from impplan_cli.core.dynamics.free_response import Segments
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
+_quiet = np.errstate(divide="ignore", invalid="ignore", over="ignore")
+"""As the loops over samples would be: degenerate times (two samples at one instant) give
+NaN weights, hence a NaN estimate, not warnings."""
+
 
 def running_sums(v: FloatArray, seg: Segments) -> FloatArray:
     """``v``'s running sums from each segment's start (its first element included).
@@ -90,6 +94,7 @@ class CubicRule:
     last: FloatArray
 
     @classmethod
+    @_quiet
     def on(cls, t: FloatArray, seg: Segments) -> CubicRule:
         """The weights for the times ``t`` (N,) of the trials ``seg`` (>= 4 samples each)."""
         n = len(t)
@@ -97,7 +102,7 @@ class CubicRule:
         if n >= 4:
             # Samples at a < 0 = origin < b < c; the weights in closed form, and the origin's
             # from their sum, which is b (constants integrate exactly). The rows that span two
-            # trials are computed too, then zeroed (their divisions may fail: no warning).
+            # trials are computed too, then zeroed.
             origin = t[1:-2]
             a = t[:-3] - origin
             b = t[2:-1] - origin
@@ -123,6 +128,7 @@ class CubicRule:
         last = _lagrange_integrals(tail - tail[:, 2:3], tail[:, 3] - tail[:, 2])
         return cls(seg, inner, first, last)
 
+    @_quiet
     def integrate(self, f: FloatArray) -> FloatArray:
         """``L f``: the cumulative integral of ``f`` (N,) from each trial's start (0 there)."""
         seg, w = self.seg, self.inner
@@ -140,6 +146,7 @@ class CubicRule:
         inc[s] = 0.0
         return running_sums(inc, seg)
 
+    @_quiet
     def adjoint(self, v: FloatArray) -> FloatArray:
         """``Lᵀ v`` for ``v`` (N,): the transpose of :meth:`integrate`.
 

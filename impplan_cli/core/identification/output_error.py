@@ -38,6 +38,9 @@ SERIES = 1e-2
 """Below this ``|s| t²`` the s-derivative of S is taken from its power series (as
 :func:`impplan_cli.core.dynamics.free_response.basis_derivatives` does)."""
 
+_LOG_MAX = math.log(np.finfo(np.float64).max)
+"""The largest ``log m`` whose ``exp`` is finite."""
+
 TINY = np.finfo(np.float64).tiny
 """The determinant of a trial's 2 x 2 system when it is exactly zero (no spread)."""
 
@@ -62,6 +65,7 @@ class Evaluation:
     fitted: FloatArray
 
 
+@np.errstate(divide="ignore", invalid="ignore", over="ignore")  # (a step too far: inf cost)
 def evaluate(
     p: TrialSet,
     m: float,
@@ -210,12 +214,15 @@ def fit_output_error(
     def params(theta: FloatArray) -> tuple[float, float]:
         if fixed:
             return m_start, float(theta[0])
-        return math.exp(float(theta[0])), float(theta[1])
+        log_m = float(theta[0])
+        return (math.exp(log_m) if log_m < _LOG_MAX else math.inf), float(theta[1])
 
     lowest: list[tuple[float, float, Evaluation]] = []  # the lowest cost's: where LM stands
 
     def at(theta: FloatArray) -> tuple[float, FloatArray, FloatArray]:
         m, d = params(theta)
+        if not (0.0 < m < math.inf):  # (a step to an overflowing or a vanishing mass)
+            return math.inf, np.zeros((len(theta), len(theta))), np.zeros(len(theta))
         ev = evaluate(p, m, d, fit_mass=not fixed, fitted=True)
         if not lowest or ev.cost < lowest[0][2].cost:
             lowest[:] = [(m, d, ev)]
@@ -237,7 +244,11 @@ def fit_output_error(
     n_par = len(theta0) + 2 * p.seg.n
     dof = max(p.n - n_par, 1)
     sigma2 = ev.cost / dof
-    cov_theta = np.asarray(sigma2 * np.linalg.pinv(ev.normal[:, :-1]), dtype=float)
+    jtj = ev.normal[:, :-1]
+    if np.isfinite(jtj).all():
+        cov_theta = np.asarray(sigma2 * np.linalg.pinv(jtj), dtype=float)
+    else:  # (no finite response near the start: nothing to say)
+        cov_theta = np.full(jtj.shape, np.nan)
     x0, v0 = ev.coef[:, 0], ev.coef[:, 1]
     est = _estimate(
         p, "output_error", m, d, cov_theta, fixed, x0, v0, ev.fitted, sigma2, dof, nfev, ev.sums

@@ -194,3 +194,39 @@ def test_a_start_without_a_damping_still_converges() -> None:
     oe = fit_output_error(trials, start=nan_start)
     assert oe.m == pytest.approx(good.m, rel=1e-8)
     assert oe.d_intrinsic == pytest.approx(good.d_intrinsic, rel=1e-8)
+
+
+def test_a_response_that_overflows_is_an_infinite_cost_without_warnings() -> None:
+    """A Levenberg-Marquardt step far off (a tiny mass, a negative damping) makes responses
+    that overflow: the evaluation says so by an infinite cost, which the step is then
+    rejected for, and warns of nothing."""
+    import warnings
+
+    p = trial_set(30.0, 50.0, seed=7)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ev = evaluate(p, 1e-3, -50.0)
+    assert ev.cost == np.inf
+
+
+def test_trials_too_short_for_the_refinement_give_estimates_not_an_error() -> None:
+    """Every trial of 4 samples: 2 unknowns per trial leave almost nothing to fit, and the
+    refinement may find no finite response near its start; both estimators still return
+    (with intervals NaN where there is nothing to say), without warnings."""
+    import warnings
+
+    from impplan_cli.core.identification.fit import identify_axis
+
+    rng = np.random.default_rng(8)
+    t = np.arange(4) / 400.0
+    trials = [
+        TrialData(t, response(30.0, 50.0, k, t, x0=0.02) + rng.normal(scale=1e-4, size=4), k)
+        for k in (800.0, 1200.0)
+        for _ in range(3)
+    ]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for mass in (None, 30.0):
+            res = identify_axis(trials, mass=mass)
+            assert res.output_error.m > 0
+            assert res.linear.dof >= 1
