@@ -46,14 +46,19 @@ WORKERS_TIMEOUT_S = 60.0
 
 PARALLEL_MIN_S = 15.0
 """Without ``--jobs``, local processes are started only for work estimated to take at least
-this long in this process, s: starting a local cluster, importing impplan in its workers and
-shutting it down costs 3-6 s on two cores, which shorter work never wins back."""
+this long in this process, s. The cluster is up in about 0.4 s (its workers forked from a
+preloaded server, the items meanwhile run here), but its processes spend about 2 s of CPU
+starting, joining and shutting down, and the reader here already keeps a second core busy
+part of the time: on two cores, ``--jobs 2`` loses on 4 s of work (1.2x ``--jobs 1``) and wins
+from about 15 s (0.93x on 19 s; ``make bench``, docs/fleet.md)."""
 
-WORK_S = {"errors": (0.015, 0.01), "identify": (0.3, 0.02), "replay": (0.4, 0.05)}
+WORK_S = {"errors": (0.01, 0.005), "identify": (0.1, 0.015), "replay": (0.4, 0.05)}
 """Work in this process by command, s: per log and per MB of log (measured warm on two cores:
-``errors`` reads 10 logs of 300 s, 346 MB, in 3.2 s and 1 000 logs of 0.5 s in 15 s;
-``identify`` the 232 MB bag of the paper's design in 0.6 s of fitting and reading; ``replay``
-with two comparisons 0.4-1.1 s for the sample logs): what :func:`estimate_s` sums."""
+``errors`` reads 10 MCAP logs of 600 s, 70 MB each, in 0.35 s a log and 1 000 logs of 0.5 s
+in 9 ms a log; ``identify`` the paper's design in 0.66 s as a 38 MB MCAP and 0.45 s as a 232
+MB bag; ``replay`` with two comparisons 0.4-1.1 s for the sample logs): what
+:func:`estimate_s` sums. A bag, uncompressed, reads faster per MB than an MCAP: the estimate
+is an MCAP's."""
 
 MAX_BATCH = 16
 """Items per task at most."""
