@@ -120,7 +120,7 @@ def main() -> None:
 def time_log(name: str, log: Path) -> tuple[tuple[float, float], tuple[float, float]]:
     """Time ``identify`` and ``errors`` on ``log``; returns the process's (wall, CPU) s and
     the ratios to ``errors`` (wall, CPU)."""
-    from impplan_cli.api.identify import _detect, _fit_all, identify
+    from impplan_cli.api.identify.run import _detect, _fit_all, identify
     from impplan_cli.signals.load import load_tracking
 
     identify_cmd = [sys.executable, "-m", "impplan_cli", "identify", str(log), "--json"]
