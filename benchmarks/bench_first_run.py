@@ -36,14 +36,17 @@ def commands(out: Path) -> dict[str, list[str]]:
 
 
 def timed(args: list[str], env: dict[str, str]) -> float:
+    """Wall time of one command, s; exit 0 or 1 (a replay's verdict "fail" is a result)."""
     start = time.perf_counter()
-    subprocess.run(
+    done = subprocess.run(
         [sys.executable, "-m", "impplan_cli", *args],
         env=env,
-        check=True,
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
     )
+    if done.returncode not in (0, 1):
+        sys.exit(f"impplan {' '.join(args)}: exit {done.returncode}: {done.stderr.strip()}")
     return time.perf_counter() - start
 
 
