@@ -160,19 +160,7 @@ class Log(Decoding):
         if self.format is not LogFormat.ROS1:
             problem = ros2.folder_problem(self.path)
             if problem is not None:
-                self._refuse_strict(problem, "drop --strict to read its storage files directly")
-                self._scratch = tempfile.TemporaryDirectory(prefix="impplan-")
-                try:
-                    source, note = ros2.rebuild_folder(self.path, Path(self._scratch.name), problem)
-                except ValueError as err:
-                    raise LogError(
-                        f"{problem}, and its storage files cannot be read",
-                        value=str(err),
-                        path=self.path,
-                        hint=_REPAIR_HINTS[self.format],
-                    ) from None
-                if "has no summary" not in problem:  # (the storage file's own note says it)
-                    self.recovered.append(note)
+                source = self._rebuilt(problem)
         if self.format is LogFormat.ROS1 and ros1.needs_scan(source):
             self._refuse_strict(
                 "ROS 1 bag not indexed (never closed) or cut short",
@@ -182,6 +170,13 @@ class Log(Decoding):
         else:
             try:
                 reader = self._any_reader(source, None)
+            except EOFError:  # a compressed storage file cut short (found only by reading it)
+                cut = None if source != self.path else ros2.cut_compressed(self.path)
+                if cut is None:
+                    raise
+                # mcap storage: the scan of the decompressed part notes what it read
+                mcap = self.format is LogFormat.ROS2_MCAP
+                reader = self._any_reader(self._rebuilt(cut, noted=not mcap), None)
             except Exception as err:
                 if self.format is not LogFormat.ROS1 or self.strict or "index" not in str(err):
                     raise
@@ -254,6 +249,27 @@ class Log(Decoding):
                     use_scanning_mcap_storage(sub)
         reader.open()
         return reader
+
+    def _rebuilt(self, problem: str, *, noted: bool = True) -> Path:
+        """The bag folder rebuilt in a scratch folder from its storage files
+        (:func:`impplan_cli.logs.recover.ros2.rebuild_folder`), noted as recovered; refused
+        with ``--strict``."""
+        from impplan_cli.logs.recover import ros2
+
+        self._refuse_strict(problem, "drop --strict to read its storage files directly")
+        self._scratch = tempfile.TemporaryDirectory(prefix="impplan-")
+        try:
+            source, note = ros2.rebuild_folder(self.path, Path(self._scratch.name), problem)
+        except ValueError as err:
+            raise LogError(
+                f"{problem}, and its storage files cannot be read",
+                value=str(err),
+                path=self.path,
+                hint=_REPAIR_HINTS[self.format],
+            ) from None
+        if noted and "has no summary" not in problem:  # (else the storage file's note says it)
+            self.recovered.append(note)
+        return source
 
     def _refuse_strict(self, what: str, hint: str) -> None:
         """Raise a LogError with ``--strict``, where the log is not whole."""

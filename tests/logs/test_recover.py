@@ -256,6 +256,40 @@ def test_ros2_mcap_storage_cut_short(tmp_path: Path) -> None:
     assert any("cut short at byte" in n for n in notes)
 
 
+def test_ros2_mcap_storage_file_compressed_and_cut_short(tmp_path: Path) -> None:
+    """rosbags' Writer with file compression (``.mcap.zstd``, as rosbag2 compresses a split
+    when it closes), the compressed file cut: the whole chunks of its decompressed part are
+    read, with one note; strict refuses; the input is left as it was."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    plain = write_walk_log(tmp_path / "plain", trajectory(5000), LogFormat.ROS2_MCAP)
+    full, _ = _messages(plain)
+    writer = Writer(tmp_path / "good", version=8, storage_plugin=StoragePlugin.MCAP)
+    writer.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)
+    with writer:
+        conns = {t: writer.add_connection(t, TOPICS[t], typestore=store) for t in TOPICS}
+        for msg in full:
+            writer.write(conns[msg.topic], msg.t_ns, msg.data)
+    (packed,) = (tmp_path / "good").glob("*.mcap.zstd")
+    bag = tmp_path / "cut"
+    shutil.copytree(tmp_path / "good", bag)
+    data = packed.read_bytes()
+    (bag / packed.name).write_bytes(data[: len(data) * 2 // 3])
+    before = _digest(bag)
+    got, notes = _messages(bag)
+    assert 0 < len(got) < len(full)
+    assert sorted(got, key=lambda m: (m.t_ns, m.topic)) == sorted(
+        full[: len(got)], key=lambda m: (m.t_ns, m.topic)
+    )
+    (note,) = notes
+    assert "cut short at byte" in note
+    with pytest.raises(LogError, match="zstd stream ends before its frame"):
+        open_log(bag, strict=True)
+    assert _digest(bag) == before
+
+
 def test_ros2_metadata_naming_a_compression_it_does_not_use(tmp_path: Path) -> None:
     good = write_walk_log(tmp_path / "good", trajectory(300), LogFormat.ROS2_SQLITE3)
     bag = tmp_path / "wrong"

@@ -288,6 +288,97 @@ def test_simulated_db3_cut_on_the_command_line(
         assert len(err.strip().splitlines()) == 1, err
 
 
+# -- a file-compressed bag (.db3.zstd) cut short --------------------------------------------
+
+
+def _zstd_bag(src: Path, dst: Path) -> Path:
+    """``src``'s messages written anew by rosbags' Writer with file compression (zstd): the
+    storage file is compressed as a whole when the writer closes, as rosbag2's is."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    with open_log(src) as log:
+        messages = list(log.messages())
+        types = {t: info.msgtype for t, info in log.topics.items()}
+    writer = Writer(dst, version=8)
+    writer.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)
+    with writer:
+        conns = {t: writer.add_connection(t, types[t], typestore=store) for t in sorted(types)}
+        for msg in messages:
+            writer.write(conns[msg.topic], msg.t_ns, msg.data)
+    return dst
+
+
+def _inflated_prefix(data: bytes) -> int:
+    """How many bytes of the file a cut zstd stream holds, told by another decompressor
+    (backports.zstd, the one rosbags uses) than the reader's (zstandard)."""
+    from backports.zstd import ZstdDecompressor
+
+    return len(ZstdDecompressor().decompress(data))
+
+
+@pytest.mark.parametrize("writer", ["rosbags", "impplan"])
+def test_cut_db3_zstd_reads_the_longest_prefix_its_pages_hold(
+    tmp_path: Path, bags: dict[str, Path], writer: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    if writer == "rosbags":
+        src = _zstd_bag(bags["walk"], tmp_path / "zstd")
+    else:
+        src = tmp_path / "zstd"
+        code, _, err = run_cli(
+            ["simulate", "walk-rough", "-o", str(src), "--format", "ros2-sqlite3",
+             "--compression", "zstd", "--duration", "3"],
+            capsys,
+        )  # fmt: skip
+        assert code == 0, err
+    (packed,) = src.glob("*.db3.zstd")
+    whole = tmp_path / "whole.db3"
+    from backports.zstd import ZstdDecompressor
+
+    whole.write_bytes(ZstdDecompressor().decompress(packed.read_bytes()))
+    rows, need, page = _rows_and_pages(whole)
+    data = packed.read_bytes()
+    read = 0
+    for cut in sorted({int(len(data) * f) for f in np.linspace(0.05, 0.98, 8)} | {100, 4000}):
+        bag = tmp_path / f"cut{cut}"
+        bag.mkdir()
+        shutil.copyfile(src / "metadata.yaml", bag / "metadata.yaml")
+        (bag / packed.name).write_bytes(data[:cut])
+        before = _digest(bag)
+        expected = _expected(rows, need, _inflated_prefix(data[:cut]) // page)
+        if not expected:
+            with pytest.raises(LogError, match=r"cut short|no messages|cannot be read|corrupt"):
+                open_log(bag)
+        else:
+            with open_log(bag) as log:
+                got = list(log.messages())
+                (rec,) = log.recovered
+            assert got == expected, f"cut at {cut}"
+            assert rec.kind == "truncated"
+            assert rec.note.startswith(f"{packed.name.removesuffix('.zstd')} truncated at ")
+            assert rec.messages == len(got)
+            read += 1
+        with pytest.raises(LogError, match=r"--strict|cut short|corrupt"):
+            open_log(bag, strict=True)
+        assert _digest(bag) == before  # never modified
+        assert sorted(p.name for p in bag.iterdir()) == ["metadata.yaml", packed.name]
+    assert read >= 7
+    # the command line: a warning and the errors of what was read; --strict one line, exit 2
+    code, _, err = run_cli(["errors", str(tmp_path / "cut100")], capsys)
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1, err
+    assert f"{packed.name} is cut short inside its header" in err  # the name the user knows
+    bag = tmp_path / f"cut{max(int(len(data) * f) for f in np.linspace(0.05, 0.98, 8))}"
+    code, out, err = run_cli(["errors", str(bag), "--json"], capsys)
+    assert code == 0, err
+    assert json.loads(out)["recovered"][0]["kind"] == "truncated"
+    code, _, err = run_cli(["errors", str(bag), "--strict"], capsys)
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1, err
+    assert "zstd stream ends before its frame" in err
+
+
 # -- metadata.yaml's counts against sqlite3 storage --------------------------------------------
 
 

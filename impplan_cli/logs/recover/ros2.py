@@ -267,7 +267,10 @@ def rebuild_folder(folder: Path, scratch: Path, problem: str) -> tuple[Path, Rec
                 zstandard.ZstdDecompressor().copy_stream(fin, fout)
             if kind == "sqlite3" and cut_short(dst):
                 whole = dst.rename(dst.with_name(f"{dst.name}.cut"))
-                cuts.append(salvage(whole, dst).replace(".cut ", " ", 1))
+                try:
+                    cuts.append(salvage(whole, dst).replace(".cut ", " ", 1))
+                except ValueError as err:  # named as the user knows the file
+                    raise ValueError(str(err).replace(whole.name, src.name)) from None
                 whole.unlink()
         elif kind == "sqlite3" and cut_short(src):
             dst = bag / src.name
@@ -299,6 +302,27 @@ def rebuild_folder(folder: Path, scratch: Path, problem: str) -> tuple[Path, Rec
         f"file{'s' if n != 1 else ''} directly"
     )
     return bag, Recovery(what, note, messages=count)
+
+
+def cut_compressed(folder: Path) -> str | None:
+    """``NAME is cut short (...)`` for the first zstd-compressed storage file of the folder
+    whose stream ends before its frame does (a copy or a disk that stopped), else None.
+    Each such file is decompressed to find out: only called once reading one has failed."""
+    import zstandard
+
+    for path in storage_files(folder):
+        if not (path.name.endswith(".zstd") or _zipped(path)):
+            continue
+        stream = zstandard.ZstdDecompressor().decompressobj()
+        try:
+            with path.open("rb") as f:
+                while block := f.read(1 << 20):
+                    stream.decompress(block)
+        except zstandard.ZstdError:
+            return None  # corrupt, not cut: the reader's own error says so
+        if not stream.eof:
+            return f"{path.name} is cut short (its zstd stream ends before its frame)"
+    return None
 
 
 def _zipped(path: Path) -> bool:
