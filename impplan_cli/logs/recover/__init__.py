@@ -6,7 +6,8 @@ anywhere (:mod:`.ros1`, as ``rosbag reindex``), MCAP files without a summary or 
 mid-record, and chunks whose CRC fails (:mod:`.mcap`, as ``mcap recover``), ROS 2 bag folders
 without a ``metadata.yaml`` or whose metadata disagrees with their storage files
 (:mod:`.ros2`), and their sqlite3 storage files cut short (:mod:`.sqlite`, read page by page;
-the rows read are copied to a scratch folder). What was recovered is told by a
+the rows read are copied to a scratch folder) or left with their newest records in a
+write-ahead log (:mod:`.sqlite_wal`). What was recovered is told by a
 :class:`Recovery`.
 
 May import: :mod:`impplan_cli.errors`, :mod:`impplan_cli.logs.formats`; the libraries
@@ -28,7 +29,8 @@ class Recovery:
     Attributes:
         kind: ``not-indexed`` (a ROS 1 bag never closed), ``truncated`` (cut mid-record),
             ``no-summary`` (an MCAP file never closed), ``corrupt-chunk`` (a chunk skipped),
-            ``no-metadata`` or ``metadata-mismatch`` (a ROS 2 bag folder read from its files).
+            ``no-metadata`` or ``metadata-mismatch`` (a ROS 2 bag folder read from its files),
+            ``wal`` (sqlite3 storage whose newest records were still in its ``-wal`` file).
         note: The one-line warning, e.g. ``not indexed: read 2 278 messages by scanning``.
         messages: Messages the log holds as read (all topics), None where not counted.
         lost_s: For a skipped chunk, the span of log time it held (s from the log's first

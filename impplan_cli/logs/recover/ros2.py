@@ -23,6 +23,7 @@ from typing import Any
 
 from impplan_cli.logs.recover import Recovery, count_text, seconds
 from impplan_cli.logs.recover.sqlite import cut_short, salvage
+from impplan_cli.logs.recover.sqlite_wal import apply_wal, pending_wal
 
 SUFFIXES = {".db3": "sqlite3", ".mcap": "mcap", ".db3.zstd": "sqlite3", ".mcap.zstd": "mcap"}
 """Storage file name endings and the storage they hold."""
@@ -68,7 +69,9 @@ def folder_problem(folder: Path) -> str | None:
     the storage files (file list, storage, compression; mcap files' message counts)."""
     if not (folder / "metadata.yaml").exists():
         dbs = [p for p in storage_files(folder) if p.name.endswith(".db3")]
-        cut = next(filter(None, map(cut_short, dbs)), None)
+        cut = next(filter(None, map(cut_short, dbs)), None) or next(
+            filter(None, map(pending_wal, dbs)), None
+        )
         return "no metadata.yaml" + (f", and {cut}" if cut else "")
     info = _metadata(folder)
     if info is None:
@@ -92,7 +95,8 @@ def folder_problem(folder: Path) -> str | None:
         if kind is not None and kind != storage:
             return f"metadata.yaml names {storage} storage, but {name} is {kind}"
     for name in names:
-        if name.endswith(".db3") and (cut := cut_short(folder / name)):
+        db3 = folder / name
+        if name.endswith(".db3") and (cut := cut_short(db3) or pending_wal(db3)):
             return cut
     return _compression_problem(folder, info, names) or _count_problem(folder, info, names)
 
@@ -258,6 +262,7 @@ def rebuild_folder(folder: Path, scratch: Path, problem: str) -> tuple[Path, Rec
     bag = scratch / folder.name
     bag.mkdir()
     paths, cuts = [], []
+    wal = False
     for src in files:
         if src.name.endswith(".zstd") or _zipped(src):
             import zstandard
@@ -275,6 +280,10 @@ def rebuild_folder(folder: Path, scratch: Path, problem: str) -> tuple[Path, Rec
         elif kind == "sqlite3" and cut_short(src):
             dst = bag / src.name
             cuts.append(salvage(src, dst))
+        elif kind == "sqlite3" and pending_wal(src):
+            dst = bag / src.name
+            apply_wal(src, dst)
+            wal = True
         else:
             dst = bag / src.name
             dst.symlink_to(src.resolve())
@@ -301,6 +310,9 @@ def rebuild_folder(folder: Path, scratch: Path, problem: str) -> tuple[Path, Rec
         f"{problem}: read {count_text(count)} messages from its {n} storage "
         f"file{'s' if n != 1 else ''} directly"
     )
+    if wal:  # the recorder stopped before its last checkpoint
+        what = "wal"
+        note = f"{problem}: read {count_text(count)} messages, its committed records included"
     return bag, Recovery(what, note, messages=count)
 
 
