@@ -64,6 +64,19 @@ def test_simulated_protocols_are_found_in_every_format(
     assert js["source"][0]["trials_from"] == "events"
 
 
+@pytest.mark.slow(seconds=11)
+def test_every_push_of_the_full_design_is_found_as_a_push(tmp_path: Path) -> None:
+    """The shipped design (108 trials) with pushes: a push rises through the noise band in
+    single samples before it stays out of it, and is still a push, never a hold."""
+    sim = simulate("identify", tmp_path / "push.mcap", protocol="push")
+    result = identify([sim.path])
+    for i, axis in enumerate(("x", "y", "z")):
+        res = result.axes[axis]
+        assert res.protocols == {"push": sum(tr["axis"] == axis for tr in sim.truth["trials"])}
+        assert res.best.m == pytest.approx(sim.truth["m"][i], rel=0.01)
+        assert res.best.d_intrinsic == pytest.approx(sim.truth["d_intrinsic"][i], rel=0.01)
+
+
 @pytest.mark.parametrize("protocol", ["step", "push"])
 def test_simulated_protocols_are_found_from_the_gains_alone(protocol: str, tmp_path: Path) -> None:
     sim = simulate("identify", tmp_path / "log.mcap", overrides=SHORT, protocol=protocol)

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from impplan_cli.core.identification.release import find_holds, locate_release
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int_]
 
 HOLD = "hold"
 STEP = "step"
@@ -118,9 +119,12 @@ def find_push(
     onset = None
     gap = max(3, w // 4)  # the motion begins a little before it leaves the band
     for r in rising[rising >= w + gap][:1].tolist():  # the first motion in the span only
-        before = y[r - w - gap : r - gap]
+        edge = _edge(out, r, gap)
+        if edge < w + gap:
+            break
+        before = y[edge - w - gap : edge - gap]
         rms = float(np.sqrt(np.mean(before**2)))
-        still = not np.any(np.abs(y[first : r - gap]) > band)  # no motion before it
+        still = not np.any(np.abs(y[first : edge - gap]) > band)  # no motion before it
         if still and rms <= 2.0 * sigma + 0.01 * amp and abs(float(np.mean(before))) <= 2.0 * sigma:
             onset = int(r)
     if onset is None:
@@ -130,6 +134,18 @@ def find_push(
     peak = onset + int(np.argmax(sign * after))
     rel = locate_release(after, sigma=sigma, t=t[onset:])
     return max(peak, onset + rel.sample)
+
+
+def _edge(out: IntArray, r: int, gap: int) -> int:
+    """Where the motion whose first run beyond the band starts at ``r`` first left it: the
+    earliest of the single samples beyond the band before ``r``, each within ``gap`` samples
+    of the next (a slow push rises through the noise band in flickers before it stays out)."""
+    edge = r
+    for j in np.flatnonzero(out[:r])[::-1].tolist():
+        if edge - j > gap:
+            break
+        edge = j
+    return edge
 
 
 def find_start(
