@@ -404,14 +404,15 @@ class ReplayResult:
             }
             for run in self.compare
         }
+        reasons = comparison_reasons(self)  # the worst cases of the fixed gains, once
         summary: dict[str, Any] = to_jsonable(
             {
                 "pass": self.passed,
                 **self.verdict.to_json(),
                 "axes": axes,
                 "compare": compare,
-                "comparison_notes": comparison_notes(self),
-                "comparison_reasons": comparison_reasons(self),
+                "comparison_notes": comparison_notes(self, reasons),
+                "comparison_reasons": reasons,
                 "logged": {
                     "axes": {
                         axis: self.logged.axis_json(j, self.b, self.t)

@@ -327,11 +327,14 @@ def _reason_text(
     return f"{axis}, against {name}: " + "; ".join(parts)
 
 
-def comparison_notes(result: ReplayResult) -> list[str]:
+def comparison_notes(
+    result: ReplayResult, reasons: list[dict[str, Any]] | None = None
+) -> list[str]:
     """Per ``--compare`` set that kept the bounds with less peak force than the schedule on
     some axes, a plain note of it, then one line per axis saying why
-    (:func:`comparison_reasons`)."""
-    reasons = comparison_reasons(result)
+    (:func:`comparison_reasons`, or ``reasons`` if the caller has them)."""
+    if reasons is None:
+        reasons = comparison_reasons(result)
     sched = result.schedule_run
     out = []
     for run in result.compare:

@@ -215,7 +215,7 @@ def replay_command(
         from impplan_cli.report.replay_report import write_report
 
         with progress("Drawing figures") as callback:
-            report = write_report(result, output, force=force, progress=callback)
+            report = write_report(result, output, force=force, progress=callback, summary=summary)
     if as_json:
         echo_json(summary)
     else:

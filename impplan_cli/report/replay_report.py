@@ -302,16 +302,22 @@ def write_report(
     *,
     force: bool,
     progress: ProgressCallback | None = None,
+    summary: dict[str, Any] | None = None,
 ) -> Path:
     """Write ``summary.json``, the figures and ``report.html`` into ``folder``, atomically;
-    ``progress(done, total)`` while the figures are drawn (a second or two)."""
+    ``progress(done, total)`` while the figures are drawn (a fraction of a second).
+
+    ``summary`` is ``result.to_json()`` if the caller has it already (it takes a while on a
+    long log with ``--compare``: the comparisons' worst cases); otherwise it is made here.
+    """
     from impplan_cli.outputs import atomic_output
     from impplan_cli.report.jsonout import dumps
 
     folder = Path(folder)
     with atomic_output(folder, force=force, directory=True) as tmp:
         tmp.mkdir()
-        summary = result.to_json()
+        if summary is None:
+            summary = result.to_json()
         (tmp / "summary.json").write_text(dumps(summary) + "\n", encoding="utf-8")
         write_figures(result, tmp, progress)
         (tmp / "report.html").write_text(render_html(summary, tmp), encoding="utf-8")
