@@ -2,30 +2,48 @@
 gains and the inertia (:func:`replay_figure`), and the six of a report written as PNG and SVG
 (:func:`write_figures`).
 
-The report's six figures are drawn on one figure whose panels, ticks and Agg canvas are made
-once and refilled for each axis: building the panels and their ticks is a good part of a
-figure's time, and one canvas keeps its renderer and the text measured on it (the tick labels
-and the legends repeat from axis to axis). Each file is the same as from a figure of its own
-(tested pixel for pixel).
+What each figure shows is worked out first, without matplotlib (:mod:`.replay_figure_data`),
+then drawn. The report's six figures are drawn on one figure whose panels, ticks and Agg
+canvas are made once and refilled for each axis (:class:`FigureDrawer`): building the panels
+and their ticks is a good part of a figure's time, and one canvas keeps its renderer and the
+text measured on it (the tick labels and the legends repeat from axis to axis). Each file is
+the same as from a figure of its own (tested pixel for pixel).
 """
 
 from __future__ import annotations
 
-import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from impplan_cli.naming import AXES, unit
-from impplan_cli.report.figure import envelope, new_figure
+from impplan_cli.report.figure import new_figure
+from impplan_cli.report.replay_figure_data import (
+    COLORS,
+    DPI,
+    FIGSIZE,
+    PLOT_LEFT,
+    PLOT_RIGHT,
+    AxisFigure,
+    ErrorPanel,
+    axis_figure,
+    display_points,
+)
 
 if TYPE_CHECKING:
     from impplan_cli.api.replay import ReplayResult
     from impplan_cli.signals.series import ProgressCallback
 
-COLORS = {"logged": "0.45", "schedule": "tab:blue", "low": "tab:green", "high": "tab:red"}
+__all__ = [
+    "COLORS",
+    "DPI",
+    "FIGSIZE",
+    "FigureDrawer",
+    "display_points",
+    "figure_names",
+    "replay_figure",
+    "write_figures",
+]
 
 
 def figure_names(axis: str) -> tuple[str, str]:
@@ -33,23 +51,8 @@ def figure_names(axis: str) -> tuple[str, str]:
     return f"replay_{axis}.png", f"replay_{axis}.svg"
 
 
-FIGSIZE = (10.0, 8.0)
-"""Figure size, in (100 dpi for the PNG)."""
-
-DPI = 100
-
-PLOT_LEFT, PLOT_RIGHT = 0.08, 0.98
-
-
 PNG_OPTIONS = {"compress_level": 3}
 """The PNGs' zlib level: 8 % larger than the default 6, and written in 60 % of its time."""
-
-
-def display_points(fraction: float = 1.0) -> int:
-    """Points a line keeps: its min and max per pixel column of a panel ``fraction`` of the
-    figure's plotting width wide (every peak is drawn; the figure looks the same)."""
-    columns = FIGSIZE[0] * DPI * (PLOT_RIGHT - PLOT_LEFT) * fraction
-    return 2 * int(columns)
 
 
 @dataclass(frozen=True)
@@ -128,26 +131,6 @@ def _empty(panels: _Panels) -> None:
         ax.set_autoscale_on(True)
 
 
-def _spans(t: Any, bad: Any, most: int = 200) -> list[tuple[float, float]]:
-    """Runs of ``bad`` as ``(t0, t1)``; at most ``most`` (the closest merged)."""
-    from impplan_cli.core.planning.spans import false_spans
-
-    spans = [(a, b) for a, b in false_spans(t, ~np.asarray(bad, bool))]
-    while len(spans) > most:  # merge the pairs with the smallest gaps between them
-        gaps = np.array([spans[i + 1][0] - spans[i][1] for i in range(len(spans) - 1)])
-        keep = gaps > np.partition(gaps, len(spans) - most)[len(spans) - most]
-        merged = [spans[0]]
-        for i, span in enumerate(spans[1:]):
-            if keep[i]:
-                merged.append(span)
-            else:
-                merged[-1] = (merged[-1][0], span[1])
-        if len(merged) == len(spans):
-            break
-        spans = merged
-    return spans
-
-
 def replay_figure(result: ReplayResult, axis: str) -> Any:
     """One axis: its error against ±b (logged, and replayed under the comparisons and, drawn
     on top, the schedule), a zoom on the worst sample (±0.5 s), then the damping, the
@@ -159,143 +142,117 @@ def replay_figure(result: ReplayResult, axis: str) -> Any:
     Raises:
         ValueError: ``axis`` is not one of :data:`impplan_cli.naming.AXES`.
     """
-    AXES.index(axis)
+    figure = axis_figure(result, axis)
     panels = _panels(new_figure(figsize=FIGSIZE))
-    _draw(panels, result, axis)
+    _draw(panels, figure)
     return panels.fig
 
 
-def write_figures(
-    result: ReplayResult, folder: Path, progress: ProgressCallback | None = None
-) -> list[Path]:
-    """:func:`replay_figure` of every axis as PNG (:data:`DPI`) and SVG (text as text) in
-    ``folder``, each drawn once, both files from it. Returns the files written;
-    ``progress(done, total)`` after each axis's figure."""
-    from matplotlib import rc_context
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
+class FigureDrawer:
+    """The report's figure, its panels and one Agg canvas (one renderer) made once, then
+    refilled for each axis and written as PNG and SVG (:meth:`write`)."""
 
-    panels = _panels(new_figure(figsize=FIGSIZE))
-    FigureCanvasAgg(panels.fig)  # one canvas, one renderer, for the six
-    written = []
-    for j, axis in enumerate(AXES):
-        if j:
-            _empty(panels)
-        _draw(panels, result, axis)
-        png, svg = figure_names(axis)
-        panels.fig.savefig(folder / png, dpi=DPI, pil_kwargs=PNG_OPTIONS)
+    def __init__(self) -> None:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        self.panels = _panels(new_figure(figsize=FIGSIZE))
+        FigureCanvasAgg(self.panels.fig)
+        self._filled = False
+
+    def warm_up(self) -> None:
+        """Draw the empty panels once: the fonts are loaded and the renderer made (what a
+        first figure pays for), as a drawing from a figure of its own would not need."""
+        self.panels.fig.canvas.draw()
+
+    def write(self, figure: AxisFigure, folder: Path) -> list[Path]:
+        """Draw ``figure`` and write it into ``folder`` as PNG (:data:`DPI`) and SVG (text as
+        text); returns the two files."""
+        from matplotlib import rc_context
+
+        if self._filled:
+            _empty(self.panels)
+        self._filled = True
+        _draw(self.panels, figure)
+        png, svg = figure_names(figure.axis)
+        self.panels.fig.savefig(folder / png, dpi=DPI, pil_kwargs=PNG_OPTIONS)
         with rc_context({"svg.fonttype": "none"}):  # text as text: a third smaller, faster
-            panels.fig.savefig(folder / svg)
-        written += [folder / png, folder / svg]
+            self.panels.fig.savefig(folder / svg)
+        return [folder / png, folder / svg]
+
+
+def write_figures(
+    result: ReplayResult | list[AxisFigure],
+    folder: Path,
+    progress: ProgressCallback | None = None,
+) -> list[Path]:
+    """:func:`replay_figure` of every axis (or the given figures) as PNG (:data:`DPI`) and SVG
+    (text as text) in ``folder``, each drawn once, both files from it. Returns the files
+    written; ``progress(done, total)`` after each axis's figure."""
+    figures = result if isinstance(result, list) else [axis_figure(result, a) for a in AXES]
+    drawer = FigureDrawer()
+    written = []
+    for j, figure in enumerate(figures):
+        written += drawer.write(figure, folder)
         if progress is not None:
-            progress(j + 1, len(AXES))
+            progress(j + 1, len(figures))
     return written
 
 
-def _draw(panels: _Panels, result: ReplayResult, axis: str) -> None:
-    """Draw ``axis`` of ``result`` on empty ``panels``."""
-    j = AXES.index(axis)
-    t = result.t
-    points = display_points(0.73)
+def _draw_errors(ax: Any, panel: ErrorPanel) -> None:
+    ax.fill_between(panel.t_b, panel.b, -panel.b, color="tab:blue", alpha=0.08, label="±b")
+    ax.plot(panel.t_b, -panel.b, color="tab:blue", lw=0.6, alpha=0.5)
+    ax.plot(panel.t_b, panel.b, color="tab:blue", lw=0.6, alpha=0.5)
+    for line in panel.lines:
+        ax.plot(line.t, line.y, **line.style)
 
-    def line(y: Any, n: int = points) -> tuple[Any, Any]:  # min and max per column
-        return envelope(t, np.asarray(y), n)
 
-    runs = [*result.compare, result.schedule_run]  # the schedule last: on top
+def _draw(panels: _Panels, figure: AxisFigure) -> None:
+    """Draw ``figure`` on empty ``panels``."""
+    axis = figure.axis
     ax_e, ax_z, ax_d, ax_k, ax_m, card = panels.plots
-    b = result.b[:, j]
-    bounds = result.schedule_run.bounds
-    t_worst = float(bounds.t_worst[j])
-    zoom = (t >= t_worst - 0.5) & (t <= t_worst + 0.5)
-
-    def draw_errors(ax: Any, sel: Any, n: int) -> None:
-        tt = t[sel]
-        t_b, b_line = envelope(tt, -b[sel], n)  # -b, both levels kept where b changes
-        ax.fill_between(t_b, b_line, -b_line, color="tab:blue", alpha=0.08, label="±b")
-        ax.plot(t_b, -b_line, color="tab:blue", lw=0.6, alpha=0.5)
-        ax.plot(t_b, b_line, color="tab:blue", lw=0.6, alpha=0.5)
-        ax.plot(
-            *envelope(tt, result.data.x[sel, j], n),
-            color=COLORS["logged"],
-            lw=0.6,
-            label="logged",
-            zorder=2,
-        )
-        for i, run in enumerate(runs):
-            mine = run is result.schedule_run
-            ax.plot(
-                *envelope(tt, run.x[sel, j], n),
-                color=COLORS.get(run.name, f"C{i + 3}"),
-                lw=1.1 if mine else 0.7,
-                alpha=1.0 if mine else 0.75,
-                zorder=5 if mine else 3,
-                label=f"replay: {run.name}",
-            )
-
-    draw_errors(ax_e, slice(None), points)
-    draw_errors(ax_z, zoom, display_points(0.25))
-    over = np.abs(result.schedule_run.x[:, j]) > b
-    for a, c in _spans(t, over):
+    _draw_errors(ax_e, figure.error)
+    _draw_errors(ax_z, figure.zoom)
+    for a, c in figure.beyond_b:
         ax_e.axvspan(a, c, color="crimson", alpha=0.15, lw=0)
-    if over.any():
+    if figure.beyond_b:
         ax_e.plot([], [], color="crimson", alpha=0.3, lw=6, label="beyond b (schedule)")
     ax_e.set_ylabel(f"{axis} error [{unit('b', axis)}]")
     ax_e.legend(loc="upper right", fontsize=7, ncol=3)
-    verdict = result.axis_verdict(j)
-    title = f"{axis}: replayed error ({verdict.verdict})"
-    ax_e.set_title(title, loc="left", fontsize=10, y=TITLE_Y)
-    margin = float(bounds.worst_margin[j])
-    b_there = float(b[int(np.clip(np.searchsorted(t, t_worst), 0, len(t) - 1))])
-    u = unit("b", axis)
+    ax_e.set_title(figure.title, loc="left", fontsize=10, y=TITLE_Y)
     card.text(
         0.02,
         0.98,
-        "\n".join(
-            [
-                f"verdict: {verdict.verdict}",
-                f"peak |x| {float(bounds.max_abs_error[j]):.4g} {u}",
-                f"worst sample t = {t_worst:.3f} s:",
-                f"  |x| {b_there - margin:.4g}, b {b_there:.4g} {u}",
-                f"  margin {margin:.4g} {u}",
-                f"violations {int(bounds.violations[j])}",
-                f"peak force {float(result.schedule_run.figures.peak_force[j]):.4g} "
-                f"{unit('force', axis)}",
-                "",
-                *textwrap.wrap(verdict.reason, 34),
-            ]
-        ),
+        figure.card,
         transform=card.transAxes,
         va="top",
         fontsize=7.5,
         family="monospace",
     )
-    ax_z.set_title(f"worst sample, t = {t_worst:.3f} s", fontsize=8, y=TITLE_Y)
-    ax_z.axvline(t_worst, color="crimson", lw=0.6, ls=":")
-    if zoom.any():
-        ax_z.set_xlim(float(t[zoom][0]), float(t[zoom][-1]))
-    for i, run in enumerate(runs):
-        color = COLORS.get(run.name, f"C{i + 3}")
-        mine = run is result.schedule_run
-        style = {"color": color, "lw": 1.1 if mine else 0.8, "zorder": 5 if mine else 3}
-        ax_d.plot(*line(run.d[:, j]), label=run.name, **style)
-        ax_k.plot(*line(run.k[:, j]), **style)
+    ax_z.set_title(f"worst sample, t = {figure.t_worst:.3f} s", fontsize=8, y=TITLE_Y)
+    ax_z.axvline(figure.t_worst, color="crimson", lw=0.6, ls=":")
+    if figure.zoom_xlim is not None:
+        ax_z.set_xlim(*figure.zoom_xlim)
+    for d, k in zip(figure.d, figure.k, strict=True):
+        ax_d.plot(d.t, d.y, **d.style)
+        ax_k.plot(k.t, k.y, **k.style)
     ax_d.set_ylabel(f"d [{unit('d', axis)}]")
     ax_k.set_ylabel(f"k [{unit('k', axis)}]")
-    ax_d.legend(loc="upper right", fontsize=7, ncol=len(runs))
-    ax_m.plot(*line(result.m[:, j]), color="tab:purple", lw=0.9)
+    ax_d.legend(loc="upper right", fontsize=7, ncol=figure.runs)
+    ax_m.plot(figure.m.t, figure.m.y, **figure.m.style)
     ax_m.set_ylabel(f"m [{unit('m', axis)}]")
     ax_m.set_xlabel("t [s]")
-    if result.feasible is not None and not result.feasible[:, j].all():
-        for a, c in _spans(t, ~result.feasible[:, j]):
+    if figure.infeasible:
+        for a, c in figure.infeasible:
             for ax in panels.time_axes:
                 ax.axvspan(a, c, color="tab:orange", alpha=0.12, lw=0)
         ax_e.plot([], [], color="tab:orange", alpha=0.3, lw=6, label="plan infeasible")
         ax_e.legend(loc="upper right", fontsize=7, ncol=3)
-    shown = [e for e in result.data.events if t[0] <= e.t <= t[-1]][:40]
+    shown = figure.events
     for ax in panels.time_axes if shown else ():
         # one collection of the events' lines per panel (an axvline each would scale the
         # panel again for every line); their times are within the log's, so are its limits
         ax.vlines(
-            [e.t for e in shown],
+            [t for t, _, _ in shown],
             0,
             1,
             transform=ax.get_xaxis_transform(),
@@ -304,13 +261,13 @@ def _draw(panels: _Panels, result: ReplayResult, axis: str) -> None:
             linestyles="--",
             zorder=1,
         )
-        for event in shown:
-            if span := event.span_s:
-                ax.axvspan(event.t, event.t + span, color="0.5", alpha=0.06, lw=0)
-    for event in shown:
+        for t, _, span in shown:
+            if span:
+                ax.axvspan(t, t + span, color="0.5", alpha=0.06, lw=0)
+    for t, label, _ in shown:
         ax_e.annotate(
-            event.label,
-            (event.t, 1.0),
+            label,
+            (t, 1.0),
             xycoords=("data", "axes fraction"),
             xytext=(2, -2),
             textcoords="offset points",
