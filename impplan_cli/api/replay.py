@@ -8,6 +8,7 @@ against the schedule's bounds, its stability condition (paper eq. 23/24) and the
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -367,7 +368,11 @@ class ReplayResult:
         return [r.note for r in self.data.recovered] + out + source_notes(self.data.source)
 
     def to_json(self) -> dict[str, Any]:
-        """The ``summary.json`` of the report."""
+        """The ``summary.json`` of the report (made once: a copy each call)."""
+        return copy.deepcopy(self._summary)
+
+    @cached_property
+    def _summary(self) -> dict[str, Any]:
         from impplan_cli.api.replay_compare import comparison_notes, comparison_reasons
         from impplan_cli.api.replay_notes import contact_hints, events_json
 

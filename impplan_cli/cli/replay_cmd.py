@@ -205,17 +205,21 @@ def replay_command(
             **options,
         )
         return
-    with progress("Reading") as callback:
-        result = replay_log(
-            logs[0], schedule, schedule_path=schedule_path, progress=callback, **options
-        )
-    summary = result.to_json()
-    report = None
-    if output:
-        from impplan_cli.report.replay_report import write_report
+    from impplan_cli.report.figure_worker import figure_worker
 
-        with progress("Drawing figures") as callback:
-            report = write_report(result, output, force=force, progress=callback, summary=summary)
+    report = None
+    # With -o, a forked process imports matplotlib and makes the figure meanwhile.
+    with figure_worker(enabled=bool(output)) as worker:
+        with progress("Reading") as callback:
+            result = replay_log(
+                logs[0], schedule, schedule_path=schedule_path, progress=callback, **options
+            )
+        if output:
+            from impplan_cli.report.replay_report import write_report
+
+            with progress("Drawing figures") as callback:
+                report = write_report(result, output, force=force, progress=callback, worker=worker)
+    summary = result.to_json()  # made once, by write_report if -o
     if as_json:
         echo_json(summary)
     else:

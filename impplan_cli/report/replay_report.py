@@ -27,6 +27,7 @@ from impplan_cli.report.replay_figures import (
 
 if TYPE_CHECKING:
     from impplan_cli.api.replay import ReplayResult
+    from impplan_cli.report.figure_worker import FigureWorker
     from impplan_cli.signals.series import ProgressCallback
 
 __all__ = [  # the figures' names too, from here as before
@@ -303,22 +304,32 @@ def write_report(
     force: bool,
     progress: ProgressCallback | None = None,
     summary: dict[str, Any] | None = None,
+    worker: FigureWorker | None = None,
 ) -> Path:
     """Write ``summary.json``, the figures and ``report.html`` into ``folder``, atomically;
-    ``progress(done, total)`` while the figures are drawn (a fraction of a second).
+    ``progress(done, total)`` while the figures are drawn (a second or two).
 
     ``summary`` is ``result.to_json()`` if the caller has it already (it takes a while on a
     long log with ``--compare``: the comparisons' worst cases); otherwise it is made here.
+    With ``worker`` (:func:`.figure_worker.figure_worker`, started before the replay), the
+    figures are drawn by its processes while the summary is made, and here only those it did
+    not write.
     """
     from impplan_cli.outputs import atomic_output
     from impplan_cli.report.jsonout import dumps
+    from impplan_cli.report.replay_figure_data import axis_figure
 
     folder = Path(folder)
     with atomic_output(folder, force=force, directory=True) as tmp:
         tmp.mkdir()
+        figures = [axis_figure(result, axis) for axis in AXES]
+        if worker is not None:  # drawn while the summary is made
+            worker.send(figures, tmp)
         if summary is None:
             summary = result.to_json()
         (tmp / "summary.json").write_text(dumps(summary) + "\n", encoding="utf-8")
-        write_figures(result, tmp, progress)
+        done = worker.collect(progress) if worker is not None else set()
+        if rest := [f for f in figures if f.axis not in done]:
+            write_figures(rest, tmp, progress)
         (tmp / "report.html").write_text(render_html(summary, tmp), encoding="utf-8")
     return folder / "report.html"
