@@ -7,10 +7,14 @@ Each command runs in this process (``impplan_cli.cli.main``), warm: numba's loop
 the modules imported before the clock starts; with and without ``-o`` interleaved, best of
 ``REPEATS``. Then where ``-o``'s time goes (the summary, the six figures as PNG and SVG, the
 page; of the figures' time, the shares of drawing them, of the PNGs and of the SVGs), and the
-same commands in a fresh process each, as a user types them.
-``IMPPLAN_BENCH_PROFILE=1`` also prints cProfile's heaviest calls of one ``-o`` run.
+same commands in a fresh process each, as a user types them: without ``-o``, with it (the
+figures drawn by forked processes beside the replay, :mod:`impplan_cli.report.figure_worker`)
+and with it and ``IMPPLAN_FIGURE_PROCESSES=0`` (drawn in the command's process), interleaved,
+best of ``FRESH_REPEATS``, with the CPU time of each (its children's included) and the load
+average. ``IMPPLAN_BENCH_PROFILE=1`` also prints cProfile's heaviest calls of one ``-o`` run.
 
-Target: ``replay -o`` at most 1.5x ``replay`` without it on every sample log.
+Target: ``replay -o`` at most 1.5x ``replay`` without it on every sample log; met or not is
+printed for each, warm and fresh.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import cProfile
 import io
 import os
 import pstats
+import resource
 import subprocess
 import sys
 import time
@@ -38,6 +43,11 @@ CRAWL_BOUNDS = """\
 """
 REPEATS = 5
 FRESH_REPEATS = 3
+TARGET = 1.5
+
+
+def _verdict(ratio: float) -> str:
+    return "met" if ratio <= TARGET else "NOT met"
 
 
 def _cli(args: list[str]) -> None:
@@ -111,6 +121,7 @@ def _phases(args: list[str]) -> tuple[dict[str, float], dict[str, float]]:
     folder.mkdir(exist_ok=True)
     best: dict[str, float] = {}
     for _ in range(REPEATS):
+        result.__dict__.pop("_summary", None)  # made once per result: make it again
         start = time.perf_counter()
         summary = result.to_json()
         parts = {"summary": time.perf_counter() - start}
@@ -138,15 +149,30 @@ def _phases(args: list[str]) -> tuple[dict[str, float], dict[str, float]]:
     return best, shares
 
 
-def _fresh(args: list[str]) -> float:
+def _fresh(args: list[str], env: dict[str, str] | None = None) -> tuple[float, float]:
+    """Wall and CPU time (its children's included) of ``impplan ARGS`` as a fresh process, s."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     subprocess.run(
         [sys.executable, "-m", "impplan_cli", *args],
         check=True,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        env={**os.environ, **(env or {})},
     )
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+    return wall, cpu
+
+
+def _best_fresh(runs: Sequence[Callable[[], tuple[float, float]]]) -> list[tuple[float, float]]:
+    """Each run's best wall time and the CPU time of that run, interleaved."""
+    times: list[list[tuple[float, float]]] = [[] for _ in runs]
+    for _ in range(FRESH_REPEATS):
+        for i, run in enumerate(runs):
+            times[i].append(run())
+    return [min(t) for t in times]
 
 
 def main() -> None:
@@ -161,7 +187,8 @@ def main() -> None:
         ratio = report / plain
         print(
             f"   {name:<16} in-process warm: replay {plain:.3f} s, with -o {report:.3f} s = "
-            f"{ratio:.2f}x (target <= 1.5x), -o adds {report - plain:.3f} s",
+            f"{ratio:.2f}x (target <= {TARGET}x: {_verdict(ratio)}), -o adds "
+            f"{report - plain:.3f} s",
             flush=True,
         )
         parts, shares = _phases(args)
@@ -172,15 +199,27 @@ def main() -> None:
             + ", ".join(f"{k} {100 * v:.0f} %" for k, v in shares.items())
         )
         figures[name] = {"replay_s": plain, "replay_o_s": report, "ratio": ratio}
+    print(f"   load average {os.getloadavg()[0]:.2f} (1 min) on {os.cpu_count()} cores", flush=True)
+    serial = {"IMPPLAN_FIGURE_PROCESSES": "0"}
     for name, args in replays.items():
-        fresh = [partial(_fresh, args), partial(_fresh, _with_output(args, name))]
-        plain, report = _best(fresh, FRESH_REPEATS)
+        out = _with_output(args, name)
+        fresh = [partial(_fresh, args), partial(_fresh, out), partial(_fresh, out, serial)]
+        (plain, plain_cpu), (report, report_cpu), (alone, alone_cpu) = _best_fresh(fresh)
+        ratio = report / plain
         print(
-            f"   {name:<16} fresh process: replay {plain:.2f} s, with -o {report:.2f} s = "
-            f"{report / plain:.2f}x",
+            f"   {name:<16} fresh process: replay {plain:.2f} s (CPU {plain_cpu:.2f} s), with -o "
+            f"{report:.2f} s (CPU {report_cpu:.2f} s) = {ratio:.2f}x (target <= {TARGET}x: "
+            f"{_verdict(ratio)}); -o drawn in the process {alone:.2f} s (CPU {alone_cpu:.2f} s) "
+            f"= {alone / plain:.2f}x",
             flush=True,
         )
-        figures[name].update(fresh_replay_s=plain, fresh_replay_o_s=report)
+        figures[name].update(
+            fresh_replay_s=plain,
+            fresh_replay_o_s=report,
+            fresh_ratio=ratio,
+            fresh_replay_o_one_process_s=alone,
+        )
+    print(f"   load average {os.getloadavg()[0]:.2f} (1 min)")
     sizes = {p.name: p.stat().st_size for p in OUT.glob("replay-*/*.svg")}
     print(f"   largest SVG {max(sizes.values()) / 1e3:.0f} KB (target < 300 KB)")
     if os.environ.get("IMPPLAN_BENCH_PROFILE"):
