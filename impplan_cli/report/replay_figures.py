@@ -160,9 +160,13 @@ class FigureDrawer:
         self._filled = False
 
     def warm_up(self) -> None:
-        """Draw the empty panels once: the fonts are loaded and the renderer made (what a
-        first figure pays for), as a drawing from a figure of its own would not need."""
-        self.panels.fig.canvas.draw()
+        """Make the renderer and load the fonts the figures use, without drawing (drawing the
+        empty panels would cost more than it saves the first figure)."""
+        from matplotlib.font_manager import FontProperties
+
+        renderer = self.panels.fig.canvas.get_renderer()
+        for family in ("sans-serif", "monospace"):
+            renderer.get_text_width_height_descent("0.1", FontProperties(family=[family]), False)
 
     def write(self, figure: AxisFigure, folder: Path) -> list[Path]:
         """Draw ``figure`` and write it into ``folder`` as PNG (:data:`DPI`) and SVG (text as
