@@ -56,6 +56,11 @@ class FigureWorker:
         if pid == 0:  # the worker: never returns into the caller's code
             code = 1
             try:
+                # the command's handlers are not the worker's: a signal just ends it (the
+                # command, told too, removes its outputs being written)
+                signal.signal(signal.SIGTERM, signal.SIG_DFL)
+                signal.signal(signal.SIGINT, signal.SIG_DFL)
+                os.setpgid(0, 0)  # its own group, with its helper: ended together
                 os.close(jobs_w)
                 os.close(replies_r)
                 code = _serve(jobs_r, replies_w)
@@ -65,7 +70,10 @@ class FigureWorker:
                 os._exit(code)
         os.close(jobs_r)
         os.close(replies_w)
+        with contextlib.suppress(OSError):  # as the worker does: whichever runs first
+            os.setpgid(pid, pid)
         self.pid: int | None = pid
+        self._finished = False
         self._jobs: int | None = jobs_w
         self._replies: int | None = replies_r
         self._total = 0
@@ -100,16 +108,21 @@ class FigureWorker:
                     done.add(axis)
                     if progress is not None:
                         progress(len(done), self._total)
+        self._finished = True
         self.close()
         return done
 
     def close(self) -> None:
-        """End the worker (at once if it was sent nothing) and reap it."""
+        """End the worker and its helper (at once, unless they have answered for every
+        figure) and reap it."""
         if self._jobs is not None:
             os.close(self._jobs)
             self._jobs = None
-            if self.pid is not None:
-                with contextlib.suppress(ProcessLookupError):
+        if self.pid is not None and not self._finished:
+            try:
+                os.killpg(self.pid, signal.SIGKILL)
+            except OSError:
+                with contextlib.suppress(OSError):
                     os.kill(self.pid, signal.SIGKILL)
         if self._replies is not None:
             os.close(self._replies)

@@ -120,6 +120,32 @@ def test_a_worker_sent_nothing_is_ended_when_the_command_fails() -> None:
     assert _gone(pids[0])  # killed and reaped: no zombie left
 
 
+@needs_fork
+def test_a_command_failing_while_its_figures_are_drawn_ends_both_processes(
+    result: ReplayResult, tmp_path: Path
+) -> None:
+    import time
+
+    figures = [axis_figure(result, a) for a in AXES]
+    pids: list[int] = []
+
+    def command() -> None:
+        with fw.figure_worker() as worker:
+            pids.append(_pid(worker))
+            assert worker is not None
+            worker.send(figures, tmp_path)
+            time.sleep(0.3)  # the two are drawing
+            raise RuntimeError("interrupted")
+
+    with pytest.raises(RuntimeError, match="interrupted"):
+        command()
+    assert _gone(pids[0])
+    written = sorted(tmp_path.iterdir())
+    time.sleep(1.5)  # time for several figures: none is drawn any more
+    assert sorted(tmp_path.iterdir()) == written
+    assert len(written) < 12
+
+
 def test_no_worker_when_turned_off(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(fw.ENV, "0")
     assert not fw.available()
