@@ -8,8 +8,9 @@ the modules imported before the clock starts; with and without ``-o`` interleave
 ``REPEATS``. Then where ``-o``'s time goes (the summary, the six figures as PNG and SVG, the
 page; of the figures' time, the shares of drawing them, of the PNGs and of the SVGs), and the
 same commands in a fresh process each, as a user types them: without ``-o``, with it (the
-figures drawn by forked processes beside the replay, :mod:`impplan_cli.report.figure_worker`)
-and with it and ``IMPPLAN_FIGURE_PROCESSES=0`` (drawn in the command's process), interleaved,
+figures drawn by forked processes beside the replay when a core is idle,
+:mod:`impplan_cli.report.figure_worker`), and with it and ``IMPPLAN_FIGURE_PROCESSES=1``
+(always forked) and ``=0`` (always drawn in the command's process), interleaved,
 best of ``FRESH_REPEATS``, with the CPU time of each (its children's included) and the load
 average. ``IMPPLAN_BENCH_PROFILE=1`` also prints cProfile's heaviest calls of one ``-o`` run.
 
@@ -200,23 +201,35 @@ def main() -> None:
         )
         figures[name] = {"replay_s": plain, "replay_o_s": report, "ratio": ratio}
     print(f"   load average {os.getloadavg()[0]:.2f} (1 min) on {os.cpu_count()} cores", flush=True)
-    serial = {"IMPPLAN_FIGURE_PROCESSES": "0"}
+    serial, forked = {"IMPPLAN_FIGURE_PROCESSES": "0"}, {"IMPPLAN_FIGURE_PROCESSES": "1"}
     for name, args in replays.items():
         out = _with_output(args, name)
-        fresh = [partial(_fresh, args), partial(_fresh, out), partial(_fresh, out, serial)]
-        (plain, plain_cpu), (report, report_cpu), (alone, alone_cpu) = _best_fresh(fresh)
+        fresh = [
+            partial(_fresh, args),
+            partial(_fresh, out),
+            partial(_fresh, out, forked),
+            partial(_fresh, out, serial),
+        ]
+        (plain, plain_cpu), (report, report_cpu), *variants = _best_fresh(fresh)
         ratio = report / plain
         print(
             f"   {name:<16} fresh process: replay {plain:.2f} s (CPU {plain_cpu:.2f} s), with -o "
             f"{report:.2f} s (CPU {report_cpu:.2f} s) = {ratio:.2f}x (target <= {TARGET}x: "
-            f"{_verdict(ratio)}); -o drawn in the process {alone:.2f} s (CPU {alone_cpu:.2f} s) "
-            f"= {alone / plain:.2f}x",
+            f"{_verdict(ratio)}, load {os.getloadavg()[0]:.1f})",
+            flush=True,
+        )
+        (fork, fork_cpu), (alone, alone_cpu) = variants
+        print(
+            f"      -o, the figures always drawn by forked processes {fork:.2f} s (CPU "
+            f"{fork_cpu:.2f} s) = {fork / plain:.2f}x; always in the command's process "
+            f"{alone:.2f} s (CPU {alone_cpu:.2f} s) = {alone / plain:.2f}x",
             flush=True,
         )
         figures[name].update(
             fresh_replay_s=plain,
             fresh_replay_o_s=report,
             fresh_ratio=ratio,
+            fresh_replay_o_forked_s=fork,
             fresh_replay_o_one_process_s=alone,
         )
     print(f"   load average {os.getloadavg()[0]:.2f} (1 min)")

@@ -7,9 +7,13 @@ the second core while the replay computes on the first. Sent the figures (each
 it forks once more and the two processes draw half the axes each into the report's
 temporary folder, saying which axis each file pair is written for.
 
-Where ``os.fork`` is missing, on one core, or with ``IMPPLAN_FIGURE_PROCESSES=0``, there is no
-worker; any figure a worker did not write is drawn by the caller (which then raises the
-error, if it was one).
+The worker costs CPU time (about a third more in all: a second process's first figure, its
+own text measurements, copy-on-write page faults), and pays only when a core is free for it:
+by default (``IMPPLAN_FIGURE_PROCESSES`` unset) there is one when the load average over the
+last minute leaves a core idle (:func:`idle_core`); ``IMPPLAN_FIGURE_PROCESSES=1`` always
+forks, ``0`` never. Where ``os.fork`` is missing or on one core there is no worker; any
+figure a worker did not write is drawn by the caller (which then raises the error, if it was
+one).
 """
 
 from __future__ import annotations
@@ -28,7 +32,14 @@ if TYPE_CHECKING:
     from impplan_cli.signals.series import ProgressCallback
 
 ENV = "IMPPLAN_FIGURE_PROCESSES"
-"""``0`` draws the figures in the command's own process."""
+"""``1``: always draw the figures by forked processes where possible; ``0``: in the command's
+own process; unset: by forked processes when a core is idle."""
+
+
+def _cores() -> int:
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
 
 
 def available() -> bool:
@@ -37,12 +48,25 @@ def available() -> bool:
     two cores or more, and ``IMPPLAN_FIGURE_PROCESSES`` not ``0``."""
     if os.environ.get(ENV, "").strip() == "0" or not hasattr(os, "fork"):
         return False
-    if sys.platform == "darwin":
+    return sys.platform != "darwin" and _cores() >= 2
+
+
+def idle_core() -> bool:
+    """Whether the load average over the last minute leaves a core idle beside this process:
+    below the cores less a half (1.5 on two cores: this command counts as one)."""
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        return True
+    return load < _cores() - 0.5
+
+
+def wanted() -> bool:
+    """Whether ``replay -o`` draws by forked processes: :func:`available`, and
+    ``IMPPLAN_FIGURE_PROCESSES=1`` or a core idle (:func:`idle_core`)."""
+    if not available():
         return False
-    cores = (
-        os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else range(os.cpu_count() or 1)
-    )
-    return len(cores) >= 2
+    return os.environ.get(ENV, "").strip() == "1" or idle_core()
 
 
 class FigureWorker:
@@ -136,8 +160,8 @@ class FigureWorker:
 @contextlib.contextmanager
 def figure_worker(enabled: bool = True) -> Iterator[FigureWorker | None]:
     """A :class:`FigureWorker` for the block (``None`` when not ``enabled`` or not
-    :func:`available`), ended and reaped when the block ends, however it ends."""
-    worker = FigureWorker() if enabled and available() else None
+    :func:`wanted`), ended and reaped when the block ends, however it ends."""
+    worker = FigureWorker() if enabled and wanted() else None
     try:
         yield worker
     finally:

@@ -36,6 +36,12 @@ def _schedule(n: int) -> Schedule:
     )
 
 
+@pytest.fixture(autouse=True)
+def _always_fork(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A worker however busy the machine is (the tests below that ask otherwise say so)."""
+    monkeypatch.setenv(fw.ENV, "1")
+
+
 @pytest.fixture(scope="module")
 def push(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     folder = tmp_path_factory.mktemp("worker")
@@ -154,6 +160,23 @@ def test_no_worker_when_turned_off(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 @needs_fork
+def test_a_worker_only_when_a_core_is_idle_unless_asked(monkeypatch: pytest.MonkeyPatch) -> None:
+    cores = fw._cores()
+    monkeypatch.delenv(fw.ENV, raising=False)
+    monkeypatch.setattr(os, "getloadavg", lambda: (cores - 0.4, 0.0, 0.0))
+    assert not fw.idle_core()
+    with fw.figure_worker() as worker:
+        assert worker is None  # the machine is busy: drawn in the command's process
+    monkeypatch.setattr(os, "getloadavg", lambda: (cores - 0.6, 0.0, 0.0))
+    assert fw.wanted()
+    monkeypatch.setattr(os, "getloadavg", lambda: (4.0 * cores, 0.0, 0.0))
+    monkeypatch.setenv(fw.ENV, "1")
+    assert fw.wanted()
+    with fw.figure_worker() as worker:
+        assert worker is not None
+
+
+@needs_fork
 @pytest.mark.slow
 def test_replay_o_draws_its_figures_in_the_worker(push: tuple[Path, Path], tmp_path: Path) -> None:
     """The command never imports matplotlib: the worker draws every figure."""
@@ -169,7 +192,8 @@ def test_replay_o_draws_its_figures_in_the_worker(push: tuple[Path, Path], tmp_p
         "    assert done.code in (0, None), done.code\n"
         "print('matplotlib' in sys.modules)\n"
     )
-    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    env = {**os.environ, fw.ENV: "1"}  # however busy the machine
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env)
     assert run.returncode == 0, run.stderr
     assert run.stdout.split()[-1] == "False"
     assert len(list(out.glob("replay_*.png"))) == 6
