@@ -8,7 +8,7 @@ the modules imported before the clock starts; with and without ``-o`` interleave
 ``REPEATS``. Then where ``-o``'s time goes (the summary, the six figures as PNG and SVG, the
 page; of the figures' time, the shares of drawing them, of the PNGs and of the SVGs), and the
 same commands in a fresh process each, as a user types them: without ``-o``, with it (the
-figures drawn by forked processes beside the replay when a core is idle,
+figures drawn by forked processes beside the replay unless the cores are all taken,
 :mod:`impplan_cli.report.figure_worker`), and with it and ``IMPPLAN_FIGURE_PROCESSES=1``
 (always forked) and ``=0`` (always drawn in the command's process), interleaved,
 best of ``FRESH_REPEATS``, with the CPU time of each (its children's included) and the load

@@ -7,11 +7,13 @@ the second core while the replay computes on the first. Sent the figures (each
 it forks once more and the two processes draw half the axes each into the report's
 temporary folder, saying which axis each file pair is written for.
 
-The worker costs CPU time (about a third more in all: a second process's first figure, its
-own text measurements, copy-on-write page faults), and pays only when a core is free for it:
-by default (``IMPPLAN_FIGURE_PROCESSES`` unset) there is one when the load average over the
-last minute leaves a core idle (:func:`idle_core`); ``IMPPLAN_FIGURE_PROCESSES=1`` always
-forks, ``0`` never. Where ``os.fork`` is missing or on one core there is no worker; any
+The worker costs CPU time (0.3 to 1 s more for the demo's replays: a second process's first
+figure and text measurements, copy-on-write page faults), so it pays only when the cores are
+not all taken: by default (``IMPPLAN_FIGURE_PROCESSES`` unset) it is started while the load
+average over the last minute is below twice the cores (:func:`cores_free`; on two cores at a
+load of 2.5 it made ``replay -o`` 1.5 s faster on two sample logs of three, at 8 it made it
+0.2 to 1 s slower); ``IMPPLAN_FIGURE_PROCESSES=1`` always forks, ``0`` never.
+Where ``os.fork`` is missing or on one core there is no worker; any
 figure a worker did not write is drawn by the caller (which then raises the error, if it was
 one).
 """
@@ -33,7 +35,7 @@ if TYPE_CHECKING:
 
 ENV = "IMPPLAN_FIGURE_PROCESSES"
 """``1``: always draw the figures by forked processes where possible; ``0``: in the command's
-own process; unset: by forked processes when a core is idle."""
+own process; unset: by forked processes unless the cores are all taken."""
 
 
 def _cores() -> int:
@@ -51,22 +53,22 @@ def available() -> bool:
     return sys.platform != "darwin" and _cores() >= 2
 
 
-def idle_core() -> bool:
-    """Whether the load average over the last minute leaves a core idle beside this process:
-    below the cores less a half (1.5 on two cores: this command counts as one)."""
+def cores_free() -> bool:
+    """Whether the load average over the last minute is below twice the cores: the worker's
+    process gets its share of a core, and more than its extra CPU time back."""
     try:
         load = os.getloadavg()[0]
     except OSError:
         return True
-    return load < _cores() - 0.5
+    return load < 2.0 * _cores()
 
 
 def wanted() -> bool:
     """Whether ``replay -o`` draws by forked processes: :func:`available`, and
-    ``IMPPLAN_FIGURE_PROCESSES=1`` or a core idle (:func:`idle_core`)."""
+    ``IMPPLAN_FIGURE_PROCESSES=1`` or the cores not all taken (:func:`cores_free`)."""
     if not available():
         return False
-    return os.environ.get(ENV, "").strip() == "1" or idle_core()
+    return os.environ.get(ENV, "").strip() == "1" or cores_free()
 
 
 class FigureWorker:

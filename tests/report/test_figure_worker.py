@@ -160,14 +160,14 @@ def test_no_worker_when_turned_off(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 @needs_fork
-def test_a_worker_only_when_a_core_is_idle_unless_asked(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_no_worker_on_a_saturated_machine_unless_asked(monkeypatch: pytest.MonkeyPatch) -> None:
     cores = fw._cores()
     monkeypatch.delenv(fw.ENV, raising=False)
-    monkeypatch.setattr(os, "getloadavg", lambda: (cores - 0.4, 0.0, 0.0))
-    assert not fw.idle_core()
+    monkeypatch.setattr(os, "getloadavg", lambda: (2.0 * cores, 0.0, 0.0))
+    assert not fw.cores_free()
     with fw.figure_worker() as worker:
-        assert worker is None  # the machine is busy: drawn in the command's process
-    monkeypatch.setattr(os, "getloadavg", lambda: (cores - 0.6, 0.0, 0.0))
+        assert worker is None  # the cores are taken: drawn in the command's process
+    monkeypatch.setattr(os, "getloadavg", lambda: (2.0 * cores - 0.1, 0.0, 0.0))
     assert fw.wanted()
     monkeypatch.setattr(os, "getloadavg", lambda: (4.0 * cores, 0.0, 0.0))
     monkeypatch.setenv(fw.ENV, "1")
