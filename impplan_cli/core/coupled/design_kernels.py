@@ -25,6 +25,7 @@ from impplan_cli.core.coupled.modal_kernels import modal_into, track_into
 
 FloatArray = NDArray[np.float64]
 CodeArray = NDArray[np.int8]
+IntArray = NDArray[np.int64]
 
 NONE, L_D, U_D, L_K, U_K, HOLD = 0, 1, 2, 3, 4, -1
 
@@ -196,6 +197,103 @@ def fd_jacobian(
             jd[i, j] = (math.log(probe[4][i, i]) - math.log(D[i, i])) / fd_step
 
 
+CONVERGED, MORE, FAILED = 0, 1, 2
+"""What :func:`newton_chunk` returns: every condition holds; the budget ran out first; no
+convergence in ``max_iter`` iterations."""
+
+
+@compiled
+def newton_chunk(
+    lam: FloatArray,
+    zeta: float,
+    beta: FloatArray,
+    linear: bool,
+    bounds: FloatArray,
+    v: FloatArray,
+    eq: CodeArray,
+    jm: FloatArray,
+    jd: FloatArray,
+    t_parts: FloatArray,
+    c_parts: FloatArray,
+    form: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+    measure: FloatArray,
+    max_iter: int,
+    tol: float,
+    fd_step: float,
+    state: IntArray,
+    budget: int,
+) -> int:
+    """:func:`solve_tracked` in pieces: at most ``budget`` pieces per call, a piece being the
+    finite-difference derivatives (six followed measures) or one Newton step with its line
+    search (one to six). ``state`` (4,) carries ``(iterations, fresh, started, have_jac)``
+    between calls, ``(0, have_jac, 0, 0)`` to start; every other array as
+    :func:`solve_tracked`. Returns :data:`CONVERGED`, :data:`MORE` or :data:`FAILED`."""
+    n = lam.shape[0]
+    D = form[4]
+    t_new = np.empty_like(t_parts)
+    if state[2] == 0:
+        measure_into(lam, v, zeta, beta, linear, t_parts, c_parts, form, measure, t_new)
+        t_parts[:, :] = t_new
+        switch_into(eq, v, measure, D, bounds, tol)
+        state[2] = 1
+    r = np.empty(n)
+    r_try = np.empty(n)
+    m_try = np.empty(n)
+    pieces = 0
+    while pieces < budget:
+        residual_into(eq, v, measure, D, bounds, r)
+        size = _max_abs(r)
+        if size <= tol:
+            return CONVERGED
+        if state[0] == max_iter:
+            return FAILED
+        if state[1] == 0 and state[3] == 0:
+            fd_jacobian(lam, zeta, beta, linear, v, t_parts, c_parts, measure, D, jm, jd, fd_step)
+            state[3] = 1
+            pieces += 1
+            if pieces == budget:
+                return MORE
+        state[3] = 0
+        jac = np.eye(n)
+        for i in range(n):
+            if eq[i] == NONE and np.sum(np.abs(jm[i])) < 1e-9:
+                eq[i] = HOLD
+                r[i] = 0.0
+            if eq[i] == NONE:
+                jac[i] = jm[i]
+            elif eq[i] == L_D or eq[i] == U_D:
+                jac[i] = jd[i]
+        step = _solve_small(jac, -r)
+        biggest = _max_abs(step)
+        if biggest > 1.0:
+            step /= biggest
+        old_v = v.copy()
+        old_m = measure.copy()
+        old_d = np.diag(D).copy()
+        for _ in range(6):
+            v_try = old_v + step
+            measure_into(lam, v_try, zeta, beta, linear, t_parts, c_parts, form, m_try, t_new)
+            residual_into(eq, v_try, m_try, D, bounds, r_try)
+            if _max_abs(r_try) < size:
+                break
+            step *= 0.5
+        state[1] = 1 if _max_abs(r_try) < 0.25 * size else 0
+        dv = v_try - old_v
+        norm = dv @ dv
+        if norm > 0.0:
+            miss_m = np.log(m_try) - np.log(old_m) - jm @ dv
+            miss_d = np.log(np.diag(D)) - np.log(old_d) - jd @ dv
+            jm += np.outer(miss_m, dv) / norm
+            jd += np.outer(miss_d, dv) / norm
+        v[:] = v_try
+        measure[:] = m_try
+        t_parts[:, :] = t_new
+        switch_into(eq, v, measure, D, bounds, tol)
+        state[0] += 1
+        pieces += 1
+    return MORE
+
+
 @compiled
 def solve_tracked(
     lam: FloatArray,
@@ -224,61 +322,13 @@ def solve_tracked(
     otherwise), the maxima ``t_parts`` (P, 6) with signs ``c_parts`` (P, 6, 12), the form
     and the measure. Returns ``(iterations, converged)``.
     """
-    n = lam.shape[0]
-    D = form[4]
-    t_new = np.empty_like(t_parts)
-    measure_into(lam, v, zeta, beta, linear, t_parts, c_parts, form, measure, t_new)
-    t_parts[:, :] = t_new
-    switch_into(eq, v, measure, D, bounds, tol)
-    r = np.empty(n)
-    r_try = np.empty(n)
-    m_try = np.empty(n)
-    fresh = have_jac
-    for it in range(max_iter + 1):
-        residual_into(eq, v, measure, D, bounds, r)
-        size = _max_abs(r)
-        if size <= tol:
-            return it, True
-        if it == max_iter:
-            break
-        if not fresh:
-            fd_jacobian(lam, zeta, beta, linear, v, t_parts, c_parts, measure, D, jm, jd, fd_step)
-        jac = np.eye(n)
-        for i in range(n):
-            if eq[i] == NONE and np.sum(np.abs(jm[i])) < 1e-9:
-                eq[i] = HOLD
-                r[i] = 0.0
-            if eq[i] == NONE:
-                jac[i] = jm[i]
-            elif eq[i] == L_D or eq[i] == U_D:
-                jac[i] = jd[i]
-        step = _solve_small(jac, -r)
-        biggest = _max_abs(step)
-        if biggest > 1.0:
-            step /= biggest
-        old_v = v.copy()
-        old_m = measure.copy()
-        old_d = np.diag(D).copy()
-        for _ in range(6):
-            v_try = old_v + step
-            measure_into(lam, v_try, zeta, beta, linear, t_parts, c_parts, form, m_try, t_new)
-            residual_into(eq, v_try, m_try, D, bounds, r_try)
-            if _max_abs(r_try) < size:
-                break
-            step *= 0.5
-        fresh = _max_abs(r_try) < 0.25 * size
-        dv = v_try - old_v
-        norm = dv @ dv
-        if norm > 0.0:
-            miss_m = np.log(m_try) - np.log(old_m) - jm @ dv
-            miss_d = np.log(np.diag(D)) - np.log(old_d) - jd @ dv
-            jm += np.outer(miss_m, dv) / norm
-            jd += np.outer(miss_d, dv) / norm
-        v[:] = v_try
-        measure[:] = m_try
-        t_parts[:, :] = t_new
-        switch_into(eq, v, measure, D, bounds, tol)
-    return max_iter, False
+    state = np.zeros(4, dtype=np.int64)
+    state[1] = 1 if have_jac else 0
+    code = newton_chunk(
+        lam, zeta, beta, linear, bounds, v, eq, jm, jd, t_parts, c_parts, form, measure,
+        max_iter, tol, fd_step, state, 2 * max_iter + 2,
+    )  # fmt: skip
+    return int(state[0]), code == CONVERGED
 
 
 @compiled

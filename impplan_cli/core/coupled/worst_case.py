@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from impplan_cli.core.coupled import kernels, modal_kernels
+from impplan_cli.core.coupled import kernels, modal_kernels, search
 from impplan_cli.core.coupled.matrices import (
     N_AXES,
     ModalForm,
@@ -53,13 +53,9 @@ from impplan_cli.errors import ConfigError
 FloatArray = NDArray[np.float64]
 Rows = tuple[FloatArray, FloatArray, FloatArray]
 
-_CELL = 0.05
-"""Grid step times the largest eigenvalue modulus."""
-_HORIZON = 10.0
-"""First horizon, in slowest time constants."""
-_GROW = 1.5
+_CELL, _HORIZON, _GROW = search.CELL, search.HORIZON, search.GROW
 _POWERS = 64
-MAX_POINTS = 400_000
+MAX_POINTS = search.MAX_POINTS
 """Grid points at most (about 0.5 GB of rows): the closed loops of legged robots' torsos
 need some thousands (their fastest and slowest modes a few decades apart); more means time
 scales so far apart that the search would exhaust the memory, and is refused."""
@@ -161,71 +157,6 @@ def _expm(X: FloatArray) -> FloatArray:
     return kernels.expm_pair(np.ascontiguousarray(X), np.zeros((X.shape[0], 1)))[0]
 
 
-def modal_functions(t: FloatArray, w: FloatArray, zeta: float) -> tuple[FloatArray, ...]:
-    """``(a, b, a', b', a'', b'')`` (M, 6) of the modes at times ``t`` (M,).
-
-    ``a`` is the response of ``y'' + 2 zeta w y' + w^2 y = 0`` from ``(1, 0)``, ``b`` from
-    ``(0, 1)``; ``a' = -w^2 b`` and ``b' = a - 2 zeta w b`` (and so on for the second
-    derivatives).
-    """
-    tau = t[:, None] * w[None, :]
-    if zeta < 1.0:
-        wd = math.sqrt(1.0 - zeta * zeta)
-        env = np.exp(-zeta * tau)
-        c, s = np.cos(wd * tau), np.sin(wd * tau)
-        a, b = env * (c + zeta * s / wd), env * s / (wd * w)
-    elif zeta == 1.0:
-        env = np.exp(-tau)
-        a, b = (1.0 + tau) * env, t[:, None] * env
-    else:
-        r = math.sqrt(zeta * zeta - 1.0)
-        slow, fast = np.exp(-(zeta - r) * tau), np.exp(-(zeta + r) * tau)
-        ch, sh = 0.5 * (slow + fast), 0.5 * (slow - fast)
-        a, b = ch + zeta * sh / r, sh / (r * w)
-    w2, two_zw = w * w, 2.0 * zeta * w
-    da, db = -w2 * b, a - two_zw * b
-    return a, b, da, db, -w2 * db, da - two_zw * db
-
-
-class _Modal(_Response):
-    """``Phi`` in closed form from the modes of :class:`~.matrices.ModalForm`."""
-
-    def __init__(self, form: ModalForm) -> None:
-        self.lam, self.K, self.form = form.lam, form.K, form
-        w, z = form.w, form.zeta
-        if not w.min() > 0.0:
-            raise ValueError("the stiffness is not positive definite")
-        if z < 1.0:
-            self.fast, self.slow = float(w.max()), float(z * w.min())
-        else:
-            r = math.sqrt(z * z - 1.0)
-            self.fast, self.slow = float((z + r) * w.max()), float((z - r) * w.min())
-
-    def _rows_t(self, t: FloatArray) -> Rows:
-        shape = (len(t), N_AXES, 2 * N_AXES)
-        pos, vel, acc = np.empty(shape), np.empty(shape), np.empty(shape)
-        modal_kernels.modal_rows_into(t, self.form.w, self.form.C, self.form.zeta, pos, vel, acc)
-        return pos, vel, acc
-
-    def grid(self, h: float, n: int) -> Rows:
-        return self._rows_t(np.asarray(h * np.arange(n), np.float64))
-
-    def slope(self, axis: int, c: FloatArray) -> Callable[[float], tuple[float, float]]:
-        alpha = self.form.C[axis] @ c[:N_AXES]
-        gamma = self.form.C[axis] @ c[N_AXES:]
-        w, zeta = self.form.w, self.form.zeta
-
-        def at(t: float) -> tuple[float, float]:
-            _, _, da, db, dda, ddb = modal_functions(np.array([t]), w, zeta)
-            return float(alpha @ da[0] + gamma @ db[0]), float(alpha @ dda[0] + gamma @ ddb[0])
-
-        return at
-
-    def at(self, t: float) -> Rows:
-        pos, vel, acc = self._rows_t(np.array([t]))
-        return pos[0], vel[0], acc[0]
-
-
 def _signs(rows: FloatArray) -> FloatArray:
     """Signs of response rows, with exact zeros taken as +1 (either corner reaches them)."""
     return np.where(rows < 0.0, -1.0, 1.0)
@@ -294,13 +225,7 @@ def _search(resp: _Response, beta: FloatArray) -> WorstCase:
     n = math.ceil(_HORIZON / (resp.slow * h)) + 2
     while True:  # the horizon grows by half each time, up to MAX_POINTS
         if n > MAX_POINTS:
-            raise ConfigError(
-                "the closed loop's modes are too far apart in time to search its worst case",
-                value=f"fastest {resp.fast:.3g} rad/s, slowest decaying at {resp.slow:.3g} 1/s: "
-                f"{n:,} grid points, at most {MAX_POINTS:,}",
-                hint="check the units of Lambda, K and D (an axis with almost no damping, or "
-                "a stiffness or inertia off by orders of magnitude)",
-            )
+            raise _too_many(search.TooManyPoints(resp.fast, resp.slow, n))
         rows = resp.grid(h, n)
         pos, vel = rows[0], rows[1]
         t = np.asarray(h * np.arange(n), np.float64)
@@ -386,9 +311,38 @@ def worst_case(
     return _search(_General(lam_c, K_c, D_c), _beta(x0_max, xdot0_max))
 
 
+def _too_many(err: search.TooManyPoints) -> ConfigError:
+    return ConfigError(
+        "the closed loop's modes are too far apart in time to search its worst case",
+        value=f"fastest {err.fast:.3g} rad/s, slowest decaying at {err.slow:.3g} 1/s: "
+        f"{err.n:,} grid points, at most {MAX_POINTS:,}",
+        hint="check the units of Lambda, K and D (an axis with almost no damping, or "
+        "a stiffness or inertia off by orders of magnitude)",
+    )
+
+
+def modal_steps(grid: search.GridSearch, beta: FloatArray) -> search.Steps[WorstCase]:
+    """:func:`modal_worst_case` on ``grid`` (its form's rows, shared between boxes) in pieces
+    of bounded cost (:mod:`.search`); the worst case is the generator's value."""
+    try:
+        values, corners, horizon = yield from grid.steps(np.ascontiguousarray(beta, np.float64))
+    except search.TooManyPoints as err:
+        raise _too_many(err) from None
+    return WorstCase(
+        peak=values[:, 0].copy(),
+        t_peak=values[:, 1].copy(),
+        corner=corners[:, 0].copy(),
+        local=values[:, 2].copy(),
+        t_local=values[:, 3].copy(),
+        local_corner=corners[:, 1].copy(),
+        horizon=horizon,
+    )
+
+
 def modal_worst_case(form: ModalForm, beta: FloatArray) -> WorstCase:
-    """:func:`worst_case` of a modal form (closed-form ``Phi``), for the box ``beta`` (12,)."""
-    return _search(_Modal(form), beta)
+    """:func:`worst_case` of a modal form (closed-form ``Phi``, the compiled search of
+    :mod:`.search_kernels`), for the box ``beta`` (12,)."""
+    return search.run(modal_steps(search.GridSearch(form), beta))
 
 
 def linear_bound(
@@ -410,9 +364,9 @@ def _split(beta: FloatArray) -> tuple[FloatArray, FloatArray]:
 
 def modal_linear(form: ModalForm, beta: FloatArray) -> tuple[WorstCase, WorstCase]:
     """The two worst cases whose peaks :func:`linear_bound` adds, for a modal form."""
-    resp = _Modal(form)
+    grid = search.GridSearch(form)
     x_part, v_part = _split(beta)
-    return _search(resp, x_part), _search(resp, v_part)
+    return search.run(modal_steps(grid, x_part)), search.run(modal_steps(grid, v_part))
 
 
 def track(
