@@ -32,15 +32,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from impplan_cli.core.coupled import design_kernels
-from impplan_cli.core.coupled.matrices import N_AXES, ModalForm, check_matrix, modal_form
-from impplan_cli.core.coupled.worst_case import (
-    WorstCase,
-    modal_linear,
-    modal_worst_case,
-    worst_case,
-)
+from impplan_cli.core.coupled.matrices import N_AXES, check_matrix, modal_form
+from impplan_cli.core.coupled.search import CHUNK, GridSearch, Steps, Workspace, run
+from impplan_cli.core.coupled.worst_case import WorstCase, modal_steps, split_box, worst_case
 from impplan_cli.core.planning.limits import Limits, check_positive, clip_axis, six
-from impplan_cli.core.planning.peaks import Constraint, check_zeta, damping_kappa
+from impplan_cli.core.planning.peaks import (
+    Constraint,
+    check_zeta,
+    damping_kappa,
+    exact_kappa_scalar,
+    impulse_peak,
+    linear_kappa_scalar,
+)
 from impplan_cli.core.planning.schedule import LIMIT_CODES
 from impplan_cli.errors import ConfigError
 from impplan_cli.naming import AXES
@@ -57,6 +60,34 @@ FEASIBLE_RTOL = 1e-9
 _MAX_ITER = 40
 _RESTARTS = 5
 _FD_STEP = 1e-6
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """A design's worst case split into the box's position and velocity parts.
+
+    Scaling every modal frequency by ``s >= 1`` (``K -> s^2 K``, ``D -> s D``, the mode
+    shapes and damping ratios kept) maps the responses from an initial position to
+    ``Phi^x(s t)`` and from an initial velocity to ``Phi^v(s t) / s``, so each axis' worst
+    case becomes ``max_t [A_i(t) + B_i(t) / s] <= a_i + b_i / s``.
+
+    Attributes:
+        a: (6,) ``max_t sum_k |Phi^x_ik(t)| x0_max_k`` (at least ``x0_max``, its value at 0),
+            m / rad.
+        b: (6,) ``max_t sum_k |Phi^v_ik(t)| xdot0_max_k``, m / rad.
+        t: (2, 6) the times of the two parts' largest maxima after 0 (NaN: none), s, to
+            follow them as the inertia changes.
+        corner: (2, 6, 12) their sign patterns.
+    """
+
+    a: FloatArray
+    b: FloatArray
+    t: FloatArray
+    corner: FloatArray
+
+    def scaled(self, root: float) -> Scaling:
+        """The parts of the design with every modal frequency times ``root``."""
+        return Scaling(a=self.a, b=self.b / root, t=self.t / root, corner=self.corner)
 
 
 @dataclass(frozen=True)
@@ -81,6 +112,7 @@ class CoupledGains:
             ``linear``): times (P, 6) and sign patterns (P, 6, 12).
         iterations: Newton iterations used (0: the per-axis plan met every condition).
         converged: Whether every condition holds to ``TOL``.
+        scaling: The worst case split into the box's parts (when asked for), or None.
     """
 
     K: FloatArray
@@ -99,6 +131,7 @@ class CoupledGains:
     track: tuple[FloatArray, FloatArray]
     iterations: int
     converged: bool
+    scaling: Scaling | None = None
 
     @property
     def k_ratio(self) -> FloatArray:
@@ -152,11 +185,41 @@ def per_axis_plan(
     zeta: float,
 ) -> tuple[FloatArray, FloatArray, NDArray[np.int8]]:
     """Today's plan for ``m = diag(Lambda)``: ``(d, k, limit codes)`` per axis."""
+    return run(per_axis_steps(lam, b, x0, xd, limits, constraint, zeta))
+
+
+def per_axis_steps(
+    lam: FloatArray,
+    b: FloatArray,
+    x0: FloatArray,
+    xd: FloatArray,
+    limits: Limits,
+    constraint: Constraint,
+    zeta: float,
+    scalar: bool = False,
+) -> Steps[tuple[FloatArray, FloatArray, NDArray[np.int8]]]:
+    """:func:`per_axis_plan` in pieces: the constraint's damping, then one axis' limits per
+    piece. With ``scalar`` (and ``zeta = 1`` or the linear constraint) the damping comes
+    from the per-axis online planner's plain-Python forms, one axis a piece (they agree with
+    the vectorised ones to about 1e-14 relative)."""
     m = np.ascontiguousarray(np.diagonal(lam))
-    d_star = damping_kappa(b, x0, xd, constraint=constraint, zeta=zeta) * m
+    if scalar and (constraint == "linear" or zeta == 1.0):
+        m2 = impulse_peak(zeta)
+        kappa = np.empty(N_AXES)
+        for j in range(N_AXES):
+            if constraint == "linear":
+                kappa[j] = linear_kappa_scalar(float(b[j]), float(x0[j]), float(xd[j]), m2, zeta)
+            else:
+                kappa[j] = exact_kappa_scalar(float(b[j]), float(x0[j]), float(xd[j]))
+            if j % 3 == 2:
+                yield
+    else:
+        kappa = damping_kappa(b, x0, xd, constraint=constraint, zeta=zeta)
+    d_star = kappa * m
     d = np.empty(N_AXES)
     code = np.empty(N_AXES, dtype=np.int8)
     for j in range(N_AXES):
+        yield
         dj, cj, _ = clip_axis(d_star[j : j + 1], m[j : j + 1], limits.axis(j, zeta=zeta))
         d[j], code[j] = dj[0], cj[0]
     k = d * (d / m) / (4.0 * zeta * zeta)
@@ -172,13 +235,12 @@ def per_axis_plan(
     return d, k, code
 
 
-def _search(form: ModalForm, prob: _Problem) -> tuple[tuple[WorstCase, ...], FloatArray]:
-    """The global worst case(s) of the measure, and the measure (6,)."""
+def _search(grid: GridSearch, prob: _Problem) -> Steps[tuple[WorstCase, ...]]:
+    """The global worst case(s) of the measure (two parts for ``linear``), in pieces."""
     if prob.constraint == "exact":
-        wcs: tuple[WorstCase, ...] = (modal_worst_case(form, prob.beta),)
-    else:
-        wcs = modal_linear(form, prob.beta)
-    return wcs, np.asarray(sum(wc.peak for wc in wcs), np.float64)
+        return ((yield from modal_steps(grid, prob.beta)),)
+    x_part, v_part = split_box(prob.beta)
+    return (yield from modal_steps(grid, x_part)), (yield from modal_steps(grid, v_part))
 
 
 def _new_form() -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -186,74 +248,69 @@ def _new_form() -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatAr
     return np.empty(n), np.empty((n, n)), np.empty((n, n)), np.empty((n, n, n)), np.empty((n, n))
 
 
-def _solve(prob: _Problem, it: _Iterate) -> tuple[ModalForm, tuple[WorstCase, ...], int, bool]:
-    """Newton's method with the maxima followed (compiled), each result confirmed by the
-    global search; when another maximum has taken over, the iteration resumes from it."""
+def _solve(
+    prob: _Problem, it: _Iterate, chunk: int, workspace: Workspace | None = None
+) -> Steps[tuple[GridSearch, tuple[WorstCase, ...], int, bool]]:
+    """Newton's method with the maxima followed (compiled, a piece per step or derivative),
+    each result confirmed by the global search; when another maximum has taken over, the
+    iteration resumes from it."""
     linear = prob.constraint == "linear"
     total = 0
     for _ in range(_RESTARTS):
         form_arrays = _new_form()
         measure = np.empty(N_AXES)
-        used, converged = design_kernels.solve_tracked(
-            prob.lam,
-            prob.zeta,
-            prob.beta,
-            linear,
-            prob.bounds,
-            it.v,
-            it.eq,
-            it.jm,
-            it.jd,
-            it.have_jac,
-            it.t_parts,
-            it.c_parts,
-            form_arrays,
-            measure,
-            _MAX_ITER,
-            TOL,
-            _FD_STEP,
-        )
+        state = np.array([0, int(it.have_jac), 0, 0], dtype=np.int64)
+        while True:
+            code = design_kernels.newton_chunk(
+                prob.lam, prob.zeta, prob.beta, linear, prob.bounds, it.v, it.eq, it.jm,
+                it.jd, it.t_parts, it.c_parts, form_arrays, measure, _MAX_ITER, TOL,
+                _FD_STEP, state, 1,
+            )  # fmt: skip
+            if code != design_kernels.MORE:
+                break
+            yield
+        used, converged = int(state[0]), code == design_kernels.CONVERGED
         total += used
         if not it.have_jac and used == 0:  # met at once: the derivatives for warm starts
             design_kernels.fd_jacobian(
-                prob.lam,
-                prob.zeta,
-                prob.beta,
-                linear,
-                it.v,
-                it.t_parts,
-                it.c_parts,
-                measure,
-                form_arrays[4],
-                it.jm,
-                it.jd,
-                _FD_STEP,
-            )
+                prob.lam, prob.zeta, prob.beta, linear, it.v, it.t_parts, it.c_parts,
+                measure, form_arrays[4], it.jm, it.jd, _FD_STEP,
+            )  # fmt: skip
+            yield
         it.have_jac = True
+        yield
         form = modal_form(prob.lam, np.diag(np.exp(it.v)), prob.zeta)
-        wcs, _ = _search(form, prob)
+        yield
+        grid = GridSearch(form, chunk, workspace)
+        wcs = yield from _search(grid, prob)
+        yield
         it.t_parts = np.ascontiguousarray([wc.t_local for wc in wcs])
         it.c_parts = np.ascontiguousarray([wc.local_corner for wc in wcs])
         # the measure from the global search's maxima: are the conditions still met?
         again = np.empty(N_AXES)
         t_new = np.empty_like(it.t_parts)
         design_kernels.measure_into(
-            prob.lam,
-            it.v,
-            prob.zeta,
-            prob.beta,
-            linear,
-            it.t_parts,
-            it.c_parts,
-            _new_form(),
-            again,
-            t_new,
-        )
+            prob.lam, it.v, prob.zeta, prob.beta, linear, it.t_parts, it.c_parts,
+            _new_form(), again, t_new,
+        )  # fmt: skip
+        yield
         r = np.empty(N_AXES)
-        design_kernels.residual_into(it.eq, it.v, again, form.D, prob.bounds, r)
+        design_kernels.residual_into(it.eq, it.v, again, grid.form.D, prob.bounds, r)
         if not converged or np.max(np.abs(r)) <= TOL:
-            return form, wcs, total, converged and bool(np.max(np.abs(r)) <= TOL)
-    return form, wcs, total, False
+            return grid, wcs, total, converged and bool(np.max(np.abs(r)) <= TOL)
+        yield
+    return grid, wcs, total, False
+
+
+def scaling_of(lo: WorstCase, hi: WorstCase, beta: FloatArray) -> Scaling:
+    """The :class:`Scaling` of a design from its position part ``lo`` and velocity part
+    ``hi`` (the two searches of the box's halves)."""
+    return Scaling(
+        a=np.maximum(lo.peak, beta[:N_AXES]),
+        b=hi.peak.copy(),
+        t=np.stack([lo.t_local, hi.t_local]),
+        corner=np.stack([lo.local_corner, hi.local_corner]),
+    )
 
 
 def design_gains(
@@ -267,6 +324,7 @@ def design_gains(
     zeta: float = 1.0,
     compare: bool = True,
     start: CoupledGains | None = None,
+    scaling: bool = False,
 ) -> CoupledGains:
     """Stiffness and damping for the coupled inertia ``Lambda`` and bounds ``b``.
 
@@ -280,12 +338,41 @@ def design_gains(
         zeta: Damping ratio of every mode.
         compare: Also compute the worst case of the per-axis gains on the coupled loop.
         start: A previous design to start from (e.g. the previous sample's).
+        scaling: Also split the worst case into the box's position and velocity parts
+            (:class:`Scaling`, two more searches on the same grid).
 
     Returns:
         The gains, their guaranteed peaks, and the per-axis plan they replace.
 
     Raises:
         ConfigError: Malformed inputs, or a per-axis plan without finite positive gains.
+    """
+    return run(
+        design_steps(
+            lam, b, x0_max=x0_max, xdot0_max=xdot0_max, limits=limits,
+            constraint=constraint, zeta=zeta, compare=compare, start=start, scaling=scaling,
+        )
+    )  # fmt: skip
+
+
+def design_steps(
+    lam: ArrayLike,
+    b: ArrayLike,
+    *,
+    x0_max: ArrayLike,
+    xdot0_max: ArrayLike,
+    limits: Limits | None = None,
+    constraint: Constraint = "exact",
+    zeta: float = 1.0,
+    compare: bool = True,
+    start: CoupledGains | None = None,
+    scaling: bool = False,
+    chunk: int = CHUNK,
+) -> Steps[CoupledGains]:
+    """:func:`design_gains` in pieces of bounded cost: a generator that yields after each
+    Newton step, derivative and piece of a search (:mod:`.search`, ``chunk`` grid points),
+    the design its value. The online planner advances it once per control step; the
+    inputs are checked before the first piece.
     """
     check_zeta(zeta)
     if constraint not in ("exact", "linear"):
@@ -294,14 +381,44 @@ def design_gains(
     b_a = check_positive(six(b, "b"), "b")
     x0 = check_positive(six(x0_max, "x0_max"), "x0_max", strict=False)
     xd = check_positive(six(xdot0_max, "xdot0_max"), "xdot0_max", strict=False)
-    limits = limits or Limits()
-    d_axis, k_axis, code = per_axis_plan(lam_c, b_a, x0, xd, limits, constraint, zeta)
+    return (
+        yield from checked_steps(
+            lam_c, b_a, x0, xd, limits or Limits(), constraint=constraint, zeta=float(zeta),
+            compare=compare, start=start, scaling=scaling, chunk=chunk,
+        )
+    )  # fmt: skip
+
+
+def checked_steps(
+    lam_c: FloatArray,
+    b_a: FloatArray,
+    x0: FloatArray,
+    xd: FloatArray,
+    limits: Limits,
+    *,
+    constraint: Constraint,
+    zeta: float,
+    compare: bool,
+    start: CoupledGains | None,
+    scaling: bool,
+    chunk: int = CHUNK,
+    scalar: bool = False,
+    workspace: Workspace | None = None,
+) -> Steps[CoupledGains]:
+    """:func:`design_steps` on inputs already checked (``lam_c`` symmetric positive
+    definite, ``b_a > 0``, ``x0, xd >= 0``, float arrays); ``scalar``: the per-axis plan's
+    damping per axis in plain Python (:func:`per_axis_steps`); ``workspace``: the search's
+    arrays to reuse (:class:`~.search.Workspace`)."""
+    d_axis, k_axis, code = yield from per_axis_steps(
+        lam_c, b_a, x0, xd, limits, constraint, zeta, scalar
+    )
+    yield
     bounds = np.stack(
         [b_a, *(np.asarray(getattr(limits, n)) for n in ("l_k", "u_k", "l_d", "u_d"))]
     )
     prob = _Problem(lam_c, b_a, np.concatenate([x0, xd]), float(zeta), constraint, bounds)
     if start is None:
-        wcs, _ = _search(modal_form(lam_c, np.diag(k_axis), zeta), prob)
+        wcs = yield from _search(GridSearch(modal_form(lam_c, np.diag(k_axis), zeta), chunk), prob)
         it = _Iterate(
             v=np.log(k_axis),
             eq=code.astype(np.int8),
@@ -321,14 +438,30 @@ def design_gains(
             t_parts=start.track[0].copy(),
             c_parts=start.track[1].copy(),
         )
-    form, wcs, iterations, converged = _solve(prob, it)
-    exact = wcs[0] if constraint == "exact" else modal_worst_case(form, prob.beta)
+    yield
+    grid, wcs, iterations, converged = yield from _solve(prob, it, chunk, workspace)
+    yield
+    form = grid.form
+    exact = wcs[0] if constraint == "exact" else (yield from modal_steps(grid, prob.beta))
+    parts = None
+    if scaling:
+        if constraint == "linear":
+            parts = scaling_of(wcs[0], wcs[1], prob.beta)
+        else:
+            x_part, v_part = split_box(prob.beta)
+            lo = yield from modal_steps(grid, x_part)
+            yield
+            hi = yield from modal_steps(grid, v_part)
+            yield
+            parts = scaling_of(lo, hi, prob.beta)
+    yield
     axis_peak = None
     if compare:
         axis_peak = worst_case(lam_c, np.diag(k_axis), np.diag(d_axis), x0, xd).peak
     eq = it.eq
     rows = np.where((eq == NONE)[:, None], it.jm, np.eye(N_AXES))
-    rows = np.where(np.isin(eq, (L_D, U_D))[:, None], it.jd, rows)
+    rows = np.where(((eq == L_D) | (eq == U_D))[:, None], it.jd, rows)
+    yield
     return CoupledGains(
         K=np.diag(np.exp(it.v)),
         D=form.D,
@@ -346,4 +479,5 @@ def design_gains(
         track=(it.t_parts, it.c_parts),
         iterations=iterations,
         converged=converged,
+        scaling=parts,
     )

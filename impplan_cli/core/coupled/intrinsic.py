@@ -26,7 +26,8 @@ from scipy.linalg import eigh
 
 from impplan_cli.core.coupled.design import FEASIBLE_RTOL, CoupledGains
 from impplan_cli.core.coupled.matrices import modal_form
-from impplan_cli.core.coupled.worst_case import modal_worst_case
+from impplan_cli.core.coupled.search import GridSearch, Steps, Workspace, run
+from impplan_cli.core.coupled.worst_case import modal_steps
 from impplan_cli.core.planning.limits import Limits
 from impplan_cli.core.planning.schedule import LIMIT_CODES
 
@@ -72,13 +73,32 @@ def with_intrinsic(
         ``g`` unchanged when the floor does not bind; else the scaled design, every axis
         marked ``d_intrinsic``, its exact peaks and feasibility.
     """
+    return run(with_intrinsic_steps(g, lam, b, d_intrinsic, beta=beta, zeta=zeta, limits=limits))
+
+
+def with_intrinsic_steps(
+    g: CoupledGains,
+    lam: ArrayLike,
+    b: ArrayLike,
+    d_intrinsic: ArrayLike,
+    *,
+    beta: ArrayLike,
+    zeta: float,
+    limits: Limits,
+    workspace: Workspace | None = None,
+) -> Steps[CoupledGains]:
+    """:func:`with_intrinsic` in pieces of bounded cost (its search, :mod:`.search`, on the
+    arrays of ``workspace`` when given)."""
     root = floor_scale(g.D, d_intrinsic)
     if root == 1.0:
         return g
+    yield
     s = root * root
     K, D = s * g.K, root * g.D
     form = modal_form(np.asarray(lam, np.float64), K, zeta)
-    exact = modal_worst_case(form, np.asarray(beta, np.float64))
+    yield
+    exact = yield from modal_steps(GridSearch(form, workspace=workspace), np.asarray(beta, np.float64))
+    yield
     rtol = 1.0 + FEASIBLE_RTOL
     within = (np.diagonal(K) <= np.asarray(limits.u_k) * rtol) & (
         np.diagonal(D) <= np.asarray(limits.u_d) * rtol
@@ -94,4 +114,5 @@ def with_intrinsic(
         corner=exact.corner,
         feasible=np.asarray(feasible),
         limit=np.full(len(g.limit), LIMIT_CODES["d_intrinsic"], np.int8),
+        scaling=None if g.scaling is None else g.scaling.scaled(root),
     )

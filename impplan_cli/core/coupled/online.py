@@ -23,9 +23,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from impplan_cli.core.coupled import online_kernels as ok
-from impplan_cli.core.coupled.design import FEASIBLE_RTOL, TOL, CoupledGains, design_gains
-from impplan_cli.core.coupled.intrinsic import FLOOR_MARGIN, with_intrinsic
+from impplan_cli.core.coupled.design import (
+    FEASIBLE_RTOL,
+    TOL,
+    CoupledGains,
+    checked_steps,
+    design_gains,
+)
+from impplan_cli.core.coupled.intrinsic import FLOOR_MARGIN, with_intrinsic, with_intrinsic_steps
 from impplan_cli.core.coupled.matrices import N_AXES, SYMMETRY_RTOL, check_matrix
+from impplan_cli.core.coupled.search import Steps, Workspace
 from impplan_cli.core.coupled.stability import DEFAULT_MARGIN, default_eps
 from impplan_cli.core.planning.limits import Limits, check_positive, six
 from impplan_cli.core.planning.peaks import Constraint, check_zeta
@@ -36,6 +43,10 @@ FloatArray = NDArray[np.float64]
 _MAX_ITER = 6
 _STEPS = 4
 _FD_STEP = 1e-6
+_CHUNK = 64
+"""Grid points per piece of a design's search in a step (about 30 us here)."""
+_CATCH_ITER = 2
+"""Newton iterations per step from a new design to the step's inertia (:meth:`step`)."""
 _HEADROOM = 4.0
 """With ``eps`` not given: modal frequencies up to this many times the first design's."""
 
@@ -61,6 +72,10 @@ class CoupledPlanner:
             damping, raised where the commanded ``D - diag(d_intrinsic)`` would not be
             positive definite, and :meth:`step` returns the commanded damping
             (:attr:`D_total` the total).
+        incremental: On a bound change, return at once the previous gains with every modal
+            frequency scaled to keep the new bound, and compute the design for it over the
+            following steps (a piece of bounded cost per step); False runs the full design
+            in the step that changes the bound, as :func:`~.series.plan_series` does.
 
     Example:
         >>> planner = CoupledPlanner(x0_max=x0, xdot0_max=xd, ts=0.0025)   # doctest: +SKIP
@@ -80,6 +95,7 @@ class CoupledPlanner:
         eps: float | None = None,
         check_every: int = 0,
         d_intrinsic: ArrayLike | None = None,
+        incremental: bool = True,
     ) -> None:
         if not (math.isfinite(ts) and ts > 0.0):
             raise ConfigError("ts must be > 0", value=ts)
@@ -96,6 +112,7 @@ class CoupledPlanner:
         self.zeta = float(zeta)
         self.margin = float(margin)
         self.check_every = int(check_every)
+        self.incremental = bool(incremental)
         self._eps_given = eps
         x0 = check_positive(six(x0_max, "x0_max"), "x0_max", strict=False)
         xd = check_positive(six(xdot0_max, "xdot0_max"), "xdot0_max", strict=False)
@@ -131,6 +148,33 @@ class CoupledPlanner:
         self._t_peak, self._corner = np.zeros(n), np.ones((n, 2 * n))
         self._ceiling = np.zeros(n)
         self._K_out, self._D_out = np.zeros((n, n)), np.zeros((n, n))
+        self._K_base = np.zeros((n, n))
+        self._t_exact, self._c_exact = np.zeros(n), np.ones((n, 2 * n))
+        self._t_ab, self._c_ab = np.zeros((2, n)), np.ones((2, n, 2 * n))
+        self._safe_peak = np.zeros(n)
+        self._workspace = Workspace()
+        self._safe_state = (
+            self._fs,
+            self._flags,
+            self._bounds,
+            self._beta,
+            np.zeros(n) if self._d_int is None else self._d_int,
+            self._K_base,
+            self._t_exact,
+            self._c_exact,
+            self._t_ab,
+            self._c_ab,
+            self._form,
+            self._K_t,
+            self._D_t,
+            self._lam_prev,
+            self._b_prev,
+            self._K_prev,
+            self._D_prev,
+            self._K_out,
+            self._D_out,
+            self._safe_peak,
+        )
         self._state = (
             self._fs,
             self._flags,
@@ -166,23 +210,70 @@ class CoupledPlanner:
         self.eps_exceeded = False
         self.design: CoupledGains | None = None
         self._unscaled: CoupledGains | None = None
+        self._pending: Steps[tuple[CoupledGains, CoupledGains]] | None = None
+        self._pending_b = np.zeros(N_AXES)
+        self._safe = self._new_bound = False
         fs, flags = self._fs, self._flags
         fs[:] = 0.0
         fs[ok.F_ZETA], fs[ok.F_TS], fs[ok.F_MARGIN] = self.zeta, self.ts, self.margin
         fs[ok.F_EPS] = 0.0 if self.eps is None else self.eps
         fs[ok.F_TOL], fs[ok.F_FD_STEP] = TOL, _FD_STEP
         fs[ok.F_SYM_RTOL], fs[ok.F_FLOOR] = SYMMETRY_RTOL, FLOOR_MARGIN
+        fs[ok.F_RTOL] = FEASIBLE_RTOL
         flags[:] = 0
         flags[ok.I_LINEAR] = self.constraint == "linear"
         flags[ok.I_MAX_ITER] = _MAX_ITER
         flags[ok.I_CHECK_EVERY] = self.check_every
         flags[ok.I_STEPS] = _STEPS
         flags[ok.I_HAS_DINT] = self._d_int is not None
+        flags[ok.I_INCREMENTAL] = self.incremental
+        flags[ok.I_CATCH_ITER] = _CATCH_ITER
 
     @property
     def full_design(self) -> bool:
         """Whether the last step ran the full design (with the global search)."""
         return bool(self._flags[ok.I_FULL])
+
+    @property
+    def bound_changed(self) -> bool:
+        """Whether the last step's bound differed from the previous step's."""
+        return self._new_bound
+
+    @property
+    def safe(self) -> bool:
+        """Whether the last step returned the scaled gains of a bound change (the design
+        for the new bound under way, :attr:`designing`)."""
+        return self._safe
+
+    @property
+    def designing(self) -> bool:
+        """Whether the design for a changed bound is still under way."""
+        return self._pending is not None
+
+    @property
+    def scale(self) -> float:
+        """The factor of every modal frequency of the last safe step (1: the gains kept, and
+        for any other step)."""
+        return float(self._fs[ok.F_SCALE]) if self._safe else 1.0
+
+    @property
+    def feasible(self) -> FloatArray | None:
+        """(6,) bool: whether each axis' bound is kept, as the design reports it (an upper
+        limit or a bound below what any gains reach makes an axis infeasible, as per axis);
+        None before the first step. A safe step keeps every bound it returns gains for."""
+        if self.design is None:
+            return None
+        if self._safe:
+            return np.ones(N_AXES, dtype=bool)
+        return np.asarray(self.design.feasible, dtype=bool)
+
+    @property
+    def peak(self) -> FloatArray:
+        """(6,) the guaranteed worst case of the last step's target, m / rad: the design's
+        peaks, or for a safe step the bound of the scaled gains (``a + (e - a) / s``)."""
+        if self._safe:
+            return self._safe_peak.copy()
+        return np.array(np.nan if self.design is None else self.design.peak, np.float64)
 
     @property
     def limited(self) -> bool:
@@ -206,6 +297,7 @@ class CoupledPlanner:
 
     def _full(self, lam: FloatArray, b: FloatArray) -> None:
         """The full design (global search), warm-started from the previous one."""
+        self._pending = None
         g = design_gains(
             lam,
             b,
@@ -216,19 +308,55 @@ class CoupledPlanner:
             zeta=self.zeta,
             compare=False,
             start=self._unscaled,
+            scaling=self.incremental,
         )
-        self._unscaled = g
         if self._d_int is not None:
             g_total = with_intrinsic(
                 g, lam, b, self._d_int, beta=self._beta, zeta=self.zeta, limits=self.limits
             )
         else:
             g_total = g
+        self._install(g, g_total, b)
+        self._flags[ok.I_FULL] = 1
+
+    def _design(self, lam: FloatArray, b: FloatArray) -> Steps[tuple[CoupledGains, CoupledGains]]:
+        """The full design in pieces (:func:`~.design.design_steps`); ``lam`` and ``b`` are
+        the caller's copies."""
+        g = yield from checked_steps(
+            lam,
+            b,
+            self._x0,
+            self._xd,
+            self.limits,
+            constraint=self.constraint,
+            zeta=self.zeta,
+            compare=False,
+            start=self._unscaled,
+            scaling=True,
+            scalar=True,
+            chunk=_CHUNK,
+            workspace=self._workspace,
+        )
+        g_total = g
+        if self._d_int is not None:
+            yield
+            g_total = yield from with_intrinsic_steps(
+                g, lam, b, self._d_int, beta=self._beta, zeta=self.zeta, limits=self.limits,
+                workspace=self._workspace,
+            )  # fmt: skip
+        yield  # the installation (:meth:`_install`) is the next step's work
+        return g, g_total
+
+    def _install(self, g: CoupledGains, g_total: CoupledGains, b: FloatArray) -> None:
+        """Make ``g`` (and its total ``g_total``) the design the next steps start from."""
+        self._unscaled = g
         self.design = g_total
         self._v[:] = np.log(np.diagonal(g.K))
         self._eq[:] = g.limit
         self._jm[:], self._jd[:] = g.sensitivity
         self._t_parts[:], self._c_parts[:] = g.track
+        if g.scaling is not None:
+            self._t_ab[:], self._c_ab[:] = g.scaling.t, g.scaling.corner
         self._K_t[:], self._D_t[:] = g_total.K, g_total.D
         self._t_peak[:], self._corner[:] = g_total.t_peak, g_total.corner
         self._ceiling[:] = np.maximum(b, g_total.peak) * (1.0 + FEASIBLE_RTOL)
@@ -236,12 +364,37 @@ class CoupledPlanner:
         flags[ok.I_ITERATIONS] = g.iterations
         flags[ok.I_HAVE_VPREV] = 0
         flags[ok.I_HAVE_DESIGN] = 1
-        flags[ok.I_FULL] = 1
         flags[ok.I_SINCE] = 0
         self._fs[ok.F_W_MAX] = g_total.w[-1]
         if self.eps is None:
             self.eps = default_eps(_HEADROOM * float(g_total.w[-1]), self.zeta)
             self._fs[ok.F_EPS] = self.eps
+
+    def _start_design(self, lam: FloatArray, b: FloatArray) -> None:
+        """A bound change: the design for ``b`` in pieces, from the current solution."""
+        self._pending = self._design(lam.copy(), b.copy())
+        self._pending_b[:] = b
+
+    def _safe_step(self, lam: FloatArray, b: FloatArray, advance: bool = True) -> int:
+        """The scaled gains, then (with ``advance``) one piece of the pending design,
+        installed when done: its stiffness is then the one scaled, and Newton's method
+        starts from it (:data:`~.online_kernels.CATCH_UP`)."""
+        code = int(ok.safe_step(lam, b, *self._safe_state))
+        if code != ok.DONE:
+            return code
+        self._safe = True
+        if self._pending is None or not advance:
+            return code
+        try:
+            next(self._pending)
+        except StopIteration as done:
+            g, g_total = done.value
+            self._pending = None
+            self._install(g, g_total, self._pending_b)
+            self._K_base[:] = g.K
+            self._t_exact[:], self._c_exact[:] = g.track[0][0], g.track[1][0]
+            self._flags[ok.I_REDESIGN] = 1
+        return code
 
     def step(self, lam: ArrayLike, b: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Gains for one control step.
@@ -266,8 +419,26 @@ class CoupledPlanner:
         # copies: a control loop may refill the same buffers at every step
         self._lam_in[:] = lam_a
         self._b_in[:] = b_a
-        code = ok.step(self._lam_in, self._b_in, ok.NORMAL, *self._state)
+        self._safe = self._new_bound = False
+        if self._pending is not None:
+            if not np.array_equal(self._b_in, self._pending_b):  # changed again: restart
+                self._new_bound = True
+                self._start_design(self._lam_in, self._b_in)
+            code = self._safe_step(self._lam_in, self._b_in, advance=not self._new_bound)
+        else:
+            catching = bool(self._flags[ok.I_REDESIGN])
+            code = ok.step(self._lam_in, self._b_in, ok.NORMAL, *self._state)
+            if code == ok.NEW_BOUND:
+                self._new_bound = True
+                if not catching:  # the current solution, unscaled (else the new design's)
+                    self._K_base[:] = np.diag(np.exp(self._v))
+                    self._t_exact[:], self._c_exact[:] = self._t_parts[0], self._c_parts[0]
+                self._start_design(self._lam_in, self._b_in)
+                code = self._safe_step(self._lam_in, self._b_in, advance=False)
+            elif code == ok.CATCH_UP:
+                code = self._safe_step(self._lam_in, self._b_in)
         if code == ok.NEED_FULL:
+            self._safe = False
             self._full(self._lam_in, self._b_in)
             code = ok.step(self._lam_in, self._b_in, ok.AFTER_FULL, *self._state)
         elif code == ok.BAD_LAMBDA:

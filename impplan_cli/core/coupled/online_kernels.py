@@ -29,18 +29,32 @@ from impplan_cli.core.coupled.design_kernels import solve_tracked, vet_raise
 from impplan_cli.core.coupled.kernels import (
     cholesky,
     compiled,
-    lower_solve,
+    raise_to_floor,
     stiffness_floor,
-    sym_eig,
 )
+from impplan_cli.core.coupled.safe_kernels import damping_root, largest_ratio, scaled_target
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 CodeArray = NDArray[np.int8]
 
-F_ZETA, F_TS, F_EPS, F_MARGIN, F_HINT, F_W_MAX, F_TOL, F_FD_STEP, F_SYM_RTOL, F_FLOOR = range(10)
-"""Indices into ``fs``; ``F_FLOOR`` is the intrinsic floor's relative margin."""
-N_FS = 10
+(
+    F_ZETA,
+    F_TS,
+    F_EPS,
+    F_MARGIN,
+    F_HINT,
+    F_W_MAX,
+    F_TOL,
+    F_FD_STEP,
+    F_SYM_RTOL,
+    F_FLOOR,
+    F_SCALE,
+    F_RTOL,
+) = range(12)
+"""Indices into ``fs``; ``F_FLOOR`` is the intrinsic floor's relative margin, ``F_SCALE``
+the last safe step's frequency factor, ``F_RTOL`` the tolerance of a bound."""
+N_FS = 12
 (
     I_LINEAR,
     I_MAX_ITER,
@@ -58,13 +72,22 @@ N_FS = 10
     I_HAVE_DESIGN,
     I_HAS_DINT,
     I_FULL,
-) = range(16)
-"""Indices into ``flags``."""
-N_FLAGS = 16
+    I_REDESIGN,
+    I_INCREMENTAL,
+    I_CATCH_ITER,
+) = range(19)
+"""Indices into ``flags``; ``I_REDESIGN``: Newton's method runs from a newly installed design
+(made for an earlier inertia) to this step's inertia, at most ``I_CATCH_ITER`` iterations a
+step, until it converges; ``I_INCREMENTAL``: a bound change returns :data:`NEW_BOUND`
+instead of :data:`NEED_FULL`."""
+N_FLAGS = 19
 
-DONE, BAD_LAMBDA, BAD_B, NEED_FULL = 0, 1, 2, 3
+DONE, BAD_LAMBDA, BAD_B, NEED_FULL, NEW_BOUND, CATCH_UP = 0, 1, 2, 3, 4, 5
 """What :func:`step` returns: the outputs are written; the inertia or the bounds are not
-valid (the caller names what is wrong); the caller must run the full design."""
+valid (the caller names what is wrong); the caller must run the full design; the bound
+changed (the caller takes the safe gains, :func:`safe_step`); Newton's method from a new
+design has not reached this step's inertia yet (its progress kept; the caller takes the
+safe gains of that design)."""
 NORMAL, AFTER_FULL = 0, 1
 """Modes of :func:`step`: a step, or the end of a step whose full design the caller ran."""
 
@@ -85,16 +108,6 @@ def valid_inertia(lam: FloatArray, rtol: float) -> bool:
                 return False
     _, ok = cholesky(lam)
     return ok
-
-
-@compiled
-def floor_root(D: FloatArray, d_int: FloatArray, margin: float) -> float:
-    """:func:`~.intrinsic.floor_scale`: ``sqrt(s) >= 1`` for which ``sqrt(s) D - diag(d_int)``
-    is positive definite (1 when it already is)."""
-    L, _ = cholesky(D)
-    M = lower_solve(L, np.diag(d_int))
-    mu = sym_eig(lower_solve(L, M.T.copy()))[0][-1]  # lambda_max(D^-1 diag(d_int))
-    return 1.0 if mu < 1.0 / (1.0 + margin) else mu * (1.0 + margin)
 
 
 @compiled
@@ -155,11 +168,15 @@ def step(
         flags[I_SINCE] += 1
         flags[I_FULL] = 0
         every = flags[I_CHECK_EVERY]
+        if flags[I_HAVE_DESIGN] == 1 and not same_b and flags[I_INCREMENTAL] == 1:
+            flags[I_SINCE] -= 1
+            return NEW_BOUND
         if flags[I_HAVE_DESIGN] == 0 or not same_b or (0 < every <= flags[I_SINCE]):
             return NEED_FULL
-        if not same_lam:
+        catching = flags[I_REDESIGN] == 1
+        if not same_lam or catching:
             v_try = v.copy()
-            if flags[I_HAVE_VPREV] == 1:  # predict from the last two solutions
+            if flags[I_HAVE_VPREV] == 1 and not catching:  # predict from the last two
                 for i in range(n):
                     v_try[i] = 2.0 * v[i] - v_prev[i]
             else:
@@ -181,11 +198,17 @@ def step(
                 c_parts,
                 form,
                 measure,
-                flags[I_MAX_ITER],
+                flags[I_CATCH_ITER] if catching else flags[I_MAX_ITER],
                 fs[F_TOL],
                 fs[F_FD_STEP],
             )
             v_prev[:] = v
+            if catching:
+                v[:] = v_try  # the progress is kept, converged or not
+                flags[I_HAVE_VPREV] = 0
+                if not converged:
+                    return CATCH_UP
+                flags[I_REDESIGN] = 0
             if not converged:
                 return NEED_FULL
             v[:] = v_try
@@ -200,7 +223,7 @@ def step(
             fs[F_W_MAX] = w[n - 1]
             flags[I_ITERATIONS] = used
             if flags[I_HAS_DINT] == 1:
-                root = floor_root(D_t, d_int, fs[F_FLOOR])
+                root = damping_root(D_t, d_int, fs[F_FLOOR])
                 if root != 1.0:
                     K_t *= root * root
                     D_t *= root
@@ -246,6 +269,99 @@ def step(
     flags[I_HAVE_PREV] = 1
     flags[I_HAVE_OUT] = 1
     if flags[I_HAS_DINT] == 1:  # the controller commands the total less the robot's own
+        for i in range(n):
+            D_out[i, i] -= d_int[i]
+    return DONE
+
+
+@compiled
+def safe_step(
+    lam: FloatArray,
+    b: FloatArray,
+    fs: FloatArray,
+    flags: IntArray,
+    bounds: FloatArray,
+    beta: FloatArray,
+    d_int: FloatArray,
+    K_base: FloatArray,
+    t_exact: FloatArray,
+    c_exact: FloatArray,
+    t_ab: FloatArray,
+    c_ab: FloatArray,
+    form: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+    K_t: FloatArray,
+    D_t: FloatArray,
+    lam_prev: FloatArray,
+    b_prev: FloatArray,
+    K_prev: FloatArray,
+    D_prev: FloatArray,
+    K_out: FloatArray,
+    D_out: FloatArray,
+    peak: FloatArray,
+) -> int:
+    """A step while the design for a changed bound is under way: ``K_base``'s modal
+    frequencies scaled to keep ``b`` (:func:`~.safe_kernels.scaled_target`), then the rate
+    limit, whose raise is a further uniform scaling (``K = s_max K*``, ``D = sqrt(s_max) D*``
+    with ``s_max`` the largest eigenvalue of ``K*^-1 floor``), which never raises a peak.
+    Returns ``DONE``, ``BAD_LAMBDA``, ``BAD_B`` or ``NEED_FULL`` (no scaling keeps ``b``)."""
+    n = lam.shape[0]
+    if not valid_inertia(lam, fs[F_SYM_RTOL]):
+        return BAD_LAMBDA
+    for i in range(n):
+        if not (b[i] > 0.0 and b[i] < math.inf):
+            return BAD_B
+    s = scaled_target(
+        lam,
+        b,
+        K_base,
+        fs[F_ZETA],
+        beta,
+        flags[I_LINEAR] == 1,
+        t_exact,
+        c_exact,
+        t_ab,
+        c_ab,
+        bounds,
+        d_int,
+        flags[I_HAS_DINT] == 1,
+        fs[F_FLOOR],
+        fs[F_RTOL],
+        form,
+        K_t,
+        D_t,
+        peak,
+    )
+    if s == 0.0:
+        return NEED_FULL
+    fs[F_SCALE] = s
+    fs[F_W_MAX] = s * form[0][n - 1]
+    flags[I_SINCE] += 1
+    flags[I_FULL] = 0
+    flags[I_LIMITED_BEFORE] = flags[I_LIMITED]
+    flags[I_LIMITED] = 0
+    flags[I_UNMET] = 0
+    K_out[:, :] = K_t
+    D_out[:, :] = D_t
+    if flags[I_HAVE_OUT] == 1:
+        floor = np.empty((n, n))
+        if not stiffness_floor(
+            lam_prev, K_prev, D_prev, lam, fs[F_TS], fs[F_EPS], fs[F_MARGIN], floor
+        ):
+            flags[I_UNMET] = 1
+        elif raise_to_floor(K_t, floor, K_out):
+            s_max = largest_ratio(K_t, floor)
+            K_out[:, :] = s_max * K_t
+            D_out[:, :] = math.sqrt(s_max) * D_t
+            fs[F_W_MAX] *= math.sqrt(s_max)
+            flags[I_LIMITED] = 1
+    flags[I_AT_TARGET] = 0  # the next target is the design's: the rate limit runs
+    lam_prev[:, :] = lam
+    b_prev[:] = b
+    K_prev[:, :] = K_out
+    D_prev[:, :] = D_out
+    flags[I_HAVE_PREV] = 1
+    flags[I_HAVE_OUT] = 1
+    if flags[I_HAS_DINT] == 1:
         for i in range(n):
             D_out[i, i] -= d_int[i]
     return DONE

@@ -66,15 +66,30 @@ class TooManyPoints(ValueError):
         self.fast, self.slow, self.n = fast, slow, n
 
 
+class Workspace:
+    """Grid arrays kept from one search to the next (one search at a time uses them).
+
+    A caller that runs many searches (the online planner) keeps one, so that a search's
+    pieces neither allocate nor touch fresh memory (tens of microseconds per megabyte in
+    page faults) nor free it at the end.
+    """
+
+    def __init__(self) -> None:
+        self.pos = self.vel = self.acc = np.empty((0, N_AXES, 2 * N_AXES))
+
+
 class GridSearch:
     """The grid of one modal form, computed as far as the searches so far needed it.
 
     Args:
         form: The modal form (``w``, ``C``, ``zeta``, ``lam``, ``K``).
         chunk: Grid points per piece of :meth:`steps`.
+        workspace: Arrays to reuse (:class:`Workspace`), or None for new ones.
     """
 
-    def __init__(self, form: ModalForm, chunk: int = CHUNK) -> None:
+    def __init__(
+        self, form: ModalForm, chunk: int = CHUNK, workspace: Workspace | None = None
+    ) -> None:
         self.form = form
         self.chunk = int(chunk)
         self.fast, self.slow = time_scales(form)
@@ -83,15 +98,22 @@ class GridSearch:
         self.done = 0
         self.t = np.empty(0)
         self.pos = self.vel = self.acc = np.empty((0, N_AXES, 2 * N_AXES))
-        self._alloc(math.ceil(self.n0 * GROW * GROW) + 1)
-        self._inv_k = np.sqrt(np.diagonal(np.linalg.inv(form.K)))
+        self._ws = workspace
+        # the arrays are allocated in the first piece of rows
 
     def _alloc(self, cap: int) -> None:
         """Room for ``cap`` grid points, the rows so far kept."""
-        shape = (cap, N_AXES, 2 * N_AXES)
-        pos, vel, acc = np.empty(shape), np.empty(shape), np.empty(shape)
+        ws = self._ws
+        if ws is not None and len(ws.pos) >= cap:
+            pos, vel, acc = ws.pos[:cap], ws.vel[:cap], ws.acc[:cap]
+        else:
+            shape = (cap, N_AXES, 2 * N_AXES)
+            pos, vel, acc = np.empty(shape), np.empty(shape), np.empty(shape)
+            if ws is not None:
+                ws.pos, ws.vel, ws.acc = pos, vel, acc
         done = self.done
-        pos[:done], vel[:done], acc[:done] = self.pos[:done], self.vel[:done], self.acc[:done]
+        if done and not np.may_share_memory(pos, self.pos):
+            pos[:done], vel[:done], acc[:done] = self.pos[:done], self.vel[:done], self.acc[:done]
         self.pos, self.vel, self.acc = pos, vel, acc
         self.t = np.asarray(self.h * np.arange(cap), np.float64)
 
@@ -99,8 +121,12 @@ class GridSearch:
         """The rows up to ``n`` points, ``chunk`` points per piece."""
         if n > MAX_POINTS:
             raise TooManyPoints(self.fast, self.slow, n)
+        if not len(self.t):
+            self._alloc(math.ceil(self.n0 * GROW * GROW) + 1)
+            yield
         if n > len(self.t):
             self._alloc(math.ceil(n * GROW))
+            yield
         form = self.form
         while self.done < n:
             hi = min(self.done + self.chunk, n)
@@ -114,12 +140,12 @@ class GridSearch:
 
     def _tail(self, n: int, beta: FloatArray) -> FloatArray:
         """(6,) the energy bound of ``|x_i|`` after ``t[n - 1]`` (:mod:`.worst_case`)."""
-        pos, vel = self.pos[n - 1], self.vel[n - 1]
-        lam, K = self.form.lam, self.form.K
-        energy = np.einsum("ak,ab,bk->k", pos, K, pos)
-        energy += np.einsum("ak,ab,bk->k", vel, lam, vel)
-        reach = float(beta @ np.sqrt(np.maximum(energy, 0.0)))
-        return np.asarray(self._inv_k * reach, np.float64)
+        out = np.empty(N_AXES)
+        form = self.form
+        search_kernels.tail_into(
+            self.pos[n - 1], self.vel[n - 1], form.K, form.lam, form.P, form.w, beta, out
+        )
+        return out
 
     def steps(self, beta: FloatArray) -> Steps[tuple[FloatArray, FloatArray, float]]:
         """The search for the box ``beta`` (12,), one piece per ``next``.
@@ -153,6 +179,8 @@ class GridSearch:
                     form.w, form.C, form.zeta, values[i], corners[i],
                 )  # fmt: skip
                 yield
-            if np.all(self._tail(n, beta) <= values[:, 0]):
+            done = bool(np.all(self._tail(n, beta) <= values[:, 0]))
+            yield
+            if done:
                 return values, corners, float(self.t[n - 1])
             n = math.ceil(n * GROW)

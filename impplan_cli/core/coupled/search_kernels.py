@@ -263,3 +263,35 @@ def axis_into(
     if best[1] > f_best:
         out[0], out[1] = best[1], best[2]
         out_c[0, :] = best_c
+
+
+@compiled
+def tail_into(
+    pos: FloatArray,
+    vel: FloatArray,
+    K: FloatArray,
+    lam: FloatArray,
+    P: FloatArray,
+    w: FloatArray,
+    beta: FloatArray,
+    out: FloatArray,
+) -> None:
+    """The energy bound of ``|x_i|`` after the grid's last point (:mod:`.worst_case`) into
+    ``out`` (6,): ``sqrt((K^-1)_ii) sum_k beta_k sqrt(pos_k^T K pos_k + vel_k^T lam vel_k)``
+    with ``pos``, ``vel`` (6, 12) the last rows and ``K^-1 = P diag(w^-2) P^T``."""
+    n, m = pos.shape
+    reach = 0.0
+    for k in range(m):
+        energy = 0.0
+        for a in range(n):
+            kp, lv = 0.0, 0.0
+            for b in range(n):
+                kp += K[a, b] * pos[b, k]
+                lv += lam[a, b] * vel[b, k]
+            energy += pos[a, k] * kp + vel[a, k] * lv
+        reach += beta[k] * math.sqrt(max(energy, 0.0))
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += (P[i, j] / w[j]) ** 2
+        out[i] = math.sqrt(s) * reach

@@ -353,10 +353,10 @@ def linear_bound(
     lam_c, K_c, D_c = (check_matrix(m, n) for m, n in ((lam, "Lambda"), (K, "K"), (D, "D")))
     beta = _beta(x0_max, xdot0_max)
     resp = _General(lam_c, K_c, D_c)
-    return np.asarray(sum(_search(resp, part).peak for part in _split(beta)), np.float64)
+    return np.asarray(sum(_search(resp, part).peak for part in split_box(beta)), np.float64)
 
 
-def _split(beta: FloatArray) -> tuple[FloatArray, FloatArray]:
+def split_box(beta: FloatArray) -> tuple[FloatArray, FloatArray]:
     """The box's position part and velocity part."""
     zero = np.zeros(N_AXES)
     return np.concatenate([beta[:N_AXES], zero]), np.concatenate([zero, beta[N_AXES:]])
@@ -365,7 +365,7 @@ def _split(beta: FloatArray) -> tuple[FloatArray, FloatArray]:
 def modal_linear(form: ModalForm, beta: FloatArray) -> tuple[WorstCase, WorstCase]:
     """The two worst cases whose peaks :func:`linear_bound` adds, for a modal form."""
     grid = search.GridSearch(form)
-    x_part, v_part = _split(beta)
+    x_part, v_part = split_box(beta)
     return search.run(modal_steps(grid, x_part)), search.run(modal_steps(grid, v_part))
 
 

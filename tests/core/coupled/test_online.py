@@ -16,7 +16,9 @@ TS = 0.0025
 def test_online_steps_give_the_series_gains() -> None:
     lam, b = schedule_inputs(120)
     s = plan_series(lam, b, x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE)
-    planner = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE, eps=s.eps)
+    planner = CoupledPlanner(
+        x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE, eps=s.eps, incremental=False
+    )
     K = np.empty_like(s.K)
     D = np.empty_like(s.D)
     fast = 0
@@ -33,7 +35,7 @@ def test_online_steps_give_the_series_gains() -> None:
 
 def test_diagonal_inertia_gives_the_per_axis_planner_gains() -> None:
     m = np.array([30.0, 31.0, 29.0, 1.2, 2.5, 2.8])
-    coupled = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE)
+    coupled = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE, incremental=False)
     axes = Planner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE)
     for scale in (1.0, 1.0, 0.8):  # the same, then a tighter bound (an increase: free)
         K, D = coupled.step(np.diag(m), B * scale)
@@ -44,9 +46,9 @@ def test_diagonal_inertia_gives_the_per_axis_planner_gains() -> None:
 
 def test_reset_forgets_the_previous_gains() -> None:
     lam, b = schedule_inputs(40)
-    planner = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE)
+    planner = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE, incremental=False)
     first = planner.step(lam[0], b[0])
-    planner.step(lam[1], b[1] * 1.5)  # looser: rate-limited
+    planner.step(lam[1], b[1] * 1.5)  # looser: the full design, rate-limited
     assert planner.limited
     planner.reset()
     again = planner.step(lam[0], b[0])
@@ -68,7 +70,9 @@ def test_a_buffer_refilled_in_place_is_seen_as_new_inertia() -> None:
 
 
 def _online(lam: np.ndarray, b: np.ndarray, eps: float, **options: object) -> tuple:
-    planner = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE, eps=eps, **options)
+    planner = CoupledPlanner(
+        x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE, eps=eps, incremental=False, **options
+    )
     K, D, D_total = np.empty_like(lam), np.empty_like(lam), np.empty_like(lam)
     limited = np.zeros(len(lam), dtype=bool)
     for i in range(len(lam)):
@@ -113,18 +117,20 @@ def test_intrinsic_damping_below_the_plan_only_lowers_the_command() -> None:
 def test_every_kind_of_step_keeps_the_exact_worst_case_within_b() -> None:
     from impplan_cli.core.coupled.worst_case import worst_case
 
-    lam, b = schedule_inputs(120)
+    lam, b = schedule_inputs(200)  # the bound changes at 40 and 90: safe steps, then limited
     d_int = np.array([40.0, 5.0, 5.0, 2.0, 0.2, 0.2])
     planner = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE, d_intrinsic=d_int)
-    kinds: dict[str, list[int]] = {"full": [], "limited": [], "warm": []}
+    kinds: dict[str, list[int]] = {"full": [], "safe": [], "limited": [], "warm": []}
     outputs = []
     for i in range(len(lam)):
         K, D = planner.step(lam[i], b[i])
         outputs.append((K, D + np.diag(d_int)))
-        kind = "full" if planner.full_design else ("limited" if planner.limited else "warm")
+        kind = "full" if planner.full_design else "safe" if planner.safe else "limited"
+        if kind == "limited" and not planner.limited:
+            kind = "warm"
         kinds[kind].append(i)
     assert all(kinds.values())
-    for i in [*kinds["full"], *kinds["limited"][::4], *kinds["warm"][::15]]:
+    for i in [*kinds["full"], *kinds["safe"][::3], *kinds["limited"][::4], *kinds["warm"][::15]]:
         K, D_total = outputs[i]
         peak = worst_case(lam[i], K, D_total, X0, XDOT0).peak  # by expm, not the modal form
         assert np.all(peak <= b[i] * (1.0 + 1e-8)), (i, peak / b[i])
