@@ -15,8 +15,9 @@ Figures (best of a few runs; wall and CPU time, the machine may be shared):
   most 5 s), and the per-sample cost when every sample's matrices differ;
 - ``CoupledPlanner.step`` on a slowly changing inertia with the bounds switched every 2 s:
   microseconds per call (target <= 100 us; median, 90th and 99th percentile, best of three
-  passes per step) for the warm-started steps, the rate-limited ones, and the full designs
-  (the first step and each bound change).
+  passes per step) for the warm-started steps, the rate-limited ones, the steps where a
+  bound changes, the safe steps while the design for it is computed, and the full design
+  (the first step).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from impplan_cli.core.coupled.series import plan_series
 from impplan_cli.core.planning.limits import Limits
 
 TS = 0.0025
+TARGET_US = 100.0
 X0 = np.array([0.0218, 0.0160, 0.0057, 0.0192, 0.0097, 0.0301])
 XDOT0 = np.array([0.1729, 0.1240, 0.0635, 0.4331, 0.2396, 0.1633])
 B = np.array([0.04, 0.04, 0.04, 0.1, 0.1, 0.1])
@@ -151,18 +153,57 @@ def _online(seconds: float) -> None:
             start = time.perf_counter()
             planner.step(lams[i], b[i])
             best[i] = min(best[i], time.perf_counter() - start)
-            kinds[i] = 2 if planner.full_design else (1 if planner.limited else 0)
+            kinds[i] = _kind(planner)
     us = best * 1e6
-    for kind, name in ((0, "warm-started"), (1, "rate-limited"), (2, "full design")):
+    names = (
+        "warm-started",
+        "rate-limited",
+        "bound change",
+        "safe (design under way)",
+        "full design",
+    )
+    for kind, name in enumerate(names):
         sel = us[kinds == kind]
         if len(sel):
-            p90, p99 = np.percentile(sel, [90, 99])
-            print(
-                f"   CoupledPlanner.step, {name + ':':14s} median {np.median(sel):7.1f} us, "
-                f"90 % {p90:7.1f} us, 99 % {p99:7.1f} us, max {sel.max():8.1f} us "
-                f"({len(sel)} of {n} steps)"
+            p50, p90, p99 = np.percentile(sel, [50, 90, 99])
+            verdict = ", ".join(
+                f"{label} {'met' if value <= TARGET_US else 'NOT met'}"
+                for label, value in (("median", p50), ("90 %", p90), ("99 %", p99))
             )
-    print("     (target <= 100 us per call; a full design runs when a bound changes)")
+            print(
+                f"   CoupledPlanner.step, {name + ':':24s} median {p50:7.1f} us, "
+                f"90 % {p90:7.1f} us, 99 % {p99:7.1f} us, max {sel.max():8.1f} us "
+                f"({len(sel)} of {n} steps; {verdict})"
+            )
+    full = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE, incremental=False)
+    changes = []
+    for i in range(n):
+        start = time.perf_counter()
+        full.step(lams[i], b[i])
+        if full.full_design and i > 0:
+            changes.append(time.perf_counter() - start)
+    if changes:
+        ms = np.asarray(changes) * 1e3
+        print(
+            f"   the same with incremental=False, a bound change (the full design): median "
+            f"{np.median(ms):.2f} ms, max {ms.max():.2f} ms ({len(ms)} changes)"
+        )
+    print(
+        f"     (target <= {TARGET_US:.0f} us per call; a full design runs only on the first "
+        "step; a bound change returns scaled gains and spreads the design over later steps)"
+    )
+
+
+def _kind(planner: CoupledPlanner) -> int:
+    """0 warm-started, 1 rate-limited, 2 the step of a bound change, 3 a safe step while the
+    design for a changed bound is computed (or followed to the inertia), 4 a full design."""
+    if planner.full_design:
+        return 4
+    if planner.bound_changed:
+        return 2
+    if planner.safe:
+        return 3
+    return 1 if planner.limited else 0
 
 
 def main() -> None:

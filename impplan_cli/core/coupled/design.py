@@ -219,6 +219,9 @@ def per_axis_steps(
     d = np.empty(N_AXES)
     code = np.empty(N_AXES, dtype=np.int8)
     for j in range(N_AXES):
+        if scalar:
+            d[j], code[j] = _clip_scalar(float(d_star[j]), float(m[j]), limits, j, zeta)
+            continue
         yield
         dj, cj, _ = clip_axis(d_star[j : j + 1], m[j : j + 1], limits.axis(j, zeta=zeta))
         d[j], code[j] = dj[0], cj[0]
@@ -233,6 +236,22 @@ def per_axis_steps(
                 "limits, or a lower limit > 0 where xdot0_max is 0",
             )
     return d, k, code
+
+
+def _clip_scalar(d_star: float, m: float, limits: Limits, j: int, zeta: float) -> tuple[float, int]:
+    """:func:`~impplan_cli.core.planning.limits.clip_axis` for one sample of axis ``j`` in
+    plain Python: ``(d, limit code)``, the same values."""
+    two_zeta = 2.0 * zeta
+    l_d, u_d = float(limits.l_d[j]), float(limits.u_d[j])
+    sqrt_m = math.sqrt(m)
+    lo_k = two_zeta * math.sqrt(limits.l_k[j]) * sqrt_m
+    hi_k = two_zeta * math.sqrt(limits.u_k[j]) * sqrt_m
+    lo_scalar, hi_scalar = lo_k <= l_d, hi_k >= u_d
+    lo, lo_code = (l_d, L_D) if lo_scalar else (max(lo_k, l_d), L_K if lo_k > l_d else L_D)
+    hi, hi_code = (u_d, U_D) if hi_scalar else (min(hi_k, u_d), U_K if hi_k < u_d else U_D)
+    over = d_star > hi or (not (lo_scalar and hi_scalar) and lo > hi)
+    code = hi_code if over else (lo_code if d_star < lo else NONE)
+    return min(max(d_star, lo), hi), code
 
 
 def _search(grid: GridSearch, prob: _Problem) -> Steps[tuple[WorstCase, ...]]:

@@ -378,9 +378,10 @@ def vet_raise(
     ceiling, the blend ``(1 - a) K0 + a s_max K*`` (``>= floor`` for every ``a`` in [0, 1],
     the Loewner order being convex), with ``s_max`` the largest eigenvalue of ``K*^-1 floor``:
     ``s_max K*`` (every modal frequency times ``sqrt(s_max)``, ``D = sqrt(s_max) D*``) never
-    raises a peak. With ``hint`` (the previous step's ``a``) in (0, 1), ``hint / 2`` and then
-    ``hint`` are tried first; otherwise (or when neither is accepted) ``a`` is bisected above
-    them (``steps`` halvings, keeping the accepted side). Returns ``(code, a)``: code 0 when
+    raises a peak. The blends tried, smallest first, the first accepted kept (else
+    ``s_max K*``): with ``hint`` (the previous step's ``a``) in (0, 1), ``hint`` times 1/2,
+    1, 2 and 8; without, ``2^-steps`` and ``2^-(steps // 2)`` (at most five followed worst
+    cases, usually two or three). Returns ``(code, a)``: code 0 when
     the target clears the floor (outputs untouched), 1 the least raise, 2 a blend, 3
     ``s_max K*``.
     """
@@ -393,30 +394,21 @@ def vet_raise(
     M = lower_solve(L, lower_solve(L, floor).T.copy())
     s_max = max(1.0, sym_eig(M)[0][-1])
     top = s_max * K_target
-    lo, hi = 0.0, 1.0
-    found = False
     trial = np.empty_like(K_out)
     D_trial = np.empty_like(D_out)
-    if 0.0 < hint < 1.0:  # first half the previous blend, then the previous blend
-        for a in (0.5 * hint, hint):
-            trial[:, :] = (1.0 - a) * least + a * top
-            if _within(lam, trial, zeta, beta, t0, corner, ceiling, D_trial):
-                K_out[:, :] = trial
-                D_out[:, :] = D_trial
-                return 2, a
-        lo = hint
-    for _ in range(steps):
-        a = 0.5 * (lo + hi)
+    # the blends tried, smallest first: the first accepted is kept
+    if 0.0 < hint < 1.0:  # about the previous step's, which usually changes little
+        tries = (0.5 * hint, hint, 2.0 * hint, 8.0 * hint)
+    else:
+        tries = (0.5**steps, 0.5 ** (steps // 2), 1.0, 1.0)
+    for a in tries:
+        if a >= 1.0:
+            break
         trial[:, :] = (1.0 - a) * least + a * top
         if _within(lam, trial, zeta, beta, t0, corner, ceiling, D_trial):
-            hi = a
             K_out[:, :] = trial
             D_out[:, :] = D_trial
-            found = True
-        else:
-            lo = a
-    if found:
-        return 2, hi
+            return 2, a
     K_out[:, :] = top
     D_out[:, :] = math.sqrt(s_max) * D_target
     return 3, 1.0

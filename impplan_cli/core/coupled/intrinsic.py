@@ -97,7 +97,8 @@ def with_intrinsic_steps(
     K, D = s * g.K, root * g.D
     form = modal_form(np.asarray(lam, np.float64), K, zeta)
     yield
-    exact = yield from modal_steps(GridSearch(form, workspace=workspace), np.asarray(beta, np.float64))
+    grid = GridSearch(form, workspace=workspace)
+    exact = yield from modal_steps(grid, np.asarray(beta, np.float64))
     yield
     rtol = 1.0 + FEASIBLE_RTOL
     within = (np.diagonal(K) <= np.asarray(limits.u_k) * rtol) & (

@@ -201,6 +201,8 @@ class CoupledPlanner:
             self._ceiling,
             self._K_out,
             self._D_out,
+            self._t_ab,
+            self._c_ab,
         )
         self.reset()
 
@@ -257,7 +259,7 @@ class CoupledPlanner:
         return float(self._fs[ok.F_SCALE]) if self._safe else 1.0
 
     @property
-    def feasible(self) -> FloatArray | None:
+    def feasible(self) -> NDArray[np.bool_] | None:
         """(6,) bool: whether each axis' bound is kept, as the design reports it (an upper
         limit or a bound below what any gains reach makes an axis infeasible, as per axis);
         None before the first step. A safe step keeps every bound it returns gains for."""
@@ -272,8 +274,10 @@ class CoupledPlanner:
         """(6,) the guaranteed worst case of the last step's target, m / rad: the design's
         peaks, or for a safe step the bound of the scaled gains (``a + (e - a) / s``)."""
         if self._safe:
-            return self._safe_peak.copy()
-        return np.array(np.nan if self.design is None else self.design.peak, np.float64)
+            return np.array(self._safe_peak, np.float64)
+        if self.design is None:
+            return np.full(N_AXES, np.nan)
+        return np.array(self.design.peak, np.float64)
 
     @property
     def limited(self) -> bool:

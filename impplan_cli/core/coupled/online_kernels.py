@@ -32,7 +32,12 @@ from impplan_cli.core.coupled.kernels import (
     raise_to_floor,
     stiffness_floor,
 )
-from impplan_cli.core.coupled.safe_kernels import damping_root, largest_ratio, scaled_target
+from impplan_cli.core.coupled.safe_kernels import (
+    damping_root,
+    follow_parts,
+    largest_ratio,
+    scaled_target,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -140,9 +145,13 @@ def step(
     ceiling: FloatArray,
     K_out: FloatArray,
     D_out: FloatArray,
+    t_ab: FloatArray,
+    c_ab: FloatArray,
 ) -> int:
     """One control step of the coupled planner (module docstring); returns ``DONE``,
-    ``BAD_LAMBDA``, ``BAD_B`` or ``NEED_FULL``."""
+    ``BAD_LAMBDA``, ``BAD_B``, ``NEED_FULL``, ``NEW_BOUND`` or ``CATCH_UP``. With
+    ``I_INCREMENTAL`` the maxima of the box's position and velocity parts (``t_ab``,
+    ``c_ab``) are followed too, for a bound change's scaled gains (:func:`safe_step`)."""
     n = lam.shape[0]
     new_target = mode == AFTER_FULL
     same_lam = False
@@ -216,6 +225,8 @@ def step(
                 if eq[i] != eq_before[i]:
                     flags[I_HAVE_VPREV] = 0
             w, D = form[0], form[4]
+            if flags[I_INCREMENTAL] == 1:
+                follow_parts(w, form[3], fs[F_ZETA], beta, t_ab, c_ab, np.empty(n), np.empty(n))
             K_t[:, :] = 0.0
             for i in range(n):
                 K_t[i, i] = math.exp(v[i])

@@ -15,9 +15,12 @@ and velocity parts (:class:`~.design.Scaling`). With ``e_i = peak_i(1) = max_t [
 
 A bound ``b'`` is then kept by ``s = 1`` on every axis whose ``e_i`` is within it (a
 loosened bound keeps the gains) and otherwise by ``s = (e_i - a_i) / (b'_i - a_i)``, the
-largest over the axes (it needs ``b'_i > a_i``). :func:`scaled_target` does this for the inertia of the step, following the three
-maxima (exact, position part, velocity part) from where they were (:func:`~.modal_kernels.
-track_into`), in some microseconds. Units: m (rad), s.
+largest over the axes (it needs ``b'_i > a_i``; ``a_i >= x0_max_i`` since ``A_i(0)`` is it).
+:func:`scaled_target` does this at the inertia of the step, with ``e``, ``a`` and ``b``
+from the three maxima (exact, position part, velocity part) followed from where they were
+(:func:`~.modal_kernels.track_into`, as the warm-started steps follow theirs), in some
+microseconds. Any further uniform scaling (the intrinsic damping's floor, the rate limit's
+``s_max``) only lowers the bound. Units: m (rad), s.
 """
 
 from __future__ import annotations
@@ -49,6 +52,36 @@ def largest_ratio(K: FloatArray, floor: FloatArray) -> float:
     L, _ = cholesky(K)
     M = lower_solve(L, lower_solve(L, floor).T.copy())
     return max(1.0, sym_eig(M)[0][-1])
+
+
+@compiled
+def follow_parts(
+    w: FloatArray,
+    C: FloatArray,
+    zeta: float,
+    beta: FloatArray,
+    t_ab: FloatArray,
+    c_ab: FloatArray,
+    a: FloatArray,
+    bv: FloatArray,
+) -> None:
+    """The worst cases of the box's position part (``a``, at least ``x0_max``) and velocity
+    part (``bv``) of the modal form ``(w, C)``, their maxima followed from ``t_ab``, ``c_ab``
+    (2, 6), (2, 6, 12), which are updated in place."""
+    n = w.shape[0]
+    part = np.zeros(2 * n)
+    value, t_new = np.empty(n), np.empty(n)
+    part[:n] = beta[:n]
+    track_into(w, C, zeta, part, t_ab[0], c_ab[0], value, t_new)
+    t_ab[0, :] = t_new
+    for i in range(n):
+        a[i] = max(value[i], beta[i]) if math.isfinite(value[i]) else beta[i]
+    part[:n] = 0.0
+    part[n:] = beta[n:]
+    track_into(w, C, zeta, part, t_ab[1], c_ab[1], value, t_new)
+    t_ab[1, :] = t_new
+    for i in range(n):
+        bv[i] = value[i] if math.isfinite(value[i]) else 0.0
 
 
 @compiled
@@ -91,20 +124,9 @@ def scaled_target(
     n = lam.shape[0]
     w, P, Q, C, D = form
     modal_into(lam, K_base, zeta, w, P, Q, C, D)
-    part = np.zeros(2 * n)
     value, t_new = np.empty(n), np.empty(n)
     a, bv, e = np.empty(n), np.empty(n), np.empty(n)
-    part[:n] = beta[:n]
-    track_into(w, C, zeta, part, t_ab[0], c_ab[0], value, t_new)
-    t_ab[0, :] = t_new
-    for i in range(n):
-        a[i] = max(value[i], beta[i]) if math.isfinite(value[i]) else beta[i]
-    part[:n] = 0.0
-    part[n:] = beta[n:]
-    track_into(w, C, zeta, part, t_ab[1], c_ab[1], value, t_new)
-    t_ab[1, :] = t_new
-    for i in range(n):
-        bv[i] = value[i] if math.isfinite(value[i]) else 0.0
+    follow_parts(w, C, zeta, beta, t_ab, c_ab, a, bv)
     if linear:
         for i in range(n):
             e[i] = a[i] + bv[i]

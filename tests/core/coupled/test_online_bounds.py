@@ -49,7 +49,10 @@ def test_a_tightened_bound_gets_safe_gains_at_once_then_its_design() -> None:
     assert kinds[0][0] == "full"
     assert all(k[0] != "full" for k in kinds[1:])  # no full design after the first step
     kind, designing, changed, scale = kinds[30]
-    assert kind == "safe" and designing and changed and scale > 1.0
+    assert kind == "safe"
+    assert designing
+    assert changed
+    assert scale > 1.0
     done = next(i for i in range(30, 500) if not kinds[i][1])
     assert 31 < done < 300  # in pieces over several steps
     assert all(k[0] == "safe" for k in kinds[30:done])
@@ -71,7 +74,8 @@ def test_a_loosened_bound_keeps_the_gains_until_its_design_is_ready() -> None:
     b[30:] = B
     planner = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE)
     out, kinds = _run(planner, lam, b)
-    assert kinds[30][0] == "safe" and kinds[30][3] == 1.0
+    assert kinds[30][0] == "safe"
+    assert kinds[30][3] == 1.0
     done = next(i for i in range(30, 400) if not kinds[i][1])
     for i in range(30, done):  # the gains kept while the design is under way
         np.testing.assert_array_equal(out[i][0], out[29][0])
@@ -94,7 +98,8 @@ def test_repeated_changes_while_a_design_is_under_way() -> None:
     out, kinds = _run(planner, lam, b)
     assert all(k[0] != "full" for k in kinds[1:])
     for i in (25, 28, 33, 36):
-        assert kinds[i][0] == "safe" and kinds[i][2], i
+        assert kinds[i][0] == "safe", i
+        assert kinds[i][2], i
     assert all(k[1] for k in kinds[25:37])  # the design restarted at each change
     done = next(i for i in range(36, len(lam)) if not kinds[i][1])
     _assert_within(lam, b, out, [*range(23, done + 3), *range(done + 3, len(lam), 15)])
@@ -111,7 +116,8 @@ def test_bound_changes_with_intrinsic_damping_keep_b(constraint: str) -> None:
         x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE, d_intrinsic=d_int, constraint=constraint
     )
     out, kinds = _run(planner, lam, b, d_int)
-    assert kinds[40][0] == "safe" and kinds[90][0] == "safe"  # tightened, then loosened
+    assert kinds[40][0] == "safe"  # tightened
+    assert kinds[90][0] == "safe"  # then loosened
     assert all(k[0] != "full" for k in kinds[1:])
     steps = [*range(38, 60), *range(88, 110), *range(60, 200, 20)]
     _assert_within(lam, b, out, steps)
@@ -119,7 +125,7 @@ def test_bound_changes_with_intrinsic_damping_keep_b(constraint: str) -> None:
         for i in steps[::3]:
             K, D = out[i]
             assert np.all(linear_bound(lam[i], K, D, X0, XDOT0) <= b[i] * (1.0 + 1e-8)), i
-    for K, D in out:  # the command stays positive definite
+    for _, D in out:  # the command stays positive definite
         assert np.linalg.eigvalsh(D - np.diag(d_int))[0] > 0.0
 
 
@@ -148,7 +154,8 @@ def test_an_infeasible_bound_is_reported_as_the_design_reports_it() -> None:
     planner = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=limits)
     out, kinds = _run(planner, lam, b)
     assert kinds[20][0] == "full"  # no scaling keeps it: the full design says so
-    assert planner.feasible is not None and not planner.feasible[0]
+    assert planner.feasible is not None
+    assert not planner.feasible[0]
     assert planner.feasible[1:].all()
     assert planner.peak[0] > b[-1, 0]
     for i in (20, 21, 60, 119):
@@ -171,5 +178,26 @@ def test_an_upper_limit_the_scaling_would_cross_runs_the_full_design() -> None:
     planner = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=limits)
     out, kinds = _run(planner, lam, b)
     assert kinds[20][0] == "full"
-    assert planner.feasible is not None and not planner.feasible.all()
+    assert planner.feasible is not None
+    assert not planner.feasible.all()
     assert np.all(np.diagonal(out[-1][0]) <= np.asarray(u_k) * (1.0 + 1e-9))
+
+
+@pytest.mark.parametrize("constraint", ["exact", "linear"])
+def test_the_per_axis_plan_in_plain_python_is_the_vectorised_one(constraint: str) -> None:
+    from impplan_cli.core.coupled.design import per_axis_plan, per_axis_steps
+    from impplan_cli.core.coupled.search import run
+
+    rng = np.random.default_rng(3)
+    lam = base_inertia()
+    paper = Limits()
+    for limits in (FREE, paper, Limits(l_k=(5e3,) * 6, u_k=(2e4,) * 6, l_d=paper.l_d)):
+        for _ in range(20):
+            low = 0.3 if np.isfinite(limits.u_d).all() else 1.0  # below x0: infeasible
+            b = np.maximum(B * rng.uniform(low, 3.0, 6), 1.05 * X0 * (low == 1.0))
+            d, k, code = per_axis_plan(lam, b, X0, XDOT0, limits, constraint, 1.0)
+            steps = per_axis_steps(lam, b, X0, XDOT0, limits, constraint, 1.0, True)
+            d_s, k_s, code_s = run(steps)
+            np.testing.assert_array_equal(code_s, code)
+            np.testing.assert_allclose(d_s, d, rtol=1e-13)
+            np.testing.assert_allclose(k_s, k, rtol=1e-13)
