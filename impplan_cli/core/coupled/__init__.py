@@ -2,13 +2,16 @@
 ``Lambda x'' + D x' + K x = u`` of the six axes (x y z roll pitch yaw) taken as one system.
 
 :mod:`.matrices` checks the matrices and holds the modal (double-diagonalised) form,
-:mod:`.worst_case` the exact worst-case peak of every axis over the disturbance box,
-:mod:`.design` the gains that keep every axis within its bound, :mod:`.series` the same for
-a whole time-varying series, :mod:`.stability` the Lyapunov condition that keeps a changing
-schedule stable and the limiter that enforces it, :mod:`.replay_step` the exact sampled
-12-state model (simulation and force reconstruction), :mod:`.online` the one-step planner
-for a control loop; :mod:`.kernels`, :mod:`.modal_kernels`, :mod:`.design_kernels` and
-:mod:`.online_kernels` (the online planner's whole step) hold their compiled loops.
+:mod:`.worst_case` the exact worst-case peak of every axis over the disturbance box (in
+pieces of bounded cost: :mod:`.search`), :mod:`.design` the gains that keep every axis
+within its bound (starting from :mod:`.per_axis`, the per-axis plan on the diagonal),
+:mod:`.series` the same for a whole time-varying series, :mod:`.stability` the Lyapunov
+condition that keeps a changing schedule stable and the limiter that enforces it,
+:mod:`.replay_step` the exact sampled 12-state model (simulation and force reconstruction),
+:mod:`.online` the one-step planner for a control loop; :mod:`.kernels`,
+:mod:`.modal_kernels`, :mod:`.search_kernels`, :mod:`.design_kernels`,
+:mod:`.online_kernels` (the online planner's whole step) and :mod:`.safe_kernels` (its
+scaled gains on a bound change) hold their compiled loops.
 docs/method.md ("Coupled inertia") has the derivations.
 
 May import: numpy, scipy, numba, :mod:`impplan_cli.naming`, :mod:`impplan_cli.errors` and

@@ -266,7 +266,7 @@ def rate_limit(
     raise must keep each axis' followed worst case within its ceiling; otherwise it is blended
     with ``s_max K*`` (every modal frequency times ``sqrt(s_max)``, the mode shapes kept,
     ``D = sqrt(s_max) D*``), which clears the floor alone and never raises a peak, the blend
-    bisected from the previous step's (:func:`~.design_kernels.vet_raise`).
+    weight tried smallest first about the previous step's (:func:`~.design_kernels.vet_raise`).
 
     Only the steps that can bind are computed: those into a sample whose inertia or target
     differs from its predecessor's, and those after a raised sample. With the inertia

@@ -185,7 +185,7 @@ def test_an_upper_limit_the_scaling_would_cross_runs_the_full_design() -> None:
 
 @pytest.mark.parametrize("constraint", ["exact", "linear"])
 def test_the_per_axis_plan_in_plain_python_is_the_vectorised_one(constraint: str) -> None:
-    from impplan_cli.core.coupled.design import per_axis_plan, per_axis_steps
+    from impplan_cli.core.coupled.per_axis import per_axis_plan, per_axis_steps
     from impplan_cli.core.coupled.search import run
 
     rng = np.random.default_rng(3)

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from impplan_cli.core.coupled.design import design_gains, per_axis_plan
+from impplan_cli.core.coupled.design import design_gains
 from impplan_cli.core.coupled.matrices import closed_loop, modal_form
+from impplan_cli.core.coupled.per_axis import per_axis_plan
 from impplan_cli.core.coupled.worst_case import (
     linear_bound,
     modal_worst_case,
