@@ -4,15 +4,24 @@ Each step does for one sample what :func:`~.series.plan_series` does for a serie
 design of :mod:`.design` for ``(Lambda, b)``, the floor of the intrinsic damping
 (:mod:`.intrinsic`) and the rate limit of :mod:`.stability` against the previous step. The
 full design (with its global worst-case search, a few milliseconds) runs on the first step,
-when a bound changes, every ``check_every`` steps and whenever the fast path does not
-converge. Otherwise the step starts from the previous step's solution: Newton's method with
-each axis' maximum followed from where it was and the previous derivatives (no global
-search), which for a slowly changing inertia converges in one or two iterations. An
-unchanged ``(Lambda, b)`` reuses the target.
+every ``check_every`` steps and whenever the fast path does not converge. Otherwise the step
+starts from the previous step's solution: Newton's method with each axis' maximum followed
+from where it was and the previous derivatives (no global search), which for a slowly
+changing inertia converges in one or two iterations. An unchanged ``(Lambda, b)`` reuses the
+target.
 
-Everything but the full design is one compiled call (:mod:`.online_kernels`) on arrays
-allocated once: the check of the inertia (finite, symmetric, a Cholesky factorisation), the
-comparison with the previous step, the Newton iteration, the floor and the rate limit.
+A bound change (``incremental``) returns at once the solution with every modal frequency
+scaled to keep the new bound (:mod:`.safe_kernels`; a loosened bound keeps the gains), and
+the design for the new bound advances one piece of bounded cost per step (:func:`~.design.
+checked_steps`) while each step recomputes the scaled gains for its inertia; the finished
+design is then followed to the step's inertia, a few Newton iterations a step, and the rate
+limit takes the gains down to it. docs/method.md ("A bound change") has what each step
+guarantees.
+
+Everything but the full design and the pieces of a design is one compiled call
+(:mod:`.online_kernels`) on arrays allocated once: the check of the inertia (finite,
+symmetric, a Cholesky factorisation), the comparison with the previous step, the Newton
+iteration, the floor and the rate limit.
 """
 
 from __future__ import annotations
