@@ -384,19 +384,23 @@ class CoupledPlanner:
             self._fs[ok.F_EPS] = self.eps
 
     def _start_design(self, lam: FloatArray, b: FloatArray) -> None:
-        """A bound change: the design for ``b`` in pieces, from the current solution."""
-        self._pending = self._design(lam.copy(), b.copy())
+        """A bound change: the design for ``b`` in pieces, from the last design."""
         self._pending_b[:] = b
+        self._pending = self._design(lam.copy(), self._pending_b.copy())
 
-    def _safe_step(self, lam: FloatArray, b: FloatArray, advance: bool = True) -> int:
-        """The scaled gains, then (with ``advance``) one piece of the pending design,
-        installed when done: its stiffness is then the one scaled, and Newton's method
-        starts from it (:data:`~.online_kernels.CATCH_UP`)."""
+    def _safe_step(self, lam: FloatArray, b: FloatArray) -> int:
+        """The scaled gains; then, when the bound changed, the design for it started, else
+        one piece of the pending design, installed when done: its stiffness is then the one
+        scaled, and Newton's method starts from it (:data:`~.online_kernels.CATCH_UP`)."""
         code = int(ok.safe_step(lam, b, *self._safe_state))
         if code != ok.DONE:
             return code
         self._safe = True
-        if self._pending is None or not advance:
+        if self._flags[ok.I_B_CHANGED]:  # the step's cost stays bounded: no piece in it
+            self._new_bound = True
+            self._start_design(lam, b)
+            return code
+        if self._pending is None:
             return code
         try:
             next(self._pending)
@@ -433,21 +437,16 @@ class CoupledPlanner:
         self._lam_in[:] = lam_a
         self._b_in[:] = b_a
         self._safe = self._new_bound = False
-        if self._pending is not None:
-            if not np.array_equal(self._b_in, self._pending_b):  # changed again: restart
-                self._new_bound = True
-                self._start_design(self._lam_in, self._b_in)
-            code = self._safe_step(self._lam_in, self._b_in, advance=not self._new_bound)
+        if self._pending is not None:  # a bound changed again restarts the design
+            code = self._safe_step(self._lam_in, self._b_in)
         else:
             catching = bool(self._flags[ok.I_REDESIGN])
             code = ok.step(self._lam_in, self._b_in, ok.NORMAL, *self._state)
-            if code == ok.NEW_BOUND:
-                self._new_bound = True
+            if code == ok.NEW_BOUND:  # the design for it starts in _safe_step
                 if not catching:  # the current solution, unscaled (else the new design's)
                     self._K_base[:] = np.diag(np.exp(self._v))
                     self._t_exact[:], self._c_exact[:] = self._t_parts[0], self._c_parts[0]
-                self._start_design(self._lam_in, self._b_in)
-                code = self._safe_step(self._lam_in, self._b_in, advance=False)
+                code = self._safe_step(self._lam_in, self._b_in)
             elif code == ok.CATCH_UP:
                 code = self._safe_step(self._lam_in, self._b_in)
         if code == ok.NEED_FULL:

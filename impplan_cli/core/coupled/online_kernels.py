@@ -80,12 +80,14 @@ N_FS = 12
     I_REDESIGN,
     I_INCREMENTAL,
     I_CATCH_ITER,
-) = range(19)
+    I_B_CHANGED,
+) = range(20)
 """Indices into ``flags``; ``I_REDESIGN``: Newton's method runs from a newly installed design
 (made for an earlier inertia) to this step's inertia, at most ``I_CATCH_ITER`` iterations a
 step, until it converges; ``I_INCREMENTAL``: a bound change returns :data:`NEW_BOUND`
-instead of :data:`NEED_FULL`."""
-N_FLAGS = 19
+instead of :data:`NEED_FULL`; ``I_B_CHANGED``: :func:`safe_step`'s bound was not the previous
+step's."""
+N_FLAGS = 20
 
 DONE, BAD_LAMBDA, BAD_B, NEED_FULL, NEW_BOUND, CATCH_UP = 0, 1, 2, 3, 4, 5
 """What :func:`step` returns: the outputs are written; the inertia or the bounds are not
@@ -314,13 +316,18 @@ def safe_step(
     frequencies scaled to keep ``b`` (:func:`~.safe_kernels.scaled_target`), then the rate
     limit, whose raise is a further uniform scaling (``K = s_max K*``, ``D = sqrt(s_max) D*``
     with ``s_max`` the largest eigenvalue of ``K*^-1 floor``), which never raises a peak.
-    Returns ``DONE``, ``BAD_LAMBDA``, ``BAD_B`` or ``NEED_FULL`` (no scaling keeps ``b``)."""
+    Returns ``DONE``, ``BAD_LAMBDA``, ``BAD_B`` or ``NEED_FULL`` (no scaling keeps ``b``);
+    ``flags[I_B_CHANGED]`` tells whether ``b`` differs from the previous step's."""
     n = lam.shape[0]
     if not valid_inertia(lam, fs[F_SYM_RTOL]):
         return BAD_LAMBDA
     for i in range(n):
         if not (b[i] > 0.0 and b[i] < math.inf):
             return BAD_B
+    flags[I_B_CHANGED] = 0
+    for i in range(n):
+        if b[i] != b_prev[i]:
+            flags[I_B_CHANGED] = 1
     s = scaled_target(
         lam,
         b,
