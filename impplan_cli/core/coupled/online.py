@@ -212,6 +212,10 @@ class CoupledPlanner:
             self._D_out,
             self._t_ab,
             self._c_ab,
+            self._K_base,
+            self._t_exact,
+            self._c_exact,
+            self._safe_peak,
         )
         self.reset()
 
@@ -440,15 +444,14 @@ class CoupledPlanner:
         if self._pending is not None:  # a bound changed again restarts the design
             code = self._safe_step(self._lam_in, self._b_in)
         else:
-            catching = bool(self._flags[ok.I_REDESIGN])
             code = ok.step(self._lam_in, self._b_in, ok.NORMAL, *self._state)
-            if code == ok.NEW_BOUND:  # the design for it starts in _safe_step
-                if not catching:  # the current solution, unscaled (else the new design's)
-                    self._K_base[:] = np.diag(np.exp(self._v))
-                    self._t_exact[:], self._c_exact[:] = self._t_parts[0], self._c_parts[0]
-                code = self._safe_step(self._lam_in, self._b_in)
-            elif code == ok.CATCH_UP:
-                code = self._safe_step(self._lam_in, self._b_in)
+            if code == ok.NEW_BOUND:  # the scaled gains written; the design for b starts
+                self._safe = self._new_bound = True
+                self._start_design(self._lam_in, self._b_in)
+                code = ok.DONE
+            elif code == ok.CATCH_UP:  # the new design's scaled gains written
+                self._safe = True
+                code = ok.DONE
         if code == ok.NEED_FULL:
             self._safe = False
             self._full(self._lam_in, self._b_in)

@@ -149,11 +149,18 @@ def step(
     D_out: FloatArray,
     t_ab: FloatArray,
     c_ab: FloatArray,
+    K_base: FloatArray,
+    t_exact: FloatArray,
+    c_exact: FloatArray,
+    peak: FloatArray,
 ) -> int:
     """One control step of the coupled planner (module docstring); returns ``DONE``,
     ``BAD_LAMBDA``, ``BAD_B``, ``NEED_FULL``, ``NEW_BOUND`` or ``CATCH_UP``. With
     ``I_INCREMENTAL`` the maxima of the box's position and velocity parts (``t_ab``,
-    ``c_ab``) are followed too, for a bound change's scaled gains (:func:`safe_step`)."""
+    ``c_ab``) are followed too, for a bound change's scaled gains: on ``NEW_BOUND`` and
+    ``CATCH_UP`` the outputs are :func:`safe_step`'s, of ``K_base`` (on a bound change the
+    current solution, with its followed maxima ``t_exact``, ``c_exact``, unless a new design
+    is being followed to the inertia)."""
     n = lam.shape[0]
     new_target = mode == AFTER_FULL
     same_lam = False
@@ -181,7 +188,17 @@ def step(
         every = flags[I_CHECK_EVERY]
         if flags[I_HAVE_DESIGN] == 1 and not same_b and flags[I_INCREMENTAL] == 1:
             flags[I_SINCE] -= 1
-            return NEW_BOUND
+            if flags[I_REDESIGN] == 0:  # the current solution (else the new design's)
+                K_base[:, :] = 0.0
+                for i in range(n):
+                    K_base[i, i] = math.exp(v[i])
+                t_exact[:] = t_parts[0]
+                c_exact[:, :] = c_parts[0]
+            code = safe_step(
+                lam, b, fs, flags, bounds, beta, d_int, K_base, t_exact, c_exact, t_ab, c_ab,
+                form, K_t, D_t, lam_prev, b_prev, K_prev, D_prev, K_out, D_out, peak,
+            )  # fmt: skip
+            return NEW_BOUND if code == DONE else code
         if flags[I_HAVE_DESIGN] == 0 or not same_b or (0 < every <= flags[I_SINCE]):
             return NEED_FULL
         catching = flags[I_REDESIGN] == 1
@@ -218,7 +235,12 @@ def step(
                 v[:] = v_try  # the progress is kept, converged or not
                 flags[I_HAVE_VPREV] = 0
                 if not converged:
-                    return CATCH_UP
+                    code = safe_step(
+                        lam, b, fs, flags, bounds, beta, d_int, K_base, t_exact, c_exact,
+                        t_ab, c_ab, form, K_t, D_t, lam_prev, b_prev, K_prev, D_prev, K_out,
+                        D_out, peak,
+                    )  # fmt: skip
+                    return CATCH_UP if code == DONE else code
                 flags[I_REDESIGN] = 0
             if not converged:
                 return NEED_FULL
