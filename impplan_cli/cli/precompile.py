@@ -54,7 +54,7 @@ def precompile() -> float:
 
 def _coupled(errors: Any, log: Path, tmp: Path) -> None:
     """The coupled chain: a plan with a full inertia, its 12-state replay, and the online
-    planner (its compiled step, :mod:`impplan_cli.core.coupled.online_kernels`) over a
+    planner (its compiled step, :mod:`impplan_cli.core.coupled.online.step_kernels`) over a
     changing inertia and a bound decrease, with and without intrinsic damping."""
     import numpy as np
 

@@ -8,10 +8,9 @@ within its bound (starting from :mod:`.per_axis`, the per-axis plan on the diago
 :mod:`.series` the same for a whole time-varying series, :mod:`.stability` the Lyapunov
 condition that keeps a changing schedule stable and the limiter that enforces it,
 :mod:`.replay_step` the exact sampled 12-state model (simulation and force reconstruction),
-:mod:`.online` the one-step planner for a control loop; :mod:`.kernels`,
-:mod:`.modal_kernels`, :mod:`.search_kernels`, :mod:`.design_kernels`,
-:mod:`.online_kernels` (the online planner's whole step) and :mod:`.safe_kernels` (its
-scaled gains on a bound change) hold their compiled loops.
+:mod:`.online` the one-step planner for a control loop (with its compiled step and the
+scaled gains of a bound change); :mod:`.kernels`, :mod:`.modal_kernels`,
+:mod:`.search_kernels` and :mod:`.design_kernels` hold the compiled loops.
 docs/method.md ("Coupled inertia") has the derivations.
 
 May import: numpy, scipy, numba, :mod:`impplan_cli.naming`, :mod:`impplan_cli.errors` and

@@ -1,4 +1,4 @@
-"""The compiled step of :class:`~.online.CoupledPlanner`: one call per control step.
+"""The compiled step of :class:`~.planner.CoupledPlanner`: one call per control step.
 
 :func:`step` checks the inertia and the bounds, decides whether the step needs the full
 design (returned to the caller, which runs it and calls again with :data:`AFTER_FULL`),
@@ -6,7 +6,7 @@ runs the warm-started Newton iteration of :mod:`.design_kernels`, raises the tar
 intrinsic damping (:mod:`.intrinsic`) and applies the rate limit of :mod:`.stability`, all
 into preallocated arrays: no Python between the pieces, no allocation the caller sees.
 
-The planner's state lives in a few arrays (see :class:`~.online.CoupledPlanner`):
+The planner's state lives in a few arrays (see :class:`~.planner.CoupledPlanner`):
 
 - ``fs`` (float64): :data:`F_ZETA`, :data:`F_TS`, :data:`F_EPS`, :data:`F_MARGIN`,
   :data:`F_HINT`, :data:`F_W_MAX`, :data:`F_TOL`, :data:`F_FD_STEP`;
@@ -32,7 +32,7 @@ from impplan_cli.core.coupled.kernels import (
     raise_to_floor,
     stiffness_floor,
 )
-from impplan_cli.core.coupled.safe_kernels import (
+from impplan_cli.core.coupled.online.safe_kernels import (
     damping_root,
     follow_parts,
     largest_ratio,

@@ -12,14 +12,15 @@ target.
 
 A bound change (``incremental``) returns at once the solution with every modal frequency
 scaled to keep the new bound (:mod:`.safe_kernels`; a loosened bound keeps the gains), and
-the design for the new bound advances one piece of bounded cost per step (:func:`~.design.
-checked_steps`) while each step recomputes the scaled gains for its inertia; the finished
+the design for the new bound advances one piece of bounded cost per step
+(:func:`~impplan_cli.core.coupled.design.checked_steps`) while each step recomputes the
+scaled gains for its inertia; the finished
 design is then followed to the step's inertia, a few Newton iterations a step, and the rate
 limit takes the gains down to it. docs/method.md ("A bound change") has what each step
 guarantees.
 
 Everything but the full design and the pieces of a design is one compiled call
-(:mod:`.online_kernels`) on arrays allocated once: the check of the inertia (finite,
+(:mod:`.step_kernels`) on arrays allocated once: the check of the inertia (finite,
 symmetric, a Cholesky factorisation), the comparison with the previous step, the Newton
 iteration, the floor and the rate limit.
 """
@@ -31,7 +32,6 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from impplan_cli.core.coupled import online_kernels as ok
 from impplan_cli.core.coupled.design import (
     FEASIBLE_RTOL,
     TOL,
@@ -41,6 +41,7 @@ from impplan_cli.core.coupled.design import (
 )
 from impplan_cli.core.coupled.intrinsic import FLOOR_MARGIN, with_intrinsic, with_intrinsic_steps
 from impplan_cli.core.coupled.matrices import N_AXES, SYMMETRY_RTOL, check_matrix
+from impplan_cli.core.coupled.online import step_kernels as ok
 from impplan_cli.core.coupled.search import Steps, Workspace
 from impplan_cli.core.coupled.stability import DEFAULT_MARGIN, default_eps
 from impplan_cli.core.planning.limits import Limits, check_positive, six
@@ -395,7 +396,7 @@ class CoupledPlanner:
     def _safe_step(self, lam: FloatArray, b: FloatArray) -> int:
         """The scaled gains; then, when the bound changed, the design for it started, else
         one piece of the pending design, installed when done: its stiffness is then the one
-        scaled, and Newton's method starts from it (:data:`~.online_kernels.CATCH_UP`)."""
+        scaled, and Newton's method starts from it (:data:`~.step_kernels.CATCH_UP`)."""
         code = int(ok.safe_step(lam, b, *self._safe_state))
         if code != ok.DONE:
             return code
