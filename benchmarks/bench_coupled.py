@@ -147,13 +147,18 @@ def _online(seconds: float) -> None:
         planner.step(lams[i], b[i])
     best = np.full(n, np.inf)
     kinds = np.zeros(n, dtype=np.int8)
+    passes = []
     for _ in range(3):
         planner.reset()
+        wall, cpu = time.perf_counter(), time.process_time()
         for i in range(n):
             start = time.perf_counter()
             planner.step(lams[i], b[i])
             best[i] = min(best[i], time.perf_counter() - start)
             kinds[i] = _kind(planner)
+        passes.append((time.perf_counter() - wall, time.process_time() - cpu))
+    wall, cpu = min(passes)
+    print(f"   CoupledPlanner, {n} steps: {wall:.2f} s wall, {cpu:.2f} s CPU (best pass)")
     us = best * 1e6
     names = (
         "warm-started",

@@ -192,12 +192,14 @@ def _solve(
         form_arrays = _new_form()
         measure = np.empty(N_AXES)
         state = np.array([0, int(it.have_jac), 0, 0], dtype=np.int64)
+        budget = 0  # the first piece only measures the starting point
         while True:
             code = design_kernels.newton_chunk(
                 prob.lam, prob.zeta, prob.beta, linear, prob.bounds, it.v, it.eq, it.jm,
                 it.jd, it.t_parts, it.c_parts, form_arrays, measure, _MAX_ITER, TOL,
-                _FD_STEP, state, 1,
+                _FD_STEP, state, budget,
             )  # fmt: skip
+            budget = 1
             if code != design_kernels.MORE:
                 break
             yield
@@ -348,6 +350,7 @@ def checked_steps(
     bounds = np.stack(
         [b_a, *(np.asarray(getattr(limits, n)) for n in ("l_k", "u_k", "l_d", "u_d"))]
     )
+    yield
     prob = _Problem(lam_c, b_a, np.concatenate([x0, xd]), float(zeta), constraint, bounds)
     if start is None:
         wcs = yield from _search(GridSearch(modal_form(lam_c, np.diag(k_axis), zeta), chunk), prob)
@@ -394,15 +397,19 @@ def checked_steps(
     rows = np.where((eq == NONE)[:, None], it.jm, np.eye(N_AXES))
     rows = np.where(((eq == L_D) | (eq == U_D))[:, None], it.jd, rows)
     yield
+    feasible = np.asarray(exact.peak <= b_a * (1.0 + FEASIBLE_RTOL))
+    limit = np.where(eq == _HOLD, NONE, eq).astype(np.int8)
+    K = np.diag(np.exp(it.v))
+    yield
     return CoupledGains(
-        K=np.diag(np.exp(it.v)),
+        K=K,
         D=form.D,
         w=form.w,
         peak=exact.peak,
         t_peak=exact.t_peak,
         corner=exact.corner,
-        feasible=np.asarray(exact.peak <= b_a * (1.0 + FEASIBLE_RTOL)),
-        limit=np.where(eq == _HOLD, NONE, eq).astype(np.int8),
+        feasible=feasible,
+        limit=limit,
         axis_d=d_axis,
         axis_k=k_axis,
         axis_peak=axis_peak,

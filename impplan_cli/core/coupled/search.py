@@ -168,8 +168,8 @@ class GridSearch:
                 f_new[:sums_done], v_new[:sums_done] = f[:sums_done], v[:sums_done]
                 a_new[:sums_done] = a[:sums_done]
                 f, v, a = f_new, v_new, a_new
-            while sums_done < n:  # about a quarter of a row's cost per point
-                hi = min(sums_done + 4 * self.chunk, n)
+            while sums_done < n:  # about a quarter of a row's cost per point: twice the points
+                hi = min(sums_done + 2 * self.chunk, n)
                 search_kernels.sums_into(self.pos, self.vel, self.acc, beta, sums_done, hi, f, v, a)
                 sums_done = hi
                 yield

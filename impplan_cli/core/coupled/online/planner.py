@@ -53,8 +53,8 @@ FloatArray = NDArray[np.float64]
 _MAX_ITER = 6
 _STEPS = 4
 _FD_STEP = 1e-6
-_CHUNK = 64
-"""Grid points per piece of a design's search in a step (about 30 us here)."""
+_CHUNK = 48
+"""Grid points per piece of a design's search in a step (about 25 us here)."""
 _CATCH_ITER = 2
 """Newton iterations per step from a new design to the step's inertia (:meth:`step`)."""
 _HEADROOM = 4.0
