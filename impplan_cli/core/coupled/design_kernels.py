@@ -380,7 +380,7 @@ def vet_raise(
     ``s_max K*`` (every modal frequency times ``sqrt(s_max)``, ``D = sqrt(s_max) D*``) never
     raises a peak. The blends tried, smallest first, the first accepted kept (else
     ``s_max K*``): with ``hint`` (the previous step's ``a``) in (0, 1), ``hint`` times 1/2,
-    1, 2 and 8; without, ``2^-steps`` and ``2^-(steps // 2)`` (at most five followed worst
+    1 and 2; without, ``2^-steps`` and ``2^-(steps // 2)`` (at most four followed worst
     cases, usually two or three). Returns ``(code, a)``: code 0 when
     the target clears the floor (outputs untouched), 1 the least raise, 2 a blend, 3
     ``s_max K*``.
@@ -398,9 +398,9 @@ def vet_raise(
     D_trial = np.empty_like(D_out)
     # the blends tried, smallest first: the first accepted is kept
     if 0.0 < hint < 1.0:  # about the previous step's, which usually changes little
-        tries = (0.5 * hint, hint, 2.0 * hint, 8.0 * hint)
+        tries = (0.5 * hint, hint, 2.0 * hint)
     else:
-        tries = (0.5**steps, 0.5 ** (steps // 2), 1.0, 1.0)
+        tries = (0.5**steps, 0.5 ** (steps // 2), 1.0)
     for a in tries:
         if a >= 1.0:
             break
