@@ -216,6 +216,7 @@ def _solve(
         form = modal_form(prob.lam, np.diag(np.exp(it.v)), prob.zeta)
         yield
         grid = GridSearch(form, chunk, workspace)
+        yield
         wcs = yield from _search(grid, prob)
         yield
         it.t_parts = np.ascontiguousarray([wc.t_local for wc in wcs])

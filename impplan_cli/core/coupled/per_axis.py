@@ -64,12 +64,13 @@ def per_axis_steps(
     if scalar and (constraint == "linear" or zeta == 1.0):
         m2 = impulse_peak(zeta)
         kappa = np.empty(N_AXES)
+        yield
         for j in range(N_AXES):
             if constraint == "linear":
                 kappa[j] = linear_kappa_scalar(float(b[j]), float(x0[j]), float(xd[j]), m2, zeta)
             else:
                 kappa[j] = exact_kappa_scalar(float(b[j]), float(x0[j]), float(xd[j]))
-            if j % 3 == 2:
+            if j % 2 == 1:
                 yield
     else:
         kappa = damping_kappa(b, x0, xd, constraint=constraint, zeta=zeta)
