@@ -16,8 +16,9 @@ Figures (best of a few runs; wall and CPU time, the machine may be shared):
 - ``CoupledPlanner.step`` on a slowly changing inertia with the bounds switched every 2 s:
   microseconds per call (target <= 100 us; median, 90th and 99th percentile, best of three
   passes per step) for the warm-started steps, the rate-limited ones, the steps where a
-  bound changes, the safe steps while the design for it is computed, and the full design
-  (the first step).
+  bound changes, the safe steps while the design for it is computed, and any full design
+  in the loop; the first design is made by ``CoupledPlanner.start`` before the loop, timed
+  on its own.
 """
 
 from __future__ import annotations
@@ -148,17 +149,24 @@ def _online(seconds: float) -> None:
     best = np.full(n, np.inf)
     kinds = np.zeros(n, dtype=np.int8)
     passes = []
+    starts = []
     for _ in range(3):
-        planner.reset()
+        start = time.perf_counter()
+        planner.start(lams[0], b[0])  # the first design, before the loop
+        starts.append(time.perf_counter() - start)
         wall, cpu = time.perf_counter(), time.process_time()
-        for i in range(n):
+        for i in range(1, n):
             start = time.perf_counter()
             planner.step(lams[i], b[i])
             best[i] = min(best[i], time.perf_counter() - start)
             kinds[i] = _kind(planner)
         passes.append((time.perf_counter() - wall, time.process_time() - cpu))
+    best, kinds = best[1:], kinds[1:]
     wall, cpu = min(passes)
-    print(f"   CoupledPlanner, {n} steps: {wall:.2f} s wall, {cpu:.2f} s CPU (best pass)")
+    print(
+        f"   CoupledPlanner.start (the first design, before the loop): {min(starts) * 1e3:.1f} ms"
+    )
+    print(f"   CoupledPlanner, {n - 1} steps: {wall:.2f} s wall, {cpu:.2f} s CPU (best pass)")
     us = best * 1e6
     names = (
         "warm-started",
@@ -178,7 +186,7 @@ def _online(seconds: float) -> None:
             print(
                 f"   CoupledPlanner.step, {name + ':':24s} median {p50:7.1f} us, "
                 f"90 % {p90:7.1f} us, 99 % {p99:7.1f} us, max {sel.max():8.1f} us "
-                f"({len(sel)} of {n} steps; {verdict})"
+                f"({len(sel)} of {len(us)} steps; {verdict})"
             )
     full = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE, incremental=False)
     changes = []
@@ -194,8 +202,8 @@ def _online(seconds: float) -> None:
             f"{np.median(ms):.2f} ms, max {ms.max():.2f} ms ({len(ms)} changes)"
         )
     print(
-        f"     (target <= {TARGET_US:.0f} us per call; a full design runs only on the first "
-        "step; a bound change returns scaled gains and spreads the design over later steps)"
+        f"     (target <= {TARGET_US:.0f} us per call; the full design runs in start(), before "
+        "the loop; a bound change returns scaled gains and spreads the design over later steps)"
     )
 
 

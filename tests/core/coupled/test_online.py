@@ -57,6 +57,26 @@ def test_reset_forgets_the_previous_gains() -> None:
     assert not planner.limited
 
 
+def test_start_makes_the_first_design_before_the_loop() -> None:
+    """start() is the loop's first step made beforehand: the same gains, and then the steps
+    go on from it as from a first step (none of them a full design)."""
+    lam, b = schedule_inputs(40)
+    looped = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE)
+    started = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE)
+    started.step(lam[5], b[5] * 1.3)  # earlier steps: start() forgets them
+    first = looped.step(lam[0], b[0])
+    again = started.start(lam[0], b[0])
+    assert started.full_design
+    np.testing.assert_array_equal(first[0], again[0])
+    np.testing.assert_array_equal(first[1], again[1])
+    for i in range(1, 40):
+        K, D = started.step(lam[i], b[i])
+        assert not started.full_design
+        K_ref, D_ref = looped.step(lam[i], b[i])
+        np.testing.assert_array_equal(K, K_ref)
+        np.testing.assert_array_equal(D, D_ref)
+
+
 def test_a_buffer_refilled_in_place_is_seen_as_new_inertia() -> None:
     lam, b = schedule_inputs(30)
     planner = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE)

@@ -418,6 +418,19 @@ class CoupledPlanner:
             self._flags[ok.I_REDESIGN] = 1
         return code
 
+    def start(self, lam: ArrayLike, b: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """The first design, made before a control loop starts: forgets the previous steps
+        and runs the full design (its global worst-case search, a few milliseconds) for
+        ``lam`` and ``b``, so that every :meth:`step` of the loop is one bounded call (about
+        50 to 100 us here, a bound change included). Without it, the loop's first step
+        does this.
+
+        Returns:
+            ``(K, D)`` as :meth:`step` does.
+        """
+        self.reset()
+        return self.step(lam, b)
+
     def step(self, lam: ArrayLike, b: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Gains for one control step.
 
