@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "impplan_cli"
-SHARED = ("errors", "naming", "memory", "outputs")
+SHARED = ("errors", "naming", "memory", "outputs", "jitcache")
 """Top-level modules every layer may use; they use nothing but each other."""
 
 MAY_IMPORT: dict[str, set[str]] = {

@@ -3,7 +3,8 @@
 The loops are compiled on first use and cached on disk (numba's ``cache=True``: beside the
 sources when that folder is writable, else in the user's cache folder). Compiling them all
 takes tens of seconds, which the first ``simulate``, ``plan`` or ``replay`` after an install
-would otherwise spend (``identify`` uses none). This runs the chain once on
+would otherwise spend (``identify`` uses none). A cached loop is compiled again when any
+source it is compiled from changes (:mod:`impplan_cli.jitcache`). This runs the chain once on
 short simulated logs in a temporary folder, so every loop the commands use is compiled with
 the argument types they pass, and cached; ``make`` runs it right after installing. Run it
 again after upgrading numba or impplan.

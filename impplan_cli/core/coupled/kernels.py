@@ -20,6 +20,10 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from impplan_cli.jitcache import use_source_stamps
+
+use_source_stamps()  # before the first compiled loop is defined
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 _F = TypeVar("_F", bound=Callable[..., Any])
