@@ -4,7 +4,6 @@ complete prefix, the errors equal those of that prefix, the input is never chang
 
 from __future__ import annotations
 
-import hashlib
 import shutil
 import struct
 from pathlib import Path
@@ -19,6 +18,7 @@ from impplan_cli.logs.formats import LogFormat
 from impplan_cli.logs.reader import RawMessage, open_log
 from impplan_cli.logs.writers import LogWriter
 from impplan_cli.signals import fastpath
+from tests.filedigest import files_digest
 from tests.logbuilder import trajectory, write_walk_log
 
 TOPICS = {
@@ -27,15 +27,6 @@ TOPICS = {
     "/base_ref/twist": "geometry_msgs/msg/TwistStamped",
     "/diagnostics_text": "std_msgs/msg/String",
 }
-
-
-def _digest(path: Path) -> str:
-    h = hashlib.sha256()
-    files = sorted(path.rglob("*")) if path.is_dir() else [path]
-    for f in files:
-        if f.is_file():
-            h.update(f.name.encode() + f.read_bytes())
-    return h.hexdigest()
 
 
 def _messages(path: Path, **kw: bool) -> tuple[list[RawMessage], list[str]]:
@@ -116,7 +107,7 @@ def test_cut_anywhere_reads_the_complete_prefix(
         cut = int(len(data) * frac)
         bad = tmp_path / f"cut{cut}{good.suffix}"
         bad.write_bytes(data[:cut])
-        before = _digest(bad)
+        before = files_digest(bad)
         expected = _complete(full, ends, cut)
         if not expected:
             with pytest.raises(LogError, match="no messages"):
@@ -128,7 +119,7 @@ def test_cut_anywhere_reads_the_complete_prefix(
         (note,) = notes
         assert f"read {len(expected):,} messages by scanning".replace(",", " ") in note
         assert "up to t = " in note
-        assert _digest(bad) == before  # never modified
+        assert files_digest(bad) == before  # never modified
         with pytest.raises(LogError, match=r"--strict|truncated or corrupt"):
             open_log(bad, strict=True)
 
@@ -225,14 +216,14 @@ def test_ros2_folder_without_metadata(
     bag = tmp_path / "killed"
     shutil.copytree(good, bag)
     (bag / "metadata.yaml").unlink()
-    before = _digest(bag)
+    before = files_digest(bag)
     full, _ = _messages(good)
     got, notes = _messages(bag)
     assert got == full
     n = f"{len(full):,}".replace(",", " ")
     assert notes == [f"no metadata.yaml: read {n} messages from its 1 storage file directly"]
     assert _errors_json(bag) == _errors_json(good)
-    assert _digest(bag) == before
+    assert files_digest(bag) == before
     assert sorted(p.name for p in bag.iterdir()) == sorted(
         p.name for p in good.iterdir() if p.name != "metadata.yaml"
     )
@@ -277,7 +268,7 @@ def test_ros2_mcap_storage_file_compressed_and_cut_short(tmp_path: Path) -> None
     shutil.copytree(tmp_path / "good", bag)
     data = packed.read_bytes()
     (bag / packed.name).write_bytes(data[: len(data) * 2 // 3])
-    before = _digest(bag)
+    before = files_digest(bag)
     got, notes = _messages(bag)
     assert 0 < len(got) < len(full)
     assert sorted(got, key=lambda m: (m.t_ns, m.topic)) == sorted(
@@ -287,7 +278,7 @@ def test_ros2_mcap_storage_file_compressed_and_cut_short(tmp_path: Path) -> None
     assert "cut short at byte" in note
     with pytest.raises(LogError, match="zstd stream ends before its frame"):
         open_log(bag, strict=True)
-    assert _digest(bag) == before
+    assert files_digest(bag) == before
 
 
 def test_ros2_metadata_naming_a_compression_it_does_not_use(tmp_path: Path) -> None:

@@ -7,7 +7,6 @@ line and exit 2."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 from collections.abc import Callable
@@ -26,6 +25,7 @@ from impplan_cli.logs.reader import RawMessage, open_log
 from impplan_cli.logs.writers import LogWriter
 from impplan_cli.signals import fastpath
 from tests.clirun import run_cli
+from tests.filedigest import files_digest
 from tests.logbuilder import trajectory, write_walk_log
 
 TOPICS = {
@@ -83,14 +83,6 @@ def _expected(rows: list[RawMessage], need: list[int], whole_pages: int) -> list
     return [rows[i] for i in order]
 
 
-def _digest(path: Path) -> str:
-    h = hashlib.sha256()
-    for f in sorted(path.rglob("*")):
-        if f.is_file():
-            h.update(f.name.encode() + f.read_bytes())
-    return h.hexdigest()
-
-
 def _overflow_bag(path: Path) -> Path:
     """A bag of rosbags' Writer whose messages span 1 to 4 pages (overflow chains)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
@@ -143,7 +135,7 @@ def _check_cuts(src: Path, tmp_path: Path, n: int, *, sorted_in_rowid_order: boo
     read = 0
     for i, cut in enumerate(_offsets(db3.stat().st_size, page, n)):
         bag = _cut_folder(src, tmp_path / f"cut{cut}", cut, metadata=i % 2 == 0)
-        before = _digest(bag)
+        before = files_digest(bag)
         expected = _expected(rows, need, cut // page)
         if not expected:
             with pytest.raises(LogError, match=r"cut short|no messages|cannot be read"):
@@ -162,7 +154,7 @@ def _check_cuts(src: Path, tmp_path: Path, n: int, *, sorted_in_rowid_order: boo
             assert f"read {len(got):,} messages up to t = ".replace(",", " ") in note
             assert note.startswith("no metadata.yaml; ") == (i % 2 == 1)
             read += 1
-        assert _digest(bag) == before  # never modified
+        assert files_digest(bag) == before  # never modified
         assert sorted(p.name for p in bag.iterdir()) == sorted(
             [db3.name] + (["metadata.yaml"] if i % 2 == 0 else [])
         )
@@ -345,7 +337,7 @@ def test_cut_db3_zstd_reads_the_longest_prefix_its_pages_hold(
         bag.mkdir()
         shutil.copyfile(src / "metadata.yaml", bag / "metadata.yaml")
         (bag / packed.name).write_bytes(data[:cut])
-        before = _digest(bag)
+        before = files_digest(bag)
         expected = _expected(rows, need, _inflated_prefix(data[:cut]) // page)
         if not expected:
             with pytest.raises(LogError, match=r"cut short|no messages|cannot be read|corrupt"):
@@ -361,7 +353,7 @@ def test_cut_db3_zstd_reads_the_longest_prefix_its_pages_hold(
             read += 1
         with pytest.raises(LogError, match=r"--strict|cut short|corrupt"):
             open_log(bag, strict=True)
-        assert _digest(bag) == before  # never modified
+        assert files_digest(bag) == before  # never modified
         assert sorted(p.name for p in bag.iterdir()) == ["metadata.yaml", packed.name]
     assert read >= 7
     # the command line: a warning and the errors of what was read; --strict one line, exit 2

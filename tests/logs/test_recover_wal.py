@@ -5,7 +5,6 @@ gives exactly the transactions committed before the cut."""
 
 from __future__ import annotations
 
-import hashlib
 import shutil
 from pathlib import Path
 
@@ -17,18 +16,11 @@ from impplan_cli.errors import LogError
 from impplan_cli.logs.formats import LogFormat
 from impplan_cli.logs.reader import open_log
 from impplan_cli.signals import fastpath
+from tests.filedigest import files_digest
 from tests.logbuilder import trajectory, write_walk_log
 
 BATCH = 500
 """Rows per transaction written into the WAL."""
-
-
-def _digest(path: Path) -> str:
-    h = hashlib.sha256()
-    for f in sorted(path.rglob("*")):
-        if f.is_file():
-            h.update(f.name.encode() + f.read_bytes())
-    return h.hexdigest()
 
 
 def _killed_in_wal_mode(src: Path, dst: Path, *, metadata: bool) -> tuple[int, list[int]]:
@@ -101,7 +93,7 @@ def test_records_still_in_the_wal_are_read(
     bag = tmp_path / "killed"
     _killed_in_wal_mode(whole, bag, metadata=metadata)
     assert (bag / "walk.db3-wal").stat().st_size > 0
-    before = _digest(bag)
+    before = files_digest(bag)
     with open_log(whole) as log:
         full = list(log.messages())
     with open_log(bag) as log:
@@ -117,7 +109,7 @@ def test_records_still_in_the_wal_are_read(
     assert _errors(bag) == _errors(whole)
     monkeypatch.setattr(fastpath, "extract_fast", lambda *a, **k: {})  # the library path
     assert _errors(bag) == _errors(whole)
-    assert _digest(bag) == before  # the bag's files, the WAL's included, as they were
+    assert files_digest(bag) == before  # the bag's files, the WAL's included, as they were
     assert sorted(p.name for p in bag.iterdir()) == sorted(
         ["walk.db3", "walk.db3-wal", "walk.db3-shm"] + (["metadata.yaml"] if metadata else [])
     )
