@@ -11,7 +11,7 @@ import pytest
 
 from impplan_cli.api.plan import plan
 from impplan_cli.core.coupled.design import design_gains
-from impplan_cli.core.coupled.worst_case import worst_case
+from impplan_cli.core.coupled.peaks.worst_case import worst_case
 from impplan_cli.errors import ConfigError
 from impplan_cli.naming import AXES
 from tests.clirun import run_cli

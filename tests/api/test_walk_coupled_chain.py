@@ -16,7 +16,7 @@ from impplan_cli.api.errors import compute_errors
 from impplan_cli.api.plan import LogOptions, plan
 from impplan_cli.api.replay import replay_log
 from impplan_cli.api.simulate import simulate
-from impplan_cli.core.coupled.worst_case import worst_case
+from impplan_cli.core.coupled.peaks.worst_case import worst_case
 from impplan_cli.core.planning.planner import Limits, plan_schedule
 from impplan_cli.core.simulation.registry import build
 from impplan_cli.files.scenario_config import scenario_config

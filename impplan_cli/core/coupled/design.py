@@ -5,7 +5,7 @@ diagonalisation's ``D = 2 zeta Lambda # K`` (:mod:`.matrices`): every mode of th
 loop has damping ratio ``zeta`` (critically damped for 1), as the per-axis plan's axes have.
 That leaves six numbers, the stiffnesses, and six conditions, one per axis:
 
-- the axis' worst-case peak (:mod:`.worst_case`; the sum of the separate maxima with
+- the axis' worst-case peak (:mod:`.peaks.worst_case`; the sum of the separate maxima with
   ``constraint="linear"``) equals its bound ``b``, or
 - a limit holds it: ``k_i`` at ``l_k`` or ``u_k``, ``D_ii`` at ``l_d`` or ``u_d``. As per
   axis, a lower limit holds an axis whose peak is then below ``b``, an upper limit one whose
@@ -15,8 +15,8 @@ That leaves six numbers, the stiffnesses, and six conditions, one per axis:
 It starts from the per-axis plan (``d = kappa(b) m`` with ``m = Lambda_ii``, clipped by
 :func:`~impplan_cli.core.planning.limits.clip_axis`, ``k = d^2 / (4 m zeta^2)``) and solves the
 six conditions by Newton's method in ``log k`` (compiled, :mod:`.design_kernels`): each axis'
-maximum is followed locally, the derivatives come from finite differences and Broyden's
-updates, and the exact global worst case confirms the result (the iteration resumes from the
+maximum is followed locally, the derivatives are in closed form (:mod:`.jacobian_kernels`),
+and the exact global worst case confirms the result (the iteration resumes from the
 new maximum when another one took over). For a diagonal ``Lambda`` the per-axis plan already
 meets every condition and is returned unchanged. "As soft as possible" is meant axis by axis:
 no stiffness can be lowered alone without its axis going above its bound (or its gains below
@@ -31,10 +31,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from impplan_cli.core.coupled import design_kernels
+from impplan_cli.core.coupled.jacobian_kernels import jacobian_into
 from impplan_cli.core.coupled.matrices import N_AXES, check_matrix, modal_form
+from impplan_cli.core.coupled.peaks.search import CHUNK, GridSearch, Steps, Workspace, run
+from impplan_cli.core.coupled.peaks.worst_case import WorstCase, modal_steps, split_box, worst_case
 from impplan_cli.core.coupled.per_axis import per_axis_steps
-from impplan_cli.core.coupled.search import CHUNK, GridSearch, Steps, Workspace, run
-from impplan_cli.core.coupled.worst_case import WorstCase, modal_steps, split_box, worst_case
 from impplan_cli.core.planning.limits import Limits, check_positive, six
 from impplan_cli.core.planning.peaks import Constraint, check_zeta
 from impplan_cli.core.planning.schedule import LIMIT_CODES
@@ -51,7 +52,6 @@ FEASIBLE_RTOL = 1e-9
 """A peak up to ``b (1 + FEASIBLE_RTOL)`` counts as within the bound."""
 _MAX_ITER = 40
 _RESTARTS = 5
-_FD_STEP = 1e-6
 
 
 @dataclass(frozen=True)
@@ -183,7 +183,7 @@ def _new_form() -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatAr
 def _solve(
     prob: _Problem, it: _Iterate, chunk: int, workspace: Workspace | None = None
 ) -> Steps[tuple[GridSearch, tuple[WorstCase, ...], int, bool]]:
-    """Newton's method with the maxima followed (compiled, a piece per step or derivative),
+    """Newton's method with the maxima followed (compiled, a piece per Newton step),
     each result confirmed by the global search; when another maximum has taken over, the
     iteration resumes from it."""
     linear = prob.constraint == "linear"
@@ -191,13 +191,13 @@ def _solve(
     for _ in range(_RESTARTS):
         form_arrays = _new_form()
         measure = np.empty(N_AXES)
-        state = np.array([0, int(it.have_jac), 0, 0], dtype=np.int64)
+        state = np.array([0, int(it.have_jac), 0], dtype=np.int64)
         budget = 0  # the first piece only measures the starting point
         while True:
             code = design_kernels.newton_chunk(
                 prob.lam, prob.zeta, prob.beta, linear, prob.bounds, it.v, it.eq, it.jm,
-                it.jd, it.t_parts, it.c_parts, form_arrays, measure, _MAX_ITER, TOL,
-                _FD_STEP, state, budget,
+                it.jd, it.t_parts, it.c_parts, form_arrays, measure, _MAX_ITER, TOL, state,
+                budget,
             )  # fmt: skip
             budget = 1
             if code != design_kernels.MORE:
@@ -205,14 +205,6 @@ def _solve(
             yield
         used, converged = int(state[0]), code == design_kernels.CONVERGED
         total += used
-        if not it.have_jac and used == 0:  # met at once: the derivatives for warm starts
-            design_kernels.fd_jacobian(
-                prob.lam, prob.zeta, prob.beta, linear, it.v, it.t_parts, it.c_parts,
-                measure, form_arrays[4], it.jm, it.jd, _FD_STEP,
-            )  # fmt: skip
-            yield
-        it.have_jac = True
-        yield
         form = modal_form(prob.lam, np.diag(np.exp(it.v)), prob.zeta)
         yield
         grid = GridSearch(form, chunk, workspace)
@@ -224,13 +216,18 @@ def _solve(
         # the measure from the global search's maxima: are the conditions still met?
         again = np.empty(N_AXES)
         t_new = np.empty_like(it.t_parts)
+        at_v = _new_form()
         design_kernels.measure_into(
-            prob.lam, it.v, prob.zeta, prob.beta, linear, it.t_parts, it.c_parts,
-            _new_form(), again, t_new,
+            prob.lam, it.v, prob.zeta, prob.beta, linear, it.t_parts, it.c_parts, at_v, again,
+            t_new,
         )  # fmt: skip
         yield
         r = np.empty(N_AXES)
         design_kernels.residual_into(it.eq, it.v, again, grid.form.D, prob.bounds, r)
+        jacobian_into(  # the derivatives at the result (the design's sensitivity)
+            it.v, prob.zeta, prob.beta, linear, t_new, at_v, again, it.jm, it.jd
+        )
+        it.have_jac = True
         if not converged or np.max(np.abs(r)) <= TOL:
             return grid, wcs, total, converged and bool(np.max(np.abs(r)) <= TOL)
         yield
@@ -305,7 +302,7 @@ def design_steps(
     chunk: int = CHUNK,
 ) -> Steps[CoupledGains]:
     """:func:`design_gains` in pieces of bounded cost: a generator that yields after each
-    Newton step, derivative and piece of a search (:mod:`.search`, ``chunk`` grid points),
+    Newton step, derivative and piece of a search (:mod:`.peaks.search`, ``chunk`` grid points),
     the design its value. The online planner advances it once per control step; the
     inputs are checked before the first piece.
     """
@@ -343,7 +340,7 @@ def checked_steps(
     """:func:`design_steps` on inputs already checked (``lam_c`` symmetric positive
     definite, ``b_a > 0``, ``x0, xd >= 0``, float arrays); ``scalar``: the per-axis plan's
     damping per axis in plain Python (:func:`per_axis_steps`); ``workspace``: the search's
-    arrays to reuse (:class:`~.search.Workspace`)."""
+    arrays to reuse (:class:`~.peaks.search.Workspace`)."""
     d_axis, k_axis, code = yield from per_axis_steps(
         lam_c, b_a, x0, xd, limits, constraint, zeta, scalar
     )

@@ -1,6 +1,7 @@
 """Compiled pieces (numba) of the coupled design: the Newton iteration on the six
-conditions of :mod:`.design` with each axis' maximum followed (no global search;
-:mod:`.design` adds it), and the vetted raise of the rate limit (:mod:`.stability`).
+conditions of :mod:`.design` with each axis' maximum followed (no global search:
+:mod:`.design` adds it; the derivatives in closed form, :mod:`.jacobian_kernels`), and the
+vetted raise of the rate limit (:mod:`.stability`).
 
 Limit codes are those of :data:`~impplan_cli.core.planning.schedule.LIMIT_CODES` (``none``
 0: the bound decides, ``l_d`` 1, ``u_d`` 2, ``l_k`` 3, ``u_k`` 4), and -1 for an axis whose
@@ -14,6 +15,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from impplan_cli.core.coupled.jacobian_kernels import jacobian_into
 from impplan_cli.core.coupled.kernels import (
     cholesky,
     compiled,
@@ -167,36 +169,6 @@ def _solve_small(A: FloatArray, y: FloatArray) -> FloatArray:
     return np.asarray(x, np.float64)
 
 
-@compiled
-def fd_jacobian(
-    lam: FloatArray,
-    zeta: float,
-    beta: FloatArray,
-    linear: bool,
-    v: FloatArray,
-    t_parts: FloatArray,
-    c_parts: FloatArray,
-    measure: FloatArray,
-    D: FloatArray,
-    jm: FloatArray,
-    jd: FloatArray,
-    fd_step: float,
-) -> None:
-    """Forward differences of ``log measure`` and ``log diag(D)`` in ``v = log k``, the
-    maxima followed from ``t_parts``; ``measure`` and ``D`` are the values at ``v``."""
-    n = lam.shape[0]
-    probe = (np.empty(n), np.empty((n, n)), np.empty((n, n)), np.empty((n, n, n)), np.empty((n, n)))
-    m_try = np.empty(n)
-    t_probe = np.empty_like(t_parts)
-    for j in range(n):
-        vj = v.copy()
-        vj[j] += fd_step
-        measure_into(lam, vj, zeta, beta, linear, t_parts, c_parts, probe, m_try, t_probe)
-        for i in range(n):
-            jm[i, j] = (math.log(m_try[i]) - math.log(measure[i])) / fd_step
-            jd[i, j] = (math.log(probe[4][i, i]) - math.log(D[i, i])) / fd_step
-
-
 CONVERGED, MORE, FAILED = 0, 1, 2
 """What :func:`newton_chunk` returns: every condition holds; the budget ran out first; no
 convergence in ``max_iter`` iterations."""
@@ -219,15 +191,14 @@ def newton_chunk(
     measure: FloatArray,
     max_iter: int,
     tol: float,
-    fd_step: float,
     state: IntArray,
     budget: int,
 ) -> int:
-    """:func:`solve_tracked` in pieces: at most ``budget`` pieces per call, a piece being the
-    finite-difference derivatives (six followed measures) or one Newton step with its line
-    search (one to six). ``state`` (4,) carries ``(iterations, fresh, started, have_jac)``
-    between calls, ``(0, have_jac, 0, 0)`` to start; every other array as
-    :func:`solve_tracked`. Returns :data:`CONVERGED`, :data:`MORE` or :data:`FAILED`."""
+    """:func:`solve_tracked` in pieces: at most ``budget`` Newton steps per call (each a
+    line search of one to six followed measures, and the derivatives in closed form when
+    they are needed). ``state`` (3,) carries ``(iterations, fresh, started)`` between calls,
+    ``(0, have_jac, 0)`` to start; every other array as :func:`solve_tracked`. Returns
+    :data:`CONVERGED`, :data:`MORE` or :data:`FAILED`."""
     n = lam.shape[0]
     D = form[4]
     t_new = np.empty_like(t_parts)
@@ -247,13 +218,8 @@ def newton_chunk(
             return CONVERGED
         if state[0] == max_iter:
             return FAILED
-        if state[1] == 0 and state[3] == 0:
-            fd_jacobian(lam, zeta, beta, linear, v, t_parts, c_parts, measure, D, jm, jd, fd_step)
-            state[3] = 1
-            pieces += 1
-            if pieces == budget:
-                return MORE
-        state[3] = 0
+        if state[1] == 0:  # else Broyden's update of the last step's
+            jacobian_into(v, zeta, beta, linear, t_parts, form, measure, jm, jd)
         jac = np.eye(n)
         for i in range(n):
             if eq[i] == NONE and np.sum(np.abs(jm[i])) < 1e-9:
@@ -312,21 +278,21 @@ def solve_tracked(
     measure: FloatArray,
     max_iter: int,
     tol: float,
-    fd_step: float,
 ) -> tuple[int, bool]:
     """Newton's method in ``v = log k`` on the six conditions, the maxima followed.
 
     All array arguments are updated in place: ``v``, the codes ``eq``, the derivatives
-    ``jm = d log measure / dv`` and ``jd = d log diag(D) / dv`` (finite differences when
-    ``have_jac`` is False or a step converged less than fourfold, Broyden's updates
-    otherwise), the maxima ``t_parts`` (P, 6) with signs ``c_parts`` (P, 6, 12), the form
-    and the measure. Returns ``(iterations, converged)``.
+    ``jm = d log measure / dv`` and ``jd = d log diag(D) / dv`` (in closed form,
+    :mod:`.jacobian_kernels`, when ``have_jac`` is False or a step converged less than
+    fourfold; Broyden's updates otherwise), the maxima ``t_parts`` (P, 6) with signs
+    ``c_parts`` (P, 6, 12), the form and the measure (both at the final ``v``). Returns
+    ``(iterations, converged)``.
     """
-    state = np.zeros(4, dtype=np.int64)
+    state = np.zeros(3, dtype=np.int64)
     state[1] = 1 if have_jac else 0
     code = newton_chunk(
         lam, zeta, beta, linear, bounds, v, eq, jm, jd, t_parts, c_parts, form, measure,
-        max_iter, tol, fd_step, state, 2 * max_iter + 2,
+        max_iter, tol, state, max_iter + 1,
     )  # fmt: skip
     return int(state[0]), code == CONVERGED
 

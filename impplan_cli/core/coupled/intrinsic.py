@@ -26,8 +26,8 @@ from scipy.linalg import eigh
 
 from impplan_cli.core.coupled.design import FEASIBLE_RTOL, CoupledGains
 from impplan_cli.core.coupled.matrices import modal_form
-from impplan_cli.core.coupled.search import GridSearch, Steps, Workspace, run
-from impplan_cli.core.coupled.worst_case import modal_steps
+from impplan_cli.core.coupled.peaks.search import GridSearch, Steps, Workspace, run
+from impplan_cli.core.coupled.peaks.worst_case import modal_steps
 from impplan_cli.core.planning.limits import Limits
 from impplan_cli.core.planning.schedule import LIMIT_CODES
 
@@ -87,7 +87,7 @@ def with_intrinsic_steps(
     limits: Limits,
     workspace: Workspace | None = None,
 ) -> Steps[CoupledGains]:
-    """:func:`with_intrinsic` in pieces of bounded cost (its search, :mod:`.search`, on the
+    """:func:`with_intrinsic` in pieces of bounded cost (its search, :mod:`.peaks.search`, on the
     arrays of ``workspace`` when given)."""
     root = floor_scale(g.D, d_intrinsic)
     if root == 1.0:

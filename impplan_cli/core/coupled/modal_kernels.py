@@ -66,7 +66,7 @@ def modal_into(
 
 @compiled
 def mode_functions(t: float, w: float, zeta: float) -> tuple[float, ...]:
-    """``(a, b, a', b', a'', b'')`` of one mode at ``t`` (see :mod:`.worst_case`)."""
+    """``(a, b, a', b', a'', b'')`` of one mode at ``t`` (see :mod:`.peaks.worst_case`)."""
     tau = w * t
     if zeta < 1.0:
         wd = math.sqrt(1.0 - zeta * zeta)

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from impplan_cli.core.coupled.matrices import N_AXES
-from impplan_cli.core.coupled.search import Steps, run
+from impplan_cli.core.coupled.peaks.search import Steps, run
 from impplan_cli.core.planning.limits import Limits, clip_axis
 from impplan_cli.core.planning.peaks import (
     Constraint,

@@ -24,8 +24,8 @@ from impplan_cli.core.coupled.design import FEASIBLE_RTOL, CoupledGains, design_
 from impplan_cli.core.coupled.intrinsic import with_intrinsic
 from impplan_cli.core.coupled.matrices import N_AXES, change_rows, check_stack, modal_form
 from impplan_cli.core.coupled.matrices import series_shape as _series_shape
+from impplan_cli.core.coupled.peaks.worst_case import modal_worst_case
 from impplan_cli.core.coupled.stability import DEFAULT_MARGIN, Vet, default_eps, rate_limit
-from impplan_cli.core.coupled.worst_case import modal_worst_case
 from impplan_cli.core.planning.limits import Limits, check_positive, six
 from impplan_cli.core.planning.peaks import Constraint
 from impplan_cli.core.planning.schedule import LIMIT_CODES

@@ -9,9 +9,9 @@ import pytest
 
 from impplan_cli.core.coupled.design import design_gains
 from impplan_cli.core.coupled.online import CoupledPlanner
+from impplan_cli.core.coupled.peaks.worst_case import worst_case
 from impplan_cli.core.coupled.replay_step import reconstruct, simulate
 from impplan_cli.core.coupled.series import plan_series
-from impplan_cli.core.coupled.worst_case import worst_case
 from impplan_cli.errors import ConfigError
 from tests.core.coupled.example import FREE, X0, XDOT0, B, base_inertia
 

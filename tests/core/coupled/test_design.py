@@ -10,7 +10,7 @@ import pytest
 
 from impplan_cli.core.coupled.design import NONE, design_gains
 from impplan_cli.core.coupled.matrices import modal_damping
-from impplan_cli.core.coupled.worst_case import linear_bound, worst_case
+from impplan_cli.core.coupled.peaks.worst_case import linear_bound, worst_case
 from impplan_cli.core.planning.limits import Limits, clip_axis
 from impplan_cli.core.planning.peaks import Constraint, damping_kappa
 from tests.core.coupled.example import FREE, X0, XDOT0, B, base_inertia

@@ -10,8 +10,8 @@ import pytest
 
 from impplan_cli.core.coupled.design import design_gains
 from impplan_cli.core.coupled.intrinsic import FLOOR_MARGIN, floor_scale
+from impplan_cli.core.coupled.peaks.worst_case import worst_case
 from impplan_cli.core.coupled.to_schedule import plan_coupled
-from impplan_cli.core.coupled.worst_case import worst_case
 from impplan_cli.core.planning.planner import plan_schedule
 from impplan_cli.core.planning.schedule import LIMIT_CODES
 from tests.core.coupled.example import FREE, X0, XDOT0, B, base_inertia

@@ -135,7 +135,7 @@ def test_intrinsic_damping_below_the_plan_only_lowers_the_command() -> None:
 
 
 def test_every_kind_of_step_keeps_the_exact_worst_case_within_b() -> None:
-    from impplan_cli.core.coupled.worst_case import worst_case
+    from impplan_cli.core.coupled.peaks.worst_case import worst_case
 
     lam, b = schedule_inputs(200)  # the bound changes at 40 and 90: safe steps, then limited
     d_int = np.array([40.0, 5.0, 5.0, 2.0, 0.2, 0.2])

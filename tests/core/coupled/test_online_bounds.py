@@ -1,6 +1,6 @@
 """Bound changes in the one-step coupled planner: safe gains at once, the design in pieces.
 
-Every step's gains are checked with :func:`~impplan_cli.core.coupled.worst_case.worst_case`
+Every step's gains are checked with :func:`~impplan_cli.core.coupled.peaks.worst_case.worst_case`
 (matrix exponentials, not the modal form the planner uses).
 """
 
@@ -13,7 +13,7 @@ import pytest
 
 from impplan_cli.core.coupled.design import design_gains
 from impplan_cli.core.coupled.online import CoupledPlanner
-from impplan_cli.core.coupled.worst_case import linear_bound, worst_case
+from impplan_cli.core.coupled.peaks.worst_case import linear_bound, worst_case
 from impplan_cli.core.planning import Planner
 from impplan_cli.core.planning.limits import Limits
 from tests.core.coupled.example import FREE, X0, XDOT0, B, base_inertia, schedule_inputs
@@ -185,8 +185,8 @@ def test_an_upper_limit_the_scaling_would_cross_runs_the_full_design() -> None:
 
 @pytest.mark.parametrize("constraint", ["exact", "linear"])
 def test_the_per_axis_plan_in_plain_python_is_the_vectorised_one(constraint: str) -> None:
+    from impplan_cli.core.coupled.peaks.search import run
     from impplan_cli.core.coupled.per_axis import per_axis_plan, per_axis_steps
-    from impplan_cli.core.coupled.search import run
 
     rng = np.random.default_rng(3)
     lam = base_inertia()

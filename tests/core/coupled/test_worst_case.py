@@ -10,12 +10,12 @@ from scipy.integrate import solve_ivp
 
 from impplan_cli.core.coupled.design import design_gains
 from impplan_cli.core.coupled.matrices import closed_loop, modal_form
-from impplan_cli.core.coupled.per_axis import per_axis_plan
-from impplan_cli.core.coupled.worst_case import (
+from impplan_cli.core.coupled.peaks.worst_case import (
     linear_bound,
     modal_worst_case,
     worst_case,
 )
+from impplan_cli.core.coupled.per_axis import per_axis_plan
 from impplan_cli.core.planning.peaks import damping_kappa, linear_peak_bound, worst_case_peak
 from tests.core.coupled.example import FREE, X0, XDOT0, B, base_inertia
 
@@ -121,7 +121,7 @@ def test_an_underdamped_coupled_loop_finds_a_later_maximum() -> None:
 def test_modes_too_far_apart_in_time_are_refused_before_the_search() -> None:
     """A stiffness off by orders of magnitude beside an axis with almost no damping: the grid
     would need billions of points; refused in one line instead of exhausting the memory."""
-    from impplan_cli.core.coupled.worst_case import MAX_POINTS
+    from impplan_cli.core.coupled.peaks.worst_case import MAX_POINTS
     from impplan_cli.errors import ConfigError
 
     K = np.diag([1e8, 1.0, 1.0, 1.0, 1.0, 1.0])

@@ -42,7 +42,7 @@ from impplan_cli.core.coupled.design import (
 from impplan_cli.core.coupled.intrinsic import FLOOR_MARGIN, with_intrinsic, with_intrinsic_steps
 from impplan_cli.core.coupled.matrices import N_AXES, SYMMETRY_RTOL, check_matrix
 from impplan_cli.core.coupled.online import step_kernels as ok
-from impplan_cli.core.coupled.search import Steps, Workspace
+from impplan_cli.core.coupled.peaks.search import Steps, Workspace
 from impplan_cli.core.coupled.stability import DEFAULT_MARGIN, default_eps
 from impplan_cli.core.planning.limits import Limits, check_positive, six
 from impplan_cli.core.planning.peaks import Constraint, check_zeta
@@ -52,7 +52,6 @@ FloatArray = NDArray[np.float64]
 
 _MAX_ITER = 6
 _STEPS = 4
-_FD_STEP = 1e-6
 _CHUNK = 48
 """Grid points per piece of a design's search in a step (about 25 us here)."""
 _CATCH_ITER = 2
@@ -233,7 +232,7 @@ class CoupledPlanner:
         fs[:] = 0.0
         fs[ok.F_ZETA], fs[ok.F_TS], fs[ok.F_MARGIN] = self.zeta, self.ts, self.margin
         fs[ok.F_EPS] = 0.0 if self.eps is None else self.eps
-        fs[ok.F_TOL], fs[ok.F_FD_STEP] = TOL, _FD_STEP
+        fs[ok.F_TOL] = TOL
         fs[ok.F_SYM_RTOL], fs[ok.F_FLOOR] = SYMMETRY_RTOL, FLOOR_MARGIN
         fs[ok.F_RTOL] = FEASIBLE_RTOL
         flags[:] = 0

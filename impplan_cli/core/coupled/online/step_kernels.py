@@ -9,7 +9,7 @@ into preallocated arrays: no Python between the pieces, no allocation the caller
 The planner's state lives in a few arrays (see :class:`~.planner.CoupledPlanner`):
 
 - ``fs`` (float64): :data:`F_ZETA`, :data:`F_TS`, :data:`F_EPS`, :data:`F_MARGIN`,
-  :data:`F_HINT`, :data:`F_W_MAX`, :data:`F_TOL`, :data:`F_FD_STEP`;
+  :data:`F_HINT`, :data:`F_W_MAX`, :data:`F_TOL` and the ``F_*`` below;
 - ``flags`` (int64): the ``I_*`` indices below;
 - the Newton state ``v, v_prev, eq, jm, jd, t_parts, c_parts``, the modal form
   ``w, P, Q, C, D`` and ``measure`` (as :func:`~.design_kernels.solve_tracked` takes them);
@@ -51,15 +51,14 @@ CodeArray = NDArray[np.int8]
     F_HINT,
     F_W_MAX,
     F_TOL,
-    F_FD_STEP,
     F_SYM_RTOL,
     F_FLOOR,
     F_SCALE,
     F_RTOL,
-) = range(12)
+) = range(11)
 """Indices into ``fs``; ``F_FLOOR`` is the intrinsic floor's relative margin, ``F_SCALE``
 the last safe step's frequency factor, ``F_RTOL`` the tolerance of a bound."""
-N_FS = 12
+N_FS = 11
 (
     I_LINEAR,
     I_MAX_ITER,
@@ -228,7 +227,6 @@ def step(
                 measure,
                 flags[I_CATCH_ITER] if catching else flags[I_MAX_ITER],
                 fs[F_TOL],
-                fs[F_FD_STEP],
             )
             v_prev[:] = v
             if catching:

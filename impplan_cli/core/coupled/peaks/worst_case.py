@@ -27,7 +27,7 @@ maximum). The search:
 
 :func:`worst_case` does this for any symmetric positive definite ``Lambda``, ``K``, ``D``
 (``Phi`` from matrix exponentials); :func:`modal_worst_case` for the modal form of
-:mod:`.matrices`, where ``Phi`` is closed form. Units: m (rad) for peaks, s for times.
+:mod:`..matrices`, where ``Phi`` is closed form. Units: m (rad) for peaks, s for times.
 """
 
 from __future__ import annotations
@@ -40,13 +40,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from impplan_cli.core.coupled import kernels, modal_kernels, search
+from impplan_cli.core.coupled import kernels, modal_kernels
 from impplan_cli.core.coupled.matrices import (
     N_AXES,
     ModalForm,
     check_matrix,
     closed_loop,
 )
+from impplan_cli.core.coupled.peaks import search
 from impplan_cli.core.planning.limits import check_positive, six
 from impplan_cli.errors import ConfigError
 
@@ -153,7 +154,7 @@ class _General(_Response):
 
 
 def _expm(X: FloatArray) -> FloatArray:
-    """``expm(X)`` (compiled Taylor series with scaling and squaring, :mod:`.kernels`)."""
+    """``expm(X)`` (compiled Taylor series with scaling and squaring, :mod:`..kernels`)."""
     return kernels.expm_pair(np.ascontiguousarray(X), np.zeros((X.shape[0], 1)))[0]
 
 

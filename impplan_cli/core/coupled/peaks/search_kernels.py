@@ -3,7 +3,7 @@
 The search of :mod:`.worst_case` in three pieces that a caller can run one at a time (the
 online planner spreads one search over several control steps, :mod:`.search`):
 
-- :func:`~.modal_kernels.modal_rows_into` on a slice of the grid (the rows at ``h j`` do not
+- :func:`~..modal_kernels.modal_rows_into` on a slice of the grid (the rows at ``h j`` do not
   depend on how long the grid is, so a longer horizon only adds points);
 - :func:`sums_into`: ``f``, its slope bound ``v`` and the bound's rate ``a`` on a slice;
 - :func:`axis_into`: one axis on the first ``n`` points: the cells whose bound exceeds the

@@ -6,7 +6,7 @@ the compiled pieces of :mod:`.search_kernels`, for one or more boxes on the same
 exact worst case, and the position and velocity parts of the box, share every row).
 :meth:`GridSearch.steps` is a generator that yields after each piece: ``chunk`` grid points,
 or one axis; a caller that advances it once per control step spends a bounded time per step
-(the online planner, :mod:`.online`), and :func:`run` drives it to the end at once
+(the online planner, :mod:`..online`), and :func:`run` drives it to the end at once
 (:func:`~.worst_case.modal_worst_case`). The grid grows with the horizon as the Python search
 does (the tail's energy bound), computing only the new points.
 """
@@ -20,8 +20,9 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from impplan_cli.core.coupled import modal_kernels, search_kernels
+from impplan_cli.core.coupled import modal_kernels
 from impplan_cli.core.coupled.matrices import N_AXES, ModalForm
+from impplan_cli.core.coupled.peaks import search_kernels
 
 FloatArray = NDArray[np.float64]
 T = TypeVar("T")
