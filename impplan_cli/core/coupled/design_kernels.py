@@ -323,6 +323,26 @@ def _within(
 
 
 @compiled
+def _blend_within(
+    lam: FloatArray,
+    least: FloatArray,
+    top: FloatArray,
+    a: float,
+    zeta: float,
+    beta: FloatArray,
+    t0: FloatArray,
+    corner: FloatArray,
+    ceiling: FloatArray,
+    K_out: FloatArray,
+    D_out: FloatArray,
+) -> bool:
+    """:func:`_within` for the blend ``K_out = (1 - a) least + a top`` (``D_out`` its
+    damping)."""
+    K_out[:, :] = (1.0 - a) * least + a * top
+    return _within(lam, K_out, zeta, beta, t0, corner, ceiling, D_out)
+
+
+@compiled
 def vet_raise(
     lam: FloatArray,
     K_target: FloatArray,
@@ -344,12 +364,12 @@ def vet_raise(
     ceiling, the blend ``(1 - a) K0 + a s_max K*`` (``>= floor`` for every ``a`` in [0, 1],
     the Loewner order being convex), with ``s_max`` the largest eigenvalue of ``K*^-1 floor``:
     ``s_max K*`` (every modal frequency times ``sqrt(s_max)``, ``D = sqrt(s_max) D*``) never
-    raises a peak. The blends tried, smallest first, the first accepted kept (else
-    ``s_max K*``): with ``hint`` (the previous step's ``a``) in (0, 1), ``hint`` times 1/2,
-    1 and 2; without, ``2^-steps`` and ``2^-(steps // 2)`` (at most four followed worst
-    cases, usually two or three). Returns ``(code, a)``: code 0 when
-    the target clears the floor (outputs untouched), 1 the least raise, 2 a blend, 3
-    ``s_max K*``.
+    raises a peak. With ``hint`` (the previous step's ``a``) in (0, 1): ``hint``, then
+    ``hint / 2`` if it was accepted (the softer kept if accepted too), else ``2 hint``;
+    without, ``2^-steps`` then ``2^-(steps // 2)``; else ``s_max K*``. Where a blend's worst
+    cases grow with ``a`` that is the smallest accepted of the weights tried, in at most
+    three followed worst cases. Returns ``(code, a)``: code 0 when the target clears the
+    floor (outputs untouched), 1 the least raise, 2 a blend, 3 ``s_max K*``.
     """
     if not raise_to_floor(K_target, floor, K_out):
         return 0, 0.0
@@ -362,16 +382,23 @@ def vet_raise(
     top = s_max * K_target
     trial = np.empty_like(K_out)
     D_trial = np.empty_like(D_out)
-    # the blends tried, smallest first: the first accepted is kept
     if 0.0 < hint < 1.0:  # about the previous step's, which usually changes little
-        tries = (0.5 * hint, hint, 2.0 * hint)
-    else:
-        tries = (0.5**steps, 0.5 ** (steps // 2), 1.0)
+        if _blend_within(lam, least, top, hint, zeta, beta, t0, corner, ceiling, K_out, D_out):
+            half = 0.5 * hint
+            if _blend_within(
+                lam, least, top, half, zeta, beta, t0, corner, ceiling, trial, D_trial
+            ):
+                K_out[:, :] = trial
+                D_out[:, :] = D_trial
+                return 2, half
+            return 2, hint
+        tries = (2.0 * hint, 1.0)
+    else:  # the smallest first: the first accepted is kept
+        tries = (0.5**steps, 0.5 ** (steps // 2))
     for a in tries:
         if a >= 1.0:
             break
-        trial[:, :] = (1.0 - a) * least + a * top
-        if _within(lam, trial, zeta, beta, t0, corner, ceiling, D_trial):
+        if _blend_within(lam, least, top, a, zeta, beta, t0, corner, ceiling, trial, D_trial):
             K_out[:, :] = trial
             D_out[:, :] = D_trial
             return 2, a

@@ -54,7 +54,7 @@ _MAX_ITER = 6
 _STEPS = 4
 _CHUNK = 48
 """Grid points per piece of a design's search in a step (about 25 us here)."""
-_CATCH_ITER = 2
+_CATCH_ITER = 1
 """Newton iterations per step from a new design to the step's inertia (:meth:`step`)."""
 _HEADROOM = 4.0
 """With ``eps`` not given: modal frequencies up to this many times the first design's."""
