@@ -57,6 +57,19 @@ def _divided(
 
 
 @compiled
+def _row_form(P: FloatArray, j: int, H: FloatArray) -> float:
+    """``z^T H z`` with ``z = P[j, :]`` (the change of ``log k_j`` in the modal basis)."""
+    n = H.shape[0]
+    s = 0.0
+    for l in range(n):  # noqa: E741 (the modes' index, as in the formula)
+        row = 0.0
+        for m in range(n):
+            row += H[l, m] * P[j, m]
+        s += P[j, l] * row
+    return s
+
+
+@compiled
 def worst_case_gradient(
     i: int,
     t: float,
@@ -104,13 +117,7 @@ def worst_case_gradient(
             gb = _divided(f_b[l], f_b[m], g_b[l], g_b[m], lam[l], lam[m], near)
             H[l, m] = P[i, l] * (ga * A[m] + gb * B[m])
     for j in range(n):
-        s = 0.0
-        for l in range(n):  # noqa: E741
-            row = 0.0
-            for m in range(n):
-                row += H[l, m] * P[j, m]
-            s += P[j, l] * row
-        grad[j] = k[j] * s
+        grad[j] = k[j] * _row_form(P, j, H)
     return value
 
 
@@ -165,10 +172,4 @@ def jacobian_into(
             for m in range(n):
                 S[l, m] = Q[l, i] * Q[m, i] / (w[l] + w[m])
         for j in range(n):
-            s = 0.0
-            for l in range(n):  # noqa: E741
-                row = 0.0
-                for m in range(n):
-                    row += S[l, m] * P[j, m]
-                s += P[j, l] * row
-            jd[i, j] = 2.0 * zeta * k[j] * s / D[i, i]
+            jd[i, j] = 2.0 * zeta * k[j] * _row_form(P, j, S) / D[i, i]
