@@ -12,6 +12,8 @@ the same as from a figure of its own (tested pixel for pixel).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -76,6 +78,16 @@ class _Panels:
     def plots(self) -> tuple[Any, ...]:
         return (self.error, self.zoom, self.d, self.k, self.m, self.card)
 
+    @property
+    def tick_axes(self) -> tuple[Any, ...]:
+        """The axes whose ticks are drawn, each ticker once: the time panels share the error
+        panel's x axis (its locator and formatter)."""
+        return (
+            self.error.xaxis,
+            self.zoom.xaxis,
+            *(ax.yaxis for ax in (self.error, self.zoom, self.d, self.k, self.m)),
+        )
+
 
 TITLE_Y = 1.0
 """Where the titles sit (axes fraction): given, matplotlib does not measure the panel's ticks
@@ -131,6 +143,33 @@ def _empty(panels: _Panels) -> None:
         ax.set_autoscale_on(True)
 
 
+@contextmanager
+def _frozen_ticks(panels: _Panels) -> Iterator[None]:
+    """Within the block, every axis's ticks are the ones its locator and formatter give now,
+    fixed (``FixedLocator``, ``FixedFormatter`` with the same offset text); then the automatic
+    ones again. The same ticks and labels: the panels are filled, their limits are final.
+    Matplotlib would otherwise work them out three or four times a drawing (the ticks, the
+    label's and the offset text's places, the spine's extent), for the PNG and again for the
+    SVG."""
+    from matplotlib.ticker import FixedFormatter, FixedLocator
+
+    auto = [
+        (axis, axis.get_major_locator(), axis.get_major_formatter()) for axis in panels.tick_axes
+    ]
+    for axis, locator, formatter in auto:
+        locs = locator()
+        fixed = FixedFormatter(formatter.format_ticks(locs))
+        fixed.set_offset_string(formatter.get_offset())
+        axis.set_major_locator(FixedLocator(locs))
+        axis.set_major_formatter(fixed)
+    try:
+        yield
+    finally:
+        for axis, locator, formatter in auto:
+            axis.set_major_locator(locator)
+            axis.set_major_formatter(formatter)
+
+
 def replay_figure(result: ReplayResult, axis: str) -> Any:
     """One axis: its error against ±b (logged, and replayed under the comparisons and, drawn
     on top, the schedule), a zoom on the worst sample (±0.5 s), then the damping, the
@@ -178,9 +217,10 @@ class FigureDrawer:
         self._filled = True
         _draw(self.panels, figure)
         png, svg = figure_names(figure.axis)
-        self.panels.fig.savefig(folder / png, dpi=DPI, pil_kwargs=PNG_OPTIONS)
-        with rc_context({"svg.fonttype": "none"}):  # text as text: a third smaller, faster
-            self.panels.fig.savefig(folder / svg)
+        with _frozen_ticks(self.panels):
+            self.panels.fig.savefig(folder / png, dpi=DPI, pil_kwargs=PNG_OPTIONS)
+            with rc_context({"svg.fonttype": "none"}):  # text as text: a third smaller, faster
+                self.panels.fig.savefig(folder / svg)
         return [folder / png, folder / svg]
 
 
