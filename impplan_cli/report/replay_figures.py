@@ -199,13 +199,24 @@ class FigureDrawer:
         self._filled = False
 
     def warm_up(self) -> None:
-        """Make the renderer and load the fonts the figures use, without drawing (drawing the
-        empty panels would cost more than it saves the first figure)."""
+        """Make the renderer, load the fonts the figures use and make the ticks they draw
+        (as many as the sample logs' figures draw, a few more), without drawing (drawing the
+        empty panels would cost more than it saves the first figure). A tick is about 0.6 ms
+        to make (its lines and labels): some 90 made here, while the replay runs
+        (:mod:`.figure_worker`), are most of what the first figure took more than the next."""
         from matplotlib.font_manager import FontProperties
 
         renderer = self.panels.fig.canvas.get_renderer()
         for family in ("sans-serif", "monospace"):
             renderer.get_text_width_height_descent("0.1", FontProperties(family=[family]), False)
+        p = self.panels
+        for ax in p.time_axes:
+            ax.xaxis.get_major_ticks(10)
+        p.zoom.xaxis.get_major_ticks(8)
+        for ax in (p.error, p.zoom):
+            ax.yaxis.get_major_ticks(12)
+        for ax in (p.d, p.k, p.m):
+            ax.yaxis.get_major_ticks(7)
 
     def write(self, figure: AxisFigure, folder: Path) -> list[Path]:
         """Draw ``figure`` and write it into ``folder`` as PNG (:data:`DPI`) and SVG (text as
