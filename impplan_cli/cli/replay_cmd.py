@@ -152,64 +152,67 @@ def replay_command(
     (--jobs, or a Dask cluster with --scheduler; docs/fleet.md) under the one schedule: a
     verdict per log and overall, and with -o one report of all with a page per log.
     """
-    from impplan_cli.api.replay import parse_contact, parse_gains, replay_log
-    from impplan_cli.errors import CheckFailed
-    from impplan_cli.files.plan_inputs import load_identified, load_limits
-    from impplan_cli.files.schedule_read import read_schedule
     from impplan_cli.outputs import check_writable
-    from impplan_cli.signals.load import check_window
-    from impplan_cli.signals.profile import parse_signal_option
+    from impplan_cli.report.figure_worker import figure_worker
 
     if output:
         check_writable(output, force=force)
-    for text in compare:
-        parse_gains(text, option="--compare")
-    if logged_gains:
-        parse_gains(logged_gains, option="--logged-gains")
-    for text in contacts:
-        parse_contact(text)
-    check_window(start_s, end_s)
-    schedule = read_schedule(schedule_path)
-    d_int = load_identified(identified).d_intrinsic if identified else None
-    options: dict[str, Any] = {
-        "profile": profile,
-        "overrides": [parse_signal_option(s) for s in signals],
-        "d_intrinsic": None if d_int is None else d_int.tolist(),
-        "logged_gains": logged_gains,
-        "compare": compare,
-        "contacts": [parse_contact(c) for c in contacts],
-        "limits": load_limits(limits) if limits else None,
-        "reconstruction": reconstruction,
-        "window": window,
-        "min_fit": min_fit,
-        "start_s": start_s,
-        "end_s": end_s,
-        "distro": distro,
-        "msg_dirs": msg_dirs,
-        "strict": strict,
-    }
-    if not one_log(logs):
-        from impplan_cli.cli._replay_many import replay_many_command
-
-        replay_many_command(
-            logs,
-            schedule_path,
-            output=output,
-            fail_on=fail_on,
-            jobs=jobs,
-            scheduler=scheduler,
-            cache=cache,
-            keep_going=keep_going,
-            as_json=as_json,
-            force=force,
-            **options,
-        )
-        return
-    from impplan_cli.report.figure_worker import figure_worker
-
+    single = one_log(logs)
     report = None
-    # With -o, a forked process imports matplotlib and makes the figure meanwhile.
-    with figure_worker(enabled=bool(output)) as worker:
+    # With -o and one log, a forked process imports matplotlib and makes the figure while this
+    # one imports the replay's modules, reads the log and replays it (the worker's 0.5 s were
+    # the end of a short replay's critical path when it was started after the imports).
+    with figure_worker(enabled=bool(output) and single) as worker:
+        from impplan_cli.api.replay import parse_contact, parse_gains, replay_log
+        from impplan_cli.errors import CheckFailed
+        from impplan_cli.files.plan_inputs import load_identified, load_limits
+        from impplan_cli.files.schedule_read import read_schedule
+        from impplan_cli.signals.load import check_window
+        from impplan_cli.signals.profile import parse_signal_option
+
+        for text in compare:
+            parse_gains(text, option="--compare")
+        if logged_gains:
+            parse_gains(logged_gains, option="--logged-gains")
+        for text in contacts:
+            parse_contact(text)
+        check_window(start_s, end_s)
+        schedule = read_schedule(schedule_path)
+        d_int = load_identified(identified).d_intrinsic if identified else None
+        options: dict[str, Any] = {
+            "profile": profile,
+            "overrides": [parse_signal_option(s) for s in signals],
+            "d_intrinsic": None if d_int is None else d_int.tolist(),
+            "logged_gains": logged_gains,
+            "compare": compare,
+            "contacts": [parse_contact(c) for c in contacts],
+            "limits": load_limits(limits) if limits else None,
+            "reconstruction": reconstruction,
+            "window": window,
+            "min_fit": min_fit,
+            "start_s": start_s,
+            "end_s": end_s,
+            "distro": distro,
+            "msg_dirs": msg_dirs,
+            "strict": strict,
+        }
+        if not single:
+            from impplan_cli.cli._replay_many import replay_many_command
+
+            replay_many_command(
+                logs,
+                schedule_path,
+                output=output,
+                fail_on=fail_on,
+                jobs=jobs,
+                scheduler=scheduler,
+                cache=cache,
+                keep_going=keep_going,
+                as_json=as_json,
+                force=force,
+                **options,
+            )
+            return
         with progress("Reading") as callback:
             result = replay_log(
                 logs[0], schedule, schedule_path=schedule_path, progress=callback, **options
