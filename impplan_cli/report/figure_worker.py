@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import os
 import pickle
+import select
 import signal
 import sys
 from collections.abc import Iterator
@@ -186,6 +187,8 @@ def _serve(jobs: int, replies: int) -> int:
 
     drawer = FigureDrawer()
     drawer.warm_up()
+    if not select.select([jobs], [], [], 0)[0]:  # the replay not done: use the wait
+        drawer.rehearse()
     data = _read_all(jobs)
     if not data:  # the caller ended without figures to draw
         return 0

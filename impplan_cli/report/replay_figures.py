@@ -28,6 +28,7 @@ from impplan_cli.report.replay_figure_data import (
     PLOT_RIGHT,
     AxisFigure,
     ErrorPanel,
+    Line,
     axis_figure,
     display_points,
 )
@@ -218,21 +219,71 @@ class FigureDrawer:
         for ax in (p.d, p.k, p.m):
             ax.yaxis.get_major_ticks(7)
 
+    def rehearse(self) -> None:
+        """Draw a made-up figure (:func:`_rehearsal`) on the Agg canvas, written nowhere: what
+        a first drawing does once (text measured at each size, the lines', spans' and
+        legends' first drawing) is done then, 0.05 s of the first figure for 0.2 s here. The
+        figure worker rehearses while it waits for the replay (:mod:`.figure_worker`)."""
+        self._fill(_rehearsal())
+        with _frozen_ticks(self.panels):
+            self.panels.fig.canvas.draw()
+
+    def _fill(self, figure: AxisFigure) -> None:
+        if self._filled:
+            _empty(self.panels)
+        self._filled = True
+        _draw(self.panels, figure)
+
     def write(self, figure: AxisFigure, folder: Path) -> list[Path]:
         """Draw ``figure`` and write it into ``folder`` as PNG (:data:`DPI`) and SVG (text as
         text); returns the two files."""
         from matplotlib import rc_context
 
-        if self._filled:
-            _empty(self.panels)
-        self._filled = True
-        _draw(self.panels, figure)
+        self._fill(figure)
         png, svg = figure_names(figure.axis)
         with _frozen_ticks(self.panels):
             self.panels.fig.savefig(folder / png, dpi=DPI, pil_kwargs=PNG_OPTIONS)
             with rc_context({"svg.fonttype": "none"}):  # text as text: a third smaller, faster
                 self.panels.fig.savefig(folder / svg)
         return [folder / png, folder / svg]
+
+
+def _rehearsal() -> AxisFigure:
+    """A made-up figure with every kind of thing a replay figure draws: three runs, a band,
+    spans, events and a card (its numbers mean nothing)."""
+    import numpy as np
+
+    t = np.linspace(0.0, 10.0, display_points(0.73))
+    wave = 0.01 * np.sin(t)
+    runs = [("low", 0.7), ("high", 0.7), ("schedule", 1.1)]
+    error = ErrorPanel(
+        t,
+        np.full_like(t, -0.04),
+        (
+            Line(t, wave, {"color": COLORS["logged"], "lw": 0.6, "label": "logged"}),
+            *(
+                Line(t, wave, {"color": COLORS[n], "lw": w, "label": f"replay: {n}"})
+                for n, w in runs
+            ),
+        ),
+    )
+    gains = tuple(Line(t, 100.0 + wave, {"color": COLORS[n], "lw": w, "label": n}) for n, w in runs)
+    return AxisFigure(
+        axis="x",
+        error=error,
+        zoom=error,
+        zoom_xlim=(4.5, 5.5),
+        t_worst=5.0,
+        beyond_b=((1.0, 1.5),),
+        infeasible=((2.0, 2.5),),
+        d=gains,
+        k=gains,
+        m=Line(t, 10.0 + wave, {"color": "tab:purple", "lw": 0.9}),
+        title="x: replayed error (pass)",
+        card="verdict: pass\npeak |x| 0.0123 m\n\nwithin b (least margin 0.0277 m)",
+        events=((3.0, "step_force (x)", 0.0), (6.0, "low_impedance", 1.0)),
+        runs=len(runs),
+    )
 
 
 def write_figures(

@@ -99,6 +99,29 @@ def test_the_workers_files_are_the_ones_drawn_here(result: ReplayResult, tmp_pat
         assert svg.count("<text") == (here / f"replay_{axis}.svg").read_text().count("<text")
 
 
+def test_a_rehearsed_drawer_writes_the_figures_a_new_one_writes(
+    result: ReplayResult, tmp_path: Path
+) -> None:
+    """The worker rehearses on a made-up figure while it waits: every PNG after it is the
+    one a drawer that never rehearsed writes, pixel for pixel, and so is its SVG's text."""
+    from impplan_cli.report.replay_figures import FigureDrawer
+
+    rehearsed, plain = FigureDrawer(), FigureDrawer()
+    rehearsed.warm_up()
+    rehearsed.rehearse()
+    for name, drawer in (("rehearsed", rehearsed), ("plain", plain)):
+        (tmp_path / name).mkdir()
+        for axis in ("x", "y"):
+            drawer.write(axis_figure(result, axis), tmp_path / name)
+    for axis in ("x", "y"):
+        a, b = tmp_path / "rehearsed" / f"replay_{axis}", tmp_path / "plain" / f"replay_{axis}"
+        np.testing.assert_array_equal(
+            _pixels(a.with_suffix(".png")), _pixels(b.with_suffix(".png"))
+        )
+        texts = [p.with_suffix(".svg").read_text().count("<text") for p in (a, b)]
+        assert texts[0] == texts[1] > 20
+
+
 @needs_fork
 def test_a_dead_worker_leaves_the_figures_to_the_caller(
     result: ReplayResult, tmp_path: Path
