@@ -110,3 +110,39 @@ def _pixels(path: Path) -> np.ndarray:
     from matplotlib.image import imread
 
     return np.asarray(imread(path))
+
+
+def test_the_ticks_held_fixed_while_the_files_are_written_are_matplotlibs_own(
+    tmp_path: Path,
+) -> None:
+    """The report's files are written with each axis's ticks fixed from the automatic ones,
+    offset texts included (small damping, a large inertia): the PNG is pixel for pixel a
+    figure drawn with the automatic ticks, and the automatic ones are back afterwards."""
+    import dataclasses
+
+    from matplotlib.ticker import AutoLocator
+
+    from impplan_cli.report import replay_figures as rf
+    from impplan_cli.report.figure import new_figure
+    from impplan_cli.report.replay_figure_data import Line
+
+    made_up = rf._rehearsal()
+    t = made_up.m.t
+    figure = dataclasses.replace(
+        made_up,
+        m=Line(t, 1000.0 + 1e-3 * np.sin(t), made_up.m.style),
+        d=tuple(Line(d.t, 5e-6 * (1 + np.sin(d.t)), d.style) for d in made_up.d),
+    )
+    drawer = rf.FigureDrawer()
+    drawer.write(figure, tmp_path)
+    with rf._frozen_ticks(drawer.panels):
+        offsets = [axis.get_major_formatter().get_offset() for axis in drawer.panels.tick_axes]
+    assert offsets[-3]  # d's ticks have an offset text
+    assert offsets[-1]  # and m's
+    assert all(isinstance(a.get_major_locator(), AutoLocator) for a in drawer.panels.tick_axes)
+    panels = rf._panels(new_figure(figsize=rf.FIGSIZE))
+    rf._draw(panels, figure)
+    panels.fig.savefig(tmp_path / "alone.png", dpi=DPI)
+    np.testing.assert_array_equal(
+        _pixels(tmp_path / "replay_x.png"), _pixels(tmp_path / "alone.png")
+    )
