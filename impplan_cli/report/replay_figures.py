@@ -12,6 +12,8 @@ the same as from a figure of its own (tested pixel for pixel).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -26,6 +28,7 @@ from impplan_cli.report.replay_figure_data import (
     PLOT_RIGHT,
     AxisFigure,
     ErrorPanel,
+    Line,
     axis_figure,
     display_points,
 )
@@ -75,6 +78,16 @@ class _Panels:
     @property
     def plots(self) -> tuple[Any, ...]:
         return (self.error, self.zoom, self.d, self.k, self.m, self.card)
+
+    @property
+    def tick_axes(self) -> tuple[Any, ...]:
+        """The axes whose ticks are drawn, each ticker once: the time panels share the error
+        panel's x axis (its locator and formatter)."""
+        return (
+            self.error.xaxis,
+            self.zoom.xaxis,
+            *(ax.yaxis for ax in (self.error, self.zoom, self.d, self.k, self.m)),
+        )
 
 
 TITLE_Y = 1.0
@@ -131,6 +144,33 @@ def _empty(panels: _Panels) -> None:
         ax.set_autoscale_on(True)
 
 
+@contextmanager
+def _frozen_ticks(panels: _Panels) -> Iterator[None]:
+    """Within the block, every axis's ticks are the ones its locator and formatter give now,
+    fixed (``FixedLocator``, ``FixedFormatter`` with the same offset text); then the automatic
+    ones again. The same ticks and labels: the panels are filled, their limits are final.
+    Matplotlib would otherwise work them out three or four times a drawing (the ticks, the
+    label's and the offset text's places, the spine's extent), for the PNG and again for the
+    SVG."""
+    from matplotlib.ticker import FixedFormatter, FixedLocator
+
+    auto = [
+        (axis, axis.get_major_locator(), axis.get_major_formatter()) for axis in panels.tick_axes
+    ]
+    for axis, locator, formatter in auto:
+        locs = locator()
+        fixed = FixedFormatter(formatter.format_ticks(locs))
+        fixed.set_offset_string(formatter.get_offset())
+        axis.set_major_locator(FixedLocator(locs))
+        axis.set_major_formatter(fixed)
+    try:
+        yield
+    finally:
+        for axis, locator, formatter in auto:
+            axis.set_major_locator(locator)
+            axis.set_major_formatter(formatter)
+
+
 def replay_figure(result: ReplayResult, axis: str) -> Any:
     """One axis: its error against ±b (logged, and replayed under the comparisons and, drawn
     on top, the schedule), a zoom on the worst sample (±0.5 s), then the damping, the
@@ -160,28 +200,90 @@ class FigureDrawer:
         self._filled = False
 
     def warm_up(self) -> None:
-        """Make the renderer and load the fonts the figures use, without drawing (drawing the
-        empty panels would cost more than it saves the first figure)."""
+        """Make the renderer, load the fonts the figures use and make the ticks they draw
+        (as many as the sample logs' figures draw, a few more), without drawing (drawing the
+        empty panels would cost more than it saves the first figure). A tick is about 0.6 ms
+        to make (its lines and labels): some 90 made here, while the replay runs
+        (:mod:`.figure_worker`), are most of what the first figure took more than the next."""
         from matplotlib.font_manager import FontProperties
 
         renderer = self.panels.fig.canvas.get_renderer()
         for family in ("sans-serif", "monospace"):
             renderer.get_text_width_height_descent("0.1", FontProperties(family=[family]), False)
+        p = self.panels
+        for ax in p.time_axes:
+            ax.xaxis.get_major_ticks(10)
+        p.zoom.xaxis.get_major_ticks(8)
+        for ax in (p.error, p.zoom):
+            ax.yaxis.get_major_ticks(12)
+        for ax in (p.d, p.k, p.m):
+            ax.yaxis.get_major_ticks(7)
+
+    def rehearse(self) -> None:
+        """Draw a made-up figure (:func:`_rehearsal`) on the Agg canvas, written nowhere: what
+        a first drawing does once (text measured at each size, the lines', spans' and
+        legends' first drawing) is done then, 0.05 s of the first figure for 0.2 s here. The
+        figure worker rehearses while it waits for the replay (:mod:`.figure_worker`)."""
+        self._fill(_rehearsal())
+        with _frozen_ticks(self.panels):
+            self.panels.fig.canvas.draw()
+
+    def _fill(self, figure: AxisFigure) -> None:
+        if self._filled:
+            _empty(self.panels)
+        self._filled = True
+        _draw(self.panels, figure)
 
     def write(self, figure: AxisFigure, folder: Path) -> list[Path]:
         """Draw ``figure`` and write it into ``folder`` as PNG (:data:`DPI`) and SVG (text as
         text); returns the two files."""
         from matplotlib import rc_context
 
-        if self._filled:
-            _empty(self.panels)
-        self._filled = True
-        _draw(self.panels, figure)
+        self._fill(figure)
         png, svg = figure_names(figure.axis)
-        self.panels.fig.savefig(folder / png, dpi=DPI, pil_kwargs=PNG_OPTIONS)
-        with rc_context({"svg.fonttype": "none"}):  # text as text: a third smaller, faster
-            self.panels.fig.savefig(folder / svg)
+        with _frozen_ticks(self.panels):
+            self.panels.fig.savefig(folder / png, dpi=DPI, pil_kwargs=PNG_OPTIONS)
+            with rc_context({"svg.fonttype": "none"}):  # text as text: a third smaller, faster
+                self.panels.fig.savefig(folder / svg)
         return [folder / png, folder / svg]
+
+
+def _rehearsal() -> AxisFigure:
+    """A made-up figure with every kind of thing a replay figure draws: three runs, a band,
+    spans, events and a card (its numbers mean nothing)."""
+    import numpy as np
+
+    t = np.linspace(0.0, 10.0, display_points(0.73))
+    wave = 0.01 * np.sin(t)
+    runs = [("low", 0.7), ("high", 0.7), ("schedule", 1.1)]
+    error = ErrorPanel(
+        t,
+        np.full_like(t, -0.04),
+        (
+            Line(t, wave, {"color": COLORS["logged"], "lw": 0.6, "label": "logged"}),
+            *(
+                Line(t, wave, {"color": COLORS[n], "lw": w, "label": f"replay: {n}"})
+                for n, w in runs
+            ),
+        ),
+    )
+    gains = tuple(Line(t, 100.0 + wave, {"color": COLORS[n], "lw": w, "label": n}) for n, w in runs)
+    return AxisFigure(
+        axis="x",
+        error=error,
+        zoom=error,
+        zoom_xlim=(4.5, 5.5),
+        t_worst=5.0,
+        beyond_b=((1.0, 1.5),),
+        infeasible=((2.0, 2.5),),
+        d=gains,
+        k=gains,
+        m=Line(t, 10.0 + wave, {"color": "tab:purple", "lw": 0.9}),
+        title="x: replayed error (pass)",
+        card="verdict: pass\npeak |x| 0.0123 m\n\nwithin b (least margin 0.0277 m)",
+        events=((3.0, "step_force (x)", 0.0), (6.0, "low_impedance", 1.0)),
+        runs=len(runs),
+    )
 
 
 def write_figures(
