@@ -54,8 +54,13 @@ _MAX_ITER = 6
 _STEPS = 4
 _CHUNK = 48
 """Grid points per piece of a design's search in a step (about 25 us here)."""
-_CATCH_ITER = 1
-"""Newton iterations per step from a new design to the step's inertia (:meth:`step`)."""
+_CATCH_ITER = 2
+"""Newton iterations per step from a new design to the step's inertia (:meth:`step`): two
+bring the inertia's change of one step to the tolerance, where one leaves about its square
+and never converges while the inertia moves."""
+_CATCH_FIRST = 1
+"""The same for the first such step, the one after the design's installation (a cold start
+for the loop's caches): one, which takes the design most of the way."""
 _HEADROOM = 4.0
 """With ``eps`` not given: modal frequencies up to this many times the first design's."""
 
@@ -415,6 +420,7 @@ class CoupledPlanner:
             self._K_base[:] = g.K
             self._t_exact[:], self._c_exact[:] = g.track[0][0], g.track[1][0]
             self._flags[ok.I_REDESIGN] = 1
+            self._flags[ok.I_CATCH_ITER] = _CATCH_FIRST
         return code
 
     def start(self, lam: ArrayLike, b: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -464,6 +470,7 @@ class CoupledPlanner:
                 code = ok.DONE
             elif code == ok.CATCH_UP:  # the new design's scaled gains written
                 self._safe = True
+                self._flags[ok.I_CATCH_ITER] = _CATCH_ITER
                 code = ok.DONE
         if code == ok.NEED_FULL:
             self._safe = False
