@@ -181,7 +181,12 @@ def _online(seconds: float) -> None:
             p50, p90, p99 = np.percentile(sel, [50, 90, 99])
             verdict = ", ".join(
                 f"{label} {'met' if value <= TARGET_US else 'NOT met'}"
-                for label, value in (("median", p50), ("90 %", p90), ("99 %", p99))
+                for label, value in (
+                    ("median", p50),
+                    ("90 %", p90),
+                    ("99 %", p99),
+                    ("max", sel.max()),
+                )
             )
             print(
                 f"   CoupledPlanner.step, {name + ':':24s} median {p50:7.1f} us, "

@@ -71,7 +71,7 @@ def _check(lam: np.ndarray, v: np.ndarray, zeta: float, constraint: Constraint) 
 
 
 @pytest.mark.parametrize("constraint", ["exact", "linear"])
-@pytest.mark.parametrize("zeta", [1.0, 0.7])
+@pytest.mark.parametrize("zeta", [1.0, 0.7, 1.3])
 def test_coupled_derivatives_match_central_differences(constraint: Constraint, zeta: float) -> None:
     rng = np.random.default_rng(3)
     for scale in (1.0, 2.0):
