@@ -18,7 +18,8 @@ Figures (best of a few runs; wall and CPU time, the machine may be shared):
   passes per step) for the warm-started steps, the rate-limited ones, the steps where a
   bound changes, the safe steps while the design for it is computed, and any full design
   in the loop; the first design is made by ``CoupledPlanner.start`` before the loop, timed
-  on its own.
+  on its own; and one pass with 8 MB of other memory written between the steps (the caches
+  a control loop's other work leaves).
 """
 
 from __future__ import annotations
@@ -193,6 +194,7 @@ def _online(seconds: float) -> None:
                 f"90 % {p90:7.1f} us, 99 % {p99:7.1f} us, max {sel.max():8.1f} us "
                 f"({len(sel)} of {len(us)} steps; {verdict})"
             )
+    _cold(planner, lams, b)
     full = CoupledPlanner(x0_max=X0, xdot0_max=XDOT0, ts=TS, limits=FREE, incremental=False)
     changes = []
     for i in range(n):
@@ -209,6 +211,24 @@ def _online(seconds: float) -> None:
     print(
         f"     (target <= {TARGET_US:.0f} us per call; the full design runs in start(), before "
         "the loop; a bound change returns scaled gains and spreads the design over later steps)"
+    )
+
+
+def _cold(planner: CoupledPlanner, lams: list[np.ndarray], b: np.ndarray) -> None:
+    """One pass with 8 MB of other memory written between the steps, as a control loop's
+    other work would: the step then starts with its code and data out of the caches."""
+    other = np.ones(1 << 20)
+    planner.start(lams[0], b[0])
+    us = np.empty(len(lams) - 1)
+    for i in range(1, len(lams)):
+        other += 1.0
+        start = time.perf_counter()
+        planner.step(lams[i], b[i])
+        us[i - 1] = (time.perf_counter() - start) * 1e6
+    p50, p90, p99 = np.percentile(us, [50, 90, 99])
+    print(
+        f"   CoupledPlanner.step, caches flushed between steps (one pass, every kind): median "
+        f"{p50:.1f} us, 90 % {p90:.1f} us, 99 % {p99:.1f} us, max {us.max():.1f} us"
     )
 
 

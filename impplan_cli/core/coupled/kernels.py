@@ -365,8 +365,10 @@ def raise_to_floor(target: FloatArray, floor: FloatArray, out: FloatArray) -> bo
     The result is ``>= target`` and ``>= floor`` in the Loewner order, and equals ``target``
     when ``target >= floor``.
     """
-    vals, vecs = sym_eig(floor - target)
     out[:, :] = target
+    if cholesky(target - floor)[1]:  # target > floor: the usual case, without the eigenvalues
+        return False
+    vals, vecs = sym_eig(floor - target)
     if vals[-1] <= 0.0:
         return False
     for j in range(vals.shape[0]):

@@ -29,7 +29,6 @@ from impplan_cli.core.coupled.design_kernels import solve_tracked, vet_raise
 from impplan_cli.core.coupled.kernels import (
     cholesky,
     compiled,
-    raise_to_floor,
     stiffness_floor,
 )
 from impplan_cli.core.coupled.online.safe_kernels import (
@@ -386,12 +385,13 @@ def safe_step(
             lam_prev, K_prev, D_prev, lam, fs[F_TS], fs[F_EPS], fs[F_MARGIN], floor
         ):
             flags[I_UNMET] = 1
-        elif raise_to_floor(K_t, floor, K_out):
+        else:
             s_max = largest_ratio(K_t, floor)
-            K_out[:, :] = s_max * K_t
-            D_out[:, :] = math.sqrt(s_max) * D_t
-            fs[F_W_MAX] *= math.sqrt(s_max)
-            flags[I_LIMITED] = 1
+            if s_max > 1.0:  # the target below the floor: scaled up to it
+                K_out[:, :] = s_max * K_t
+                D_out[:, :] = math.sqrt(s_max) * D_t
+                fs[F_W_MAX] *= math.sqrt(s_max)
+                flags[I_LIMITED] = 1
     flags[I_AT_TARGET] = 0  # the next target is the design's: the rate limit runs
     lam_prev[:, :] = lam
     b_prev[:] = b
