@@ -7,7 +7,7 @@ it is and which option takes it.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -91,6 +91,19 @@ def _again(err: ConfigError, path: Path) -> ConfigError:
     return ConfigError(err.what, value=err.value, hint=err.hint, path=path)
 
 
+def _read_checked(path: str | Path, kind: str, check: Callable[[Any], object]) -> ReportInput:
+    """The JSON at ``path``, refused unless it is ``kind`` and passes ``check`` (which raises
+    :class:`ConfigError`; the error then names the file)."""
+    path = Path(path)
+    data = load_json(path)
+    _expect(data, (kind,), path)
+    try:
+        check(data)
+    except ConfigError as err:
+        raise _again(err, path) from None
+    return ReportInput(path, data)
+
+
 def read_errors(path: str | Path) -> ReportInput:
     """An ``impplan errors`` JSON (one log or several), checked as the planner checks it.
 
@@ -99,14 +112,7 @@ def read_errors(path: str | Path) -> ReportInput:
     """
     from impplan_cli.files.plan_inputs import load_errors_file
 
-    path = Path(path)
-    data = load_json(path)
-    _expect(data, ("errors",), path)
-    try:
-        load_errors_file(data)
-    except ConfigError as err:
-        raise _again(err, path) from None
-    return ReportInput(path, data)
+    return _read_checked(path, "errors", load_errors_file)
 
 
 def read_identified(path: str | Path) -> ReportInput:
@@ -117,14 +123,7 @@ def read_identified(path: str | Path) -> ReportInput:
     """
     from impplan_cli.files.plan_inputs import load_identified
 
-    path = Path(path)
-    data = load_json(path)
-    _expect(data, ("identify",), path)
-    try:
-        load_identified(data)
-    except ConfigError as err:
-        raise _again(err, path) from None
-    return ReportInput(path, data)
+    return _read_checked(path, "identify", load_identified)
 
 
 def read_report_schedule(path: str | Path) -> ReportInput:
