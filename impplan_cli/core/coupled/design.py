@@ -302,7 +302,7 @@ def design_steps(
     chunk: int = CHUNK,
 ) -> Steps[CoupledGains]:
     """:func:`design_gains` in pieces of bounded cost: a generator that yields after each
-    Newton step, derivative and piece of a search (:mod:`.peaks.search`, ``chunk`` grid points),
+    Newton step and piece of a search (:mod:`.peaks.search`, ``chunk`` grid points),
     the design its value. The online planner advances it once per control step; the
     inputs are checked before the first piece.
     """

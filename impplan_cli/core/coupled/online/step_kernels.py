@@ -82,9 +82,9 @@ N_FS = 11
 ) = range(20)
 """Indices into ``flags``; ``I_REDESIGN``: Newton's method runs from a newly installed design
 (made for an earlier inertia) to this step's inertia, at most ``I_CATCH_ITER`` iterations a
-step, until it converges; ``I_INCREMENTAL``: a bound change returns :data:`NEW_BOUND`
-instead of :data:`NEED_FULL`; ``I_B_CHANGED``: :func:`safe_step`'s bound was not the previous
-step's."""
+step (the planner sets one for the first such step, two after), until it converges;
+``I_INCREMENTAL``: a bound change returns :data:`NEW_BOUND` instead of :data:`NEED_FULL`;
+``I_B_CHANGED``: :func:`safe_step`'s bound was not the previous step's."""
 N_FLAGS = 20
 
 DONE, BAD_LAMBDA, BAD_B, NEED_FULL, NEW_BOUND, CATCH_UP = 0, 1, 2, 3, 4, 5
