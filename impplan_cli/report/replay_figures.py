@@ -12,7 +12,7 @@ the same as from a figure of its own (tested pixel for pixel).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -312,14 +312,28 @@ def _draw_errors(ax: Any, panel: ErrorPanel) -> None:
         ax.plot(line.t, line.y, **line.style)
 
 
+def _spans(ax: Any, spans: Sequence[tuple[float, float]], *, color: str, alpha: float) -> None:
+    """Shade each ``(start, end)`` (s) over the panel's height: one collection of rectangles,
+    drawn as ``axvspan`` draws each (the same pixels), at a fraction of its cost. They leave
+    the panel's limits alone: one past the log's end (an event's) is cut there."""
+    if not spans:
+        return
+    from matplotlib.collections import PolyCollection
+
+    boxes = [[(a, 0.0), (c, 0.0), (c, 1.0), (a, 1.0)] for a, c in spans]
+    shade = PolyCollection(
+        boxes, transform=ax.get_xaxis_transform(), facecolors=color, alpha=alpha, linewidths=0
+    )
+    ax.add_collection(shade, autolim=False)
+
+
 def _draw(panels: _Panels, figure: AxisFigure) -> None:
     """Draw ``figure`` on empty ``panels``."""
     axis = figure.axis
     ax_e, ax_z, ax_d, ax_k, ax_m, card = panels.plots
     _draw_errors(ax_e, figure.error)
     _draw_errors(ax_z, figure.zoom)
-    for a, c in figure.beyond_b:
-        ax_e.axvspan(a, c, color="crimson", alpha=0.15, lw=0)
+    _spans(ax_e, figure.beyond_b, color="crimson", alpha=0.15)
     if figure.beyond_b:
         ax_e.plot([], [], color="crimson", alpha=0.3, lw=6, label="beyond b (schedule)")
     ax_e.set_ylabel(f"{axis} error [{unit('b', axis)}]")
@@ -348,9 +362,8 @@ def _draw(panels: _Panels, figure: AxisFigure) -> None:
     ax_m.set_ylabel(f"m [{unit('m', axis)}]")
     ax_m.set_xlabel("t [s]")
     if figure.infeasible:
-        for a, c in figure.infeasible:
-            for ax in panels.time_axes:
-                ax.axvspan(a, c, color="tab:orange", alpha=0.12, lw=0)
+        for ax in panels.time_axes:
+            _spans(ax, figure.infeasible, color="tab:orange", alpha=0.12)
         ax_e.plot([], [], color="tab:orange", alpha=0.3, lw=6, label="plan infeasible")
         ax_e.legend(loc="upper right", fontsize=7, ncol=3)
     shown = figure.events
@@ -367,9 +380,7 @@ def _draw(panels: _Panels, figure: AxisFigure) -> None:
             linestyles="--",
             zorder=1,
         )
-        for t, _, span in shown:
-            if span:
-                ax.axvspan(t, t + span, color="0.5", alpha=0.06, lw=0)
+        _spans(ax, [(t, t + span) for t, _, span in shown if span], color="0.5", alpha=0.06)
     for t, label, _ in shown:
         ax_e.annotate(
             label,

@@ -89,8 +89,14 @@ def test_the_figure_marks_events_zooms_on_the_worst_sample_and_shades_infeasible
     # infeasible spans shaded on every time panel (an orange span from 2.5 to 3.5 s)
     for ax in (ax_e, ax_d, ax_k, ax_m):
         orange = (1.0, 0.498, 0.055)
-        spans = [p for p in ax.patches if p.get_facecolor()[:3] == pytest.approx(orange, abs=0.01)]
-        assert spans, ax.get_ylabel()
+        shaded = [
+            c.get_paths()[0].get_extents().intervalx
+            for c in ax.collections
+            if len(c.get_facecolor())
+            and c.get_facecolor()[0][:3] == pytest.approx(orange, abs=0.01)
+        ]
+        assert len(shaded) == 1, ax.get_ylabel()
+        assert shaded[0] == pytest.approx([2.5, 3.5], abs=0.01)
     # each line keeps at most its min and max per pixel column
     for line in ax_e.get_lines():
         assert len(line.get_xdata()) <= display_points(0.73) + 16
@@ -146,3 +152,34 @@ def test_the_ticks_held_fixed_while_the_files_are_written_are_matplotlibs_own(
     np.testing.assert_array_equal(
         _pixels(tmp_path / "replay_x.png"), _pixels(tmp_path / "alone.png")
     )
+
+
+def test_spans_are_the_pixels_axvspan_draws_and_leave_the_limits_alone(tmp_path: Path) -> None:
+    """The shaded spans (one collection a panel and colour) look as one ``axvspan`` each
+    would, overlaps included; a span past the data's end is cut there, not widening the
+    panel."""
+    from impplan_cli.report import replay_figures as rf
+    from impplan_cli.report.figure import new_figure
+
+    spans = [(1.0, 2.5), (2.0, 4.0), (6.25, 6.3)]
+    t = np.linspace(0.0, 8.0, 200)
+    files = []
+    for name in ("collection", "axvspan"):
+        fig = new_figure(figsize=(4.0, 3.0))
+        ax = fig.add_subplot()
+        ax.plot(t, np.sin(t))
+        if name == "collection":
+            rf._spans(ax, spans, color="tab:orange", alpha=0.12)
+        else:
+            for a, c in spans:
+                ax.axvspan(a, c, color="tab:orange", alpha=0.12, lw=0)
+        files.append(tmp_path / f"{name}.png")
+        fig.savefig(files[-1], dpi=DPI)
+    np.testing.assert_array_equal(_pixels(files[0]), _pixels(files[1]))
+    fig = new_figure()
+    ax = fig.add_subplot()
+    ax.plot(t, np.sin(t))
+    before = ax.get_xlim()
+    rf._spans(ax, [(7.0, 12.0)], color="0.5", alpha=0.06)
+    ax.autoscale_view()
+    assert ax.get_xlim() == before
