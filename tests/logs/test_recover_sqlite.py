@@ -477,3 +477,39 @@ def test_sqlite_rows_deleted_and_counted_right(
     got, notes = _read(bag, strict=True)
     assert notes == []
     assert len(got) == total
+
+
+def test_cut_db3_whose_metadata_row_lies_past_the_cut(tmp_path: Path) -> None:
+    # rosbag2 (and rosbags) write the bag's metadata into the ``metadata`` table when the bag
+    # closes: a row longer than a page spills onto overflow pages at the file's end, which a
+    # cut takes first. The messages before the cut are still read.
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    string = store.types["std_msgs/msg/String"]
+    src = tmp_path / "bag"
+    with Writer(src, version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        for i in range(40):  # a metadata row of several pages
+            writer.set_custom_data(f"note.{i}", "x" * 200)
+        conn = writer.add_connection("/a", "std_msgs/msg/String", typestore=store)
+        for i in range(2000):
+            data = store.serialize_cdr(string(f"message {i}" * 5), "std_msgs/msg/String")
+            writer.write(conn, 1_000_000_000 + i * 10_000_000, data)
+    (db3,) = src.glob("*.db3")
+    db = _db(db3)
+    (meta_page,) = db.execute("SELECT max(pageno) FROM dbstat WHERE name = 'metadata'")
+    ((pages,),) = db.execute("PRAGMA page_count")
+    db.close()
+    assert meta_page[0] > pages * 0.9  # the premise: the row's last page near the end
+    rows, need, page = _rows_and_pages(db3)
+    cut = db3.stat().st_size // 2
+    bag = _cut_folder(src, tmp_path / "cut", cut, metadata=True)
+    before = files_digest(bag)
+    with open_log(bag) as log:
+        got = list(log.messages())
+        (rec,) = log.recovered
+    assert got == _expected(rows, need, cut // page)
+    assert 500 < len(got) < 2000
+    assert rec.kind == "truncated"
+    assert files_digest(bag) == before

@@ -9,8 +9,10 @@ a whole one:
 - sqlite reads the file through a read-only view of its whole pages only, with the
   header's page count made to match them (a page past them is then an error, never a
   page of zeros): the schema and the small tables (``topics``, ``message_definitions``,
-  ``schema``, ``metadata``) are copied as they are, then the ``messages`` rows in rowid
-  order (the order they were recorded in) until the first page that is not there;
+  ``schema``, ``metadata``) are copied as they are (but for the ``metadata`` row where the
+  cut took it: written when the bag closes, its overflow pages lie at the file's end), then
+  the ``messages`` rows in rowid order (the order they were recorded in) until the first
+  page that is not there;
 - where that page is an interior page, the leaves below it are whole but out of sqlite's
   reach: :func:`impplan_cli.logs.recover.sqlite_pages.continuation` finds them, so that
   what is read is the longest run of rows the whole pages hold;
@@ -151,7 +153,7 @@ def _copy(db: Any, src: Path, dst: Path, geo: Geometry) -> None:
         )
     ]
     small = {
-        name: list(db.execute(f'SELECT * FROM "{name}"'))
+        name: _small_rows(db, name)
         for kind, name, _, _ in schema
         if kind == "table" and name != "messages"
     }
@@ -186,6 +188,21 @@ def _copy(db: Any, src: Path, dst: Path, geo: Geometry) -> None:
         out.execute("COMMIT")
     finally:
         out.close()
+
+
+def _small_rows(db: Any, name: str) -> list[Any]:
+    """The rows of a small table; none of rosbag2's ``metadata`` table where its row is not
+    in the file (written when the bag closes, a row longer than a page spills onto overflow
+    pages at the file's end, the first a cut takes; nothing reads it: metadata.yaml, or the
+    one made from the storage files, says the same)."""
+    import apsw
+
+    try:
+        return list(db.execute(f'SELECT * FROM "{name}"'))
+    except apsw.CorruptError:
+        if name != "metadata":
+            raise
+        return []
 
 
 class _Rows:
