@@ -234,8 +234,11 @@ class Log(Decoding):
             # rosbags' ROS 1 reader builds an object per message at open; this subclass
             # reads the per-message index only when messages are iterated.
             from impplan_cli.logs.fast.ros1 import lazy_index_reader_class
+            from impplan_cli.logs.recover.ros1 import tolerant_reader_class
 
-            reader.readers = [(ros1_class or lazy_index_reader_class())(source)]
+            sub = tolerant_reader_class(ros1_class or lazy_index_reader_class())(source)
+            sub.on_bad_chunk = self._bad_ros1_chunk  # a chunk that cannot be read: skipped
+            reader.readers = [sub]
         else:
             from impplan_cli.logs.fast.sqlite import use_countless_storage
             from impplan_cli.logs.recover.ros2 import use_scanning_mcap_storage
@@ -279,16 +282,23 @@ class Log(Decoding):
     def _bad_chunk(self, index: Any, err: Exception) -> None:
         """A chunk of an MCAP file that cannot be read: skipped and noted, or with
         ``--strict`` an error."""
+        self._skip_chunk(
+            err, index.chunk_start_offset, index.message_start_time, index.message_end_time
+        )
+
+    def _bad_ros1_chunk(self, info: Any, err: Exception) -> None:
+        """A chunk of a ROS 1 bag that does not decompress or parse: skipped and noted, or
+        with ``--strict`` an error."""
+        self._skip_chunk(
+            err, info.pos, info.start_time, info.end_time - 1, "it does not decompress or parse"
+        )
+
+    def _skip_chunk(self, err: Exception, at: int, lo_ns: int, hi_ns: int, *why: str) -> None:
         if self.strict:
             raise self._corrupt(err)
         from impplan_cli.logs.recover.mcap import bad_chunk_note
 
-        note = bad_chunk_note(
-            index.chunk_start_offset,
-            index.message_start_time,
-            index.message_end_time,
-            self.start_ns,
-        )
+        note = bad_chunk_note(at, lo_ns, hi_ns, self.start_ns, *why)
         if note not in self.recovered:
             self.recovered.append(note)
 

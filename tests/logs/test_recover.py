@@ -193,6 +193,52 @@ def test_mcap_chunk_whose_crc_fails_is_skipped(
         compute_errors(bad, strict=True)
 
 
+@pytest.mark.parametrize("damage", ["compressed", "records"])
+def test_ros1_chunk_that_does_not_decompress_or_parse_is_skipped(
+    tmp_path: Path, whole: dict[LogFormat, Path], damage: str
+) -> None:
+    # an indexed bag (closed by its recorder) whose chunk was damaged later: the other
+    # chunks are read, the chunk's span of log time is noted as lost
+    if damage == "compressed":
+        good = whole[LogFormat.ROS1]  # lz4 chunks
+    else:
+        good = write_walk_log(
+            tmp_path / "plain.bag", trajectory(1200), LogFormat.ROS1, chunk_bytes=16384
+        )
+    with open_log(good) as log:
+        sub = log._reader.readers[0]
+        info = sub.chunk_infos[5]
+        chunk = sub.chunks[info.pos]
+        t0 = log.start_ns
+    data = bytearray(good.read_bytes())
+    if damage == "compressed":  # the lz4 frame's bytes
+        data[chunk.datapos + 100 : chunk.datapos + 164] = b"\xff" * 64
+    else:  # the first record's header length: its records do not parse
+        data[chunk.datapos : chunk.datapos + 4] = b"\xff" * 4
+    bad = tmp_path / "bad.bag"
+    bad.write_bytes(bytes(data))
+    before = files_digest(bad)
+    full, _ = _messages(good)
+    ends = _chunk_ends(good, LogFormat.ROS1)
+    got, notes = _messages(bad)
+    assert got == [
+        m for m, e in zip(full, ends, strict=True) if e != chunk.datapos + chunk.datasize
+    ]
+    assert len(full) - len(got) > 50
+    (note,) = notes
+    lo = (info.start_time - t0) / 1e9
+    assert note.startswith(f"corrupt chunk at byte {info.pos:,} skipped".replace(",", " "))
+    assert f"between t = {lo:.1f} s" in note
+    result = compute_errors(bad)  # the fast path gives up on the chunk: the library path
+    (entry,) = result.to_json()["recovered"]
+    assert entry["kind"] == "corrupt-chunk"
+    assert entry["lost"][0] == pytest.approx(lo)
+    assert inspect_log(bad).recovered[0].kind == "corrupt-chunk"
+    with pytest.raises(LogError, match="truncated or corrupt"):
+        compute_errors(bad, strict=True)
+    assert files_digest(bad) == before
+
+
 @pytest.mark.parametrize(
     ("fmt", "zstd"),
     [

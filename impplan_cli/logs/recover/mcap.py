@@ -228,12 +228,14 @@ def notes(scan: Scan) -> list[Recovery]:
     return out
 
 
-def bad_chunk_note(at: int, lo_ns: int, hi_ns: int, t0_ns: int) -> Recovery:
+def bad_chunk_note(
+    at: int, lo_ns: int, hi_ns: int, t0_ns: int, why: str = "its CRC or compression fails"
+) -> Recovery:
     """The note on a chunk skipped, with the span of log time it held."""
     span = (round((lo_ns - t0_ns) / 1e9, 6), round((hi_ns - t0_ns) / 1e9, 6))
     return Recovery(
         "corrupt-chunk",
-        f"corrupt chunk at byte {count_text(at)} skipped (its CRC or compression fails): the "
+        f"corrupt chunk at byte {count_text(at)} skipped ({why}): the "
         f"messages between t = {seconds(lo_ns, t0_ns)} and {seconds(hi_ns, t0_ns)} in it are lost",
         lost_s=span,
     )

@@ -10,12 +10,17 @@ records located; a chunk that does not decompress or whose records do not parse 
 skipped (a note gives the log time it held); the scan stops at the first record that is
 cut short or malformed. The reader then serves messages, and the fast path, exactly as for
 an indexed bag: the same connections, chunk infos and per-message index entries.
+
+In a bag whose index is whole, a chunk can still be damaged (a bad copy, a bad disk):
+:func:`tolerant_reader_class` gives the reader whose ``messages()`` skips such a chunk and
+tells who opened it, as the scan does.
 """
 
 from __future__ import annotations
 
 import os
 import struct
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -347,3 +352,78 @@ def _notes(reader: Any, scan: _Scan, index_pos: int, orphans: int) -> list[Recov
             )
         )
     return notes
+
+
+def tolerant_reader_class(base: type[Any]) -> type[Any]:
+    """``base`` (rosbags' ROS 1 ``Reader`` or a subclass) whose ``messages()`` skips a chunk
+    that does not decompress or whose records do not parse, and tells ``on_bad_chunk`` (the
+    chunk's info and the error; it may raise to stop). Without ``on_bad_chunk`` the error is
+    raised, as rosbags' own reader does. The messages of the other chunks are those rosbags
+    reads, in its order: its loop, with the chunk's errors caught.
+    """
+    import heapq
+    from io import BytesIO
+
+    from rosbags.rosbag1 import reader as r1
+
+    class TolerantReader(base):  # type: ignore[misc]
+        """rosbags' ROS 1 reader that skips the chunks it cannot read."""
+
+        on_bad_chunk: Callable[[Any, Exception], None] | None = None
+
+        def messages(
+            self,
+            connections: Collection[Any] = (),
+            start: int | None = None,
+            stop: int | None = None,
+        ) -> Iterator[tuple[Any, int, bytes]]:
+            self._check_open()
+            if not connections:
+                connections = self.connections
+            connmap = {x.id: x for x in self.connections}
+            infos = {info.pos: info for info in self.chunk_infos}
+            bad: set[int] = set()
+            indexes = [self.indexes[x.id] for x in connections]
+            for entry in heapq.merge(*indexes):
+                if start is not None and entry.time < start:
+                    continue
+                if stop is not None and entry.time >= stop:
+                    return
+                if entry.chunk_pos in bad:
+                    continue
+                try:
+                    conn, data = self._record(entry, connmap)
+                except Exception as err:
+                    if self.on_bad_chunk is None:
+                        raise
+                    bad.add(entry.chunk_pos)
+                    self.current_chunk = (-1, BytesIO())
+                    self.on_bad_chunk(infos[entry.chunk_pos], err)
+                    continue
+                yield conn, entry.time, data
+
+        def _record(self, entry: Any, connmap: dict[int, Any]) -> tuple[Any, bytes]:
+            """The connection and data of the message record ``entry`` points at."""
+            assert self.bio is not None
+            if self.current_chunk[0] != entry.chunk_pos:
+                self.current_chunk[1].close()
+                chunk = self.chunks[entry.chunk_pos]
+                self.bio.seek(chunk.datapos)
+                raw = chunk.decompressor(r1.read_bytes(self.bio, chunk.datasize))
+                self.current_chunk = (entry.chunk_pos, BytesIO(raw))
+            buf = self.current_chunk[1]
+            buf.seek(entry.offset)
+            while True:
+                header = r1.Header.read(buf)
+                have = header.get_uint8("op")
+                if have != r1.RecordType.CONNECTION:
+                    break
+                buf.seek(r1.read_uint32(buf), os.SEEK_CUR)
+            if have != r1.RecordType.MSGDATA:
+                raise r1.ReaderError("Expected to find message data.")
+            data = r1.read_bytes(buf, r1.read_uint32(buf))
+            if header.get_time("time") != entry.time:
+                raise r1.ReaderError("a message record's time is not its index entry's")
+            return connmap[header.get_uint32("conn")], data
+
+    return TolerantReader
