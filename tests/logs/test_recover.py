@@ -239,6 +239,32 @@ def test_ros1_chunk_that_does_not_decompress_or_parse_is_skipped(
     assert files_digest(bad) == before
 
 
+@pytest.mark.parametrize("fmt", [LogFormat.ROS2_SQLITE3, LogFormat.ROS2_MCAP])
+def test_ros2_metadata_cut_or_not_utf8_reads_the_storage_files(
+    tmp_path: Path, fmt: LogFormat
+) -> None:
+    # a metadata.yaml cut short (lacking keys rosbags needs) or with a byte that is not
+    # UTF-8: the storage files are read directly, with a warning, never refused
+    good = write_walk_log(tmp_path / "good", trajectory(300), fmt)
+    full, _ = _messages(good)
+    meta = (good / "metadata.yaml").read_bytes()
+    lines = meta.splitlines(keepends=True)
+    damaged = [b"".join(lines[:k]) for k in range(1, len(lines), max(1, len(lines) // 12))]
+    damaged.append(meta[: len(meta) // 2] + b"\xff" + meta[len(meta) // 2 + 1 :])
+    for i, text in enumerate(damaged):
+        bag = tmp_path / f"bag{i}"
+        shutil.copytree(good, bag)
+        (bag / "metadata.yaml").write_bytes(text)
+        before = files_digest(bag)
+        got, notes = _messages(bag)
+        assert got == full, f"metadata.yaml {text[-60:]!r}"
+        if text.endswith(b"\n") and len(text) < len(meta) * 0.9:  # a cut that loses keys
+            (note,) = notes
+            assert "storage file directly" in note
+        assert files_digest(bag) == before
+    assert "not a ROS 2 bag's metadata" in notes[0]  # (the byte that is not UTF-8)
+
+
 @pytest.mark.parametrize(
     ("fmt", "zstd"),
     [

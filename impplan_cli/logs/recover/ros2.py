@@ -56,9 +56,9 @@ def _metadata(folder: Path) -> dict[str, Any] | None:
     import yaml
 
     meta = folder / "metadata.yaml"
-    try:
-        data = yaml.safe_load(meta.read_text(encoding="utf-8", errors="replace"))
-    except (OSError, yaml.YAMLError, RecursionError):
+    try:  # (strict UTF-8, as rosbags reads it)
+        data = yaml.safe_load(meta.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, RecursionError):
         return None
     info = data.get("rosbag2_bagfile_information") if isinstance(data, dict) else None
     return info if isinstance(info, dict) else None
@@ -81,6 +81,8 @@ def folder_problem(folder: Path) -> str | None:
     listed = info.get("relative_file_paths")
     if not isinstance(listed, list) or not all(isinstance(x, str) for x in listed):
         return "metadata.yaml lists no storage files"
+    if lacking := _lacking(info):
+        return f"metadata.yaml has no {lacking}"
     names = [PurePath(x).name for x in listed]
     files = storage_files(folder)
     missing = [n for n in names if not (folder / n).is_file()]
@@ -99,6 +101,38 @@ def folder_problem(folder: Path) -> str | None:
         if name.endswith(".db3") and (cut := cut_short(db3) or pending_wal(db3)):
             return cut
     return _compression_problem(folder, info, names) or _count_problem(folder, info, names)
+
+
+_NEEDED = (
+    ("version",),
+    ("storage_identifier",),
+    ("message_count",),
+    ("duration", "nanoseconds"),
+    ("starting_time", "nanoseconds_since_epoch"),
+    ("topics_with_message_count",),
+)
+"""The keys of ``rosbag2_bagfile_information`` that rosbags' reader needs."""
+_NEEDED_PER_TOPIC = ("name", "type", "serialization_format")
+
+
+def _lacking(info: dict[str, Any]) -> str | None:
+    """The first key rosbags needs that ``info`` lacks (a metadata.yaml cut short or
+    edited), e.g. ``message_count``; None where it has them all."""
+    for path in _NEEDED:
+        node: Any = info
+        for key in path:
+            if not isinstance(node, dict) or key not in node:
+                return ".".join(path)
+            node = node[key]
+    for entry in info["topics_with_message_count"] or ():
+        topic = entry.get("topic_metadata") if isinstance(entry, dict) else None
+        if not isinstance(topic, dict):
+            return "topics_with_message_count[].topic_metadata"
+        if "message_count" not in entry:
+            return "topics_with_message_count[].message_count"
+        if missing := [key for key in _NEEDED_PER_TOPIC if key not in topic]:
+            return f"topics_with_message_count[].topic_metadata.{missing[0]}"
+    return None
 
 
 def _compression_problem(folder: Path, info: dict[str, Any], names: list[str]) -> str | None:
