@@ -16,6 +16,7 @@ from impplan_cli.api.inspect import inspect_log
 from impplan_cli.errors import LogError
 from impplan_cli.logs.formats import LogFormat
 from impplan_cli.logs.reader import RawMessage, open_log
+from impplan_cli.logs.recover.ros2 import storage_files
 from impplan_cli.logs.writers import LogWriter
 from impplan_cli.signals import fastpath
 from tests.filedigest import files_digest
@@ -263,6 +264,36 @@ def test_ros2_metadata_cut_or_not_utf8_reads_the_storage_files(
             assert "storage file directly" in note
         assert files_digest(bag) == before
     assert "not a ROS 2 bag's metadata" in notes[0]  # (the byte that is not UTF-8)
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.ROS2_SQLITE3, LogFormat.ROS2_MCAP])
+def test_ros2_folder_with_an_empty_storage_file(
+    tmp_path: Path, fmt: LogFormat, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the recorder killed just after it opened the next split file: that file is empty, the
+    # others are read; a bag whose only storage file is empty is one line, exit 2
+    from tests.clirun import run_cli
+
+    good = write_walk_log(tmp_path / "good", trajectory(300), fmt)
+    full, _ = _messages(good)
+    (store,) = storage_files(good)
+    bag = tmp_path / "bag"
+    shutil.copytree(good, bag)
+    (bag / f"bag_1{store.suffix}").write_bytes(b"")
+    before = files_digest(bag)
+    got, notes = _messages(bag)
+    assert got == full
+    (note,) = notes
+    assert f"does not list bag_1{store.suffix}" in note
+    assert files_digest(bag) == before
+    (bag / f"bag_1{store.suffix}").unlink()
+    (bag / store.name).write_bytes(b"")
+    code, _, err = run_cli(["inspect", str(bag)], capsys)
+    assert code == 2, err
+    assert err.count("\n") == 1
+    assert str(bag) in err
+    assert f"{store.name} is empty (0 bytes)" in err
+    assert "impplan-" not in err  # (no scratch folder's path)
 
 
 @pytest.mark.parametrize(

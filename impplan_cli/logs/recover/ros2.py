@@ -286,6 +286,9 @@ def rebuild_folder(folder: Path, scratch: Path, problem: str) -> tuple[Path, Rec
         ValueError: No storage files, or files of both storages.
     """
     files = storage_files(folder)
+    if files and all(p.stat().st_size == 0 for p in files):
+        raise ValueError(f"{files[0].name} is empty (0 bytes)")
+    files = [p for p in files if p.stat().st_size > 0]  # (a split file never written to)
     kinds = {storage_kind(p) for p in files}
     if not files:
         raise ValueError("no storage files (.db3, .mcap) in the folder")
