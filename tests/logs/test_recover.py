@@ -16,6 +16,7 @@ from impplan_cli.api.inspect import inspect_log
 from impplan_cli.errors import LogError
 from impplan_cli.logs.formats import LogFormat
 from impplan_cli.logs.reader import RawMessage, open_log
+from impplan_cli.logs.recover.ros2 import storage_files
 from impplan_cli.logs.writers import LogWriter
 from impplan_cli.signals import fastpath
 from tests.filedigest import files_digest
@@ -191,6 +192,108 @@ def test_mcap_chunk_whose_crc_fails_is_skipped(
     assert entry["lost"][0] == pytest.approx(lo)
     with pytest.raises(LogError, match="truncated or corrupt"):
         compute_errors(bad, strict=True)
+
+
+@pytest.mark.parametrize("damage", ["compressed", "records"])
+def test_ros1_chunk_that_does_not_decompress_or_parse_is_skipped(
+    tmp_path: Path, whole: dict[LogFormat, Path], damage: str
+) -> None:
+    # an indexed bag (closed by its recorder) whose chunk was damaged later: the other
+    # chunks are read, the chunk's span of log time is noted as lost
+    if damage == "compressed":
+        good = whole[LogFormat.ROS1]  # lz4 chunks
+    else:
+        good = write_walk_log(
+            tmp_path / "plain.bag", trajectory(1200), LogFormat.ROS1, chunk_bytes=16384
+        )
+    with open_log(good) as log:
+        sub = log._reader.readers[0]
+        info = sub.chunk_infos[5]
+        chunk = sub.chunks[info.pos]
+        t0 = log.start_ns
+    data = bytearray(good.read_bytes())
+    if damage == "compressed":  # the lz4 frame's bytes
+        data[chunk.datapos + 100 : chunk.datapos + 164] = b"\xff" * 64
+    else:  # the first record's header length: its records do not parse
+        data[chunk.datapos : chunk.datapos + 4] = b"\xff" * 4
+    bad = tmp_path / "bad.bag"
+    bad.write_bytes(bytes(data))
+    before = files_digest(bad)
+    full, _ = _messages(good)
+    ends = _chunk_ends(good, LogFormat.ROS1)
+    got, notes = _messages(bad)
+    assert got == [
+        m for m, e in zip(full, ends, strict=True) if e != chunk.datapos + chunk.datasize
+    ]
+    assert len(full) - len(got) > 50
+    (note,) = notes
+    lo = (info.start_time - t0) / 1e9
+    assert note.startswith(f"corrupt chunk at byte {info.pos:,} skipped".replace(",", " "))
+    assert f"between t = {lo:.1f} s" in note
+    result = compute_errors(bad)  # the fast path gives up on the chunk: the library path
+    (entry,) = result.to_json()["recovered"]
+    assert entry["kind"] == "corrupt-chunk"
+    assert entry["lost"][0] == pytest.approx(lo)
+    assert inspect_log(bad).recovered[0].kind == "corrupt-chunk"
+    with pytest.raises(LogError, match="truncated or corrupt"):
+        compute_errors(bad, strict=True)
+    assert files_digest(bad) == before
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.ROS2_SQLITE3, LogFormat.ROS2_MCAP])
+def test_ros2_metadata_cut_or_not_utf8_reads_the_storage_files(
+    tmp_path: Path, fmt: LogFormat
+) -> None:
+    # a metadata.yaml cut short (lacking keys rosbags needs) or with a byte that is not
+    # UTF-8: the storage files are read directly, with a warning, never refused
+    good = write_walk_log(tmp_path / "good", trajectory(300), fmt)
+    full, _ = _messages(good)
+    meta = (good / "metadata.yaml").read_bytes()
+    lines = meta.splitlines(keepends=True)
+    damaged = [b"".join(lines[:k]) for k in range(1, len(lines), max(1, len(lines) // 12))]
+    damaged.append(meta[: len(meta) // 2] + b"\xff" + meta[len(meta) // 2 + 1 :])
+    for i, text in enumerate(damaged):
+        bag = tmp_path / f"bag{i}"
+        shutil.copytree(good, bag)
+        (bag / "metadata.yaml").write_bytes(text)
+        before = files_digest(bag)
+        got, notes = _messages(bag)
+        assert got == full, f"metadata.yaml {text[-60:]!r}"
+        if text.endswith(b"\n") and len(text) < len(meta) * 0.9:  # a cut that loses keys
+            (note,) = notes
+            assert "storage file directly" in note
+        assert files_digest(bag) == before
+    assert "not a ROS 2 bag's metadata" in notes[0]  # (the byte that is not UTF-8)
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.ROS2_SQLITE3, LogFormat.ROS2_MCAP])
+def test_ros2_folder_with_an_empty_storage_file(
+    tmp_path: Path, fmt: LogFormat, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the recorder killed just after it opened the next split file: that file is empty, the
+    # others are read; a bag whose only storage file is empty is one line, exit 2
+    from tests.clirun import run_cli
+
+    good = write_walk_log(tmp_path / "good", trajectory(300), fmt)
+    full, _ = _messages(good)
+    (store,) = storage_files(good)
+    bag = tmp_path / "bag"
+    shutil.copytree(good, bag)
+    (bag / f"bag_1{store.suffix}").write_bytes(b"")
+    before = files_digest(bag)
+    got, notes = _messages(bag)
+    assert got == full
+    (note,) = notes
+    assert f"does not list bag_1{store.suffix}" in note
+    assert files_digest(bag) == before
+    (bag / f"bag_1{store.suffix}").unlink()
+    (bag / store.name).write_bytes(b"")
+    code, _, err = run_cli(["inspect", str(bag)], capsys)
+    assert code == 2, err
+    assert err.count("\n") == 1
+    assert str(bag) in err
+    assert f"{store.name} is empty (0 bytes)" in err
+    assert "impplan-" not in err  # (no scratch folder's path)
 
 
 @pytest.mark.parametrize(
