@@ -34,6 +34,7 @@ class ImpplanError(Exception):
         self.value = value
         self.hint = hint
         self.path = None if path is None else str(path)
+        self.context: list[str] = []
         super().__init__(self.message)
 
     @property
@@ -44,7 +45,15 @@ class ImpplanError(Exception):
             text += f" ({self.value})"
         if self.hint:
             text += f"; {self.hint}"
+        text += "".join(f". Note: {note}" for note in self.context)
         return " ".join(text.split())
+
+    def add_context(self, note: str) -> None:
+        """Add what may be behind the error (e.g. that a log was not read whole), told after
+        the message as ``. Note: ...``; once, and not when the message says it already."""
+        if note not in self.context and note not in self.message:
+            self.context.append(note)
+            self.args = (self.message,)
 
 
 class InputError(ImpplanError):

@@ -20,6 +20,7 @@ from impplan_cli.signals.load import (
     recovered_json,
     source_notes,
 )
+from impplan_cli.signals.not_whole import tells_not_whole
 from impplan_cli.signals.profile import Profile, SignalSpec
 from impplan_cli.signals.series import ProgressCallback
 
@@ -124,6 +125,7 @@ class ErrorsResult:
         )
 
 
+@tells_not_whole
 def compute_errors(
     log_path: str | Path,
     *,

@@ -39,6 +39,7 @@ from impplan_cli.signals.load import (
     load_tracking,
     take_rows,
 )
+from impplan_cli.signals.not_whole import tells_not_whole
 from impplan_cli.signals.profile import Profile, SignalSpec
 from impplan_cli.signals.series import ProgressCallback
 
@@ -195,6 +196,7 @@ def _run(
     return Run(name, d, k, summary.figures, summary.max_abs_all, states), fit, res2
 
 
+@tells_not_whole
 def replay_log(
     log_path: str | Path,
     schedule: Schedule | str | Path,

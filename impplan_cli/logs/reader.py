@@ -21,7 +21,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, NamedTuple, cast
 
-from impplan_cli.errors import ConfigError, InputError, LogError
+from impplan_cli.errors import ConfigError, ImpplanError, InputError, LogError
 from impplan_cli.logs.decoding import Decoder, Decoding, TopicInfo
 from impplan_cli.logs.formats import LogFormat, bag_root, detect_format
 from impplan_cli.logs.recover import Recovery
@@ -86,6 +86,10 @@ class Log(Decoding):
         tb: TracebackType | None,
     ) -> None:
         self.close()
+        if isinstance(exc, ImpplanError) and self.recovered:
+            from impplan_cli.logs.recover import tell_not_whole
+
+            tell_not_whole(exc, self.path, self.recovered)
 
     def close(self) -> None:
         """Release the files."""

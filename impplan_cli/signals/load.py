@@ -28,6 +28,7 @@ from impplan_cli.signals.extract import (
     signal_width,
 )
 from impplan_cli.signals.messages import EventPatterns, parse_event
+from impplan_cli.signals.not_whole import read_not_whole
 from impplan_cli.signals.profile import (
     TRACKING_KEYS,
     Profile,
@@ -271,6 +272,7 @@ def load_tracking(
         metadata = log.metadata
         path = log.path
         recovered = tuple(log.recovered)
+    read_not_whole(path, recovered)
     meas_pose = series["measured.pose"]
     ref_pose = series["reference.pose"]
     assert isinstance(meas_pose, StampedPoses)
@@ -487,6 +489,7 @@ def load_companions(
         specs = {k: spec for k in keys if _wanted(log, spec := prof.get(k)) and spec is not None}
         series = extract(log, specs, time=prof.time, progress=progress) if specs else {}
         t0_ns, path, recovered = log.start_ns, log.path, tuple(log.recovered)
+    read_not_whole(path, recovered)
     return Companions(
         path=path,
         t0_ns=t0_ns,

@@ -28,6 +28,7 @@ from impplan_cli.logs.reader import log_root
 from impplan_cli.naming import AXES, ROTATIONAL, TRANSLATIONAL, parse_axes, unit
 from impplan_cli.outputs import same_file
 from impplan_cli.signals.load import TrackingData, load_tracking
+from impplan_cli.signals.not_whole import read_not_whole, tells_not_whole
 from impplan_cli.signals.profile import Profile, SignalSpec
 from impplan_cli.signals.series import ProgressCallback
 
@@ -45,6 +46,7 @@ def _axes(axes: str | Sequence[str]) -> tuple[str, ...]:
     return tuple(a for a in AXES if a in names)
 
 
+@tells_not_whole
 def identify(
     log_paths: str | Path | Sequence[str | Path],
     *,
@@ -127,6 +129,8 @@ def identify(
         for i, path in enumerate(log_paths)
     ]
     logs = _read_all(reads, jobs=jobs, scheduler=scheduler, progress=progress)
+    for log in logs:  # read by workers too: an error below says which were not whole
+        read_not_whole(log.path, log.recovered)
     if table is not None and trials_file is not None:
         rows_for_logs(
             table,
@@ -153,6 +157,7 @@ class _Read:
     strict: bool = False
 
 
+@tells_not_whole
 def _read_one(read: _Read, progress: ProgressCallback | None = None) -> LogTrials:
     data = load_tracking(
         read.path,

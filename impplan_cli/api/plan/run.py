@@ -18,6 +18,7 @@ from impplan_cli.core.planning.peaks import CONSTRAINTS, Constraint
 from impplan_cli.core.planning.planner import Limits, d_star_range, plan_schedule
 from impplan_cli.core.planning.ratelimit import DEFAULT_MARGIN
 from impplan_cli.core.planning.schedule import Schedule
+from impplan_cli.signals.not_whole import tells_not_whole
 from impplan_cli.signals.series import ProgressCallback
 
 if TYPE_CHECKING:
@@ -25,6 +26,7 @@ if TYPE_CHECKING:
     from impplan_cli.api.identify import IdentifyResult
 
 
+@tells_not_whole
 def plan(
     *,
     errors: str | Path | Mapping[str, Any] | ErrorsResult | None = None,

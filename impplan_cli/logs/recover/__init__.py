@@ -16,8 +16,13 @@ May import: :mod:`impplan_cli.errors`, :mod:`impplan_cli.logs.formats`; the libr
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from impplan_cli.errors import ImpplanError
 
 NS = 1_000_000_000
 
@@ -60,3 +65,12 @@ def count_text(n: int) -> str:
 def seconds(t_ns: int, t0_ns: int) -> str:
     """A log time as ``28.1 s`` from the log's first message."""
     return f"{(t_ns - t0_ns) / NS:.1f} s"
+
+
+def tell_not_whole(err: ImpplanError, path: str | Path, recovered: Sequence[Recovery]) -> None:
+    """Add to ``err`` that the log at ``path`` was not read whole, with the notes of
+    ``recovered`` its message does not give already: what was lost may be why it failed
+    (trials, a signal or samples cut off)."""
+    notes = [r.note for r in recovered if r.note not in err.message]
+    if notes:
+        err.add_context(f"{Path(path).name} was not read whole: {'; '.join(notes)}")

@@ -215,3 +215,21 @@ def test_a_worker_killed_mid_run_has_its_logs_read_elsewhere_to_the_same_result(
     assert not result.failed
     cluster.client.wait_for_workers(2, timeout=60)  # the nanny restarted it
     assert killed[0] not in cluster.worker_pids().values()
+
+
+def test_a_log_cut_short_that_fails_on_a_worker_says_it_was_not_whole(
+    tmp_path: Path, cluster: Cluster
+) -> None:
+    """Read on the cluster's workers, a log whose window lies past its cut fails with the
+    cut in its line, as in this process."""
+    mcap = Path(__file__).resolve().parents[3] / "sample_logs" / "walk-rough.mcap"
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(mcap.read_bytes()[: int(mcap.stat().st_size * 0.3)])
+    end = compute_errors(cut).window[1]
+    result = compute_errors_many(
+        [mcap, cut], start_s=end + 0.5, end_s=end + 1.5, scheduler=cluster.address
+    )
+    failed = dict(result.failed)
+    assert set(failed) == {str(cut)}, failed
+    assert "empty window" in failed[str(cut)]
+    assert "Note: cut.mcap was not read whole: truncated" in failed[str(cut)]
