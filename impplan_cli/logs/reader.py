@@ -73,6 +73,9 @@ class Log(Decoding):
         self._connections: dict[str, list[Any]] = {}
         self._channels: dict[str, Any] = {}
         self._scratch: tempfile.TemporaryDirectory[str] | None = None
+        self._bad_records: dict[int, tuple[int, set[tuple[int, int]]]] = {}
+        """ROS 1 chunks with records that do not parse: their note's place in
+        :attr:`recovered` and the records' (offset, time)."""
 
     # -- lifetime --------------------------------------------------------------------------
 
@@ -242,6 +245,7 @@ class Log(Decoding):
 
             sub = tolerant_reader_class(ros1_class or lazy_index_reader_class())(source)
             sub.on_bad_chunk = self._bad_ros1_chunk  # a chunk that cannot be read: skipped
+            sub.on_bad_record = self._bad_ros1_record  # and a message record
             reader.readers = [sub]
         else:
             from impplan_cli.logs.fast.sqlite import use_countless_storage
@@ -291,11 +295,29 @@ class Log(Decoding):
         )
 
     def _bad_ros1_chunk(self, info: Any, err: Exception) -> None:
-        """A chunk of a ROS 1 bag that does not decompress or parse: skipped and noted, or
-        with ``--strict`` an error."""
+        """A chunk of a ROS 1 bag that does not decompress: skipped and noted, or with
+        ``--strict`` an error."""
         self._skip_chunk(
-            err, info.pos, info.start_time, info.end_time - 1, "it does not decompress or parse"
+            err, info.pos, info.start_time, info.end_time - 1, "it does not decompress"
         )
+
+    def _bad_ros1_record(self, info: Any, entry: Any, err: Exception) -> None:
+        """A message record of a ROS 1 bag that does not parse: skipped and noted with the
+        others of its chunk (one note a chunk, each record counted once however often the
+        messages are read), or with ``--strict`` an error."""
+        if self.strict:
+            raise self._corrupt(err)
+        from impplan_cli.logs.recover.ros1 import bad_records_note
+
+        at, seen = self._bad_records.setdefault(info.pos, (len(self.recovered), set()))
+        seen.add((entry.offset, entry.time))
+        note = bad_records_note(
+            info.pos, len(seen), info.start_time, info.end_time - 1, self.start_ns
+        )
+        if at == len(self.recovered):
+            self.recovered.append(note)
+        else:
+            self.recovered[at] = note
 
     def _skip_chunk(self, err: Exception, at: int, lo_ns: int, hi_ns: int, *why: str) -> None:
         if self.strict:

@@ -194,28 +194,19 @@ def test_mcap_chunk_whose_crc_fails_is_skipped(
         compute_errors(bad, strict=True)
 
 
-@pytest.mark.parametrize("damage", ["compressed", "records"])
-def test_ros1_chunk_that_does_not_decompress_or_parse_is_skipped(
-    tmp_path: Path, whole: dict[LogFormat, Path], damage: str
+def test_ros1_chunk_that_does_not_decompress_is_skipped(
+    tmp_path: Path, whole: dict[LogFormat, Path]
 ) -> None:
-    # an indexed bag (closed by its recorder) whose chunk was damaged later: the other
-    # chunks are read, the chunk's span of log time is noted as lost
-    if damage == "compressed":
-        good = whole[LogFormat.ROS1]  # lz4 chunks
-    else:
-        good = write_walk_log(
-            tmp_path / "plain.bag", trajectory(1200), LogFormat.ROS1, chunk_bytes=16384
-        )
+    # an indexed bag (closed by its recorder) whose compressed chunk was damaged later: the
+    # other chunks are read, the chunk's span of log time is noted as lost
+    good = whole[LogFormat.ROS1]  # lz4 chunks
     with open_log(good) as log:
         sub = log._reader.readers[0]
         info = sub.chunk_infos[5]
         chunk = sub.chunks[info.pos]
         t0 = log.start_ns
     data = bytearray(good.read_bytes())
-    if damage == "compressed":  # the lz4 frame's bytes
-        data[chunk.datapos + 100 : chunk.datapos + 164] = b"\xff" * 64
-    else:  # the first record's header length: its records do not parse
-        data[chunk.datapos : chunk.datapos + 4] = b"\xff" * 4
+    data[chunk.datapos + 100 : chunk.datapos + 164] = b"\xff" * 64  # the lz4 frame's bytes
     bad = tmp_path / "bad.bag"
     bad.write_bytes(bytes(data))
     before = files_digest(bad)
@@ -229,12 +220,62 @@ def test_ros1_chunk_that_does_not_decompress_or_parse_is_skipped(
     (note,) = notes
     lo = (info.start_time - t0) / 1e9
     assert note.startswith(f"corrupt chunk at byte {info.pos:,} skipped".replace(",", " "))
+    assert "(it does not decompress)" in note
     assert f"between t = {lo:.1f} s" in note
     result = compute_errors(bad)  # the fast path gives up on the chunk: the library path
     (entry,) = result.to_json()["recovered"]
     assert entry["kind"] == "corrupt-chunk"
     assert entry["lost"][0] == pytest.approx(lo)
     assert inspect_log(bad).recovered[0].kind == "corrupt-chunk"
+    with pytest.raises(LogError, match="truncated or corrupt"):
+        compute_errors(bad, strict=True)
+    assert files_digest(bad) == before
+
+
+@pytest.mark.parametrize("damage", ["record", "index entry"])
+def test_a_ros1_message_that_cannot_be_read_is_skipped_alone(tmp_path: Path, damage: str) -> None:
+    """In an uncompressed chunk each message is found by its own index entry: a damaged
+    record header, or an index entry pointing nowhere, loses that message, not the chunk."""
+    import struct
+
+    good = write_walk_log(
+        tmp_path / "plain.bag", trajectory(1200), LogFormat.ROS1, chunk_bytes=16384
+    )
+    with open_log(good) as log:
+        sub = log._reader.readers[0]
+        info = sub.chunk_infos[5]
+        chunk = sub.chunks[info.pos]
+        odom = next(c for c in sub.connections if c.topic == "/odom")
+        entries = [e for e in sub.indexes[odom.id] if e.chunk_pos == info.pos]
+        entry = entries[len(entries) // 2]
+        t0 = log.start_ns
+    data = bytearray(good.read_bytes())
+    if damage == "record":  # its header's length: the header does not parse
+        at = chunk.datapos + entry.offset
+        data[at : at + 4] = b"\xff" * 4
+    else:  # the entry's offset, in the index data record after the chunk
+        row = struct.pack("<III", *divmod(entry.time, 1_000_000_000), entry.offset)
+        at = data.index(row, chunk.datapos + chunk.datasize)
+        struct.pack_into("<I", data, at + 8, 0xFFFFFF00)
+    bad = tmp_path / "bad.bag"
+    bad.write_bytes(bytes(data))
+    before = files_digest(bad)
+    full, _ = _messages(good)
+    got, notes = _messages(bad)
+    lost = [m for m in full if m.topic == "/odom" and m.t_ns == entry.time]
+    assert len(lost) == 1
+    assert got == [m for m in full if m != lost[0]]
+    lo, hi = (info.start_time - t0) / 1e9, (info.end_time - 1 - t0) / 1e9
+    assert notes == [
+        f"1 message of the chunk at byte {info.pos:,} (t = {lo:.1f} s to {hi:.1f} s) cannot be "
+        "read (a record or its index entry is damaged): skipped; the chunk's other messages "
+        "are read".replace(",", " ")
+    ]
+    result = compute_errors(bad)  # /odom is needed: the fast path gives up, the library path
+    (entry_json,) = result.to_json()["recovered"]
+    assert entry_json["kind"] == "corrupt-record"
+    assert entry_json["note"] == notes[0]
+    assert result.data.t.size == compute_errors(good).data.t.size - 1
     with pytest.raises(LogError, match="truncated or corrupt"):
         compute_errors(bad, strict=True)
     assert files_digest(bad) == before

@@ -34,6 +34,7 @@ class Recovery:
     Attributes:
         kind: ``not-indexed`` (a ROS 1 bag never closed), ``truncated`` (cut mid-record),
             ``no-summary`` (an MCAP file never closed), ``corrupt-chunk`` (a chunk skipped),
+            ``corrupt-record`` (messages of a ROS 1 chunk skipped, the others read),
             ``no-metadata`` or ``metadata-mismatch`` (a ROS 2 bag folder read from its files),
             ``wal`` (sqlite3 storage whose newest records were still in its ``-wal`` file).
         note: The one-line warning, e.g. ``not indexed: read 2 278 messages by scanning``.

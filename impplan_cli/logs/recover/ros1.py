@@ -354,12 +354,27 @@ def _notes(reader: Any, scan: _Scan, index_pos: int, orphans: int) -> list[Recov
     return notes
 
 
+def bad_records_note(chunk_at: int, count: int, lo_ns: int, hi_ns: int, t0_ns: int) -> Recovery:
+    """The note on ``count`` messages of one chunk (log time ``lo_ns`` to ``hi_ns``) that
+    cannot be read, skipped: their record or its index entry is damaged (which of the two,
+    and so the messages' own times, cannot be told); the chunk's other messages are read."""
+    what = "1 message" if count == 1 else f"{count_text(count)} messages"
+    return Recovery(
+        "corrupt-record",
+        f"{what} of the chunk at byte {count_text(chunk_at)} (t = {seconds(lo_ns, t0_ns)} to "
+        f"{seconds(hi_ns, t0_ns)}) cannot be read (a record or its index entry is damaged): "
+        "skipped; the chunk's other messages are read",
+    )
+
+
 def tolerant_reader_class(base: type[Any]) -> type[Any]:
-    """``base`` (rosbags' ROS 1 ``Reader`` or a subclass) whose ``messages()`` skips a chunk
-    that does not decompress or whose records do not parse, and tells ``on_bad_chunk`` (the
-    chunk's info and the error; it may raise to stop). Without ``on_bad_chunk`` the error is
-    raised, as rosbags' own reader does. The messages of the other chunks are those rosbags
-    reads, in its order: its loop, with the chunk's errors caught.
+    """``base`` (rosbags' ROS 1 ``Reader`` or a subclass) whose ``messages()`` skips what it
+    cannot read: a chunk that does not decompress (``on_bad_chunk`` is told the chunk's info
+    and the error), or one message record that does not parse or whose time is not its index
+    entry's (``on_bad_record``: the chunk's info, the entry and the error; the chunk's other
+    records are found by their own index entries and read). Either may raise to stop; without
+    them the error is raised, as rosbags' own reader does. The messages read are those
+    rosbags reads, in its order: its loop, with the errors caught.
     """
     import heapq
     from io import BytesIO
@@ -367,9 +382,10 @@ def tolerant_reader_class(base: type[Any]) -> type[Any]:
     from rosbags.rosbag1 import reader as r1
 
     class TolerantReader(base):  # type: ignore[misc]
-        """rosbags' ROS 1 reader that skips the chunks it cannot read."""
+        """rosbags' ROS 1 reader that skips the chunks and records it cannot read."""
 
         on_bad_chunk: Callable[[Any, Exception], None] | None = None
+        on_bad_record: Callable[[Any, Any, Exception], None] | None = None
 
         def messages(
             self,
@@ -392,7 +408,7 @@ def tolerant_reader_class(base: type[Any]) -> type[Any]:
                 if entry.chunk_pos in bad:
                     continue
                 try:
-                    conn, data = self._record(entry, connmap)
+                    buf = self._chunk(entry.chunk_pos)
                 except Exception as err:
                     if self.on_bad_chunk is None:
                         raise
@@ -400,18 +416,30 @@ def tolerant_reader_class(base: type[Any]) -> type[Any]:
                     self.current_chunk = (-1, BytesIO())
                     self.on_bad_chunk(infos[entry.chunk_pos], err)
                     continue
+                try:
+                    conn, data = self._record(buf, entry, connmap)
+                except Exception as err:
+                    if self.on_bad_record is None:
+                        raise
+                    self.on_bad_record(infos[entry.chunk_pos], entry, err)
+                    continue
                 yield conn, entry.time, data
 
-        def _record(self, entry: Any, connmap: dict[int, Any]) -> tuple[Any, bytes]:
-            """The connection and data of the message record ``entry`` points at."""
+        def _chunk(self, pos: int) -> BytesIO:
+            """The decompressed chunk at ``pos`` (the last one read is kept)."""
             assert self.bio is not None
-            if self.current_chunk[0] != entry.chunk_pos:
+            if self.current_chunk[0] != pos:
                 self.current_chunk[1].close()
-                chunk = self.chunks[entry.chunk_pos]
+                chunk = self.chunks[pos]
                 self.bio.seek(chunk.datapos)
                 raw = chunk.decompressor(r1.read_bytes(self.bio, chunk.datasize))
-                self.current_chunk = (entry.chunk_pos, BytesIO(raw))
-            buf = self.current_chunk[1]
+                self.current_chunk = (pos, BytesIO(raw))
+            buf: BytesIO = self.current_chunk[1]
+            return buf
+
+        @staticmethod
+        def _record(buf: BytesIO, entry: Any, connmap: dict[int, Any]) -> tuple[Any, bytes]:
+            """The connection and data of the message record ``entry`` points at in ``buf``."""
             buf.seek(entry.offset)
             while True:
                 header = r1.Header.read(buf)
