@@ -151,9 +151,13 @@ class Log(Decoding):
         if not self.topics or self.message_count == 0:
             self.close()
             found = "; ".join(r.note for r in self.recovered) or None
-            raise LogError(
-                "log has no messages", value=found, path=self.path, hint="record some data first"
+            hint = (  # a file cut before its first whole chunk or message record
+                "nothing before the damage can be read: copy the log again from where it was "
+                "recorded (is this copy whole?)"
+                if found
+                else "record some data first"
             )
+            raise LogError("log has no messages", value=found, path=self.path, hint=hint)
 
     def _open_rosbag(self) -> None:
         from impplan_cli.logs.recover import ros1, ros2

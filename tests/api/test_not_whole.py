@@ -65,6 +65,21 @@ def test_a_note_the_message_gives_already_is_not_repeated(tmp_path: Path) -> Non
         compute_errors(cut)
     assert "read 0 messages by scanning" in caught.value.message
     assert "Note:" not in caught.value.message
+    # nothing of it is readable: the hint is to copy it again, not to record something
+    assert "copy the log again" in caught.value.message
+    assert "record some data" not in caught.value.message
+
+
+def test_a_whole_log_without_messages_asks_for_data(tmp_path: Path) -> None:
+    from mcap.writer import Writer
+
+    empty = tmp_path / "empty.mcap"
+    with empty.open("wb") as f:
+        writer = Writer(f)
+        writer.start()
+        writer.finish()
+    with pytest.raises(ImpplanError, match=r"log has no messages; record some data first$"):
+        compute_errors(empty)
 
 
 def test_the_command_prints_it_on_its_one_error_line(tmp_path: Path) -> None:
