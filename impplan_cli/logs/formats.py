@@ -106,6 +106,13 @@ def detect_format(path: str | Path) -> LogFormat:
         return LogFormat.ROS1
     if head.startswith(SQLITE_MAGIC) and bag_root(path) != path:
         return LogFormat.ROS2_SQLITE3
+    if head and any(magic.startswith(head) for magic in (MCAP_MAGIC, ROS1_MAGIC)):
+        raise LogError(  # a file no longer than a part of its magic: copied or written short
+            "log cut short inside its header: nothing of it can be read",
+            value=f"{len(head)} bytes",
+            path=path,
+            hint="copy the log again from where it was recorded (is this copy whole?)",
+        )
     if head.startswith(b"#ROSBAG"):
         raise LogError(
             "unsupported ROS 1 bag version",

@@ -24,7 +24,7 @@ from typing import Any, NamedTuple, cast
 from impplan_cli.errors import ConfigError, ImpplanError, InputError, LogError
 from impplan_cli.logs.decoding import Decoder, Decoding, TopicInfo
 from impplan_cli.logs.formats import LogFormat, bag_root, detect_format
-from impplan_cli.logs.recover import Recovery
+from impplan_cli.logs.recover import Recovery, count_text
 from impplan_cli.logs.typestores import DeferredTypestore, is_ros1
 from impplan_cli.logs.writers import normalize_msgtype
 from impplan_cli.outputs import note_input
@@ -117,6 +117,24 @@ class Log(Decoding):
             return sum(f.stat().st_size for f in self.path.iterdir() if f.is_file())
         return self.path.stat().st_size
 
+    def _cut_in_header(self) -> LogError | None:
+        """The error for a file that ends inside its first record, if it does."""
+        from impplan_cli.logs.formats import MCAP_MAGIC, ROS1_MAGIC
+        from impplan_cli.logs.recover import header_cut
+
+        if self.format not in (LogFormat.MCAP, LogFormat.ROS1) or not self.path.is_file():
+            return None
+        ros1 = self.format is LogFormat.ROS1
+        size = header_cut(self.path, ROS1_MAGIC if ros1 else MCAP_MAGIC, ros1)
+        if size is None:
+            return None
+        return LogError(
+            "log cut short inside its header: nothing of it can be read",
+            value=f"{count_text(size)} bytes",
+            path=self.path,
+            hint="copy the log again from where it was recorded (is this copy whole?)",
+        )
+
     def _corrupt(self, err: BaseException) -> LogError:
         detail = str(err).strip() or type(err).__name__
         version = re.search(r"Rosbag2 version (\d+) not supported", detail)
@@ -147,7 +165,7 @@ class Log(Decoding):
             raise
         except Exception as err:  # a backend's failure is wrapped once, here
             self.close()
-            raise self._corrupt(err) from err
+            raise self._cut_in_header() or self._corrupt(err) from err
         if not self.topics or self.message_count == 0:
             self.close()
             found = "; ".join(r.note for r in self.recovered) or None

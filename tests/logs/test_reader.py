@@ -141,7 +141,9 @@ def test_strict_refuses_truncated_files_with_one_clear_error(
         bad = tmp_path / f"cut{cut}"
         bad.write_bytes(data[:cut])
         with pytest.raises(
-            LogError, match=r"truncated or corrupt|no summary|not indexed|not a log|no messages"
+            LogError,
+            match=r"truncated or corrupt|no summary|not indexed|not a log|no messages"
+            r"|inside its header",
         ) as err:
             inspect_log(bad, strict=True)
         if "truncated or corrupt" in str(err.value):

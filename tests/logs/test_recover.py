@@ -556,3 +556,37 @@ def test_message_compressed_db3_cut_short_without_metadata(
     assert got == full[: len(got)]
     (note,) = notes
     assert note.startswith(f"no metadata.yaml; {db3.name} truncated at 60 % of its ")
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.MCAP, LogFormat.ROS1])
+def test_a_log_cut_inside_its_header_says_so(
+    tmp_path: Path, whole: dict[LogFormat, Path], fmt: LogFormat
+) -> None:
+    """Cut inside its magic or its header record (the MCAP header, the ROS 1 bag header):
+    nothing of it can be read, and the error says it was cut, with its size, not what the
+    library tripped on."""
+    from impplan_cli.logs.formats import MCAP_MAGIC, ROS1_MAGIC
+
+    data = whole[fmt].read_bytes()
+    magic = MCAP_MAGIC if fmt is LogFormat.MCAP else ROS1_MAGIC
+    header_end = len(magic) + 9 + struct.unpack_from("<Q", data, len(magic) + 1)[0]
+    if fmt is LogFormat.ROS1:
+        (hlen,) = struct.unpack_from("<I", data, len(magic))
+        (dlen,) = struct.unpack_from("<I", data, len(magic) + 4 + hlen)
+        header_end = len(magic) + 8 + hlen + dlen
+    for size in (1, len(magic) - 1, len(magic), len(magic) + 3, header_end - 1):
+        bad = tmp_path / f"cut{size}{whole[fmt].suffix}"
+        bad.write_bytes(data[:size])
+        with pytest.raises(LogError) as caught:
+            open_log(bad)
+        n = f"{size:,}".replace(",", " ")
+        assert caught.value.message == (
+            f"{bad}: log cut short inside its header: nothing of it can be read ({n} bytes); "
+            "copy the log again from where it was recorded (is this copy whole?)"
+        ), size
+    just_past = tmp_path / f"header{whole[fmt].suffix}"
+    just_past.write_bytes(data[:header_end])
+    with pytest.raises(LogError) as caught:  # the header is whole: read as far as it goes
+        open_log(just_past)
+    assert "inside its header" not in caught.value.message
+    assert "copy the log again" in caught.value.message

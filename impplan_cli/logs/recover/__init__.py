@@ -75,3 +75,33 @@ def tell_not_whole(err: ImpplanError, path: str | Path, recovered: Sequence[Reco
     notes = [r.note for r in recovered if r.note not in err.message]
     if notes:
         err.add_context(f"{Path(path).name} was not read whole: {'; '.join(notes)}")
+
+
+def header_cut(path: Path, magic: bytes, ros1: bool) -> int | None:
+    """The file's size if it ends inside its first record (the MCAP header, or the ROS 1
+    bag header: nothing of it can be read), else None. ``magic`` is the format's."""
+    import struct
+
+    try:
+        with path.open("rb") as f:
+            head = f.read(len(magic) + (1 << 16))
+            size = path.stat().st_size
+    except OSError:
+        return None
+    if not head.startswith(magic):
+        return None
+    at = len(magic)
+    if ros1:  # header length, header, data length, data
+        if size < at + 4:
+            return size
+        (hlen,) = struct.unpack_from("<I", head, at)
+        if size < at + 8 + hlen:
+            return size
+        if at + 8 + hlen <= len(head):
+            (dlen,) = struct.unpack_from("<I", head, at + 4 + hlen)
+            return size if size < at + 8 + hlen + dlen else None
+        return None
+    if size < at + 9:  # opcode and length, then the header record's content
+        return size
+    (length,) = struct.unpack_from("<Q", head, at + 1)
+    return size if size < at + 9 + length else None
