@@ -489,9 +489,17 @@ def _scalar(value: Any, name: str, path: str | Path) -> float:
 def _float_array(value: Any, name: str, path: str | Path) -> FloatArray:
     if not isinstance(value, list) or not value:
         raise ConfigError(f"{name} must be a non-empty list of numbers", path=path)
-    raw = np.array(value)
-    if raw.dtype.kind not in "if":  # numpy found something other than numbers
-        raise ConfigError(f"{name} must be numbers", path=path)
+    try:
+        raw = np.array(value)
+    except ValueError:  # lists of different lengths
+        raw = np.array([None])
+    if raw.ndim != 1 or raw.dtype.kind not in "if":  # nested lists, or not numbers
+        raise ConfigError(
+            f"{name} must be a list of numbers",
+            value=repr(value)[:60],
+            path=path,
+            hint="one number per sample, e.g. [0.0, 0.0025, 0.005]",
+        )
     arr = raw.astype(np.float64, copy=False)
     if name == "t":
         check_times(arr, path)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from impplan_cli.naming import AXES
 from tests.clirun import run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -161,3 +162,18 @@ def test_schedule_of_another_format(
         capsys,
         "format is not one this impplan reads",
     )
+
+
+@pytest.mark.parametrize("t", [[[0.0], [0.0025]], [[0.0], [0.0025, 0.005]], [{"a": 1}]])
+def test_schedule_times_nested_or_ragged(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], t: object
+) -> None:
+    axes = {a: {"m": [30.0], "b": [0.04], "d": [230.0], "k": [440.0]} for a in AXES}
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps({"ts": 0.0025, "t": t, "axes": axes}))
+    err = _exit2(
+        ["replay", str(SAMPLES / "walk-rough.mcap"), "--schedule", str(path)],
+        capsys,
+        "t must be a list of numbers",
+    )
+    assert str(path) in err
