@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from impplan_cli.core.planning.limits import PLANNED_RANGE
 from impplan_cli.core.planning.planner import Limits
 from impplan_cli.core.planning.schedule import BoundsTable
 from impplan_cli.errors import ConfigError
@@ -346,7 +347,22 @@ def load_inertia_matrix(path: str | Path) -> FloatArray:
         rows.append(
             [_number(v, name=f"row {AXES[i]} of the inertia matrix", path=path) for v in row]
         )
+    matrix = np.array(rows, dtype=np.float64)
+    lo, hi = PLANNED_RANGE["m"]
+    diagonal = np.diagonal(matrix)
+    tiny = (diagonal > 0.0) & (diagonal < lo)  # <= 0 is not positive definite, said below
+    if np.abs(matrix).max() > hi or tiny.any():
+        if np.abs(matrix).max() > hi:
+            i, j = (int(v) for v in np.unravel_index(int(np.argmax(np.abs(matrix))), matrix.shape))
+        else:
+            i = j = int(np.flatnonzero(tiny)[0])
+        raise ConfigError(
+            f"entry [{AXES[i]}, {AXES[j]}] of the inertia matrix is outside the range a plan takes",
+            value=f"{matrix[i, j]:g}",
+            path=path,
+            hint=f"give diagonal entries {lo:g} .. {hi:g} in kg, kg m, kg m^2 (is it in kg?)",
+        )
     try:
-        return check_matrix(np.array(rows, dtype=np.float64), "the inertia matrix")
+        return check_matrix(matrix, "the inertia matrix")
     except ConfigError as err:
         raise ConfigError(err.what, value=err.value, hint=err.hint, path=path) from None

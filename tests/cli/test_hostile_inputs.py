@@ -177,3 +177,40 @@ def test_schedule_times_nested_or_ragged(
         "t must be a list of numbers",
     )
     assert str(path) in err
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "said"),
+    [
+        ("--x0-max", "1e308,0.02,0.01,0.02,0.01,0.02", "x0_max of --x0-max on x"),
+        ("--xdot0-max", "0.2,1e200,0.1,0.4,0.1,0.1", "xdot0_max of --xdot0-max on y"),
+        ("--inertia", "30,30,30,0.6,1.6,5e-324", "m of --inertia on yaw"),
+        ("--b", "0.04,0.04,1e-160,0.5,0.5,0.5", "b of --b on z"),
+    ],
+)
+def test_plan_values_no_plan_takes(
+    capsys: pytest.CaptureFixture[str], option: str, value: str, said: str
+) -> None:
+    args = list(PLAN)
+    args[args.index(option) + 1] = value
+    err = _exit2(args, capsys, said)
+    assert "outside the range a plan takes" in err
+    assert "give " in err
+
+
+def test_plan_files_with_values_no_plan_takes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    errors = tmp_path / "errors.json"
+    errors.write_text(json.dumps({"x0_max": [1e308] * 6, "xdot0_max": [0.1] * 6}))
+    _exit2(["plan", "--errors", str(errors), *PLAN[5:]], capsys, f"x0_max of {errors} on x")
+    ident = tmp_path / "identified.json"
+    ident.write_text(json.dumps({"axes": {"z": {"d_intrinsic": 1e308}}}))
+    _exit2([*PLAN, "--identified", str(ident)], capsys, f"d_intrinsic of {ident} on z")
+    for diagonal in (1e-308, 1e308):
+        lam = tmp_path / "lam.json"
+        lam.write_text(
+            json.dumps([[diagonal if i == j else 0.0 for j in range(6)] for i in range(6)])
+        )
+        err = _exit2([*PLAN[:5], "--inertia-matrix", str(lam), *PLAN[7:]], capsys, str(lam))
+        assert "entry [x, x] of the inertia matrix is outside the range a plan takes" in err

@@ -113,6 +113,16 @@ def plan(
     inputs["margin"] = margin
     if grid.t0_ns is not None:
         inputs["t0_ns"] = grid.t0_ns
+    _check_ranges(
+        x0=(x0, _source(errors, walk_log, "--x0-max")),
+        xd=(xd, _source(errors, walk_log, "--xdot0-max")),
+        d=(d_int, _source(identified, None, "d_intrinsic")),
+        b=(b_rows, _source(bounds, None, "--b" if b is not None else inertia_log)),
+        m=(
+            grid.matrix if grid.matrix is not None else m,
+            _source(inertia_matrix, inertia_log, "--inertia"),
+        ),
+    )
     read.warn_implausible(m, b_rows, x0, inputs)
 
     def d_star(schedule: Schedule) -> dict[str, tuple[FloatArray, FloatArray]]:
@@ -152,3 +162,20 @@ def plan(
         inputs=inputs,
     )
     return PlanResult(schedule, d_star(schedule))
+
+
+def _source(file: Any, log: Any, option: Any) -> str:
+    """Where a value came from, for messages: its file or log, else its option."""
+    given = next((v for v in (file, log, option) if isinstance(v, (str, Path))), None)
+    return str(given) if given is not None else "the given value"
+
+
+def _check_ranges(**values: tuple[Any, str]) -> None:
+    """Refuse a value no plan takes (:data:`PLANNED_RANGE`), naming where it came from."""
+    from impplan_cli.core.planning.limits import check_range
+
+    names = {"x0": "x0_max", "xd": "xdot0_max", "d": "d_intrinsic", "b": "b", "m": "m"}
+    symbols = {"x0": "x0_max", "xd": "xdot0_max", "d": "d", "b": "b", "m": "m"}
+    for key, (value, source) in values.items():
+        if value is not None:
+            check_range(value, symbols[key], f"{names[key]} of {source}")

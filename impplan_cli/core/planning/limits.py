@@ -62,6 +62,44 @@ def check_positive(values: ArrayLike, name: str, *, strict: bool = True) -> Floa
     return arr
 
 
+PLANNED_RANGE: dict[str, tuple[float, float]] = {
+    "m": (1e-6, 1e6),
+    "b": (1e-6, 1e3),
+    "x0_max": (0.0, 1e3),
+    "xdot0_max": (0.0, 1e4),
+    "d": (0.0, 1e9),
+}
+"""The range (in the naming table's units) of the values a plan takes: beyond it a value is a
+units mistake, and the peak formulas' products and quotients overflow or lose every digit
+(a mass of 1e-300 kg, a bound of 1e200 m). Plausible values are far inside it; values that
+are only unlikely are warned about (:mod:`~impplan_cli.core.planning.plausible`)."""
+
+
+def check_range(values: ArrayLike, symbol: str, name: str) -> None:
+    """ConfigError unless every value of ``values`` ((6,) or (N, 6), or (N, 6, 6) matrices
+    whose diagonals are checked) is within :data:`PLANNED_RANGE` of ``symbol``; the message
+    names the axis, the value and its unit."""
+    from impplan_cli.naming import unit
+
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.ndim >= 2 and arr.shape[-2:] == (len(AXES), len(AXES)):
+        arr = np.diagonal(arr, axis1=-2, axis2=-1)
+    rows = arr.reshape(-1, len(AXES))
+    if rows.size == 0:
+        return
+    lo, hi = PLANNED_RANGE[symbol]
+    low, high = rows.min(axis=0), rows.max(axis=0)
+    for j, axis in enumerate(AXES):
+        for value in (low[j], high[j]):
+            if not lo <= value <= hi:  # NaN too
+                u = unit(symbol, axis)
+                raise ConfigError(
+                    f"{name} on {axis} is outside the range a plan takes",
+                    value=f"{value:g} {u}",
+                    hint=f"give {lo:g} .. {hi:g} {u} (is it in {u}?)",
+                )
+
+
 @dataclass(frozen=True)
 class Limits:
     """Actuation limits per axis: damping ``[l_d, u_d]``, stiffness ``[l_k, u_k]``.
