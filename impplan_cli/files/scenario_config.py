@@ -22,6 +22,10 @@ from impplan_cli.errors import ConfigError
 from impplan_cli.naming import AXES
 from impplan_cli.outputs import note_input
 
+MAX_SAMPLES = 50_000_000
+"""The most samples a simulated log may have: about 35 h at 400 Hz, some 9 GB while it is built
+(about 170 bytes a sample); far longer is a mistyped duration (1e9 s would need terabytes)."""
+
 ITEM_SCHEMAS: dict[str, dict[str, Any]] = {
     "step_forces": {"axis": "x", "start_s": 0.0, "duration_s": 1.0, "force": 0.0},
     "obstacles": {
@@ -261,6 +265,14 @@ def check_values(cfg: Mapping[str, Any], name: str, path: Path | None) -> None:
         raise bad("rate_hz", cfg["rate_hz"], "a rate whose period is a whole number of ns")
     if cfg["duration_s"] is not None and cfg["duration_s"] < 2 * period * 1e-9:
         raise bad("duration_s", cfg["duration_s"], "at least two samples long")
+    if cfg["duration_s"] is not None and cfg["duration_s"] * 1e9 / period > MAX_SAMPLES:
+        most = MAX_SAMPLES * period * 1e-9
+        raise bad(
+            "duration_s",
+            cfg["duration_s"],
+            f"at most {most:g} s at {cfg['rate_hz']:g} Hz ({MAX_SAMPLES:,} samples)",
+            hint="simulate a shorter log (--duration S), or several",
+        )
     positive("robot.m", cfg["robot"]["m"])
     non_negative("robot.d_intrinsic", cfg["robot"]["d_intrinsic"])
     for gains in ("gains", "gains_high"):

@@ -214,3 +214,14 @@ def test_plan_files_with_values_no_plan_takes(
         )
         err = _exit2([*PLAN[:5], "--inertia-matrix", str(lam), *PLAN[7:]], capsys, str(lam))
         assert "entry [x, x] of the inertia matrix is outside the range a plan takes" in err
+
+
+@pytest.mark.parametrize("duration", ["1e308", "1e9"])
+def test_simulate_a_duration_no_memory_holds(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], duration: str
+) -> None:
+    out = tmp_path / "w.mcap"
+    args = ["simulate", "walk-rough", "-o", str(out), "--duration", duration]
+    err = _exit2(args, capsys, "duration_s must be at most 125000 s at 400 Hz")
+    assert "--duration" in err
+    assert not out.exists()
