@@ -45,6 +45,7 @@ class LazyGroup(click.Group):
         module = importlib.import_module(module_name)
         command = getattr(module, f"{cmd_name}_command")
         assert isinstance(command, click.Command)
+        _refuse_empty_paths(command)
         return command
 
     def resolve_command(
@@ -60,6 +61,26 @@ class LazyGroup(click.Group):
         if rows:
             with formatter.section("Commands"):
                 formatter.write_dl(rows)
+
+
+def _refuse_empty_paths(command: click.Command) -> None:
+    """Make every path option and argument of ``command`` refuse an empty string: ``-o ""`` (an
+    unset shell variable) would otherwise be taken for no option, and write nothing."""
+    for param in command.params:
+        if not isinstance(param.type, click.Path) or getattr(param, "_refuses_empty", False):
+            continue
+        given = param.callback
+
+        def callback(ctx: click.Context, p: click.Parameter, value: Any, given: Any = given) -> Any:
+            values = value if isinstance(value, (tuple, list)) else (value,)
+            if any(v == "" for v in values):
+                raise click.BadParameter(
+                    "an empty path; give a file name, or leave the option out", ctx, p
+                )
+            return value if given is None else given(ctx, p, value)
+
+        param.callback = callback
+        setattr(param, "_refuses_empty", True)  # noqa: B010
 
 
 def _available(module_name: str) -> bool:

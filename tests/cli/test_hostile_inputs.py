@@ -225,3 +225,32 @@ def test_simulate_a_duration_no_memory_holds(
     err = _exit2(args, capsys, "duration_s must be at most 125000 s at 400 Hz")
     assert "--duration" in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "option"),
+    [
+        (["errors", str(SAMPLES / "walk-rough.mcap"), "-o", ""], "'-o' / '--output'"),
+        (["identify", str(SAMPLES / "identify.mcap"), "--plot", ""], "'--plot'"),
+        ([*PLAN, "-o", ""], "'-o' / '--output'"),
+        ([*PLAN, "--ros-params", ""], "'--ros-params'"),
+        ([*PLAN, "--profile", ""], "'--profile'"),
+        (["replay", str(SAMPLES / "walk-rough.mcap"), "--schedule", "x.json", "-o", ""], "'-o'"),
+        (["replay", "", "--schedule", "x.json"], "'LOG...'"),
+        (["report", ""], "'[SUMMARY]'"),
+        (["errors", str(SAMPLES / "walk-rough.mcap"), "--cache", ""], "'--cache'"),
+    ],
+)
+def test_an_empty_path_is_refused(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    args: list[str],
+    option: str,
+) -> None:
+    """An empty path (an unset shell variable) was taken for no option: nothing was written,
+    without a word, or (report) an internal error."""
+    monkeypatch.chdir(tmp_path)
+    err = _exit2(args, capsys, "an empty path; give a file name, or leave the option out")
+    assert option in err
+    assert list(tmp_path.iterdir()) == []
