@@ -152,7 +152,7 @@ def plan_command(**options: Any) -> None:
     the per-axis columns are the diagonals. docs/method.md has the math.
     """
     from impplan_cli.api.plan import LogOptions, plan
-    from impplan_cli.files.schedule_write import schedule_format, write_ros_params
+    from impplan_cli.files.schedule_write import check_ros_node, schedule_format, write_ros_params
     from impplan_cli.naming import parse_six
     from impplan_cli.outputs import check_outputs
     from impplan_cli.signals.profile import parse_signal_option
@@ -168,6 +168,8 @@ def plan_command(**options: Any) -> None:
             hint="a coupled plan's damping and inertia are full 6x6 matrices",
         )
     check_outputs(output, plot, ros_params, force=force)
+    if ros_params:
+        check_ros_node(options["ros_node"])
 
     def six(name: str, key: str) -> tuple[float, ...] | None:
         text = options[key]

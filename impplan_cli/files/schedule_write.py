@@ -42,6 +42,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -338,14 +339,31 @@ def _cdr_prefix(log: Any, handle: int, size: int) -> bytes:
     return bytes(data[: len(data) - 8 * size])
 
 
+ROS_NODE = re.compile(r"^[A-Za-z0-9_~/*]+$")
+"""A node name or pattern of a ROS 2 parameter file: ``/**``, ``/ns/node``, ``/*/node``."""
+
+
+def check_ros_node(node: str) -> str:
+    """``node`` if it can name a node in a ROS 2 parameter file; ConfigError otherwise."""
+    if not ROS_NODE.match(node):
+        raise ConfigError(
+            "--ros-node is not a ROS 2 node name",
+            value=repr(node),
+            hint="give a name or pattern of letters, digits, _ ~ / and *, e.g. /** or "
+            "/robot/impedance_controller",
+        )
+    return node
+
+
 def write_ros_params(
     schedule: Schedule, path: str | Path, *, node: str = "/**", force: bool = False
 ) -> Path:
     """A ROS 2 parameter file with the schedule's gains, which must be constant.
 
     Raises:
-        ConfigError: The gains change over the schedule.
+        ConfigError: The gains change over the schedule; ``node`` names no node.
     """
+    check_ros_node(node)
     if schedule.matrices is not None:
         raise ConfigError(
             "--ros-params holds per-axis gains, not a coupled plan's 6x6 damping",

@@ -254,3 +254,24 @@ def test_an_empty_path_is_refused(
     err = _exit2(args, capsys, "an empty path; give a file name, or leave the option out")
     assert option in err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("node", ["", "a b: c\n", "node\x00"])
+def test_ros_node_that_names_no_node(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], node: str
+) -> None:
+    params = tmp_path / "gains.yaml"
+    err = _exit2([*PLAN, "--ros-params", str(params), "--ros-node", node], capsys, "--ros-node")
+    assert "is not a ROS 2 node name" in err
+    assert not params.exists()
+
+
+def test_ros_node_names_and_patterns(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import yaml
+
+    for node in ("/**", "/robot/impedance_controller", "/*/impedance", "controller"):
+        params = tmp_path / "gains.yaml"
+        args = [*PLAN, "--ros-params", str(params), "--ros-node", node, "--force"]
+        code, _, err = run_cli(args, capsys)
+        assert code == 0, err
+        assert list(yaml.safe_load(params.read_text())) == [node]
