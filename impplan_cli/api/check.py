@@ -206,6 +206,8 @@ def _check_step(name: str, step: Any, path: Path) -> None:
             _check_plan_numbers(one, path)
         if name == "replay":
             _check_replay_name(one, names, path)
+        if name == "replay" and "compare" in one:
+            _check_compare(one["compare"], path)
         if name == "replay" and "min_fit" in one:
             from impplan_cli.api.replay_inputs import percentage
 
@@ -216,6 +218,19 @@ def _check_step(name: str, step: Any, path: Path) -> None:
                     path=path,
                 )
         _check_types(name, one, path)
+
+
+def _check_compare(value: Any, path: Path) -> None:
+    """A replay step's ``compare`` names gains ``impplan replay --compare`` takes (checked
+    before any step runs, and named with the check file)."""
+    from impplan_cli.api.replay_inputs import parse_gains
+
+    for gains in [value] if isinstance(value, str) else value if isinstance(value, list) else []:
+        if isinstance(gains, str):
+            try:
+                parse_gains(gains, option="the check's replay step's 'compare'")
+            except ConfigError as err:
+                raise ConfigError(err.what, value=err.value, hint=err.hint, path=path) from None
 
 
 PATH_KEYS = ("log", "inertia_log", "bounds", "limits")

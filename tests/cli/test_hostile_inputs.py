@@ -275,3 +275,16 @@ def test_ros_node_names_and_patterns(tmp_path: Path, capsys: pytest.CaptureFixtu
         code, _, err = run_cli(args, capsys)
         assert code == 0, err
         assert list(yaml.safe_load(params.read_text())) == [node]
+
+
+def test_check_file_compare_gains_named_with_the_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A replay step's unknown 'compare' is refused before any step runs, naming the file
+    (it was found after the errors, identify and plan steps had run, without the file)."""
+    path = tmp_path / "check.json"
+    log = str(SAMPLES / "walk-rough.mcap")
+    chain = {"plan": {"b": [0.04] * 6}, "replay": [{"log": log, "compare": ["low", "hihg"]}]}
+    path.write_text(json.dumps({"chain": {"errors": {"log": log}, **chain}}))
+    err = _exit2(["check", str(path), "--jobs", "1"], capsys, f"{path}: the check's replay step")
+    assert "(hihg); did you mean 'high'?" in err
