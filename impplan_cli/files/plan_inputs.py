@@ -28,7 +28,7 @@ from impplan_cli.core.planning.limits import PLANNED_RANGE
 from impplan_cli.core.planning.planner import Limits
 from impplan_cli.core.planning.schedule import BoundsTable
 from impplan_cli.errors import ConfigError
-from impplan_cli.files.textfile import load_json, load_yaml
+from impplan_cli.files.textfile import kind_of, load_json, load_yaml
 from impplan_cli.naming import AXES
 
 FloatArray = NDArray[np.float64]
@@ -92,7 +92,7 @@ def _order() -> str:
 
 def _mapping(data: Any, *, what: str, path: str | Path) -> Mapping[str, Any]:
     if not isinstance(data, Mapping):
-        raise ConfigError(f"{what} must be a mapping", value=type(data).__name__, path=path)
+        raise ConfigError(f"{what} must be a mapping", value=kind_of(data), path=path)
     return data
 
 
@@ -178,7 +178,7 @@ def load_bounds(path: str | Path) -> BoundsTable:
     if not isinstance(data, list):
         raise ConfigError(
             "a bounds file must be a list of {t: seconds, b: [six bounds]} rows",
-            value=type(data).__name__,
+            value=kind_of(data),
             path=path,
         )
     rows: list[tuple[float, tuple[float, ...]]] = []
@@ -330,14 +330,14 @@ def load_inertia_matrix(path: str | Path) -> FloatArray:
     n = len(AXES)
     shape_hint = f"a {n}x{n} nested list, rows and columns in axis order {' '.join(AXES)}"
     if not isinstance(data, list) or len(data) != n:
-        size = f"{len(data)} rows" if isinstance(data, list) else type(data).__name__
+        size = f"{len(data)} rows" if isinstance(data, list) else kind_of(data)
         raise ConfigError(
             f"the inertia matrix must be {n}x{n}", value=size, path=path, hint=shape_hint
         )
     rows = []
     for i, row in enumerate(data):
         if not isinstance(row, list) or len(row) != n:
-            size = f"{len(row)} values" if isinstance(row, list) else type(row).__name__
+            size = f"{len(row)} values" if isinstance(row, list) else kind_of(row)
             raise ConfigError(
                 f"row {AXES[i]} of the inertia matrix must have {n} values",
                 value=size,

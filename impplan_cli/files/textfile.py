@@ -40,12 +40,18 @@ def read_text(path: str | Path, *, limit: int = MAX_TEXT_BYTES) -> str:
                 path=path,
                 hint="give the input file itself (not a device or a log)",
             )
-        return raw.decode("utf-8")
+        return raw.decode("utf-8-sig")  # a byte-order mark (as some editors write) is no text
     except FileNotFoundError:
         raise InputError("no such file", path=path, hint="check the path") from None
-    except (OSError, UnicodeDecodeError) as err:
-        reason = err.strerror if isinstance(err, OSError) else "not UTF-8 text"
-        raise InputError("cannot read the file", value=reason, path=path) from None
+    except UnicodeDecodeError as err:
+        raise InputError(
+            "cannot read the file",
+            value="not UTF-8 text",
+            path=path,
+            hint=f"byte {err.start} is not UTF-8: give a text file, saved as UTF-8",
+        ) from None
+    except OSError as err:
+        raise InputError("cannot read the file", value=err.strerror, path=path) from None
 
 
 def parse_yaml(text: str, *, path: str | Path, what: str = "not valid YAML") -> Any:
@@ -86,14 +92,32 @@ def parse_json(text: str, *, path: str | Path, what: str = "not valid JSON") -> 
         ConfigError: ``what``, with the line on a syntax error; nesting too deep; a number
             too long to convert.
     """
+    if not text.strip():
+        raise ConfigError(what, value="the file is empty", path=path)
     try:
         return json.loads(text)
     except json.JSONDecodeError as err:
-        raise ConfigError(what, value=f"line {err.lineno}", path=path) from None
+        where = f"line {err.lineno} column {err.colno}: {err.msg}"
+        raise ConfigError(what, value=where, path=path) from None
     except RecursionError:
         raise _too_deep(what, path) from None
     except ValueError as err:  # e.g. an integer of more digits than Python converts
         raise ConfigError(what, value=str(err).split(":")[0][:100], path=path) from None
+
+
+def kind_of(value: Any) -> str:
+    """What a parsed JSON/YAML value is, in the words of those formats (for messages):
+    ``"a list"``, ``"empty or null"``, ..."""
+    if value is None:
+        return "empty or null"
+    kinds: tuple[tuple[Any, str], ...] = (
+        (bool, "true or false"),
+        (int | float, "a number"),
+        (str, "a text"),
+        (list, "a list"),
+        (dict, "a mapping"),
+    )
+    return next((name for cls, name in kinds if isinstance(value, cls)), type(value).__name__)
 
 
 def _too_deep(what: str, path: str | Path) -> ConfigError:

@@ -288,3 +288,33 @@ def test_check_file_compare_gains_named_with_the_file(
     path.write_text(json.dumps({"chain": {"errors": {"log": log}, **chain}}))
     err = _exit2(["check", str(path), "--jobs", "1"], capsys, f"{path}: the check's replay step")
     assert "(hihg); did you mean 'high'?" in err
+
+
+@pytest.mark.parametrize(
+    ("content", "said"),
+    [
+        (b"", "not valid JSON (the file is empty)"),
+        (b'{"x0_max": [0.1, 0.2', "not valid JSON (line 1 column 21: Expecting ',' delimiter)"),
+        (b"\x80abc", "cannot read the file (not UTF-8 text); byte 0 is not UTF-8"),
+        (b"[1, 2]", "an errors file must be a mapping (a list)"),
+        (b"null", "an errors file must be a mapping (empty or null)"),
+    ],
+)
+def test_a_hand_written_json_input_says_what_is_wrong(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: bytes, said: str
+) -> None:
+    path = tmp_path / "errors.json"
+    path.write_bytes(content)
+    err = _exit2(["plan", "--errors", str(path), *PLAN[5:]], capsys, said)
+    assert err.startswith(f"Error: {path}: ")
+    assert path.read_bytes() == content
+
+
+def test_a_json_input_with_a_byte_order_mark_is_read(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "errors.json"
+    text = json.dumps({"x0_max": [0.02] * 6, "xdot0_max": [0.1] * 6})
+    path.write_bytes("\ufeff".encode() + text.encode())
+    code, _, err = run_cli(["plan", "--errors", str(path), *PLAN[5:]], capsys)
+    assert code == 0, err
