@@ -268,3 +268,26 @@ def test_ctrl_c_gives_one_line_and_leaves_no_worker_behind(tmp_path: Path, when:
     assert err.decode().strip() == "Aborted.", err.decode()
     time.sleep(1.0)
     assert not [p for p in seen if psutil.pid_exists(p) and psutil.Process(p).status() != "zombie"]
+
+
+@pytest.mark.parametrize("address", ["foo", "tcp://host:abc", "bogus://x:1"])
+def test_a_malformed_scheduler_address_is_one_line(
+    fleet: tuple[Path, list[Path]], address: str
+) -> None:
+    """Refused before a Dask client is made: one whose start failed on the address printed a
+    traceback at exit, 20 s later, after the one-line error."""
+    import subprocess
+    import sys
+
+    logs = [str(p) for p in fleet[1][:2]]
+    run = subprocess.run(
+        [sys.executable, "-m", "impplan_cli", "errors", *logs, "--scheduler", address],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert run.returncode == 2, run.stderr
+    assert run.stderr.startswith(f"Error: cannot reach the Dask scheduler ({address}: "), run.stderr
+    assert "give it as tcp://HOST:PORT" in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1, run.stderr

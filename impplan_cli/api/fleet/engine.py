@@ -405,12 +405,19 @@ def _abandon_clusters() -> None:
 @contextmanager
 def _remote(address: str) -> Iterator[Pool]:
     try:
+        # A malformed address is refused before a Client is made: one whose start failed on
+        # it closes at exit, waits 20 s for a loop that never ran and prints a traceback.
+        from distributed.comm.addressing import resolve_address
+
+        resolve_address(address)
         client = _dask().Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
     except (OSError, TimeoutError, ValueError, TypeError) as err:
         raise InputError(
             "cannot reach the Dask scheduler",
             value=f"{address}: {_reason(err)}",
-            hint="start one with `dask scheduler` (and workers with `dask worker ADDRESS`), "
+            hint="give it as tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786"
+            if isinstance(err, ValueError)
+            else "start one with `dask scheduler` (and workers with `dask worker ADDRESS`), "
             "or check the address and port",
         ) from None
     try:
