@@ -338,6 +338,16 @@ def test_what_the_schedule_leaves_out_is_warned_about(tmp_path: Path) -> None:
         "1 row(s) of the bounds table start after the schedule's end (t = 5 s > 3 s) "
         "and are not used"
     ]
+    table.write_text(
+        "- {t: 5.0, b: [0.03, 0.04, 0.04, 0.5, 0.5, 0.5]}\n- {t: 8.0, b: [" + B + "]}\n"
+    )
+    out = tmp_path / "s.json"
+    doc = run([*PAPER, "--inertia", M, "--bounds", str(table), "--duration", "3", "-o", str(out)])
+    assert doc["inputs"]["warnings"] == [  # type: ignore[index]
+        "the bounds table starts after the schedule's end (t = 5 s > 3 s): its first row's b "
+        "holds throughout, its 1 other row(s) are not used"
+    ]
+    assert set(json.loads(out.read_text())["axes"]["x"]["b"]) == {0.03}  # it does hold
     doc = run([*PAPER, "--inertia", M, "--b", B, "--duration", "1", "--ts", "2"])
     assert doc["samples"] == 1
     (warning,) = doc["inputs"]["warnings"]  # type: ignore[index]

@@ -236,7 +236,14 @@ def bounds_on(
             "nothing sets the schedule's length",
             hint="with a constant --inertia and a bounds table, give --duration S",
         )
-    if (late := table.t[table.t > t[-1]]).size:
+    if table.t[0] > t[-1]:  # before its first row a table's first row holds
+        warn(
+            inputs,
+            f"the bounds table starts after the schedule's end (t = {table.t[0]:g} s > "
+            f"{t[-1]:g} s): its first row's b holds throughout"
+            + (f", its {len(table.t) - 1} other row(s) are not used" if len(table.t) > 1 else ""),
+        )
+    elif (late := table.t[table.t > t[-1]]).size:
         warn(
             inputs,
             f"{late.size} row(s) of the bounds table start after the schedule's end "
