@@ -320,7 +320,16 @@ def d_intrinsic_of(value: Any, path: str | Path) -> FloatArray | None:
         return None
     from impplan_cli.files.plan_inputs import six_numbers
 
-    return np.array(six_numbers(value, name="d_intrinsic", path=path))
+    out = np.array(six_numbers(value, name="d_intrinsic", path=path))
+    if (out < 0.0).any():
+        j = int(np.argmin(out))
+        raise ConfigError(
+            f"the schedule's d_intrinsic on {AXES[j]} must be >= 0",
+            value=f"{out[j]:g}",
+            path=path,
+            hint="a negative intrinsic damping is not physical; plan again, or give 0",
+        )
+    return out
 
 
 def _axis_series(value: Any, name: str, axis: str, n: int, path: str | Path) -> NDArray[Any]:

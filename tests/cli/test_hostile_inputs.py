@@ -318,3 +318,17 @@ def test_a_json_input_with_a_byte_order_mark_is_read(
     path.write_bytes("\ufeff".encode() + text.encode())
     code, _, err = run_cli(["plan", "--errors", str(path), *PLAN[5:]], capsys)
     assert code == 0, err
+
+
+def test_schedule_with_a_negative_intrinsic_damping(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    axes = {a: {"m": [30.0], "b": [0.04], "d": [230.0], "k": [440.0]} for a in AXES}
+    path = tmp_path / "s.json"
+    doc = {"ts": 0.0025, "t": [0.0], "axes": axes, "d_intrinsic": [0, 0, -5, 0, 0, 0]}
+    path.write_text(json.dumps(doc))
+    _exit2(
+        ["replay", str(SAMPLES / "walk-rough.mcap"), "--schedule", str(path)],
+        capsys,
+        f"{path}: the schedule's d_intrinsic on z must be >= 0 (-5)",
+    )

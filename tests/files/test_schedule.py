@@ -150,6 +150,7 @@ def _axes(**x: object) -> dict[str, object]:
         ({"ts": 0.0025, "axes": {}}, "no 't'"),
         (hand(axes={"x": {}}), "axes must be"),
         (hand(inputs=[1, 2]), "the schedule's inputs must be a JSON object"),
+        (hand(d_intrinsic=[0, 0, -5, 0, 0, 0]), r"d_intrinsic on z must be >= 0 \(-5\)"),
     ],
 )
 def test_bad_schedules(tmp_path: Path, doc: dict[str, object], message: str) -> None:
