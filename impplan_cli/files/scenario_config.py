@@ -261,7 +261,7 @@ def check_values(cfg: Mapping[str, Any], name: str, path: Path | None) -> None:
         positive("duration_s", cfg["duration_s"])
     positive("rate_hz", cfg["rate_hz"])
     period = 1e9 / float(cfg["rate_hz"])
-    if abs(period - round(period)) > 1e-3:
+    if not 1.0 <= period < 2**63 or abs(period - round(period)) > 1e-3:
         raise bad("rate_hz", cfg["rate_hz"], "a rate whose period is a whole number of ns")
     if cfg["duration_s"] is not None and cfg["duration_s"] < 2 * period * 1e-9:
         raise bad("duration_s", cfg["duration_s"], "at least two samples long")
@@ -283,6 +283,12 @@ def check_values(cfg: Mapping[str, Any], name: str, path: Path | None) -> None:
     non_negative("walk.speed_mps", walk["speed_mps"])
     positive("walk.height_m", walk["height_m"])
     positive("walk.gait_frequency_hz", walk["gait_frequency_hz"])
+    if walk["gait_frequency_hz"] > cfg["rate_hz"] / 2:
+        raise bad(
+            "walk.gait_frequency_hz",
+            walk["gait_frequency_hz"],
+            f"at most half of rate_hz ({cfg['rate_hz']:g} Hz): a step lasts two samples or more",
+        )
     for key in (
         "sway_m",
         "bounce_m",

@@ -332,3 +332,22 @@ def test_schedule_with_a_negative_intrinsic_damping(
         capsys,
         f"{path}: the schedule's d_intrinsic on z must be >= 0 (-5)",
     )
+
+
+@pytest.mark.parametrize(
+    ("config", "said"),
+    [
+        ("walk-rough: {rate_hz: 1.0e-300}", "rate_hz must be a rate whose period is a whole"),
+        ("walk-rough: {walk: {gait_frequency_hz: 1.0e+308}}", "at most half of rate_hz (400 Hz)"),
+    ],
+)
+def test_simulate_config_rates_out_of_range(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], config: str, said: str
+) -> None:
+    path = tmp_path / "c.yaml"
+    path.write_text(config + "\n")
+    out = tmp_path / "w.mcap"
+    args = ["simulate", "walk-rough", "-o", str(out), "--duration", "0.2", "--config", str(path)]
+    err = _exit2(args, capsys, said)
+    assert err.startswith(f"Error: {path}: walk-rough.")
+    assert not out.exists()
