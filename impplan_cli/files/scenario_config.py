@@ -22,6 +22,9 @@ from impplan_cli.errors import ConfigError
 from impplan_cli.naming import AXES
 from impplan_cli.outputs import note_input
 
+MAX_VALUE = 1e9
+"""The largest magnitude of a simulation parameter other than a time: far above any robot's
+(kg, N/m, N s), far below where the model's products overflow."""
 MAX_SAMPLES = 50_000_000
 """The most samples a simulated log may have: about 35 h at 400 Hz, some 9 GB while it is built
 (about 170 bytes a sample); far longer is a mistyped duration (1e9 s would need terabytes)."""
@@ -244,12 +247,22 @@ def check_values(cfg: Mapping[str, Any], name: str, path: Path | None) -> None:
         for v in values:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise bad(key, v, "positive")
+            at_most(key, v)
 
     def non_negative(key: str, value: Any) -> None:
         values = value if isinstance(value, list) else [value]
         for v in values:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise bad(key, v, "zero or positive")
+            at_most(key, v)
+
+    def at_most(key: str, v: float) -> None:
+        """A time (a key in s) spans at most the longest log; any other value, MAX_VALUE."""
+        rate = cfg["rate_hz"]
+        timed = key.endswith("_s") and isinstance(rate, (int, float)) and 0 < rate < math.inf
+        most = MAX_SAMPLES / float(rate) if timed else MAX_VALUE
+        if abs(v) > most:
+            raise bad(key, v, f"at most {most:g}", hint="is it in SI units (docs/simulate.md)?")
 
     def whole(key: str, value: Any, low: int) -> None:
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
@@ -274,6 +287,9 @@ def check_values(cfg: Mapping[str, Any], name: str, path: Path | None) -> None:
             hint="simulate a shorter log (--duration S), or several",
         )
     positive("robot.m", cfg["robot"]["m"])
+    for key in ("x", "xdot"):
+        for v in cfg["initial_error"][key]:
+            at_most(f"initial_error.{key}", v)
     non_negative("robot.d_intrinsic", cfg["robot"]["d_intrinsic"])
     for gains in ("gains", "gains_high"):
         if gains in cfg:
@@ -283,6 +299,12 @@ def check_values(cfg: Mapping[str, Any], name: str, path: Path | None) -> None:
     non_negative("walk.speed_mps", walk["speed_mps"])
     positive("walk.height_m", walk["height_m"])
     positive("walk.gait_frequency_hz", walk["gait_frequency_hz"])
+    if walk["gait_frequency_hz"] < cfg["rate_hz"] / MAX_SAMPLES:
+        raise bad(
+            "walk.gait_frequency_hz",
+            walk["gait_frequency_hz"],
+            f"at least {cfg['rate_hz'] / MAX_SAMPLES:g} Hz: a stride within the longest log",
+        )
     if walk["gait_frequency_hz"] > cfg["rate_hz"] / 2:
         raise bad(
             "walk.gait_frequency_hz",

@@ -338,16 +338,22 @@ def test_schedule_with_a_negative_intrinsic_damping(
     ("config", "said"),
     [
         ("walk-rough: {rate_hz: 1.0e-300}", "rate_hz must be a rate whose period is a whole"),
-        ("walk-rough: {walk: {gait_frequency_hz: 1.0e+308}}", "at most half of rate_hz (400 Hz)"),
+        ("walk-rough: {walk: {gait_frequency_hz: 1000}}", "at most half of rate_hz (400 Hz)"),
+        ("walk-rough: {walk: {gait_frequency_hz: 1.0e-300}}", "gait_frequency_hz must be at least"),
+        ("walk-rough: {touchdown: {duration_s: 1.0e+308}}", "duration_s must be at most 125000"),
+        ("identify: {ramp_s: 1.0e+308}", "identify.ramp_s must be at most 125000"),
+        ("walk-rough: {initial_error: {x: [1.0e+308, 0, 0, 0, 0, 0]}}", "x must be at most 1e+09"),
+        ("walk-rough: {noise: {position_m: 1.0e+308}}", "position_m must be at most 1e+09"),
     ],
 )
-def test_simulate_config_rates_out_of_range(
+def test_simulate_config_values_out_of_range(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], config: str, said: str
 ) -> None:
     path = tmp_path / "c.yaml"
     path.write_text(config + "\n")
     out = tmp_path / "w.mcap"
-    args = ["simulate", "walk-rough", "-o", str(out), "--duration", "0.2", "--config", str(path)]
+    scenario = config.split(":")[0]
+    args = ["simulate", scenario, "-o", str(out), "--duration", "0.2", "--config", str(path)]
     err = _exit2(args, capsys, said)
-    assert err.startswith(f"Error: {path}: walk-rough.")
+    assert err.startswith(f"Error: {path}: {scenario}.")
     assert not out.exists()
