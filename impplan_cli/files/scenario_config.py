@@ -261,8 +261,18 @@ def check_values(cfg: Mapping[str, Any], name: str, path: Path | None) -> None:
         rate = cfg["rate_hz"]
         timed = key.endswith("_s") and isinstance(rate, (int, float)) and 0 < rate < math.inf
         most = MAX_SAMPLES / float(rate) if timed else MAX_VALUE
-        if abs(v) > most:
+        if abs(v) <= most:
+            return
+        if not timed:
             raise bad(key, v, f"at most {most:g}", hint="is it in SI units (docs/simulate.md)?")
+        raise bad(
+            key,
+            v,
+            f"at most {most:g} s at {rate:g} Hz ({MAX_SAMPLES:,} samples, the longest log)",
+            hint="simulate a shorter log (--duration S), or several"
+            if key == "duration_s"
+            else "is it in s (docs/simulate.md)?",
+        )
 
     def whole(key: str, value: Any, low: int) -> None:
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
@@ -278,14 +288,8 @@ def check_values(cfg: Mapping[str, Any], name: str, path: Path | None) -> None:
         raise bad("rate_hz", cfg["rate_hz"], "a rate whose period is a whole number of ns")
     if cfg["duration_s"] is not None and cfg["duration_s"] < 2 * period * 1e-9:
         raise bad("duration_s", cfg["duration_s"], "at least two samples long")
-    if cfg["duration_s"] is not None and cfg["duration_s"] * 1e9 / period > MAX_SAMPLES:
-        most = MAX_SAMPLES * period * 1e-9
-        raise bad(
-            "duration_s",
-            cfg["duration_s"],
-            f"at most {most:g} s at {cfg['rate_hz']:g} Hz ({MAX_SAMPLES:,} samples)",
-            hint="simulate a shorter log (--duration S), or several",
-        )
+    if cfg["duration_s"] is not None:
+        at_most("duration_s", cfg["duration_s"])  # again, now that rate_hz is known good
     positive("robot.m", cfg["robot"]["m"])
     for key in ("x", "xdot"):
         for v in cfg["initial_error"][key]:
