@@ -390,6 +390,21 @@ def _check_identify(
     if not isinstance(values, list) or not values:
         raise bad("controller_damping", values, "a non-empty list of numbers")
     non_negative("controller_damping", values)
+    trials = cfg["repetitions"] * len(cfg["stiffness"])
+    trials *= sum(len(cfg["displacements"].get(axis) or ()) for axis in AXES[:3])
+    if trials > MAX_SAMPLES:  # each is one sample or more: listed, they would fill memory
+        raise bad("repetitions", cfg["repetitions"], f"at most {MAX_SAMPLES:,} trials in all")
+    if cfg["duration_s"] is None:  # the log is as long as its trials: at most the longest
+        each = cfg["ramp_s"] + cfg["hold_s"] + cfg["free_s"]
+        each += cfg["push_s"] if cfg["protocol"] == "push" else 0.0
+        if trials * each * cfg["rate_hz"] > MAX_SAMPLES:
+            raise bad(
+                "trials",
+                f"{trials} of {each:g} s",
+                f"at most {MAX_SAMPLES / cfg['rate_hz']:g} s in all ({MAX_SAMPLES:,} samples)",
+                hint="give fewer repetitions, stiffness values or displacements, shorter "
+                "ramp_s, hold_s or free_s, or a --duration",
+            )
     if cfg["protocol"] == "push" and cfg["hold_s"] < 0.15:
         raise bad(
             "hold_s",

@@ -344,6 +344,7 @@ def test_schedule_with_a_negative_intrinsic_damping(
         ("identify: {ramp_s: 1.0e+308}", "identify.ramp_s must be at most 125000"),
         ("walk-rough: {initial_error: {x: [1.0e+308, 0, 0, 0, 0, 0]}}", "x must be at most 1e+09"),
         ("walk-rough: {noise: {position_m: 1.0e+308}}", "position_m must be at most 1e+09"),
+        ("identify: {repetitions: 1000000000000}", "identify.repetitions must be at most 50,000"),
     ],
 )
 def test_simulate_config_values_out_of_range(
@@ -356,4 +357,20 @@ def test_simulate_config_values_out_of_range(
     args = ["simulate", scenario, "-o", str(out), "--duration", "0.2", "--config", str(path)]
     err = _exit2(args, capsys, said)
     assert err.startswith(f"Error: {path}: {scenario}.")
+    assert not out.exists()
+
+
+def test_simulate_identify_trials_longer_than_any_log(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Without --duration the log is as long as its trials: 108 of 100 001 s would not fit."""
+    path = tmp_path / "c.yaml"
+    path.write_text("identify: {free_s: 100000}\n")
+    out = tmp_path / "i.mcap"
+    err = _exit2(
+        ["simulate", "identify", "-o", str(out), "--config", str(path)],
+        capsys,
+        "identify.trials must be at most 125000 s in all (50,000,000 samples) ('108 of 100001 s')",
+    )
+    assert "or a --duration" in err
     assert not out.exists()
