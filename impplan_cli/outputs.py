@@ -95,6 +95,7 @@ def _check_kind(path: Path, *, directory: bool) -> None:
     """An existing ``path`` must be what the output is: a directory or not."""
     if not (path.exists() or path.is_symlink()):
         return
+    _check_special(path)
     is_dir = path.is_dir() and not path.is_symlink()
     if is_dir and not directory:
         raise ConfigError(
@@ -105,6 +106,30 @@ def _check_kind(path: Path, *, directory: bool) -> None:
             "the output exists and is not a directory",
             path=path,
             hint="choose a new directory name for this output",
+        )
+
+
+def _check_special(path: Path) -> None:
+    """Refuse an output that is a device, a named pipe or a socket: ``--force`` would put a
+    file in its place (run as root, in place of ``/dev/null``)."""
+    import stat
+
+    try:
+        mode = os.lstat(path).st_mode
+    except OSError:  # nothing there
+        return
+    kinds = (
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISFIFO, "a named pipe"),
+        (stat.S_ISSOCK, "a socket"),
+    )
+    special = next((name for test, name in kinds if test(mode)), None)
+    if special is not None:
+        raise ConfigError(
+            f"the output is {special}, not a file",
+            path=path,
+            hint="give a file name for this output (to discard it, leave the option out)",
         )
 
 
@@ -159,6 +184,7 @@ def check_writable(path: str | Path, *, force: bool) -> Path:
     directory is as good as none: a directory output may be written into it)."""
     path = Path(path)
     _check_link(path)
+    _check_special(path)
     empty_dir = path.is_dir() and not any(path.iterdir())
     if (path.exists() or path.is_symlink()) and not force and not empty_dir:
         raise OutputExistsError(path)

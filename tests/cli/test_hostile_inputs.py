@@ -374,3 +374,23 @@ def test_simulate_identify_trials_longer_than_any_log(
     )
     assert "or a --duration" in err
     assert not out.exists()
+
+
+def test_force_does_not_replace_a_named_pipe_or_a_device(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--force replaces a previous output, never a device or a pipe: run as root, a schedule
+    written with -o /dev/null --force replaced the device with a file."""
+    import os
+    import stat
+
+    from impplan_cli.errors import ConfigError
+    from impplan_cli.outputs import check_outputs
+
+    pipe = tmp_path / "out.json"
+    os.mkfifo(pipe)
+    _exit2([*PLAN, "-o", str(pipe), "--force"], capsys, "the output is a named pipe, not a file")
+    assert stat.S_ISFIFO(os.lstat(pipe).st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]
+    with pytest.raises(ConfigError, match="the output is a character device, not a file"):
+        check_outputs("/dev/null", force=True)  # refused before anything is written
