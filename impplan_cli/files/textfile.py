@@ -63,7 +63,9 @@ def parse_yaml(text: str, *, path: str | Path, what: str = "not valid YAML") -> 
     import yaml
 
     try:
-        return yaml.load(text, Loader=_loader())  # a SafeLoader subclass
+        data = yaml.load(text, Loader=_loader())  # a SafeLoader subclass
+        _check_expansion(data, what, path)
+        return data
     except RecursionError:
         raise _too_deep(what, path) from None
     except ValueError as err:  # e.g. an integer of more digits than Python converts
@@ -73,6 +75,47 @@ def parse_yaml(text: str, *, path: str | Path, what: str = "not valid YAML") -> 
         problem = getattr(err, "problem", None) or str(err).splitlines()[0]
         where = f"line {mark.line + 1}: {problem}" if mark is not None else problem
         raise ConfigError(what, value=where, path=path) from None
+
+
+MAX_YAML_VALUES = 10_000_000
+"""The most values a YAML input may hold once its aliases are expanded: a few kilobytes of
+nested aliases (``&a [*b, *b, ...]``) make billions, which every later step (a message that
+shows the value, a copy) would expand."""
+
+
+def _check_expansion(data: Any, what: str, path: str | Path) -> None:
+    """Raise ConfigError if ``data`` holds itself or, with its aliases expanded, more than
+    :data:`MAX_YAML_VALUES` values (counted once per shared list or mapping)."""
+    sizes: dict[int, int] = {}
+    active: set[int] = set()
+    stack: list[tuple[Any, bool]] = [(data, False)]
+    while stack:
+        node, done = stack.pop()
+        if not isinstance(node, (list, dict)):
+            continue
+        key = id(node)
+        children = list(node.values()) + list(node) if isinstance(node, dict) else node
+        if done:
+            active.discard(key)
+            size = 1 + sum(sizes.get(id(c), 1) for c in children)
+            sizes[key] = size
+            if size > MAX_YAML_VALUES:
+                raise ConfigError(
+                    what,
+                    value=f"its aliases expand to more than {MAX_YAML_VALUES:,} values",
+                    path=path,
+                    hint="write the values out, or use fewer aliases (*name)",
+                )
+            continue
+        if key in active:
+            raise ConfigError(
+                what, value="an alias refers to itself", path=path, hint="remove the loop"
+            )
+        if key in sizes:
+            continue
+        active.add(key)
+        stack.append((node, True))
+        stack.extend((c, False) for c in children)
 
 
 def load_yaml(path: str | Path) -> Any:

@@ -394,3 +394,54 @@ def test_force_does_not_replace_a_named_pipe_or_a_device(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]
     with pytest.raises(ConfigError, match="the output is a character device, not a file"):
         check_outputs("/dev/null", force=True)  # refused before anything is written
+
+
+def _laughs() -> str:
+    """Nine levels of nine aliases: a few hundred bytes of YAML that expand to 9**9 texts."""
+    items = ['&a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
+    items += [f"&a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, 9)]
+    return "[" + ", ".join(items) + "]"
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "args"),
+    [
+        ("limits.yaml", "l_d: {}\n", [*PLAN, "--limits", "{}"]),
+        ("bounds.yaml", "- {{t: 0, b: {}}}\n", [*PLAN[:7], "--bounds", "{}", "--duration", "1"]),
+        ("profile.yaml", "measured: {{pose: {}}}\n", ["errors", "LOG", "--profile", "{}"]),
+        ("config.yaml", "walk-rough:\n  robot:\n    m: {}\n", ["simulate", "walk-rough"]),
+    ],
+)
+def test_yaml_aliases_that_expand_to_billions(
+    tmp_path: Path, name: str, text: str, args: list[str]
+) -> None:
+    """Refused as read: a message showing the value, or a copy, expanded it without end (a
+    kilobyte file held a command for minutes and gigabytes). A subprocess with a time limit:
+    without the check the command does not end."""
+    import subprocess
+    import sys
+
+    path = tmp_path / name
+    path.write_text(text.format(_laughs()))
+    args = [
+        a.replace("{}", str(path)).replace("LOG", str(SAMPLES / "walk-rough.mcap")) for a in args
+    ]
+    if args[0] == "simulate":
+        args += ["-o", str(tmp_path / "w.mcap"), "--config", str(path)]
+    run = subprocess.run(
+        [sys.executable, "-m", "impplan_cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert run.returncode == 2, run.stderr
+    assert f"{path}: " in run.stderr
+    assert "its aliases expand to more than 10,000,000 values" in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1, run.stderr
+
+
+def test_a_yaml_alias_that_holds_itself(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "limits.yaml"
+    path.write_text("l_d: &a [1, *a]\n")
+    _exit2([*PLAN, "--limits", str(path)], capsys, "not valid YAML (an alias refers to itself)")
