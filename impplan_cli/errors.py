@@ -21,6 +21,8 @@ class ImpplanError(Exception):
     """
 
     exit_code = 2
+    max_value_chars: int | None = None
+    """The longest value shown (None: all of it)."""
 
     def __init__(
         self,
@@ -41,7 +43,7 @@ class ImpplanError(Exception):
         """The one-line message, without the ``Error:`` prefix."""
         text = f"{self.path}: {self.what}" if self.path else self.what
         if self.value is not None:
-            text += f" ({self.value})"
+            text += f" ({_shortened(str(self.value), self.max_value_chars)})"
         if self.hint:
             text += f"; {self.hint}"
         return " ".join(text.split())
@@ -49,6 +51,15 @@ class ImpplanError(Exception):
 
 class InputError(ImpplanError):
     """Bad input from the user: a file, an option or a value."""
+
+    max_value_chars = 400  # a value of a million numbers is no message
+
+
+def _shortened(text: str, most: int | None) -> str:
+    """``text``, or its start and how long it is when longer than ``most`` characters."""
+    if most is None or len(text) <= most:
+        return text
+    return f"{text[:most]}... ({len(text):,} characters in all)"
 
 
 class LogError(InputError):

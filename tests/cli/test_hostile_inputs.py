@@ -445,3 +445,14 @@ def test_a_yaml_alias_that_holds_itself(tmp_path: Path, capsys: pytest.CaptureFi
     path = tmp_path / "limits.yaml"
     path.write_text("l_d: &a [1, *a]\n")
     _exit2([*PLAN, "--limits", str(path)], capsys, "not valid YAML (an alias refers to itself)")
+
+
+def test_a_huge_value_is_shortened_in_the_message(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The message showed all 100 000 numbers: one line of 400 kB."""
+    path = tmp_path / "errors.json"
+    path.write_text(json.dumps({"x0_max": [0.1] * 100_000, "xdot0_max": [0.1] * 6}))
+    err = _exit2(["plan", "--errors", str(path), *PLAN[5:]], capsys, "needs 6 values, got 100000")
+    assert "... (399,999 characters in all)" in err
+    assert len(err) < 1000
