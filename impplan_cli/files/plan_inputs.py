@@ -24,10 +24,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from impplan_cli.core.planning.limits import PLANNED_RANGE
 from impplan_cli.core.planning.planner import Limits
 from impplan_cli.core.planning.schedule import BoundsTable
 from impplan_cli.errors import ConfigError
-from impplan_cli.files.textfile import load_json, load_yaml
+from impplan_cli.files.textfile import kind_of, load_json, load_yaml
 from impplan_cli.naming import AXES
 
 FloatArray = NDArray[np.float64]
@@ -91,7 +92,7 @@ def _order() -> str:
 
 def _mapping(data: Any, *, what: str, path: str | Path) -> Mapping[str, Any]:
     if not isinstance(data, Mapping):
-        raise ConfigError(f"{what} must be a mapping", value=type(data).__name__, path=path)
+        raise ConfigError(f"{what} must be a mapping", value=kind_of(data), path=path)
     return data
 
 
@@ -177,7 +178,7 @@ def load_bounds(path: str | Path) -> BoundsTable:
     if not isinstance(data, list):
         raise ConfigError(
             "a bounds file must be a list of {t: seconds, b: [six bounds]} rows",
-            value=type(data).__name__,
+            value=kind_of(data),
             path=path,
         )
     rows: list[tuple[float, tuple[float, ...]]] = []
@@ -329,14 +330,14 @@ def load_inertia_matrix(path: str | Path) -> FloatArray:
     n = len(AXES)
     shape_hint = f"a {n}x{n} nested list, rows and columns in axis order {' '.join(AXES)}"
     if not isinstance(data, list) or len(data) != n:
-        size = f"{len(data)} rows" if isinstance(data, list) else type(data).__name__
+        size = f"{len(data)} rows" if isinstance(data, list) else kind_of(data)
         raise ConfigError(
             f"the inertia matrix must be {n}x{n}", value=size, path=path, hint=shape_hint
         )
     rows = []
     for i, row in enumerate(data):
         if not isinstance(row, list) or len(row) != n:
-            size = f"{len(row)} values" if isinstance(row, list) else type(row).__name__
+            size = f"{len(row)} values" if isinstance(row, list) else kind_of(row)
             raise ConfigError(
                 f"row {AXES[i]} of the inertia matrix must have {n} values",
                 value=size,
@@ -346,7 +347,22 @@ def load_inertia_matrix(path: str | Path) -> FloatArray:
         rows.append(
             [_number(v, name=f"row {AXES[i]} of the inertia matrix", path=path) for v in row]
         )
+    matrix = np.array(rows, dtype=np.float64)
+    lo, hi = PLANNED_RANGE["m"]
+    diagonal = np.diagonal(matrix)
+    tiny = (diagonal > 0.0) & (diagonal < lo)  # <= 0 is not positive definite, said below
+    if np.abs(matrix).max() > hi or tiny.any():
+        if np.abs(matrix).max() > hi:
+            i, j = (int(v) for v in np.unravel_index(int(np.argmax(np.abs(matrix))), matrix.shape))
+        else:
+            i = j = int(np.flatnonzero(tiny)[0])
+        raise ConfigError(
+            f"entry [{AXES[i]}, {AXES[j]}] of the inertia matrix is outside the range a plan takes",
+            value=f"{matrix[i, j]:g}",
+            path=path,
+            hint=f"give diagonal entries {lo:g} .. {hi:g} in kg, kg m, kg m^2 (is it in kg?)",
+        )
     try:
-        return check_matrix(np.array(rows, dtype=np.float64), "the inertia matrix")
+        return check_matrix(matrix, "the inertia matrix")
     except ConfigError as err:
         raise ConfigError(err.what, value=err.value, hint=err.hint, path=path) from None

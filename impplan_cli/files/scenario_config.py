@@ -22,6 +22,13 @@ from impplan_cli.errors import ConfigError
 from impplan_cli.naming import AXES
 from impplan_cli.outputs import note_input
 
+MAX_VALUE = 1e9
+"""The largest magnitude of a simulation parameter other than a time: far above any robot's
+(kg, N/m, N s), far below where the model's products overflow."""
+MAX_SAMPLES = 50_000_000
+"""The most samples a simulated log may have: about 35 h at 400 Hz, some 9 GB while it is built
+(about 170 bytes a sample); far longer is a mistyped duration (1e9 s would need terabytes)."""
+
 ITEM_SCHEMAS: dict[str, dict[str, Any]] = {
     "step_forces": {"axis": "x", "start_s": 0.0, "duration_s": 1.0, "force": 0.0},
     "obstacles": {
@@ -240,12 +247,32 @@ def check_values(cfg: Mapping[str, Any], name: str, path: Path | None) -> None:
         for v in values:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise bad(key, v, "positive")
+            at_most(key, v)
 
     def non_negative(key: str, value: Any) -> None:
         values = value if isinstance(value, list) else [value]
         for v in values:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise bad(key, v, "zero or positive")
+            at_most(key, v)
+
+    def at_most(key: str, v: float) -> None:
+        """A time (a key in s) spans at most the longest log; any other value, MAX_VALUE."""
+        rate = cfg["rate_hz"]
+        timed = key.endswith("_s") and isinstance(rate, (int, float)) and 0 < rate < math.inf
+        most = MAX_SAMPLES / float(rate) if timed else MAX_VALUE
+        if abs(v) <= most:
+            return
+        if not timed:
+            raise bad(key, v, f"at most {most:g}", hint="is it in SI units (docs/simulate.md)?")
+        raise bad(
+            key,
+            v,
+            f"at most {most:g} s at {rate:g} Hz ({MAX_SAMPLES:,} samples, the longest log)",
+            hint="simulate a shorter log (--duration S), or several"
+            if key == "duration_s"
+            else "is it in s (docs/simulate.md)?",
+        )
 
     def whole(key: str, value: Any, low: int) -> None:
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
@@ -257,11 +284,16 @@ def check_values(cfg: Mapping[str, Any], name: str, path: Path | None) -> None:
         positive("duration_s", cfg["duration_s"])
     positive("rate_hz", cfg["rate_hz"])
     period = 1e9 / float(cfg["rate_hz"])
-    if abs(period - round(period)) > 1e-3:
+    if not 1.0 <= period < 2**63 or abs(period - round(period)) > 1e-3:
         raise bad("rate_hz", cfg["rate_hz"], "a rate whose period is a whole number of ns")
     if cfg["duration_s"] is not None and cfg["duration_s"] < 2 * period * 1e-9:
         raise bad("duration_s", cfg["duration_s"], "at least two samples long")
+    if cfg["duration_s"] is not None:
+        at_most("duration_s", cfg["duration_s"])  # again, now that rate_hz is known good
     positive("robot.m", cfg["robot"]["m"])
+    for key in ("x", "xdot"):
+        for v in cfg["initial_error"][key]:
+            at_most(f"initial_error.{key}", v)
     non_negative("robot.d_intrinsic", cfg["robot"]["d_intrinsic"])
     for gains in ("gains", "gains_high"):
         if gains in cfg:
@@ -271,6 +303,18 @@ def check_values(cfg: Mapping[str, Any], name: str, path: Path | None) -> None:
     non_negative("walk.speed_mps", walk["speed_mps"])
     positive("walk.height_m", walk["height_m"])
     positive("walk.gait_frequency_hz", walk["gait_frequency_hz"])
+    if walk["gait_frequency_hz"] < cfg["rate_hz"] / MAX_SAMPLES:
+        raise bad(
+            "walk.gait_frequency_hz",
+            walk["gait_frequency_hz"],
+            f"at least {cfg['rate_hz'] / MAX_SAMPLES:g} Hz: a stride within the longest log",
+        )
+    if walk["gait_frequency_hz"] > cfg["rate_hz"] / 2:
+        raise bad(
+            "walk.gait_frequency_hz",
+            walk["gait_frequency_hz"],
+            f"at most half of rate_hz ({cfg['rate_hz']:g} Hz): a step lasts two samples or more",
+        )
     for key in (
         "sway_m",
         "bounce_m",
@@ -346,6 +390,21 @@ def _check_identify(
     if not isinstance(values, list) or not values:
         raise bad("controller_damping", values, "a non-empty list of numbers")
     non_negative("controller_damping", values)
+    trials = cfg["repetitions"] * len(cfg["stiffness"])
+    trials *= sum(len(cfg["displacements"].get(axis) or ()) for axis in AXES[:3])
+    if trials > MAX_SAMPLES:  # each is one sample or more: listed, they would fill memory
+        raise bad("repetitions", cfg["repetitions"], f"at most {MAX_SAMPLES:,} trials in all")
+    if cfg["duration_s"] is None:  # the log is as long as its trials: at most the longest
+        each = cfg["ramp_s"] + cfg["hold_s"] + cfg["free_s"]
+        each += cfg["push_s"] if cfg["protocol"] == "push" else 0.0
+        if trials * each * cfg["rate_hz"] > MAX_SAMPLES:
+            raise bad(
+                "trials",
+                f"{trials} of {each:g} s",
+                f"at most {MAX_SAMPLES / cfg['rate_hz']:g} s in all ({MAX_SAMPLES:,} samples)",
+                hint="give fewer repetitions, stiffness values or displacements, shorter "
+                "ramp_s, hold_s or free_s, or a --duration",
+            )
     if cfg["protocol"] == "push" and cfg["hold_s"] < 0.15:
         raise bad(
             "hold_s",

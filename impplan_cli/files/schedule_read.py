@@ -320,7 +320,16 @@ def d_intrinsic_of(value: Any, path: str | Path) -> FloatArray | None:
         return None
     from impplan_cli.files.plan_inputs import six_numbers
 
-    return np.array(six_numbers(value, name="d_intrinsic", path=path))
+    out = np.array(six_numbers(value, name="d_intrinsic", path=path))
+    if (out < 0.0).any():
+        j = int(np.argmin(out))
+        raise ConfigError(
+            f"the schedule's d_intrinsic on {AXES[j]} must be >= 0",
+            value=f"{out[j]:g}",
+            path=path,
+            hint="a negative intrinsic damping is not physical; plan again, or give 0",
+        )
+    return out
 
 
 def _axis_series(value: Any, name: str, axis: str, n: int, path: str | Path) -> NDArray[Any]:
@@ -489,9 +498,17 @@ def _scalar(value: Any, name: str, path: str | Path) -> float:
 def _float_array(value: Any, name: str, path: str | Path) -> FloatArray:
     if not isinstance(value, list) or not value:
         raise ConfigError(f"{name} must be a non-empty list of numbers", path=path)
-    raw = np.array(value)
-    if raw.dtype.kind not in "if":  # numpy found something other than numbers
-        raise ConfigError(f"{name} must be numbers", path=path)
+    try:
+        raw = np.array(value)
+    except ValueError:  # lists of different lengths
+        raw = np.array([None])
+    if raw.ndim != 1 or raw.dtype.kind not in "if":  # nested lists, or not numbers
+        raise ConfigError(
+            f"{name} must be a list of numbers",
+            value=repr(value)[:60],
+            path=path,
+            hint="one number per sample, e.g. [0.0, 0.0025, 0.005]",
+        )
     arr = raw.astype(np.float64, copy=False)
     if name == "t":
         check_times(arr, path)

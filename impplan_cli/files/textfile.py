@@ -40,12 +40,18 @@ def read_text(path: str | Path, *, limit: int = MAX_TEXT_BYTES) -> str:
                 path=path,
                 hint="give the input file itself (not a device or a log)",
             )
-        return raw.decode("utf-8")
+        return raw.decode("utf-8-sig")  # a byte-order mark (as some editors write) is no text
     except FileNotFoundError:
         raise InputError("no such file", path=path, hint="check the path") from None
-    except (OSError, UnicodeDecodeError) as err:
-        reason = err.strerror if isinstance(err, OSError) else "not UTF-8 text"
-        raise InputError("cannot read the file", value=reason, path=path) from None
+    except UnicodeDecodeError as err:
+        raise InputError(
+            "cannot read the file",
+            value="not UTF-8 text",
+            path=path,
+            hint=f"byte {err.start} is not UTF-8: give a text file, saved as UTF-8",
+        ) from None
+    except OSError as err:
+        raise InputError("cannot read the file", value=err.strerror, path=path) from None
 
 
 def parse_yaml(text: str, *, path: str | Path, what: str = "not valid YAML") -> Any:
@@ -57,7 +63,9 @@ def parse_yaml(text: str, *, path: str | Path, what: str = "not valid YAML") -> 
     import yaml
 
     try:
-        return yaml.load(text, Loader=_loader())  # a SafeLoader subclass
+        data = yaml.load(text, Loader=_loader())  # a SafeLoader subclass
+        _check_expansion(data, what, path)
+        return data
     except RecursionError:
         raise _too_deep(what, path) from None
     except ValueError as err:  # e.g. an integer of more digits than Python converts
@@ -67,6 +75,47 @@ def parse_yaml(text: str, *, path: str | Path, what: str = "not valid YAML") -> 
         problem = getattr(err, "problem", None) or str(err).splitlines()[0]
         where = f"line {mark.line + 1}: {problem}" if mark is not None else problem
         raise ConfigError(what, value=where, path=path) from None
+
+
+MAX_YAML_VALUES = 10_000_000
+"""The most values a YAML input may hold once its aliases are expanded: a few kilobytes of
+nested aliases (``&a [*b, *b, ...]``) make billions, which every later step (a message that
+shows the value, a copy) would expand."""
+
+
+def _check_expansion(data: Any, what: str, path: str | Path) -> None:
+    """Raise ConfigError if ``data`` holds itself or, with its aliases expanded, more than
+    :data:`MAX_YAML_VALUES` values (counted once per shared list or mapping)."""
+    sizes: dict[int, int] = {}
+    active: set[int] = set()
+    stack: list[tuple[Any, bool]] = [(data, False)]
+    while stack:
+        node, done = stack.pop()
+        if not isinstance(node, (list, dict)):
+            continue
+        key = id(node)
+        children = list(node.values()) + list(node) if isinstance(node, dict) else node
+        if done:
+            active.discard(key)
+            size = 1 + sum(sizes.get(id(c), 1) for c in children)
+            sizes[key] = size
+            if size > MAX_YAML_VALUES:
+                raise ConfigError(
+                    what,
+                    value=f"its aliases expand to more than {MAX_YAML_VALUES:,} values",
+                    path=path,
+                    hint="write the values out, or use fewer aliases (*name)",
+                )
+            continue
+        if key in active:
+            raise ConfigError(
+                what, value="an alias refers to itself", path=path, hint="remove the loop"
+            )
+        if key in sizes:
+            continue
+        active.add(key)
+        stack.append((node, True))
+        stack.extend((c, False) for c in children)
 
 
 def load_yaml(path: str | Path) -> Any:
@@ -86,14 +135,32 @@ def parse_json(text: str, *, path: str | Path, what: str = "not valid JSON") -> 
         ConfigError: ``what``, with the line on a syntax error; nesting too deep; a number
             too long to convert.
     """
+    if not text.strip():
+        raise ConfigError(what, value="the file is empty", path=path)
     try:
         return json.loads(text)
     except json.JSONDecodeError as err:
-        raise ConfigError(what, value=f"line {err.lineno}", path=path) from None
+        where = f"line {err.lineno} column {err.colno}: {err.msg}"
+        raise ConfigError(what, value=where, path=path) from None
     except RecursionError:
         raise _too_deep(what, path) from None
     except ValueError as err:  # e.g. an integer of more digits than Python converts
         raise ConfigError(what, value=str(err).split(":")[0][:100], path=path) from None
+
+
+def kind_of(value: Any) -> str:
+    """What a parsed JSON/YAML value is, in the words of those formats (for messages):
+    ``"a list"``, ``"empty or null"``, ..."""
+    if value is None:
+        return "empty or null"
+    kinds: tuple[tuple[Any, str], ...] = (
+        (bool, "true or false"),
+        (int | float, "a number"),
+        (str, "a text"),
+        (list, "a list"),
+        (dict, "a mapping"),
+    )
+    return next((name for cls, name in kinds if isinstance(value, cls)), type(value).__name__)
 
 
 def _too_deep(what: str, path: str | Path) -> ConfigError:
