@@ -144,9 +144,8 @@ def _from_npz(path: str | Path) -> Schedule:
             continue
         kind = _NPZ_KINDS.get(name, "f")
         if arr.ndim != 2 or arr.shape[1] != len(AXES) or arr.shape[0] not in (1, n):
-            raise ConfigError(
-                f"{name} must be ({n}, 6) or (1, 6)", value=f"shape {arr.shape}", path=path
-            )
+            shapes = "(1, 6)" if n == 1 else f"({n}, 6) or (1, 6)"
+            raise ConfigError(f"{name} must be {shapes}", value=f"shape {arr.shape}", path=path)
         if arr.dtype.kind != kind and not (kind == "i" and arr.dtype.kind == "u"):
             raise ConfigError(f"{name} has the wrong type", value=str(arr.dtype), path=path)
         if name == "limit":
@@ -586,8 +585,9 @@ def matrices_of(value: Any, n: int, path: str | Path) -> dict[str, FloatArray] |
         except (TypeError, ValueError):
             raise ConfigError(f"matrices.{name} must be numbers", path=path) from None
         if arr.ndim != 3 or arr.shape[1:] != (len(AXES), len(AXES)) or arr.shape[0] not in (1, n):
+            shapes = "(1, 6, 6)" if n == 1 else f"({n}, 6, 6) or (1, 6, 6)"
             raise ConfigError(
-                f"matrices.{name} must be ({n}, 6, 6) or (1, 6, 6)",
+                f"matrices.{name} must be {shapes}",
                 value=f"shape {arr.shape}",
                 path=path,
             )

@@ -61,11 +61,14 @@ def test_errors_ten_times_the_bound() -> None:
     x0 = np.array([0.5, 0.01, 0.39, 0.0, 0.0, 6.0])
     warnings = errors_beyond_bounds(x0, b)
     assert len(warnings) == 2
-    assert warnings[0].startswith("x0_max on x is 0.5 m, 12x its bound b 0.04 m")
+    assert warnings[0].startswith("x0_max on x is 0.5 m, 12.5x its bound b 0.04 m")
     assert warnings[1].startswith("x0_max on yaw is 6 rad, 12x its bound b 0.5 rad")
     # over time the smallest bound is the one compared
     rows = np.vstack([b, b * 0.1])
     assert len(errors_beyond_bounds([0.05, 0, 0, 0, 0, 0], rows)) == 1
+    # a ratio of many digits is told in three
+    (huge,) = errors_beyond_bounds([1e160, 0, 0, 0, 0, 0], b)
+    assert huge.startswith("x0_max on x is 1e+160 m, 2.5e+161x its bound b 0.04 m")
 
 
 def test_limits_of_plausibility_are_the_largest_value_over_time() -> None:

@@ -336,3 +336,16 @@ def test_an_mcap_that_is_no_schedule_is_one_error(tmp_path: Path) -> None:
     cut.write_bytes(write_schedule(planned(50), tmp_path / "p.mcap").read_bytes()[:300])
     with pytest.raises(ConfigError):
         read_schedule(cut)
+
+
+def test_a_one_sample_schedule_of_the_wrong_shape_names_the_one_shape(tmp_path: Path) -> None:
+    path = write_schedule(planned(), tmp_path / "plan.npz")
+    with np.load(path, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    n = len(arrays["t"])
+    one = {k: (v[:1] if v.ndim and v.shape[0] == n else v) for k, v in arrays.items()}
+    one["d"] = arrays["d"][:2]
+    bad = tmp_path / "one.npz"
+    np.savez(bad, **one)
+    with pytest.raises(ConfigError, match=r"d must be \(1, 6\) \(shape \(2, 6\)\)"):
+        read_schedule(bad)

@@ -54,7 +54,7 @@ def errors_beyond_bounds(x0_max: ArrayLike, b: ArrayLike) -> list[str]:
     x0 = np.asarray(x0_max, dtype=np.float64)
     low = np.min(np.atleast_2d(np.asarray(b, dtype=np.float64)), axis=0)
     return [
-        f"x0_max on {axis} is {x0[i]:g} {unit('b', axis)}, {x0[i] / low[i]:.0f}x its bound b "
+        f"x0_max on {axis} is {x0[i]:g} {unit('b', axis)}, {x0[i] / low[i]:.3g}x its bound b "
         f"{low[i]:g} {unit('b', axis)}: are the errors and the bounds in the same units "
         f"(m for x y z, rad for roll pitch yaw)?"
         for i, axis in enumerate(AXES)
