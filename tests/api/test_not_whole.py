@@ -32,7 +32,7 @@ def test_identify_on_a_log_cut_short_says_so_beside_what_failed(tmp_path: Path) 
         identify([cut])
     message = caught.value.message
     assert "not separately identifiable" in message
-    assert f"Note: {cut.name} was not read whole: truncated (cut short at byte" in message
+    assert f"Note: what was read of {cut.name}: truncated (cut short at byte" in message
     assert str(caught.value) == message  # the exception's text is the whole line
     # the whole log fits, without any note
     assert identify([SAMPLES / "identify.mcap"]).logs[0].recovered == ()
@@ -51,12 +51,30 @@ def test_an_error_after_the_log_is_read_names_what_was_lost(
     with pytest.raises(SignalError) as caught:
         compute_errors(cut, start_s=end + 1.0, end_s=end + 3.0)
     assert "empty window" in caught.value.message
-    assert f"Note: {cut.name} was not read whole:" in caught.value.message
+    assert f"Note: what was read of {cut.name}:" in caught.value.message
     assert compute_errors(SAMPLES / log, start_s=end + 1.0, end_s=end + 3.0).data.recovered == ()
     with pytest.raises(SignalError) as whole:
         compute_errors(SAMPLES / log, start_s=2000.0, end_s=2500.0)
     assert "empty window" in whole.value.message
     assert "Note:" not in whole.value.message
+
+
+def test_a_bag_folder_with_a_copy_of_its_storage_file_says_why_time_goes_back(
+    tmp_path: Path,
+) -> None:
+    import shutil
+
+    bag = tmp_path / "walk"
+    shutil.copytree(SAMPLES / "walk-rough-ros2-mcap", bag)
+    storage = next(bag.glob("*.mcap"))
+    shutil.copy(storage, bag / f"{storage.stem}_1.mcap")
+    with pytest.raises(SignalError) as caught:
+        compute_errors(bag)
+    assert "timestamps go backwards" in caught.value.message
+    assert (
+        f"Note: what was read of walk: metadata.yaml does not list {storage.stem}_1.mcap"
+        in caught.value.message
+    )
 
 
 def test_a_note_the_message_gives_already_is_not_repeated(tmp_path: Path) -> None:
@@ -94,7 +112,7 @@ def test_the_command_prints_it_on_its_one_error_line(tmp_path: Path) -> None:
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1, done.stderr
     assert lines[0].startswith("Error: ")
-    assert f"{cut.name} was not read whole" in lines[0]
+    assert f"what was read of {cut.name}" in lines[0]
     assert "Traceback" not in done.stderr
 
 
@@ -115,5 +133,5 @@ def test_only_the_logs_read_within_the_call_are_told() -> None:
     with pytest.raises(InputError) as caught:
         step(True)
     assert caught.value.message == (
-        "no trials found. Note: inside.mcap was not read whole: cut short at byte 10"
+        "no trials found. Note: what was read of inside.mcap: cut short at byte 10"
     )

@@ -74,7 +74,7 @@ def tell_not_whole(err: ImpplanError, path: str | Path, recovered: Sequence[Reco
     (trials, a signal or samples cut off)."""
     notes = [r.note for r in recovered if r.note not in err.message]
     if notes:
-        err.add_context(f"{Path(path).name} was not read whole: {'; '.join(notes)}")
+        err.add_context(f"what was read of {Path(path).name}: {'; '.join(notes)}")
 
 
 def header_cut(path: Path, magic: bytes, ros1: bool) -> int | None:

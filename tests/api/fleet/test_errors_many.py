@@ -232,4 +232,4 @@ def test_a_log_cut_short_that_fails_on_a_worker_says_it_was_not_whole(
     failed = dict(result.failed)
     assert set(failed) == {str(cut)}, failed
     assert "empty window" in failed[str(cut)]
-    assert "Note: cut.mcap was not read whole: truncated" in failed[str(cut)]
+    assert "Note: what was read of cut.mcap: truncated" in failed[str(cut)]
