@@ -386,6 +386,7 @@ def tolerant_reader_class(base: type[Any]) -> type[Any]:
 
         on_bad_chunk: Callable[[Any, Exception], None] | None = None
         on_bad_record: Callable[[Any, Any, Exception], None] | None = None
+        current_chunk: tuple[int, BytesIO]  # rosbags': the chunk read last, decompressed
 
         def messages(
             self,
@@ -400,24 +401,29 @@ def tolerant_reader_class(base: type[Any]) -> type[Any]:
             infos = {info.pos: info for info in self.chunk_infos}
             bad: set[int] = set()
             indexes = [self.indexes[x.id] for x in connections]
+            record = self._record
             for entry in heapq.merge(*indexes):
                 if start is not None and entry.time < start:
                     continue
                 if stop is not None and entry.time >= stop:
                     return
-                if entry.chunk_pos in bad:
+                pos = entry.chunk_pos
+                if self.current_chunk[0] == pos:  # most messages: the chunk read last
+                    buf = self.current_chunk[1]
+                elif pos in bad:
                     continue
+                else:
+                    try:
+                        buf = self._chunk(pos)
+                    except Exception as err:
+                        if self.on_bad_chunk is None:
+                            raise
+                        bad.add(pos)
+                        self.current_chunk = (-1, BytesIO())
+                        self.on_bad_chunk(infos[pos], err)
+                        continue
                 try:
-                    buf = self._chunk(entry.chunk_pos)
-                except Exception as err:
-                    if self.on_bad_chunk is None:
-                        raise
-                    bad.add(entry.chunk_pos)
-                    self.current_chunk = (-1, BytesIO())
-                    self.on_bad_chunk(infos[entry.chunk_pos], err)
-                    continue
-                try:
-                    conn, data = self._record(buf, entry, connmap)
+                    conn, data = record(buf, entry, connmap)
                 except Exception as err:
                     if self.on_bad_record is None:
                         raise
@@ -426,15 +432,14 @@ def tolerant_reader_class(base: type[Any]) -> type[Any]:
                 yield conn, entry.time, data
 
         def _chunk(self, pos: int) -> BytesIO:
-            """The decompressed chunk at ``pos`` (the last one read is kept)."""
+            """The decompressed chunk at ``pos``, kept as the current one."""
             assert self.bio is not None
-            if self.current_chunk[0] != pos:
-                self.current_chunk[1].close()
-                chunk = self.chunks[pos]
-                self.bio.seek(chunk.datapos)
-                raw = chunk.decompressor(r1.read_bytes(self.bio, chunk.datasize))
-                self.current_chunk = (pos, BytesIO(raw))
-            buf: BytesIO = self.current_chunk[1]
+            self.current_chunk[1].close()
+            chunk = self.chunks[pos]
+            self.bio.seek(chunk.datapos)
+            raw = chunk.decompressor(r1.read_bytes(self.bio, chunk.datasize))
+            buf = BytesIO(raw)
+            self.current_chunk = (pos, buf)
             return buf
 
         @staticmethod
