@@ -303,7 +303,9 @@ def replay_log(
         msg_dirs=msg_dirs,
         progress=progress,
         held=("inertia", "gains"),
-        optional=("gains",) if logged_gains is not None else (),
+        # events only mark the report and place contact hints: a shared profile's events entry
+        # may name a topic this log lacks (a walking log)
+        optional=("events", "gains") if logged_gains is not None else ("events",),
         strict=strict,
         keep_position=True,  # where a contact's surface is fixed (the contact hints)
     )

@@ -478,25 +478,40 @@ def load_companions(
     msg_dirs: Sequence[str | Path] = (),
     progress: ProgressCallback | None = None,
     strict: bool = False,
+    optional: Sequence[str] = (),
 ) -> Companions:
     """Read only ``keys`` of inertia, gains and events from a log (its poses need not exist).
+
+    ``optional`` are keys the caller can do without (the events of an inertia log, which
+    ``plan`` reads only for bounds events): a profile's entry for one whose topic the log lacks
+    is not read, and is marked ``not_in_log`` in :attr:`Companions.source`
+    (:func:`source_notes` words it), as :func:`load_tracking` does.
 
     Raises:
         LogError, SignalError, ConfigError: Bad log or bad signals.
     """
     with open_log(log_path, distro=distro, msg_dirs=msg_dirs, strict=strict) as log:
         prof = resolve_profile(log, profile, overrides=overrides)
-        specs = {k: spec for k in keys if _wanted(log, spec := prof.get(k)) and spec is not None}
+        absent = {k: spec for k in optional if k in keys and _absent(log, spec := prof.get(k))}
+        specs = {
+            k: spec
+            for k in keys
+            if k not in absent and _wanted(log, spec := prof.get(k)) and spec is not None
+        }
         series = extract(log, specs, time=prof.time, progress=progress) if specs else {}
         t0_ns, path, recovered = log.start_ns, log.path, tuple(log.recovered)
     read_not_whole(path, recovered)
+    source: dict[str, Any] = {key: spec.describe() for key, spec in specs.items()}
+    for key, spec in absent.items():
+        assert spec is not None  # _absent holds only for an entry
+        source[key] = {**spec.describe(), "not_in_log": True}
     return Companions(
         path=path,
         t0_ns=t0_ns,
         inertia=_vectors(series.get("inertia"), t0_ns),
         gains=_vectors(series.get("gains"), t0_ns),
         events=_events(series.get("events"), t0_ns, prof.event_patterns),
-        source={key: spec.describe() for key, spec in specs.items()},
+        source=source,
         recovered=recovered,
     )
 

@@ -261,6 +261,48 @@ def test_entries_a_command_does_not_need_may_name_absent_topics(
         compute_errors(log, overrides=[parse_signal_option("gains=/impedance/gainz")])
 
 
+def test_plan_and_replay_do_without_the_events_topic_a_walking_log_lacks(tmp_path: Path) -> None:
+    """The shared profile of docs/profiles.md names the events topic of identification logs:
+    plan --inertia-log (events only for bounds events) and replay (events only mark the
+    report) note it on a walking log, as errors does; --bounds LOG, which needs them, refuses."""
+    from impplan_cli.api.plan import plan
+    from impplan_cli.api.plan.options import LogOptions
+    from impplan_cli.api.replay import replay_log
+    from impplan_cli.api.simulate import simulate
+
+    log = tmp_path / "walk.mcap"
+    simulate("walk-rough", log, duration_s=1.0)
+    profile = tmp_path / "p.yaml"
+    profile.write_text(
+        "inertia: {topic: /impedance/inertia}\ngains: {topic: /impedance/gains}\n"
+        "events: {topic: /experiment/event}\n"
+    )
+    note = (
+        "the profile's events entry names /experiment/event, which this log does not have "
+        "(not needed here)"
+    )
+    six = {
+        "x0_max": [0.02, 0.015, 0.007, 0.015, 0.01, 0.01],
+        "xdot0_max": [0.2, 0.14, 0.07, 0.4, 0.14, 0.14],
+        "b": [0.04, 0.04, 0.04, 0.5236, 0.5236, 0.5236],
+    }
+    options = LogOptions(profile=profile)
+    planned = plan(inertia_log=log, log_options=options, **six)  # type: ignore[arg-type]
+    assert f"walk.mcap: {note}" in planned.warnings
+    assert len(planned.schedule.t) > 1  # the inertia was read from the log
+    replayed = replay_log(log, planned.schedule, profile=profile)
+    assert note in replayed.warnings
+    assert replayed.data.source["events"]["not_in_log"] is True
+    with pytest.raises(SignalError, match=r"topic not in log \(/experiment/event\)"):
+        plan(
+            x0_max=six["x0_max"],
+            xdot0_max=six["xdot0_max"],
+            inertia_log=log,
+            bounds=log,
+            log_options=options,
+        )
+
+
 @pytest.mark.parametrize(
     ("text", "message"),
     [

@@ -162,7 +162,9 @@ def read_inertia(
             )
         return constant_inertia(six(inertia, "inertia"), None, ts, duration, bounds, inputs)
 
-    data = load_log(inertia_log, opts, progress, inputs=inputs)
+    # its events are read for bounds events only: a shared profile's events entry may name a
+    # topic this log lacks (a walking log, where only identification logs record events)
+    data = load_log(inertia_log, opts, progress, inputs=inputs, optional=("events",))
     series = data.inertia
     if series is None or len(series.t) == 0:
         raise SignalError(

@@ -112,10 +112,12 @@ def load_log(
     progress: ProgressCallback | None,
     keys: tuple[str, ...] = ("inertia", "events"),
     inputs: dict[str, Any] | None = None,
+    optional: tuple[str, ...] = (),
 ) -> Any:
     """The companion signals ``keys`` of a log (:func:`~impplan_cli.signals.load.load_companions`),
-    noting in ``inputs`` what was recovered of a log that is not whole."""
-    from impplan_cli.signals.load import load_companions
+    noting in ``inputs`` what was recovered of a log that is not whole, and, among its
+    warnings, the profile's entries of ``optional`` keys whose topics the log lacks."""
+    from impplan_cli.signals.load import load_companions, source_notes
 
     data = load_companions(
         path,
@@ -126,9 +128,11 @@ def load_log(
         msg_dirs=opts.msg_dirs,
         progress=progress,
         strict=opts.strict,
+        optional=optional,
     )
     if inputs is not None:
         note_recovered(data.path, data.recovered, inputs)
+        warn(inputs, *(f"{data.path.name}: {note}" for note in source_notes(data.source)))
     return data
 
 
