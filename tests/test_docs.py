@@ -91,3 +91,59 @@ def test_dotted_names_in_the_docs_exist() -> None:
         else:
             missing.append(name)
     assert not missing, f"the docs name what the package does not have: {missing}"
+
+
+def _impplan_lines() -> list[tuple[str, str]]:
+    """``(page, line)`` for every impplan command the README and docs show: each line of a
+    ```sh or plain ``` block that starts with ``impplan`` (continuations joined: after a
+    backslash, or indented as a synopsis's), and each inline code span that does."""
+    found = []
+    for doc in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        prose: list[str] = []
+        fence: str | None = None  # the open block's language ("" for a plain one)
+        commands: list[str] = []
+        for line in doc.read_text().replace("\\\n", " ").splitlines():
+            if line.startswith("```"):
+                fence = line[3:].strip() if fence is None else None
+                commands.append("")
+            elif fence is None:
+                prose.append(line)
+            elif fence not in ("", "sh"):
+                continue
+            elif line.startswith("impplan "):
+                commands.append(line)
+            elif commands and commands[-1] and line.startswith(" ") and line.strip():
+                commands[-1] += " " + line.strip()
+            else:
+                commands.append("")
+        found += [(doc.name, c.strip()) for c in commands if c]
+        spans = " ".join(prose).split("`")[1::2]  # a paragraph's code spans, fences left out
+        found += [(doc.name, span) for span in spans if span.startswith("impplan ")]
+    return found
+
+
+def test_the_docs_commands_use_options_that_exist() -> None:
+    """Every ``impplan COMMAND --option`` the README and docs write names a command and
+    options it has (the synopses' ``[--option VALUE]`` brackets included)."""
+    import shlex
+
+    import click
+
+    from impplan_cli.cli import cli
+
+    lines = _impplan_lines()
+    assert len(lines) >= 50
+    group = {opt for param in cli.params for opt in param.opts}
+    wrong = []
+    for page, line in lines:
+        words = shlex.split(line.replace("[", " ").replace("]", " "), comments=True)
+        command = cli.get_command(click.Context(cli), words[1])
+        if command is None:
+            wrong.append(f"{page}: {line} (no command {words[1]})")
+            continue
+        known = group | {opt for param in command.params for opt in param.opts}
+        options = {w.split("=")[0] for w in words[2:] if w.startswith("-") and w[1:2].isalpha()}
+        options |= {w.split("=")[0] for w in words[2:] if w.startswith("--")}
+        if unknown := sorted(options - known - {"--help"}):
+            wrong.append(f"{page}: {line} (no {', '.join(unknown)})")
+    assert not wrong, "\n".join(wrong)
