@@ -24,7 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "identify": ("impplan_cli.cli.identify_cmd", "Intrinsic mass and damping by least squares."),
     "plan": ("impplan_cli.cli.plan_cmd", "Gain schedules from inertia, bounds and limits."),
     "replay": ("impplan_cli.cli.replay_cmd", "Replay logged errors under a new gain schedule."),
-    "report": ("impplan_cli.cli.replay_cmd", "Re-render a replay report from its summary.json."),
+    "report": ("impplan_cli.cli.replay_cmd", "The chain, or one replay, on one HTML page."),
     "simulate": ("impplan_cli.cli.simulate_cmd", "Write realistic logs with known ground truth."),
     "check": ("impplan_cli.cli.check_cmd", "Regression check of the whole chain on stored logs."),
 }
