@@ -158,3 +158,44 @@ def test_a_rejected_trial_says_when_where_and_what_to_try(
     assert "too short" in stderr
     assert "--trials" in stderr
     assert len(stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("protocol", ["hold", "step", "push", "damped"])
+def test_a_table_whose_rows_start_at_the_release_finds_what_the_events_find(
+    protocol: str, tmp_path: Path
+) -> None:
+    """The simulator's truth as ``--trials`` (each row starting where its free response
+    starts, at the release or the push): the release is looked for before the row's start,
+    so every trial is found as from the log's events, protocol, start and numbers alike."""
+    import json
+
+    sim = simulate("identify", tmp_path / "log.mcap", overrides=SHORT, protocol=protocol)
+    table = tmp_path / "truth.json"
+    table.write_text(json.dumps({"trials": sim.truth["trials"]}))
+    by_events = identify([sim.path]).to_json()
+    by_table = identify([sim.path], trials_file=table).to_json()
+    for axis in ("x", "y", "z"):
+        events, rows = by_events["axes"][axis], by_table["axes"][axis]
+        assert rows["protocols"] == {LABEL[protocol]: len(rows["trials"])}
+        assert rows["protocols"] == events["protocols"]
+        assert [t["release"] for t in rows["trials"]] == [t["release"] for t in events["trials"]]
+        # the same trials; the rows end where the truth says, the events a sample apart
+        assert rows["m"] == pytest.approx(events["m"], rel=1e-4)
+        assert rows["d_intrinsic"] == pytest.approx(events["d_intrinsic"], rel=1e-3)
+        i = ("x", "y", "z").index(axis)
+        assert rows["m"] == pytest.approx(sim.truth["m"][i], rel=0.01)
+        assert rows["d_intrinsic"] == pytest.approx(sim.truth["d_intrinsic"][i], rel=0.01)
+
+
+def test_a_row_is_searched_from_before_its_start_not_into_the_row_before() -> None:
+    from impplan_cli.core.identification.trials import TrialSpan, searched_before
+
+    rows = [
+        TrialSpan("x", 800.0, 0.0, 1.0, "table"),
+        TrialSpan("x", 800.0, 1.1, 2.0, "table"),
+        TrialSpan("y", 800.0, 1.05, 2.0, "table"),
+        TrialSpan("x", 800.0, 3.0, 4.0, "table", source=1),
+    ]
+    out = searched_before(rows)
+    assert [s.search_from_s for s in out] == [-0.25, 1.0, pytest.approx(0.8), 2.75]
+    assert [s.start_s for s in out] == [s.start_s for s in rows]

@@ -19,6 +19,7 @@ from impplan_cli.core.identification.trials import (
     TrialCriteria,
     TrialSpan,
     extract_trials,
+    searched_before,
     spans_from_events,
     spans_from_gains,
 )
@@ -222,11 +223,13 @@ def _detect(
     notes: list[str] = []
     if rows is not None:
         origin = "table"
-        spans = [
-            TrialSpan(r.axis, r.k, r.start_s, r.end_s, "table", r.x0, r.label, index, d_c=r.d_c)
-            for r in rows
-            if r.axis in axes
-        ]
+        spans = searched_before(
+            [
+                TrialSpan(r.axis, r.k, r.start_s, r.end_s, "table", r.x0, r.label, index, d_c=r.d_c)
+                for r in rows
+                if r.axis in axes
+            ]
+        )
     else:
         events = [(e.t, e.data) for e in data.events]
         gains = None if data.gains is None else (data.gains.t, data.gains.values)

@@ -178,6 +178,26 @@ class Detection:
 # -- where the trials are ----------------------------------------------------------------
 
 
+def searched_before(spans: Sequence[TrialSpan], lookback_s: float = 0.25) -> list[TrialSpan]:
+    """``spans`` (a user's table) with the release looked for from ``lookback_s`` before each
+    start, not before the previous span of its axis (in its log) ends: a row that starts at
+    the release itself, as a simulator's truth has it, then still sees the hold or the
+    reference's step before it, as a start event does (:func:`spans_from_events`)."""
+    out = []
+    for span in spans:
+        ends = [
+            other.end_s
+            for other in spans
+            if other.axis == span.axis
+            and other.source == span.source
+            and other is not span
+            and other.end_s <= span.start_s
+        ]
+        search = max([span.start_s - lookback_s, *ends])
+        out.append(replace(span, search_from_s=search) if search < span.start_s else span)
+    return out
+
+
 def spans_from_events(
     events: Sequence[tuple[float, Mapping[str, Any] | None]],
     *,
